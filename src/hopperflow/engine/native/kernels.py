@@ -1,0 +1,537 @@
+"""Numba kernels of the native engine: neighbour lists, forces, velocity-Verlet integration.
+
+All parameters arrive as arguments (numba freezes globals as constants). Array shapes and units:
+
+  x, v, w        (N, 3) positions (m), velocities (m/s), angular velocities (rad/s)
+  f, tq          (N, 3) forces (N) and torques (N·m) of the last force evaluation
+  rad, mass      (N,)   radii (m), masses (kg); inv_inertia (N,) = 1 / (2/5 m r²) (1/(kg·m²))
+  alive          (N,)   uint8: 1 = in the domain; 0 = left the box (not integrated, no contacts)
+  x0             (N, 3) positions at the last neighbour-list build (m)
+  off, nbr, hist half neighbour list in CSR form: pairs (i, nbr[k]) with nbr[k] > i for
+                 k in [off[i], off[i+1]); hist[k] (3,) is that pair's tangential displacement (m),
+                 stored as seen from the lower index i (the other side sees −hist)
+  walls          (n_walls, N_WALL_COLS) wall elements (geometry.py); wmask (N,) int64 bit mask of
+                 the elements within reach at the last build; whist (N, n_walls, 3) wall histories
+  fbuf, tbuf     (n_chunks, N, 3) per-thread force / torque accumulators (no atomics needed)
+  chunks         (n_chunks + 1,) particle-index bounds of the chunks, balanced by pair count
+  pp, pw         packed law parameters particle–particle / particle–wall (materials.LawParameters)
+
+The half list with per-chunk buffers computes each contact once and keeps Newton's third law
+exact (the j side receives exactly −F).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ...contact.laws import contact_force
+from ...geometry import (
+    DISC, RIM, SEGMENT, W_ACTIVE, W_LEN, W_NR, W_NZ, W_R0, W_T2R, W_T2Z, W_TR, W_TYPE, W_TZ, W_Z0,
+)
+
+
+# --------------------------------------------------------------------------- walls
+
+
+@njit(cache=True, inline="always")
+def wall_gap(walls, e, x, y, z, r):
+    """Signed gap (m) between a sphere (centre x, y, z; radius r) and wall element e, and the unit
+    normal from the wall to the sphere. valid = False when the sphere is outside the element's
+    face region (another element is the closest feature) or through the wall by more than r."""
+    typ = walls[e, W_TYPE]
+    rho = math.sqrt(x * x + y * y)
+    if rho > 1e-300:
+        erx = x / rho
+        ery = y / rho
+    else:
+        erx = 1.0
+        ery = 0.0
+    if typ == SEGMENT:
+        dr = rho - walls[e, W_R0]
+        dz = z - walls[e, W_Z0]
+        t = dr * walls[e, W_TR] + dz * walls[e, W_TZ]
+        if t < 0.0 or t > walls[e, W_LEN]:
+            return False, 0.0, 0.0, 0.0, 0.0
+        nr = walls[e, W_NR]
+        nz = walls[e, W_NZ]
+        s = dr * nr + dz * nz
+        if s <= -r:
+            return False, 0.0, 0.0, 0.0, 0.0
+        return True, s - r, nr * erx, nr * ery, nz
+    elif typ == RIM:
+        dr = rho - walls[e, W_R0]
+        dz = z - walls[e, W_Z0]
+        if dr * walls[e, W_TR] + dz * walls[e, W_TZ] < 0.0:
+            return False, 0.0, 0.0, 0.0, 0.0
+        if dr * walls[e, W_T2R] + dz * walls[e, W_T2Z] >= 0.0:
+            return False, 0.0, 0.0, 0.0, 0.0
+        dist = math.sqrt(dr * dr + dz * dz)
+        if dist <= 1e-300:
+            return False, 0.0, 0.0, 0.0, 0.0
+        nr = dr / dist
+        nz = dz / dist
+        return True, dist - r, nr * erx, nr * ery, nz
+    else:  # DISC
+        if rho > walls[e, W_R0]:
+            return False, 0.0, 0.0, 0.0, 0.0
+        nz = walls[e, W_NZ]
+        s = (z - walls[e, W_Z0]) * nz
+        if s <= -r:
+            return False, 0.0, 0.0, 0.0, 0.0
+        return True, s - r, 0.0, 0.0, nz
+
+
+# --------------------------------------------------------------------------- neighbour lists
+
+
+@njit(cache=True)
+def _cell_of(px, py, pz, box_lo, inv_cell, dims):
+    ix = int((px - box_lo[0]) * inv_cell)
+    iy = int((py - box_lo[1]) * inv_cell)
+    iz = int((pz - box_lo[2]) * inv_cell)
+    ix = min(max(ix, 0), dims[0] - 1)
+    iy = min(max(iy, 0), dims[1] - 1)
+    iz = min(max(iz, 0), dims[2] - 1)
+    return ix, iy, iz
+
+
+@njit(cache=True)
+def build_cells(x, alive, box_lo, inv_cell, dims):
+    """Counting sort of the alive particles into cubic cells: (cell_start, cell_items)."""
+    n = x.shape[0]
+    ncell = dims[0] * dims[1] * dims[2]
+    cid = np.empty(n, np.int64)
+    start = np.zeros(ncell + 1, np.int64)
+    for i in range(n):
+        if alive[i]:
+            ix, iy, iz = _cell_of(x[i, 0], x[i, 1], x[i, 2], box_lo, inv_cell, dims)
+            c = (iz * dims[1] + iy) * dims[0] + ix
+            cid[i] = c
+            start[c + 1] += 1
+        else:
+            cid[i] = -1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    items = np.empty(max(start[ncell], 1), np.int64)
+    for i in range(n):
+        c = cid[i]
+        if c >= 0:
+            items[fill[c]] = i
+            fill[c] += 1
+    return start, items
+
+
+@njit(parallel=True, cache=True)
+def _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, off, nbr, count_only, counts):
+    n = x.shape[0]
+    for i in prange(n):
+        if not alive[i]:
+            if count_only:
+                counts[i] = 0
+            continue
+        ix, iy, iz = _cell_of(x[i, 0], x[i, 1], x[i, 2], box_lo, inv_cell, dims)
+        k = 0 if count_only else off[i]
+        cnt = 0
+        for cz in range(max(iz - 1, 0), min(iz + 2, dims[2])):
+            for cy in range(max(iy - 1, 0), min(iy + 2, dims[1])):
+                for cx in range(max(ix - 1, 0), min(ix + 2, dims[0])):
+                    c = (cz * dims[1] + cy) * dims[0] + cx
+                    for q in range(start[c], start[c + 1]):
+                        j = items[q]
+                        if j <= i:
+                            continue
+                        dx = x[i, 0] - x[j, 0]
+                        dy = x[i, 1] - x[j, 1]
+                        dz = x[i, 2] - x[j, 2]
+                        cut = rad[i] + rad[j] + skin
+                        if dx * dx + dy * dy + dz * dz < cut * cut:
+                            if count_only:
+                                cnt += 1
+                            else:
+                                nbr[k] = j
+                                k += 1
+        if count_only:
+            counts[i] = cnt
+
+
+@njit(parallel=True, cache=True)
+def _sort_rows(off, nbr):
+    """Neighbours of each particle in increasing index order (deterministic, searchable)."""
+    n = off.shape[0] - 1
+    for i in prange(n):
+        a = off[i]
+        b = off[i + 1]
+        if b - a > 1:
+            nbr[a:b] = np.sort(nbr[a:b])
+
+
+@njit(cache=True)
+def build_neighbors(x, rad, alive, skin, box_lo, inv_cell, dims):
+    """Half neighbour list (CSR) of pairs closer than r_i + r_j + skin: (off, nbr)."""
+    n = x.shape[0]
+    start, items = build_cells(x, alive, box_lo, inv_cell, dims)
+    counts = np.zeros(n, np.int64)
+    off = np.zeros(n + 1, np.int64)
+    dummy = np.zeros(1, np.int64)
+    _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, off, dummy, True, counts)
+    for i in range(n):
+        off[i + 1] = off[i] + counts[i]
+    nbr = np.empty(max(off[n], 1), np.int64)
+    _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, off, nbr, False, counts)
+    _sort_rows(off, nbr)
+    return off, nbr
+
+
+@njit(cache=True, inline="always")
+def _find(nbr, a, b, j):
+    """Index of j in the sorted slice nbr[a:b], or −1 (binary search)."""
+    lo = a
+    hi = b
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if nbr[mid] < j:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < b and nbr[lo] == j:
+        return lo
+    return -1
+
+
+@njit(parallel=True, cache=True)
+def transfer_history(new_off, new_nbr, old_off, old_nbr, old_hist, perm):
+    """Carry each pair's tangential history from the old list to the new one.
+
+    perm[i_new] = i_old (−1 for a particle that did not exist). A pair is stored under its lower
+    index; if the order of the two particles flipped, the history changes sign."""
+    n = new_off.shape[0] - 1
+    hist = np.zeros((max(new_off[n], 1), 3))
+    for i in prange(n):
+        oi = perm[i]
+        if oi < 0:
+            continue
+        for k in range(new_off[i], new_off[i + 1]):
+            oj = perm[new_nbr[k]]
+            if oj < 0:
+                continue
+            if oi < oj:
+                q = _find(old_nbr, old_off[oi], old_off[oi + 1], oj)
+                sign = 1.0
+            else:
+                q = _find(old_nbr, old_off[oj], old_off[oj + 1], oi)
+                sign = -1.0
+            if q >= 0:
+                hist[k, 0] = sign * old_hist[q, 0]
+                hist[k, 1] = sign * old_hist[q, 1]
+                hist[k, 2] = sign * old_hist[q, 2]
+    return hist
+
+
+@njit(parallel=True, cache=True)
+def wall_candidates(x, rad, alive, walls, skin, wmask, whist):
+    """Bit mask of the wall elements each particle may touch before the next build; clears the
+    history of the others (they cannot be in contact)."""
+    n = x.shape[0]
+    nw = walls.shape[0]
+    for i in prange(n):
+        m = 0
+        if alive[i]:
+            for e in range(nw):
+                ok, gap, nx, ny, nz = wall_gap(walls, e, x[i, 0], x[i, 1], x[i, 2], rad[i])
+                if ok and gap < skin:
+                    m |= 1 << e
+        wmask[i] = m
+        for e in range(nw):
+            if not (m >> e) & 1:
+                whist[i, e, 0] = 0.0
+                whist[i, e, 1] = 0.0
+                whist[i, e, 2] = 0.0
+
+
+@njit(cache=True)
+def balance_chunks(off, nchunk):
+    """Chunk bounds over particles so that each chunk has about the same pairs + particles."""
+    n = off.shape[0] - 1
+    chunks = np.zeros(nchunk + 1, np.int64)
+    total = off[n] + n
+    c = 1
+    for i in range(n):
+        while c < nchunk and off[i] + i >= c * total / nchunk:
+            chunks[c] = i
+            c += 1
+    while c <= nchunk:
+        chunks[c] = n
+        c += 1
+    chunks[nchunk] = n
+    return chunks
+
+
+@njit(cache=True)
+def kill_escaped(x, alive, box_lo, box_hi):
+    """Mark particles outside the box as gone; returns how many left through the bottom and how
+    many elsewhere (the latter is a blow-up symptom)."""
+    bottom = 0
+    other = 0
+    for i in range(x.shape[0]):
+        if alive[i]:
+            out = False
+            for d in range(3):
+                if x[i, d] < box_lo[d] or x[i, d] > box_hi[d]:
+                    out = True
+            if out:
+                alive[i] = 0
+                if x[i, 2] < box_lo[2]:
+                    bottom += 1
+                else:
+                    other += 1
+    return bottom, other
+
+
+@njit(cache=True)
+def rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls, skin, box_lo, box_hi,
+            inv_cell, dims, nchunk, perm):
+    """Full neighbour/wall rebuild with history carried over; returns (off, nbr, hist, chunks, lost)."""
+    b, lost = kill_escaped(x, alive, box_lo, box_hi)
+    noff, nnbr = build_neighbors(x, rad, alive, skin, box_lo, inv_cell, dims)
+    nhist = transfer_history(noff, nnbr, off, nbr, hist, perm)
+    wall_candidates(x, rad, alive, walls, skin, wmask, whist)
+    x0[:, :] = x
+    chunks = balance_chunks(noff, nchunk)
+    return noff, nnbr, nhist, chunks, lost
+
+
+# --------------------------------------------------------------------------- time stepping
+
+
+@njit(parallel=True, cache=True)
+def compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, pp, dt, ovl):
+    """Accumulate all particle–particle contact forces into the per-chunk buffers; updates the
+    pair histories; ovl[c] = largest overlap / min(d_i, d_j) seen by chunk c."""
+    nchunk = chunks.shape[0] - 1
+    law = int(pp[0])
+    for c in prange(nchunk):
+        omax = 0.0
+        for i in range(chunks[c], chunks[c + 1]):
+            xi = x[i, 0]
+            yi = x[i, 1]
+            zi = x[i, 2]
+            ri = rad[i]
+            for k in range(off[i], off[i + 1]):
+                j = nbr[k]
+                dx = xi - x[j, 0]
+                dy = yi - x[j, 1]
+                dz = zi - x[j, 2]
+                rs = ri + rad[j]
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 >= rs * rs:
+                    hist[k, 0] = 0.0
+                    hist[k, 1] = 0.0
+                    hist[k, 2] = 0.0
+                    continue
+                dist = math.sqrt(d2)
+                inv = 1.0 / dist
+                nx = dx * inv
+                ny = dy * inv
+                nz = dz * inv
+                delta = rs - dist
+                rj = rad[j]
+                r_eff = ri * rj / rs
+                m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
+                # contact-point relative velocity: v_i − v_j + n × (r_i ω_i + r_j ω_j)
+                wx = ri * w[i, 0] + rj * w[j, 0]
+                wy = ri * w[i, 1] + rj * w[j, 1]
+                wz = ri * w[i, 2] + rj * w[j, 2]
+                vx = v[i, 0] - v[j, 0] + (ny * wz - nz * wy)
+                vy = v[i, 1] - v[j, 1] + (nz * wx - nx * wz)
+                vz = v[i, 2] - v[j, 2] + (nx * wy - ny * wx)
+                fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
+                    law, pp[1], pp[2], pp[3], pp[4], pp[7], nx, ny, nz, delta, r_eff, m_eff,
+                    vx, vy, vz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
+                hist[k, 0] = sx
+                hist[k, 1] = sy
+                hist[k, 2] = sz
+                # n × F_t; torques τ_i = −r_i n×F_t, τ_j = −r_j n×F_t
+                cx = ny * ftz - nz * fty
+                cy = nz * ftx - nx * ftz
+                cz = nx * fty - ny * ftx
+                fbuf[c, i, 0] += fx
+                fbuf[c, i, 1] += fy
+                fbuf[c, i, 2] += fz
+                fbuf[c, j, 0] -= fx
+                fbuf[c, j, 1] -= fy
+                fbuf[c, j, 2] -= fz
+                tbuf[c, i, 0] -= ri * cx
+                tbuf[c, i, 1] -= ri * cy
+                tbuf[c, i, 2] -= ri * cz
+                tbuf[c, j, 0] -= rj * cx
+                tbuf[c, j, 1] -= rj * cy
+                tbuf[c, j, 2] -= rj * cz
+                o = delta / (2.0 * min(ri, rj))
+                if o > omax:
+                    omax = o
+        ovl[c] = max(ovl[c], omax)
+
+
+@njit(cache=True, inline="always")
+def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
+    """Total wall force and torque on particle i; updates its wall histories."""
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    tx = 0.0
+    ty = 0.0
+    tz = 0.0
+    omax = 0.0
+    m = wmask[i]
+    if m == 0:
+        return fx, fy, fz, tx, ty, tz, omax
+    law = int(pw[0])
+    ri = rad[i]
+    for e in range(walls.shape[0]):
+        if not (m >> e) & 1:
+            continue
+        ok, gap, nx, ny, nz = wall_gap(walls, e, x[i, 0], x[i, 1], x[i, 2], ri)
+        if (not ok) or gap >= 0.0 or walls[e, W_ACTIVE] < 0.5:
+            whist[i, e, 0] = 0.0
+            whist[i, e, 1] = 0.0
+            whist[i, e, 2] = 0.0
+            continue
+        delta = -gap
+        wx = ri * w[i, 0]
+        wy = ri * w[i, 1]
+        wz = ri * w[i, 2]
+        vx = v[i, 0] + (ny * wz - nz * wy)
+        vy = v[i, 1] + (nz * wx - nx * wz)
+        vz = v[i, 2] + (nx * wy - ny * wx)
+        cfx, cfy, cfz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
+            law, pw[1], pw[2], pw[3], pw[4], pw[7], nx, ny, nz, delta, ri, mass[i],
+            vx, vy, vz, whist[i, e, 0], whist[i, e, 1], whist[i, e, 2], dt)
+        whist[i, e, 0] = sx
+        whist[i, e, 1] = sy
+        whist[i, e, 2] = sz
+        fx += cfx
+        fy += cfy
+        fz += cfz
+        tx -= ri * (ny * ftz - nz * fty)
+        ty -= ri * (nz * ftx - nx * ftz)
+        tz -= ri * (nx * fty - ny * ftx)
+        o = delta / (2.0 * ri)
+        if o > omax:
+            omax = o
+    return fx, fy, fz, tx, ty, tz, omax
+
+
+@njit(parallel=True, cache=True)
+def finish_forces(x, v, w, f, tq, rad, mass, alive, walls, wmask, whist, fbuf, tbuf, pw, g, dt, wovl):
+    """f, tq ← Σ chunk buffers + wall contacts + gravity (−z); clears the buffers."""
+    n = x.shape[0]
+    nchunk = fbuf.shape[0]
+    for i in prange(n):
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        for c in range(nchunk):
+            fx += fbuf[c, i, 0]
+            fy += fbuf[c, i, 1]
+            fz += fbuf[c, i, 2]
+            tx += tbuf[c, i, 0]
+            ty += tbuf[c, i, 1]
+            tz += tbuf[c, i, 2]
+            fbuf[c, i, 0] = 0.0
+            fbuf[c, i, 1] = 0.0
+            fbuf[c, i, 2] = 0.0
+            tbuf[c, i, 0] = 0.0
+            tbuf[c, i, 1] = 0.0
+            tbuf[c, i, 2] = 0.0
+        if alive[i]:
+            wfx, wfy, wfz, wtx, wty, wtz, o = _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt)
+            fx += wfx
+            fy += wfy
+            fz += wfz - mass[i] * g
+            tx += wtx
+            ty += wty
+            tz += wtz
+            if o > wovl[i]:
+                wovl[i] = o
+        f[i, 0] = fx
+        f[i, 1] = fy
+        f[i, 2] = fz
+        tq[i, 0] = tx
+        tq[i, 1] = ty
+        tq[i, 2] = tz
+
+
+@njit(parallel=True, cache=True)
+def initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_skin):
+    """Velocity Verlet, first half (LAMMPS nve/sphere): v, ω by half a step, x by a full step.
+    Returns how many particles moved more than half the skin since the last build."""
+    n = x.shape[0]
+    dtf = 0.5 * dt
+    lim2 = half_skin * half_skin
+    moved = 0
+    for i in prange(n):
+        if alive[i]:
+            im = dtf / mass[i]
+            ii = dtf * inv_inertia[i]
+            v[i, 0] += im * f[i, 0]
+            v[i, 1] += im * f[i, 1]
+            v[i, 2] += im * f[i, 2]
+            x[i, 0] += dt * v[i, 0]
+            x[i, 1] += dt * v[i, 1]
+            x[i, 2] += dt * v[i, 2]
+            w[i, 0] += ii * tq[i, 0]
+            w[i, 1] += ii * tq[i, 1]
+            w[i, 2] += ii * tq[i, 2]
+            dx = x[i, 0] - x0[i, 0]
+            dy = x[i, 1] - x0[i, 1]
+            dz = x[i, 2] - x0[i, 2]
+            if dx * dx + dy * dy + dz * dz > lim2:
+                moved += 1
+    return moved
+
+
+@njit(parallel=True, cache=True)
+def final_integrate(v, w, f, tq, mass, inv_inertia, alive, dt):
+    """Velocity Verlet, second half: v, ω by half a step with the new forces."""
+    n = v.shape[0]
+    dtf = 0.5 * dt
+    for i in prange(n):
+        if alive[i]:
+            im = dtf / mass[i]
+            ii = dtf * inv_inertia[i]
+            v[i, 0] += im * f[i, 0]
+            v[i, 1] += im * f[i, 1]
+            v[i, 2] += im * f[i, 2]
+            w[i, 0] += ii * tq[i, 0]
+            w[i, 1] += ii * tq[i, 1]
+            w[i, 2] += ii * tq[i, 2]
+
+
+@njit(cache=True)
+def run_steps(nsteps, dt, g, x, v, w, f, tq, rad, mass, inv_inertia, alive, x0,
+              off, nbr, hist, chunks, wmask, whist, walls, fbuf, tbuf, pp, pw,
+              skin, box_lo, box_hi, inv_cell, dims, ovl, wovl, ident):
+    """Advance ``nsteps`` velocity-Verlet steps, rebuilding the lists when a particle has moved
+    more than skin/2. Returns the (possibly new) list arrays, the rebuild count and the number
+    of particles lost through the sides or top of the box."""
+    nreb = 0
+    lost = 0
+    for step in range(nsteps):
+        moved = initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, 0.5 * skin)
+        if moved > 0:
+            off, nbr, hist, chunks, l = rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls,
+                                                skin, box_lo, box_hi, inv_cell, dims,
+                                                fbuf.shape[0], ident)
+            lost += l
+            nreb += 1
+        compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, pp, dt, ovl)
+        finish_forces(x, v, w, f, tq, rad, mass, alive, walls, wmask, whist, fbuf, tbuf, pw, g, dt, wovl)
+        final_integrate(v, w, f, tq, mass, inv_inertia, alive, dt)
+    return off, nbr, hist, chunks, nreb, lost

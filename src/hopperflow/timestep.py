@@ -1,0 +1,73 @@
+"""Time-step selection (SPEC §4): Rayleigh time, Hertz contact time, ``auto`` and refusal.
+
+auto:   Δt = min(0.2 T_R, t_c / protocol.steps_per_contact)
+limit:  Δt_max = min(0.4 T_R, t_c / 10); a fixed Δt above it is refused unless
+        ``protocol.force_timestep`` is set.
+T_R is the Rayleigh time of the smallest sphere; t_c is the elastic Hertz contact duration of the
+stiffest, shortest contact (smallest pair, or smallest sphere on a wall) at the largest speed the
+scenario can produce, v_ref = sqrt(2 g H) with H the drop from the top of the hopper to the pipe
+exit (at least 1 m/s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+from . import materials as mat
+from .psd import diameter_bounds
+from .scenario import Scenario, ScenarioError
+
+
+@dataclass(frozen=True)
+class TimestepInfo:
+    dt: float  # the time step used (s)
+    auto_dt: float  # the automatic choice (s)
+    limit_dt: float  # the largest accepted fixed step (s)
+    rayleigh_time: float  # s
+    contact_time: float  # s
+    reference_speed: float  # m/s
+    fixed: bool
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def effective_normal_modulus(s: Scenario, wall: bool) -> float:
+    """E* (Pa) such that the elastic normal force is (4/3) E* √R* δ^{3/2}, for either law."""
+    m = s.material
+    if s.contact.law == "hertz_history":
+        kn = s.contact.kn if s.contact.kn is not None else mat.hertz_history_stiffness(
+            m.youngs_modulus, m.poisson_ratio)[0]
+        return 0.75 * kn  # gran/hertz/history uses the same kn at walls
+    if wall:
+        Ew = m.wall_youngs_modulus if m.wall_youngs_modulus is not None else m.youngs_modulus
+        nuw = m.wall_poisson_ratio if m.wall_poisson_ratio is not None else m.poisson_ratio
+        return mat.effective_modulus(m.youngs_modulus, m.poisson_ratio, Ew, nuw)
+    return mat.effective_modulus(m.youngs_modulus, m.poisson_ratio, m.youngs_modulus, m.poisson_ratio)
+
+
+def choose_timestep(s: Scenario) -> TimestepInfo:
+    dmin, _ = diameter_bounds(s.particles)
+    rmin = 0.5 * dmin
+    m = mat.sphere_mass(dmin, s.particles.density)
+    h = s.hopper
+    drop = h.cylinder_height - h.z_exit
+    v = max(1.0, math.sqrt(2.0 * mat.GRAVITY * drop))
+    tr = mat.rayleigh_time(rmin, s.particles.density, s.material.youngs_modulus, s.material.poisson_ratio)
+    tc_pp = mat.hertz_contact_time(0.5 * m, 0.5 * rmin, effective_normal_modulus(s, False), v)
+    tc_pw = mat.hertz_contact_time(m, rmin, effective_normal_modulus(s, True), v)
+    tc = min(tc_pp, tc_pw)
+    auto = min(0.2 * tr, tc / s.protocol.steps_per_contact)
+    limit = min(0.4 * tr, tc / 10.0)
+    if s.protocol.timestep == "auto":
+        return TimestepInfo(auto, auto, limit, tr, tc, v, False)
+    dt = float(s.protocol.timestep)
+    if dt > limit and not s.protocol.force_timestep:
+        raise ScenarioError(
+            f"protocol.timestep = {dt:g} s is above the stable limit {limit:.3g} s for this scenario "
+            f"(Rayleigh time {tr:.3g} s, Hertz contact time {tc:.3g} s at {v:.3g} m/s); "
+            f"use a value <= {limit:.3g} s, or 'auto' (= {auto:.3g} s), "
+            f"or set protocol.force_timestep = true"
+        )
+    return TimestepInfo(dt, auto, limit, tr, tc, v, True)
