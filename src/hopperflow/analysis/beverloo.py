@@ -1,0 +1,239 @@
+"""The Beverloo fit across cases (SPEC §6; Beverloo, Leniger & van de Velde, Chem. Eng. Sci. 15,
+260 (1961); the paper's eq. 1):
+
+    Q = C ρ √g (D − k d)^a                                              (kg/s)
+
+with Q the mass flow rate (kg/s), ρ a density (kg/m³: the particle density, as the paper, or the
+bulk density ρ_b = φ ρ with the measured packing fraction φ, as the engineering literature),
+g (m/s²), outlet diameter D (m), particle diameter d (m), discharge coefficient C, shape factor k
+and exponent a (dimensionless). Three fits: ``"C"`` (k and a fixed: the paper fixes a = 2.5 and
+g = 9.8 and reports only C = 0.56 without stating k; our default fixed k is :data:`DEFAULT_K`),
+``"Ck"`` and ``"Cka"``.
+
+Parameters come from weighted non-linear least squares (``scipy.optimize.curve_fit``; weights
+1/σ_Q² when the cases carry uncertainties, the covariance scaled by the reduced χ² —
+``absolute_sigma=False`` — because block-average errors do not include case-to-case scatter).
+Confidence intervals are value ± t_{(1+c)/2, n−p} · σ (Student t with n − p degrees of freedom);
+with n = p the intervals are infinite and said so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .stats import finite_or_none, t_quantile
+
+FITS = {"C": ("C",), "Ck": ("C", "k"), "Cka": ("C", "k", "a")}
+DEFAULT_K = 1.5  # the engineering literature's k for spheres (Nedderman 1992, ch. 10)
+DEFAULT_A = 2.5  # the paper's exponent for a 3D hopper
+G_PAPER = 9.8  # the paper's fit used g = 9.8 m/s² (its simulation used 9.81)
+
+
+class FitError(ValueError):
+    """A fit that cannot be made (too few cases, bad input): the message says why."""
+
+
+@dataclass
+class Parameter:
+    name: str
+    value: float
+    stderr: float | None
+    ci_low: float | None
+    ci_high: float | None
+    fixed: bool = False
+
+
+@dataclass
+class CaseResidual:
+    label: str
+    outlet_diameter_m: float
+    particle_diameter_m: float
+    density_kg_m3: float
+    flow_rate_kg_s: float
+    flow_rate_err_kg_s: float | None
+    fitted_kg_s: float
+    residual_kg_s: float
+    relative_residual: float
+
+
+@dataclass
+class BeverlooFit:
+    """Result of :func:`fit_beverloo`. ``params`` by name (C, k, a); ``excluded`` lists
+    (label, reason) of the cases left out."""
+
+    fit: str
+    density: str
+    g: float
+    confidence: float
+    params: dict[str, Parameter]
+    residuals: list[CaseResidual]
+    excluded: list[tuple[str, str]] = field(default_factory=list)
+    chi2_reduced: float | None = None
+    dof: int = 0
+    n_cases: int = 0
+
+    @property
+    def C(self) -> float:
+        return self.params["C"].value
+
+    @property
+    def k(self) -> float:
+        return self.params["k"].value
+
+    @property
+    def a(self) -> float:
+        return self.params["a"].value
+
+    def predict(self, outlet_diameter, particle_diameter, density) -> np.ndarray:
+        """Q (kg/s) of the fitted law for D (m), d (m), ρ (kg/m³) of the same convention."""
+        return beverloo_flow_rate(outlet_diameter, particle_diameter, density, self.C, self.k, self.a, self.g)
+
+    def describe(self) -> str:
+        parts = []
+        for p in self.params.values():
+            if p.fixed:
+                parts.append(f"{p.name} = {p.value:.4g} (fixed)")
+            elif p.stderr is None or p.ci_low is None:
+                parts.append(f"{p.name} = {p.value:.4g}")
+            else:
+                parts.append(f"{p.name} = {p.value:.4g} ± {p.stderr:.2g} "
+                             f"[{100 * self.confidence:.0f}% CI {p.ci_low:.4g}, {p.ci_high:.4g}]")
+        return ", ".join(parts)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["excluded"] = [{"label": a, "reason": b} for a, b in self.excluded]
+        d["description"] = self.describe()
+        return _clean(d)
+
+
+def _clean(obj):
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, float):
+        return finite_or_none(obj)
+    return obj
+
+
+def beverloo_flow_rate(outlet_diameter, particle_diameter, density, C, k, a=DEFAULT_A, g=9.81):
+    """Q = C ρ √g (D − k d)^a (kg/s); zero where D ≤ k d. Lengths in m, ρ in kg/m³, g in m/s²."""
+    D = np.asarray(outlet_diameter, float)
+    d = np.asarray(particle_diameter, float)
+    eff = np.clip(D - k * d, 0.0, None)
+    return C * np.asarray(density, float) * math.sqrt(g) * eff**a
+
+
+def fit_beverloo_arrays(
+    outlet_diameter, particle_diameter, flow_rate, density, *, flow_rate_err=None, labels=None,
+    fit: str = "C", k: float = DEFAULT_K, a: float = DEFAULT_A, g: float = 9.81,
+    confidence: float = 0.95, density_convention: str = "particle",
+) -> BeverlooFit:
+    """Fit Q = C ρ √g (D − k d)^a to arrays (SI). ``fit`` is 'C', 'Ck' or 'Cka'; ``k`` and ``a``
+    are the fixed values (and starting values when fitted)."""
+    from scipy.optimize import curve_fit
+
+    if fit not in FITS:
+        raise FitError(f"fit = {fit!r}; allowed: {', '.join(FITS)}")
+    D = np.asarray(outlet_diameter, float)
+    d = np.asarray(particle_diameter, float)
+    Q = np.asarray(flow_rate, float)
+    rho = np.asarray(density, float) * np.ones_like(Q)
+    n = len(Q)
+    names = FITS[fit]
+    if n < len(names):
+        raise FitError(f"Beverloo fit '{fit}' needs at least {len(names)} case(s) with a steady flow rate, got {n}")
+    labels = list(labels) if labels is not None else [f"case{i}" for i in range(n)]
+    sigma = None
+    if flow_rate_err is not None:
+        s = np.asarray([np.nan if e is None else e for e in flow_rate_err], float)
+        if np.all(np.isfinite(s) & (s > 0)):
+            sigma = s
+    x = np.vstack([D, d, rho])
+    sg = math.sqrt(g)
+
+    def model(x, *p):
+        vals = dict(zip(names, p))
+        kk, aa = vals.get("k", k), vals.get("a", a)
+        return vals["C"] * x[2] * sg * np.clip(x[0] - kk * x[1], 1e-12, None) ** aa
+
+    # start: C from the fixed k, a by linear least squares
+    base = rho * sg * np.clip(D - k * d, 1e-12, None) ** a
+    c0 = float(np.sum(base * Q) / np.sum(base * base))
+    p0 = [c0, k, a][: len(names)]
+    kmax = float(np.min(D / d)) * (1 - 1e-6)
+    lower = [0.0, 0.0, 0.5][: len(names)]
+    upper = [np.inf, kmax, 6.0][: len(names)]
+    p0 = [min(max(v, lo + 1e-9), hi - 1e-9) if math.isfinite(hi) else max(v, lo + 1e-9)
+          for v, lo, hi in zip(p0, lower, upper)]
+    try:
+        popt, pcov = curve_fit(model, x, Q, p0=p0, sigma=sigma, absolute_sigma=False,
+                               bounds=(lower, upper), maxfev=20000)
+    except (RuntimeError, ValueError) as err:
+        raise FitError(f"Beverloo fit '{fit}' did not converge: {err}") from None
+    dof = n - len(names)
+    tq = t_quantile(confidence, dof)
+    params: dict[str, Parameter] = {}
+    for i, nm in enumerate(names):
+        se = math.sqrt(pcov[i, i]) if dof > 0 and np.isfinite(pcov[i, i]) else None
+        lo = popt[i] - tq * se if se is not None else None
+        hi = popt[i] + tq * se if se is not None else None
+        params[nm] = Parameter(nm, float(popt[i]), se, lo, hi)
+    for nm, val in (("C", None), ("k", k), ("a", a)):
+        if nm not in params:
+            params[nm] = Parameter(nm, float(val), None, None, None, fixed=True)
+    params = {nm: params[nm] for nm in ("C", "k", "a")}
+    fitted = model(x, *popt)
+    res = Q - fitted
+    w = 1.0 / sigma**2 if sigma is not None else np.ones(n)
+    chi2 = float(np.sum(w * res**2) / dof) if dof > 0 else None
+    residuals = [
+        CaseResidual(labels[i], float(D[i]), float(d[i]), float(rho[i]), float(Q[i]),
+                     None if sigma is None else float(sigma[i]), float(fitted[i]), float(res[i]),
+                     float(res[i] / fitted[i]) if fitted[i] else math.nan)
+        for i in range(n)
+    ]
+    return BeverlooFit(fit, density_convention, g, confidence, params, residuals, [], chi2, dof, n)
+
+
+def fit_beverloo(cases, *, fit: str = "C", density: str = "particle", k: float = DEFAULT_K,
+                 a: float = DEFAULT_A, g: float = 9.81, confidence: float = 0.95,
+                 include_polydisperse: bool = False) -> BeverlooFit:
+    """Fit over case records (dicts with label, regime, steady_flow_rate_kg_s,
+    steady_flow_rate_err_kg_s, outlet_diameter_m, particle_diameter_m, density_kg_m3,
+    packing_fraction, polydisperse). Non-steady cases, cases without a flow rate, polydisperse
+    cases (unless ``include_polydisperse``) and, for ``density='bulk'``, cases without a
+    measured packing fraction are excluded with the reason. ``density``: 'particle' (ρ) or
+    'bulk' (ρ_b = φ ρ)."""
+    if density not in ("particle", "bulk"):
+        raise FitError(f"density = {density!r}; allowed: particle, bulk")
+    keep, excluded = [], []
+    for c in cases:
+        label = c.get("label", "?")
+        if c.get("regime") != "steady":
+            excluded.append((label, f"regime is {c.get('regime')}, not steady"))
+        elif c.get("steady_flow_rate_kg_s") is None:
+            excluded.append((label, "no steady flow rate"))
+        elif c.get("polydisperse") and not include_polydisperse:
+            excluded.append((label, "polydisperse (not part of the D/d series)"))
+        elif density == "bulk" and not c.get("packing_fraction"):
+            excluded.append((label, "no measured packing fraction for the bulk density"))
+        else:
+            keep.append(c)
+    if not keep:
+        raise FitError("Beverloo fit: no steady cases to fit (excluded: "
+                       + "; ".join(f"{a}: {b}" for a, b in excluded) + ")")
+    rho = [c["density_kg_m3"] * (c["packing_fraction"] if density == "bulk" else 1.0) for c in keep]
+    out = fit_beverloo_arrays(
+        [c["outlet_diameter_m"] for c in keep], [c["particle_diameter_m"] for c in keep],
+        [c["steady_flow_rate_kg_s"] for c in keep], rho,
+        flow_rate_err=[c.get("steady_flow_rate_err_kg_s") for c in keep],
+        labels=[c.get("label", "?") for c in keep], fit=fit, k=k, a=a, g=g, confidence=confidence,
+        density_convention=density,
+    )
+    out.excluded = excluded
+    return out

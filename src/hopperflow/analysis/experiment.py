@@ -1,0 +1,209 @@
+"""Measured flow rates, polydisperse aggregation and similarity scaling (SPEC §6).
+
+Measured-flow CSV (``#`` comments allowed): columns ``label, mean, std, unit`` and optionally
+``orifice_diameter_m`` and ``bulk_density_kg_m3`` of the measuring device. Units: ``kg/s``,
+``g/s``, ``g/min``, ``kg/min``, ``kg/h``, or a flow time ``s/<mass>g`` / ``s/<mass>kg`` such as
+``s/50g`` (the Hall flowmeter, ASTM B213: the time for 50 g to pass a 2.54 mm orifice). A flow
+time t for mass m is the rate Q = m/t with σ_Q = Q σ_t / t (first-order propagation).
+
+Dimensionless flow rate (similarity, SPEC §6): Q* = Q / (ρ_b √g D^{5/2}) with the bulk density
+ρ_b = φ ρ (kg/m³). From Beverloo, Q* = C (ρ/ρ_b)(1 − k d/D)^{5/2}, a function of D/d only (and of
+the material through C and k), so a scaled simulation at the device's D/d predicts the device:
+Q_device = Q* ρ_b,device √g D_device^{5/2}. When the simulated D/d differs from the device's, the
+Beverloo ratio [(1 − k/(D/d)_dev) / (1 − k/(D/d)_sim)]^{5/2} corrects it (given k).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .stats import finite_or_none
+
+G_DEFAULT = 9.81
+
+_RATE_UNITS = {"kg/s": 1.0, "g/s": 1e-3, "g/min": 1e-3 / 60, "kg/min": 1 / 60, "kg/h": 1 / 3600}
+_TIME_UNIT = re.compile(r"^s\s*/\s*([0-9.]+)\s*(g|kg)$")
+
+
+class MeasuredFlowError(ValueError):
+    """A measured-flow CSV that cannot be used: names the file, the line and the field."""
+
+
+@dataclass
+class MeasuredFlow:
+    label: str
+    mean_kg_s: float
+    std_kg_s: float
+    unit: str
+    mean_raw: float
+    std_raw: float
+    orifice_diameter_m: float | None = None
+    bulk_density_kg_m3: float | None = None
+
+
+def convert_flow(mean: float, std: float, unit: str) -> tuple[float, float]:
+    """(mean, std) in ``unit`` → kg/s. Raises ValueError for an unknown unit."""
+    u = unit.strip().lower().replace(" ", "")
+    if u in _RATE_UNITS:
+        f = _RATE_UNITS[u]
+        return mean * f, std * f
+    m = _TIME_UNIT.match(u)
+    if m:
+        mass = float(m.group(1)) * (1e-3 if m.group(2) == "g" else 1.0)
+        if mean <= 0:
+            raise ValueError(f"a flow time must be > 0 s, got {mean:g}")
+        q = mass / mean
+        return q, q * std / mean
+    raise ValueError(f"unknown unit {unit!r}; allowed: {', '.join(_RATE_UNITS)}, s/<mass>g, s/<mass>kg")
+
+
+def read_measured_flow(path: str | Path) -> list[MeasuredFlow]:
+    """Read and validate a measured-flow CSV (module docstring). Errors name file, line, field."""
+    path = Path(path)
+    if not path.is_file():
+        raise MeasuredFlowError(f"{path}: measured-flow file not found")
+    lines = path.read_text().splitlines()
+    body = [(i + 1, ln) for i, ln in enumerate(lines) if ln.strip() and not ln.lstrip().startswith("#")]
+    if not body:
+        raise MeasuredFlowError(f"{path}: empty file; expected a header label,mean,std,unit")
+    hline, header = body[0]
+    names = [c.strip().lower() for c in next(csv.reader([header]))]
+    for col in ("label", "mean", "std", "unit"):
+        if col not in names:
+            raise MeasuredFlowError(
+                f"{path}, line {hline}: missing column '{col}' (header: {header.strip()}; "
+                "required: label, mean, std, unit)")
+    out = []
+    for lineno, text in body[1:]:
+        vals = [v.strip() for v in next(csv.reader([text]))]
+        rec = dict(zip(names, vals))
+        for col in ("label", "mean", "std", "unit"):
+            if not rec.get(col):
+                raise MeasuredFlowError(f"{path}, line {lineno}: field '{col}' is empty")
+        nums = {}
+        for col in ("mean", "std", "orifice_diameter_m", "bulk_density_kg_m3"):
+            raw = rec.get(col)
+            if raw in (None, "") and col not in ("mean", "std"):
+                nums[col] = None
+                continue
+            try:
+                nums[col] = float(raw)
+            except ValueError:
+                raise MeasuredFlowError(f"{path}, line {lineno}: field '{col}' = {raw!r} is not a number") from None
+            if not math.isfinite(nums[col]) or nums[col] < 0 or (col != "std" and nums[col] == 0):
+                raise MeasuredFlowError(f"{path}, line {lineno}: field '{col}' = {raw!r} must be positive")
+        try:
+            q, s = convert_flow(nums["mean"], nums["std"], rec["unit"])
+        except ValueError as err:
+            raise MeasuredFlowError(f"{path}, line {lineno}: field 'unit': {err}") from None
+        out.append(MeasuredFlow(rec["label"], q, s, rec["unit"], nums["mean"], nums["std"],
+                                nums["orifice_diameter_m"], nums["bulk_density_kg_m3"]))
+    if not out:
+        raise MeasuredFlowError(f"{path}: no rows below the header (line {hline})")
+    return out
+
+
+def dimensionless_flow_rate(flow_rate_kg_s, bulk_density_kg_m3, outlet_diameter_m, g: float = G_DEFAULT):
+    """Q* = Q / (ρ_b √g D^{5/2}) (dimensionless; SPEC §6)."""
+    return np.asarray(flow_rate_kg_s, float) / (
+        np.asarray(bulk_density_kg_m3, float) * math.sqrt(g) * np.asarray(outlet_diameter_m, float) ** 2.5)
+
+
+def scale_to_device(q_star, bulk_density_kg_m3, orifice_diameter_m, g: float = G_DEFAULT,
+                    ratio_sim=None, ratio_device=None, k=None):
+    """Q_device = Q* ρ_b √g D^{5/2} (kg/s), optionally Beverloo-corrected from D/d = ratio_sim to
+    ratio_device with shape factor k."""
+    q = float(q_star) * bulk_density_kg_m3 * math.sqrt(g) * orifice_diameter_m**2.5
+    if k is not None and ratio_sim and ratio_device:
+        q *= (max(1 - k / ratio_device, 0.0) / max(1 - k / ratio_sim, 1e-12)) ** 2.5
+    return q
+
+
+@dataclass
+class PowderRow:
+    """One PSD: simulated Q (mean ± std over seeds, kg/s), Q*, and the measurement if any."""
+
+    label: str
+    n_seeds: int
+    regimes: list[str]
+    flow_rate_kg_s: float | None
+    flow_rate_std_kg_s: float | None
+    q_star: float | None
+    q_star_std: float | None
+    diameter_ratio: float | None
+    measured_kg_s: float | None = None
+    measured_std_kg_s: float | None = None
+    predicted_device_kg_s: float | None = None
+    predicted_device_std_kg_s: float | None = None
+    device_diameter_ratio: float | None = None
+    note: str = ""
+
+
+@dataclass
+class PowderComparison:
+    rows: list[PowderRow] = field(default_factory=list)
+    measured_file: str | None = None
+    compared_in: str = "kg/s"
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        for r in d["rows"]:
+            for k, v in r.items():
+                if isinstance(v, float):
+                    r[k] = finite_or_none(v)
+        return d
+
+
+def compare_powders(cases, measured: list[MeasuredFlow] | None = None, *, g: float = G_DEFAULT,
+                    k: float | None = None, measured_file: str | None = None) -> PowderComparison:
+    """Group polydisperse case records (dicts with psd_label, regime, flow_rate_kg_s, density_kg_m3,
+    packing_fraction, outlet_diameter_m, diameter_ratio) by PSD label; mean ± sample std of Q over
+    seeds; Q* with ρ_b = φρ; matched to the measurement of the same label. When the measurement
+    gives the device's orifice and bulk density, the simulated Q* is scaled to the device
+    (module docstring) and that prediction is what is compared."""
+    groups: dict[str, list[dict]] = {}
+    for c in cases:
+        if c.get("psd_label"):
+            groups.setdefault(c["psd_label"], []).append(c)
+    meas = {m.label: m for m in (measured or [])}
+    out = PowderComparison(measured_file=measured_file)
+    for label, cs in groups.items():
+        qs = np.array([c["flow_rate_kg_s"] for c in cs if c.get("flow_rate_kg_s") is not None], float)
+        qstar = np.array([
+            dimensionless_flow_rate(c["flow_rate_kg_s"], c["density_kg_m3"] * c["packing_fraction"],
+                                    c["outlet_diameter_m"], g)
+            for c in cs if c.get("flow_rate_kg_s") is not None and c.get("packing_fraction")], float)
+        row = PowderRow(
+            label, len(cs), [c.get("regime") for c in cs],
+            float(qs.mean()) if len(qs) else None,
+            float(qs.std(ddof=1)) if len(qs) > 1 else None,
+            float(qstar.mean()) if len(qstar) else None,
+            float(qstar.std(ddof=1)) if len(qstar) > 1 else None,
+            cs[0].get("diameter_ratio"),
+        )
+        if any(r != "steady" for r in row.regimes):
+            row.note = "non-steady seeds use the mean discharge rate between 10 % and 90 % of the mass"
+        m = meas.get(label)
+        if m is not None:
+            row.measured_kg_s, row.measured_std_kg_s = m.mean_kg_s, m.std_kg_s
+            if m.orifice_diameter_m and m.bulk_density_kg_m3 and row.q_star is not None:
+                dmean = cs[0].get("psd_mean_diameter_raw_m")
+                row.device_diameter_ratio = m.orifice_diameter_m / dmean if dmean else None
+                f = scale_to_device(1.0, m.bulk_density_kg_m3, m.orifice_diameter_m, g,
+                                    row.diameter_ratio, row.device_diameter_ratio, k)
+                row.predicted_device_kg_s = row.q_star * f
+                row.predicted_device_std_kg_s = row.q_star_std * f if row.q_star_std is not None else None
+                out.compared_in = "device (scaled by Q*)"
+        out.rows.append(row)
+    extra = sorted(set(meas) - set(groups))
+    for label in extra:
+        m = meas[label]
+        out.rows.append(PowderRow(label, 0, [], None, None, None, None, None, m.mean_kg_s, m.std_kg_s,
+                                  note="measured only: no simulated PSD with this label"))
+    return out

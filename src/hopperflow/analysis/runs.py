@@ -1,0 +1,222 @@
+"""Analysis of finished run directories and studies (``hopperflow analyze``).
+
+:func:`analyze_run` turns one run directory (``summary.json`` + ``timeseries.csv``, see
+docs/INTERFACES.md) into a case record; :class:`StudyAnalysis` does it for every finished case
+of a study and adds the across-case analyses: Beverloo fits (C, Ck, Cka × particle/bulk
+density), the bed-height criterion, the polydisperse comparison and Q* for every case. As in
+MDAnalysis, ``StudyAnalysis(...).run()`` fills one ``results`` attribute.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .beverloo import FITS, G_PAPER, FitError, fit_beverloo
+from .criterion import bed_height_criterion, bed_numbers
+from .experiment import compare_powders, dimensionless_flow_rate, read_measured_flow
+from .regime import classify_run
+
+TS_COLUMNS = ("time_s", "discharged_mass_kg", "flow_rate_kg_s", "particles_in_hopper")
+
+
+class AnalysisError(ValueError):
+    """A directory that cannot be analysed: the message names the file and what is missing."""
+
+
+def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
+    """timeseries.csv → {column: array}; raises AnalysisError naming the file and column."""
+    path = Path(path)
+    if not path.is_file():
+        raise AnalysisError(f"{path}: no such file")
+    with path.open() as fh:
+        header = fh.readline().strip().split(",")
+    for col in ("time_s", "discharged_mass_kg", "particles_in_hopper"):
+        if col not in header:
+            raise AnalysisError(f"{path}, line 1: missing column '{col}'")
+    data = np.genfromtxt(path, delimiter=",", skip_header=1, ndmin=2)
+    if data.size == 0:
+        data = np.zeros((0, len(header)))
+    return {c: data[:, i].astype(float) for i, c in enumerate(header)}
+
+
+def is_run_dir(path: Path) -> bool:
+    return (path / "summary.json").is_file() and (path / "timeseries.csv").is_file()
+
+
+def is_study_dir(path: Path) -> bool:
+    return (path / "manifest.json").is_file()
+
+
+def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) -> dict:
+    """One finished run → a case record (dict, SI units): the regime analysis recomputed from
+    ``timeseries.csv``, the bed numbers from ``summary.json``, Q* and the study metadata ``meta``
+    (label, diameter_ratio, psd_label, seed)."""
+    run_dir = Path(run_dir)
+    if not is_run_dir(run_dir):
+        raise AnalysisError(f"{run_dir}: not a finished run (needs summary.json and timeseries.csv)")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    ts = read_timeseries(run_dir / "timeseries.csv")
+    scen = {}
+    if (run_dir / "scenario.toml").is_file():
+        scen = tomllib.loads((run_dir / "scenario.toml").read_text())
+    dt = scen.get("output", {}).get("sample_interval")
+    if dt is None:
+        t = ts["time_s"]
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    reg = classify_run(ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"],
+                       sample_interval=dt, **regime_kwargs)
+    meta = dict(meta or {})
+    D = summary.get("outlet_diameter_m") or scen.get("hopper", {}).get("outlet_diameter")
+    d = summary.get("particle_diameter_m") or scen.get("particles", {}).get("diameter")
+    rho = summary.get("density_kg_m3") or scen.get("particles", {}).get("density")
+    phi = summary.get("packing_fraction")
+    h = summary.get("bed_height_m")
+    nl, ph, pp = bed_numbers(h, D, d, phi)
+    psd = scen.get("particles", {}).get("psd")
+    rec = {
+        "label": meta.get("label", run_dir.name),
+        "run_dir": str(run_dir),
+        "diameter_ratio": meta.get("diameter_ratio", D / d if D and d else None),
+        "psd_label": meta.get("psd_label") or ((psd.get("label") or Path(psd.get("file", "psd")).stem) if psd else None),
+        "polydisperse": psd is not None,
+        "seed": summary.get("seed", meta.get("seed")),
+        "engine": summary.get("engine"),
+        "outlet_diameter_m": D,
+        "particle_diameter_m": d,
+        "density_kg_m3": rho,
+        "packing_fraction": phi,
+        "bulk_density_kg_m3": rho * phi if rho and phi else None,
+        "particles_requested": summary.get("particles_requested"),
+        "particles_inserted": summary.get("particles_inserted"),
+        "bed_height_m": h,
+        "bed_height_above_outlet_m": summary.get("bed_height_above_outlet_m"),
+        "n_layers": nl,
+        "pi_h": ph,
+        "pi_p": pp,
+        "wall_time_s": summary.get("wall_time_s"),
+        "simulated_time_s": summary.get("simulated_time_s"),
+        "stop_reason": summary.get("stop_reason"),
+        "psd_mean_diameter_raw_m": meta.get("psd_mean_diameter_raw_m"),
+        **reg.to_dict(),
+    }
+    rec["flow_rate_kg_s"] = reg.flow_rate_kg_s
+    rec["q_star"] = (float(dimensionless_flow_rate(rec["flow_rate_kg_s"], rec["bulk_density_kg_m3"], D))
+                     if rec["flow_rate_kg_s"] is not None and rec["bulk_density_kg_m3"] else None)
+    return rec
+
+
+@dataclass
+class StudyResults:
+    cases: list[dict] = field(default_factory=list)
+    missing: list[dict] = field(default_factory=list)
+    beverloo: dict = field(default_factory=dict)
+    criterion: dict = field(default_factory=dict)
+    powders: dict | None = None
+
+    def to_dict(self) -> dict:
+        return {"cases": self.cases, "missing": self.missing, "beverloo": self.beverloo,
+                "criterion": self.criterion, "powders": self.powders}
+
+
+class StudyAnalysis:
+    """All analyses of a study directory (``manifest.json`` + ``cases/<name>/``).
+
+    measured: a measured-flow CSV (default: the study's ``measured`` entry, if any);
+    g: gravity used in the fits (default 9.81; ``g=9.8`` reproduces the paper's convention);
+    k, a: the fixed shape factor and exponent; criterion: 'pi_h' | 'n_layers' | 'pi_p'.
+    """
+
+    def __init__(self, study_dir: str | Path, *, measured: str | Path | None = None, g: float = 9.81,
+                 k: float = 1.5, a: float = 2.5, criterion: str = "pi_h", threshold: float | None = None,
+                 confidence: float = 0.95):
+        self.study_dir = Path(study_dir)
+        if not is_study_dir(self.study_dir):
+            raise AnalysisError(f"{self.study_dir}: not a study directory (no manifest.json)")
+        self.manifest = json.loads((self.study_dir / "manifest.json").read_text())
+        self.measured = measured if measured is not None else self.manifest.get("measured")
+        self.g, self.k, self.a = g, k, a
+        self.criterion, self.threshold, self.confidence = criterion, threshold, confidence
+        self.results = StudyResults()
+
+    def run(self) -> "StudyAnalysis":
+        r = self.results
+        for case in self.manifest["cases"]:
+            run_dir = self.study_dir / "cases" / case["name"]
+            meta = {"label": case["name"], "diameter_ratio": case.get("diameter_ratio"),
+                    "psd_label": case.get("psd_label"), "seed": case.get("seed"),
+                    "psd_mean_diameter_raw_m": case.get("psd_mean_diameter_raw_m")}
+            if is_run_dir(run_dir):
+                r.cases.append(analyze_run(run_dir, meta))
+            else:
+                status = "failed" if (run_dir / "error.txt").exists() else (
+                    "interrupted" if (run_dir / "checkpoint.npz").exists() else "not started")
+                r.missing.append({"label": case["name"], "status": status})
+        mono = [c for c in r.cases if not c["polydisperse"]]
+        for density in ("particle", "bulk"):
+            for fit in FITS:
+                key = f"{fit}_{density}"
+                try:
+                    r.beverloo[key] = fit_beverloo(mono, fit=fit, density=density, k=self.k, a=self.a,
+                                                   g=self.g, confidence=self.confidence).to_dict()
+                except FitError as err:
+                    r.beverloo[key] = {"error": str(err), "fit": fit, "density": density}
+        if self.g != G_PAPER:  # the paper's own convention, for comparison with its C = 0.56
+            try:
+                r.beverloo["C_particle_g9.8"] = fit_beverloo(mono, fit="C", density="particle", k=self.k,
+                                                             a=self.a, g=G_PAPER).to_dict()
+            except FitError as err:
+                r.beverloo["C_particle_g9.8"] = {"error": str(err)}
+        r.criterion = bed_height_criterion(mono, quantity=self.criterion, threshold=self.threshold).to_dict()
+        poly = [c for c in r.cases if c["polydisperse"]]
+        if poly or self.measured:
+            measured = None
+            mfile = None
+            if self.measured:
+                mpath = Path(self.measured)
+                if not mpath.is_absolute() and not mpath.exists():
+                    mpath = self.study_dir / mpath
+                measured, mfile = read_measured_flow(mpath), str(mpath)
+            kfit = r.beverloo.get("Ck_particle", {}).get("params", {}).get("k", {}).get("value")
+            r.powders = compare_powders(poly, measured, g=self.g, k=kfit if kfit is not None else self.k,
+                                        measured_file=mfile).to_dict()
+        return self
+
+
+def write_json(path: Path, obj) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(_json_safe(obj), indent=2) + "\n")
+    tmp.replace(path)
+
+
+def _json_safe(x):
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def analyze(path: str | Path, **kwargs) -> dict:
+    """Analyse a run or a study directory, write ``analysis.json`` into it, return its content."""
+    path = Path(path)
+    if is_study_dir(path):
+        out = {"kind": "study", **StudyAnalysis(path, **kwargs).run().results.to_dict()}
+    elif is_run_dir(path):
+        out = {"kind": "run", "cases": [analyze_run(path)]}
+    else:
+        raise AnalysisError(f"{path}: neither a run directory (summary.json + timeseries.csv) nor a "
+                            "study directory (manifest.json)")
+    write_json(path / "analysis.json", out)
+    return out
