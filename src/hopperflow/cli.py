@@ -1,0 +1,192 @@
+"""The command line (typer). Thin: every command calls the library.
+
+Bad input exits with status 2 and one message naming the field, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from .scenario import ScenarioError, load_scenario
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="DEM simulation of granular discharge from hoppers, and the Beverloo-law analysis.")
+
+
+def _fail(msg: str, code: int = 2) -> None:
+    typer.echo(f"error: {msg}", err=True)
+    raise typer.Exit(code)
+
+
+class EngineName(str, Enum):
+    native = "native"
+    gpu = "gpu"
+    lammps = "lammps"
+
+
+@app.command()
+def run(
+    scenario: str = typer.Argument(..., help="a preset (quick, paper-mini, paper) or a scenario TOML file"),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="run directory (default runs/<name>)"),
+    set_: list[str] = typer.Option([], "--set", help="override a field: section.field=value (repeatable)"),
+    from_bed: Optional[Path] = typer.Option(
+        None, "--from", help="start from a bed instead of filling: a run's bed.npz, a CSV "
+        "(x,y,z,diameter[,vx,vy,vz]) or a LAMMPS data file (atom style sphere)"),
+    engine: Optional[EngineName] = typer.Option(None, "--engine", help="native (default), gpu or lammps"),
+    ranks: Optional[int] = typer.Option(None, "--ranks", help="MPI ranks for --engine lammps"),
+    lammps_command: Optional[str] = typer.Option(None, "--lammps-command",
+                                                 help="site LAMMPS command, e.g. 'srun lmp'"),
+    deck_only: bool = typer.Option(False, "--deck-only", help="lammps: write the input deck and a batch "
+                                   "script, do not run"),
+    threads: Optional[int] = typer.Option(None, "--threads", help="CPU threads (default: all cores)"),
+    fresh: bool = typer.Option(False, "--fresh", help="ignore a checkpoint or finished run in --out"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
+) -> None:
+    """Fill the hopper, open the outlet and measure the discharge; writes a run directory."""
+    overrides = list(set_)
+    if engine is not None:
+        overrides.append(f"engine.name={json.dumps(engine.value)}")
+    if ranks is not None:
+        overrides.append(f"engine.ranks={ranks}")
+    if lammps_command is not None:
+        overrides.append(f"engine.lammps_command={json.dumps(lammps_command)}")
+    if threads is not None:
+        overrides.append(f"engine.threads={threads}")
+    try:
+        s = load_scenario(scenario, overrides)
+        from .timestep import choose_timestep
+
+        choose_timestep(s)
+        if from_bed is not None:
+            from .io.particles import read_particles
+
+            bed = read_particles(from_bed, s.particles.density)
+        else:
+            bed = None
+    except (ScenarioError, ValueError) as err:
+        _fail(str(err))
+    out_dir = out or Path("runs") / s.name
+    if deck_only:
+        if s.engine.name != "lammps":
+            _fail("--deck-only needs --engine lammps")
+        from .engine import lammps
+
+        path = lammps.write_deck(s, out_dir, bed=bed)
+        typer.echo(f"wrote {path}")
+        return
+    from .engine.base import SimulationError
+    from .progress import RunProgress
+    from .runner import run_scenario
+
+    try:
+        with RunProgress(s.name, disable=quiet) as prog:
+            res = run_scenario(s, out_dir, from_bed=bed, progress=prog, resume=not fresh)
+    except SimulationError as err:
+        _fail(f"the run stopped: {err}\n(what was measured before is kept in {out_dir})", code=1)
+    except KeyboardInterrupt:
+        _fail(f"interrupted; rerun the same command to resume from {out_dir}/checkpoint.npz", code=130)
+    sm = res.summary
+    q = sm.get("steady_flow_rate_kg_s")
+    typer.echo(
+        f"{out_dir}: {sm['particles_inserted']} of {sm['particles_requested']} particles inserted; "
+        f"bed height h = {sm['bed_height_m']:.3g} m above z = 0 (Pi_h = {sm['pi_h']:.3g}); "
+        f"regime {sm['regime']}; steady Q = " + (f"{q:.4g} kg/s" if q else "none") +
+        f"; {sm['particle_steps_per_s']:.3g} particle-steps/s"
+    )
+    typer.echo(f"figure: {out_dir / 'flow_rate.png'}")
+
+
+class Target(str, Enum):
+    wall = "wall"
+    sphere = "sphere"
+
+
+class Law(str, Enum):
+    hertz_mindlin = "hertz_mindlin"
+    hertz_history = "hertz_history"
+
+
+@app.command()
+def collide(
+    target: Target = typer.Option(Target.wall, "--target", help="wall: one sphere on a flat wall; "
+                                  "sphere: two equal spheres, each at --speed towards the other"),
+    law: Law = typer.Option(Law.hertz_mindlin, "--law"),
+    radius: float = typer.Option(0.05, "--radius", help="sphere radius R (m)"),
+    density: float = typer.Option(3000.0, "--density", help="solid density (kg/m^3)"),
+    youngs_modulus: float = typer.Option(7.1e7, "--youngs-modulus", help="E (Pa)"),
+    poisson_ratio: float = typer.Option(0.33, "--poisson-ratio", help="nu, in (-1, 0.5)"),
+    restitution: float = typer.Option(0.5, "--restitution", help="input restitution e, in (0, 1]"),
+    friction: float = typer.Option(0.5, "--friction", help="Coulomb friction mu"),
+    speed: float = typer.Option(1.0, "--speed", help="impact speed V of each body (m/s)"),
+    angle: float = typer.Option(0.0, "--angle", help="incidence angle from the normal (degrees, [0, 90))"),
+    spin: float = typer.Option(0.0, "--spin", help="spin about the axis normal to the plane of "
+                               "incidence (rad/s); > 0 = rolling forward (topspin)"),
+    wall_youngs_modulus: Optional[float] = typer.Option(None, "--wall-youngs-modulus", help="Pa"),
+    wall_poisson_ratio: Optional[float] = typer.Option(None, "--wall-poisson-ratio"),
+    rigid_wall: bool = typer.Option(False, "--rigid-wall", help="infinitely stiff wall"),
+    timestep: Optional[float] = typer.Option(None, "--timestep", help="s (default: contact time / 400)"),
+    kn: Optional[float] = typer.Option(None, "--kn", help="hertz_history normal stiffness (Pa)"),
+    kt: Optional[float] = typer.Option(None, "--kt", help="hertz_history tangential stiffness (Pa)"),
+    gamma_n: Optional[float] = typer.Option(None, "--gamma-n", help="hertz_history normal damping (1/(m s))"),
+    gamma_t: Optional[float] = typer.Option(None, "--gamma-t", help="hertz_history tangential damping"),
+    history: Optional[Path] = typer.Option(None, "--history", help="write the force-time history CSV here"),
+) -> None:
+    """A binary collision with the engine's contact law, printed as JSON.
+
+    Sign conventions: the contact normal is +z (wall: the plane z = 0, the sphere comes from
+    above; two spheres: A below B, values reported for A in a frame whose +z points from A to
+    B). The angle is from the normal (0 = head-on); the incident tangential velocity is +x.
+    Spin is about +y; W > 0 is the sense of rolling forward along +x (topspin); both spheres get
+    (0, W, 0). Rebound normal velocity > 0 means moving away from the contact; the rebound
+    tangential velocity is the centre's, along x; the rebound angle is atan(|v_t|/v_n) from the
+    normal. restitution_normal = rebound / incident normal (relative) speed.
+    """
+    from .collide import CollisionSpec, simulate_collision
+
+    if rigid_wall and (wall_youngs_modulus is not None or wall_poisson_ratio is not None):
+        _fail("--rigid-wall excludes --wall-youngs-modulus / --wall-poisson-ratio")
+    if law is Law.hertz_mindlin and any(v is not None for v in (kn, kt, gamma_n, gamma_t)):
+        _fail("--kn/--kt/--gamma-n/--gamma-t apply to --law hertz_history only")
+    spec = CollisionSpec(target.value, law.value, radius, density, youngs_modulus, poisson_ratio, restitution,
+                         friction, speed, angle, spin, wall_youngs_modulus, wall_poisson_ratio, rigid_wall,
+                         timestep, kn, kt, gamma_n, gamma_t)
+    try:
+        res = simulate_collision(spec)
+    except ValueError as err:
+        _fail(str(err))
+    hist = res.pop("history")
+    if history is not None:
+        import numpy as np
+
+        np.savetxt(history, np.column_stack([hist[k] for k in hist]), delimiter=",",
+                   header=",".join(hist), comments="")
+    typer.echo(json.dumps(res, indent=2))
+
+
+def _register_optional() -> None:
+    try:
+        from . import cli_study
+    except ImportError:
+        return
+    cli_study.register(app)
+
+
+_register_optional()
+
+
+def main() -> None:
+    try:
+        app()
+    except ScenarioError as err:  # safety net: never a traceback for bad input
+        typer.echo(f"error: {err}", err=True)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

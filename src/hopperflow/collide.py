@@ -1,0 +1,246 @@
+"""Binary collisions for calibration (SPEC §7 ``collide``): one sphere on a flat wall, or two
+equal spheres, integrated with the engine's own contact law and velocity-Verlet scheme.
+
+Sign conventions (also in ``hopperflow collide --help``):
+- The contact normal is +z: the wall is the plane z = 0 and the sphere comes from above; for two
+  spheres, sphere A is below sphere B and the reported values are A's, in a frame whose +z
+  points from A towards B, with A's normal velocity reported as positive when moving away.
+- The incidence angle is measured from the normal: 0° is head-on; the tangential velocity of the
+  centre is along +x before the impact (for A; B moves along −x).
+- Spin W (rad/s) is about +y, the axis normal to the plane of incidence (x–z). W > 0 is the sense
+  of rolling forward along +x on the wall (topspin); for two spheres both have ω = (0, W, 0),
+  which makes the collision point-symmetric.
+- Rebound values: normal velocity of the centre away from the contact (> 0 when it bounces),
+  tangential velocity of the centre along x, angular velocity about y, and the rebound angle
+  atan(|v_t| / v_n) from the normal in degrees.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from . import materials as mat
+from .contact.laws import contact_force
+
+
+@dataclass
+class CollisionSpec:
+    target: str = "wall"  # "wall" | "sphere"
+    law: str = "hertz_mindlin"
+    radius: float = 0.05  # m
+    density: float = 3000.0  # kg/m³
+    youngs_modulus: float = 7.1e7  # Pa
+    poisson_ratio: float = 0.33
+    restitution: float = 0.5
+    friction: float = 0.5
+    speed: float = 1.0  # m/s, of each body
+    angle_deg: float = 0.0
+    spin: float = 0.0  # rad/s
+    wall_youngs_modulus: float | None = None  # Pa; None = the particle's material
+    wall_poisson_ratio: float | None = None
+    rigid_wall: bool = False
+    timestep: float | None = None  # s; None = Hertz contact time / 400
+    kn: float | None = None
+    kt: float | None = None
+    gamma_n: float | None = None
+    gamma_t: float | None = None
+    gravity: float = 0.0  # m/s² along −z (normally off for a calibration impact)
+
+    def validate(self) -> None:
+        checks = [
+            ("target", self.target in ("wall", "sphere"), "wall or sphere"),
+            ("law", self.law in mat.LAW_IDS, "hertz_mindlin or hertz_history"),
+            ("radius", self.radius > 0, "> 0 m"),
+            ("density", self.density > 0, "> 0 kg/m^3"),
+            ("youngs-modulus", self.youngs_modulus > 0, "> 0 Pa"),
+            ("poisson-ratio", -1.0 < self.poisson_ratio < 0.5, "in (-1, 0.5)"),
+            ("restitution", 0.0 < self.restitution <= 1.0, "in (0, 1]"),
+            ("friction", self.friction >= 0, ">= 0"),
+            ("speed", self.speed > 0, "> 0 m/s"),
+            ("angle", 0.0 <= self.angle_deg < 90.0, "in [0, 90) degrees"),
+        ]
+        if self.wall_youngs_modulus is not None:
+            checks.append(("wall-youngs-modulus", self.wall_youngs_modulus > 0, "> 0 Pa"))
+        if self.wall_poisson_ratio is not None:
+            checks.append(("wall-poisson-ratio", -1.0 < self.wall_poisson_ratio < 0.5, "in (-1, 0.5)"))
+        if self.timestep is not None:
+            checks.append(("timestep", self.timestep > 0, "> 0 s"))
+        for name, ok, allowed in checks:
+            if not ok:
+                value = {"angle": self.angle_deg}.get(name, getattr(self, name.replace("-", "_"), None))
+                raise ValueError(f"--{name} = {value!r} is out of range: allowed {allowed}")
+
+
+@njit(cache=True)
+def _integrate(two, dt, nmax, g, x, v, w, rad, mass, inertia, law, p, mu, rec):
+    """Velocity-Verlet for a sphere on the wall z = 0 (two = False) or spheres 0 and 1 (two = True).
+    rec[k] = (t, overlap, normal force, tangential force magnitude). Returns the recorded steps."""
+    nb = 2 if two else 1
+    f = np.zeros((nb, 3))
+    tq = np.zeros((nb, 3))
+    s = np.zeros(3)
+    touched = False
+    k = 0
+    for step in range(nmax):
+        for b in range(nb):
+            for d in range(3):
+                v[b, d] += 0.5 * dt * f[b, d] / mass[b]
+                x[b, d] += dt * v[b, d]
+                w[b, d] += 0.5 * dt * tq[b, d] / inertia[b]
+        # contact
+        if two:
+            dx = x[1, 0] - x[0, 0]
+            dy = x[1, 1] - x[0, 1]
+            dz = x[1, 2] - x[0, 2]
+            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+            nx, ny, nz = dx / dist, dy / dist, dz / dist  # from body 0 to body 1 (i = 1, j = 0)
+            delta = rad[0] + rad[1] - dist
+            r_eff = rad[0] * rad[1] / (rad[0] + rad[1])
+            m_eff = mass[0] * mass[1] / (mass[0] + mass[1])
+            wx = rad[1] * w[1, 0] + rad[0] * w[0, 0]
+            wy = rad[1] * w[1, 1] + rad[0] * w[0, 1]
+            wz = rad[1] * w[1, 2] + rad[0] * w[0, 2]
+            vx = v[1, 0] - v[0, 0] + (ny * wz - nz * wy)
+            vy = v[1, 1] - v[0, 1] + (nz * wx - nx * wz)
+            vz = v[1, 2] - v[0, 2] + (nx * wy - ny * wx)
+        else:
+            nx, ny, nz = 0.0, 0.0, 1.0
+            delta = rad[0] - x[0, 2]
+            r_eff = rad[0]
+            m_eff = mass[0]
+            wx = rad[0] * w[0, 0]
+            wy = rad[0] * w[0, 1]
+            wz = rad[0] * w[0, 2]
+            vx = v[0, 0] + (ny * wz - nz * wy)
+            vy = v[0, 1] + (nz * wx - nx * wz)
+            vz = v[0, 2] + (nx * wy - ny * wx)
+        for b in range(nb):
+            for d in range(3):
+                f[b, d] = 0.0
+                tq[b, d] = 0.0
+            f[b, 2] -= mass[b] * g
+        if delta > 0.0:
+            touched = True
+            fx, fy, fz, ftx, fty, ftz, s[0], s[1], s[2], fn = contact_force(
+                law, p[0], p[1], p[2], p[3], mu, nx, ny, nz, delta, r_eff, m_eff,
+                vx, vy, vz, s[0], s[1], s[2], dt)
+            cx = ny * ftz - nz * fty
+            cy = nz * ftx - nx * ftz
+            cz = nx * fty - ny * ftx
+            ib = 1 if two else 0
+            f[ib, 0] += fx
+            f[ib, 1] += fy
+            f[ib, 2] += fz
+            tq[ib, 0] -= rad[ib] * cx
+            tq[ib, 1] -= rad[ib] * cy
+            tq[ib, 2] -= rad[ib] * cz
+            if two:
+                f[0, 0] -= fx
+                f[0, 1] -= fy
+                f[0, 2] -= fz
+                tq[0, 0] -= rad[0] * cx
+                tq[0, 1] -= rad[0] * cy
+                tq[0, 2] -= rad[0] * cz
+            if k < rec.shape[0]:
+                rec[k, 0] = (step + 1) * dt
+                rec[k, 1] = delta
+                rec[k, 2] = fn
+                rec[k, 3] = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
+                k += 1
+        else:
+            s[0] = 0.0
+            s[1] = 0.0
+            s[2] = 0.0
+            if touched:
+                for b in range(nb):
+                    for d in range(3):
+                        v[b, d] += 0.5 * dt * f[b, d] / mass[b]
+                        w[b, d] += 0.5 * dt * tq[b, d] / inertia[b]
+                return k, step + 1
+        for b in range(nb):
+            for d in range(3):
+                v[b, d] += 0.5 * dt * f[b, d] / mass[b]
+                w[b, d] += 0.5 * dt * tq[b, d] / inertia[b]
+    return k, nmax
+
+
+def simulate_collision(spec: CollisionSpec) -> dict:
+    """Run one impact; returns the rebound values and the force–time history (SI units)."""
+    spec.validate()
+    R, rho = spec.radius, spec.density
+    m = mat.sphere_mass(2 * R, rho)
+    inertia = 0.4 * m * R * R
+    two = spec.target == "sphere"
+    if two:
+        E2, nu2 = spec.youngs_modulus, spec.poisson_ratio
+    elif spec.rigid_wall:
+        E2, nu2 = math.inf, 0.0
+    else:
+        E2 = spec.wall_youngs_modulus if spec.wall_youngs_modulus is not None else spec.youngs_modulus
+        nu2 = spec.wall_poisson_ratio if spec.wall_poisson_ratio is not None else spec.poisson_ratio
+    lp = mat.law_parameters(spec.law, spec.youngs_modulus, spec.poisson_ratio, spec.restitution, spec.friction,
+                            E2=E2, nu2=nu2, reference_mass=m, kn=spec.kn, kt=spec.kt,
+                            gamma_n=spec.gamma_n, gamma_t=spec.gamma_t)
+    packed = lp.pack()
+    m_eff = 0.5 * m if two else m
+    r_eff = 0.5 * R if two else R
+    v_rel_n = spec.speed * math.cos(math.radians(spec.angle_deg)) * (2.0 if two else 1.0)
+    e_star = (0.75 * lp.kn) if spec.law == "hertz_history" else lp.e_star
+    tc = mat.hertz_contact_time(m_eff, r_eff, e_star, v_rel_n)
+    dt = spec.timestep if spec.timestep is not None else tc / 400.0
+    th = math.radians(spec.angle_deg)
+    vt, vn = spec.speed * math.sin(th), spec.speed * math.cos(th)
+    if two:
+        # body 1 is "A" seen from the contact? keep A = body 0 below, B = body 1 above
+        x = np.array([[0.0, 0.0, -R], [0.0, 0.0, R]])
+        v = np.array([[vt, 0.0, vn], [-vt, 0.0, -vn]])
+        w = np.array([[0.0, spec.spin, 0.0], [0.0, spec.spin, 0.0]])
+        rad = np.array([R, R])
+        mass = np.array([m, m])
+        inert = np.array([inertia, inertia])
+    else:
+        x = np.array([[0.0, 0.0, R]])
+        v = np.array([[vt, 0.0, -vn]])
+        w = np.array([[0.0, spec.spin, 0.0]])
+        rad, mass, inert = np.array([R]), np.array([m]), np.array([inertia])
+    nmax = int(50 * tc / dt) + 1000
+    rec = np.zeros((nmax, 4))
+    k, steps = _integrate(two, dt, nmax, spec.gravity, x, v, w, rad, mass, inert, int(packed[0]),
+                          packed[1:5].copy(), float(packed[7]), rec)
+    rec = rec[:k]
+    # report body A: on the wall it is the sphere; for two spheres body 0, its +z towards B
+    if two:
+        vn_after = -v[0, 2]  # moving away from B is −z
+        vt_after = v[0, 0]
+        w_after = w[0, 1]
+        e_n = (v[1, 2] - v[0, 2]) / (2 * vn)
+    else:
+        vn_after = v[0, 2]
+        vt_after = v[0, 0]
+        w_after = w[0, 1]
+        e_n = vn_after / vn
+    duration = float(rec[-1, 0] - rec[0, 0] + dt) if k else 0.0
+    return {
+        "target": spec.target,
+        "law": spec.law,
+        "timestep_s": dt,
+        "contact_duration_s": duration,
+        "hertz_contact_time_s": tc,
+        "max_normal_force_N": float(rec[:, 2].max()) if k else 0.0,
+        "max_overlap_m": float(rec[:, 1].max()) if k else 0.0,
+        "max_tangential_force_N": float(rec[:, 3].max()) if k else 0.0,
+        "restitution_normal": float(e_n),
+        "rebound_normal_velocity_m_s": float(vn_after),
+        "rebound_tangential_velocity_m_s": float(vt_after),
+        "rebound_angular_velocity_rad_s": float(w_after),
+        "rebound_angle_deg": float(math.degrees(math.atan2(abs(vt_after), vn_after))),
+        "incident_normal_velocity_m_s": vn,
+        "incident_tangential_velocity_m_s": vt,
+        "separated": bool(steps < nmax),
+        "history": {"time_s": rec[:, 0], "overlap_m": rec[:, 1], "normal_force_N": rec[:, 2],
+                    "tangential_force_N": rec[:, 3]},
+    }

@@ -1,0 +1,251 @@
+"""The native engine's protocol: fill (insert in waves, settle with the cap closed), release,
+discharge; time series at fixed intervals; checkpoints that a rerun resumes from bit for bit."""
+
+from __future__ import annotations
+
+import json
+import time as _time
+from pathlib import Path
+
+import numpy as np
+
+from ... import __version__
+from ...io.particles import ParticleSet
+from ...measure import TimeSeries
+from ...scenario import Scenario
+from ..base import EngineOutput, SimulationError
+from .insertion import insertion_slab, lattice_spacing, make_wave
+from .simulation import Simulation, steps_for
+
+CHECKPOINT = "checkpoint.npz"
+
+
+class _NullProgress:
+    def update(self, **kw):  # noqa: D401 - protocol
+        pass
+
+
+def _fingerprint(s: Scenario, bed: ParticleSet | None) -> str:
+    d = s.to_dict()
+    d.pop("output", None)
+    d["engine"] = {"name": d.get("engine", {}).get("name")}
+    d["bed"] = None if bed is None else [len(bed), float(np.sum(bed.positions))]
+    return json.dumps(d, sort_keys=True)
+
+
+class _Run:
+    """One discharge: holds the simulation, the recorders and the phase bookkeeping."""
+
+    def __init__(self, s: Scenario, out_dir: Path, bed: ParticleSet | None, progress):
+        self.s = s
+        self.out_dir = out_dir
+        self.progress = progress or _NullProgress()
+        self.sim = Simulation(s, threads=s.engine.threads or None)
+        self.rng = np.random.default_rng(s.protocol.seed)
+        self.fill_ts = TimeSeries()
+        self.ts = TimeSeries()
+        self.phase = "fill"
+        self.requested = s.particles.count
+        self.stop_reason = ""
+        self.bed: ParticleSet | None = None
+        self.last_wave_time = -np.inf
+        self.no_room = False
+        self.last_discharge_time = 0.0
+        self.last_discharged = 0.0
+        self.wall_elapsed = 0.0
+        self.fingerprint = _fingerprint(s, bed)
+        self.given_bed = bed
+        self.fill_duration = s.protocol.fill_time
+
+    # ------------------------------------------------------------------ checkpoints
+    def save_checkpoint(self) -> None:
+        st = self.sim.state()
+        meta = dict(
+            fingerprint=self.fingerprint, phase=self.phase, requested=self.requested,
+            last_wave_time=self.last_wave_time, no_room=self.no_room,
+            last_discharge_time=self.last_discharge_time, last_discharged=self.last_discharged,
+            wall_elapsed=self.wall_elapsed + (_time.perf_counter() - self._t0),
+            rng=self.rng.bit_generator.state, cap_closed=self.sim.wallset.cap_closed,
+            fill_duration=self.fill_duration, version=__version__,
+        )
+        arrays = {k: np.asarray(v) for k, v in st.items()}
+        arrays["meta"] = np.asarray(json.dumps(meta))
+        arrays["fill_rows"] = np.array(self.fill_ts.rows, float).reshape(-1, 6)
+        arrays["rows"] = np.array(self.ts.rows, float).reshape(-1, 6)
+        if self.bed is not None:
+            arrays["bed_positions"] = self.bed.positions
+            arrays["bed_velocities"] = self.bed.velocities
+            arrays["bed_omegas"] = self.bed.omegas
+            arrays["bed_diameters"] = self.bed.diameters
+            arrays["bed_densities"] = self.bed.densities
+        path = self.out_dir / CHECKPOINT
+        tmp = self.out_dir / (CHECKPOINT + ".tmp.npz")
+        np.savez(tmp, **arrays)
+        tmp.replace(path)
+
+    def try_resume(self) -> bool:
+        path = self.out_dir / CHECKPOINT
+        if not path.exists():
+            return False
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            if meta["fingerprint"] != self.fingerprint:
+                raise SimulationError(
+                    f"{path} belongs to a different scenario; remove it or use another --out directory"
+                )
+            self.sim.load_state({k: z[k] for k in z.files if k in Simulation.STATE_ARRAYS or k in (
+                "time", "steps", "rebuilds", "particle_steps", "inserted_mass", "inserted_count", "nchunk")})
+            self.fill_ts.rows = [tuple(r) for r in z["fill_rows"]]
+            self.ts.rows = [tuple(r) for r in z["rows"]]
+            if "bed_positions" in z.files:
+                self.bed = ParticleSet(z["bed_positions"], z["bed_diameters"], z["bed_densities"],
+                                       z["bed_velocities"], z["bed_omegas"])
+        self.phase = meta["phase"]
+        self.requested = meta["requested"]
+        self.last_wave_time = meta["last_wave_time"]
+        self.no_room = meta["no_room"]
+        self.last_discharge_time = meta["last_discharge_time"]
+        self.last_discharged = meta["last_discharged"]
+        self.wall_elapsed = meta["wall_elapsed"]
+        self.fill_duration = meta["fill_duration"]
+        self.rng.bit_generator.state = meta["rng"]
+        self.sim.wallset.set_cap(meta["cap_closed"])
+        return True
+
+    # ------------------------------------------------------------------ phases
+    def _top_of_bed(self) -> float:
+        a = self.sim.alive == 1
+        if not a.any():
+            return -np.inf
+        return float(np.max(self.sim.x[a, 2] + self.sim.rad[a]))
+
+    def _maybe_insert(self) -> None:
+        s = self.s
+        remaining = self.requested - self.sim.inserted_count
+        if remaining <= 0 or self.no_room:
+            return
+        interval = s.protocol.insertion_interval
+        if interval == "auto":
+            interval = 0.5 * np.sqrt(2.0 * s.hopper.cylinder_height / self.sim.g)
+        t = self.sim.time
+        if t - self.last_wave_time < interval - 1e-12:
+            return
+        z_lo, z_hi = insertion_slab(s, self._top_of_bed())
+        from ...psd import diameter_bounds
+
+        sp = lattice_spacing(diameter_bounds(s.particles)[1], s.protocol.insertion_packing)
+        if z_hi - z_lo < 2 * sp:
+            # no room above the bed: if it has settled, what is in is all that fits
+            ke = self.sim.kinetic_energy() / max(self.sim.n, 1)
+            m = float(np.mean(self.sim.mass)) if self.sim.n else 1.0
+            if ke < 1e-3 * m * self.sim.g * sp:
+                self.no_room = True
+            return
+        wave = make_wave(s, remaining, z_lo, z_hi, self.rng)
+        if len(wave):
+            self.sim.add_particles(wave)
+            self.last_wave_time = t
+
+    def _sample(self, series: TimeSeries, t: float) -> None:
+        sim = self.sim
+        overlap = sim.take_max_overlap()
+        sim.check_health(overlap)
+        series.add(t, sim.discharged_mass(), int(sim.in_hopper().sum()), sim.kinetic_energy(), overlap)
+
+    def _report(self, t: float, t_end: float) -> None:
+        el = self.wall_elapsed + (_time.perf_counter() - self._t0)
+        rate = self.sim.particle_steps / el if el > 0 else 0.0
+        self.progress.update(phase=self.phase, time=t, end=t_end, particles=int(self.sim.in_hopper().sum()),
+                             rate=rate)
+
+    def run(self) -> EngineOutput:
+        s, sim = self.s, self.sim
+        self._t0 = _time.perf_counter()
+        resumed = self.try_resume()
+        sample = s.output.sample_interval
+        n_sample = max(1, steps_for(sample, sim.dt))
+        last_ckpt = _time.perf_counter()
+        if not resumed:
+            if self.given_bed is not None:
+                sim.add_particles(self.given_bed)
+                self.requested = len(self.given_bed)
+                self.fill_duration = 0.0
+            sim.time = -self.fill_duration
+        # ---------------- fill
+        if self.phase == "fill":
+            t_fill_end = 0.0
+            if not resumed and self.fill_duration > 0:
+                self._maybe_insert()
+                self._sample(self.fill_ts, sim.time)
+            while sim.time < t_fill_end - 0.5 * sim.dt:
+                sim.advance(min(n_sample, steps_for(t_fill_end - sim.time, sim.dt) or 1))
+                sim.full_rebuild()
+                self._sample(self.fill_ts, sim.time)
+                self._maybe_insert()
+                self._report(sim.time + self.fill_duration, self.fill_duration)
+                thr = s.protocol.settle_kinetic_energy
+                if (thr is not None and (self.sim.inserted_count >= self.requested or self.no_room)
+                        and sim.n and sim.kinetic_energy() / sim.n < thr):
+                    break
+                if _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
+                    self.save_checkpoint()
+                    last_ckpt = _time.perf_counter()
+            # release: the clock restarts at the opening
+            self.bed = sim.bed_with_history()
+            sim.wallset.set_cap(False)
+            sim.full_rebuild()
+            sim.time = 0.0
+            self.phase = "discharge"
+            self.last_discharged = sim.discharged_mass()
+            self._sample(self.ts, 0.0)
+            self.save_checkpoint()
+            last_ckpt = _time.perf_counter()
+        # ---------------- discharge
+        t_end = s.protocol.run_time
+        while sim.time < t_end - 0.5 * sim.dt:
+            sim.advance(min(n_sample, steps_for(t_end - sim.time, sim.dt) or 1))
+            sim.full_rebuild()
+            self._sample(self.ts, sim.time)
+            self._report(sim.time, t_end)
+            m = sim.discharged_mass()
+            if m > self.last_discharged:
+                self.last_discharged = m
+                self.last_discharge_time = sim.time
+            if s.protocol.stop_when_empty and sim.in_hopper().sum() == 0:
+                self.stop_reason = "empty"
+                break
+            if s.protocol.clog_time is not None and sim.time - self.last_discharge_time >= s.protocol.clog_time:
+                self.stop_reason = "no_flow"
+                break
+            if _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
+                self.save_checkpoint()
+                last_ckpt = _time.perf_counter()
+        if not self.stop_reason:
+            self.stop_reason = "run_time"
+        return self.output()
+
+    def output(self) -> EngineOutput:
+        sim = self.sim
+        el = self.wall_elapsed + (_time.perf_counter() - self._t0)
+        info = dict(
+            engine="native", law=self.s.contact.law, timestep_s=sim.dt,
+            particles_requested=self.requested, particles_inserted=sim.inserted_count,
+            simulated_time_s=float(sim.time), fill_time_s=self.fill_duration, wall_time_s=el,
+            particle_steps=int(sim.particle_steps), steps=int(sim.steps), stop_reason=self.stop_reason,
+            threads=sim.nchunk, neighbor_rebuilds=int(sim.rebuilds),
+            timestep=sim.ts.to_dict(),
+        )
+        bed = self.bed if self.bed is not None else sim.particles()
+        return EngineOutput(self.ts.arrays(), bed, sim.particles(), info, self.fill_ts.arrays())
+
+
+def run(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = None, progress=None) -> EngineOutput:
+    """Fill (or start from ``bed``), release and discharge ``scenario`` on the CPU."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    r = _Run(scenario, out_dir, bed, progress)
+    try:
+        return r.run()
+    except SimulationError as err:
+        err.partial = r.output()  # what was measured before the failure
+        raise
