@@ -1,0 +1,253 @@
+"""Find and run LAMMPS: the PyPI ``lammps`` wheel (one process or N MPI ranks) or a site command.
+
+The PyPI wheel ships ``lmp`` and ``liblammps.so`` linked against MPICH's ``libmpi.so.12``, which
+the ``mpich`` wheel installs into the environment's ``lib/`` — a directory the dynamic loader does
+not search. ``lammps.lammps()`` from Python then fails with "libmpi.so.12: cannot open shared
+object file". We never load LAMMPS into this process: we run the wheel's ``lmp`` executable in a
+subprocess (under the wheel's own ``mpiexec`` for N > 1 ranks) with ``LD_LIBRARY_PATH`` extended
+by the directory that holds ``libmpi.so.12``. :func:`preload_mpi` is there for anyone who wants the
+Python module anyway.
+
+Errors are :class:`LammpsError` (a :class:`~hopperflow.engine.base.SimulationError`) carrying
+LAMMPS's own last ``ERROR`` line and the log's path.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from ..base import SimulationError
+
+
+class LammpsError(SimulationError):
+    """LAMMPS is missing, lacks a package, or a LAMMPS run failed (message says which, and where
+    the log is)."""
+
+    def __init__(self, message: str, log_path: Path | None = None, lammps_message: str | None = None):
+        super().__init__(message)
+        self.log_path = log_path
+        self.lammps_message = lammps_message
+
+
+@dataclass
+class LammpsInstall:
+    """How to start LAMMPS: ``argv`` prefix (e.g. ``[mpiexec, -n, 4, lmp]``) and extra env."""
+
+    argv: list[str]
+    env: dict[str, str] = field(default_factory=dict)
+    source: str = "pypi"  # "pypi" or "site"
+    ranks: int = 1
+
+    def describe(self) -> str:
+        return " ".join(shlex.quote(a) for a in self.argv)
+
+
+def _mpi_lib_dir() -> Path | None:
+    """Directory holding the ``libmpi.so.12`` of the ``mpich`` wheel (None when not found)."""
+    try:
+        from importlib import metadata
+
+        for f in metadata.files("mpich") or []:
+            if "libmpi.so" in str(f):
+                return Path(f.locate()).resolve().parent
+    except Exception:  # noqa: BLE001 - the wheel may simply be absent
+        pass
+    cand = Path(sys.prefix) / "lib"
+    if (cand / "libmpi.so.12").exists():
+        return cand
+    return None
+
+
+def _pypi_lammps_dir() -> Path | None:
+    """The installed ``lammps`` wheel's package directory (holds ``lmp`` and ``liblammps.so``)."""
+    try:
+        import importlib.util
+
+        spec = importlib.util.find_spec("lammps")
+    except (ImportError, ValueError):
+        return None
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    d = Path(list(spec.submodule_search_locations)[0])
+    return d if (d / "lmp").exists() else None
+
+
+def _mpiexec() -> str | None:
+    """The ``mpiexec`` that belongs to the wheel's MPICH (same environment), else one on PATH."""
+    for name in ("mpiexec", "mpiexec.hydra", "mpirun"):
+        cand = Path(sys.prefix) / "bin" / name
+        if cand.exists() and os.access(cand, os.X_OK):
+            return str(cand)
+    return shutil.which("mpiexec")
+
+
+def loader_env() -> dict[str, str]:
+    """Environment additions that make the wheel's ``lmp`` find ``libmpi.so.12``."""
+    libdir = _mpi_lib_dir()
+    if libdir is None:
+        return {}
+    old = os.environ.get("LD_LIBRARY_PATH", "")
+    parts = [str(libdir)] + [p for p in old.split(":") if p and p != str(libdir)]
+    return {"LD_LIBRARY_PATH": ":".join(parts)}
+
+
+def preload_mpi() -> bool:
+    """Load ``libmpi.so.12`` with RTLD_GLOBAL so that ``import lammps; lammps.lammps()`` works in
+    this process. Returns True when a library was loaded."""
+    import ctypes
+
+    libdir = _mpi_lib_dir()
+    if libdir is None:
+        return False
+    ctypes.CDLL(str(libdir / "libmpi.so.12"), mode=ctypes.RTLD_GLOBAL)
+    return True
+
+
+def find_lammps(ranks: int = 1, command: str | None = None) -> LammpsInstall:
+    """How to run LAMMPS on ``ranks`` MPI ranks, or with a site ``command`` ("srun lmp",
+    "mpirun -np 64 lmp"; used verbatim, ``ranks`` is then the site's business).
+
+    Raises :class:`LammpsError` when neither is available."""
+    if command:
+        argv = shlex.split(command)
+        if not argv or shutil.which(argv[0]) is None and not Path(argv[0]).exists():
+            raise LammpsError(
+                f"engine.lammps_command = {command!r}: '{argv[0] if argv else ''}' is not an executable "
+                "on PATH"
+            )
+        return LammpsInstall(argv, {}, "site", ranks)
+    d = _pypi_lammps_dir()
+    if d is None:
+        raise LammpsError(
+            "the LAMMPS engine needs LAMMPS: install it with `pip install 'hopperflow[lammps]'` "
+            "(the PyPI 'lammps[mpi]' wheel), or name a site build with --lammps-command 'srun lmp'"
+        )
+    lmp = str(d / "lmp")
+    env = loader_env()
+    if ranks > 1:
+        mpiexec = _mpiexec()
+        if mpiexec is None:
+            raise LammpsError(
+                f"engine.ranks = {ranks} needs an 'mpiexec'; none was found next to Python "
+                f"({sys.prefix}/bin) or on PATH. Install 'lammps[mpi]' (it brings mpich) or use "
+                "--lammps-command"
+            )
+        return LammpsInstall([mpiexec, "-n", str(ranks), lmp], env, "pypi", ranks)
+    return LammpsInstall([lmp], env, "pypi", 1)
+
+
+def last_error(log_text: str) -> str | None:
+    """LAMMPS's last ``ERROR`` message in a log/screen text (with the line that follows it when
+    LAMMPS wraps the message), or None."""
+    lines = log_text.splitlines()
+    for k in range(len(lines) - 1, -1, -1):
+        s = lines[k].strip()
+        if s.startswith("ERROR") or "ERROR:" in s or s.startswith("ERROR on proc"):
+            msg = s
+            # LAMMPS prints "Last input line: ..." or "(src/...)" just after some errors
+            if k + 1 < len(lines) and lines[k + 1].strip().startswith("Last command"):
+                msg += " | " + lines[k + 1].strip()
+            return msg
+    return None
+
+
+_INFO_CACHE: dict[tuple, str] = {}
+
+
+def check_granular(inst: LammpsInstall, workdir: Path) -> None:
+    """Refuse a LAMMPS without the GRANULAR package, before any real work is done."""
+    key = tuple(inst.argv)
+    if key not in _INFO_CACHE:
+        probe = workdir / "lammps_probe.in"
+        probe.write_text("info config styles pair\n")
+        argv = _serial_argv(inst) + ["-in", str(probe), "-log", "none", "-nocite"]
+        try:
+            out = subprocess.run(argv, cwd=workdir, env={**os.environ, **inst.env}, capture_output=True,
+                                 text=True, timeout=120)
+        except (OSError, subprocess.TimeoutExpired) as err:
+            raise LammpsError(f"cannot start LAMMPS ({' '.join(argv)}): {err}") from None
+        finally:
+            probe.unlink(missing_ok=True)
+        text = out.stdout + out.stderr
+        if out.returncode != 0:
+            raise LammpsError(
+                f"LAMMPS ({' '.join(argv)}) did not start (exit {out.returncode}): "
+                f"{last_error(text) or text.strip()[-500:]}"
+            )
+        _INFO_CACHE[key] = text
+    text = _INFO_CACHE[key]
+    if "gran/hertz/history" not in text or "granular" not in text:
+        raise LammpsError(
+            f"this LAMMPS ({inst.describe()}) was built without the GRANULAR package (no pair styles "
+            "granular / gran/hertz/history); rebuild with -D PKG_GRANULAR=on or use the PyPI wheel"
+        )
+
+
+def _serial_argv(inst: LammpsInstall) -> list[str]:
+    """The LAMMPS executable alone (for the probe): strip a leading mpiexec/srun wrapper."""
+    if inst.source == "pypi":
+        return [inst.argv[-1]]
+    argv = list(inst.argv)
+    for k, a in enumerate(argv):
+        if Path(a).name.startswith("lmp") or "lammps" in Path(a).name:
+            return argv[k:]
+    return argv
+
+
+def run_lammps(inst: LammpsInstall, deck: Path, workdir: Path, log_name: str = "log.lammps", *,
+               poll: Callable[[], None] | None = None, poll_interval: float = 1.0,
+               timeout: float | None = None) -> float:
+    """Run ``deck`` in ``workdir``; returns the wall time (s). Screen output goes to
+    ``lammps.screen``; ``poll`` is called every ``poll_interval`` s while LAMMPS runs (progress).
+
+    Raises :class:`LammpsError` with LAMMPS's last ERROR line and the log path on failure."""
+    log = workdir / log_name
+    screen = workdir / "lammps.screen"
+    argv = inst.argv + ["-in", deck.name, "-log", log_name, "-nocite"]
+    env = {**os.environ, **inst.env, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
+    t0 = time.perf_counter()
+    with open(screen, "w") as out:
+        try:
+            proc = subprocess.Popen(argv, cwd=workdir, env=env, stdout=out, stderr=subprocess.STDOUT)
+        except OSError as err:
+            raise LammpsError(f"cannot start LAMMPS ({' '.join(argv)}): {err}") from None
+        try:
+            while True:
+                try:
+                    rc = proc.wait(timeout=poll_interval)
+                    break
+                except subprocess.TimeoutExpired:
+                    if poll is not None:
+                        poll()
+                    if timeout is not None and time.perf_counter() - t0 > timeout:
+                        proc.kill()
+                        proc.wait()
+                        raise LammpsError(f"LAMMPS ran longer than {timeout:g} s and was stopped; "
+                                          f"log: {log}", log)
+        except BaseException:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            raise
+    wall = time.perf_counter() - t0
+    if poll is not None:
+        poll()
+    if rc != 0:
+        text = ""
+        for p in (log, screen):
+            if p.exists():
+                text += p.read_text(errors="replace") + "\n"
+        msg = last_error(text)
+        if msg is None:
+            tail = screen.read_text(errors="replace").strip().splitlines()[-5:] if screen.exists() else []
+            msg = " / ".join(tail) or f"exit status {rc}"
+        raise LammpsError(f"LAMMPS failed: {msg} (log: {log})", log, msg)
+    return wall
