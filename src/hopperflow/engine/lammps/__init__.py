@@ -1,0 +1,7 @@
+"""The LAMMPS engine: scenario → LAMMPS deck, run on the PyPI build (1 or N MPI ranks) or a
+site's own ``lmp``, and the results read back into hopperflow's EngineOutput (docs/lammps.md)."""
+
+from .engine import read_run_dir, run, write_deck
+from .runner import LammpsError, find_lammps, preload_mpi
+
+__all__ = ["run", "write_deck", "read_run_dir", "LammpsError", "find_lammps", "preload_mpi"]

@@ -1,0 +1,195 @@
+"""``run(scenario, out_dir, *, bed, progress) -> EngineOutput`` through LAMMPS, and ``write_deck``.
+
+LAMMPS's own files go to ``out_dir/lammps/`` (deck, data, log, dumps, raw time series); this
+module reads them back into the :class:`~hopperflow.engine.base.EngineOutput` every engine
+returns, so the runner writes the standard run directory.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ...io.particles import ParticleSet
+from ...measure import TimeSeries
+from ...scenario import Scenario
+from ..base import EngineOutput
+from . import deck as D
+from .runner import LammpsError, check_granular, find_lammps, run_lammps
+
+SUBDIR = "lammps"
+
+
+def read_dump(path: str | Path) -> ParticleSet:
+    """A single-frame ``write_dump … custom id type x y z vx vy vz omegax omegay omegaz diameter
+    mass`` file → ParticleSet (densities from mass and diameter)."""
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as err:
+        raise LammpsError(f"{path}: LAMMPS dump missing ({err})") from None
+    k = next((i for i, s in enumerate(lines) if s.startswith("ITEM: ATOMS")), None)
+    if k is None:
+        raise LammpsError(f"{path}: not a LAMMPS dump (no 'ITEM: ATOMS' line)")
+    cols = lines[k].split()[2:]
+    body = lines[k + 1:]
+    if not body:
+        z = np.zeros((0, 3))
+        return ParticleSet(z, np.zeros(0), np.zeros(0), z, z)
+    a = np.loadtxt(body, ndmin=2)
+    c = {name: a[:, i] for i, name in enumerate(cols)}
+    order = np.argsort(c["id"])
+    pos = np.column_stack([c["x"], c["y"], c["z"]])[order]
+    vel = np.column_stack([c["vx"], c["vy"], c["vz"]])[order]
+    om = np.column_stack([c["omegax"], c["omegay"], c["omegaz"]])[order]
+    d = c["diameter"][order]
+    rho = c["mass"][order] / (np.pi / 6.0 * d**3)
+    return ParticleSet(pos, d, rho, vel, om)
+
+
+def _kinetic_energy(p: ParticleSet) -> float:
+    m = p.masses
+    trans = 0.5 * float(np.sum(m * np.einsum("ij,ij->i", p.velocities, p.velocities)))
+    rot = 0.5 * float(np.sum(0.1 * m * p.diameters**2 * np.einsum("ij,ij->i", p.omegas, p.omegas)))
+    return trans + rot
+
+
+def read_timeseries(path: str | Path, first: tuple | None = None) -> dict[str, np.ndarray]:
+    """``fix print`` rows (time, discharged mass, in hopper, KE, overlap, atoms) → the standard
+    columns (flow rate = Δ discharged mass / Δt over each row's bin). ``first`` is a row
+    (time, mass, n, ke, ovl) put in front when LAMMPS did not print the initial step."""
+    path = Path(path)
+    rows = []
+    if path.exists():
+        for line in path.read_text().splitlines():
+            s = line.strip()
+            if not s or s.startswith("#"):
+                continue
+            try:
+                rows.append([float(v) for v in s.split()])
+            except ValueError:
+                continue
+    ts = TimeSeries()
+    if first is not None and (not rows or rows[0][0] > first[0] + 1e-12):
+        ts.add(*first)
+    for r in rows:
+        if ts.rows and r[0] <= ts.rows[-1][0]:
+            continue  # a repeated row (a run boundary)
+        ts.add(r[0], r[1], int(round(r[2])), r[3], r[4])
+    return ts.arrays()
+
+
+def _particle_steps(path: Path, sample_steps: int) -> float:
+    """Σ over samples of atoms × steps in the sample (from the atoms column)."""
+    total = 0.0
+    if path.exists():
+        for line in path.read_text().splitlines():
+            s = line.split()
+            if s and not s[0].startswith("#"):
+                try:
+                    total += float(s[5]) * sample_steps
+                except (IndexError, ValueError):
+                    pass
+    return total
+
+
+def _loop_time(log: Path) -> float:
+    t = 0.0
+    if log.exists():
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith("Loop time of"):
+                try:
+                    t += float(line.split()[3])
+                except (IndexError, ValueError):
+                    pass
+    return t
+
+
+class _Progress:
+    def __init__(self, progress, wd: Path, info: D.DeckInfo, s: Scenario):
+        self.progress, self.wd, self.info, self.s = progress, wd, info, s
+
+    def __call__(self) -> None:
+        if self.progress is None:
+            return
+        for name, phase, end, off in (("timeseries.txt", "discharge", self.s.protocol.run_time, 0.0),
+                                      ("fill_timeseries.txt", "fill", self.info.fill_steps * self.info.dt,
+                                       self.info.fill_steps * self.info.dt)):
+            p = self.wd / name
+            if p.exists():
+                try:
+                    last = p.read_text().strip().splitlines()[-1].split()
+                    t = float(last[0])
+                except (IndexError, ValueError, OSError):
+                    continue
+                self.progress.update(phase=phase, time=t + off, end=end, particles=int(float(last[2])), rate=0.0)
+                return
+
+
+def write_deck(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = None) -> Path:
+    """``--deck-only``: write ``in.hopper``, ``bed.data`` (when a bed is given) and a Slurm batch
+    example ``run_lammps.slurm`` into ``out_dir``; returns the deck's path."""
+    out = Path(out_dir)
+    info = D.write_deck(scenario, out, bed=bed)
+    ranks = max(scenario.engine.ranks, 1)
+    (out / "run_lammps.slurm").write_text(D.batch_script(scenario, info.path, ranks))
+    return info.path
+
+
+def read_run_dir(scenario: Scenario, wd: str | Path, info: D.DeckInfo | None = None, *,
+                 wall_time: float = float("nan")) -> EngineOutput:
+    """Turn a finished LAMMPS run directory (this engine's, or a cluster run of ``write_deck``'s
+    deck) into an EngineOutput."""
+    wd = Path(wd)
+    dt = info.dt if info else None
+    if dt is None:
+        from ...timestep import choose_timestep
+
+        dt = choose_timestep(scenario).dt
+    sample = info.sample_steps if info else max(1, int(round(scenario.output.sample_interval / dt)))
+    bed = read_dump(wd / "bed.dump")
+    final = read_dump(wd / "final.dump")
+    n_bed = int(np.sum(bed.positions[:, 2] >= scenario.hopper.z_exit)) if len(bed) else 0
+    first = (0.0, 0.0, n_bed, _kinetic_energy(bed), float("nan"))
+    ts = read_timeseries(wd / "timeseries.txt", first)
+    fill = read_timeseries(wd / "fill_timeseries.txt")
+    stop = (wd / "stop_reason.txt").read_text().strip() if (wd / "stop_reason.txt").exists() else "unknown"
+    sim_time = float(ts["time_s"][-1]) if len(ts["time_s"]) else 0.0
+    if (wd / "final.txt").exists():
+        try:
+            sim_time = float((wd / "final.txt").read_text().split()[1])
+        except (IndexError, ValueError):
+            pass
+    steps = _particle_steps(wd / "fill_timeseries.txt", sample) + _particle_steps(wd / "timeseries.txt", sample)
+    requested = info.requested if info else scenario.particles.count
+    info_d = dict(
+        engine="lammps", law=scenario.contact.law, timestep_s=dt,
+        particles_requested=int(requested if info and info.has_bed else scenario.particles.count),
+        particles_inserted=len(bed), simulated_time_s=sim_time,
+        fill_time_s=(info.fill_steps * dt if info else scenario.protocol.fill_time),
+        wall_time_s=wall_time, particle_steps=int(steps), stop_reason=stop,
+        lammps_loop_time_s=_loop_time(wd / "log.lammps"),
+        lammps_dir=str(wd),
+    )
+    return EngineOutput(ts, bed, final, info_d, fill)
+
+
+def run(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = None, progress=None,
+        timeout: float | None = None) -> EngineOutput:
+    """Run ``scenario`` through LAMMPS (``engine.ranks`` MPI ranks of the PyPI build, or
+    ``engine.lammps_command``), from ``bed`` when given (the outlet then opens at once), else
+    filling with ``fix pour``. Raises :class:`LammpsError` (a SimulationError) on failure."""
+    out = Path(out_dir)
+    wd = out / SUBDIR
+    wd.mkdir(parents=True, exist_ok=True)
+    for stale in ("timeseries.txt", "fill_timeseries.txt", "bed.dump", "final.dump", "final.txt",
+                  "stop_reason.txt", "inserted.txt"):
+        (wd / stale).unlink(missing_ok=True)
+    inst = find_lammps(scenario.engine.ranks, scenario.engine.lammps_command)
+    check_granular(inst, wd)
+    info = D.write_deck(scenario, wd, bed=bed, ranks=inst.ranks)
+    wall = run_lammps(inst, info.path, wd, poll=_Progress(progress, wd, info, scenario), timeout=timeout)
+    result = read_run_dir(scenario, wd, info, wall_time=wall)
+    result.info.update(ranks=inst.ranks, lammps_command=inst.describe())
+    return result
