@@ -170,9 +170,15 @@ def fit_beverloo_arrays(
     upper = [np.inf, kmax, 6.0][: len(names)]
     p0 = [min(max(v, lo + 1e-9), hi - 1e-9) if math.isfinite(hi) else max(v, lo + 1e-9)
           for v, lo, hi in zip(p0, lower, upper)]
+    import warnings
+
+    from scipy.optimize import OptimizeWarning
+
     try:
-        popt, pcov = curve_fit(model, x, Q, p0=p0, sigma=sigma, absolute_sigma=False,
-                               bounds=(lower, upper), maxfev=20000)
+        with warnings.catch_warnings():  # n = p: no covariance, reported as missing intervals
+            warnings.simplefilter("ignore", OptimizeWarning)
+            popt, pcov = curve_fit(model, x, Q, p0=p0, sigma=sigma, absolute_sigma=False,
+                                   bounds=(lower, upper), maxfev=20000)
     except (RuntimeError, ValueError) as err:
         raise FitError(f"Beverloo fit '{fit}' did not converge: {err}") from None
     dof = n - len(names)

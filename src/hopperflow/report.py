@@ -1,0 +1,276 @@
+"""The study report: the paper's figures regenerated from a study, plus a table of every case.
+
+``write_report(study_dir)`` analyses the study (:class:`hopperflow.analysis.runs.StudyAnalysis`),
+draws the figures (:mod:`hopperflow.plotting`) into ``report_files/`` and writes
+
+- ``report.md``  — Markdown, figures as PNG files beside it;
+- ``report.html`` — one self-contained file, the same PNGs embedded as base64.
+
+Figures: hopper snapshot (bed section of a case, wall profile, R_max, R_min, D), PSD histograms,
+Q(t) for D/d = 10 and 20, Q vs d with the Beverloo curve, h vs D/d with the Π_h threshold, and
+simulated vs measured flow rates. A single run directory gets the snapshot, Q(t) and its table.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .analysis.runs import (StudyAnalysis, analyze_run, is_run_dir, is_study_dir, read_timeseries,
+                            write_json, AnalysisError)
+
+
+def _hopper_of(run_dir: Path):
+    from .scenario import from_dict
+
+    data = tomllib.loads((run_dir / "scenario.toml").read_text())
+    return from_dict(data, str(run_dir / "scenario.toml"))
+
+
+def _fmt(x, f=".4g"):
+    if x is None:
+        return "–"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, float):
+        return format(x, f)
+    return str(x)
+
+
+CASE_COLUMNS = [
+    ("case", "label", None), ("D/d", "diameter_ratio", ".3g"), ("d (m)", "particle_diameter_m", ".4g"),
+    ("N inserted", "particles_inserted", None), ("φ", "packing_fraction", ".3f"), ("h (m)", "bed_height_m", ".3g"),
+    ("N_layers", "n_layers", ".3g"), ("Π_h", "pi_h", ".3g"), ("Π_p", "pi_p", ".3g"), ("regime", "regime", None),
+    ("Q (kg/s)", "flow_rate_kg_s", ".4g"), ("±σ (kg/s)", "steady_flow_rate_err_kg_s", ".2g"),
+    ("peak (kg/s)", "peak_flow_rate_kg_s", ".4g"), ("τ (s)", "decay_time_s", ".3g"), ("Q*", "q_star", ".3g"),
+    ("seed", "seed", None), ("wall (s)", "wall_time_s", ".3g"),
+]
+
+
+class _Doc:
+    """Builds the Markdown and the HTML side by side."""
+
+    def __init__(self, title: str, fig_dir: Path, md_base: Path):
+        self.md: list[str] = [f"# {title}", ""]
+        self.html: list[str] = [f"<h1>{html.escape(title)}</h1>"]
+        self.fig_dir, self.md_base = fig_dir, md_base
+
+    def h2(self, text):
+        self.md += [f"## {text}", ""]
+        self.html.append(f"<h2>{html.escape(text)}</h2>")
+
+    def p(self, text):
+        self.md += [text, ""]
+        self.html.append(f"<p>{html.escape(text)}</p>")
+
+    def figure(self, path: Path, caption: str):
+        rel = path.relative_to(self.md_base).as_posix()
+        self.md += [f"![{caption}]({rel})", "", f"*{caption}*", ""]
+        b64 = base64.b64encode(path.read_bytes()).decode()
+        self.html.append(f'<figure><img src="data:image/png;base64,{b64}" alt="{html.escape(caption)}">'
+                         f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+
+    def table(self, header: list[str], rows: list[list[str]]):
+        self.md.append("| " + " | ".join(header) + " |")
+        self.md.append("|" + "|".join("---" for _ in header) + "|")
+        for r in rows:
+            self.md.append("| " + " | ".join(r) + " |")
+        self.md.append("")
+        h = "".join(f"<th>{html.escape(x)}</th>" for x in header)
+        body = "".join("<tr>" + "".join(f"<td>{html.escape(x)}</td>" for x in r) + "</tr>" for r in rows)
+        self.html.append(f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>")
+
+    def write(self, md_path: Path, html_path: Path, title: str):
+        md_path.write_text("\n".join(self.md) + "\n")
+        css = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+               "table{border-collapse:collapse;font-size:12px;margin:1em 0}"
+               "td,th{border:1px solid #bbb;padding:3px 6px;text-align:right}"
+               "th{background:#eee}img{max-width:100%}figcaption{font-style:italic;color:#444}")
+        html_path.write_text(f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+                             f"<style>{css}</style></head><body>{''.join(self.html)}</body></html>\n")
+
+
+def _case_table(doc: _Doc, cases: list[dict]):
+    doc.table([c[0] for c in CASE_COLUMNS],
+              [[_fmt(rec.get(key), f) if f else _fmt(rec.get(key)) for _, key, f in CASE_COLUMNS] for rec in cases])
+
+
+def _snapshot(doc: _Doc, rec: dict, fig_dir: Path):
+    from .io.particles import load_bed
+    from .plotting import plot_hopper_snapshot
+
+    run_dir = Path(rec["run_dir"])
+    if not (run_dir / "bed.npz").is_file():
+        return
+    bed = load_bed(run_dir / "bed.npz")
+    s = _hopper_of(run_dir)
+    path = plot_hopper_snapshot(bed.positions, bed.diameters, s.hopper, fig_dir / "snapshot.png",
+                                title=f"{rec['label']}: settled bed at the opening (section |y| < d)")
+    doc.figure(path, f"Hopper snapshot of case {rec['label']} ({len(bed)} spheres): the bed at the opening, "
+                     "a section through the axis, with R_max, R_min and D.")
+
+
+def _pick_ratio(cases, target):
+    series = [c for c in cases if not c["polydisperse"] and c.get("diameter_ratio")]
+    exact = [c for c in series if abs(c["diameter_ratio"] - target) < 1e-9]
+    return exact[0] if exact else None
+
+
+def write_report(path: str | Path, *, out_dir: str | Path | None = None, measured=None) -> tuple[Path, Path]:
+    """Write report.html and report.md for a study (or run) directory; returns their paths."""
+    from . import plotting as P
+
+    path = Path(path)
+    out_dir = Path(out_dir) if out_dir else path
+    fig_dir = out_dir / "report_files"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    md_path, html_path = out_dir / "report.md", out_dir / "report.html"
+    if is_run_dir(path) and not is_study_dir(path):
+        rec = analyze_run(path)
+        doc = _Doc(f"hopperflow run {path.name}", fig_dir, out_dir)
+        _snapshot(doc, rec, fig_dir)
+        ts = read_timeseries(path / "timeseries.csv")
+        f = P.plot_flow_rate_cases([{"label": rec["label"], "time_s": ts["time_s"],
+                                     "discharged_mass_kg": ts["discharged_mass_kg"], "rec": rec}],
+                                   fig_dir / "flow_rate_cases.png")
+        doc.figure(f, f"Flow rate Q(t) of {rec['label']}: {rec['regime']} ({rec['reason']}).")
+        doc.h2("Case")
+        _case_table(doc, [rec])
+        doc.write(md_path, html_path, path.name)
+        return html_path, md_path
+    if not is_study_dir(path):
+        raise AnalysisError(f"{path}: neither a study directory (manifest.json) nor a run directory")
+    an = StudyAnalysis(path, measured=measured).run()
+    res = an.results
+    write_json(path / "analysis.json", {"kind": "study", **res.to_dict()})
+    name = an.manifest.get("name", path.name)
+    doc = _Doc(f"hopperflow study {name}", fig_dir, out_dir)
+    cases = res.cases
+    series = [c for c in cases if not c["polydisperse"]]
+    doc.p(f"{len(cases)} of {len(an.manifest['cases'])} cases finished"
+          + (f"; not finished: {', '.join(m['label'] + ' (' + m['status'] + ')' for m in res.missing)}" if res.missing else "")
+          + ". Units SI; Q is the steady flow rate for steady cases and the mean discharge rate between 10 % and "
+            "90 % of the discharged mass otherwise.")
+
+    # conclusions, in the paper's order
+    doc.h2("Findings")
+    lines = []
+    for target in (10, 20):
+        c = _pick_ratio(cases, target)
+        if c:
+            extra = (f", Q = {c['flow_rate_kg_s']:.4g} ± {c['steady_flow_rate_err_kg_s'] or 0:.2g} kg/s" if c["regime"] == "steady"
+                     else (f", τ = {c['decay_time_s']:.3g} s" if c.get("decay_time_s") else ""))
+            lines.append(f"D/d = {target}: {c['regime']}{extra} (Π_h = {_fmt(c.get('pi_h'), '.3g')}).")
+    fitC = res.beverloo.get("C_particle", {})
+    if "params" in fitC:
+        lines.append(f"Beverloo fit over {fitC['n_cases']} steady case(s), particle density, g = {fitC['g']:g}: "
+                     f"{fitC['description']}.")
+    elif fitC:
+        lines.append(f"Beverloo fit: {fitC.get('error')}")
+    paper_fit = res.beverloo.get("C_particle_g9.8", {})
+    if "params" in paper_fit:
+        lines.append(f"With the paper's convention (g = 9.8 m/s², a = 2.5): C = {paper_fit['params']['C']['value']:.3g} "
+                     "(paper: 0.56).")
+    cr = res.criterion
+    if cr.get("rows"):
+        lines.append(f"Bed-height criterion {cr['quantity']} > {cr['threshold']:g}: predicts the observed regime in "
+                     f"{cr['n_agree']} of {cr['n_tested']} steady/decaying cases.")
+    for ln in lines:
+        doc.p(ln)
+
+    # figures
+    doc.h2("Figures")
+    snap_case = _pick_ratio(cases, 10) or (series[0] if series else (cases[0] if cases else None))
+    if snap_case:
+        _snapshot(doc, snap_case, fig_dir)
+    psd_info = _psd_panels(an.manifest)
+    if psd_info:
+        f = P.plot_psd_histograms(psd_info, fig_dir / "psd.png")
+        doc.figure(f, "Particle size distributions: sieve analysis (solid, mass fraction per µm) and the mass "
+                      "histogram of 50 000 sampled diameters (dashed). The shipped PSDs are illustrative.")
+    panels = []
+    for target in (10, 20):
+        c = _pick_ratio(cases, target)
+        if c:
+            ts = read_timeseries(Path(c["run_dir"]) / "timeseries.csv")
+            panels.append({"label": f"D/d = {target}", "time_s": ts["time_s"],
+                           "discharged_mass_kg": ts["discharged_mass_kg"], "rec": c})
+    if panels:
+        f = P.plot_flow_rate_cases(panels, fig_dir / "flow_rate_cases.png")
+        doc.figure(f, "Flow rate Q(t) after the opening for " + " and ".join(p["label"] for p in panels)
+                      + ": steady plateau (red), exponential fit (orange dashed), transient peak (triangle).")
+    if series:
+        f = P.plot_beverloo(series, fitC if "params" in fitC else None, fig_dir / "beverloo.png",
+                            fit_label="(C fitted)")
+        doc.figure(f, "Flow rate vs particle diameter: steady DEM cases (filled, ±σ block average) fitted with "
+                      "Beverloo's law (red); non-steady cases shown open, not fitted.")
+    if cr.get("rows"):
+        D = series[0]["outlet_diameter_m"]
+        f = P.plot_bed_height(cr["rows"], D, cr["threshold"] if cr["quantity"] == "pi_h" else 2.0,
+                              fig_dir / "bed_height.png")
+        doc.figure(f, "Initial bed height h above the cone–cylinder junction vs D/d; dashed: Π_h = h/D = 2.")
+    pw = res.powders
+    if pw and pw.get("rows"):
+        device = pw.get("compared_in", "").startswith("device")
+        f = P.plot_powders(pw["rows"], fig_dir / "powders.png", device=device)
+        doc.figure(f, "Simulated (black squares, mean ± std over seeds) vs measured (red circles, ± std) flow "
+                      "rates" + (", simulations scaled to the device by Q* = Q/(ρ_b √g D^{5/2})" if device else "")
+                      + ". The shipped measurements are illustrative.")
+
+    # tables
+    doc.h2("Cases")
+    _case_table(doc, cases)
+    doc.h2("Beverloo fits")
+    rows = []
+    for key, fit in res.beverloo.items():
+        if "params" in fit:
+            rows.append([key, fit["density"], _fmt(fit["g"]), fit["description"], str(fit["n_cases"]),
+                         _fmt(fit.get("chi2_reduced"), ".3g"),
+                         "; ".join(f"{e['label']}: {e['reason']}" for e in fit["excluded"]) or "–"])
+        else:
+            rows.append([key, fit.get("density", ""), "", fit.get("error", ""), "0", "–", "–"])
+    doc.table(["fit", "density", "g (m/s²)", "parameters (95 % CI)", "cases", "χ²_red", "excluded"], rows)
+    if "residuals" in fitC:
+        doc.table(["case", "Q (kg/s)", "Beverloo (kg/s)", "residual (kg/s)", "relative"],
+                  [[r["label"], _fmt(r["flow_rate_kg_s"]), _fmt(r["fitted_kg_s"]), _fmt(r["residual_kg_s"], ".3g"),
+                    _fmt(r["relative_residual"], ".3f")] for r in fitC["residuals"]])
+    doc.h2("Bed-height criterion")
+    doc.table(["case", "D/d", "h (m)", "N_layers", "Π_h", "Π_p", "predicted", "observed", "agrees"],
+              [[r["label"], _fmt(r["diameter_ratio"], ".3g"), _fmt(r["bed_height_m"], ".3g"), _fmt(r["n_layers"], ".3g"),
+                _fmt(r["pi_h"], ".3g"), _fmt(r["pi_p"], ".3g"), _fmt(r["predicted"]), _fmt(r["observed"]),
+                _fmt(r["agrees"])] for r in cr.get("rows", [])])
+    if pw and pw.get("rows"):
+        doc.h2("Powders")
+        g = lambda x: None if x is None else 1e3 * x  # noqa: E731
+        doc.table(["PSD", "seeds", "Q sim (kg/s)", "std", "Q*", "device prediction (g/s)", "measured (g/s)", "std (g/s)", "note"],
+                  [[r["label"], str(r["n_seeds"]), _fmt(r["flow_rate_kg_s"]), _fmt(r["flow_rate_std_kg_s"], ".2g"),
+                    _fmt(r["q_star"], ".3g"), _fmt(g(r["predicted_device_kg_s"]), ".3g"), _fmt(g(r["measured_kg_s"]), ".3g"),
+                    _fmt(g(r["measured_std_kg_s"]), ".2g"), r.get("note", "")] for r in pw["rows"]])
+    doc.write(md_path, html_path, f"hopperflow study {name}")
+    return html_path, md_path
+
+
+def _psd_panels(manifest: dict) -> list[dict]:
+    from .psd import read_sieve_csv, sample_diameters
+    from .scenario import PSD, Particles
+
+    out, seen = [], set()
+    for c in manifest["cases"]:
+        psd = c["scenario"].get("particles", {}).get("psd")
+        if not psd or c.get("psd_label") in seen:
+            continue
+        seen.add(c.get("psd_label"))
+        if psd.get("kind", "sieve") != "sieve":
+            continue
+        t = read_sieve_csv(psd["file"], psd.get("unit", "um"))
+        edges = np.unique(np.concatenate([t.lower, t.upper])) * 1e6
+        mass = np.array([t.mass[(np.abs(t.lower * 1e6 - lo) < 1e-9)].sum() for lo in edges[:-1]])
+        p = Particles(count=1, diameter=1.0, psd=PSD(**{**psd, "scale": 1.0}))
+        sample = sample_diameters(p, 50_000, np.random.default_rng(0)) * 1e6
+        out.append({"label": c.get("psd_label"), "edges_um": edges, "mass": mass, "sample_um": sample})
+    return out
