@@ -280,13 +280,14 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
             sc.setdefault("particles", {})["psd"] = dict(p)
             ov = {"particles.diameter": D / ratio, "protocol.seed": seed}
             cases.append(Case(nm, "psd", _apply(sc, ov, source), float(ratio), label, seed, ov))
-        try:
-            from .psd import _raw_mean_and_bounds
-            from .scenario import PSD
+        from .psd import _raw_mean_and_bounds
+        from .scenario import PSD
 
-            raw_mean = _raw_mean_and_bounds(PSD(**p))[0]
-        except Exception:  # reported below by the scenario validation
-            raw_mean = None
+        try:
+            psd_model = PSD(**p)
+        except Exception as err:
+            raise StudyError(f"{where}: [[psd]] '{label}': {err}") from None
+        raw_mean = _raw_mean_and_bounds(psd_model)[0]  # reads and validates the sieve file now
         for c in cases:
             if c.psd_label == label:
                 c.psd_mean_diameter_raw_m = raw_mean

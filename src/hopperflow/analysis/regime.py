@@ -9,7 +9,8 @@ Definitions (all thresholds are keyword arguments with the defaults below):
 - **flow phase**: from the first discharged mass to the time at which M reaches 98 % of its final
   value when the flow has stopped, or to the end of the record when it has not.
 - **clogged**: no mass discharged during the last ``clog_window`` seconds (default:
-  max(10 samples, 2 % of the record)) while at least ``clog_min_remaining`` (default 5 %) of the
+  max(5 samples, 1 % of the record); pass the engine's ``protocol.clog_time`` when the run was
+  stopped by it) while at least ``clog_min_remaining`` (default 5 %) of the
   particles present at the opening are still in the hopper, or nothing discharged at all.
 - **steady**: Q, smoothed by a centred moving average over 5 % of the flow phase, stays inside a
   band ±``steady_tolerance`` (default 15 %) of its mean for at least ``min_plateau_fraction``
@@ -132,7 +133,7 @@ def classify_run(
     mfin = float(m[-1])
     duration = float(t[-1] - t[0])
     if clog_window is None:
-        clog_window = max(10 * sample_interval, 0.02 * duration)
+        clog_window = max(5 * sample_interval, 0.01 * duration)
     remaining_enough = nend is not None and n0 and nend >= max(1.0, clog_min_remaining * n0)
     if mfin <= 0:
         return RegimeResult("clogged" if nend else "decaying", None, None, 0.0, None, None,

@@ -69,6 +69,9 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
     if dt is None:
         t = ts["time_s"]
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    clog_time = scen.get("protocol", {}).get("clog_time")
+    if clog_time and "clog_window" not in regime_kwargs:  # the engine stops after clog_time without flow
+        regime_kwargs["clog_window"] = min(float(clog_time), max(5 * dt, 0.01 * float(ts["time_s"][-1]) if len(ts["time_s"]) else 0.0))
     reg = classify_run(ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"],
                        sample_interval=dt, **regime_kwargs)
     meta = dict(meta or {})
