@@ -1,0 +1,76 @@
+"""The study report from a synthetic study directory (no engine needed)."""
+
+import base64
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+
+from hopperflow.analysis.beverloo import beverloo_flow_rate
+from hopperflow.io.particles import ParticleSet, save_bed
+from hopperflow.report import write_report
+from hopperflow.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def fake_case(d: Path, ratio: float, steady: bool, rng, psd=None, seed=1):
+    d.mkdir(parents=True)
+    s = load_scenario("quick", [f"particles.diameter={1.0 / ratio}", "hopper.outlet_diameter=1.0",
+                                "hopper.cylinder_radius=3.0", f"protocol.seed={seed}"])
+    if psd:
+        from hopperflow.scenario import PSD
+        s.particles.psd = PSD(kind="sieve", file=str(ROOT / "examples" / psd), label=psd)
+    s.write(d / "scenario.toml")
+    dt = 0.05
+    t = np.arange(1, 401) * dt
+    q0 = float(beverloo_flow_rate(1.0, 1.0 / ratio, 3000.0, 0.58, 1.5))
+    rate = q0 * np.ones_like(t) if steady else q0 * np.exp(-t / 3.0)
+    m = np.cumsum(rng.poisson(rate * dt / 1.0)).astype(float)
+    n = 20000 - m
+    with open(d / "timeseries.csv", "w") as fh:
+        fh.write("time_s,discharged_mass_kg,flow_rate_kg_s,particles_in_hopper,kinetic_energy_J,max_overlap_ratio\n")
+        for ti, mi, ni in zip(t, m, n):
+            fh.write(f"{ti},{mi},0,{ni},0,0\n")
+    h = 3.0 if steady else 0.5
+    (d / "summary.json").write_text(json.dumps({
+        "outlet_diameter_m": 1.0, "particle_diameter_m": 1.0 / ratio, "density_kg_m3": 3000.0,
+        "packing_fraction": 0.6, "bed_height_m": h, "seed": seed, "particles_inserted": 20000}))
+    pos = rng.uniform(-1, 1, (500, 3)) * [2.5, 0.2, 1.0] + [0, 0, 0.5]
+    save_bed(d / "bed.npz", ParticleSet(pos, np.full(500, 1.0 / ratio), np.full(500, 3000.0)))
+    return s
+
+
+def test_report_from_synthetic_study(tmp_path):
+    rng = np.random.default_rng(0)
+    cases = []
+    for ratio, steady in [(5, True), (8, True), (10, True), (15, False), (20, False)]:
+        name = f"Dd{ratio}"
+        s = fake_case(tmp_path / "cases" / name, ratio, steady, rng)
+        cases.append({"name": name, "kind": "series", "diameter_ratio": ratio, "scenario": s.to_dict()})
+    for seed in (1, 2):
+        name = f"psd-20-75um-s{seed}"
+        s = fake_case(tmp_path / "cases" / name, 10, True, rng, psd="psd_20-75um.csv", seed=seed)
+        cases.append({"name": name, "kind": "psd", "diameter_ratio": 10, "psd_label": "20-75um", "seed": seed,
+                      "psd_mean_diameter_raw_m": 40e-6, "scenario": s.to_dict()})
+    cases.append({"name": "Dd12.5", "kind": "series", "diameter_ratio": 12.5, "scenario": cases[0]["scenario"]})
+    (tmp_path / "manifest.json").write_text(json.dumps(
+        {"name": "synthetic", "measured": str(ROOT / "examples" / "measured_flow.csv"), "cases": cases}))
+    html, md = write_report(tmp_path)
+    text = md.read_text()
+    for fig in ("snapshot.png", "psd.png", "flow_rate_cases.png", "beverloo.png", "bed_height.png", "powders.png"):
+        assert (tmp_path / "report_files" / fig).is_file()
+        assert f"report_files/{fig}" in text
+    assert "Dd12.5 (not started)" in text
+    assert "D/d = 10: steady" in text and "D/d = 20: decaying" in text
+    # the C-only fit over the three steady cases recovers the synthetic C (particle density, k = 1.5)
+    an = json.loads((tmp_path / "analysis.json").read_text())
+    fit = an["beverloo"]["C_particle"]
+    assert fit["n_cases"] == 3 and abs(fit["params"]["C"]["value"] - 0.58) < 0.02
+    assert {e["label"] for e in fit["excluded"]} == {"Dd15", "Dd20"}
+    assert an["criterion"]["n_agree"] == 5
+    h = html.read_text()
+    imgs = re.findall(r'src="data:image/png;base64,([^"]+)"', h)
+    assert len(imgs) == 6 and all(base64.b64decode(i)[:4] == b"\x89PNG" for i in imgs)
+    assert "report_files" not in h  # self-contained
