@@ -6,7 +6,7 @@ is chaotic, so trajectories decorrelate within a fraction of a second; what must
 statistics. The steady flow rates (block-averaged plateau, ``analysis.regime.classify_run``) must
 agree within 3 combined standard errors, and the discharged-mass curves M(t) within 10 % of the
 total at every time (about 3 σ of the run-to-run scatter of M(t) we measured between native runs
-from perturbed beds of this size). Kept small for CI: 1200 spheres, a few seconds per engine.
+from perturbed beds of this size). Kept small for CI: 700 spheres, a few seconds per engine.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from hopperflow.engine import lammps  # noqa: E402
 from hopperflow.engine.lammps.runner import LammpsError, find_lammps, last_error, run_lammps  # noqa: E402
 from hopperflow.scenario import load_scenario  # noqa: E402
 
-SMALL = ["particles.count=1200", "protocol.fill_time=1.5", "protocol.run_time=4.0", "protocol.clog_time=1.0"]
+SMALL = ["particles.count=700", "protocol.fill_time=1.5", "protocol.run_time=4.0", "protocol.clog_time=1.0"]
 
 
 def test_deck_only_writes_deck_data_and_batch_script(tmp_path):
@@ -79,7 +79,8 @@ def test_discharge_parity_with_native(tmp_path, law):
     from hopperflow.measure import measure_bed
 
     s = load_scenario("quick", SMALL + [f"contact.law={law}"])
-    filled = driver.run(s, tmp_path / "fill")
+    filled = driver.run(load_scenario("quick", SMALL + [f"contact.law={law}", "protocol.run_time=0.05"]),
+                        tmp_path / "fill")
     bed = filled.bed
     nat = driver.run(s, tmp_path / "native", bed=bed)
     lam = lammps.run(load_scenario("quick", SMALL + [f"contact.law={law}", "engine.name=lammps"]),
@@ -113,11 +114,11 @@ def test_lammps_fill_with_pour_gives_a_bed(tmp_path):
     from hopperflow.engine.native import driver
     from hopperflow.measure import measure_bed
 
-    ov = ["particles.count=800", "protocol.fill_time=1.5", "protocol.run_time=0.1"]
+    ov = ["particles.count=600", "protocol.fill_time=1.5", "protocol.run_time=0.05"]
     s = load_scenario("quick", ov)
     lam = lammps.run(load_scenario("quick", ov + ["engine.name=lammps"]), tmp_path / "lammps")
     nat = driver.run(s, tmp_path / "native")
-    assert lam.info["particles_inserted"] == 800
+    assert lam.info["particles_inserted"] == 600
     h_l = measure_bed(lam.bed, s.hopper).bed_height_m
     h_n = measure_bed(nat.bed, s.hopper).bed_height_m
     assert abs(h_l - h_n) < 2.0 * s.particles.diameter, (h_l, h_n)
