@@ -76,7 +76,7 @@ def read_timeseries(path: str | Path, first: tuple | None = None) -> dict[str, n
     for r in rows:
         if ts.rows and r[0] <= ts.rows[-1][0]:
             continue  # a repeated row (a run boundary)
-        ts.add(r[0], r[1], int(round(r[2])), r[3], r[4])
+        ts.add(r[0], max(r[1], 0.0), int(round(r[2])), r[3], r[4])  # m0 − mass(above): round-off can be −1e-12
     return ts.arrays()
 
 
@@ -180,7 +180,7 @@ def run(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     """Run ``scenario`` through LAMMPS (``engine.ranks`` MPI ranks of the PyPI build, or
     ``engine.lammps_command``), from ``bed`` when given (the outlet then opens at once), else
     filling with ``fix pour``. Raises :class:`LammpsError` (a SimulationError) on failure."""
-    out = Path(out_dir)
+    out = Path(out_dir).resolve()
     wd = out / SUBDIR
     wd.mkdir(parents=True, exist_ok=True)
     for stale in ("timeseries.txt", "fill_timeseries.txt", "bed.dump", "final.dump", "final.txt",

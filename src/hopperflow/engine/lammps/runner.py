@@ -165,6 +165,7 @@ _INFO_CACHE: dict[tuple, str] = {}
 def check_granular(inst: LammpsInstall, workdir: Path) -> None:
     """Refuse a LAMMPS without the GRANULAR package, before any real work is done."""
     key = tuple(inst.argv)
+    workdir = Path(workdir).resolve()
     if key not in _INFO_CACHE:
         probe = workdir / "lammps_probe.in"
         probe.write_text("info config styles pair\n")
@@ -209,9 +210,11 @@ def run_lammps(inst: LammpsInstall, deck: Path, workdir: Path, log_name: str = "
     ``lammps.screen``; ``poll`` is called every ``poll_interval`` s while LAMMPS runs (progress).
 
     Raises :class:`LammpsError` with LAMMPS's last ERROR line and the log path on failure."""
+    workdir = Path(workdir).resolve()
+    deck = Path(deck).resolve()
     log = workdir / log_name
     screen = workdir / "lammps.screen"
-    argv = inst.argv + ["-in", deck.name, "-log", log_name, "-nocite"]
+    argv = inst.argv + ["-in", str(deck), "-log", log_name, "-nocite"]
     env = {**os.environ, **inst.env, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
     t0 = time.perf_counter()
     with open(screen, "w") as out:
