@@ -126,7 +126,7 @@ def _integrate(two, dt, nmax, g, x, v, w, rad, mass, inertia, law, p, mu, rec):
         if delta > 0.0:
             touched = True
             fx, fy, fz, ftx, fty, ftz, s[0], s[1], s[2], fn = contact_force(
-                law, p[0], p[1], p[2], p[3], mu, nx, ny, nz, delta, r_eff, m_eff,
+                law, p[0], p[1], p[2], p[3], p[4], p[5], mu, nx, ny, nz, delta, r_eff, m_eff,
                 vx, vy, vz, s[0], s[1], s[2], dt)
             cx = ny * ftz - nz * fty
             cy = nz * ftx - nx * ftz
@@ -210,7 +210,7 @@ def simulate_collision(spec: CollisionSpec) -> dict:
     nmax = int(50 * tc / dt) + 1000
     rec = np.zeros((nmax, 4))
     k, steps = _integrate(two, dt, nmax, spec.gravity, x, v, w, rad, mass, inert, int(packed[0]),
-                          packed[1:5].copy(), float(packed[7]), rec)
+                          packed[1:7].copy(), float(packed[7]), rec)
     rec = rec[:k]
     # report body A: on the wall it is the sphere; for two spheres body 0, its +z towards B
     if two:

@@ -85,7 +85,8 @@ class LawParameters:
 
     hertz_history (LAMMPS gran/hertz/history): kn, kt in Pa; gamma_n, gamma_t in 1/(m·s); mu.
     hertz_mindlin: E* and G* in Pa, β (≤ 0), mu.
-    Packed as a float vector for the kernels: [law, p1..p6, mu].
+    Packed as a float vector for the kernels: [law, p1..p6, mu]; for hertz_mindlin p5 = sqrt(2E*),
+    p6 = sqrt(8G*) (precomputed for the kernels).
     """
 
     law: int
@@ -102,7 +103,8 @@ class LawParameters:
         if self.law == LAW_HERTZ_HISTORY:
             v = [self.law, self.kn, self.kt, self.gamma_n, self.gamma_t, 0.0, 0.0, self.mu]
         else:
-            v = [self.law, self.e_star, self.g_star, self.beta, 0.0, 0.0, 0.0, self.mu]
+            v = [self.law, self.e_star, self.g_star, self.beta, 0.0,
+                 math.sqrt(2.0 * self.e_star), math.sqrt(8.0 * self.g_star), self.mu]
         return np.asarray(v, dtype=np.float64)
 
 

@@ -14,7 +14,7 @@ Conventions, for a contact between body i and body j (a wall is j with infinite 
 Returned: the force on i (N) — normal plus tangential — the tangential part alone (for the
 torques: τ_i = −r_i n × F_t, τ_j = −r_j n × F_t), and the updated history.
 
-Law parameters arrive packed as (p1, p2, p3, p4, mu) — see materials.LawParameters.pack.
+Law parameters arrive packed as (p1, …, p6, mu) — see materials.LawParameters.pack.
 """
 
 from __future__ import annotations
@@ -28,19 +28,21 @@ LAW_HERTZ_MINDLIN = 1
 _SQRT_5_6 = math.sqrt(5.0 / 6.0)
 
 
-def _contact_force(law, p1, p2, p3, p4, mu, nx, ny, nz, delta, r_eff, m_eff,
+def _contact_force(law, p1, p2, p3, p4, p5, p6, mu, nx, ny, nz, delta, r_eff, m_eff,
                    vx, vy, vz, sx, sy, sz, dt):
     """Force on i from one contact, for either law (see module docstring for arguments).
 
-    hertz_history (LAMMPS gran/hertz/history, dampflag 1), p = (kn, kt, γn, γt):
+    hertz_history (LAMMPS gran/hertz/history, dampflag 1), p = (kn, kt, γn, γt, −, −):
         a = sqrt(δ R*);  F_n = a (k_n δ − m* γ_n v_n)
         F_t = −a (k_t s + m* γ_t v_t),  |F_t| ≤ μ |F_n|  (s rescaled at the limit)
         s ← s + v_t dt, then projected on the tangent plane.
-    hertz_mindlin (Hertz–Mindlin no-slip), p = (E*, G*, β):
+    hertz_mindlin (Hertz–Mindlin no-slip), p = (E*, G*, β, −, sqrt(2E*), sqrt(8G*)):
         a = sqrt(δ R*);  S_n = 2 E* a;  S_t = 8 G* a
         F_n = (4/3) E* a δ + 2 sqrt(5/6) β sqrt(S_n m*) v_n
         F_t = −S_t s + 2 sqrt(5/6) β sqrt(S_t m*) v_t,  |F_t| ≤ μ |F_n|
         s ← s + v_t dt, then rotated onto the tangent plane keeping |s|.
+    Square roots are kept to the minimum (the hot loop is latency bound): the Coulomb test
+    compares squares, and sqrt(S m*) = sqrt(2E* or 8G*) · sqrt(a m*) with the constants packed.
     """
     vn = vx * nx + vy * ny + vz * nz
     vtx = vx - vn * nx
@@ -51,7 +53,7 @@ def _contact_force(law, p1, p2, p3, p4, mu, nx, ny, nz, delta, r_eff, m_eff,
     sx += vtx * dt
     sy += vty * dt
     sz += vtz * dt
-    shrmag = math.sqrt(sx * sx + sy * sy + sz * sz)
+    shr2 = sx * sx + sy * sy + sz * sz
     sn = sx * nx + sy * ny + sz * nz
     sx -= sn * nx
     sy -= sn * ny
@@ -61,29 +63,30 @@ def _contact_force(law, p1, p2, p3, p4, mu, nx, ny, nz, delta, r_eff, m_eff,
         kt = a * p2
         ct = a * m_eff * p4
     else:
-        s_new = math.sqrt(sx * sx + sy * sy + sz * sz)
-        if s_new > 0.0:
+        s2 = sx * sx + sy * sy + sz * sz
+        if s2 > 0.0 and sn != 0.0:
             # keep |s| as it was before the projection (frame rotation, not loss)
-            f = shrmag / s_new
+            f = math.sqrt(shr2 / s2)
             sx *= f
             sy *= f
             sz *= f
-        sn_stiff = 2.0 * p1 * a
-        fn = 4.0 / 3.0 * p1 * a * delta + 2.0 * _SQRT_5_6 * p3 * math.sqrt(sn_stiff * m_eff) * vn
+        root = math.sqrt(a * m_eff)
+        fn = 4.0 / 3.0 * p1 * a * delta + 2.0 * _SQRT_5_6 * p3 * p5 * root * vn
         kt = 8.0 * p2 * a
-        ct = -2.0 * _SQRT_5_6 * p3 * math.sqrt(kt * m_eff)
+        ct = -2.0 * _SQRT_5_6 * p3 * p6 * root
     ftx = -(kt * sx + ct * vtx)
     fty = -(kt * sy + ct * vty)
     ftz = -(kt * sz + ct * vtz)
-    ft = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
+    ft2 = ftx * ftx + fty * fty + ftz * ftz
     flim = mu * abs(fn)
-    if ft > flim:
-        if shrmag > 0.0 and kt > 0.0:
-            ratio = flim / ft
+    if ft2 > flim * flim:
+        if shr2 > 0.0 and kt > 0.0:
+            ratio = flim / math.sqrt(ft2)
             # the spring is stretched no further than the Coulomb limit allows (LAMMPS rescale)
-            sx = ratio * (sx + ct * vtx / kt) - ct * vtx / kt
-            sy = ratio * (sy + ct * vty / kt) - ct * vty / kt
-            sz = ratio * (sz + ct * vtz / kt) - ct * vtz / kt
+            c = ct / kt
+            sx = ratio * (sx + c * vtx) - c * vtx
+            sy = ratio * (sy + c * vty) - c * vty
+            sz = ratio * (sz + c * vtz) - c * vtz
             ftx *= ratio
             fty *= ratio
             ftz *= ratio
@@ -99,4 +102,4 @@ def compile_for(decorator):
     return decorator(_contact_force)
 
 
-contact_force = numba.njit(cache=True, inline="always")(_contact_force)
+contact_force = numba.njit(cache=True, inline="always", error_model="numpy", fastmath=True)(_contact_force)

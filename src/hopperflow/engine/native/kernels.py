@@ -36,7 +36,7 @@ from ...geometry import (
 # --------------------------------------------------------------------------- walls
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
 def wall_gap(walls, e, x, y, z, r):
     """Signed gap (m) between a sphere (centre x, y, z; radius r) and wall element e, and the unit
     normal from the wall to the sphere. valid = False when the sphere is outside the element's
@@ -87,7 +87,7 @@ def wall_gap(walls, e, x, y, z, r):
 # --------------------------------------------------------------------------- neighbour lists
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _cell_of(px, py, pz, box_lo, inv_cell, dims):
     ix = int((px - box_lo[0]) * inv_cell)
     iy = int((py - box_lo[1]) * inv_cell)
@@ -98,7 +98,7 @@ def _cell_of(px, py, pz, box_lo, inv_cell, dims):
     return ix, iy, iz
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def build_cells(x, alive, box_lo, inv_cell, dims):
     """Counting sort of the alive particles into cubic cells: (cell_start, cell_items)."""
     n = x.shape[0]
@@ -125,7 +125,7 @@ def build_cells(x, alive, box_lo, inv_cell, dims):
     return start, items
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, off, nbr, count_only, counts):
     n = x.shape[0]
     for i in prange(n):
@@ -158,7 +158,7 @@ def _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, off, n
             counts[i] = cnt
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def _sort_rows(off, nbr):
     """Neighbours of each particle in increasing index order (deterministic, searchable)."""
     n = off.shape[0] - 1
@@ -169,7 +169,7 @@ def _sort_rows(off, nbr):
             nbr[a:b] = np.sort(nbr[a:b])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def build_neighbors(x, rad, alive, skin, box_lo, inv_cell, dims):
     """Half neighbour list (CSR) of pairs closer than r_i + r_j + skin: (off, nbr)."""
     n = x.shape[0]
@@ -186,7 +186,7 @@ def build_neighbors(x, rad, alive, skin, box_lo, inv_cell, dims):
     return off, nbr
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
 def _find(nbr, a, b, j):
     """Index of j in the sorted slice nbr[a:b], or −1 (binary search)."""
     lo = a
@@ -202,7 +202,7 @@ def _find(nbr, a, b, j):
     return -1
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def transfer_history(new_off, new_nbr, old_off, old_nbr, old_hist, perm):
     """Carry each pair's tangential history from the old list to the new one.
 
@@ -231,7 +231,7 @@ def transfer_history(new_off, new_nbr, old_off, old_nbr, old_hist, perm):
     return hist
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def wall_candidates(x, rad, alive, walls, skin, wmask, whist):
     """Bit mask of the wall elements each particle may touch before the next build; clears the
     history of the others (they cannot be in contact)."""
@@ -252,7 +252,7 @@ def wall_candidates(x, rad, alive, walls, skin, wmask, whist):
                 whist[i, e, 2] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def balance_chunks(off, nchunk):
     """Chunk bounds over particles so that each chunk has about the same pairs + particles."""
     n = off.shape[0] - 1
@@ -270,7 +270,7 @@ def balance_chunks(off, nchunk):
     return chunks
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def kill_escaped(x, alive, box_lo, box_hi):
     """Mark particles outside the box as gone; returns how many left through the bottom and how
     many elsewhere (the latter is a blow-up symptom)."""
@@ -291,7 +291,7 @@ def kill_escaped(x, alive, box_lo, box_hi):
     return bottom, other
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls, skin, box_lo, box_hi,
             inv_cell, dims, nchunk, perm):
     """Full neighbour/wall rebuild with history carried over; returns (off, nbr, hist, chunks, lost)."""
@@ -307,7 +307,7 @@ def rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls, skin, box_lo
 # --------------------------------------------------------------------------- time stepping
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, pp, dt, ovl):
     """Accumulate all particle–particle contact forces into the per-chunk buffers; updates the
     pair histories; ovl[c] = largest overlap / min(d_i, d_j) seen by chunk c."""
@@ -349,7 +349,7 @@ def compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, 
                 vy = v[i, 1] - v[j, 1] + (nz * wx - nx * wz)
                 vz = v[i, 2] - v[j, 2] + (nx * wy - ny * wx)
                 fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-                    law, pp[1], pp[2], pp[3], pp[4], pp[7], nx, ny, nz, delta, r_eff, m_eff,
+                    law, pp[1], pp[2], pp[3], pp[4], pp[5], pp[6], pp[7], nx, ny, nz, delta, r_eff, m_eff,
                     vx, vy, vz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
                 hist[k, 0] = sx
                 hist[k, 1] = sy
@@ -376,7 +376,7 @@ def compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, 
         ovl[c] = max(ovl[c], omax)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
 def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
     """Total wall force and torque on particle i; updates its wall histories."""
     fx = 0.0
@@ -408,7 +408,7 @@ def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
         vy = v[i, 1] + (nz * wx - nx * wz)
         vz = v[i, 2] + (nx * wy - ny * wx)
         cfx, cfy, cfz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-            law, pw[1], pw[2], pw[3], pw[4], pw[7], nx, ny, nz, delta, ri, mass[i],
+            law, pw[1], pw[2], pw[3], pw[4], pw[5], pw[6], pw[7], nx, ny, nz, delta, ri, mass[i],
             vx, vy, vz, whist[i, e, 0], whist[i, e, 1], whist[i, e, 2], dt)
         whist[i, e, 0] = sx
         whist[i, e, 1] = sy
@@ -425,9 +425,10 @@ def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
     return fx, fy, fz, tx, ty, tz, omax
 
 
-@njit(parallel=True, cache=True)
-def finish_forces(x, v, w, f, tq, rad, mass, alive, walls, wmask, whist, fbuf, tbuf, pw, g, dt, wovl):
-    """f, tq ← Σ chunk buffers + wall contacts + gravity (−z); clears the buffers."""
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
+def finish_forces(x, v, w, f, tq, rad, mass, alive, walls, wmask, whist, fbuf, tbuf, pw, gvec, dt, wovl):
+    """f, tq ← Σ chunk buffers + wall contacts + gravity m·gvec (m/s², normally (0, 0, −g));
+    clears the buffers."""
     n = x.shape[0]
     nchunk = fbuf.shape[0]
     for i in prange(n):
@@ -452,9 +453,9 @@ def finish_forces(x, v, w, f, tq, rad, mass, alive, walls, wmask, whist, fbuf, t
             tbuf[c, i, 2] = 0.0
         if alive[i]:
             wfx, wfy, wfz, wtx, wty, wtz, o = _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt)
-            fx += wfx
-            fy += wfy
-            fz += wfz - mass[i] * g
+            fx += wfx + mass[i] * gvec[0]
+            fy += wfy + mass[i] * gvec[1]
+            fz += wfz + mass[i] * gvec[2]
             tx += wtx
             ty += wty
             tz += wtz
@@ -468,7 +469,7 @@ def finish_forces(x, v, w, f, tq, rad, mass, alive, walls, wmask, whist, fbuf, t
         tq[i, 2] = tz
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_skin):
     """Velocity Verlet, first half (LAMMPS nve/sphere): v, ω by half a step, x by a full step.
     Returns how many particles moved more than half the skin since the last build."""
@@ -497,7 +498,7 @@ def initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_ski
     return moved
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def final_integrate(v, w, f, tq, mass, inv_inertia, alive, dt):
     """Velocity Verlet, second half: v, ω by half a step with the new forces."""
     n = v.shape[0]
@@ -514,8 +515,8 @@ def final_integrate(v, w, f, tq, mass, inv_inertia, alive, dt):
             w[i, 2] += ii * tq[i, 2]
 
 
-@njit(cache=True)
-def run_steps(nsteps, dt, g, x, v, w, f, tq, rad, mass, inv_inertia, alive, x0,
+@njit(cache=True, error_model="numpy")
+def run_steps(nsteps, dt, gvec, x, v, w, f, tq, rad, mass, inv_inertia, alive, x0,
               off, nbr, hist, chunks, wmask, whist, walls, fbuf, tbuf, pp, pw,
               skin, box_lo, box_hi, inv_cell, dims, ovl, wovl, ident):
     """Advance ``nsteps`` velocity-Verlet steps, rebuilding the lists when a particle has moved
@@ -532,6 +533,6 @@ def run_steps(nsteps, dt, g, x, v, w, f, tq, rad, mass, inv_inertia, alive, x0,
             lost += l
             nreb += 1
         compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, pp, dt, ovl)
-        finish_forces(x, v, w, f, tq, rad, mass, alive, walls, wmask, whist, fbuf, tbuf, pw, g, dt, wovl)
+        finish_forces(x, v, w, f, tq, rad, mass, alive, walls, wmask, whist, fbuf, tbuf, pw, gvec, dt, wovl)
         final_integrate(v, w, f, tq, mass, inv_inertia, alive, dt)
     return off, nbr, hist, chunks, nreb, lost

@@ -44,7 +44,10 @@ def law_constants(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
 class Simulation:
     """State arrays (see kernels module docstring for shapes and units) and the stepping loop."""
 
-    def __init__(self, scenario: Scenario, threads: int | None = None):
+    def __init__(self, scenario: Scenario, threads: int | None = None, *, walls: np.ndarray | None = None,
+                 gravity: np.ndarray | None = None):
+        """``walls`` (n, N_WALL_COLS) replaces the hopper's walls and ``gravity`` (3,) m/s² the
+        default (0, 0, −9.81): used by the physics tests (inclined planes, closed boxes)."""
         self.scenario = scenario
         if threads:
             numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
@@ -52,8 +55,12 @@ class Simulation:
         self.ts = choose_timestep(scenario)
         self.dt = self.ts.dt
         self.g = mat.GRAVITY
+        self.gvec = np.array([0.0, 0.0, -self.g]) if gravity is None else np.asarray(gravity, float)
         self.pp, self.pw = law_constants(scenario)
         self.wallset = build_walls(scenario.hopper)
+        if walls is not None:
+            self.wallset.elements = np.ascontiguousarray(walls, dtype=float)
+            self.wallset.cap_index = -1
         self.walls = self.wallset.elements
         box = box_bounds(scenario.hopper)
         self.box_lo = np.ascontiguousarray(box[:, 0])
@@ -61,6 +68,10 @@ class Simulation:
         _, dmax = diameter_bounds(scenario.particles)
         self.skin = SKIN_FRACTION * dmax
         cell = dmax + self.skin
+        # no more than ~4 cells per requested particle: a huge, nearly empty grid costs more
+        # to sweep than the extra candidate pairs of a coarser one
+        box_volume = float(np.prod(self.box_hi - self.box_lo))
+        cell = max(cell, (box_volume / (4.0 * scenario.particles.count + 1000.0)) ** (1.0 / 3.0))
         self.dims = np.maximum(1, np.floor((self.box_hi - self.box_lo) / cell)).astype(np.int64)
         # cubic cells at least `cell` wide in every direction
         self.inv_cell = float(np.min(self.dims / (self.box_hi - self.box_lo)))
@@ -115,7 +126,7 @@ class Simulation:
         self.w = cat([self.w, p.omegas])
         self.f = cat([self.f, np.zeros((k, 3))])
         self.tq = cat([self.tq, np.zeros((k, 3))])
-        self.f[n0:, 2] = -mass * self.g  # first half-kick uses the force at rest: gravity
+        self.f[n0:] = mass[:, None] * self.gvec  # first half-kick uses the force at rest: gravity
         self.rad = cat([self.rad, rad])
         self.mass = cat([self.mass, mass])
         self.density = cat([self.density, p.densities])
@@ -181,7 +192,7 @@ class Simulation:
             return
         ident = np.arange(self.n, dtype=np.int64)
         out = K.run_steps(
-            nsteps, self.dt, self.g, self.x, self.v, self.w, self.f, self.tq, self.rad, self.mass,
+            nsteps, self.dt, self.gvec, self.x, self.v, self.w, self.f, self.tq, self.rad, self.mass,
             self.inv_inertia, self.alive, self.x0, self.off, self.nbr, self.hist, self.chunks,
             self.wmask, self.whist, self.walls, self.fbuf, self.tbuf, self.pp, self.pw, self.skin,
             self.box_lo, self.box_hi, self.inv_cell, self.dims, self.ovl, self.wovl, ident,
