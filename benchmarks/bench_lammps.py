@@ -28,7 +28,7 @@ sys.path.insert(0, str(HERE))
 
 import bench_native  # noqa: E402  (same bed, same native measurement)
 
-from hopperflow.engine.lammps.engine import _loop_time, read_run_dir  # noqa: E402
+from hopperflow.engine.lammps.engine import loop_stats  # noqa: E402
 from hopperflow.engine.lammps import deck as D  # noqa: E402
 from hopperflow.engine.lammps.runner import check_granular, find_lammps, run_lammps  # noqa: E402
 from hopperflow.io.particles import load_bed  # noqa: E402
@@ -50,11 +50,12 @@ def measure_lammps(law: str, steps: int, ranks: int) -> dict:
         wd = Path(tmp)
         check_granular(inst, wd)
         info = D.write_deck(s, wd, bed=bed, ranks=ranks)
-        wall = run_lammps(inst, info.path, wd)
-        out = read_run_dir(s, wd, info, wall_time=wall)
-        loop = _loop_time(wd / "log.lammps")
-    ps = out.info["particle_steps"]
-    return {"engine": f"lammps x{ranks}", "law": law, "particles": len(bed), "steps": info.run_steps,
+        run_lammps(inst, info.path, wd)
+        runs = loop_stats(wd / "log.lammps")
+    # the discharge is the last run: particles × steps with the mean of the start and end counts
+    loop, nsteps, n_end = runs[-1]
+    ps = nsteps * 0.5 * (len(bed) + n_end)
+    return {"engine": f"lammps x{ranks}", "law": law, "particles": len(bed), "steps": nsteps,
             "wall_s": loop, "particle_steps_per_s": ps / loop, "ranks": ranks, "timestep_s": dt}
 
 

@@ -266,8 +266,8 @@ def batch_script(s: Scenario, deck: Path, ranks: int) -> str:
     nodes = max(1, math.ceil(ranks / 64))
     return f"""#!/bin/bash
 # hopperflow: run scenario '{s.name}' with a site LAMMPS build (needs the GRANULAR package).
-# Submit from this directory: sbatch run_lammps.slurm ; then read the results back with
-#   hopperflow run ... --engine lammps --from-lammps-dir .   (or engine.lammps.read_run_dir)
+# Submit from this directory: sbatch run_lammps.slurm ; then read the results back in Python:
+#   from hopperflow.engine.lammps import read_run_dir; out = read_run_dir(scenario, ".")
 #SBATCH --job-name=hopperflow-{s.name}
 #SBATCH --nodes={nodes}
 #SBATCH --ntasks={ranks}

@@ -81,17 +81,36 @@ def read_timeseries(path: str | Path, first: tuple | None = None) -> dict[str, n
 
 
 def _particle_steps(path: Path, sample_steps: int) -> float:
-    """Σ over samples of atoms × steps in the sample (from the atoms column)."""
+    """Σ over samples of atoms × steps in the sample (from the atoms column); the first row is
+    the run's step 0 and covers no steps."""
     total = 0.0
+    first = True
     if path.exists():
         for line in path.read_text().splitlines():
             s = line.split()
             if s and not s[0].startswith("#"):
+                if first:
+                    first = False
+                    continue
                 try:
                     total += float(s[5]) * sample_steps
                 except (IndexError, ValueError):
                     pass
     return total
+
+
+def loop_stats(log: Path) -> list[tuple[float, int, int]]:
+    """(loop wall time s, steps, atoms at the end) of every ``run`` in a LAMMPS log."""
+    out = []
+    if log.exists():
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith("Loop time of"):
+                f = line.split()
+                try:
+                    out.append((float(f[3]), int(f[8]), int(f[11])))
+                except (IndexError, ValueError):
+                    pass
+    return out
 
 
 def _loop_time(log: Path) -> float:
