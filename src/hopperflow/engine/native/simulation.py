@@ -154,6 +154,9 @@ class Simulation:
         self.off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         self.nbr = j.copy() if len(j) else np.zeros(1, np.int64)
         self.hist = s.copy() if len(s) else np.zeros((1, 3))
+        if "forces" in extra and extra["forces"].shape == self.f.shape:
+            self.f[:] = extra["forces"]
+            self.tq[:] = extra["torques"]
         if "wall_hist" in extra and extra["wall_hist"].shape == self.whist.shape:
             self.whist[:] = extra["wall_hist"]
             self.wmask[:] = (1 << self.walls.shape[0]) - 1
@@ -278,7 +281,7 @@ class Simulation:
         p = self.particles()
         p.extra = {
             "pair_i": newidx[ii[keep]], "pair_j": newidx[jj[keep]], "pair_hist": hh[keep],
-            "wall_hist": self.whist[a].copy(),
+            "wall_hist": self.whist[a].copy(), "forces": self.f[a].copy(), "torques": self.tq[a].copy(),
         }
         return p
 
