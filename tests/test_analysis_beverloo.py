@@ -131,7 +131,7 @@ def test_measured_csv_missing_column(tmp_path):
 
 def test_shipped_measured_csv_and_powder_comparison():
     from pathlib import Path
-    rows = read_measured_flow(Path(__file__).resolve().parents[1] / "examples" / "measured_flow.csv")
+    rows = read_measured_flow(Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv")
     assert {r.label for r in rows} == {"20-75um", "32-75um"}
     cs = []
     for lab, q in (("20-75um", [100.0, 104.0, 96.0]), ("32-75um", [120.0])):

@@ -10,7 +10,7 @@ from scipy.stats import chi2
 from hopperflow import psd as P
 from hopperflow.scenario import PSD, Particles
 
-EX = Path(__file__).resolve().parents[1] / "examples"
+EX = Path(__import__("hopperflow").__file__).resolve().parent / "examples"
 
 
 def particles(file, diameter=0.01, scale="auto"):
