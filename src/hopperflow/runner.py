@@ -90,7 +90,7 @@ def summarize(s: Scenario, out: EngineOutput) -> dict:
     d_mean = float(np.mean(out.bed.diameters)) if len(out.bed) else s.particles.diameter
     D = s.hopper.outlet_diameter
     regime = classify_run(ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"],
-                          sample_interval=s.output.sample_interval)
+                          sample_interval=s.output.sample_interval, clog_window=s.protocol.clog_time)
     info = out.info
     el = info.get("wall_time_s", 0.0)
     phi = bed.packing_fraction
