@@ -126,79 +126,82 @@ def build_cells(x, alive, box_lo, inv_cell, dims):
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
-def _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, off, nbr, count_only, counts):
+def _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, scratch, counts):
+    """One sweep over the 27 surrounding cells: the neighbours j > i of each particle go into
+    its row of ``scratch`` (fixed capacity); counts[i] may exceed the capacity (overflow)."""
     n = x.shape[0]
+    cap = scratch.shape[1]
     for i in prange(n):
         if not alive[i]:
-            if count_only:
-                counts[i] = 0
+            counts[i] = 0
             continue
         ix, iy, iz = _cell_of(x[i, 0], x[i, 1], x[i, 2], box_lo, inv_cell, dims)
-        k = 0 if count_only else off[i]
         cnt = 0
+        xi = x[i, 0]
+        yi = x[i, 1]
+        zi = x[i, 2]
+        ri = rad[i] + skin
         for cz in range(max(iz - 1, 0), min(iz + 2, dims[2])):
             for cy in range(max(iy - 1, 0), min(iy + 2, dims[1])):
-                for cx in range(max(ix - 1, 0), min(ix + 2, dims[0])):
-                    c = (cz * dims[1] + cy) * dims[0] + cx
-                    for q in range(start[c], start[c + 1]):
-                        j = items[q]
-                        if j <= i:
-                            continue
-                        dx = x[i, 0] - x[j, 0]
-                        dy = x[i, 1] - x[j, 1]
-                        dz = x[i, 2] - x[j, 2]
-                        cut = rad[i] + rad[j] + skin
-                        if dx * dx + dy * dy + dz * dz < cut * cut:
-                            if count_only:
-                                cnt += 1
-                            else:
-                                nbr[k] = j
-                                k += 1
-        if count_only:
-            counts[i] = cnt
+                row = (cz * dims[1] + cy) * dims[0]
+                for q in range(start[row + max(ix - 1, 0)], start[row + min(ix + 2, dims[0])]):
+                    j = items[q]
+                    if j <= i:
+                        continue
+                    dx = xi - x[j, 0]
+                    dy = yi - x[j, 1]
+                    dz = zi - x[j, 2]
+                    cut = ri + rad[j]
+                    if dx * dx + dy * dy + dz * dz < cut * cut:
+                        if cnt < cap:
+                            scratch[i, cnt] = j
+                        cnt += 1
+        counts[i] = cnt
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
-def _sort_rows(off, nbr):
-    """Neighbours of each particle in increasing index order (deterministic, searchable)."""
-    n = off.shape[0] - 1
+def _compact(scratch, counts, off, nbr):
+    n = counts.shape[0]
     for i in prange(n):
         a = off[i]
-        b = off[i + 1]
-        if b - a > 1:
-            nbr[a:b] = np.sort(nbr[a:b])
+        for k in range(counts[i]):
+            nbr[a + k] = scratch[i, k]
 
 
 @njit(cache=True, error_model="numpy")
 def build_neighbors(x, rad, alive, skin, box_lo, inv_cell, dims):
-    """Half neighbour list (CSR) of pairs closer than r_i + r_j + skin: (off, nbr)."""
+    """Half neighbour list (CSR) of pairs closer than r_i + r_j + skin: (off, nbr).
+
+    Cells are swept in x-rows (the three cells of a row are contiguous in the cell-sorted item
+    array); rows of the list are in sweep order, which is deterministic."""
     n = x.shape[0]
     start, items = build_cells(x, alive, box_lo, inv_cell, dims)
     counts = np.zeros(n, np.int64)
+    cap = 16
+    while True:
+        scratch = np.empty((n, cap), np.int64)
+        _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, scratch, counts)
+        mx = 0
+        for i in range(n):
+            if counts[i] > mx:
+                mx = counts[i]
+        if mx <= cap:
+            break
+        cap = mx + 8  # overflow: grow and sweep again
     off = np.zeros(n + 1, np.int64)
-    dummy = np.zeros(1, np.int64)
-    _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, off, dummy, True, counts)
     for i in range(n):
         off[i + 1] = off[i] + counts[i]
     nbr = np.empty(max(off[n], 1), np.int64)
-    _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, off, nbr, False, counts)
-    _sort_rows(off, nbr)
+    _compact(scratch, counts, off, nbr)
     return off, nbr
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=True)
 def _find(nbr, a, b, j):
-    """Index of j in the sorted slice nbr[a:b], or −1 (binary search)."""
-    lo = a
-    hi = b
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if nbr[mid] < j:
-            lo = mid + 1
-        else:
-            hi = mid
-    if lo < b and nbr[lo] == j:
-        return lo
+    """Index of j in nbr[a:b] (a short row), or −1."""
+    for q in range(a, b):
+        if nbr[q] == j:
+            return q
     return -1
 
 
