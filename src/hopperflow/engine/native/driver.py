@@ -151,6 +151,26 @@ class _Run:
         overlap = sim.take_max_overlap()
         sim.check_health(overlap)
         series.add(t, sim.discharged_mass(), int(sim.in_hopper().sum()), sim.kinetic_energy(), overlap)
+        self._maybe_snapshot()
+
+    def _maybe_snapshot(self) -> None:
+        """Particle snapshots every ``output.snapshot_interval`` simulated seconds, as numbered
+        LAMMPS dump files (OVITO and ParaView open the numbered series as an animation)."""
+        every = self.s.output.snapshot_interval
+        if every is None:
+            return
+        sim = self.sim
+        k = int(np.floor((sim.time + self.fill_duration) / every + 1e-9))
+        if k <= getattr(self, "_last_snapshot", -1):
+            return
+        self._last_snapshot = k
+        d = self.out_dir / "snapshots"
+        d.mkdir(exist_ok=True)
+        from ...geometry import box_bounds
+        from ...io.particles import write_lammps_dump
+
+        write_lammps_dump(d / f"particles.{sim.steps:09d}.dump", sim.particles(), box_bounds(self.s.hopper),
+                          timestep=sim.steps, time=sim.time)
 
     def _report(self, t: float, t_end: float) -> None:
         el = self.wall_elapsed + (_time.perf_counter() - self._t0)
