@@ -157,7 +157,7 @@ class Protocol(_Section):
 
     timestep: float | Literal["auto"] = Field("auto", description="s, or 'auto'")
     force_timestep: bool = Field(False, description="accept a fixed timestep above the stable limit")
-    steps_per_contact: float = Field(40.0, ge=10.0, description="auto: Hertz contact time / dt")
+    steps_per_contact: float = Field(20.0, ge=10.0, description="auto: Hertz contact time / dt")
     fill_time: float = Field(10.0, ge=0, description="duration of the fill (insert + settle), s")
     settle_kinetic_energy: float | None = Field(
         None, gt=0, description="end the fill early below this kinetic energy per particle, J"

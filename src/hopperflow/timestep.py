@@ -1,6 +1,8 @@
 """Time-step selection (SPEC §4): Rayleigh time, Hertz contact time, ``auto`` and refusal.
 
-auto:   Δt = min(0.2 T_R, t_c / protocol.steps_per_contact)
+auto:   Δt = min(0.2 T_R, t_c / protocol.steps_per_contact), 20 steps per contact by default:
+        at Δt = t_c/20 a binary impact keeps its restitution within 0.5 % and its sampled peak
+        force within 4 % (measured with hopperflow.collide; docs/physics.md)
 limit:  Δt_max = min(0.4 T_R, t_c / 10); a fixed Δt above it is refused unless
         ``protocol.force_timestep`` is set.
 T_R is the Rayleigh time of the smallest sphere; t_c is the elastic Hertz contact duration of the
