@@ -65,18 +65,23 @@ def main() -> None:
     ap.add_argument("--laws", nargs="+", default=["hertz_history", "hertz_mindlin"])
     ap.add_argument("--ranks", nargs="+", type=int, default=None, help="LAMMPS rank counts (default 1 and all cores)")
     ap.add_argument("--threads", type=int, default=None, help="native threads (default: all cores)")
+    ap.add_argument("--repeat", type=int, default=1, help="measure each case this many times, keep the fastest "
+                    "(a shared machine's load only ever slows a run down)")
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args()
     cores = os.cpu_count() or 1
     ranks = a.ranks or sorted({1, cores})
     rows = []
     for law in a.laws:
-        nat = bench_native.measure(law, a.steps, a.threads)
+        best = lambda f: max((f() for _ in range(max(1, a.repeat))), key=lambda r: r["particle_steps_per_s"])  # noqa: E731
+        nat = best(lambda: bench_native.measure(law, a.steps, a.threads))
         nat["engine"] = f"native ({nat['threads']} threads)"
         rows.append(nat)
         for r in ranks:
-            rows.append(measure_lammps(law, a.steps, r))
-    print(f"machine: {platform.processor() or platform.machine()}, {cores} cores; {a.steps} steps")
+            rows.append(best(lambda: measure_lammps(law, a.steps, r)))
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"machine: {platform.processor() or platform.machine()}, {cores} cores; {a.steps} steps; "
+          f"best of {a.repeat}; load average at the end {load:.2f}")
     print(f"{'law':<14} {'engine':<22} {'N':>7} {'wall s':>8} {'particle-steps/s':>17} {'native / this':>13}")
     for law in a.laws:
         lr = [r for r in rows if r["law"] == law]
