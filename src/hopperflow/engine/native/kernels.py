@@ -323,17 +323,28 @@ def compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, 
             yi = x[i, 1]
             zi = x[i, 2]
             ri = rad[i]
+            mi = mass[i]
+            # i's force and torque accumulate in registers, j's go to the chunk buffer
+            fix = 0.0
+            fiy = 0.0
+            fiz = 0.0
+            tix = 0.0
+            tiy = 0.0
+            tiz = 0.0
             for k in range(off[i], off[i + 1]):
                 j = nbr[k]
                 dx = xi - x[j, 0]
                 dy = yi - x[j, 1]
                 dz = zi - x[j, 2]
-                rs = ri + rad[j]
+                rj = rad[j]
+                rs = ri + rj
                 d2 = dx * dx + dy * dy + dz * dz
                 if d2 >= rs * rs:
-                    hist[k, 0] = 0.0
-                    hist[k, 1] = 0.0
-                    hist[k, 2] = 0.0
+                    # not touching: forget the history (a load is cheaper than a store)
+                    if hist[k, 0] != 0.0 or hist[k, 1] != 0.0 or hist[k, 2] != 0.0:
+                        hist[k, 0] = 0.0
+                        hist[k, 1] = 0.0
+                        hist[k, 2] = 0.0
                     continue
                 dist = math.sqrt(d2)
                 inv = 1.0 / dist
@@ -341,9 +352,8 @@ def compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, 
                 ny = dy * inv
                 nz = dz * inv
                 delta = rs - dist
-                rj = rad[j]
                 r_eff = ri * rj / rs
-                m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
+                m_eff = mi * mass[j] / (mi + mass[j])
                 # contact-point relative velocity: v_i − v_j + n × (r_i ω_i + r_j ω_j)
                 wx = ri * w[i, 0] + rj * w[j, 0]
                 wy = ri * w[i, 1] + rj * w[j, 1]
@@ -361,21 +371,27 @@ def compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, 
                 cx = ny * ftz - nz * fty
                 cy = nz * ftx - nx * ftz
                 cz = nx * fty - ny * ftx
-                fbuf[c, i, 0] += fx
-                fbuf[c, i, 1] += fy
-                fbuf[c, i, 2] += fz
+                fix += fx
+                fiy += fy
+                fiz += fz
+                tix -= ri * cx
+                tiy -= ri * cy
+                tiz -= ri * cz
                 fbuf[c, j, 0] -= fx
                 fbuf[c, j, 1] -= fy
                 fbuf[c, j, 2] -= fz
-                tbuf[c, i, 0] -= ri * cx
-                tbuf[c, i, 1] -= ri * cy
-                tbuf[c, i, 2] -= ri * cz
                 tbuf[c, j, 0] -= rj * cx
                 tbuf[c, j, 1] -= rj * cy
                 tbuf[c, j, 2] -= rj * cz
                 o = delta / (2.0 * min(ri, rj))
                 if o > omax:
                     omax = o
+            fbuf[c, i, 0] += fix
+            fbuf[c, i, 1] += fiy
+            fbuf[c, i, 2] += fiz
+            tbuf[c, i, 0] += tix
+            tbuf[c, i, 1] += tiy
+            tbuf[c, i, 2] += tiz
         ovl[c] = max(ovl[c], omax)
 
 
