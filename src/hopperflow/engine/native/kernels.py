@@ -444,10 +444,24 @@ def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
     return fx, fy, fz, tx, ty, tz, omax
 
 
+@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
+def _half_kick(i, v, w, f, tq, mass, inv_inertia, dtf):
+    """v_i, ω_i advance by half a step under the current force and torque (nve/sphere)."""
+    im = dtf / mass[i]
+    ii = dtf * inv_inertia[i]
+    v[i, 0] += im * f[i, 0]
+    v[i, 1] += im * f[i, 1]
+    v[i, 2] += im * f[i, 2]
+    w[i, 0] += ii * tq[i, 0]
+    w[i, 1] += ii * tq[i, 1]
+    w[i, 2] += ii * tq[i, 2]
+
+
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
-def finish_forces(x, v, w, f, tq, rad, mass, alive, walls, wmask, whist, fbuf, tbuf, pw, gvec, dt, wovl):
+def finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, fbuf, tbuf, pw,
+                  gvec, dt, wovl):
     """f, tq ← Σ chunk buffers + wall contacts + gravity m·gvec (m/s², normally (0, 0, −g));
-    clears the buffers."""
+    clears the buffers; then the second half kick of velocity Verlet (v, ω by dt/2)."""
     n = x.shape[0]
     nchunk = fbuf.shape[0]
     for i in prange(n):
@@ -486,6 +500,8 @@ def finish_forces(x, v, w, f, tq, rad, mass, alive, walls, wmask, whist, fbuf, t
         tq[i, 0] = tx
         tq[i, 1] = ty
         tq[i, 2] = tz
+        if alive[i]:
+            _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
@@ -498,40 +514,16 @@ def initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_ski
     moved = 0
     for i in prange(n):
         if alive[i]:
-            im = dtf / mass[i]
-            ii = dtf * inv_inertia[i]
-            v[i, 0] += im * f[i, 0]
-            v[i, 1] += im * f[i, 1]
-            v[i, 2] += im * f[i, 2]
+            _half_kick(i, v, w, f, tq, mass, inv_inertia, dtf)
             x[i, 0] += dt * v[i, 0]
             x[i, 1] += dt * v[i, 1]
             x[i, 2] += dt * v[i, 2]
-            w[i, 0] += ii * tq[i, 0]
-            w[i, 1] += ii * tq[i, 1]
-            w[i, 2] += ii * tq[i, 2]
             dx = x[i, 0] - x0[i, 0]
             dy = x[i, 1] - x0[i, 1]
             dz = x[i, 2] - x0[i, 2]
             if dx * dx + dy * dy + dz * dz > lim2:
                 moved += 1
     return moved
-
-
-@njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
-def final_integrate(v, w, f, tq, mass, inv_inertia, alive, dt):
-    """Velocity Verlet, second half: v, ω by half a step with the new forces."""
-    n = v.shape[0]
-    dtf = 0.5 * dt
-    for i in prange(n):
-        if alive[i]:
-            im = dtf / mass[i]
-            ii = dtf * inv_inertia[i]
-            v[i, 0] += im * f[i, 0]
-            v[i, 1] += im * f[i, 1]
-            v[i, 2] += im * f[i, 2]
-            w[i, 0] += ii * tq[i, 0]
-            w[i, 1] += ii * tq[i, 1]
-            w[i, 2] += ii * tq[i, 2]
 
 
 @njit(cache=True, error_model="numpy")
@@ -552,6 +544,6 @@ def run_steps(nsteps, dt, gvec, x, v, w, f, tq, rad, mass, inv_inertia, alive, x
             lost += l
             nreb += 1
         compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, pp, dt, ovl)
-        finish_forces(x, v, w, f, tq, rad, mass, alive, walls, wmask, whist, fbuf, tbuf, pw, gvec, dt, wovl)
-        final_integrate(v, w, f, tq, mass, inv_inertia, alive, dt)
+        finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, fbuf, tbuf, pw,
+                      gvec, dt, wovl)
     return off, nbr, hist, chunks, nreb, lost
