@@ -13,7 +13,7 @@ import numba
 import numpy as np
 
 from ... import materials as mat
-from ...geometry import box_bounds, build_walls, wall_radius_at
+from ...geometry import box_bounds, build_walls, profile_points
 from ...io.particles import ParticleSet
 from ...psd import diameter_bounds
 from ...scenario import Scenario
@@ -253,7 +253,8 @@ class Simulation:
         if a.any():
             z = self.x[a, 2]
             rho = np.hypot(self.x[a, 0], self.x[a, 1])
-            rw = np.array([wall_radius_at(h, zz) for zz in np.clip(z, h.z_exit, h.cylinder_height)])
+            prof = np.array(profile_points(h))
+            rw = np.interp(z, prof[:, 1], prof[:, 0])  # the wall radius r(z), piecewise linear
             out = rho > rw + 0.5 * self.rad[a] * 2.0
             if out.any():
                 raise SimulationError(
