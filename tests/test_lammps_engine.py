@@ -25,6 +25,7 @@ pytestmark = [
 from hopperflow.analysis.regime import classify_run  # noqa: E402
 from hopperflow.engine import lammps  # noqa: E402
 from hopperflow.engine.lammps.runner import LammpsError, find_lammps, last_error, run_lammps  # noqa: E402
+from hopperflow.io.particles import ParticleSet  # noqa: E402
 from hopperflow.scenario import load_scenario  # noqa: E402
 
 SMALL = ["particles.count=700", "protocol.fill_time=1.5", "protocol.run_time=4.0", "protocol.clog_time=1.0"]
@@ -81,7 +82,10 @@ def test_discharge_parity_with_native(tmp_path, law):
     s = load_scenario("quick", SMALL + [f"contact.law={law}"])
     filled = driver.run(load_scenario("quick", SMALL + [f"contact.law={law}", "protocol.run_time=0.05"]),
                         tmp_path / "fill")
-    bed = filled.bed
+    # the identical initial state for both: LAMMPS cannot read contact histories, so the native
+    # run starts from the same bed without them (with them its Q is ~2 % lower here)
+    b = filled.bed
+    bed = ParticleSet(b.positions, b.diameters, b.densities, b.velocities, b.omegas)
     nat = driver.run(s, tmp_path / "native", bed=bed)
     lam = lammps.run(load_scenario("quick", SMALL + [f"contact.law={law}", "engine.name=lammps"]),
                      tmp_path / "lammps", bed=bed)
