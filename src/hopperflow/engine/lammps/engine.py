@@ -127,7 +127,18 @@ def _loop_time(log: Path) -> float:
 
 class _Progress:
     def __init__(self, progress, wd: Path, info: D.DeckInfo, s: Scenario):
+        import time
+
         self.progress, self.wd, self.info, self.s = progress, wd, info, s
+        self.t0 = time.perf_counter()
+
+    def _rate(self) -> float:
+        import time
+
+        el = time.perf_counter() - self.t0
+        ps = (_particle_steps(self.wd / "fill_timeseries.txt", self.info.sample_steps)
+              + _particle_steps(self.wd / "timeseries.txt", self.info.sample_steps))
+        return ps / el if el > 0 else 0.0
 
     def __call__(self) -> None:
         if self.progress is None:
@@ -142,7 +153,8 @@ class _Progress:
                     t = float(last[0])
                 except (IndexError, ValueError, OSError):
                     continue
-                self.progress.update(phase=phase, time=t + off, end=end, particles=int(float(last[2])), rate=0.0)
+                self.progress.update(phase=phase, time=t + off, end=end, particles=int(float(last[2])),
+                                     rate=self._rate())
                 return
 
 
