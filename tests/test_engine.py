@@ -100,6 +100,10 @@ def test_interrupted_run_resumes_bit_for_bit(tiny_run, tmp_path, after):
     assert not (tmp_path / "summary.json").exists()
     run_scenario(s, tmp_path)
     assert (tmp_path / "timeseries.csv").read_text() == (out / "timeseries.csv").read_text()
+    # the saved bed keeps its contact histories through the interruption
+    a, b = load_bed(out / "bed.npz"), load_bed(tmp_path / "bed.npz")
+    assert sorted(a.extra) == sorted(b.extra) and len(a.extra["pair_hist"]) > 0
+    np.testing.assert_array_equal(a.extra["pair_hist"], b.extra["pair_hist"])
 
 
 def test_discharge_from_saved_bed_is_identical(tiny_run, tmp_path):

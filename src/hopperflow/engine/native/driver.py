@@ -78,6 +78,8 @@ class _Run:
             arrays["bed_omegas"] = self.bed.omegas
             arrays["bed_diameters"] = self.bed.diameters
             arrays["bed_densities"] = self.bed.densities
+            for k, v in self.bed.extra.items():  # the bed's contact histories and forces
+                arrays[f"bedextra_{k}"] = np.asarray(v)
         path = self.out_dir / CHECKPOINT
         tmp = self.out_dir / (CHECKPOINT + ".tmp.npz")
         np.savez(tmp, **arrays)
@@ -100,6 +102,7 @@ class _Run:
             if "bed_positions" in z.files:
                 self.bed = ParticleSet(z["bed_positions"], z["bed_diameters"], z["bed_densities"],
                                        z["bed_velocities"], z["bed_omegas"])
+                self.bed.extra = {k[len("bedextra_"):]: z[k] for k in z.files if k.startswith("bedextra_")}
         self.phase = meta["phase"]
         self.requested = meta["requested"]
         self.last_wave_time = meta["last_wave_time"]
