@@ -168,7 +168,7 @@ class Protocol(_Section):
     stop_when_empty: bool = True
     clog_time: float | None = Field(None, gt=0, description="stop when nothing is discharged for this long, s")
     seed: int = Field(12345, ge=0)
-    max_overlap_ratio: float = Field(0.2, gt=0.0, le=1.0, description="abort above this overlap / d")
+    max_overlap_ratio: float = Field(0.35, gt=0.0, le=1.0, description="abort above this overlap / d")
 
     @field_validator("timestep")
     @classmethod

@@ -59,11 +59,13 @@ INSERT_PACKING = 0.6  # packing fraction assumed for the "fits in the hopper" es
 #   native: order of magnitude for the numba CPU engine on a 2-core machine (estimate);
 #   gpu:    typical single-GPU DEM throughput of ~3e7 (estimate; the gpu engine is not built yet);
 #   lammps: LAMMPS granular ~4e5 particle-steps/s per MPI rank (estimate), × engine.ranks.
-THROUGHPUT_PARTICLE_STEPS_PER_S = {"native": 1.5e6, "gpu": 3.0e7, "lammps": 4.0e5}
+THROUGHPUT_PARTICLE_STEPS_PER_S = {"native": 7.5e6, "gpu": 3.0e7, "lammps": 2.6e6}
 THROUGHPUT_SOURCE = {
-    "native": "provisional estimate (2 CPU cores), not yet measured",
+    "native": "measured: benchmarks/bench_native.py, hertz_history, 24 000 spheres discharging, "
+              "2 cores (docs/benchmarks.md)",
     "gpu": "provisional estimate (one GPU), not measured: the gpu engine is not built yet",
-    "lammps": "provisional estimate per MPI rank, not measured",
+    "lammps": "measured per MPI rank: benchmarks/bench_lammps.py, 1 rank, hertz_history, "
+              "24 000 spheres (docs/lammps.md; measured on a loaded machine, a lower bound)",
 }
 
 

@@ -340,11 +340,9 @@ def compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, 
                 rs = ri + rj
                 d2 = dx * dx + dy * dy + dz * dz
                 if d2 >= rs * rs:
-                    # not touching: forget the history (a load is cheaper than a store)
-                    if hist[k, 0] != 0.0 or hist[k, 1] != 0.0 or hist[k, 2] != 0.0:
-                        hist[k, 0] = 0.0
-                        hist[k, 1] = 0.0
-                        hist[k, 2] = 0.0
+                    hist[k, 0] = 0.0  # not touching: the contact's history ends
+                    hist[k, 1] = 0.0
+                    hist[k, 2] = 0.0
                     continue
                 dist = math.sqrt(d2)
                 inv = 1.0 / dist
@@ -420,6 +418,16 @@ def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
             whist[i, e, 2] = 0.0
             continue
         delta = -gap
+        # concave curvature of the pipe, cone and cylinder, to first order as LAMMPS's region
+        # walls do: R* = r · 2ρ/(2ρ − r), ρ the wall radius at the contact point (docs/physics.md)
+        r_eff = ri
+        if walls[e, W_TYPE] == SEGMENT:
+            rho = math.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])
+            if rho > 1e-300:
+                nr = (nx * x[i, 0] + ny * x[i, 1]) / rho
+                if nr < -1e-12:
+                    rho_c = rho - (gap + ri) * nr
+                    r_eff = ri * 2.0 * rho_c / (2.0 * rho_c - ri)
         wx = ri * w[i, 0]
         wy = ri * w[i, 1]
         wz = ri * w[i, 2]
@@ -427,7 +435,7 @@ def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
         vy = v[i, 1] + (nz * wx - nx * wz)
         vz = v[i, 2] + (nx * wy - ny * wx)
         cfx, cfy, cfz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-            law, pw[1], pw[2], pw[3], pw[4], pw[5], pw[6], pw[7], nx, ny, nz, delta, ri, mass[i],
+            law, pw[1], pw[2], pw[3], pw[4], pw[5], pw[6], pw[7], nx, ny, nz, delta, r_eff, mass[i],
             vx, vy, vz, whist[i, e, 0], whist[i, e, 1], whist[i, e, 2], dt)
         whist[i, e, 0] = sx
         whist[i, e, 1] = sy
