@@ -21,7 +21,7 @@ def fake_case(d: Path, ratio: float, steady: bool, rng, psd=None, seed=1):
                                 "hopper.cylinder_radius=3.0", f"protocol.seed={seed}"])
     if psd:
         from hopperflow.scenario import PSD
-        s.particles.psd = PSD(kind="sieve", file=str(ROOT / "examples" / psd), label=psd)
+        s.particles.psd = PSD(kind="sieve", file=str(Path(__import__("hopperflow").__file__).resolve().parent / "examples" / psd), label=psd)
     s.write(d / "scenario.toml")
     dt = 0.05
     t = np.arange(1, 401) * dt
@@ -56,7 +56,7 @@ def test_report_from_synthetic_study(tmp_path):
                       "psd_mean_diameter_raw_m": 40e-6, "scenario": s.to_dict()})
     cases.append({"name": "Dd12.5", "kind": "series", "diameter_ratio": 12.5, "scenario": cases[0]["scenario"]})
     (tmp_path / "manifest.json").write_text(json.dumps(
-        {"name": "synthetic", "measured": str(ROOT / "examples" / "measured_flow.csv"), "cases": cases}))
+        {"name": "synthetic", "measured": str(Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv"), "cases": cases}))
     html, md = write_report(tmp_path)
     text = md.read_text()
     for fig in ("snapshot.png", "psd.png", "flow_rate_cases.png", "beverloo.png", "bed_height.png", "powders.png"):

@@ -120,7 +120,7 @@ def test_changed_definition_is_refused(tmp_path):
 def tiny_study(tmp_path_factory):
     """A real 4-case study (steady, a clog, and two PSD seeds) run with --jobs 2."""
     d = tmp_path_factory.mktemp("tiny")
-    clog = (f'measured = "{ROOT / "examples" / "measured_flow.csv"}"\n'
+    clog = (f'measured = "{Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv"}"\n'
             '[[case]]\nname = "clog"\nset = { "particles.diameter" = 0.28, "protocol.clog_time" = 0.4, '
             '"protocol.run_time" = 3.0 }\n'
             '[[psd]]\nlabel = "20-75um"\nfile = "psd_20-75um.csv"\ndiameter_ratio = 7\nseeds = [1, 2]\n')
