@@ -170,18 +170,11 @@ class Protocol(_Section):
     seed: int = Field(12345, ge=0)
     max_overlap_ratio: float = Field(0.35, gt=0.0, le=1.0, description="abort above this overlap / d")
 
-    @field_validator("timestep")
+    @field_validator("timestep", "insertion_interval")
     @classmethod
-    def _positive_dt(cls, v):
+    def _positive_or_auto(cls, v, info):
         if isinstance(v, float) and v <= 0:
-            raise ValueError(f"protocol.timestep = {v:g} must be > 0 s or 'auto'")
-        return v
-
-    @field_validator("insertion_interval")
-    @classmethod
-    def _positive_ins(cls, v):
-        if isinstance(v, float) and v <= 0:
-            raise ValueError(f"protocol.insertion_interval = {v:g} must be > 0 s or 'auto'")
+            raise ValueError(f"protocol.{info.field_name} = {v:g} must be > 0 s or 'auto'")
         return v
 
 
@@ -291,18 +284,27 @@ def parse_override(item: str) -> tuple[list[str], Any]:
     return path, value
 
 
+def set_dotted(data: dict[str, Any], path: list[str], value: Any) -> None:
+    """data[path[0]][path[1]]... = value, creating sections; ValueError names a path element
+    that is a value, not a section."""
+    node = data
+    for p in path[:-1]:
+        child = node.get(p)
+        if child is None:
+            child = node[p] = {}
+        if not isinstance(child, dict):
+            raise ValueError(f"'{p}' is a value, not a section")
+        node = child
+    node[path[-1]] = value
+
+
 def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...]) -> dict[str, Any]:
     for item in overrides:
         path, value = parse_override(item)
-        node = data
-        for p in path[:-1]:
-            child = node.get(p)
-            if child is None:
-                child = node[p] = {}
-            if not isinstance(child, dict):
-                raise ScenarioError(f"--set {item!r}: '{p}' is a value, not a section")
-            node = child
-        node[path[-1]] = value
+        try:
+            set_dotted(data, path, value)
+        except ValueError as err:
+            raise ScenarioError(f"--set {item!r}: {err}") from None
     return data
 
 

@@ -119,16 +119,12 @@ def _where(source: str, text: str, key: str) -> str:
 
 
 def _set_dotted(data: dict, key: str, value: Any, source: str) -> None:
-    parts = [p for p in key.split(".") if p]
-    node = data
-    for p in parts[:-1]:
-        child = node.get(p)
-        if child is None:
-            child = node[p] = {}
-        if not isinstance(child, dict):
-            raise StudyError(f"{source}: override '{key}': '{p}' is a value, not a section")
-        node = child
-    node[parts[-1]] = value
+    from .scenario import set_dotted
+
+    try:
+        set_dotted(data, [p for p in key.split(".") if p], value)
+    except ValueError as err:
+        raise StudyError(f"{source}: override '{key}': {err}") from None
 
 
 def _apply(data: dict, overrides, source: str) -> dict:
