@@ -158,20 +158,6 @@ def total_volume(h: Hopper) -> float:
     return volume_below(h, h.cylinder_height)
 
 
-def height_for_volume(h: Hopper, volume: float) -> float:
-    """Inverse of :func:`volume_below`: the height z whose hopper volume is ``volume`` (m)."""
-    lo, hi = h.z_exit, h.cylinder_height
-    if volume >= total_volume(h):
-        return hi
-    for _ in range(80):
-        mid = 0.5 * (lo + hi)
-        if volume_below(h, mid) < volume:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
-
-
 def box_bounds(h: Hopper) -> np.ndarray:
     """Domain box [[xlo, xhi], [ylo, yhi], [zlo, zhi]] (m); particles leaving it are removed."""
     m, R = h.box_margin, h.cylinder_radius

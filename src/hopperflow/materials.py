@@ -17,9 +17,6 @@ LAW_HERTZ_HISTORY = 0
 LAW_HERTZ_MINDLIN = 1
 LAW_IDS = {"hertz_history": LAW_HERTZ_HISTORY, "hertz_mindlin": LAW_HERTZ_MINDLIN}
 
-# Number of floats in a packed law-parameter vector (see LawParameters.pack).
-N_LAW_PARAMS = 8
-
 
 def effective_modulus(E1: float, nu1: float, E2: float = math.inf, nu2: float = 0.0) -> float:
     """E* from 1/E* = (1 − ν1²)/E1 + (1 − ν2²)/E2 (Pa). E2 = inf is a rigid body."""

@@ -34,14 +34,6 @@ class TimeSeries:
         a = np.array(self.rows, dtype=float).reshape(-1, len(TIMESERIES_COLUMNS))
         return {name: a[:, k].copy() for k, name in enumerate(TIMESERIES_COLUMNS)}
 
-    @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray]) -> "TimeSeries":
-        ts = cls()
-        if arrays and len(arrays.get("time_s", [])):
-            ts.rows = [tuple(float(arrays[c][i]) for c in TIMESERIES_COLUMNS)
-                       for i in range(len(arrays["time_s"]))]
-        return ts
-
 
 @dataclass
 class BedMeasurement:

@@ -532,6 +532,16 @@ class StudyOutcome:
     elapsed_s: float
 
 
+def _record(c, r: dict, done: list, failed: dict, console, n_done: int) -> int:
+    """Book one finished case (ok or failed); returns the new count of finished cases."""
+    if r["ok"]:
+        done.append(c.name)
+        return n_done + 1
+    failed[c.name] = r["error"]
+    console.print(f"[red]case {c.name} failed:[/red] {r['error']}")
+    return n_done
+
+
 def run_study(study: Study, out: str | Path, *, jobs: int = 1, console=None, show_progress: bool = True) -> StudyOutcome:
     """Run every unfinished case of ``study`` into ``out`` (see the module docstring)."""
     from rich.console import Console
@@ -583,12 +593,7 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, console=None, sho
 
                 progress.update(task, description=f"running {c.name}")
                 r = run_case(c.scenario, str(out / "cases" / c.name), threads, _CaseProgress(cb))
-                if r["ok"]:
-                    done.append(c.name)
-                    n_done += 1
-                else:
-                    failed[c.name] = r["error"]
-                    console.print(f"[red]case {c.name} failed:[/red] {r['error']}")
+                n_done = _record(c, r, done, failed, console, n_done)
                 progress.update(task, completed=base_done + costs[c.name],
                                 cases=f"{n_done}/{len(study.cases)} cases")
         else:
@@ -605,12 +610,7 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, console=None, sho
                         r = f.result()
                     except Exception as err:  # a crashed worker process
                         r = {"ok": False, "error": f"{type(err).__name__}: {err}"}
-                    if r["ok"]:
-                        done.append(c.name)
-                        n_done += 1
-                    else:
-                        failed[c.name] = r["error"]
-                        console.print(f"[red]case {c.name} failed:[/red] {r['error']}")
+                    n_done = _record(c, r, done, failed, console, n_done)
                     left = [x.name for x in todo if x.name not in done and x.name not in failed]
                     progress.update(task, advance=costs[c.name], cases=f"{n_done}/{len(study.cases)} cases",
                                     description=f"running {', '.join(left[:jobs])}" if left else "done")
