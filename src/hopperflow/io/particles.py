@@ -43,6 +43,12 @@ class ParticleSet:
     def masses(self) -> np.ndarray:
         return self.densities * np.pi / 6.0 * self.diameters**3
 
+    def select(self, mask: np.ndarray) -> "ParticleSet":
+        return ParticleSet(
+            self.positions[mask], self.diameters[mask], self.densities[mask],
+            self.velocities[mask], self.omegas[mask],
+        )
+
 
 # --------------------------------------------------------------------------- bed files (npz)
 
