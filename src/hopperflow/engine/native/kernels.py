@@ -298,7 +298,7 @@ def kill_escaped(x, alive, box_lo, box_hi):
 def rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls, skin, box_lo, box_hi,
             inv_cell, dims, nchunk, perm):
     """Full neighbour/wall rebuild with history carried over; returns (off, nbr, hist, chunks, lost)."""
-    b, lost = kill_escaped(x, alive, box_lo, box_hi)
+    _, lost = kill_escaped(x, alive, box_lo, box_hi)  # leaving through the bottom is discharge
     noff, nnbr = build_neighbors(x, rad, alive, skin, box_lo, inv_cell, dims)
     nhist = transfer_history(noff, nnbr, off, nbr, hist, perm)
     wall_candidates(x, rad, alive, walls, skin, wmask, whist)

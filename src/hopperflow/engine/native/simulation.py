@@ -263,8 +263,9 @@ class Simulation:
                     f"or the walls too soft"
                 )
 
-    def particles(self, only_in_box: bool = True) -> ParticleSet:
-        a = self.alive == 1 if only_in_box else slice(None)
+    def particles(self) -> ParticleSet:
+        """The spheres still in the domain box."""
+        a = self.alive == 1
         return ParticleSet(self.x[a].copy(), 2 * self.rad[a], self.density[a].copy(),
                            self.v[a].copy(), self.w[a].copy())
 
