@@ -106,3 +106,38 @@ def test_outlet_edge_rim_contact():
     assert hits == [e_rim]
     ok, gap, nx, ny, nz = K.wall_gap(ws.elements, e_rim, x, 0.0, z, 0.05)
     assert gap == pytest.approx(-0.01)
+
+
+def _forces_with_chunks(sim, nchunk, hist, v, w):
+    """One pair + completion pass with the list split into ``nchunk`` chunks: (f, tq, hist,
+    fbuf, tbuf) after it."""
+    n = sim.n
+    f, tq = np.zeros((n, 3)), np.zeros((n, 3))
+    fbuf, tbuf = np.zeros((nchunk, n, 3)), np.zeros((nchunk, n, 3))
+    spill_hi = np.zeros(nchunk, np.int64)
+    chunks = K.balance_chunks(sim.off, nchunk)
+    h = hist.copy()
+    v, w = v.copy(), w.copy()
+    K.compute_pair_forces(sim.x, v, w, f, tq, sim.rad, sim.mass, sim.off, sim.nbr, h, chunks, fbuf, tbuf,
+                          spill_hi, sim.pp, sim.dt, np.zeros(nchunk))
+    K.finish_forces(sim.x, v, w, f, tq, sim.rad, sim.mass, sim.inv_inertia, sim.alive, sim.walls, sim.wmask,
+                    sim.whist.copy(), fbuf, tbuf, spill_hi, chunks, sim.pw, sim.gvec, sim.dt, np.zeros(n))
+    return f, tq, h, fbuf, tbuf
+
+
+def test_forces_do_not_depend_on_the_chunking():
+    """Chunk c accumulates its own particles in place and spills the reactions on later ones;
+    any number of chunks must give the same forces, torques and histories (to round-off), and
+    leave the spill buffers clean."""
+    sim = _random_gas(poly=True)
+    rng = np.random.default_rng(3)
+    v, w = rng.normal(size=(sim.n, 3)), rng.normal(scale=10.0, size=(sim.n, 3))
+    hist = rng.normal(scale=1e-4, size=sim.hist.shape)
+    f1, t1, h1, _, _ = _forces_with_chunks(sim, 1, hist, v, w)
+    assert np.abs(f1).max() > 0 and np.abs(t1).max() > 0
+    for nchunk in (2, 5, 13):
+        f, t, h, fbuf, tbuf = _forces_with_chunks(sim, nchunk, hist, v, w)
+        np.testing.assert_allclose(f, f1, rtol=0, atol=1e-11 * np.abs(f1).max())
+        np.testing.assert_allclose(t, t1, rtol=0, atol=1e-11 * np.abs(t1).max())
+        np.testing.assert_array_equal(h, h1)
+        assert not fbuf.any() and not tbuf.any()

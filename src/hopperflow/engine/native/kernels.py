@@ -12,12 +12,17 @@ All parameters arrive as arguments (numba freezes globals as constants). Array s
                  stored as seen from the lower index i (the other side sees −hist)
   walls          (n_walls, N_WALL_COLS) wall elements (geometry.py); wmask (N,) int64 bit mask of
                  the elements within reach at the last build; whist (N, n_walls, 3) wall histories
-  fbuf, tbuf     (n_chunks, N, 3) per-thread force / torque accumulators (no atomics needed)
+  fbuf, tbuf     (n_chunks, N, 3) per-thread spill buffers of force / torque: chunk c adds the
+                 reactions on particles beyond its own range there (no atomics needed)
+  spill_hi       (n_chunks,) int64: 1 + the highest particle index chunk c spilled to (or 0)
   chunks         (n_chunks + 1,) particle-index bounds of the chunks, balanced by pair count
   pp, pw         packed law parameters particle–particle / particle–wall (materials.LawParameters)
 
-The half list with per-chunk buffers computes each contact once and keeps Newton's third law
-exact (the j side receives exactly −F).
+The half list computes each contact once and keeps Newton's third law exact (the j side receives
+exactly −F). Chunk c owns particles [chunks[c], chunks[c+1]): it zeroes and accumulates their
+forces in f, tq directly; since j > i, only reactions on particles past its range go to its
+spill buffer, and finish_forces adds the spilled part (a band of a few cell layers at each chunk
+boundary) instead of reducing whole per-thread copies of the force arrays.
 """
 
 from __future__ import annotations
@@ -319,9 +324,11 @@ def rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls, skin, box_lo
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
-def compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, pp, dt, ovl):
-    """Accumulate all particle–particle contact forces into the per-chunk buffers; updates the
-    pair histories; ovl[c] = largest overlap / min(d_i, d_j) seen by chunk c."""
+def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, spill_hi, pp, dt,
+                        ovl):
+    """f, tq ← all particle–particle contact forces and torques (reactions past a chunk's own
+    range go to its spill buffer, see the module docstring); updates the pair histories;
+    ovl[c] = largest overlap / min(d_i, d_j) seen by chunk c."""
     nchunk = chunks.shape[0] - 1
     law = int(pp[0])
     for c0 in prange(nchunk):
@@ -329,7 +336,17 @@ def compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, 
         # (≈ 10 % of this loop, same results bit for bit)
         c = np.uint64(c0)
         omax = 0.0
-        for i in range(np.uint64(chunks[c]), np.uint64(chunks[c + 1])):
+        lo = np.uint64(chunks[c])
+        hi = np.uint64(chunks[c + 1])
+        top = np.uint64(0)
+        for i in range(lo, hi):
+            f[i, 0] = 0.0
+            f[i, 1] = 0.0
+            f[i, 2] = 0.0
+            tq[i, 0] = 0.0
+            tq[i, 1] = 0.0
+            tq[i, 2] = 0.0
+        for i in range(lo, hi):
             xi = x[i, 0]
             yi = x[i, 1]
             zi = x[i, 2]
@@ -386,21 +403,31 @@ def compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, 
                 tix -= ri * cx
                 tiy -= ri * cy
                 tiz -= ri * cz
-                fbuf[c, j, 0] -= fx
-                fbuf[c, j, 1] -= fy
-                fbuf[c, j, 2] -= fz
-                tbuf[c, j, 0] -= rj * cx
-                tbuf[c, j, 1] -= rj * cy
-                tbuf[c, j, 2] -= rj * cz
+                if j < hi:
+                    f[j, 0] -= fx
+                    f[j, 1] -= fy
+                    f[j, 2] -= fz
+                    tq[j, 0] -= rj * cx
+                    tq[j, 1] -= rj * cy
+                    tq[j, 2] -= rj * cz
+                else:
+                    fbuf[c, j, 0] -= fx
+                    fbuf[c, j, 1] -= fy
+                    fbuf[c, j, 2] -= fz
+                    tbuf[c, j, 0] -= rj * cx
+                    tbuf[c, j, 1] -= rj * cy
+                    tbuf[c, j, 2] -= rj * cz
+                    top = max(top, j + np.uint64(1))
                 o = delta / (2.0 * min(ri, rj))
                 if o > omax:
                     omax = o
-            fbuf[c, i, 0] += fix
-            fbuf[c, i, 1] += fiy
-            fbuf[c, i, 2] += fiz
-            tbuf[c, i, 0] += tix
-            tbuf[c, i, 1] += tiy
-            tbuf[c, i, 2] += tiz
+            f[i, 0] += fix
+            f[i, 1] += fiy
+            f[i, 2] += fiz
+            tq[i, 0] += tix
+            tq[i, 1] += tiy
+            tq[i, 2] += tiz
+        spill_hi[c] = top
         ovl[c] = max(ovl[c], omax)
 
 
@@ -477,33 +504,35 @@ def _half_kick(i, v, w, f, tq, mass, inv_inertia, dtf):
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
-def finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, fbuf, tbuf, pw,
-                  gvec, dt, wovl):
-    """f, tq ← Σ chunk buffers + wall contacts + gravity m·gvec (m/s², normally (0, 0, −g));
-    clears the buffers; then the second half kick of velocity Verlet (v, ω by dt/2)."""
+def finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, fbuf, tbuf, spill_hi,
+                  chunks, pw, gvec, dt, wovl):
+    """f, tq (pair part, from compute_pair_forces) += the chunks' spilled reactions (then cleared)
+    + wall contacts + gravity m·gvec (m/s², normally (0, 0, −g)); then the second half kick of
+    velocity Verlet (v, ω by dt/2)."""
     n = x.shape[0]
     nchunk = fbuf.shape[0]
     for i0 in prange(n):
         i = np.uint64(i0)  # unsigned: no wraparound code at each access (see compute_pair_forces)
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
-        tx = 0.0
-        ty = 0.0
-        tz = 0.0
+        fx = f[i, 0]
+        fy = f[i, 1]
+        fz = f[i, 2]
+        tx = tq[i, 0]
+        ty = tq[i, 1]
+        tz = tq[i, 2]
         for c in range(nchunk):
-            fx += fbuf[c, i, 0]
-            fy += fbuf[c, i, 1]
-            fz += fbuf[c, i, 2]
-            tx += tbuf[c, i, 0]
-            ty += tbuf[c, i, 1]
-            tz += tbuf[c, i, 2]
-            fbuf[c, i, 0] = 0.0
-            fbuf[c, i, 1] = 0.0
-            fbuf[c, i, 2] = 0.0
-            tbuf[c, i, 0] = 0.0
-            tbuf[c, i, 1] = 0.0
-            tbuf[c, i, 2] = 0.0
+            if np.uint64(chunks[c + 1]) <= i and i < np.uint64(spill_hi[c]):
+                fx += fbuf[c, i, 0]
+                fy += fbuf[c, i, 1]
+                fz += fbuf[c, i, 2]
+                tx += tbuf[c, i, 0]
+                ty += tbuf[c, i, 1]
+                tz += tbuf[c, i, 2]
+                fbuf[c, i, 0] = 0.0
+                fbuf[c, i, 1] = 0.0
+                fbuf[c, i, 2] = 0.0
+                tbuf[c, i, 0] = 0.0
+                tbuf[c, i, 1] = 0.0
+                tbuf[c, i, 2] = 0.0
         if alive[i]:
             wfx, wfy, wfz, wtx, wty, wtz, o = _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt)
             fx += wfx + mass[i] * gvec[0]
@@ -549,7 +578,7 @@ def initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_ski
 
 @njit(cache=True, error_model="numpy")
 def run_steps(nsteps, dt, gvec, x, v, w, f, tq, rad, mass, inv_inertia, alive, x0,
-              off, nbr, hist, chunks, wmask, whist, walls, fbuf, tbuf, pp, pw,
+              off, nbr, hist, chunks, wmask, whist, walls, fbuf, tbuf, spill_hi, pp, pw,
               skin, box_lo, box_hi, inv_cell, dims, ovl, wovl, ident):
     """Advance ``nsteps`` velocity-Verlet steps, rebuilding the lists when a particle has moved
     more than skin/2. Returns the (possibly new) list arrays, the rebuild count and the number
@@ -564,7 +593,8 @@ def run_steps(nsteps, dt, gvec, x, v, w, f, tq, rad, mass, inv_inertia, alive, x
                                                 fbuf.shape[0], ident)
             lost += l
             nreb += 1
-        compute_pair_forces(x, v, w, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, pp, dt, ovl)
-        finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, fbuf, tbuf, pw,
-                      gvec, dt, wovl)
+        compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, spill_hi, pp, dt,
+                            ovl)
+        finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, fbuf, tbuf,
+                      spill_hi, chunks, pw, gvec, dt, wovl)
     return off, nbr, hist, chunks, nreb, lost

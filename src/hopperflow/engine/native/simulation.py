@@ -105,6 +105,7 @@ class Simulation:
         self.whist = np.zeros((n, nw, 3))
         self.fbuf = np.zeros((self.nchunk, n, 3))
         self.tbuf = np.zeros((self.nchunk, n, 3))
+        self.spill_hi = np.zeros(self.nchunk, np.int64)
         self.ovl = np.zeros(self.nchunk)
         self.wovl = np.zeros(n)
 
@@ -197,7 +198,7 @@ class Simulation:
         out = K.run_steps(
             nsteps, self.dt, self.gvec, self.x, self.v, self.w, self.f, self.tq, self.rad, self.mass,
             self.inv_inertia, self.alive, self.x0, self.off, self.nbr, self.hist, self.chunks,
-            self.wmask, self.whist, self.walls, self.fbuf, self.tbuf, self.pp, self.pw, self.skin,
+            self.wmask, self.whist, self.walls, self.fbuf, self.tbuf, self.spill_hi, self.pp, self.pw, self.skin,
             self.box_lo, self.box_hi, self.inv_cell, self.dims, self.ovl, self.wovl, ident,
         )
         self.off, self.nbr, self.hist, self.chunks, nreb, lost = out
