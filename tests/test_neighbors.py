@@ -121,7 +121,8 @@ def _forces_with_chunks(sim, nchunk, hist, v, w):
     K.compute_pair_forces(sim.x, v, w, f, tq, sim.rad, sim.mass, sim.off, sim.nbr, h, chunks, fbuf, tbuf,
                           spill_hi, sim.pp, sim.dt, np.zeros(nchunk))
     K.finish_forces(sim.x, v, w, f, tq, sim.rad, sim.mass, sim.inv_inertia, sim.alive, sim.walls, sim.wmask,
-                    sim.whist.copy(), fbuf, tbuf, spill_hi, chunks, sim.pw, sim.gvec, sim.dt, np.zeros(n))
+                    sim.whist.copy(), fbuf, tbuf, spill_hi, chunks, sim.pw, sim.gvec, sim.dt, np.zeros(n), False,
+                    sim.x0, 0.5 * sim.skin)
     return f, tq, h, fbuf, tbuf
 
 

@@ -503,14 +503,30 @@ def _half_kick(i, v, w, f, tq, mass, inv_inertia, dtf):
     w[i, 2] += ii * tq[i, 2]
 
 
+@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
+def _drift(i, x, v, x0, dt, lim2):
+    """x_i advances by a full step; 1 if it is now more than sqrt(lim2) from x0_i (m), else 0."""
+    x[i, 0] += dt * v[i, 0]
+    x[i, 1] += dt * v[i, 1]
+    x[i, 2] += dt * v[i, 2]
+    dx = x[i, 0] - x0[i, 0]
+    dy = x[i, 1] - x0[i, 1]
+    dz = x[i, 2] - x0[i, 2]
+    return 1 if dx * dx + dy * dy + dz * dz > lim2 else 0
+
+
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, fbuf, tbuf, spill_hi,
-                  chunks, pw, gvec, dt, wovl):
+                  chunks, pw, gvec, dt, wovl, then_drift, x0, half_skin):
     """f, tq (pair part, from compute_pair_forces) += the chunks' spilled reactions (then cleared)
     + wall contacts + gravity m·gvec (m/s², normally (0, 0, −g)); then the second half kick of
-    velocity Verlet (v, ω by dt/2)."""
+    velocity Verlet (v, ω by dt/2). With ``then_drift`` the next step's first half (see
+    initial_integrate) follows in the same pass, one sweep over the particles instead of two;
+    returns how many particles then moved more than half_skin since the last build (else 0)."""
     n = x.shape[0]
     nchunk = fbuf.shape[0]
+    lim2 = half_skin * half_skin
+    moved = 0
     for i0 in prange(n):
         i = np.uint64(i0)  # unsigned: no wraparound code at each access (see compute_pair_forces)
         fx = f[i, 0]
@@ -551,6 +567,10 @@ def finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, w
         tq[i, 2] = tz
         if alive[i]:
             _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
+            if then_drift:
+                _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
+                moved += _drift(i, x, v, x0, dt, lim2)
+    return moved
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
@@ -565,14 +585,7 @@ def initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_ski
         i = np.uint64(i0)  # unsigned: no wraparound code at each access (see compute_pair_forces)
         if alive[i]:
             _half_kick(i, v, w, f, tq, mass, inv_inertia, dtf)
-            x[i, 0] += dt * v[i, 0]
-            x[i, 1] += dt * v[i, 1]
-            x[i, 2] += dt * v[i, 2]
-            dx = x[i, 0] - x0[i, 0]
-            dy = x[i, 1] - x0[i, 1]
-            dz = x[i, 2] - x0[i, 2]
-            if dx * dx + dy * dy + dz * dz > lim2:
-                moved += 1
+            moved += _drift(i, x, v, x0, dt, lim2)
     return moved
 
 
@@ -585,8 +598,8 @@ def run_steps(nsteps, dt, gvec, x, v, w, f, tq, rad, mass, inv_inertia, alive, x
     of particles lost through the sides or top of the box."""
     nreb = 0
     lost = 0
+    moved = initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, 0.5 * skin)
     for step in range(nsteps):
-        moved = initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, 0.5 * skin)
         if moved > 0:
             off, nbr, hist, chunks, l = rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls,
                                                 skin, box_lo, box_hi, inv_cell, dims,
@@ -595,6 +608,7 @@ def run_steps(nsteps, dt, gvec, x, v, w, f, tq, rad, mass, inv_inertia, alive, x
             nreb += 1
         compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, spill_hi, pp, dt,
                             ovl)
-        finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, fbuf, tbuf,
-                      spill_hi, chunks, pw, gvec, dt, wovl)
+        # this step's second half kick, and the next step's first half in the same sweep
+        moved = finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, fbuf, tbuf,
+                              spill_hi, chunks, pw, gvec, dt, wovl, step + 1 < nsteps, x0, 0.5 * skin)
     return off, nbr, hist, chunks, nreb, lost
