@@ -54,15 +54,13 @@ STUDY_PRESETS = {"paper": "study-paper.toml", "paper-mini": "study-paper-mini.to
 ENGINES = ("native", "gpu", "lammps")
 INSERT_PACKING = 0.6  # packing fraction assumed for the "fits in the hopper" estimate
 
-# Throughput of each engine in particle-steps per second, for --dry-run and the ETA.
-# PROVISIONAL until docs/benchmarks.md has measured values (the lead updates these numbers):
-#   native: order of magnitude for the numba CPU engine on a 2-core machine (estimate);
-#   gpu:    typical single-GPU DEM throughput of ~3e7 (estimate; the gpu engine is not built yet);
-#   lammps: LAMMPS granular ~4e5 particle-steps/s per MPI rank (estimate), × engine.ranks.
-THROUGHPUT_PARTICLE_STEPS_PER_S = {"native": 7.5e6, "gpu": 3.0e7, "lammps": 2.6e6}
+# Throughput of each engine in particle-steps per second, for --dry-run and the ETA; where each
+# figure comes from is in THROUGHPUT_SOURCE. This VM's speed drifts by up to 2× (docs/benchmarks.md),
+# so an ETA is good to that factor.
+THROUGHPUT_PARTICLE_STEPS_PER_S = {"native": 9.5e6, "gpu": 3.0e7, "lammps": 2.6e6}
 THROUGHPUT_SOURCE = {
     "native": "measured: benchmarks/bench_native.py, hertz_history, 24 000 spheres discharging, "
-              "2 cores (docs/benchmarks.md)",
+              "2 cores, the lowest of three runs at 09:00 on 2026-12-13 (docs/benchmarks.md)",
     "gpu": "provisional estimate (one GPU), not measured: the gpu engine is not built yet",
     "lammps": "measured per MPI rank: benchmarks/bench_lammps.py, 1 rank, hertz_history, "
               "24 000 spheres (docs/lammps.md; measured on a loaded machine, a lower bound)",
