@@ -57,13 +57,13 @@ INSERT_PACKING = 0.6  # packing fraction assumed for the "fits in the hopper" es
 # Throughput of each engine in particle-steps per second, for --dry-run and the ETA; where each
 # figure comes from is in THROUGHPUT_SOURCE. This VM's speed drifts by up to 2× (docs/benchmarks.md),
 # so an ETA is good to that factor.
-THROUGHPUT_PARTICLE_STEPS_PER_S = {"native": 9.5e6, "gpu": 3.0e7, "lammps": 2.6e6}
+THROUGHPUT_PARTICLE_STEPS_PER_S = {"native": 9.5e6, "gpu": 3.0e7, "lammps": 2.7e6}
 THROUGHPUT_SOURCE = {
     "native": "measured: benchmarks/bench_native.py, hertz_history, 24 000 spheres discharging, "
               "2 cores, the lowest of three runs at 09:00 on 2026-12-13 (docs/benchmarks.md)",
     "gpu": "provisional estimate (one GPU), not measured: the gpu engine is not built yet",
     "lammps": "measured per MPI rank: benchmarks/bench_lammps.py, 1 rank, hertz_history, "
-              "24 000 spheres (docs/lammps.md; measured on a loaded machine, a lower bound)",
+              "24 000 spheres (docs/lammps.md, 2026-12-13 09:17)",
 }
 
 
