@@ -43,7 +43,6 @@ Scaling (``particles.psd.scale``)
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -51,6 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .io.table import read_table
 from .scenario import PSD, Particles
 
 FRACTION_TOLERANCE = 0.01  # |Σ mass_fraction − 1| allowed before the file is refused
@@ -123,15 +123,8 @@ def _read_sieve_cached(path_s: str, _mtime: int, unit: str) -> SieveTable:
     if unit not in UNIT_FACTORS:
         raise PSDError(f"{path}: particles.psd.unit = {unit!r}; allowed: {', '.join(UNIT_FACTORS)}")
     factor = UNIT_FACTORS[unit]
-    lines = path.read_text().splitlines()
-    body = [(i + 1, ln) for i, ln in enumerate(lines) if ln.strip() and not ln.lstrip().startswith("#")]
-    if not body:
-        raise PSDError(f"{path}: no header; expected columns lower,upper,mass_fraction (or mass_retained)")
-    header_line, header = body[0]
-    names = [c.strip().lower() for c in next(csv.reader([header]))]
-    for col in ("lower", "upper"):
-        if col not in names:
-            raise PSDError(f"{path}, line {header_line}: missing column '{col}' (header: {header.strip()})")
+    header_line, names, table = read_table(path, ("lower", "upper"), PSDError,
+                                           "columns lower,upper,mass_fraction (or mass_retained)")
     if "mass_fraction" in names:
         mcol = "mass_fraction"
     elif "mass_retained" in names:
@@ -139,12 +132,10 @@ def _read_sieve_cached(path_s: str, _mtime: int, unit: str) -> SieveTable:
     else:
         raise PSDError(
             f"{path}, line {header_line}: missing column 'mass_fraction' or 'mass_retained' "
-            f"(header: {header.strip()})"
+            f"(header: {','.join(names)})"
         )
     rows = []
-    for lineno, text in body[1:]:
-        vals = next(csv.reader([text]))
-        rec = dict(zip(names, (v.strip() for v in vals)))
+    for lineno, rec in table:
         row = []
         for col in ("lower", "upper", mcol):
             raw = rec.get(col, "")

@@ -15,7 +15,6 @@ Beverloo ratio [(1 − k/(D/d)_dev) / (1 − k/(D/d)_sim)]^{5/2} corrects it (gi
 
 from __future__ import annotations
 
-import csv
 import math
 import re
 from dataclasses import asdict, dataclass, field
@@ -23,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io.table import read_table
 from .stats import finite_or_none
 
 G_DEFAULT = 9.81
@@ -68,21 +68,10 @@ def read_measured_flow(path: str | Path) -> list[MeasuredFlow]:
     path = Path(path)
     if not path.is_file():
         raise MeasuredFlowError(f"{path}: measured-flow file not found")
-    lines = path.read_text().splitlines()
-    body = [(i + 1, ln) for i, ln in enumerate(lines) if ln.strip() and not ln.lstrip().startswith("#")]
-    if not body:
-        raise MeasuredFlowError(f"{path}: empty file; expected a header label,mean,std,unit")
-    hline, header = body[0]
-    names = [c.strip().lower() for c in next(csv.reader([header]))]
-    for col in ("label", "mean", "std", "unit"):
-        if col not in names:
-            raise MeasuredFlowError(
-                f"{path}, line {hline}: missing column '{col}' (header: {header.strip()}; "
-                "required: label, mean, std, unit)")
+    hline, _, rows = read_table(path, ("label", "mean", "std", "unit"), MeasuredFlowError,
+                                "a header label,mean,std,unit")
     out = []
-    for lineno, text in body[1:]:
-        vals = [v.strip() for v in next(csv.reader([text]))]
-        rec = dict(zip(names, vals))
+    for lineno, rec in rows:
         for col in ("label", "mean", "std", "unit"):
             if not rec.get(col):
                 raise MeasuredFlowError(f"{path}, line {lineno}: field '{col}' is empty")
