@@ -17,7 +17,6 @@ engine     which engine runs it and with how many threads / ranks
 
 from __future__ import annotations
 
-import math
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -71,13 +70,6 @@ class Hopper(_Section):
     def z_exit(self) -> float:
         """z of the pipe exit plane, where discharge is counted (m)."""
         return -(self.cone_height + self.outlet_length)
-
-    @property
-    def half_angle_deg(self) -> float:
-        """Cone half-angle from the vertical (degrees); 90 for a flat bottom."""
-        if self.cone_height == 0:
-            return 90.0
-        return math.degrees(math.atan((self.cylinder_radius - self.outlet_radius) / self.cone_height))
 
 
 class PSD(_Section):

@@ -23,6 +23,10 @@ exactly −F). Chunk c owns particles [chunks[c], chunks[c+1]): it zeroes and ac
 forces in f, tq directly; since j > i, only reactions on particles past its range go to its
 spill buffer, and finish_forces adds the spilled part (a band of a few cell layers at each chunk
 boundary) instead of reducing whole per-thread copies of the force arrays.
+
+Loop indices and indices read from arrays are cast to np.uint64 in the parallel kernels: for a
+signed index numba cannot prove ≥ 0 it emits a negative-index wraparound test at every access
+(about 10 % of the pair loop); the results are bit for bit the same.
 """
 
 from __future__ import annotations
@@ -137,7 +141,7 @@ def _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, scratc
     n = x.shape[0]
     cap = scratch.shape[1]
     for i0 in prange(n):
-        i = np.uint64(i0)  # unsigned indices: no wraparound code (see compute_pair_forces)
+        i = np.uint64(i0)  # unsigned: see the module docstring
         if not alive[i]:
             counts[i] = 0
             continue
@@ -222,7 +226,7 @@ def transfer_history(new_off, new_nbr, old_off, old_nbr, old_hist, perm):
     n = new_off.shape[0] - 1
     hist = np.zeros((max(new_off[n], 1), 3))
     for i0 in prange(n):
-        i = np.uint64(i0)  # unsigned indices: no wraparound code (see compute_pair_forces)
+        i = np.uint64(i0)  # unsigned: see the module docstring
         oi = perm[i]
         if oi < 0:
             continue
@@ -251,7 +255,7 @@ def wall_candidates(x, rad, alive, walls, skin, wmask, whist):
     n = x.shape[0]
     nw = walls.shape[0]
     for i0 in prange(n):
-        i = np.uint64(i0)  # unsigned indices: no wraparound code (see compute_pair_forces)
+        i = np.uint64(i0)  # unsigned: see the module docstring
         m = 0
         if alive[i]:
             for e in range(nw):
@@ -332,9 +336,7 @@ def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf,
     nchunk = chunks.shape[0] - 1
     law = int(pp[0])
     for c0 in prange(nchunk):
-        # unsigned indices: numba then skips its negative-index wraparound code at every access
-        # (≈ 10 % of this loop, same results bit for bit)
-        c = np.uint64(c0)
+        c = np.uint64(c0)  # unsigned: see the module docstring
         omax = 0.0
         lo = np.uint64(chunks[c])
         hi = np.uint64(chunks[c + 1])
@@ -352,7 +354,8 @@ def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf,
             zi = x[i, 2]
             ri = rad[i]
             mi = mass[i]
-            # i's force and torque accumulate in registers, j's go to the chunk buffer
+            # i's force and torque accumulate in registers; j's go to f, tq when j is in this
+            # chunk's range, else to the chunk's spill buffer
             fix = 0.0
             fiy = 0.0
             fiz = 0.0
@@ -528,7 +531,7 @@ def finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, w
     lim2 = half_skin * half_skin
     moved = 0
     for i0 in prange(n):
-        i = np.uint64(i0)  # unsigned: no wraparound code at each access (see compute_pair_forces)
+        i = np.uint64(i0)  # unsigned: see the module docstring
         fx = f[i, 0]
         fy = f[i, 1]
         fz = f[i, 2]
@@ -567,7 +570,7 @@ def finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, w
         tq[i, 2] = tz
         if alive[i]:
             _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
-            if then_drift:
+            if then_drift:  # two half kicks, not one full one: the rounding of separate steps
                 _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
                 moved += _drift(i, x, v, x0, dt, lim2)
     return moved
@@ -582,7 +585,7 @@ def initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_ski
     lim2 = half_skin * half_skin
     moved = 0
     for i0 in prange(n):
-        i = np.uint64(i0)  # unsigned: no wraparound code at each access (see compute_pair_forces)
+        i = np.uint64(i0)  # unsigned: see the module docstring
         if alive[i]:
             _half_kick(i, v, w, f, tq, mass, inv_inertia, dtf)
             moved += _drift(i, x, v, x0, dt, lim2)
