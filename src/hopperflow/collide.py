@@ -25,6 +25,7 @@ from numba import njit
 
 from . import materials as mat
 from .contact.laws import contact_force
+from .contact.registry import LAWS
 
 
 @dataclass
@@ -53,7 +54,7 @@ class CollisionSpec:
     def validate(self) -> None:
         checks = [
             ("target", self.target in ("wall", "sphere"), "wall or sphere"),
-            ("law", self.law in mat.LAW_IDS, "hertz_mindlin or hertz_history"),
+            ("law", self.law in LAWS, " or ".join(LAWS)),
             ("radius", self.radius > 0, "> 0 m"),
             ("density", self.density > 0, "> 0 kg/m^3"),
             ("youngs-modulus", self.youngs_modulus > 0, "> 0 Pa"),

@@ -13,9 +13,25 @@ import numpy as np
 
 GRAVITY = 9.81  # m/s², along −z (SPEC)
 
-LAW_HERTZ_HISTORY = 0
-LAW_HERTZ_MINDLIN = 1
+# the kernel ids of the built-in laws are defined once, with the laws (contact/laws.py)
+from .contact.laws import LAW_HERTZ_HISTORY, LAW_HERTZ_MINDLIN  # noqa: E402
+
 LAW_IDS = {"hertz_history": LAW_HERTZ_HISTORY, "hertz_mindlin": LAW_HERTZ_MINDLIN}
+
+
+@dataclass(frozen=True)
+class MaterialPair:
+    """The two bodies of one kind of interaction: body 1 (E, ν) against body 2 (E2, ν2), with the
+    interaction's restitution and friction. Built by :class:`hopperflow.scenario.Material`
+    (``particle_pair()``, ``wall_pair()``), where "wall value, else particle value" is resolved.
+    E in Pa; E2 = inf is a rigid body."""
+
+    E: float
+    nu: float
+    restitution: float
+    friction: float
+    E2: float
+    nu2: float
 
 
 def effective_modulus(E1: float, nu1: float, E2: float = math.inf, nu2: float = 0.0) -> float:

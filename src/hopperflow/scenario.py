@@ -126,6 +126,30 @@ class Material(_Section):
     wall_friction: float | None = Field(None, ge=0.0, le=1.0e4)
     wall_restitution: float | None = Field(None, gt=0.0, le=1.0)
 
+    def wall_values(self) -> tuple[float, float, float, float]:
+        """(E_wall Pa, ν_wall, e_wall, μ_wall): the wall's value where set, else the particle's —
+        resolved here once for every engine."""
+        return (
+            self.wall_youngs_modulus if self.wall_youngs_modulus is not None else self.youngs_modulus,
+            self.wall_poisson_ratio if self.wall_poisson_ratio is not None else self.poisson_ratio,
+            self.wall_restitution if self.wall_restitution is not None else self.restitution,
+            self.wall_friction if self.wall_friction is not None else self.friction,
+        )
+
+    def particle_pair(self):
+        """Particle against particle (:class:`hopperflow.materials.MaterialPair`)."""
+        from .materials import MaterialPair
+
+        E, nu = self.youngs_modulus, self.poisson_ratio
+        return MaterialPair(E, nu, self.restitution, self.friction, E, nu)
+
+    def wall_pair(self):
+        """Particle against wall (:class:`hopperflow.materials.MaterialPair`)."""
+        from .materials import MaterialPair
+
+        Ew, nuw, ew, muw = self.wall_values()
+        return MaterialPair(self.youngs_modulus, self.poisson_ratio, ew, muw, Ew, nuw)
+
 
 class Contact(_Section):
     """Force law (SPEC §3).
@@ -136,12 +160,21 @@ class Contact(_Section):
     ``gamma_t`` (1/(m·s)) are derived from the material when None (SPEC §3.1).
     """
 
-    law: Literal["hertz_mindlin", "hertz_history"] = "hertz_mindlin"
+    law: str = Field("hertz_mindlin", description="a registered law (hopperflow.contact.registry)")
     kn: float | None = Field(None, gt=0, description="hertz_history normal stiffness, Pa")
     kt: float | None = Field(None, ge=0, description="hertz_history tangential stiffness, Pa")
     gamma_n: float | None = Field(None, ge=0, description="hertz_history normal damping, 1/(m s)")
     gamma_t: float | None = Field(None, ge=0, description="hertz_history tangential damping, 1/(m s)")
     tangential_damping: bool = Field(True, description="LAMMPS dampflag")
+
+    @field_validator("law")
+    @classmethod
+    def _registered(cls, v):
+        from .contact.registry import LAWS
+
+        if v not in LAWS:
+            raise ValueError(f"expected one of {', '.join(repr(n) for n in LAWS)}")
+        return v
 
 
 class Protocol(_Section):

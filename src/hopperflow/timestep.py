@@ -36,17 +36,12 @@ class TimestepInfo:
 
 
 def effective_normal_modulus(s: Scenario, wall: bool) -> float:
-    """E* (Pa) such that the elastic normal force is (4/3) E* √R* δ^{3/2}, for either law."""
-    m = s.material
-    if s.contact.law == "hertz_history":
-        kn = s.contact.kn if s.contact.kn is not None else mat.hertz_history_stiffness(
-            m.youngs_modulus, m.poisson_ratio)[0]
-        return 0.75 * kn  # gran/hertz/history uses the same kn at walls
-    if wall:
-        Ew = m.wall_youngs_modulus if m.wall_youngs_modulus is not None else m.youngs_modulus
-        nuw = m.wall_poisson_ratio if m.wall_poisson_ratio is not None else m.poisson_ratio
-        return mat.effective_modulus(m.youngs_modulus, m.poisson_ratio, Ew, nuw)
-    return mat.effective_modulus(m.youngs_modulus, m.poisson_ratio, m.youngs_modulus, m.poisson_ratio)
+    """E* (Pa) such that the elastic normal force is (4/3) E* √R* δ^{3/2}, for the scenario's law
+    (the law's own ``effective_modulus`` in :mod:`hopperflow.contact.registry`)."""
+    from .contact.registry import get_law, scenario_law_parameters
+
+    pp, pw = scenario_law_parameters(s)
+    return get_law(s.contact.law).effective_modulus(pw if wall else pp)
 
 
 def choose_timestep(s: Scenario) -> TimestepInfo:

@@ -40,7 +40,7 @@ import math
 from dataclasses import dataclass
 
 from ... import materials as mat
-from ...psd import diameter_bounds
+from ...contact.registry import reference_mass, scenario_law_parameters  # noqa: F401  (re-exported)
 from ...scenario import Scenario
 
 
@@ -59,36 +59,9 @@ class LawCommands:
     xt_wall: float | None = None
 
 
-def reference_mass(s: Scenario) -> float:
-    """Sphere mass (kg) the hertz_history damping is derived for: the smallest sphere, as
-    LAMMPS's in.granregion.funnel does (``min_mass``)."""
-    dmin, _ = diameter_bounds(s.particles)
-    return mat.sphere_mass(dmin, s.particles.density)
-
-
 def wall_material(s: Scenario) -> tuple[float, float, float, float]:
     """(E_wall, ν_wall, e_wall, μ_wall) with the particle's values where the scenario leaves None."""
-    m = s.material
-    return (
-        m.wall_youngs_modulus if m.wall_youngs_modulus is not None else m.youngs_modulus,
-        m.wall_poisson_ratio if m.wall_poisson_ratio is not None else m.poisson_ratio,
-        m.wall_restitution if m.wall_restitution is not None else m.restitution,
-        m.wall_friction if m.wall_friction is not None else m.friction,
-    )
-
-
-def scenario_law_parameters(s: Scenario) -> tuple[mat.LawParameters, mat.LawParameters]:
-    """(particle–particle, particle–wall) constants, from :func:`materials.law_parameters`."""
-    m, c = s.material, s.contact
-    Ew, nuw, ew, muw = wall_material(s)
-    mref = reference_mass(s)
-    extra = {}
-    if c.law == "hertz_history":
-        extra = dict(kn=c.kn, kt=c.kt, gamma_n=c.gamma_n, gamma_t=c.gamma_t,
-                     tangential_damping=c.tangential_damping, reference_mass=mref)
-    pp = mat.law_parameters(c.law, m.youngs_modulus, m.poisson_ratio, m.restitution, m.friction, **extra)
-    pw = mat.law_parameters(c.law, m.youngs_modulus, m.poisson_ratio, ew, muw, E2=Ew, nu2=nuw, **extra)
-    return pp, pw
+    return s.material.wall_values()
 
 
 def mindlin_xt(p: mat.LawParameters) -> float:

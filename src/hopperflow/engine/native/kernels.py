@@ -37,60 +37,7 @@ import numpy as np
 from numba import njit, prange
 
 from ...contact.laws import contact_force
-from ...geometry import (
-    DISC, RIM, SEGMENT, W_ACTIVE, W_LEN, W_NR, W_NZ, W_R0, W_T2R, W_T2Z, W_TR, W_TYPE, W_TZ, W_Z0,
-)
-
-
-# --------------------------------------------------------------------------- walls
-
-
-@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
-def wall_gap(walls, e, x, y, z, r):
-    """Signed gap (m) between a sphere (centre x, y, z; radius r) and wall element e, and the unit
-    normal from the wall to the sphere. valid = False when the sphere is outside the element's
-    face region (another element is the closest feature) or through the wall by more than r."""
-    typ = walls[e, W_TYPE]
-    rho = math.sqrt(x * x + y * y)
-    if rho > 1e-300:
-        erx = x / rho
-        ery = y / rho
-    else:
-        erx = 1.0
-        ery = 0.0
-    if typ == SEGMENT:
-        dr = rho - walls[e, W_R0]
-        dz = z - walls[e, W_Z0]
-        t = dr * walls[e, W_TR] + dz * walls[e, W_TZ]
-        if t < 0.0 or t > walls[e, W_LEN]:
-            return False, 0.0, 0.0, 0.0, 0.0
-        nr = walls[e, W_NR]
-        nz = walls[e, W_NZ]
-        s = dr * nr + dz * nz
-        if s <= -r:
-            return False, 0.0, 0.0, 0.0, 0.0
-        return True, s - r, nr * erx, nr * ery, nz
-    elif typ == RIM:
-        dr = rho - walls[e, W_R0]
-        dz = z - walls[e, W_Z0]
-        if dr * walls[e, W_TR] + dz * walls[e, W_TZ] < 0.0:
-            return False, 0.0, 0.0, 0.0, 0.0
-        if dr * walls[e, W_T2R] + dz * walls[e, W_T2Z] >= 0.0:
-            return False, 0.0, 0.0, 0.0, 0.0
-        dist = math.sqrt(dr * dr + dz * dz)
-        if dist <= 1e-300:
-            return False, 0.0, 0.0, 0.0, 0.0
-        nr = dr / dist
-        nz = dz / dist
-        return True, dist - r, nr * erx, nr * ery, nz
-    else:  # DISC
-        if rho > walls[e, W_R0]:
-            return False, 0.0, 0.0, 0.0, 0.0
-        nz = walls[e, W_NZ]
-        s = (z - walls[e, W_Z0]) * nz
-        if s <= -r:
-            return False, 0.0, 0.0, 0.0, 0.0
-        return True, s - r, 0.0, 0.0, nz
+from ...walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap  # noqa: F401  (wall_gap: also the tests')
 
 
 # --------------------------------------------------------------------------- neighbour lists
@@ -593,12 +540,24 @@ def initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_ski
 
 
 @njit(cache=True, error_model="numpy")
-def run_steps(nsteps, dt, gvec, x, v, w, f, tq, rad, mass, inv_inertia, alive, x0,
-              off, nbr, hist, chunks, wmask, whist, walls, fbuf, tbuf, spill_hi, pp, pw,
-              skin, box_lo, box_hi, inv_cell, dims, ovl, wovl, ident):
+def run_steps(nsteps, dt, gvec, state, nlist, walls, law, grid, scratch):
     """Advance ``nsteps`` velocity-Verlet steps, rebuilding the lists when a particle has moved
-    more than skin/2. Returns the (possibly new) list arrays, the rebuild count and the number
-    of particles lost through the sides or top of the box."""
+    more than skin/2. Arguments are grouped (see :class:`..simulation.Simulation` for the tuples):
+
+      state    (x, v, w, f, tq, rad, mass, inv_inertia, alive, x0, wmask, whist)
+      nlist    (off, nbr, hist, chunks)
+      walls    (n_walls, N_WALL_COLS) packed wall elements
+      law      (pp, pw) packed law constants particle–particle / particle–wall
+      grid     (skin, box_lo, box_hi, inv_cell, dims)
+      scratch  (fbuf, tbuf, spill_hi, ovl, wovl, ident)
+
+    Returns the (possibly new) list tuple, the rebuild count and the number of particles lost
+    through the sides or top of the box."""
+    x, v, w, f, tq, rad, mass, inv_inertia, alive, x0, wmask, whist = state
+    off, nbr, hist, chunks = nlist
+    pp, pw = law
+    skin, box_lo, box_hi, inv_cell, dims = grid
+    fbuf, tbuf, spill_hi, ovl, wovl, ident = scratch
     nreb = 0
     lost = 0
     moved = initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, 0.5 * skin)
@@ -614,4 +573,36 @@ def run_steps(nsteps, dt, gvec, x, v, w, f, tq, rad, mass, inv_inertia, alive, x
         # this step's second half kick, and the next step's first half in the same sweep
         moved = finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, fbuf, tbuf,
                               spill_hi, chunks, pw, gvec, dt, wovl, step + 1 < nsteps, x0, 0.5 * skin)
-    return off, nbr, hist, chunks, nreb, lost
+    return (off, nbr, hist, chunks), nreb, lost
+
+
+# --------------------------------------------------------------------------- other laws / walls
+
+# the kernels that call contact_force or wall_gap, and those that call them
+SPECIALISED = ("_wall_forces", "compute_pair_forces", "finish_forces", "wall_candidates", "rebuild", "run_steps")
+_SPECIALISED: dict = {}
+
+
+def specialise(contact_force_fn=None, wall_gap_fn=None):
+    """The kernels of this module with ``contact_force`` and/or ``wall_gap`` replaced by other
+    compiled scalar functions of the same signature (a registered law's own ``scalar``, compiled
+    with :func:`hopperflow.contact.laws.compile_for`-style flags). Same source, compiled in memory
+    on first call; memoised per pair of functions. Returns a namespace with the names of
+    :data:`SPECIALISED` plus the unchanged kernels the engine calls."""
+    from types import SimpleNamespace
+
+    from ...jitspec import specialise as _spec
+
+    key = (contact_force_fn, wall_gap_fn)
+    if key not in _SPECIALISED:
+        rep = {}
+        if contact_force_fn is not None:
+            rep["contact_force"] = contact_force_fn
+        if wall_gap_fn is not None:
+            rep["wall_gap"] = wall_gap_fn
+        ns = _spec(globals(), SPECIALISED, **rep)
+        for name in ("build_neighbors", "transfer_history", "balance_chunks", "kill_escaped", "initial_integrate"):
+            setattr(ns, name, globals()[name])
+        ns.wall_gap = rep.get("wall_gap", wall_gap)
+        _SPECIALISED[key] = ns
+    return _SPECIALISED[key]

@@ -1,77 +1,203 @@
-"""The native simulation: a fixed model (scenario, walls, law constants) and a changing state
-(particle arrays, contact lists), advanced by the numba kernels in :mod:`.kernels`.
+"""The native simulation: a fixed model (walls, law constants, time step) and a changing state
+(the particle-state table, contact lists), advanced by the numba kernels in :mod:`.kernels`.
 
-Python only runs between reports: insertion, removal of discharged particles with a spatial
-re-sort, measurements and checkpoints. The step loop itself runs inside numba.
+``Simulation(state, walls, law, dt).step(n)`` needs no scenario; ``Simulation(scenario)`` (or
+:meth:`Simulation.from_scenario`) builds the same from a scenario. Python only runs between
+reports: insertion, removal of discharged particles with a spatial re-sort, measurements and
+checkpoints. The step loop itself runs inside numba.
+
+The per-particle arrays are declared once, in :data:`PARTICLE_FIELDS`: allocation, insertion,
+the spatial re-sort, checkpoints and the bed files all follow that table. A GPU engine subclasses
+:class:`Simulation` and overrides only the hot loops (:meth:`Simulation.advance` and the rebuild's
+:meth:`Simulation._build_lists`), keeping the state table on the host between reports.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Callable
 
 import numba
 import numpy as np
 
 from ... import materials as mat
-from ...geometry import box_bounds, build_walls, profile_points
+from ...contact.registry import ContactLaw, get_law, law_constants  # noqa: F401  (law_constants re-exported)
+from ...geometry import box_bounds
 from ...io.particles import ParticleSet
 from ...psd import diameter_bounds
 from ...scenario import Scenario
 from ...timestep import choose_timestep
+from ...walls import WallModel, WallSet, hopper_walls
 from ..base import SimulationError
 from . import kernels as K
 
-SKIN_FRACTION = 0.2  # neighbour skin / largest diameter
+SKIN_FRACTION = 0.2  # neighbour skin / largest diameter (also the LAMMPS deck's)
 
 
-def law_constants(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Packed (particle–particle, particle–wall) law parameters for the kernels."""
-    m, c = s.material, s.contact
-    dmin, _ = diameter_bounds(s.particles)
-    ref_mass = mat.sphere_mass(dmin, s.particles.density)
-    common = dict(reference_mass=ref_mass, kn=c.kn, kt=c.kt, gamma_n=c.gamma_n, gamma_t=c.gamma_t,
-                  tangential_damping=c.tangential_damping)
-    pp = mat.law_parameters(c.law, m.youngs_modulus, m.poisson_ratio, m.restitution, m.friction, **common)
-    pw = mat.law_parameters(
-        c.law, m.youngs_modulus, m.poisson_ratio,
-        m.wall_restitution if m.wall_restitution is not None else m.restitution,
-        m.wall_friction if m.wall_friction is not None else m.friction,
-        E2=m.wall_youngs_modulus, nu2=m.wall_poisson_ratio, **common,
-    )
-    return pp.pack(), pw.pack()
+# --------------------------------------------------------------------------- the state table
+
+
+@dataclass(frozen=True)
+class ParticleField:
+    """One per-particle array: name, shape after the particle axis ("walls" = one row per wall
+    element), dtype, unit, how a newly added particle's row is made from the added
+    :class:`ParticleSet` (``new(p, sim)``), and the key under which a bed file keeps it
+    (``bed``: a ParticleSet attribute, or ``extra:<key>`` for engine state; None: not kept)."""
+
+    name: str
+    tail: tuple
+    dtype: type
+    unit: str
+    new: Callable
+    bed: str | None = None
+    sort: bool = True  # permuted by the spatial re-sort (x0 is reset instead)
+
+
+def _zeros(p, sim, tail, dtype=float):
+    return np.zeros((len(p),) + tail, dtype)
+
+
+PARTICLE_FIELDS: tuple[ParticleField, ...] = (
+    ParticleField("x", (3,), float, "m", lambda p, s: p.positions, "positions"),
+    ParticleField("v", (3,), float, "m/s", lambda p, s: p.velocities, "velocities"),
+    ParticleField("w", (3,), float, "rad/s", lambda p, s: p.omegas, "omegas"),
+    # the first half kick uses the force at rest: gravity
+    ParticleField("f", (3,), float, "N", lambda p, s: p.masses[:, None] * s.gvec, "extra:forces"),
+    ParticleField("tq", (3,), float, "N m", lambda p, s: _zeros(p, s, (3,)), "extra:torques"),
+    ParticleField("rad", (), float, "m", lambda p, s: 0.5 * p.diameters),
+    ParticleField("mass", (), float, "kg", lambda p, s: p.masses),
+    ParticleField("density", (), float, "kg/m^3", lambda p, s: p.densities, "densities"),
+    ParticleField("inv_inertia", (), float, "1/(kg m^2)",
+                  lambda p, s: 1.0 / (0.4 * p.masses * (0.5 * p.diameters) * (0.5 * p.diameters))),
+    ParticleField("alive", (), np.uint8, "1", lambda p, s: np.ones(len(p), np.uint8)),
+    ParticleField("x0", (3,), float, "m", lambda p, s: p.positions, sort=False),
+    ParticleField("wmask", (), np.int64, "bits", lambda p, s: _zeros(p, s, (), np.int64)),
+    ParticleField("whist", ("walls", 3), float, "m", lambda p, s: _zeros(p, s, (s.walls.shape[0], 3)),
+                  "extra:wall_hist"),
+    ParticleField("wovl", (), float, "1", lambda p, s: _zeros(p, s, ())),
+)
+PARTICLE_FIELD_NAMES = tuple(fd.name for fd in PARTICLE_FIELDS)
+# what a checkpoint keeps besides the particle table (contact lists, walls, overlap maxima)
+LIST_ARRAYS = ("off", "nbr", "hist", "chunks", "walls", "ovl")
+
+
+def _tail(fd: ParticleField, nw: int) -> tuple:
+    return tuple(nw if d == "walls" else d for d in fd.tail)
+
+
+@dataclass(frozen=True)
+class LawSetup:
+    """The contact law of a simulation: the registry entry and its packed constants
+    particle–particle (``pp``) and particle–wall (``pw``)."""
+
+    law: ContactLaw
+    pp: np.ndarray
+    pw: np.ndarray
+
+    @classmethod
+    def from_scenario(cls, s: Scenario) -> "LawSetup":
+        pp, pw = law_constants(s)
+        return cls(get_law(s.contact.law), pp, pw)
+
+    @classmethod
+    def from_material(cls, name: str, material, *, reference_mass: float = 1.0, contact=None) -> "LawSetup":
+        """From a :class:`hopperflow.scenario.Material` (particle and wall values)."""
+        law = get_law(name)
+        pp = law.parameters(material.particle_pair(), reference_mass, contact)
+        pw = law.parameters(material.wall_pair(), reference_mass, contact)
+        return cls(law, law.pack(pp), law.pack(pw))
 
 
 class Simulation:
-    """State arrays (see kernels module docstring for shapes and units) and the stepping loop."""
+    """State arrays (see :data:`PARTICLE_FIELDS` and the kernels module docstring for shapes and
+    units) and the stepping loop."""
 
-    def __init__(self, scenario: Scenario, threads: int | None = None, *, walls: np.ndarray | None = None,
-                 gravity: np.ndarray | None = None):
-        """``walls`` (n, N_WALL_COLS) replaces the hopper's walls and ``gravity`` (3,) m/s² the
-        default (0, 0, −9.81): used by the physics tests (inclined planes, closed boxes)."""
+    max_overlap_ratio = 0.35  # check_health's default limit (overlap / diameter)
+
+    def __init__(self, state=None, walls=None, law: LawSetup | None = None, dt: float | None = None, *,
+                 box: np.ndarray | None = None, skin: float | None = None, gravity=None,
+                 threads: int | None = None, max_diameter: float | None = None,
+                 expected_count: int | None = None, margin: float = 0.1):
+        """``state``: the particles to start from (a :class:`ParticleSet`, may be None = none yet);
+        ``walls``: a :class:`WallModel` (or a packed :class:`WallSet` / (n, N_WALL_COLS) array);
+        ``law``: a :class:`LawSetup`; ``dt``: time step (s). ``box`` (3, 2) m defaults to the
+        walls' outline plus ``margin``; ``skin`` (m) to SKIN_FRACTION × ``max_diameter`` (default:
+        the largest sphere of ``state``); ``gravity`` (3,) m/s² to (0, 0, −9.81).
+
+        ``Simulation(scenario, threads=..., walls=array, gravity=...)`` is the scenario form
+        (:meth:`from_scenario`); there ``walls`` replaces the hopper's walls (physics tests)."""
+        if isinstance(state, Scenario):
+            self._init_scenario(state, threads=threads, walls=walls, gravity=gravity)
+            return
+        if law is None or dt is None or walls is None:
+            raise TypeError("Simulation(state, walls, law, dt): walls, law and dt are required")
+        p = state if state is not None else ParticleSet(np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+        dmax = max_diameter if max_diameter is not None else float(np.max(p.diameters, initial=0.0))
+        if not dmax > 0:
+            raise ValueError("Simulation: give max_diameter (m) when starting without particles")
+        model = walls if isinstance(walls, WallModel) else None
+        if box is None:
+            if model is None:
+                raise ValueError("Simulation: give box (3, 2) m with packed walls")
+            box = model.bounds(margin)
+        self._setup(walls=walls, law=law, dt=dt, box=np.asarray(box, float),
+                    skin=SKIN_FRACTION * dmax if skin is None else skin, dmax=dmax,
+                    count=expected_count if expected_count is not None else max(len(p), 1),
+                    gravity=gravity, threads=threads)
+        self.wall_model = model
+        self.z_exit = float(self.box_lo[2] + margin) if model is None else float(
+            np.min(np.asarray(model.outline)[:, 1]))
+        if len(p):
+            self.add_particles(p)
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, threads: int | None = None, *, walls=None, gravity=None):
+        return cls(scenario, threads=threads, walls=walls, gravity=gravity)
+
+    def _init_scenario(self, scenario: Scenario, threads=None, walls=None, gravity=None) -> None:
         self.scenario = scenario
+        self.ts = choose_timestep(scenario)
+        _, dmax = diameter_bounds(scenario.particles)
+        model = hopper_walls(scenario.hopper)
+        wallset = model.pack()
+        if walls is not None:
+            wallset = WallSet(np.ascontiguousarray(walls, dtype=float), [], -1)
+            model = None
+        self._setup(walls=wallset, law=LawSetup.from_scenario(scenario), dt=self.ts.dt,
+                    box=box_bounds(scenario.hopper), skin=SKIN_FRACTION * dmax, dmax=dmax,
+                    count=scenario.particles.count, gravity=gravity, threads=threads)
+        self.wall_model = model if walls is None else None
+        self.hopper_model = hopper_walls(scenario.hopper)
+        self.z_exit = scenario.hopper.z_exit
+        self.max_overlap_ratio = scenario.protocol.max_overlap_ratio
+
+    def _setup(self, *, walls, law: LawSetup, dt: float, box: np.ndarray, skin: float, dmax: float,
+               count: int, gravity, threads) -> None:
         if threads:
             numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
         self.nchunk = numba.get_num_threads()
-        self.ts = choose_timestep(scenario)
-        self.dt = self.ts.dt
+        self.dt = float(dt)
         self.g = mat.GRAVITY
         self.gvec = np.array([0.0, 0.0, -self.g]) if gravity is None else np.asarray(gravity, float)
-        self.pp, self.pw = law_constants(scenario)
-        self.wallset = build_walls(scenario.hopper)
-        if walls is not None:
-            self.wallset.elements = np.ascontiguousarray(walls, dtype=float)
-            self.wallset.cap_index = -1
+        self.law = law
+        self.pp, self.pw = law.pp, law.pw
+        # a law with its own scalar force function gets kernels compiled for it
+        self.kernels = K if law.law.scalar is None else K.specialise(law.law.scalar)
+        if isinstance(walls, WallModel):
+            walls = walls.pack()
+        elif not isinstance(walls, WallSet):
+            walls = WallSet(np.ascontiguousarray(walls, dtype=float), [], -1)
+        self.wallset = walls
         self.walls = self.wallset.elements
-        box = box_bounds(scenario.hopper)
         self.box_lo = np.ascontiguousarray(box[:, 0])
         self.box_hi = np.ascontiguousarray(box[:, 1])
-        _, dmax = diameter_bounds(scenario.particles)
-        self.skin = SKIN_FRACTION * dmax
+        self.skin = skin
         cell = dmax + self.skin
         # no more than ~4 cells per requested particle: a huge, nearly empty grid costs more
         # to sweep than the extra candidate pairs of a coarser one
         box_volume = float(np.prod(self.box_hi - self.box_lo))
-        cell = max(cell, (box_volume / (4.0 * scenario.particles.count + 1000.0)) ** (1.0 / 3.0))
+        cell = max(cell, (box_volume / (4.0 * count + 1000.0)) ** (1.0 / 3.0))
         self.dims = np.maximum(1, np.floor((self.box_hi - self.box_lo) / cell)).astype(np.int64)
         # cubic cells at least `cell` wide in every direction
         self.inv_cell = float(np.min(self.dims / (self.box_hi - self.box_lo)))
@@ -86,28 +212,16 @@ class Simulation:
     # ------------------------------------------------------------------ arrays
     def _alloc(self, n: int) -> None:
         nw = self.walls.shape[0]
-        self.x = np.zeros((n, 3))
-        self.v = np.zeros((n, 3))
-        self.w = np.zeros((n, 3))
-        self.f = np.zeros((n, 3))
-        self.tq = np.zeros((n, 3))
-        self.rad = np.zeros(n)
-        self.mass = np.zeros(n)
-        self.density = np.zeros(n)
-        self.inv_inertia = np.zeros(n)
-        self.alive = np.zeros(n, np.uint8)
-        self.x0 = np.zeros((n, 3))
+        for fd in PARTICLE_FIELDS:
+            setattr(self, fd.name, np.zeros((n,) + _tail(fd, nw), fd.dtype))
         self.off = np.zeros(n + 1, np.int64)
         self.nbr = np.zeros(1, np.int64)
         self.hist = np.zeros((1, 3))
         self.chunks = np.zeros(self.nchunk + 1, np.int64)
-        self.wmask = np.zeros(n, np.int64)
-        self.whist = np.zeros((n, nw, 3))
         self.fbuf = np.zeros((self.nchunk, n, 3))
         self.tbuf = np.zeros((self.nchunk, n, 3))
         self.spill_hi = np.zeros(self.nchunk, np.int64)
         self.ovl = np.zeros(self.nchunk)
-        self.wovl = np.zeros(n)
 
     @property
     def n(self) -> int:
@@ -119,26 +233,12 @@ class Simulation:
         if k == 0:
             return
         n0 = self.n
-        rad = 0.5 * p.diameters
-        mass = p.masses
-        cat = np.concatenate
-        self.x = cat([self.x, p.positions])
-        self.v = cat([self.v, p.velocities])
-        self.w = cat([self.w, p.omegas])
-        self.f = cat([self.f, np.zeros((k, 3))])
-        self.tq = cat([self.tq, np.zeros((k, 3))])
-        self.f[n0:] = mass[:, None] * self.gvec  # first half-kick uses the force at rest: gravity
-        self.rad = cat([self.rad, rad])
-        self.mass = cat([self.mass, mass])
-        self.density = cat([self.density, p.densities])
-        self.inv_inertia = cat([self.inv_inertia, 1.0 / (0.4 * mass * rad * rad)])
-        self.alive = cat([self.alive, np.ones(k, np.uint8)])
-        self.x0 = cat([self.x0, p.positions])
-        self.off = cat([self.off, np.full(k, self.off[-1])])
-        self.wmask = cat([self.wmask, np.zeros(k, np.int64)])
-        self.whist = cat([self.whist, np.zeros((k,) + self.whist.shape[1:])])
-        self.wovl = cat([self.wovl, np.zeros(k)])
-        self.inserted_mass += float(mass.sum())
+        nw = self.walls.shape[0]
+        for fd in PARTICLE_FIELDS:
+            new = np.asarray(fd.new(p, self), fd.dtype).reshape((k,) + _tail(fd, nw))
+            setattr(self, fd.name, np.concatenate([getattr(self, fd.name), new]))
+        self.off = np.concatenate([self.off, np.full(k, self.off[-1])])
+        self.inserted_mass += float(p.masses.sum())
         self.inserted_count += k
         if "pair_i" in p.extra and n0 == 0:
             self._restore_pairs(p.extra)
@@ -155,12 +255,13 @@ class Simulation:
         self.off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         self.nbr = j.copy() if len(j) else np.zeros(1, np.int64)
         self.hist = s.copy() if len(s) else np.zeros((1, 3))
-        if "forces" in extra and extra["forces"].shape == self.f.shape:
-            self.f[:] = extra["forces"]
-            self.tq[:] = extra["torques"]
-        if "wall_hist" in extra and extra["wall_hist"].shape == self.whist.shape:
-            self.whist[:] = extra["wall_hist"]
-            self.wmask[:] = (1 << self.walls.shape[0]) - 1
+        for fd in PARTICLE_FIELDS:  # engine state the bed kept (forces, torques, wall histories)
+            if fd.bed and fd.bed.startswith("extra:"):
+                a = extra.get(fd.bed[len("extra:"):])
+                if a is not None and a.shape == getattr(self, fd.name).shape:
+                    getattr(self, fd.name)[:] = a
+                    if fd.name == "whist":
+                        self.wmask[:] = (1 << self.walls.shape[0]) - 1
 
     def full_rebuild(self) -> None:
         """Drop particles that left the box, sort the rest by cell (memory locality), rebuild the
@@ -172,22 +273,33 @@ class Simulation:
         key = (cell[:, 2] * self.dims[1] + cell[:, 1]) * self.dims[0] + cell[:, 0]
         perm = keep[np.argsort(key, kind="stable")].astype(np.int64)
         old_off, old_nbr, old_hist = self.off, self.nbr, self.hist
-        for name in ("x", "v", "w", "f", "tq", "rad", "mass", "density", "inv_inertia", "alive",
-                     "wmask", "whist", "wovl"):
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[perm]))
+        for fd in PARTICLE_FIELDS:
+            if fd.sort:
+                setattr(self, fd.name, np.ascontiguousarray(getattr(self, fd.name)[perm]))
         n = len(perm)
         self.x0 = self.x.copy()
         self.fbuf = np.zeros((self.nchunk, n, 3))
         self.tbuf = np.zeros((self.nchunk, n, 3))
-        self.off, self.nbr = K.build_neighbors(self.x, self.rad, self.alive, self.skin, self.box_lo,
-                                               self.inv_cell, self.dims)
-        self.hist = K.transfer_history(self.off, self.nbr, old_off, old_nbr, old_hist, perm)
-        K.wall_candidates(self.x, self.rad, self.alive, self.walls, self.skin, self.wmask, self.whist)
-        self.chunks = K.balance_chunks(self.off, self.nchunk)
+        self._build_lists(old_off, old_nbr, old_hist, perm)
         self.rebuilds += 1
 
+    def _build_lists(self, old_off, old_nbr, old_hist, perm) -> None:
+        """Neighbour list, carried pair histories, wall candidates and chunks (a hot loop: a GPU
+        subclass overrides it)."""
+        k = self.kernels
+        self.off, self.nbr = k.build_neighbors(self.x, self.rad, self.alive, self.skin, self.box_lo,
+                                               self.inv_cell, self.dims)
+        self.hist = k.transfer_history(self.off, self.nbr, old_off, old_nbr, old_hist, perm)
+        k.wall_candidates(self.x, self.rad, self.alive, self.walls, self.skin, self.wmask, self.whist)
+        self.chunks = k.balance_chunks(self.off, self.nchunk)
+
     # ------------------------------------------------------------------ stepping
+    def step(self, nsteps: int) -> None:
+        """Advance ``nsteps`` time steps (alias of :meth:`advance`)."""
+        self.advance(nsteps)
+
     def advance(self, nsteps: int) -> None:
+        """Advance ``nsteps`` time steps (the hot loop: a GPU subclass overrides it)."""
         if nsteps <= 0:
             return
         if self.n == 0:
@@ -195,13 +307,14 @@ class Simulation:
             self.steps += nsteps
             return
         ident = np.arange(self.n, dtype=np.int64)
-        out = K.run_steps(
-            nsteps, self.dt, self.gvec, self.x, self.v, self.w, self.f, self.tq, self.rad, self.mass,
-            self.inv_inertia, self.alive, self.x0, self.off, self.nbr, self.hist, self.chunks,
-            self.wmask, self.whist, self.walls, self.fbuf, self.tbuf, self.spill_hi, self.pp, self.pw, self.skin,
-            self.box_lo, self.box_hi, self.inv_cell, self.dims, self.ovl, self.wovl, ident,
-        )
-        self.off, self.nbr, self.hist, self.chunks, nreb, lost = out
+        state = (self.x, self.v, self.w, self.f, self.tq, self.rad, self.mass, self.inv_inertia, self.alive,
+                 self.x0, self.wmask, self.whist)
+        nlist = (self.off, self.nbr, self.hist, self.chunks)
+        grid = (self.skin, self.box_lo, self.box_hi, self.inv_cell, self.dims)
+        scratch = (self.fbuf, self.tbuf, self.spill_hi, self.ovl, self.wovl, ident)
+        nlist, nreb, lost = self.kernels.run_steps(nsteps, self.dt, self.gvec, state, nlist, self.walls,
+                                                   (self.pp, self.pw), grid, scratch)
+        self.off, self.nbr, self.hist, self.chunks = nlist
         self.rebuilds += int(nreb)
         self.steps += nsteps
         self.particle_steps += nsteps * self.n
@@ -215,7 +328,7 @@ class Simulation:
 
     # ------------------------------------------------------------------ measurements
     def in_hopper(self) -> np.ndarray:
-        return (self.alive == 1) & (self.x[:, 2] >= self.scenario.hopper.z_exit)
+        return (self.alive == 1) & (self.x[:, 2] >= self.z_exit)
 
     def discharged_mass(self) -> float:
         return self.inserted_mass - float(self.mass[self.in_hopper()].sum())
@@ -234,28 +347,29 @@ class Simulation:
         self.wovl[:] = 0.0
         return o
 
-    def check_health(self, max_overlap: float) -> None:
-        """Raise SimulationError with a diagnosis when the state is not physical."""
+    def check_health(self, max_overlap: float, limit: float | None = None) -> None:
+        """Raise SimulationError with a diagnosis when the state is not physical (``limit``:
+        largest overlap / diameter, default ``max_overlap_ratio``)."""
         if not (np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.v))):
             bad = int(np.sum(~np.isfinite(self.x).all(axis=1) | ~np.isfinite(self.v).all(axis=1)))
             raise SimulationError(
                 f"non-finite positions or velocities for {bad} particle(s) at t = {self.time:.4g} s: "
                 f"the integration blew up; use protocol.timestep = 'auto' (now {self.dt:.3g} s)"
             )
-        limit = self.scenario.protocol.max_overlap_ratio
+        if limit is None:
+            limit = self.max_overlap_ratio
         if max_overlap > limit:
             raise SimulationError(
                 f"an overlap reached {max_overlap:.3g} of a particle diameter at t = {self.time:.4g} s "
                 f"(limit protocol.max_overlap_ratio = {limit:g}): the material is too soft for the "
                 f"loads or the time step ({self.dt:.3g} s) too large"
             )
-        h = self.scenario.hopper
+        model = getattr(self, "hopper_model", None) or self.wall_model
         a = self.in_hopper()
-        if a.any():
+        if model is not None and a.any():
             z = self.x[a, 2]
             rho = np.hypot(self.x[a, 0], self.x[a, 1])
-            prof = np.array(profile_points(h))
-            rw = np.interp(z, prof[:, 1], prof[:, 0])  # the wall radius r(z), piecewise linear
+            rw = model.radius_at(z)  # the wall radius r(z), piecewise linear
             out = rho > rw + 0.5 * self.rad[a] * 2.0
             if out.any():
                 raise SimulationError(
@@ -282,15 +396,14 @@ class Simulation:
         touching = np.any(hh != 0.0, axis=1)
         keep = touching & (newidx[ii] >= 0) & (newidx[jj] >= 0)
         p = self.particles()
-        p.extra = {
-            "pair_i": newidx[ii[keep]], "pair_j": newidx[jj[keep]], "pair_hist": hh[keep],
-            "wall_hist": self.whist[a].copy(), "forces": self.f[a].copy(), "torques": self.tq[a].copy(),
-        }
+        p.extra = {"pair_i": newidx[ii[keep]], "pair_j": newidx[jj[keep]], "pair_hist": hh[keep]}
+        for fd in PARTICLE_FIELDS:  # the engine state a bed keeps, from the state table
+            if fd.bed and fd.bed.startswith("extra:"):
+                p.extra[fd.bed[len("extra:"):]] = getattr(self, fd.name)[a].copy()
         return p
 
     # ------------------------------------------------------------------ checkpoint state
-    STATE_ARRAYS = ("x", "v", "w", "f", "tq", "rad", "mass", "density", "inv_inertia", "alive", "x0",
-                    "off", "nbr", "hist", "chunks", "wmask", "whist", "walls", "ovl", "wovl")
+    STATE_ARRAYS = PARTICLE_FIELD_NAMES + LIST_ARRAYS
 
     def state(self) -> dict:
         d = {k: getattr(self, k) for k in self.STATE_ARRAYS}

@@ -1,0 +1,146 @@
+"""The contact-law registry: one entry per law name (as LAMMPS GRANULAR's sub-model register).
+
+A :class:`ContactLaw` holds everything the rest of hopperflow needs to know about a law:
+
+- ``parameters(pair, reference_mass, contact)``: its constants for one interaction, from the
+  material pair (:class:`hopperflow.materials.MaterialPair`; "wall value, else particle value"
+  is already resolved there) and the scenario's ``contact`` section;
+- ``pack(params)``: the float vector the kernels read, ``[kernel id, p1, …, p6, μ]``;
+- ``reference(params, …)``: its NumPy twin (vectorised, for the tests);
+- ``lammps(scenario)``: its LAMMPS commands (:mod:`hopperflow.engine.lammps.laws`);
+- ``effective_modulus(params)``: E* (Pa) with the elastic normal force (4/3) E* √R* δ^{3/2}
+  (or its equivalent), for the time step (:mod:`hopperflow.timestep`);
+- ``scalar``: the law's portable scalar force function with the signature of
+  :func:`hopperflow.contact.laws._contact_force`, or None for the built-in laws (which share the
+  compiled dispatcher ``contact_force`` and its cached kernels). A law with its own ``scalar``
+  gets kernels compiled for it (:func:`hopperflow.engine.native.kernels.specialise`).
+
+The scenario's allowed ``contact.law`` names, the CLI's ``--law`` choices and ``collide`` come
+from :data:`LAWS`. A new law is one class (or instance) and one :func:`register_law` call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Callable
+
+import numpy as np
+
+from .. import materials as mat
+from . import laws as _laws
+from .reference import reference_contact_force
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..scenario import Scenario
+
+
+@dataclass(frozen=True)
+class ContactLaw:
+    """A contact law: see the module docstring for each field."""
+
+    name: str
+    kernel_id: int
+    description: str
+    parameters: Callable[..., Any]
+    pack: Callable[[Any], np.ndarray]
+    reference: Callable[..., tuple]
+    effective_modulus: Callable[[Any], float]
+    lammps: Callable[["Scenario"], Any] | None = None
+    scalar: Callable | None = None  # portable scalar force function (None: built-in dispatcher)
+
+
+LAWS: dict[str, ContactLaw] = {}
+
+
+def register_law(law: ContactLaw) -> ContactLaw:
+    """Add (or replace) a law under its name; returns it."""
+    LAWS[law.name] = law
+    return law
+
+
+def unregister_law(name: str) -> None:
+    LAWS.pop(name, None)
+
+
+def law_names() -> tuple[str, ...]:
+    return tuple(LAWS)
+
+
+def get_law(name: str) -> ContactLaw:
+    """The registered law ``name``; ValueError naming the allowed ones otherwise."""
+    try:
+        return LAWS[name]
+    except KeyError:
+        raise ValueError(f"contact.law = {name!r}: expected one of {', '.join(repr(n) for n in LAWS)}") from None
+
+
+# --------------------------------------------------------------------------- built-in laws
+
+
+def _builtin_parameters(name: str):
+    def parameters(pair: mat.MaterialPair, reference_mass: float = 1.0, contact=None) -> mat.LawParameters:
+        extra = {}
+        if contact is not None:
+            extra = dict(kn=contact.kn, kt=contact.kt, gamma_n=contact.gamma_n, gamma_t=contact.gamma_t,
+                         tangential_damping=contact.tangential_damping)
+        return mat.law_parameters(name, pair.E, pair.nu, pair.restitution, pair.friction, E2=pair.E2,
+                                  nu2=pair.nu2, reference_mass=reference_mass, **extra)
+    return parameters
+
+
+def _builtin_reference(name: str):
+    def reference(params: mat.LawParameters, n, delta, r_eff, m_eff, vrel, hist, dt):
+        d = dict(kn=params.kn, kt=params.kt, gamma_n=params.gamma_n, gamma_t=params.gamma_t,
+                 e_star=params.e_star, g_star=params.g_star, beta=params.beta, mu=params.mu)
+        return reference_contact_force(name, d, n, delta, r_eff, m_eff, vrel, hist, dt)
+    return reference
+
+
+def _lammps_commands(s: "Scenario"):
+    from ..engine.lammps.laws import law_commands
+
+    return law_commands(s)
+
+
+register_law(ContactLaw(
+    "hertz_mindlin", _laws.LAW_HERTZ_MINDLIN,
+    "Hertz normal force, Mindlin no-slip tangential stiffness, damping from the restitution",
+    _builtin_parameters("hertz_mindlin"), mat.LawParameters.pack, _builtin_reference("hertz_mindlin"),
+    lambda p: p.e_star, _lammps_commands,
+))
+register_law(ContactLaw(
+    "hertz_history", _laws.LAW_HERTZ_HISTORY,
+    "LAMMPS gran/hertz/history: a = sqrt(δR*), F_n = a(k_n δ − m*γ_n v_n), F_t = −a(k_t s + m*γ_t v_t)",
+    _builtin_parameters("hertz_history"), mat.LawParameters.pack, _builtin_reference("hertz_history"),
+    lambda p: 0.75 * p.kn,  # gran/hertz/history uses the same kn at walls
+    _lammps_commands,
+))
+
+# --------------------------------------------------------------------------- from a scenario
+
+
+def reference_mass(s: "Scenario") -> float:
+    """Sphere mass (kg) the hertz_history damping is derived for: the smallest sphere, as
+    LAMMPS's in.granregion.funnel does (``min_mass``)."""
+    from ..psd import diameter_bounds
+
+    dmin, _ = diameter_bounds(s.particles)
+    return mat.sphere_mass(dmin, s.particles.density)
+
+
+def scenario_law_parameters(s: "Scenario"):
+    """(particle–particle, particle–wall) constants of the scenario's law: the one derivation
+    every engine uses."""
+    law = get_law(s.contact.law)
+    mref = reference_mass(s)
+    m = s.material
+    pp = law.parameters(m.particle_pair(), mref, s.contact)
+    pw = law.parameters(m.wall_pair(), mref, s.contact)
+    return pp, pw
+
+
+def law_constants(s: "Scenario") -> tuple[np.ndarray, np.ndarray]:
+    """Packed (particle–particle, particle–wall) constants for the kernels."""
+    law = get_law(s.contact.law)
+    pp, pw = scenario_law_parameters(s)
+    return law.pack(pp), law.pack(pw)

@@ -1,0 +1,28 @@
+"""Recompile numba kernels with some of their global functions replaced (a law's own scalar
+force function, a new wall gap), from the same source: the kernels are written once, against
+the names ``contact_force`` and ``wall_gap``, and :func:`specialise` builds copies that resolve
+those names to other compiled functions. The module-level kernels (the built-in laws) stay
+cached on disk; specialised copies are compiled in memory (``cache=False``) on first use.
+"""
+
+from __future__ import annotations
+
+import types
+from types import SimpleNamespace
+
+import numba
+
+
+def specialise(module_globals: dict, names: tuple[str, ...], **replace) -> SimpleNamespace:
+    """Copies of the jitted functions ``names`` of a module (its ``globals()``) whose globals
+    ``replace`` maps to other functions; the copies call each other. Returns them by name."""
+    g = dict(module_globals)
+    g.update(replace)
+    for name in names:
+        disp = module_globals[name]
+        py = disp.py_func
+        f = types.FunctionType(py.__code__, g, py.__name__, py.__defaults__, py.__closure__)
+        f.__doc__ = py.__doc__
+        opts = {k: v for k, v in disp.targetoptions.items() if k not in ("nopython", "boundscheck")}
+        g[name] = numba.njit(**opts)(f)
+    return SimpleNamespace(**{name: g[name] for name in names})
