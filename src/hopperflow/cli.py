@@ -24,10 +24,12 @@ def _fail(msg: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
-class EngineName(str, Enum):
-    native = "native"
-    gpu = "gpu"
-    lammps = "lammps"
+# the choices come from the registries: an engine that is not available here (gpu until it
+# exists) is not offered, and a registered law is a --law choice
+from .contact.registry import law_names  # noqa: E402
+from .engine.registry import available_engines  # noqa: E402
+
+EngineName = Enum("EngineName", {n: n for n in available_engines()}, type=str)
 
 
 @app.command()
@@ -38,7 +40,8 @@ def run(
     from_bed: Optional[Path] = typer.Option(
         None, "--from", help="start from a bed instead of filling: a run's bed.npz, a CSV "
         "(x,y,z,diameter[,vx,vy,vz]) or a LAMMPS data file (atom style sphere)"),
-    engine: Optional[EngineName] = typer.Option(None, "--engine", help="native (default), gpu or lammps"),
+    engine: Optional[EngineName] = typer.Option(None, "--engine", help="native (default), "
+                                                + ", ".join(n for n in available_engines() if n != "native")),
     ranks: Optional[int] = typer.Option(None, "--ranks", help="MPI ranks for --engine lammps"),
     lammps_command: Optional[str] = typer.Option(None, "--lammps-command",
                                                  help="site LAMMPS command, e.g. 'srun lmp'"),
@@ -107,16 +110,14 @@ class Target(str, Enum):
     sphere = "sphere"
 
 
-class Law(str, Enum):
-    hertz_mindlin = "hertz_mindlin"
-    hertz_history = "hertz_history"
+Law = Enum("Law", {n: n for n in law_names()}, type=str)
 
 
 @app.command()
 def collide(
     target: Target = typer.Option(Target.wall, "--target", help="wall: one sphere on a flat wall; "
                                   "sphere: two equal spheres, each at --speed towards the other"),
-    law: Law = typer.Option(Law.hertz_mindlin, "--law"),
+    law: Law = typer.Option(Law["hertz_mindlin"], "--law"),
     radius: float = typer.Option(0.05, "--radius", help="sphere radius R (m)"),
     density: float = typer.Option(3000.0, "--density", help="solid density (kg/m^3)"),
     youngs_modulus: float = typer.Option(7.1e7, "--youngs-modulus", help="E (Pa)"),
@@ -151,7 +152,7 @@ def collide(
 
     if rigid_wall and (wall_youngs_modulus is not None or wall_poisson_ratio is not None):
         _fail("--rigid-wall excludes --wall-youngs-modulus / --wall-poisson-ratio")
-    if law is Law.hertz_mindlin and any(v is not None for v in (kn, kt, gamma_n, gamma_t)):
+    if law.value != "hertz_history" and any(v is not None for v in (kn, kt, gamma_n, gamma_t)):
         _fail("--kn/--kt/--gamma-n/--gamma-t apply to --law hertz_history only")
     spec = CollisionSpec(target.value, law.value, radius, density, youngs_modulus, poisson_ratio, restitution,
                          friction, speed, angle, spin, wall_youngs_modulus, wall_poisson_ratio, rigid_wall,
@@ -169,15 +170,9 @@ def collide(
     typer.echo(json.dumps(res, indent=2))
 
 
-def _register_optional() -> None:
-    try:
-        from . import cli_study
-    except ImportError:
-        return
-    cli_study.register(app)
+from . import cli_study  # noqa: E402  (a broken study command must fail loudly, not vanish)
 
-
-_register_optional()
+cli_study.register(app)
 
 
 def main() -> None:

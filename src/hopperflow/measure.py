@@ -15,24 +15,48 @@ from .scenario import Hopper
 
 
 class TimeSeries:
-    """Rows of (time, discharged mass, flow rate, particles in hopper, kinetic energy, overlap)."""
+    """Rows of the time series, one value per column by name (the columns of
+    :func:`hopperflow.measurements.timeseries_columns` when the series is made); the flow rate is
+    derived: (discharged mass − previous) / (time − previous time)."""
 
-    def __init__(self):
+    def __init__(self, columns: tuple[str, ...] | None = None):
+        from .measurements import timeseries_columns
+
+        self.columns = tuple(columns) if columns is not None else timeseries_columns()
         self.rows: list[tuple[float, ...]] = []
 
     def add(self, time_s: float, discharged_mass_kg: float, particles_in_hopper: int,
-            kinetic_energy_J: float, max_overlap_ratio: float) -> None:
+            kinetic_energy_J: float, max_overlap_ratio: float, **more: float) -> None:
+        self.add_values(time_s, dict(discharged_mass_kg=discharged_mass_kg,
+                                     particles_in_hopper=float(particles_in_hopper),
+                                     kinetic_energy_J=kinetic_energy_J, max_overlap_ratio=max_overlap_ratio,
+                                     **more))
+
+    def add_values(self, time_s: float, values: dict[str, float]) -> None:
+        """One row at ``time_s`` from values by column name (missing ones: NaN)."""
+        m = values["discharged_mass_kg"]
         if self.rows:
             t0, m0 = self.rows[-1][0], self.rows[-1][1]
-            q = (discharged_mass_kg - m0) / (time_s - t0) if time_s > t0 else 0.0
+            q = (m - m0) / (time_s - t0) if time_s > t0 else 0.0
         else:
             q = 0.0
-        self.rows.append((time_s, discharged_mass_kg, q, float(particles_in_hopper), kinetic_energy_J,
-                          max_overlap_ratio))
+        v = dict(values, time_s=time_s, flow_rate_kg_s=q)
+        self.rows.append(tuple(float(v.get(c, math.nan)) for c in self.columns))
 
     def arrays(self) -> dict[str, np.ndarray]:
-        a = np.array(self.rows, dtype=float).reshape(-1, len(TIMESERIES_COLUMNS))
-        return {name: a[:, k].copy() for k, name in enumerate(TIMESERIES_COLUMNS)}
+        a = np.array(self.rows, dtype=float).reshape(-1, len(self.columns))
+        return {name: a[:, k].copy() for k, name in enumerate(self.columns)}
+
+    # checkpoints keep the columns by name
+    def to_checkpoint(self, key: str) -> dict[str, np.ndarray]:
+        return {key: np.array(self.rows, float).reshape(-1, len(self.columns)),
+                f"{key}_columns": np.array(self.columns)}
+
+    def load_checkpoint(self, z, key: str) -> None:
+        rows = np.asarray(z[key], float)
+        cols = [str(c) for c in z[f"{key}_columns"]] if f"{key}_columns" in z else list(TIMESERIES_COLUMNS)
+        idx = [cols.index(c) if c in cols else -1 for c in self.columns]
+        self.rows = [tuple(float(r[i]) if i >= 0 else math.nan for i in idx) for r in rows]
 
 
 @dataclass

@@ -1,14 +1,32 @@
-"""Figures only (matplotlib, non-interactive backend). Every axis carries its unit."""
+"""Figures only. Every axis carries its unit.
+
+Figures are :class:`matplotlib.figure.Figure` objects drawn without pyplot, so importing this
+module selects no backend (it works in Jupyter, where a returned figure displays itself, and on
+a headless machine, where ``savefig`` renders with Agg).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+
+class _NoPyplot:
+    """``plt.subplots`` / ``plt.close`` without pyplot's global state or backend."""
+
+    @staticmethod
+    def subplots(nrows=1, ncols=1, *, figsize=None, constrained_layout=False, **kw):
+        fig = Figure(figsize=figsize, layout="constrained" if constrained_layout else None)
+        return fig, fig.subplots(nrows, ncols, **kw)
+
+    @staticmethod
+    def close(fig) -> None:
+        pass
+
+
+plt = _NoPyplot()
 
 
 def plot_flow_rate(timeseries: dict, path: str | Path, *, summary: dict | None = None, title: str = "") -> Path:

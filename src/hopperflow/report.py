@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import tomllib
 from pathlib import Path
 

@@ -3,9 +3,7 @@
 
 from __future__ import annotations
 
-import csv
 import json
-import math
 import platform
 import time
 from dataclasses import dataclass
@@ -16,6 +14,9 @@ import numpy as np
 from . import __version__
 from .engine.base import TIMESERIES_COLUMNS, EngineOutput, SimulationError
 from .geometry import box_bounds
+from .io.files import json_safe, write_json
+from .io.files import read_timeseries as _read_timeseries
+from .io.files import write_timeseries as _write_timeseries
 from .io.particles import ParticleSet, read_particles, save_bed, write_lammps_dump, write_vtk
 from .measure import measure_bed
 from .scenario import Scenario
@@ -26,38 +27,34 @@ from .timestep import choose_timestep
 class RunResult:
     out_dir: Path
     summary: dict
+    output: EngineOutput | None = None  # the engine's data (None when a finished run was found)
+
+
+def _layer_above():
+    """The regime classifier and the flow-rate figure of the analysis/plotting layer, used only
+    when a caller passes none (the Python API and the CLI pass them explicitly)."""
+    from .analysis.regime import classify_run
+    from .plotting import plot_flow_rate
+
+    return classify_run, plot_flow_rate
 
 
 def _engine_module(name: str):
-    if name == "native":
-        from .engine import native
+    """The engine registered as ``name`` (:mod:`hopperflow.engine.registry`)."""
+    from .engine.registry import get_engine
 
-        return native
-    if name == "lammps":
-        from .engine import lammps
-
-        return lammps
-    if name == "gpu":
-        from .engine import gpu
-
-        if not hasattr(gpu, "run"):
-            raise SimulationError("engine 'gpu' is not available in this version; use 'native' or 'lammps'")
-        return gpu
-    raise SimulationError(f"engine.name = {name!r}: expected native, gpu or lammps")
+    return get_engine(name)
 
 
 def write_timeseries(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    n = len(arrays.get("time_s", []))
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(TIMESERIES_COLUMNS)
-        for i in range(n):
-            w.writerow([f"{arrays[c][i]:.10g}" for c in TIMESERIES_COLUMNS])
+    """timeseries.csv: the built-in columns, then any registered extra measurement's."""
+    cols = list(TIMESERIES_COLUMNS) + [c for c in arrays if c not in TIMESERIES_COLUMNS]
+    _write_timeseries(path, arrays, cols)
 
 
 def read_timeseries(path: Path) -> dict[str, np.ndarray]:
-    a = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
-    return {c: np.atleast_1d(a[c]).astype(float) for c in TIMESERIES_COLUMNS}
+    """timeseries.csv → {column: array} (:func:`hopperflow.io.files.read_timeseries`)."""
+    return _read_timeseries(path)
 
 
 def _versions(engine: str) -> dict:
@@ -69,21 +66,14 @@ def _versions(engine: str) -> dict:
             "platform": platform.platform()}
 
 
-def _json_safe(x):
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return None if not math.isfinite(float(x)) else float(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
+_json_safe = json_safe  # the one sanitiser (hopperflow.io.files)
 
 
-def summarize(s: Scenario, out: EngineOutput) -> dict:
-    """summary.json content from an engine's output (engine-independent)."""
-    from .analysis.regime import classify_run
+def summarize(s: Scenario, out: EngineOutput, classify=None) -> dict:
+    """summary.json content from an engine's output (engine-independent). ``classify`` is the
+    regime classifier of the layer above (``classify_run(time, discharged, in_hopper, *,
+    sample_interval, clog_window)`` → an object with ``regime`` and ``to_dict()``)."""
+    classify_run = classify if classify is not None else _layer_above()[0]
 
     ts = out.timeseries
     bed = measure_bed(out.bed, s.hopper)
@@ -124,7 +114,9 @@ def summarize(s: Scenario, out: EngineOutput) -> dict:
     return _json_safe(summary)
 
 
-def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict) -> None:
+def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict, figure=None) -> None:
+    """The run directory's files; ``figure(timeseries, path, summary=, title=)`` draws
+    flow_rate.png (the layer above's ``plot_flow_rate`` by default)."""
     box = box_bounds(s.hopper)
     write_timeseries(out_dir / "timeseries.csv", out.timeseries)
     if out.fill_timeseries and len(out.fill_timeseries.get("time_s", [])):
@@ -139,19 +131,18 @@ def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict) 
         write_vtk(out_dir / "bed.vtk", out.bed)
         write_vtk(out_dir / "particles_final.vtk", out.final)
     try:
-        from .plotting import plot_flow_rate
-
+        plot_flow_rate = figure if figure is not None else _layer_above()[1]
         plot_flow_rate(out.timeseries, out_dir / "flow_rate.png", summary=summary, title=s.name)
     except Exception as err:  # a figure must never lose a finished run
         (out_dir / "flow_rate.png.error.txt").write_text(f"could not draw flow_rate.png: {err}\n")
-    tmp = out_dir / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2) + "\n")
-    tmp.replace(out_dir / "summary.json")
+    write_json(out_dir / "summary.json", summary)
 
 
 def run_scenario(s: Scenario, out_dir: str | Path, *, from_bed: str | Path | ParticleSet | None = None,
-                 progress=None, resume: bool = True) -> RunResult:
-    """Run ``s`` into ``out_dir``; resumes from its checkpoint; a finished run returns at once."""
+                 progress=None, resume: bool = True, classify=None, figure=None) -> RunResult:
+    """Run ``s`` into ``out_dir``; resumes from its checkpoint; a finished run returns at once.
+    ``classify`` and ``figure``: the regime classifier and flow-rate figure (see
+    :func:`summarize`, :func:`write_outputs`)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     summary_path = out_dir / "summary.json"
@@ -174,14 +165,14 @@ def run_scenario(s: Scenario, out_dir: str | Path, *, from_bed: str | Path | Par
     except SimulationError as err:
         partial = getattr(err, "partial", None)
         if partial is not None:
-            summary = summarize(s, partial)
+            summary = summarize(s, partial, classify)
             summary["stop_reason"] = f"error: {err}"
-            write_outputs(s, out_dir, partial, summary)
+            write_outputs(s, out_dir, partial, summary, figure)
             (out_dir / "summary.json").rename(out_dir / "summary_failed.json")
         (out_dir / "error.txt").write_text(str(err) + "\n")
         raise
-    summary = summarize(s, out)
+    summary = summarize(s, out, classify)
     summary["elapsed_s"] = time.time() - t0
-    write_outputs(s, out_dir, out, summary)
+    write_outputs(s, out_dir, out, summary, figure)
     (out_dir / "checkpoint.npz").unlink(missing_ok=True)
-    return RunResult(out_dir, summary)
+    return RunResult(out_dir, summary, out)

@@ -212,10 +212,19 @@ class Output(_Section):
 
 
 class Engine(_Section):
-    name: Literal["native", "gpu", "lammps"] = "native"
+    name: str = Field("native", description="a registered engine (hopperflow.engine.registry)")
     threads: int = Field(0, ge=0, description="CPU threads (0 = all cores)")
     ranks: int = Field(1, ge=1, description="MPI ranks (lammps)")
     lammps_command: str | None = Field(None, description="site LAMMPS command, e.g. 'srun lmp'")
+
+    @field_validator("name")
+    @classmethod
+    def _registered(cls, v):
+        from .engine.registry import engine_names
+
+        if v not in engine_names():
+            raise ValueError(f"expected one of {', '.join(repr(n) for n in engine_names())}")
+        return v
 
 
 class Scenario(_Section):

@@ -48,6 +48,7 @@ from typing import Any
 
 import tomli_w
 
+from .io.files import atomic_write_text
 from .scenario import PRESETS, ScenarioError, apply_overrides, from_dict, preset_dict
 
 STUDY_PRESETS = {"paper": "study-paper.toml", "paper-mini": "study-paper-mini.toml"}
@@ -412,12 +413,7 @@ def format_duration(seconds: float) -> str:
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    tmp.replace(path)
+    atomic_write_text(path, text, fsync=True)
 
 
 def _comparable(scenario: dict) -> dict:

@@ -10,13 +10,15 @@ MDAnalysis, ``StudyAnalysis(...).run()`` fills one ``results`` attribute.
 from __future__ import annotations
 
 import json
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ..io.files import json_safe
+from ..io.files import read_timeseries as _read_timeseries
+from ..io.files import write_json as _write_json
 from .beverloo import FITS, G_PAPER, FitError, fit_beverloo
 from .criterion import bed_height_criterion, bed_numbers
 from .experiment import compare_powders, dimensionless_flow_rate, read_measured_flow
@@ -31,18 +33,7 @@ class AnalysisError(ValueError):
 
 def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
     """timeseries.csv → {column: array}; raises AnalysisError naming the file and column."""
-    path = Path(path)
-    if not path.is_file():
-        raise AnalysisError(f"{path}: no such file")
-    with path.open() as fh:
-        header = fh.readline().strip().split(",")
-    for col in ("time_s", "discharged_mass_kg", "particles_in_hopper"):
-        if col not in header:
-            raise AnalysisError(f"{path}, line 1: missing column '{col}'")
-    data = np.genfromtxt(path, delimiter=",", skip_header=1, ndmin=2)
-    if data.size == 0:
-        data = np.zeros((0, len(header)))
-    return {c: data[:, i].astype(float) for i, c in enumerate(header)}
+    return _read_timeseries(path, error=AnalysisError)
 
 
 def is_run_dir(path: Path) -> bool:
@@ -192,23 +183,10 @@ class StudyAnalysis:
 
 
 def write_json(path: Path, obj) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_json_safe(obj), indent=2) + "\n")
-    tmp.replace(path)
+    _write_json(path, obj)
 
 
-def _json_safe(x):
-    if isinstance(x, dict):
-        return {str(k): _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(float(x)) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
+_json_safe = json_safe  # the one sanitiser (hopperflow.io.files)
 
 
 def analyze(path: str | Path, **kwargs) -> dict:

@@ -24,6 +24,10 @@ TIMESERIES_COLUMNS = (
 )
 
 
+# neighbour skin / largest diameter, for every engine (native lists, the LAMMPS deck's "neighbor")
+SKIN_FRACTION = 0.2
+
+
 class SimulationError(RuntimeError):
     """A run that blew up (NaN, escape through a wall, excessive overlap); message = diagnosis."""
 

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import atomic_write
+
 
 class ParticleFileError(ValueError):
     """A particle file that cannot be read: the message names the file, the line and the field."""
@@ -63,10 +65,7 @@ def save_bed(path: str | Path, p: ParticleSet, **meta) -> None:
         arrays[f"extra_{k}"] = np.asarray(v)
     for k, v in meta.items():
         arrays[f"meta_{k}"] = np.asarray(v)
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(path)
+    atomic_write(path, lambda tmp: np.savez_compressed(tmp, **arrays), suffix=".tmp.npz")
 
 
 def load_bed(path: str | Path) -> ParticleSet:

@@ -29,11 +29,13 @@ from ...io.particles import ParticleSet, write_lammps_data
 from ...psd import diameter_bounds, histogram_edges, sample_diameters
 from ...scenario import Scenario
 from ...timestep import choose_timestep
+from ...walls import hopper_walls
 from .laws import law_commands
+from .walls import wall_regions
 
 DECK = "in.hopper"
 DATA = "bed.data"
-SKIN_FRACTION = 0.2  # neighbour skin / largest diameter (as the native engine)
+from ..base import SKIN_FRACTION  # noqa: E402,F401  (neighbour skin / largest diameter, as the native engine)
 
 
 def _g(x: float) -> str:
@@ -100,27 +102,9 @@ def _pour_commands(s: Scenario, rng: np.random.Generator) -> list[str]:
 
 
 def _wall_regions(s: Scenario) -> list[str]:
-    h = s.hopper
-    R, r0, hc, L = h.cylinder_radius, h.outlet_radius, h.cone_height, h.outlet_length
-    top_open = "" if h.top_cover else " open 2"
-    lines = [f"region w_cyl cylinder z 0 0 {_g(R)} 0 {_g(h.cylinder_height)} side in units box open 1{top_open}"]
-    names = ["w_cyl"]
-    z_cone_lo = -hc
-    if hc > 0:
-        lines.append(f"region w_cone cone z 0 0 {_g(r0)} {_g(R)} {_g(-hc)} 0 side in units box open 1 open 2")
-    else:
-        # flat-bottomed silo: LAMMPS has no annulus region; a cone of negligible height (1e-6 R)
-        # is the flat annulus r ∈ [R_min, R_max] at z = 0 to within 1e-6 R
-        eps = 1e-6 * R
-        z_cone_lo = -eps
-        lines.append(f"region w_cone cone z 0 0 {_g(r0)} {_g(R)} {_g(-eps)} 0 side in units box open 1 open 2")
-    names.append("w_cone")
-    if L > 0:
-        lines.append(f"region w_pipe cylinder z 0 0 {_g(r0)} {_g(h.z_exit)} {_g(z_cone_lo)} side in units box "
-                     "open 1 open 2")
-        names.append("w_pipe")
-    lines.append(f"region hopper union {len(names)} {' '.join(names)}")
-    return lines
+    """The hopper's walls as LAMMPS regions: the wall model's translation
+    (:func:`hopperflow.engine.lammps.walls.wall_regions`)."""
+    return wall_regions(hopper_walls(s.hopper))
 
 
 def bed_for_lammps(bed: ParticleSet, s: Scenario) -> ParticleSet:

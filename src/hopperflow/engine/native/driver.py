@@ -10,8 +10,10 @@ from pathlib import Path
 import numpy as np
 
 from ... import __version__
+from ...io.files import atomic_write
 from ...io.particles import ParticleSet
 from ...measure import TimeSeries
+from ...measurements import sample_native
 from ...scenario import Scenario
 from ..base import EngineOutput, SimulationError
 from .insertion import insertion_slab, lattice_spacing, make_wave
@@ -36,7 +38,7 @@ def _fingerprint(s: Scenario, bed: ParticleSet | None) -> str:
 class _Run:
     """One discharge: holds the simulation, the recorders and the phase bookkeeping."""
 
-    def __init__(self, s: Scenario, out_dir: Path, bed: ParticleSet | None, progress):
+    def __init__(self, s: Scenario, out_dir: Path | None, bed: ParticleSet | None, progress):
         self.s = s
         self.out_dir = out_dir
         self.progress = progress or _NullProgress()
@@ -59,6 +61,8 @@ class _Run:
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
+        if self.out_dir is None:  # an in-memory run keeps nothing on disk
+            return
         st = self.sim.state()
         meta = dict(
             fingerprint=self.fingerprint, phase=self.phase, requested=self.requested,
@@ -70,8 +74,8 @@ class _Run:
         )
         arrays = {k: np.asarray(v) for k, v in st.items()}
         arrays["meta"] = np.asarray(json.dumps(meta))
-        arrays["fill_rows"] = np.array(self.fill_ts.rows, float).reshape(-1, 6)
-        arrays["rows"] = np.array(self.ts.rows, float).reshape(-1, 6)
+        arrays.update(self.fill_ts.to_checkpoint("fill_rows"))
+        arrays.update(self.ts.to_checkpoint("rows"))
         if self.bed is not None:
             arrays["bed_positions"] = self.bed.positions
             arrays["bed_velocities"] = self.bed.velocities
@@ -80,12 +84,11 @@ class _Run:
             arrays["bed_densities"] = self.bed.densities
             for k, v in self.bed.extra.items():  # the bed's contact histories and forces
                 arrays[f"bedextra_{k}"] = np.asarray(v)
-        path = self.out_dir / CHECKPOINT
-        tmp = self.out_dir / (CHECKPOINT + ".tmp.npz")
-        np.savez(tmp, **arrays)
-        tmp.replace(path)
+        atomic_write(self.out_dir / CHECKPOINT, lambda tmp: np.savez(tmp, **arrays), suffix=".tmp.npz")
 
     def try_resume(self) -> bool:
+        if self.out_dir is None:
+            return False
         path = self.out_dir / CHECKPOINT
         if not path.exists():
             return False
@@ -97,8 +100,8 @@ class _Run:
                 )
             self.sim.load_state({k: z[k] for k in z.files if k in Simulation.STATE_ARRAYS or k in (
                 "time", "steps", "rebuilds", "particle_steps", "inserted_mass", "inserted_count", "nchunk")})
-            self.fill_ts.rows = [tuple(r) for r in z["fill_rows"]]
-            self.ts.rows = [tuple(r) for r in z["rows"]]
+            self.fill_ts.load_checkpoint(z, "fill_rows")
+            self.ts.load_checkpoint(z, "rows")
             if "bed_positions" in z.files:
                 self.bed = ParticleSet(z["bed_positions"], z["bed_diameters"], z["bed_densities"],
                                        z["bed_velocities"], z["bed_omegas"])
@@ -153,14 +156,14 @@ class _Run:
         sim = self.sim
         overlap = sim.take_max_overlap()
         sim.check_health(overlap)
-        series.add(t, sim.discharged_mass(), int(sim.in_hopper().sum()), sim.kinetic_energy(), overlap)
+        series.add_values(t, sample_native(sim, max_overlap_ratio=overlap))
         self._maybe_snapshot()
 
     def _maybe_snapshot(self) -> None:
         """Particle snapshots every ``output.snapshot_interval`` simulated seconds, as numbered
         LAMMPS dump files (OVITO and ParaView open the numbered series as an animation)."""
         every = self.s.output.snapshot_interval
-        if every is None:
+        if every is None or self.out_dir is None:
             return
         sim = self.sim
         k = int(np.floor((sim.time + self.fill_duration) / every + 1e-9))
@@ -262,10 +265,13 @@ class _Run:
         return EngineOutput(self.ts.arrays(), bed, sim.particles(), info, self.fill_ts.arrays())
 
 
-def run(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = None, progress=None) -> EngineOutput:
-    """Fill (or start from ``bed``), release and discharge ``scenario`` on the CPU."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+def run(scenario: Scenario, out_dir: str | Path | None, *, bed: ParticleSet | None = None,
+        progress=None) -> EngineOutput:
+    """Fill (or start from ``bed``), release and discharge ``scenario`` on the CPU; with
+    ``out_dir`` None nothing is written (no checkpoints, no snapshots)."""
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
     r = _Run(scenario, out_dir, bed, progress)
     try:
         return r.run()

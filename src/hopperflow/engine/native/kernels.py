@@ -589,7 +589,6 @@ def specialise(contact_force_fn=None, wall_gap_fn=None):
     with :func:`hopperflow.contact.laws.compile_for`-style flags). Same source, compiled in memory
     on first call; memoised per pair of functions. Returns a namespace with the names of
     :data:`SPECIALISED` plus the unchanged kernels the engine calls."""
-    from types import SimpleNamespace
 
     from ...jitspec import specialise as _spec
 

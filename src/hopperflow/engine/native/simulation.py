@@ -29,10 +29,8 @@ from ...psd import diameter_bounds
 from ...scenario import Scenario
 from ...timestep import choose_timestep
 from ...walls import WallModel, WallSet, hopper_walls
-from ..base import SimulationError
+from ..base import SKIN_FRACTION, SimulationError
 from . import kernels as K
-
-SKIN_FRACTION = 0.2  # neighbour skin / largest diameter (also the LAMMPS deck's)
 
 
 # --------------------------------------------------------------------------- the state table
@@ -146,8 +144,9 @@ class Simulation:
                     count=expected_count if expected_count is not None else max(len(p), 1),
                     gravity=gravity, threads=threads)
         self.wall_model = model
-        self.z_exit = float(self.box_lo[2] + margin) if model is None else float(
-            np.min(np.asarray(model.outline)[:, 1]))
+        # discharge is counted below the lowest point of the walls (else the box's floor + margin)
+        self.z_exit = float(np.min(np.asarray(model.outline)[:, 1])) if model is not None and model.outline \
+            else float(self.box_lo[2] + margin)
         if len(p):
             self.add_particles(p)
 

@@ -1,0 +1,86 @@
+"""Small file helpers shared by every writer: atomic writes, JSON-ready values, the time-series
+table (``timeseries.csv``). One implementation each."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+
+def atomic_write(path: str | Path, write: Callable[[Path], None], *, suffix: str = ".tmp") -> None:
+    """``write(tmp)`` then rename ``tmp`` onto ``path``: readers never see a half-written file.
+    ``suffix`` is appended to the name for the temporary (``.tmp.npz`` keeps numpy's extension)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + suffix)
+    write(tmp)
+    tmp.replace(path)
+
+
+def atomic_write_text(path: str | Path, text: str, *, fsync: bool = False) -> None:
+    def write(tmp: Path) -> None:
+        with open(tmp, "w") as fh:
+            fh.write(text)
+            if fsync:
+                fh.flush()
+                os.fsync(fh.fileno())
+    atomic_write(path, write)
+
+
+def json_safe(x):
+    """A JSON-ready copy: numpy scalars → Python, non-finite floats → None, keys → str."""
+    if isinstance(x, dict):
+        return {str(k): json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.ndarray):
+        return json_safe(x.tolist())
+    return x
+
+
+def write_json(path: str | Path, obj, *, fsync: bool = False) -> None:
+    """``obj`` (made JSON-safe) as indented JSON, atomically."""
+    atomic_write_text(path, json.dumps(json_safe(obj), indent=2) + "\n", fsync=fsync)
+
+
+REQUIRED_TIMESERIES = ("time_s", "discharged_mass_kg", "particles_in_hopper")
+
+
+def read_timeseries(path: str | Path, *, required=REQUIRED_TIMESERIES, error=ValueError) -> dict[str, np.ndarray]:
+    """timeseries.csv (or fill_timeseries.csv) → {column: array} for every column of its header;
+    ``error`` (a ValueError subclass) names the file and the missing column."""
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"{path}: no such file")
+    with path.open() as fh:
+        header = fh.readline().strip().split(",")
+    for col in required:
+        if col not in header:
+            raise error(f"{path}, line 1: missing column '{col}'")
+    data = np.genfromtxt(path, delimiter=",", skip_header=1, ndmin=2)
+    if data.size == 0:
+        data = np.zeros((0, len(header)))
+    return {c: data[:, i].astype(float) for i, c in enumerate(header)}
+
+
+def write_timeseries(path: str | Path, arrays: dict[str, np.ndarray], columns=None) -> None:
+    """{column: array} → CSV (csv module dialect) with a header line, values in %.10g
+    (``columns``: their order, default the arrays' own)."""
+    cols = list(columns) if columns is not None else list(arrays)
+    n = len(arrays.get(cols[0], [])) if cols else 0
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for i in range(n):
+            w.writerow([f"{arrays[c][i]:.10g}" for c in cols])

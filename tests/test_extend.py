@@ -1,0 +1,287 @@
+"""The four "how to add" recipes of docs/INTERFACES.md, each done here by a toy that touches no
+library module: a contact law (linear spring–dashpot), a wall shape (a flat-bottomed silo built
+from elements), a measurement (mean particle speed) and an engine. Plus the layering rules:
+the core never imports the layers above, plotting selects no backend, the Python API writes
+nothing without an output directory."""
+
+import ast
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numba
+import numpy as np
+import pytest
+
+import hopperflow as hf
+from hopperflow.contact.registry import ContactLaw, get_law, register_law, unregister_law
+from hopperflow.engine.base import EngineOutput
+from hopperflow.engine.lammps.walls import wall_regions
+from hopperflow.engine.native import kernels as K
+from hopperflow.engine.native.simulation import LawSetup, Simulation
+from hopperflow.engine.registry import available_engines, register_engine, unregister_engine
+from hopperflow.io.particles import ParticleSet
+from hopperflow.measurements import Measurement, register_measurement, unregister_measurement
+from hopperflow.scenario import Material, ScenarioError, load_scenario
+from hopperflow.timestep import choose_timestep
+from hopperflow.walls import Disc, Rim, Segment, WallModel, hopper_walls, silo_walls
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "hopperflow"
+TINY = ["particles.count=300", "hopper.cylinder_radius=0.6", "hopper.cone_height=0.4",
+        "hopper.outlet_diameter=0.5", "hopper.outlet_length=0.1", "hopper.cylinder_height=1.0",
+        "protocol.fill_time=0.6", "protocol.run_time=0.6", "output.sample_interval=0.05", "name='tiny'"]
+
+
+# --------------------------------------------------------------------------- a contact law
+
+
+def _linear_force(law, p1, p2, p3, p4, p5, p6, mu, nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz, sx, sy, sz, dt):
+    """Linear spring–dashpot, frictionless: F_n = k_n δ − γ_n m* v_n (k_n = p1 N/m, γ_n = p2 1/s)."""
+    vn = vx * nx + vy * ny + vz * nz
+    fn = p1 * delta - p2 * m_eff * vn
+    return fn * nx, fn * ny, fn * nz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, fn
+
+
+def _linear_reference(params, n, delta, r_eff, m_eff, vrel, hist, dt):
+    vn = np.sum(vrel * n, axis=1)
+    fn = params["kn"] * delta - params["gamma_n"] * m_eff * vn
+    z = np.zeros_like(n)
+    return fn[:, None] * n, z, z, fn
+
+
+def _linear_law(kn=2.0e4, gamma_n=40.0) -> ContactLaw:
+    return ContactLaw(
+        name="linear_spring_dashpot", kernel_id=7, description="linear spring-dashpot (toy)",
+        parameters=lambda pair, reference_mass=1.0, contact=None: dict(kn=kn, gamma_n=gamma_n, mu=pair.friction),
+        pack=lambda p: np.array([7.0, p["kn"], p["gamma_n"], 0.0, 0.0, 0.0, 0.0, p["mu"]]),
+        reference=_linear_reference,
+        effective_modulus=lambda p: p["kn"],  # only the order of magnitude matters for dt
+        scalar=numba.njit(inline="always", error_model="numpy", fastmath=True)(_linear_force),
+    )
+
+
+@pytest.mark.slow  # compiles the kernels for the new law (about half a minute)
+def test_add_a_contact_law_linear_spring_dashpot():
+    law = register_law(_linear_law())
+    try:
+        # the scenario accepts the new name; an unknown one is still refused with the list
+        s = load_scenario("quick", ["contact.law='linear_spring_dashpot'"])
+        assert s.contact.law == "linear_spring_dashpot"
+        with pytest.raises(ScenarioError, match="linear_spring_dashpot"):
+            load_scenario("quick", ["contact.law='hooke'"])
+        # reference twin = compiled scalar
+        p = law.pack(law.parameters(Material().particle_pair()))
+        n = np.array([[0.0, 0.0, 1.0]])
+        f_ref = law.reference(dict(kn=p[1], gamma_n=p[2]), n, np.array([1e-3]), 0.05, 0.5,
+                              np.array([[0.0, 0.0, -1.0]]), np.zeros((1, 3)), 1e-5)[0]
+        out = law.scalar(7, *p[1:8], 0.0, 0.0, 1.0, 1e-3, 0.05, 0.5, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1e-5)
+        np.testing.assert_allclose(out[:3], f_ref[0], rtol=1e-12)
+        # a head-on collision in the native kernels reproduces the analytic restitution
+        setup = LawSetup.from_material("linear_spring_dashpot", Material())
+        r, rho, v0 = 0.05, 3000.0, 0.5
+        m = rho * math.pi / 6 * (2 * r) ** 3
+        m_eff = 0.5 * m
+        w0 = math.sqrt(setup.pp[1] / m_eff)
+        zeta = setup.pp[2] / (2 * w0)
+        e_exact = math.exp(-math.pi * zeta / math.sqrt(1 - zeta * zeta))
+        dt = 2 * math.pi / w0 / 400
+        box = np.array([[-1.0, 1.0], [-1.0, 1.0], [-1.0, 1.0]])
+        p2 = ParticleSet(np.array([[-0.06, 0, 0], [0.06, 0, 0]]), np.full(2, 2 * r), rho,
+                         np.array([[v0, 0, 0], [-v0, 0, 0]]))
+        sim = Simulation(p2, WallModel(()), setup, dt, box=box, gravity=np.zeros(3))
+        assert sim.kernels is not K  # kernels compiled for the law's own scalar function
+        sim.step(int(0.3 / dt))
+        e = (sim.v[1, 0] - sim.v[0, 0]) / (2 * v0)
+        assert e == pytest.approx(e_exact, rel=5e-3)
+    finally:
+        unregister_law(law.name)
+    with pytest.raises(ValueError, match="hertz_mindlin"):
+        get_law("linear_spring_dashpot")
+
+
+# --------------------------------------------------------------------------- a wall shape
+
+
+def toy_silo(radius: float, height: float, outlet_diameter: float) -> WallModel:
+    """A flat-bottomed silo, composed directly from elements (the recipe's builder)."""
+    r0 = 0.5 * outlet_diameter
+    return WallModel((
+        Segment("flat_bottom", r0, 0.0, radius, 0.0),
+        Segment("cylinder", radius, 0.0, radius, height),
+        Rim("outlet_edge", r0, 0.0, (0.0, 0.0), (1.0, 0.0)),
+        Disc("bottom_cap", 0.0, r0, 1.0, removable=True),
+        Disc("top_cover", height, radius, -1.0),
+    ), ((r0, 0.0), (radius, 0.0), (radius, height)))
+
+
+def test_add_a_wall_shape_flat_bottomed_silo():
+    model = toy_silo(0.5, 1.0, 0.3)
+    assert model == silo_walls(0.5, 1.0, 0.3)  # the library's builder makes the same model
+    ws = model.pack()
+    assert ws.names[ws.cap_index] == "bottom_cap"
+    # NumPy gap() of every element = the kernels' wall_gap on the packed rows
+    rng = np.random.default_rng(2)
+    pts = np.column_stack([rng.uniform(-0.5, 0.5, 300), rng.uniform(-0.5, 0.5, 300), rng.uniform(-0.1, 1.1, 300)])
+    r = 0.05
+    for e, el in enumerate(model.elements):
+        valid, gap, normal = el.gap(pts[:, 0], pts[:, 1], pts[:, 2], r)
+        for k in range(len(pts)):
+            ok, g, nx, ny, nz = K.wall_gap(ws.elements, e, *pts[k], r)
+            assert ok == valid[k]
+            if ok:
+                assert g == pytest.approx(gap[k], abs=1e-12)
+                np.testing.assert_allclose([nx, ny, nz], normal[k], atol=1e-12)
+    # the LAMMPS translation
+    assert wall_regions(model) == [
+        "region w_cyl cylinder z 0 0 0.5 0 1 side in units box open 1",
+        "region w_cone cone z 0 0 0.15 0.5 -5e-07 0 side in units box open 1 open 2",
+        "region hopper union 2 w_cyl w_cone"]
+    # a scenario-free simulation in it: the bed rests on the floor, then drains through the orifice
+    s = load_scenario("quick")
+    setup = LawSetup.from_scenario(s)
+    dt = choose_timestep(s).dt
+    g = np.mgrid[-0.3:0.3:0.11, -0.3:0.3:0.11, 0.1:0.6:0.11].reshape(3, -1).T
+    g = g[np.hypot(g[:, 0], g[:, 1]) < 0.4]
+    sim = Simulation(ParticleSet(g, np.full(len(g), 0.1), 3000.0), model, setup, dt, margin=0.1)
+    for _ in range(6):
+        sim.step(int(0.05 / dt))
+        sim.full_rebuild()
+    assert sim.n == len(g) and sim.x[:, 2].min() > 0.0  # held by the cap and the floor
+    sim.wallset.set_cap(False)
+    for _ in range(10):
+        sim.step(int(0.05 / dt))
+        sim.full_rebuild()
+    assert 0 < int(sim.in_hopper().sum()) < len(g)  # some left through the orifice
+    rho = np.hypot(sim.x[:, 0], sim.x[:, 1])
+    assert np.all(rho < 0.5 + 0.01)
+
+
+def test_hopper_walls_are_the_packed_layout():
+    s = load_scenario("paper")
+    m = hopper_walls(s.hopper)
+    assert m.names == ["outlet_pipe", "cone", "cylinder", "pipe_exit_edge", "outlet_edge", "bottom_cap", "top_cover"]
+    assert m.radius_at(-5.0) == pytest.approx(0.5 + (4.5 / 6.0) * 0.0 + (1.0 / 6.0) * 4.5)
+
+
+# --------------------------------------------------------------------------- a measurement
+
+
+def _mean_speed(sim) -> float:
+    a = sim.in_hopper()
+    return float(np.mean(np.linalg.norm(sim.v[a], axis=1))) if a.any() else 0.0
+
+
+@pytest.mark.slow
+def test_add_a_measurement_mean_speed_and_the_python_api(tmp_path, monkeypatch):
+    register_measurement(Measurement("mean_speed_m_s", "m/s", "mean speed of the particles in the hopper",
+                                     _mean_speed))
+    try:
+        monkeypatch.chdir(tmp_path)
+        r = hf.run(hf.load_scenario("quick", TINY))  # in memory: writes nothing
+        assert list(tmp_path.iterdir()) == []
+        assert r.summary["regime"] in ("steady", "decaying", "clogged", "empty", "too_short") or r.regime
+        ts = r.timeseries
+        assert "mean_speed_m_s" in ts and np.all(np.isfinite(ts["mean_speed_m_s"]))
+        assert ts["mean_speed_m_s"].max() > 0.1  # the discharge moves
+        assert len(r.bed) == 300
+        # with an output directory: the standard files, with the new column after the built-in ones
+        out = tmp_path / "run"
+        r2 = hf.run(hf.load_scenario("quick", TINY), out_dir=out)
+        header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+        assert header[-1] == "mean_speed_m_s" and header[0] == "time_s"
+        np.testing.assert_array_equal(r2.timeseries["discharged_mass_kg"], ts["discharged_mass_kg"])
+    finally:
+        unregister_measurement("mean_speed_m_s")
+
+
+# --------------------------------------------------------------------------- an engine
+
+
+class ToyEngine:
+    """Drains the requested particles at a constant rate (no physics)."""
+
+    def run(self, scenario, out_dir, *, bed=None, progress=None) -> EngineOutput:
+        n = scenario.particles.count
+        d = scenario.particles.diameter
+        m1 = scenario.particles.density * math.pi / 6 * d**3
+        t = np.arange(0.0, scenario.protocol.run_time + 1e-9, scenario.output.sample_interval)
+        left = np.maximum(n - np.floor(t / t[-1] * n * 0.8), 0)
+        mass = (n - left) * m1
+        q = np.concatenate([[0.0], np.diff(mass) / np.diff(t)])
+        ts = dict(time_s=t, discharged_mass_kg=mass, flow_rate_kg_s=q, particles_in_hopper=left,
+                  kinetic_energy_J=np.zeros_like(t), max_overlap_ratio=np.zeros_like(t))
+        rng = np.random.default_rng(0)
+        h = scenario.hopper
+        pos = np.column_stack([rng.uniform(-0.2, 0.2, n), rng.uniform(-0.2, 0.2, n), rng.uniform(0, 0.5, n)])
+        p = ParticleSet(pos, np.full(n, d), scenario.particles.density)
+        info = dict(engine="toy", law=scenario.contact.law, timestep_s=1e-4, particles_requested=n,
+                    particles_inserted=n, simulated_time_s=float(t[-1]), wall_time_s=0.01, particle_steps=n,
+                    stop_reason="run_time", z_exit=h.z_exit)
+        return EngineOutput(ts, p, p.select(np.arange(n) < left[-1]), info)
+
+
+def test_add_an_engine(tmp_path):
+    register_engine("toy", ToyEngine(), "constant-rate toy")
+    try:
+        assert "toy" in available_engines()
+        s = hf.load_scenario("quick", ["engine.name='toy'", "particles.count=200", "protocol.run_time=2.0"])
+        r = hf.run(s)
+        assert r.summary["engine"] == "toy" and r.summary["regime"]
+        res = hf.run(s, out_dir=tmp_path / "run")
+        assert (tmp_path / "run" / "summary.json").is_file() and res.summary["particles_inserted"] == 200
+    finally:
+        unregister_engine("toy")
+    with pytest.raises(ScenarioError, match="engine.name"):
+        load_scenario("quick", ["engine.name='toy'"])
+
+
+def test_gpu_is_not_offered_until_it_exists():
+    from hopperflow.engine import gpu
+
+    assert ("gpu" in available_engines()) == callable(getattr(gpu, "run", None))
+
+
+# --------------------------------------------------------------------------- layering
+
+
+CORE = ["scenario.py", "geometry.py", "walls.py", "materials.py", "timestep.py", "measure.py",
+        "measurements.py", "jitspec.py", "psd.py", "contact", "engine", "io"]
+ABOVE = ("analysis", "plotting", "study", "cli", "cli_study", "report")
+
+
+def _imported_modules(path: Path):
+    """Absolute names of everything a file imports (lazy imports inside functions included)."""
+    pkg = ["hopperflow"] + list(path.relative_to(SRC).parent.parts)
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            yield from (a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = (pkg[: len(pkg) - node.level + 1] if node.level else []) + (node.module or "").split(".")
+            base = [b for b in base if b]
+            yield ".".join(base)
+            yield from (".".join(base + [a.name]) for a in node.names)
+
+
+def test_core_never_imports_the_layers_above():
+    files = []
+    for c in CORE:
+        p = SRC / c
+        files += sorted(p.rglob("*.py")) if p.is_dir() else [p]
+    bad = sorted({f"{f.relative_to(SRC)}: {m}" for f in files for m in _imported_modules(f)
+                  if m.split(".")[0] == "hopperflow" and len(m.split(".")) > 1 and m.split(".")[1] in ABOVE})
+    assert bad == []
+
+
+def test_cli_imports_the_study_commands_plainly():
+    src = (SRC / "cli.py").read_text()
+    assert "except ImportError" not in src and "from . import cli_study" in src
+
+
+def test_plotting_selects_no_backend():
+    code = ("import sys, hopperflow.plotting as p; assert 'matplotlib.pyplot' not in sys.modules; "
+            "import matplotlib; print(matplotlib.rcParams._get_backend_or_none())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={"PYTHONPATH": str(SRC.parent), "PATH": "/usr/bin:/bin"})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() in ("None", "")  # nothing forced
