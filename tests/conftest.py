@@ -9,3 +9,18 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "2")
 @pytest.fixture
 def tmp_run(tmp_path):
     return tmp_path / "run"
+
+
+# The fast tier, ``pytest -m "not slow"``: everything but the real engine runs. Tests that run
+# whole scenarios, studies or LAMMPS are marked slow here (one list, so the test files stay as
+# they are); a test file may also mark its own with @pytest.mark.slow.
+SLOW_FILES = {"test_engine.py", "test_lammps_engine.py", "test_lammps_collision.py"}
+SLOW_TESTS = {"test_real_study_regimes_and_analysis", "test_analyze_and_report_cli",
+              "test_kill_and_resume_gives_the_same_study", "test_sphere_slides_then_rolls_on_incline",
+              "test_energy_is_conserved_without_dissipation", "test_hertz_mindlin_restitution_equals_input"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name in SLOW_FILES or getattr(item, "originalname", item.name) in SLOW_TESTS:
+            item.add_marker(pytest.mark.slow)

@@ -48,6 +48,15 @@ def _hooks():
     return classify_run, plot_flow_rate
 
 
+def run_scenario(s: Scenario, out_dir: str | Path, **kw):
+    """:func:`hopperflow.runner.run_scenario` with this layer's regime classifier and figure
+    (what the CLI and the studies call)."""
+    from . import runner
+
+    classify, figure = _hooks()
+    return runner.run_scenario(s, out_dir, classify=classify, figure=figure, **kw)
+
+
 def run(scenario: Scenario | str, out_dir: str | Path | None = None, *, bed: ParticleSet | str | Path | None = None,
         progress=None, resume: bool = True) -> RunOutput:
     """Run ``scenario`` (a Scenario, or a preset name / TOML path) with the engine it names.

@@ -85,7 +85,7 @@ def run(
         return
     from .engine.base import SimulationError
     from .progress import RunProgress
-    from .runner import run_scenario
+    from .api import run_scenario
 
     try:
         with RunProgress(s.name, disable=quiet) as prog:

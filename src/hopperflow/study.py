@@ -490,7 +490,7 @@ def run_case(scenario_dict: dict, out_dir: str, threads: int | None = None, prog
     returns at once when finished). Returns {"ok": bool, "error": str, "wall_time_s": float,
     "particle_steps_per_s": float}. Importable by worker processes."""
     from .engine.base import SimulationError
-    from .runner import run_scenario
+    from .api import run_scenario
 
     d = copy.deepcopy(scenario_dict)
     if threads is not None:
