@@ -246,7 +246,7 @@ def test_gpu_is_not_offered_until_it_exists():
 
 
 CORE = ["scenario.py", "geometry.py", "walls.py", "materials.py", "timestep.py", "measure.py",
-        "measurements.py", "jitspec.py", "psd.py", "contact", "engine", "io"]
+        "measurements.py", "jitspec.py", "psd.py", "protocol.py", "contact", "engine", "io"]
 ABOVE = ("analysis", "plotting", "study", "cli", "cli_study", "report")
 
 
@@ -285,3 +285,17 @@ def test_plotting_selects_no_backend():
                          env={"PYTHONPATH": str(SRC.parent), "PATH": "/usr/bin:/bin"})
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() in ("None", "")  # nothing forced
+
+
+def test_protocol_phases_and_stop_rules():
+    from hopperflow.protocol import Discharge, Fill, Release, phases, reporters
+
+    s = load_scenario("quick", ["protocol.clog_time=0.5", "protocol.run_time=3.0"])
+    fill, rel, dis = phases(s)
+    assert isinstance(fill, Fill) and isinstance(rel, Release) and isinstance(dis, Discharge)
+    assert fill.duration == s.protocol.fill_time and phases(s, from_bed=True)[0].duration == 0.0
+    assert dis.run_time == 3.0 and [r.reason for r in dis.stop_rules] == ["empty", "no_flow"]
+    assert dis.stop_reason(1.0, 0, 0.9) == "empty"
+    assert dis.stop_reason(1.0, 5, 0.4) == "no_flow"
+    assert dis.stop_reason(1.0, 5, 0.6) == ""
+    assert {r.name: r.clock for r in reporters(s)}["checkpoint"] == "wall"

@@ -14,6 +14,7 @@ from ...io.files import atomic_write
 from ...io.particles import ParticleSet
 from ...measure import TimeSeries
 from ...measurements import sample_native
+from ...protocol import phases
 from ...scenario import Scenario
 from ..base import EngineOutput, SimulationError
 from .insertion import insertion_slab, lattice_spacing, make_wave
@@ -227,7 +228,8 @@ class _Run:
             self.save_checkpoint()
             last_ckpt = _time.perf_counter()
         # ---------------- discharge
-        t_end = s.protocol.run_time
+        discharge = phases(s)[2]
+        t_end = discharge.run_time
         while sim.time < t_end - 0.5 * sim.dt:
             sim.advance(min(n_sample, steps_for(t_end - sim.time, sim.dt) or 1))
             sim.full_rebuild()
@@ -237,11 +239,9 @@ class _Run:
             if m > self.last_discharged:
                 self.last_discharged = m
                 self.last_discharge_time = sim.time
-            if s.protocol.stop_when_empty and sim.in_hopper().sum() == 0:
-                self.stop_reason = "empty"
-                break
-            if s.protocol.clog_time is not None and sim.time - self.last_discharge_time >= s.protocol.clog_time:
-                self.stop_reason = "no_flow"
+            reason = discharge.stop_reason(sim.time, int(sim.in_hopper().sum()), self.last_discharge_time)
+            if reason:  # the protocol's stop rules (hopperflow.protocol)
+                self.stop_reason = reason
                 break
             if _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
                 self.save_checkpoint()

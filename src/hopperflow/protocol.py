@@ -1,0 +1,83 @@
+"""The protocol as phases, and the reporters with their intervals (as HOOMD's operations on
+triggers): data that each engine runs its own way — the native driver step by step, the LAMMPS
+deck as commands (``fix pour`` / ``run … upto`` segments with the same stop rules).
+
+Phases, in order: :class:`Fill` (insert in waves and settle with the bottom cap closed; may end
+early below a kinetic energy per particle), :class:`Release` (the cap opens, the clock restarts
+at 0), :class:`Discharge` (until ``run_time`` or a :class:`StopRule`). Reporters: the time series
+(every ``output.sample_interval`` simulated s), snapshots (``output.snapshot_interval``),
+checkpoints (``output.checkpoint_interval`` wall-clock s) and progress (every row).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Fill:
+    duration: float  # s (0: start from a given bed)
+    insertion_interval: float | str  # s or "auto"
+    insertion_packing: float
+    settle_kinetic_energy: float | None  # J per particle
+
+
+@dataclass(frozen=True)
+class Release:
+    """The bottom cap opens; the clock restarts at 0."""
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """``empty``: nothing left above the pipe exit; ``no_flow``: nothing discharged for
+    ``window`` s."""
+
+    reason: str
+    window: float | None = None
+
+    def met(self, time: float, in_hopper: int, last_discharge_time: float) -> bool:
+        if self.reason == "empty":
+            return in_hopper == 0
+        if self.reason == "no_flow":
+            return time - last_discharge_time >= self.window
+        raise ValueError(f"unknown stop rule {self.reason!r}")
+
+
+@dataclass(frozen=True)
+class Discharge:
+    run_time: float  # s
+    stop_rules: tuple[StopRule, ...]
+
+    def stop_reason(self, time: float, in_hopper: int, last_discharge_time: float) -> str:
+        """The first rule met (in order: empty, no_flow), or ""."""
+        for rule in self.stop_rules:
+            if rule.met(time, in_hopper, last_discharge_time):
+                return rule.reason
+        return ""
+
+
+@dataclass(frozen=True)
+class Reporter:
+    name: str  # timeseries | snapshots | checkpoint | progress
+    interval: float | None  # None: off
+    clock: str  # "simulated" (s of simulated time) or "wall" (s of wall-clock time)
+
+
+def phases(s, *, from_bed: bool = False) -> tuple:
+    """The scenario's protocol as (Fill, Release, Discharge)."""
+    p = s.protocol
+    rules = []
+    if p.stop_when_empty:
+        rules.append(StopRule("empty"))
+    if p.clog_time is not None:
+        rules.append(StopRule("no_flow", p.clog_time))
+    fill = Fill(0.0 if from_bed else p.fill_time, p.insertion_interval, p.insertion_packing, p.settle_kinetic_energy)
+    return fill, Release(), Discharge(p.run_time, tuple(rules))
+
+
+def reporters(s) -> tuple[Reporter, ...]:
+    o = s.output
+    return (Reporter("timeseries", o.sample_interval, "simulated"),
+            Reporter("snapshots", o.snapshot_interval, "simulated"),
+            Reporter("checkpoint", o.checkpoint_interval, "wall"),
+            Reporter("progress", o.sample_interval, "simulated"))
