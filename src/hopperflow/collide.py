@@ -19,13 +19,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 from numba import njit
 
 from . import materials as mat
 from .contact.laws import contact_force
-from .contact.registry import LAWS
+from .contact.registry import LAWS, get_law
+from .jitspec import specialise
 
 
 @dataclass
@@ -183,14 +185,16 @@ def simulate_collision(spec: CollisionSpec) -> dict:
     else:
         E2 = spec.wall_youngs_modulus if spec.wall_youngs_modulus is not None else spec.youngs_modulus
         nu2 = spec.wall_poisson_ratio if spec.wall_poisson_ratio is not None else spec.poisson_ratio
-    lp = mat.law_parameters(spec.law, spec.youngs_modulus, spec.poisson_ratio, spec.restitution, spec.friction,
-                            E2=E2, nu2=nu2, reference_mass=m, kn=spec.kn, kt=spec.kt,
-                            gamma_n=spec.gamma_n, gamma_t=spec.gamma_t)
-    packed = lp.pack()
+    law = get_law(spec.law)  # the registry entry: parameters, packing, E*, kernel
+    pair = mat.MaterialPair(spec.youngs_modulus, spec.poisson_ratio, spec.restitution, spec.friction, E2, nu2)
+    contact = SimpleNamespace(kn=spec.kn, kt=spec.kt, gamma_n=spec.gamma_n, gamma_t=spec.gamma_t,
+                              tangential_damping=True)
+    lp = law.parameters(pair, m, contact)
+    packed = law.pack(lp)
     m_eff = 0.5 * m if two else m
     r_eff = 0.5 * R if two else R
     v_rel_n = spec.speed * math.cos(math.radians(spec.angle_deg)) * (2.0 if two else 1.0)
-    e_star = (0.75 * lp.kn) if spec.law == "hertz_history" else lp.e_star
+    e_star = law.effective_modulus(lp)
     tc = mat.hertz_contact_time(m_eff, r_eff, e_star, v_rel_n)
     dt = spec.timestep if spec.timestep is not None else tc / 400.0
     th = math.radians(spec.angle_deg)
@@ -210,7 +214,9 @@ def simulate_collision(spec: CollisionSpec) -> dict:
         rad, mass, inert = np.array([R]), np.array([m]), np.array([inertia])
     nmax = int(50 * tc / dt) + 1000
     rec = np.zeros((nmax, 4))
-    k, steps = _integrate(two, dt, nmax, spec.gravity, x, v, w, rad, mass, inert, int(packed[0]),
+    integrate = _integrate if law.scalar is None else specialise(
+        globals(), ("_integrate",), contact_force=law.scalar)._integrate  # a law's own scalar
+    k, steps = integrate(two, dt, nmax, spec.gravity, x, v, w, rad, mass, inert, int(packed[0]),
                           packed[1:7].copy(), float(packed[7]), rec)
     rec = rec[:k]
     # report body A: on the wall it is the sphere; for two spheres body 0, its +z towards B
