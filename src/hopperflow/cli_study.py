@@ -6,8 +6,6 @@ Bad input exits with status 2 and a one-paragraph message naming the file, line 
 
 from __future__ import annotations
 
-import copy
-import math
 from pathlib import Path
 from typing import Optional
 
@@ -41,6 +39,8 @@ def study_cmd(
     engine: Optional[str] = typer.Option(None, "--engine", help="native | gpu | lammps (all cases)"),
     dry_run: bool = typer.Option(False, "--dry-run", help="print the cases and their cost, run nothing"),
     no_progress: bool = typer.Option(False, "--no-progress", help="no progress bar"),
+    wide: bool = typer.Option(False, "--wide", help="dry run: one table, however wide"),
+    as_json: bool = typer.Option(False, "--json", help="dry run: print the cases and their cost as JSON"),
 ) -> None:
     """Run (or resume) a study: every case is a run directory under OUT/cases/."""
     from rich.console import Console
@@ -51,7 +51,15 @@ def study_cmd(
     try:
         st = S.load_study(study, engine=engine)
         if dry_run:
-            _print_dry_run(st, console, jobs)
+            from .tables import dry_run_data, dry_run_text, page_width
+
+            data = dry_run_data(st, jobs)
+            if as_json:
+                import json
+
+                typer.echo(json.dumps(data, indent=2))
+            else:
+                typer.echo(dry_run_text(data, page_width(), wide))
             return
         out_dir = out or Path("runs") / st.name
         outcome = S.run_study(st, out_dir, jobs=jobs, show_progress=not no_progress)
@@ -70,53 +78,6 @@ def study_cmd(
     console.print(f"next: hopperflow analyze {outcome.out} && hopperflow report {outcome.out}")
 
 
-def _print_dry_run(st, console, jobs: int) -> None:
-    from rich.table import Table
-
-    from . import study as S
-
-    table = Table(title=f"study {st.name}: {len(st.cases)} cases (dry run, nothing is run)")
-    for col in ("case", "D/d", "d [m]", "N requested", "N inserted (est.)", "Δt [s]", "steps",
-                "particle-steps", *(f"wall {e}" for e in S.ENGINES)):
-        table.add_column(col, justify="right" if col != "case" else "left")
-    tot_ps, tot_wall = 0.0, {e: 0.0 for e in S.ENGINES}
-    auto_ps = 0.0
-    chosen = st.cases[0].scenario.get("engine", {}).get("name", "native")
-    for c in st.cases:
-        cost = S.estimate_cost(c.scenario, c.name, c.diameter_ratio)
-        tot_ps += cost.particle_steps
-        for e in S.ENGINES:
-            tot_wall[e] += cost.wall_time_s[e]
-        if c.scenario["protocol"].get("timestep") != "auto":
-            sc = copy.deepcopy(c.scenario)
-            sc["protocol"]["timestep"] = "auto"
-            auto_ps += S.estimate_cost(sc, c.name).particle_steps
-        else:
-            auto_ps += cost.particle_steps
-        table.add_row(c.name, "-" if c.diameter_ratio is None else f"{c.diameter_ratio:g}",
-                      f"{cost.particle_diameter_m:.4g}", f"{cost.particles_requested:,}",
-                      f"{cost.particles_estimate:,}", f"{cost.timestep_s:.3g}", f"{cost.steps:,}",
-                      f"{cost.particle_steps:.3g}",
-                      *(S.format_duration(cost.wall_time_s[e]) for e in S.ENGINES))
-    table.add_row("total", "", "", "", "", "", "", f"{tot_ps:.3g}",
-                  *(S.format_duration(tot_wall[e]) for e in S.ENGINES), style="bold")
-    console.print(table)
-    console.print(f"engine chosen: [bold]{chosen}[/bold]; with --jobs {jobs} the cases share the machine's cores, "
-                  "so parallel jobs do not shorten the total for a CPU-bound engine on one machine.")
-    console.print("N inserted (est.) = min(N, spheres that fit at φ = 0.6 in the hopper volume); "
-                  "particle-steps = N × (fill_time + run_time)/Δt, an upper bound (runs that empty or clog stop early).")
-    ranks = st.cases[0].scenario.get("engine", {}).get("ranks", 1)
-    console.print(f"lammps wall time is for engine.ranks = {ranks}; it scales ~1/ranks "
-                  f"(e.g. 256 ranks: {S.format_duration(tot_wall['lammps'] * ranks / 256)} if scaling were perfect).")
-    for e in S.ENGINES:
-        console.print(f"throughput {e}: {S.THROUGHPUT_PARTICLE_STEPS_PER_S[e]:.3g} particle-steps/s — "
-                      f"{S.THROUGHPUT_SOURCE[e]}")
-    if auto_ps < 0.99 * tot_ps:
-        console.print(f"with protocol.timestep = 'auto' the same study needs {auto_ps:.3g} particle-steps "
-                      f"({tot_ps / auto_ps:.0f}× fewer; native ≈ "
-                      f"{S.format_duration(auto_ps / S.THROUGHPUT_PARTICLE_STEPS_PER_S['native'])}).")
-
-
 def analyze_cmd(
     path: Path = typer.Argument(..., help="a run directory or a study directory"),
     measured: Optional[Path] = typer.Option(None, "--measured", help="measured-flow CSV (label,mean,std,unit)"),
@@ -124,74 +85,26 @@ def analyze_cmd(
     k: float = typer.Option(1.5, "--k", help="fixed Beverloo k for the C-only fit"),
     a: float = typer.Option(2.5, "--a", help="fixed Beverloo exponent"),
     threshold: Optional[float] = typer.Option(None, "--threshold", help="criterion threshold on Π_h (default 2)"),
+    wide: bool = typer.Option(False, "--wide", help="one table per kind, however wide"),
+    as_json: bool = typer.Option(False, "--json", help="print the analysis as JSON (as in analysis.json)"),
 ) -> None:
     """Analyse a run or a study; writes analysis.json and prints the tables."""
-    from rich.console import Console
-
     from .analysis.runs import analyze, is_study_dir
 
-    console = Console()
     try:
         kw = dict(measured=measured, g=g, k=k, a=a, threshold=threshold) if is_study_dir(path) else {}
         res = analyze(path, **kw)
     except _user_errors() as err:
         _fail(err)
-    print_analysis(res, console)
-    console.print(f"wrote {path / 'analysis.json'}")
+    if as_json:
+        import json
 
-
-def _f(x, fmt=".4g"):
-    return "-" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
-
-
-def print_analysis(res: dict, console) -> None:
-    from rich.table import Table
-
-    t = Table(title="cases")
-    for col in ("case", "D/d", "regime", "Q [kg/s]", "±", "peak [kg/s]", "τ [s]", "h [m]", "Π_h", "N_layers",
-                "φ", "Q*"):
-        t.add_column(col, justify="left" if col in ("case", "regime") else "right")
-    for c in res["cases"]:
-        t.add_row(c["label"], _f(c.get("diameter_ratio"), ".3g"), c["regime"], _f(c.get("flow_rate_kg_s")),
-                  _f(c.get("steady_flow_rate_err_kg_s"), ".2g"), _f(c.get("peak_flow_rate_kg_s")),
-                  _f(c.get("decay_time_s"), ".3g"), _f(c.get("bed_height_m"), ".3g"), _f(c.get("pi_h"), ".3g"),
-                  _f(c.get("n_layers"), ".3g"), _f(c.get("packing_fraction"), ".3f"), _f(c.get("q_star"), ".3g"))
-    console.print(t)
-    for m in res.get("missing", []):
-        console.print(f"[yellow]{m['label']}[/yellow]: {m['status']}")
-    if res.get("kind") != "study":
+        typer.echo(json.dumps(res, indent=2, default=str))
         return
-    bt = Table(title="Beverloo fits  Q = C ρ √g (D − k d)^a")
-    for col in ("fit", "density", "parameters", "cases", "χ²_red", "excluded"):
-        bt.add_column(col)
-    for key, fit in res["beverloo"].items():
-        if "error" in fit:
-            bt.add_row(key, fit.get("density", ""), f"[yellow]{fit['error']}[/yellow]", "", "", "")
-            continue
-        bt.add_row(key, fit["density"], fit["description"] + f" (g = {fit['g']:g})", str(fit["n_cases"]),
-                   _f(fit.get("chi2_reduced"), ".3g"), str(len(fit["excluded"])))
-    console.print(bt)
-    cr = res["criterion"]
-    ct = Table(title=f"bed-height criterion: {cr['quantity']} > {cr['threshold']:g} → steady "
-                     f"({cr['n_agree']}/{cr['n_tested']} agree)")
-    for col in ("case", "D/d", "h [m]", "N_layers", "Π_h", "Π_p", "predicted", "observed", "agrees"):
-        ct.add_column(col)
-    for r in cr["rows"]:
-        ct.add_row(r["label"], _f(r["diameter_ratio"], ".3g"), _f(r["bed_height_m"], ".3g"), _f(r["n_layers"], ".3g"),
-                   _f(r["pi_h"], ".3g"), _f(r["pi_p"], ".3g"), str(r["predicted"]), str(r["observed"]),
-                   {True: "yes", False: "[red]no[/red]", None: "-"}[r["agrees"]])
-    console.print(ct)
-    pw = res.get("powders")
-    if pw:
-        pt = Table(title="powders: simulated vs measured")
-        for col in ("PSD", "seeds", "Q sim [kg/s]", "std", "Q*", "device pred. [g/s]", "measured [g/s]", "std"):
-            pt.add_column(col)
-        for r in pw["rows"]:
-            g = lambda x: None if x is None else 1e3 * x  # noqa: E731
-            pt.add_row(r["label"], str(r["n_seeds"]), _f(r["flow_rate_kg_s"]), _f(r["flow_rate_std_kg_s"], ".2g"),
-                       _f(r["q_star"], ".3g"), _f(g(r["predicted_device_kg_s"]), ".3g"),
-                       _f(g(r["measured_kg_s"]), ".3g"), _f(g(r["measured_std_kg_s"]), ".2g"))
-        console.print(pt)
+    from .tables import analysis_text, page_width
+
+    typer.echo(analysis_text(res, page_width(), wide))
+    typer.echo(f"wrote {path / 'analysis.json'}")
 
 
 def report_cmd(

@@ -1,39 +1,475 @@
-"""Progress display for long runs (rich): simulated time, particles left, speed."""
+"""Progress of long runs and studies, on a terminal, in a batch log and on disk.
+
+- On a terminal: a rich bar (phase, t / T, particles in the hopper, particle-steps/s, ETA).
+- Otherwise (output redirected to a file, Slurm, ``nohup``): one plain line every
+  ``interval`` wall seconds (30 s by default) and at each phase change::
+
+    [quick] discharge t = 1.20 / 8.00 s | 2.41e3 left | 1.80 kg out | Q = 1.52 kg/s | 1.3e6 p-steps/s | wall 0:00:42 | ETA 0:03:10
+
+- Always: ``progress.json`` in the run (or study) directory, rewritten atomically (write to a
+  temporary file, then ``os.replace``) at most every ``json_interval`` s, at each phase change and
+  at the end, with the same fields plus the process id and a state (running, finished, failed,
+  interrupted). ``hopperflow status DIR`` reads it (:func:`run_status`, :func:`study_status`).
+
+Units: simulated and wall times in s, masses in kg, flow rates in kg/s.
+"""
 
 from __future__ import annotations
 
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+import json
+import os
+import socket
+import sys
+import time
+from collections import deque
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Callable, TextIO
+
+PROGRESS_FILE = "progress.json"
+PLAIN_INTERVAL_S = 30.0
+JSON_INTERVAL_S = 2.0
+
+
+# --------------------------------------------------------------------------- formatting
+
+
+def fmt_hms(seconds: float | None) -> str:
+    """Wall time as H:MM:SS ('-' when unknown)."""
+    if seconds is None or seconds != seconds or seconds < 0 or seconds == float("inf"):
+        return "-"
+    s = int(round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def _g3(x: float | None) -> str:
+    from .tables import sig
+
+    return sig(x)
+
+
+def atomic_write_json(path: Path, data: dict) -> None:
+    """Write ``data`` to ``path`` atomically: a reader sees the old file or the new one."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def _now_iso() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+# --------------------------------------------------------------------------- one run
 
 
 class RunProgress:
-    """Context manager; ``update(phase, time, end, particles, rate)`` is called by engines."""
+    """Context manager; engines call ``update(phase=, time=, end=, particles=, rate=[, discharged=])``.
 
-    def __init__(self, label: str = "", disable: bool = False):
+    ``time``/``end``: simulated time in the phase and its end (s); ``particles``: spheres in the
+    hopper; ``rate``: particle-steps per wall second; ``discharged``: mass past the exit (kg).
+    ``mode``: "auto" (bar on a terminal, plain lines otherwise), "bar", "plain" or "off";
+    ``disable=True`` is "off" (progress.json is still written when ``out_dir`` is given).
+    ``clock`` (wall seconds, monotonic) and ``stream`` are injectable for tests; ``run_time``
+    (s, the discharge's planned duration) lets the ETA during the fill include the discharge.
+    """
+
+    def __init__(self, label: str = "", disable: bool = False, out_dir: str | Path | None = None, *,
+                 mode: str = "auto", stream: TextIO | None = None, clock: Callable[[], float] | None = None,
+                 interval: float = PLAIN_INTERVAL_S, json_interval: float = JSON_INTERVAL_S,
+                 run_time: float | None = None):
         self.label = label
-        self._p = Progress(
-            TextColumn("[bold]{task.fields[phase]:<9}"),
-            BarColumn(),
-            TextColumn("t = {task.completed:.2f} / {task.total:.2f} s"),
-            TextColumn("· {task.fields[particles]} particles in hopper"),
-            TextColumn("· {task.fields[rate]:.3g} particle-steps/s"),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-            disable=disable,
-            transient=False,
-        )
+        self.stream = stream if stream is not None else sys.stdout
+        self.clock = clock or time.monotonic
+        self.interval, self.json_interval = interval, json_interval
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        if disable:
+            mode = "off"
+        if mode == "auto":
+            mode = "bar" if getattr(self.stream, "isatty", lambda: False)() else "plain"
+        self.mode = mode
+        self._bar = None
         self._task = None
-        self._phase = None
+        self._phase: str | None = None
+        self._last_line = -float("inf")
+        self._last_json = -float("inf")
+        self._t_start = self.clock()
+        self._phase_start: tuple[float, float] | None = None  # (wall, simulated) at the phase's start
+        self._hist: deque = deque(maxlen=20)  # (simulated t, discharged kg) in the discharge
+        self.state: dict = {"kind": "run", "label": label, "state": "running", "pid": os.getpid(),
+                            "host": socket.gethostname(), "started": _now_iso()}
+        if run_time is not None:
+            self.state["run_time_s"] = float(run_time)
+        if mode == "bar":
+            from rich.console import Console
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+            self._bar = Progress(
+                TextColumn("[bold]{task.fields[phase]:<9}"), BarColumn(),
+                TextColumn("t = {task.completed:.2f} / {task.total:.2f} s"),
+                TextColumn("· {task.fields[particles]} in hopper"),
+                TextColumn("· Q = {task.fields[q]}"),
+                TextColumn("· {task.fields[rate]:.3g} p-steps/s"),
+                TimeElapsedColumn(), TimeRemainingColumn(),
+                console=Console(file=self.stream), transient=False,
+            )
+
+    # ------------------------------------------------------------------ context
     def __enter__(self):
-        self._p.__enter__()
+        if self._bar is not None:
+            self._bar.__enter__()
+        self._write_json(force=True)
         return self
 
-    def __exit__(self, *exc):
-        return self._p.__exit__(*exc)
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.finish("finished")
+        elif issubclass(exc_type, KeyboardInterrupt):
+            self.finish("interrupted", "interrupted by the user (Ctrl-C) or a signal")
+        else:
+            self.finish("failed", f"{exc_type.__name__}: {exc}")
+        if self._bar is not None:
+            return self._bar.__exit__(exc_type, exc, tb)
+        return False
 
-    def update(self, *, phase: str, time: float, end: float, particles: int, rate: float) -> None:
-        if phase != self._phase:
-            self._task = self._p.add_task(self.label, total=max(end, 1e-12), phase=phase,
-                                          particles=particles, rate=rate)
+    def finish(self, state: str, message: str = "") -> None:
+        """Record the end state (finished, failed, interrupted) and print the last line."""
+        if self.state.get("state") != "running":
+            return
+        self.state["state"] = state
+        if message:
+            self.state["message"] = message
+        self.state["wall_s"] = self.clock() - self._t_start
+        self.state["eta_s"] = 0.0 if state == "finished" else None
+        if self.mode == "plain" and "phase" in self.state:
+            self._emit(prefix=f"{state}: ")
+        self._write_json(force=True)
+
+    # ------------------------------------------------------------------ engine protocol
+    def update(self, *, phase: str, time: float, end: float, particles: int, rate: float,
+               discharged: float | None = None, **_ignored) -> None:
+        now = self.clock()
+        new_phase = phase != self._phase
+        if new_phase:
             self._phase = phase
-        self._p.update(self._task, completed=min(max(time, 0.0), end), total=end, particles=particles, rate=rate)
+            self._phase_start = (now, time)
+            self._hist.clear()
+        if discharged is not None and phase == "discharge":
+            self._hist.append((time, discharged))
+        q = None
+        if len(self._hist) >= 2 and self._hist[-1][0] > self._hist[0][0]:
+            q = (self._hist[-1][1] - self._hist[0][1]) / (self._hist[-1][0] - self._hist[0][0])
+        wall = now - self._t_start
+        eta = None
+        w0, t0 = self._phase_start
+        if time > t0 and now > w0:
+            sim_per_wall = (time - t0) / (now - w0)
+            eta = max(end - time, 0.0) / sim_per_wall
+            if phase == "fill" and self.state.get("run_time_s"):
+                eta += self.state["run_time_s"] / sim_per_wall  # discharge at the fill's pace (upper bound)
+        self.state.update(phase=phase, time_s=time, end_s=end, particles_left=int(particles),
+                          discharged_mass_kg=discharged, flow_rate_kg_s=q, particle_steps_per_s=rate,
+                          wall_s=wall, eta_s=eta, updated=_now_iso())
+        if self._bar is not None:
+            if new_phase:
+                self._task = self._bar.add_task(self.label, total=max(end, 1e-12), phase=phase,
+                                                particles=particles, rate=rate, q="-")
+            self._bar.update(self._task, completed=min(max(time, 0.0), end), total=max(end, 1e-12),
+                             particles=particles, rate=rate, q="-" if q is None else f"{q:.3g} kg/s")
+        elif self.mode == "plain" and (new_phase or now - self._last_line >= self.interval):
+            self._emit()
+            self._last_line = now
+        self._write_json(force=new_phase)
+
+    # ------------------------------------------------------------------ output
+    def line(self) -> str:
+        st = self.state
+        parts = [f"[{self.label}] {st.get('phase', '-')} t = {st.get('time_s', 0.0):.2f} / {st.get('end_s', 0.0):.2f} s",
+                 f"{_g3(st.get('particles_left'))} left"]
+        if st.get("discharged_mass_kg") is not None:
+            parts.append(f"{_g3(st['discharged_mass_kg'])} kg out")
+        parts.append("Q = -" if st.get("flow_rate_kg_s") is None else f"Q = {_g3(st['flow_rate_kg_s'])} kg/s")
+        parts += [f"{_g3(st.get('particle_steps_per_s'))} p-steps/s", f"wall {fmt_hms(st.get('wall_s'))}",
+                  f"ETA {fmt_hms(st.get('eta_s'))}"]
+        return " | ".join(parts)
+
+    def _emit(self, prefix: str = "") -> None:
+        print(prefix + self.line(), file=self.stream, flush=True)
+
+    def _write_json(self, force: bool = False) -> None:
+        if self.out_dir is None:
+            return
+        now = self.clock()
+        if not force and now - self._last_json < self.json_interval:
+            return
+        self._last_json = now
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            atomic_write_json(self.out_dir / PROGRESS_FILE, self.state)
+        except OSError:
+            pass  # progress must never stop a run
+
+
+# --------------------------------------------------------------------------- a study
+
+
+class _Task:
+    def __init__(self, description, total, completed, fields):
+        self.description, self.total, self.completed, self.fields = description, total, completed, fields
+
+
+class StudyProgress:
+    """The subset of ``rich.progress.Progress`` that :func:`hopperflow.study.run_study` uses
+    (``add_task``, ``update``, ``tasks``, context manager), shown as a rich bar on a terminal
+    and as plain lines otherwise, and mirrored into ``OUT/progress.json``.
+
+    Plain line: ``[study paper-mini] 3/11 cases | 41 % | running Dd10 (discharge t=2.0/30 s) |
+    wall 0:12:03 | ETA 0:17:20``. The ETA is elapsed wall time × (cost left / cost done), the
+    cost of a case being its estimated particle-steps.
+    """
+
+    def __init__(self, label: str, out_dir: str | Path | None, *, console=None, disable: bool = False,
+                 mode: str = "auto", stream: TextIO | None = None, clock: Callable[[], float] | None = None,
+                 interval: float = PLAIN_INTERVAL_S, json_interval: float = JSON_INTERVAL_S, n_cases: int = 0):
+        self.label = label
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.clock = clock or time.monotonic
+        self.interval, self.json_interval = interval, json_interval
+        if stream is None:
+            stream = console.file if console is not None else sys.stderr
+        self.stream = stream
+        if disable:
+            mode = "off"
+        if mode == "auto":
+            mode = "bar" if getattr(stream, "isatty", lambda: False)() else "plain"
+        self.mode = mode
+        self.tasks: list[_Task] = []
+        self._t0 = self.clock()
+        self._done0: float | None = None
+        self._last_line = -float("inf")
+        self._last_json = -float("inf")
+        self._last_desc = None
+        self.state = {"kind": "study", "label": label, "state": "running", "pid": os.getpid(),
+                      "host": socket.gethostname(), "started": _now_iso(), "cases_total": n_cases}
+        self._bar = None
+        if mode == "bar":
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+            self._bar = Progress(
+                TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[cases]}"),
+                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console,
+                transient=False)
+
+    def __enter__(self):
+        if self._bar is not None:
+            self._bar.__enter__()
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.finish("finished")
+        elif issubclass(exc_type, KeyboardInterrupt):
+            self.finish("interrupted", "interrupted by the user (Ctrl-C) or a signal")
+        else:
+            self.finish("failed", f"{exc_type.__name__}: {exc}")
+        if self._bar is not None:
+            return self._bar.__exit__(exc_type, exc, tb)
+        return False
+
+    def add_task(self, description: str, total: float, completed: float = 0.0, **fields) -> int:
+        self.tasks.append(_Task(description, total, completed, fields))
+        if self._bar is not None:
+            self._bar.add_task(description, total=total, completed=completed, **fields)
+        self._refresh(len(self.tasks) - 1, force=True)
+        return len(self.tasks) - 1
+
+    def update(self, task: int, *, completed: float | None = None, advance: float | None = None,
+               description: str | None = None, **fields) -> None:
+        t = self.tasks[task]
+        if completed is not None:
+            t.completed = completed
+        if advance is not None:
+            t.completed += advance
+        if description is not None:
+            t.description = description
+        t.fields.update(fields)
+        if self._bar is not None:
+            kw = {k: v for k, v in (("completed", completed), ("advance", advance),
+                                    ("description", description)) if v is not None}
+            self._bar.update(task, **kw, **fields)
+        self._refresh(task)
+
+    def finish(self, state: str, message: str = "") -> None:
+        if self.state.get("state") != "running":
+            return
+        self.state["state"] = state
+        if message:
+            self.state["message"] = message
+        self.state["wall_s"] = self.clock() - self._t0
+        if state == "finished":
+            self.state["eta_s"] = 0.0
+        if self.mode == "plain" and self.tasks:
+            print(f"{state}: " + self.line(), file=self.stream, flush=True)
+        self._write_json(force=True)
+
+    def line(self) -> str:
+        st = self.state
+        return " | ".join([f"[study {self.label}] {st.get('cases', '-')}", f"{100 * st.get('fraction', 0.0):.0f} %",
+                           st.get("running", "-"), f"wall {fmt_hms(st.get('wall_s'))}",
+                           f"ETA {fmt_hms(st.get('eta_s'))}"])
+
+    def _refresh(self, task: int, force: bool = False) -> None:
+        t = self.tasks[task]
+        now = self.clock()
+        frac = t.completed / t.total if t.total else 0.0
+        if self._done0 is None:
+            self._done0 = t.completed
+        done_now = t.completed - self._done0
+        el = now - self._t0
+        eta = el * (t.total - t.completed) / done_now if done_now > 0 and el > 0 else None
+        cases = t.fields.get("cases", "")
+        try:
+            n_done = int(str(cases).split("/")[0])
+        except ValueError:
+            n_done = None
+        self.state.update(cases=cases, cases_done=n_done, running=t.description, fraction=frac,
+                          wall_s=el, eta_s=eta, updated=_now_iso())
+        # a new case (or a phase change inside it) is a "phase change" of the study
+        key = t.description.split(" t=")[0]
+        changed = key != self._last_desc
+        self._last_desc = key
+        if self.mode == "plain" and (force or changed or now - self._last_line >= self.interval):
+            print(self.line(), file=self.stream, flush=True)
+            self._last_line = now
+        self._write_json(force=force or changed)
+
+    def _write_json(self, force: bool = False) -> None:
+        if self.out_dir is None:
+            return
+        now = self.clock()
+        if not force and now - self._last_json < self.json_interval:
+            return
+        self._last_json = now
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            atomic_write_json(self.out_dir / PROGRESS_FILE, self.state)
+        except OSError:
+            pass
+
+
+# --------------------------------------------------------------------------- status
+
+
+def holder_pid(run_dir: str | Path) -> int | None:
+    """The id of the live process that holds ``run_dir``, or None.
+
+    The one place that decides "running": until the run-directory lock (issue 10) is merged,
+    the holder is the ``pid`` in ``progress.json`` of a run still marked running, when that
+    process is alive on this host. Switch this function to the lock file when it exists.
+    """
+    p = Path(run_dir) / PROGRESS_FILE
+    try:
+        st = json.loads(p.read_text())
+    except (OSError, ValueError):
+        return None
+    pid = st.get("pid")
+    if st.get("state") != "running" or not isinstance(pid, int):
+        return None
+    if st.get("host") not in (None, socket.gethostname()):
+        return pid  # another machine: trust the file
+    return pid if _alive(pid) else None
+
+
+def _alive(pid: int) -> bool:
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    # a zombie (killed, not yet reaped) counts as gone
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True
+
+
+def run_status(run_dir: str | Path) -> dict:
+    """State of a run directory: running, finished, failed, interrupted or not started, with
+    the fields of its progress.json (if any) and of summary.json when finished."""
+    d = Path(run_dir)
+    try:
+        prog = json.loads((d / PROGRESS_FILE).read_text())
+    except (OSError, ValueError):
+        prog = {}
+    out = {k: v for k, v in prog.items() if k != "kind"}
+    out["dir"] = str(d)
+    pid = holder_pid(d)
+    if pid is not None:
+        out["state"] = "running"
+        out["pid"] = pid
+    elif (d / "summary.json").is_file():
+        out["state"] = "finished"
+        try:
+            sm = json.loads((d / "summary.json").read_text())
+            out.update(regime=sm.get("regime"), steady_flow_rate_kg_s=sm.get("steady_flow_rate_kg_s"),
+                       simulated_time_s=sm.get("simulated_time_s"), wall_s=sm.get("wall_time_s"),
+                       particles_inserted=sm.get("particles_inserted"))
+        except (OSError, ValueError):
+            pass
+    elif (d / "error.txt").is_file() or (d / "summary_failed.json").is_file():
+        out["state"] = "failed"
+        try:
+            out["message"] = (d / "error.txt").read_text().strip()
+        except OSError:
+            pass
+    elif prog.get("state") == "running":
+        out["state"] = "interrupted"
+        out["message"] = f"process {prog.get('pid')} is gone (killed?); rerun the same command to resume"
+    elif prog.get("state") in ("interrupted", "failed"):
+        out["state"] = prog["state"]
+    elif (d / "checkpoint.npz").is_file():
+        out["state"] = "interrupted"
+    else:
+        out["state"] = "not started"
+    out["resumable"] = (d / "checkpoint.npz").is_file()
+    return out
+
+
+def study_status(study_dir: str | Path) -> dict:
+    """State of a study directory: its own progress.json and each case's :func:`run_status`."""
+    d = Path(study_dir)
+    try:
+        manifest = json.loads((d / "manifest.json").read_text())
+    except (OSError, ValueError):
+        manifest = {"cases": []}
+    cases = []
+    for c in manifest.get("cases", []):
+        st = run_status(d / "cases" / c["name"])
+        st["name"] = c["name"]
+        cases.append(st)
+    try:
+        prog = json.loads((d / PROGRESS_FILE).read_text())
+    except (OSError, ValueError):
+        prog = {}
+    out = {k: v for k, v in prog.items() if k != "kind"}
+    out["dir"] = str(d)
+    counts: dict[str, int] = {}
+    for c in cases:
+        counts[c["state"]] = counts.get(c["state"], 0) + 1
+    out["counts"] = counts
+    out["cases_total"] = len(cases)
+    if any(c["state"] == "running" for c in cases) or holder_pid(d) is not None:
+        out["state"] = "running"
+    elif cases and counts.get("finished", 0) == len(cases):
+        out["state"] = "finished"
+    elif counts.get("failed"):
+        out["state"] = "failed"
+    elif counts.get("interrupted") or prog.get("state") in ("running", "interrupted"):
+        out["state"] = "interrupted"
+    else:
+        out["state"] = "not started"
+    out["cases"] = cases
+    return out
