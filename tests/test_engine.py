@@ -31,7 +31,7 @@ def tiny_run(tmp_path_factory):
 def test_run_directory_is_complete(tiny_run):
     out, sm = tiny_run
     for f in ("scenario.toml", "versions.json", "timeseries.csv", "fill_timeseries.csv", "summary.json",
-              "bed.npz", "particles_final.dump", "particles_final.vtk", "flow_rate.png"):
+              "bed.npz", "particles_final.dump", "particles_final.vtu", "walls.stl", "flow_rate.png", "progress.json"):
         assert (out / f).is_file(), f
     assert not (out / "checkpoint.npz").exists()
     for k in ("engine", "law", "timestep_s", "particles_requested", "particles_inserted", "bed_height_m",

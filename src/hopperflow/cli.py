@@ -85,7 +85,7 @@ def run(
     from .runner import run_scenario
 
     try:
-        with RunProgress(s.name, disable=quiet) as prog:
+        with RunProgress(s.name, disable=quiet, out_dir=out_dir, run_time=s.protocol.run_time) as prog:
             res = run_scenario(s, out_dir, from_bed=bed, progress=prog, resume=not fresh)
     except SimulationError as err:
         _fail(f"the run stopped: {err}\n(what was measured before is kept in {out_dir})", code=1)
@@ -170,6 +170,9 @@ def collide(
 
 
 def _register_optional() -> None:
+    from . import cli_tools
+
+    cli_tools.register(app)  # status, movie, init
     try:
         from . import cli_study
     except ImportError:

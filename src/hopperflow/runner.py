@@ -16,7 +16,7 @@ import numpy as np
 from . import __version__
 from .engine.base import TIMESERIES_COLUMNS, EngineOutput, SimulationError
 from .geometry import box_bounds
-from .io.particles import ParticleSet, read_particles, save_bed, write_lammps_dump, write_vtk
+from .io.particles import ParticleSet, read_particles, save_bed, write_lammps_dump
 from .measure import measure_bed
 from .scenario import Scenario
 from .timestep import choose_timestep
@@ -136,17 +136,42 @@ def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict) 
         write_lammps_dump(out_dir / "particles_final.dump", out.final, box, time=fin_t,
                           timestep=int(out.info.get("steps", 0)))
     if s.output.vtk:
-        write_vtk(out_dir / "bed.vtk", out.bed)
-        write_vtk(out_dir / "particles_final.vtk", out.final)
+        from .io.vtk import write_particles_vtu
+
+        write_particles_vtu(out_dir / "bed.vtu", out.bed)
+        write_particles_vtu(out_dir / "particles_final.vtu", out.final)
+    if s.output.movie:
+        _movie(out_dir)
     try:
         from .plotting import plot_flow_rate
 
         plot_flow_rate(out.timeseries, out_dir / "flow_rate.png", summary=summary, title=s.name)
     except Exception as err:  # a figure must never lose a finished run
         (out_dir / "flow_rate.png.error.txt").write_text(f"could not draw flow_rate.png: {err}\n")
+    _walls(s, out_dir)
     tmp = out_dir / "summary.json.tmp"
     tmp.write_text(json.dumps(summary, indent=2) + "\n")
     tmp.replace(out_dir / "summary.json")
+
+
+def _walls(s: Scenario, out_dir: Path) -> None:
+    """walls.stl: the hopper's wall surface, for ParaView / OVITO (hopperflow.io.vtk)."""
+    from .io.vtk import write_walls
+
+    try:
+        write_walls(out_dir / "walls.stl", s.hopper)
+    except Exception as err:  # a viewer aid must never lose a run
+        (out_dir / "walls.stl.error.txt").write_text(f"could not write walls.stl: {err}\n")
+
+
+def _movie(out_dir: Path) -> None:
+    """output.movie: movie.gif of the discharge from the snapshots (hopperflow.movie)."""
+    from .movie import MovieError, make_movie
+
+    try:
+        make_movie(out_dir)
+    except (MovieError, Exception) as err:  # a figure must never lose a finished run
+        (out_dir / "movie.gif.error.txt").write_text(f"could not make movie.gif: {err}\n")
 
 
 def run_scenario(s: Scenario, out_dir: str | Path, *, from_bed: str | Path | ParticleSet | None = None,
@@ -167,6 +192,7 @@ def run_scenario(s: Scenario, out_dir: str | Path, *, from_bed: str | Path | Par
     s.write(out_dir / "scenario.toml")
     (out_dir / "versions.json").write_text(json.dumps(_versions(s.engine.name), indent=2) + "\n")
     (out_dir / "timestep.json").write_text(json.dumps(ts_info.to_dict(), indent=2) + "\n")
+    _walls(s, out_dir)
     engine = _engine_module(s.engine.name)
     t0 = time.time()
     try:

@@ -176,6 +176,8 @@ class Output(_Section):
     checkpoint_interval: float = Field(60.0, gt=0, description="wall-clock seconds between checkpoints")
     vtk: bool = True
     lammps_dump: bool = True
+    movie: bool = Field(False, description="make movie.gif of the discharge from the snapshots at the end "
+                        "(needs snapshot_interval)")
 
 
 class Engine(_Section):

@@ -543,7 +543,6 @@ def _record(c, r: dict, done: list, failed: dict, console, n_done: int) -> int:
 def run_study(study: Study, out: str | Path, *, jobs: int = 1, console=None, show_progress: bool = True) -> StudyOutcome:
     """Run every unfinished case of ``study`` into ``out`` (see the module docstring)."""
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     out = Path(out)
     console = console or Console(stderr=True)
@@ -561,11 +560,10 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, console=None, sho
     done: list[str] = []
     threads = _threads_for(jobs)
     total = sum(costs.values())
-    progress = Progress(
-        TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[cases]}"),
-        TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console,
-        disable=not show_progress, transient=False,
-    )
+    from .progress import StudyProgress  # rich bar on a terminal, plain lines otherwise; OUT/progress.json
+
+    progress = StudyProgress(study.name, out, console=console, disable=not show_progress,
+                             n_cases=len(study.cases))
     n_done = len(skipped)
     with progress:
         task = progress.add_task(f"study {study.name}", total=total,

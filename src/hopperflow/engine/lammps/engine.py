@@ -154,7 +154,7 @@ class _Progress:
                 except (IndexError, ValueError, OSError):
                     continue
                 self.progress.update(phase=phase, time=t + off, end=end, particles=int(float(last[2])),
-                                     rate=self._rate())
+                                     rate=self._rate(), discharged=float(last[1]))
                 return
 
 

@@ -158,7 +158,8 @@ class _Run:
 
     def _maybe_snapshot(self) -> None:
         """Particle snapshots every ``output.snapshot_interval`` simulated seconds, as numbered
-        LAMMPS dump files (OVITO and ParaView open the numbered series as an animation)."""
+        LAMMPS dump files (OVITO) and binary .vtu files listed in ``snapshots/particles.pvd``
+        with their simulated times (ParaView); see :mod:`hopperflow.io.vtk`."""
         every = self.s.output.snapshot_interval
         if every is None:
             return
@@ -172,14 +173,20 @@ class _Run:
         from ...geometry import box_bounds
         from ...io.particles import write_lammps_dump
 
-        write_lammps_dump(d / f"particles.{sim.steps:09d}.dump", sim.particles(), box_bounds(self.s.hopper),
-                          timestep=sim.steps, time=sim.time)
+        parts = sim.particles()
+        if self.s.output.lammps_dump:
+            write_lammps_dump(d / f"particles.{sim.steps:09d}.dump", parts, box_bounds(self.s.hopper),
+                              timestep=sim.steps, time=sim.time)
+        if self.s.output.vtk:  # binary .vtu + particles.pvd (ParaView plays it in simulated time)
+            from ...io.vtk import SnapshotSeries
+
+            SnapshotSeries(d).add(sim.steps, sim.time, parts, sim.particle_ids())
 
     def _report(self, t: float, t_end: float) -> None:
         el = self.wall_elapsed + (_time.perf_counter() - self._t0)
         rate = self.sim.particle_steps / el if el > 0 else 0.0
         self.progress.update(phase=self.phase, time=t, end=t_end, particles=int(self.sim.in_hopper().sum()),
-                             rate=rate)
+                             rate=rate, discharged=self.sim.discharged_mass())
 
     def run(self) -> EngineOutput:
         s, sim = self.s, self.sim

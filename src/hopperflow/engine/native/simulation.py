@@ -96,6 +96,7 @@ class Simulation:
         self.density = np.zeros(n)
         self.inv_inertia = np.zeros(n)
         self.alive = np.zeros(n, np.uint8)
+        self.pid = np.zeros(n, np.int64)  # 1-based insertion order: a sphere's id in snapshots
         self.x0 = np.zeros((n, 3))
         self.off = np.zeros(n + 1, np.int64)
         self.nbr = np.zeros(1, np.int64)
@@ -133,6 +134,7 @@ class Simulation:
         self.density = cat([self.density, p.densities])
         self.inv_inertia = cat([self.inv_inertia, 1.0 / (0.4 * mass * rad * rad)])
         self.alive = cat([self.alive, np.ones(k, np.uint8)])
+        self.pid = cat([self.pid, np.arange(self.inserted_count + 1, self.inserted_count + k + 1, dtype=np.int64)])
         self.x0 = cat([self.x0, p.positions])
         self.off = cat([self.off, np.full(k, self.off[-1])])
         self.wmask = cat([self.wmask, np.zeros(k, np.int64)])
@@ -173,7 +175,7 @@ class Simulation:
         perm = keep[np.argsort(key, kind="stable")].astype(np.int64)
         old_off, old_nbr, old_hist = self.off, self.nbr, self.hist
         for name in ("x", "v", "w", "f", "tq", "rad", "mass", "density", "inv_inertia", "alive",
-                     "wmask", "whist", "wovl"):
+                     "wmask", "whist", "wovl", "pid"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[perm]))
         n = len(perm)
         self.x0 = self.x.copy()
@@ -270,6 +272,10 @@ class Simulation:
         return ParticleSet(self.x[a].copy(), 2 * self.rad[a], self.density[a].copy(),
                            self.v[a].copy(), self.w[a].copy())
 
+    def particle_ids(self) -> np.ndarray:
+        """Ids (1-based insertion order) of the spheres :meth:`particles` returns, in its order."""
+        return self.pid[self.alive == 1].copy()
+
     def bed_with_history(self) -> ParticleSet:
         """Particles plus their contact history (pairs in this set's indices), for bed.npz."""
         a = np.nonzero(self.alive == 1)[0]
@@ -290,7 +296,7 @@ class Simulation:
 
     # ------------------------------------------------------------------ checkpoint state
     STATE_ARRAYS = ("x", "v", "w", "f", "tq", "rad", "mass", "density", "inv_inertia", "alive", "x0",
-                    "off", "nbr", "hist", "chunks", "wmask", "whist", "walls", "ovl", "wovl")
+                    "off", "nbr", "hist", "chunks", "wmask", "whist", "walls", "ovl", "wovl", "pid")
 
     def state(self) -> dict:
         d = {k: getattr(self, k) for k in self.STATE_ARRAYS}
@@ -301,6 +307,9 @@ class Simulation:
 
     def load_state(self, d: dict) -> None:
         for k in self.STATE_ARRAYS:
+            if k == "pid" and k not in d:  # a checkpoint from before ids: number them now
+                self.pid = np.arange(1, len(d["x"]) + 1, dtype=np.int64)
+                continue
             setattr(self, k, np.ascontiguousarray(d[k]))
         self.wallset.elements = self.walls
         self.time = float(d["time"])
