@@ -117,6 +117,8 @@ class RunProgress:
     def __enter__(self):
         if self._bar is not None:
             self._bar.__enter__()
+        if self.out_dir is not None and (self.out_dir / "summary.json").is_file():
+            self._json_off = True  # a finished run: keep its record (a --fresh rerun writes at its first update)
         self._write_json(force=True)
         return self
 
@@ -195,8 +197,10 @@ class RunProgress:
     def _emit(self, prefix: str = "") -> None:
         print(prefix + self.line(), file=self.stream, flush=True)
 
+    _json_off = False
+
     def _write_json(self, force: bool = False) -> None:
-        if self.out_dir is None:
+        if self.out_dir is None or (self._json_off and "phase" not in self.state):
             return
         now = self.clock()
         if not force and now - self._last_json < self.json_interval:
@@ -467,9 +471,45 @@ def study_status(study_dir: str | Path) -> dict:
         out["state"] = "finished"
     elif counts.get("failed"):
         out["state"] = "failed"
-    elif counts.get("interrupted") or prog.get("state") in ("running", "interrupted"):
+    elif counts.get("interrupted") or counts.get("finished") or prog.get("state") in ("running", "interrupted"):
         out["state"] = "interrupted"
     else:
         out["state"] = "not started"
     out["cases"] = cases
     return out
+
+
+# --------------------------------------------------------------------------- runner hook
+
+
+class _Tee:
+    """Forwards the engine's updates to ``inner`` and records them in ``out_dir/progress.json``."""
+
+    def __init__(self, inner, rec: RunProgress):
+        self.inner, self.rec = inner, rec
+
+    def update(self, **kw) -> None:
+        self.rec.update(**kw)
+        if self.inner is not None:
+            self.inner.update(**kw)
+
+    def __enter__(self):
+        self.rec.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self.rec.__exit__(*exc)
+
+
+def track_run(progress, out_dir: str | Path, scenario=None):
+    """What :func:`hopperflow.runner.run_scenario` wraps the engine call in: ``progress`` itself
+    when it already writes ``out_dir/progress.json``, otherwise a tee that does (so every run,
+    a study's cases included, can be asked ``hopperflow status``)."""
+    import contextlib
+
+    out_dir = Path(out_dir)
+    if isinstance(progress, RunProgress) and progress.out_dir is not None and progress.out_dir.resolve() == out_dir.resolve():
+        return contextlib.nullcontext(progress)
+    label = getattr(scenario, "name", "") or out_dir.name
+    rt = scenario.protocol.run_time if scenario is not None else None
+    return _Tee(progress, RunProgress(label, out_dir=out_dir, mode="off", run_time=rt))

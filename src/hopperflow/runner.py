@@ -195,6 +195,13 @@ def run_scenario(s: Scenario, out_dir: str | Path, *, from_bed: str | Path | Par
     _walls(s, out_dir)
     engine = _engine_module(s.engine.name)
     t0 = time.time()
+    from .progress import track_run  # progress.json for `hopperflow status`
+
+    with track_run(progress, out_dir, s) as progress:
+        return _run_engine(engine, s, out_dir, bed, progress, t0)
+
+
+def _run_engine(engine, s: Scenario, out_dir: Path, bed, progress, t0: float) -> RunResult:
     try:
         out = engine.run(s, out_dir, bed=bed, progress=progress)
     except SimulationError as err:

@@ -247,7 +247,8 @@ def status_text(st: dict, width: int = PAGE, wide: bool = False) -> str:
     from .progress import fmt_hms
 
     def run_lines(s: dict) -> list[str]:
-        out = [f"{s['dir']}: {s['state']}" + (f" (pid {s['pid']})" if s["state"] == "running" and s.get("pid") else "")]
+        out = [wrap(f"{s['dir']}: {s['state']}" + (f" (pid {s['pid']})" if s["state"] == "running" and s.get("pid")
+                                                    else ""), width)]
         if s.get("phase"):
             out.append(f"  phase {s['phase']}: t = {sig(s.get('time_s'))} / {sig(s.get('end_s'))} s")
         for label, key, unit in (("particles left", "particles_left", ""), ("discharged", "discharged_mass_kg", " kg"),
@@ -267,7 +268,7 @@ def status_text(st: dict, width: int = PAGE, wide: bool = False) -> str:
     if "cases" not in st:
         return "\n".join(run_lines(st))
     counts = ", ".join(f"{n} {k}" for k, n in sorted(st["counts"].items()))
-    head = [f"{st['dir']}: study {st['state']} ({counts}; {st['cases_total']} cases)"]
+    head = [wrap(f"{st['dir']}: study {st['state']} ({counts}; {st['cases_total']} cases)", width)]
     if st.get("state") == "running" and st.get("running"):
         head.append(f"  running {st['running']}; wall {fmt_hms(st.get('wall_s'))}, ETA {fmt_hms(st.get('eta_s'))}")
     t = Table("cases", ["case", "state", "phase", "t [s]", "T [s]", "left", "Q [kg/s]", "wall"],

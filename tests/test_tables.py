@@ -1,0 +1,73 @@
+"""Tables that read at 80 columns, piped or not: the study dry run and analyze; --wide, --json."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from typer.testing import CliRunner
+
+from hopperflow.cli import app
+from hopperflow.tables import Table, duration, sig
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_sig_and_duration():
+    assert [sig(x) for x in (4e5, 1.1e6, 53.6, 0.1, 1e-6, 4.4e-5, 12.5, 5, 0, None, 16200)] == [
+        "4.00e5", "1.10e6", "53.6", "0.100", "1.00e-6", "4.40e-5", "12.5", "5.00", "0", "-", "1.62e4"]
+    assert duration(53.6 * 86400) == "53.6 d" and duration(90) == "1.50 min" and duration(2.0) == "2.00 s"
+
+
+def test_dry_run_fits_80_columns_piped():
+    """Piped (a subprocess, not a terminal): every line <= 80 columns, nothing cut, every case
+    and every engine's wall time present."""
+    r = subprocess.run([sys.executable, "-m", "hopperflow.cli", "study", "paper", "--dry-run"],
+                       capture_output=True, text=True, env={"PYTHONPATH": str(ROOT / "src"), "COLUMNS": "80"},
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert max(len(ln) for ln in lines) <= 80, max(lines, key=len)
+    assert "…" not in r.stdout
+    for name in ("Dd5", "Dd20", "psd-32-75um-s3", "total"):
+        assert sum(ln.startswith(name + " ") for ln in lines) == 2, name  # in both parts
+    assert "4.00e5" in r.stdout and "1.10e8" in r.stdout and "53.6 d" in r.stdout
+    for head in ("native wall", "gpu wall", "lammps wall", "dt [s]", "p-steps"):
+        assert head in r.stdout
+
+
+def test_dry_run_wide_and_json():
+    run = CliRunner()
+    r = run.invoke(app, ["study", "paper", "--dry-run", "--wide"])
+    assert r.exit_code == 0 and max(len(ln) for ln in r.output.splitlines()) > 80
+    r = run.invoke(app, ["study", "paper", "--dry-run", "--json"])
+    d = json.loads(r.output)
+    assert len(d["cases"]) == 13 and d["cases"][0]["particles_requested"] == 400000
+    assert set(d["total"]["wall_time_s"]) == {"native", "gpu", "lammps"}
+
+
+def test_table_splits_and_repeats_the_key_column():
+    t = Table("t", ["name"] + [f"column{i}" for i in range(12)])
+    t.add("row", *[f"{i}.00e5" for i in range(12)])
+    text = t.render(80)
+    assert max(len(ln) for ln in text.splitlines()) <= 80
+    assert text.count("row ") >= 2 and "column11" in text
+
+
+def test_analyze_tables_fit_and_json(tmp_path):
+    from test_report import fake_case
+
+    rng = np.random.default_rng(0)
+    cases = []
+    for ratio, steady in [(5, True), (8, True), (10, True), (20, False)]:
+        s = fake_case(tmp_path / "cases" / f"Dd{ratio}", ratio, steady, rng)
+        cases.append({"name": f"Dd{ratio}", "kind": "series", "diameter_ratio": ratio, "scenario": s.to_dict()})
+    (tmp_path / "manifest.json").write_text(json.dumps({"name": "synthetic", "cases": cases}))
+    r = CliRunner().invoke(app, ["analyze", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    body = [ln for ln in r.output.splitlines() if not ln.startswith("wrote ")]
+    assert max(len(ln) for ln in body) <= 80, max(body, key=len)
+    assert "Dd10" in r.output and "Beverloo" in r.output
+    r = CliRunner().invoke(app, ["analyze", str(tmp_path), "--json"])
+    assert json.loads(r.output)["kind"] == "study"
