@@ -72,7 +72,8 @@ class _Doc:
         rel = path.relative_to(self.md_base).as_posix()
         self.md += [f"![{caption}]({rel})", "", f"*{caption}*", ""]
         b64 = base64.b64encode(path.read_bytes()).decode()
-        self.html.append(f'<figure><img src="data:image/png;base64,{b64}" alt="{html.escape(caption)}">'
+        mime = "image/gif" if path.suffix == ".gif" else "image/png"
+        self.html.append(f'<figure><img src="data:{mime};base64,{b64}" alt="{html.escape(caption)}">'
                          f"<figcaption>{html.escape(caption)}</figcaption></figure>")
 
     def table(self, header: list[str], rows: list[list[str]]):
@@ -113,6 +114,24 @@ def _snapshot(doc: _Doc, rec: dict, fig_dir: Path):
                                 title=f"{rec['label']}: settled bed at the opening (section |y| < d)")
     doc.figure(path, f"Hopper snapshot of case {rec['label']} ({len(bed)} spheres): the bed at the opening, "
                      "a section through the axis, with R_max, R_min and D.")
+
+
+def _movie(doc: _Doc, rec: dict, target: float, fig_dir: Path) -> None:
+    """A short GIF (at most 24 frames) of a case's discharge, from its snapshots (hopperflow.movie)."""
+    from .movie import MovieError, make_movie, snapshot_frames
+
+    run_dir = Path(rec["run_dir"])
+    if not snapshot_frames(run_dir):
+        doc.p(f"No movie of D/d = {target:g}: case {rec['label']} has no snapshots "
+              "(set output.snapshot_interval in the study to get one).")
+        return
+    try:
+        path = make_movie(run_dir, fig_dir / f"movie_Dd{target:g}.gif", max_frames=24, dpi=60, width_in=3.2)
+    except (MovieError, OSError, ValueError) as err:
+        doc.p(f"No movie of D/d = {target:g}: {err}")
+        return
+    doc.figure(path, f"Discharge of D/d = {target:g} (case {rec['label']}): axial section |y| < d, spheres "
+                     "coloured by speed, with the simulated time and the current Q on each frame.")
 
 
 def _pick_ratio(cases, target):
@@ -204,6 +223,10 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         f = P.plot_flow_rate_cases(panels, fig_dir / "flow_rate_cases.png")
         doc.figure(f, "Flow rate Q(t) after the opening for " + " and ".join(p["label"] for p in panels)
                       + ": steady plateau (red), exponential fit (orange dashed), transient peak (triangle).")
+    for target in (10, 20):  # a short movie of each, next to its Q(t), when the case has snapshots
+        c = _pick_ratio(cases, target)
+        if c:
+            _movie(doc, c, target, fig_dir)
     if series:
         f = P.plot_beverloo(series, fitC if "params" in fitC else None, fig_dir / "beverloo.png",
                             fit_label="(C fitted)")
