@@ -18,27 +18,25 @@ PAGE = 80
 
 
 def sig(x, digits: int = 3) -> str:
-    """``x`` with ``digits`` significant digits; e-notation (``4.00e5``, ``4.4e-5``) outside
-    [0.01, 1e4); '-' for None / NaN; integers below 1e4 as they are."""
+    """``x`` with ``digits`` significant digits, trailing zeros kept (``0.100``, ``53.6``), in
+    compact e-notation from 1e3 up and below 1e-4 (``4.00e5``, ``1.00e-6``); Python ints below
+    1e5 exactly (``300``, ``16200``); '-' for None / NaN."""
     if x is None or isinstance(x, str):
         return "-" if x is None else x
     if isinstance(x, bool):
         return "yes" if x else "no"
+    if isinstance(x, int) and abs(x) < 100_000:
+        return str(x)
     x = float(x)
     if not math.isfinite(x):
-        return "-" if x != x else ("inf" if x > 0 else "-inf")
+        return "-" if math.isnan(x) else ("inf" if x > 0 else "-inf")
     if x == 0:
         return "0"
-    a = abs(x)
-    if 0.01 <= a < 1e4:
-        if a >= 10 ** (digits - 1) and x == int(x):
-            return str(int(x))
-        dec = max(digits - 1 - int(math.floor(math.log10(a))), 0)
-        s = f"{x:.{dec}f}"
-        # rounding can carry into one more digit (999.7 -> "1000"): fine at 3 significant digits
-        return s
-    m, e = f"{x:.{digits - 1}e}".split("e")
-    return f"{m}e{int(e)}"
+    s = f"{x:#.{digits}g}"
+    if "e" in s:
+        m, e = s.split("e")
+        return f"{m.rstrip('.')}e{int(e)}"
+    return s.rstrip(".")
 
 
 def duration(seconds) -> str:
