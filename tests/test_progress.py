@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 from typer.testing import CliRunner
@@ -157,4 +156,3 @@ def test_runner_writes_progress_json_without_a_display(tmp_path):
         st = json.loads((tmp_path / "progress.json").read_text())
         assert st["state"] == "running" and st["phase"] == "fill"
     assert rec and json.loads((tmp_path / "progress.json").read_text())["state"] == "finished"
-    time.sleep(0)
