@@ -156,3 +156,11 @@ def test_runner_writes_progress_json_without_a_display(tmp_path):
         st = json.loads((tmp_path / "progress.json").read_text())
         assert st["state"] == "running" and st["phase"] == "fill"
     assert rec and json.loads((tmp_path / "progress.json").read_text())["state"] == "finished"
+
+
+def test_terminal_mode_draws_a_bar(tmp_path):
+    out = io.StringIO()
+    with RunProgress("bar", out_dir=tmp_path, stream=out, mode="bar") as p:
+        p.update(phase="discharge", time=1.0, end=2.0, particles=7, rate=3.0, discharged=0.5)
+    assert "discharge" in out.getvalue() and "in hopper" in out.getvalue()
+    assert json.loads((tmp_path / "progress.json").read_text())["state"] == "finished"
