@@ -28,25 +28,22 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
          "--disable-dev-shm-usage", "--hide-scrollbars"]
 
 # runs before the report's own content: records console errors and uncaught exceptions, then,
-# once every image has been decoded, writes the checks into <pre id="hf-result">
+# at the load event (every image decoded), writes the checks into <pre id="hf-result">
 PROBE = """<script>
 window.__hf = {errors: []};
 const _err = console.error.bind(console);
 console.error = (...a) => { window.__hf.errors.push(a.map(String).join(' ')); _err(...a); };
 window.addEventListener('error', e => window.__hf.errors.push('uncaught: ' + (e.message || e.type)), true);
 window.addEventListener('unhandledrejection', e => window.__hf.errors.push('rejection: ' + e.reason));
-window.addEventListener('load', async () => {
-  const figs = [...document.querySelectorAll('figure')];
-  const out = [];
-  for (const f of figs) {
+window.addEventListener('load', () => {
+  // at the load event every <img> has been fetched and decoded (complete, natural size known)
+  const out = [...document.querySelectorAll('figure')].map(f => {
     const img = f.querySelector('img');
-    let decoded = false;
-    try { await img.decode(); decoded = true; } catch (e) { window.__hf.errors.push('decode: ' + e); }
     const cap = f.querySelector('figcaption');
-    out.push({decoded, w: img.naturalWidth, h: img.naturalHeight, shown_w: img.width,
-              alt: img.getAttribute('alt') || '', caption: cap ? cap.textContent : '',
-              mime: (img.getAttribute('src') || '').slice(0, 20)});
-  }
+    return {decoded: img.complete && img.naturalWidth > 0, w: img.naturalWidth, h: img.naturalHeight,
+            shown_w: img.width, alt: img.getAttribute('alt') || '', caption: cap ? cap.textContent : '',
+            mime: (img.getAttribute('src') || '').slice(0, 20)};
+  });
   const pre = document.createElement('pre');
   pre.id = 'hf-result';
   pre.textContent = JSON.stringify({figures: out, errors: window.__hf.errors,
@@ -91,7 +88,7 @@ def test_report_in_headless_chromium(tmp_path):
     r = _chromium(["--virtual-time-budget=10000", "--enable-logging=stderr", "--v=0", "--dump-dom",
                    probed.as_uri()], tmp_path)
     m = re.search(r'<pre id="hf-result">(.*?)</pre>', r.stdout, re.S)
-    assert m, f"no result from the page (rc {r.returncode}): {r.stderr[-2000:]}"
+    assert m, f"no result from the page (rc {r.returncode}, {len(r.stdout)} bytes of DOM): {r.stderr[-1500:]}"
     res = json.loads(m.group(1).replace("&quot;", '"').replace("&amp;", "&").replace("&lt;", "<").replace("&gt;", ">"))
     figs = res["figures"]
     assert len(figs) >= 6 and res["n_img"] == len(figs)
