@@ -83,14 +83,14 @@ def _json_safe(x):
 
 def summarize(s: Scenario, out: EngineOutput) -> dict:
     """summary.json content from an engine's output (engine-independent)."""
-    from .analysis.regime import classify_run
+    from .analysis.regime import classify_discharge
 
     ts = out.timeseries
     bed = measure_bed(out.bed, s.hopper)
     d_mean = float(np.mean(out.bed.diameters)) if len(out.bed) else s.particles.diameter
     D = s.hopper.outlet_diameter
-    regime = classify_run(ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"],
-                          sample_interval=s.output.sample_interval, clog_window=s.protocol.clog_time)
+    # the same call, with the same parameters, as ``hopperflow analyze`` (analysis/runs.py)
+    regime = classify_discharge(ts, sample_interval=s.output.sample_interval, clog_time=s.protocol.clog_time)
     info = out.info
     el = info.get("wall_time_s", 0.0)
     phi = bed.packing_fraction

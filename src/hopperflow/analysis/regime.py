@@ -8,10 +8,13 @@ Definitions (all thresholds are keyword arguments with the defaults below):
 
 - **flow phase**: from the first discharged mass to the time at which M reaches 98 % of its final
   value when the flow has stopped, or to the end of the record when it has not.
-- **clogged**: no mass discharged during the last ``clog_window`` seconds (default:
-  max(5 samples, 1 % of the record); pass the engine's ``protocol.clog_time`` when the run was
-  stopped by it) while at least ``clog_min_remaining`` (default 5 %) of the
-  particles present at the opening are still in the hopper, or nothing discharged at all.
+- **clogged**: no mass discharged during the last ``clog_window`` seconds while at least
+  ``clog_min_remaining`` (default 5 %) of the particles present at the opening are still in the
+  hopper, or nothing discharged at all. The window (:func:`clog_window_for`) is, when the
+  scenario sets ``protocol.clog_time`` (the engine stops a run after that long without
+  discharge), max(Δt_s, clog_time − 2 Δt_s) with Δt_s the sample interval: the record shows at
+  least that much of the engine's no-flow interval (one row spacing, plus the LAMMPS engine's
+  check granularity); otherwise max(5 Δt_s, 1 % of the record).
 - **steady**: Q, smoothed by a centred moving average over 5 % of the flow phase, stays inside a
   band ±``steady_tolerance`` (default 15 %) of its mean for at least ``min_plateau_fraction``
   (default 30 %) of the flow phase. The plateau is the longest such interval starting in the
@@ -24,6 +27,10 @@ Steady Q is the plateau's discharged mass over its duration, (M(t_e) − M(t_s))
 its uncertainty is the blocking standard error of the bin flow rates on the plateau
 (:func:`hopperflow.analysis.stats.block_average`). The transient peak is the maximum of Q
 smoothed over 1 % of the flow phase (at least 3 samples), reported with its time.
+
+One run, one regime: the runner's ``summary.json`` and ``hopperflow analyze`` both call
+:func:`classify_discharge` with the scenario's sample interval and clog time, and both write the
+parameters it used (``regime_parameters``) next to the regime.
 """
 
 from __future__ import annotations
@@ -60,6 +67,7 @@ class RegimeResult:
     particles_initial: int | None = None
     particles_left: int | None = None
     reason: str = ""
+    regime_parameters: dict | None = None  # every threshold the classification used (SI units)
 
     def to_dict(self) -> dict:
         return {k: (finite_or_none(v) if isinstance(v, float) else v) for k, v in asdict(self).items()}
@@ -100,6 +108,32 @@ def _longest_plateau(qs: np.ndarray, tol: float, max_start: int) -> tuple[int, i
     return best
 
 
+def clog_window_for(sample_interval: float, clog_time: float | None, duration: float) -> float:
+    """The no-flow window (s) that marks a stopped flow: max(Δt_s, clog_time − 2 Δt_s) when the
+    scenario sets ``protocol.clog_time``, else max(5 Δt_s, 1 % of the record's ``duration``)."""
+    if clog_time:
+        return max(float(sample_interval), float(clog_time) - 2.0 * float(sample_interval))
+    return max(5.0 * float(sample_interval), 0.01 * float(duration))
+
+
+def classify_discharge(timeseries: dict, *, sample_interval: float, clog_time: float | None = None,
+                       **overrides) -> RegimeResult:
+    """The one classification of a run, used by the runner (``summary.json``) and by
+    ``hopperflow analyze`` (``analysis.json``): :func:`classify_run` on the record
+    ``timeseries`` (columns time_s, discharged_mass_kg, particles_in_hopper) with the clog window
+    of :func:`clog_window_for` for the scenario's ``output.sample_interval`` (s) and
+    ``protocol.clog_time`` (s or None). ``overrides`` are classify_run keywords; the result's
+    ``regime_parameters`` records every value used."""
+    t = np.asarray(timeseries["time_s"], float)
+    if overrides.get("clog_window") is None:
+        duration = float(t[-1]) - min(0.0, float(t[0])) if len(t) else 0.0
+        overrides["clog_window"] = clog_window_for(sample_interval, clog_time, duration)
+    res = classify_run(t, timeseries["discharged_mass_kg"], timeseries["particles_in_hopper"],
+                       sample_interval=sample_interval, **overrides)
+    res.regime_parameters["clog_time_s"] = None if clog_time is None else float(clog_time)
+    return res
+
+
 def classify_run(
     time_s,
     discharged_mass_kg,
@@ -114,8 +148,25 @@ def classify_run(
     """Classify one discharge (see the module docstring for every definition).
 
     time_s: (n,) s since the opening; discharged_mass_kg: (n,) cumulative kg;
-    particles_in_hopper: (n,) counts; sample_interval: s between rows.
+    particles_in_hopper: (n,) counts; sample_interval: s between rows. Runs should be classified
+    through :func:`classify_discharge`, which picks the clog window from the scenario.
     """
+    if clog_window is None:
+        t = np.asarray(time_s, float)
+        clog_window = clog_window_for(sample_interval, None,
+                                      float(t[-1]) - min(0.0, float(t[0])) if len(t) else 0.0)
+    res = _classify(time_s, discharged_mass_kg, particles_in_hopper, sample_interval=sample_interval,
+                    steady_tolerance=steady_tolerance, min_plateau_fraction=min_plateau_fraction,
+                    clog_window=clog_window, clog_min_remaining=clog_min_remaining)
+    res.regime_parameters = {"sample_interval_s": float(sample_interval), "clog_window_s": float(clog_window),
+                             "clog_min_remaining": float(clog_min_remaining),
+                             "steady_tolerance": float(steady_tolerance),
+                             "min_plateau_fraction": float(min_plateau_fraction)}
+    return res
+
+
+def _classify(time_s, discharged_mass_kg, particles_in_hopper, *, sample_interval, steady_tolerance,
+              min_plateau_fraction, clog_window, clog_min_remaining) -> RegimeResult:
     t = np.asarray(time_s, float)
     m = np.maximum.accumulate(np.asarray(discharged_mass_kg, float))
     npart = np.asarray(particles_in_hopper, float)
@@ -131,9 +182,6 @@ def classify_run(
                             discharged_mass_kg=float(m[-1]) if len(m) else 0.0,
                             reason="too few samples to classify", **base)
     mfin = float(m[-1])
-    duration = float(t[-1] - t[0])
-    if clog_window is None:
-        clog_window = max(5 * sample_interval, 0.01 * duration)
     remaining_enough = nend is not None and n0 and nend >= max(1.0, clog_min_remaining * n0)
     if mfin <= 0:
         return RegimeResult("clogged" if nend else "decaying", None, None, 0.0, None, None,

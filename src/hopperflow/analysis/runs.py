@@ -20,7 +20,7 @@ import numpy as np
 from .beverloo import FITS, G_PAPER, FitError, fit_beverloo
 from .criterion import bed_height_criterion, bed_numbers
 from .experiment import compare_powders, dimensionless_flow_rate, read_measured_flow
-from .regime import classify_run
+from .regime import classify_discharge
 
 TS_COLUMNS = ("time_s", "discharged_mass_kg", "flow_rate_kg_s", "particles_in_hopper")
 
@@ -69,11 +69,9 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
     if dt is None:
         t = ts["time_s"]
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-    clog_time = scen.get("protocol", {}).get("clog_time")
-    if clog_time and "clog_window" not in regime_kwargs:  # the engine stops after clog_time without flow
-        regime_kwargs["clog_window"] = min(float(clog_time), max(5 * dt, 0.01 * float(ts["time_s"][-1]) if len(ts["time_s"]) else 0.0))
-    reg = classify_run(ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"],
-                       sample_interval=dt, **regime_kwargs)
+    # the same call, with the same parameters, as the runner's summary.json (runner.summarize)
+    reg = classify_discharge(ts, sample_interval=dt, clog_time=scen.get("protocol", {}).get("clog_time"),
+                             **regime_kwargs)
     meta = dict(meta or {})
     D = summary.get("outlet_diameter_m") or scen.get("hopper", {}).get("outlet_diameter")
     d = summary.get("particle_diameter_m") or scen.get("particles", {}).get("diameter")
@@ -108,6 +106,10 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
         "psd_mean_diameter_raw_m": meta.get("psd_mean_diameter_raw_m"),
         **reg.to_dict(),
     }
+    if summary.get("regime") is not None and summary["regime"] != reg.regime:
+        # a summary written by another version or with other parameters: say so, never hide it
+        rec["summary_regime"] = summary["regime"]
+        rec["summary_regime_parameters"] = summary.get("regime_parameters")
     rec["flow_rate_kg_s"] = reg.flow_rate_kg_s
     rec["q_star"] = (float(dimensionless_flow_rate(rec["flow_rate_kg_s"], rec["bulk_density_kg_m3"], D))
                      if rec["flow_rate_kg_s"] is not None and rec["bulk_density_kg_m3"] else None)
