@@ -42,7 +42,7 @@ def fake_case(d: Path, ratio: float, steady: bool, rng, psd=None, seed=1):
     return s
 
 
-def test_report_from_synthetic_study(tmp_path):
+def synthetic_study(tmp_path):
     rng = np.random.default_rng(0)
     cases = []
     for ratio, steady in [(5, True), (8, True), (10, True), (15, False), (20, False)]:
@@ -57,6 +57,10 @@ def test_report_from_synthetic_study(tmp_path):
     cases.append({"name": "Dd12.5", "kind": "series", "diameter_ratio": 12.5, "scenario": cases[0]["scenario"]})
     (tmp_path / "manifest.json").write_text(json.dumps(
         {"name": "synthetic", "measured": str(Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv"), "cases": cases}))
+
+
+def test_report_from_synthetic_study(tmp_path):
+    synthetic_study(tmp_path)
     html, md = write_report(tmp_path)
     text = md.read_text()
     for fig in ("snapshot.png", "psd.png", "flow_rate_cases.png", "beverloo.png", "bed_height.png", "powders.png"):
@@ -65,7 +69,10 @@ def test_report_from_synthetic_study(tmp_path):
     assert "Dd12.5 (not started)" in text
     assert "D/d = 10: steady" in text and "D/d = 20: decaying" in text
     # the C-only fit over the three steady cases recovers the synthetic C (particle density, k = 1.5)
-    an = json.loads((tmp_path / "analysis.json").read_text())
+    # no analysis.json from `analyze`: the report ran its own and wrote it beside its figures
+    assert not (tmp_path / "analysis.json").exists()
+    an = json.loads((tmp_path / "report_analysis.json").read_text())
+    assert "report_analysis.json" in text and "Analysis run by the report" in text
     fit = an["beverloo"]["C_particle"]
     assert fit["n_cases"] == 3 and abs(fit["params"]["C"]["value"] - 0.58) < 0.02
     assert {e["label"] for e in fit["excluded"]} == {"Dd15", "Dd20"}
@@ -74,3 +81,45 @@ def test_report_from_synthetic_study(tmp_path):
     imgs = re.findall(r'src="data:image/png;base64,([^"]+)"', h)
     assert len(imgs) == 6 and all(base64.b64decode(i)[:4] == b"\x89PNG" for i in imgs)
     assert "report_files" not in h  # self-contained
+
+
+def test_report_reads_the_analysis_that_analyze_wrote(tmp_path):
+    """`hopperflow report` must not overwrite the analysis.json written by `analyze` with chosen
+    options: it reads it (and says so), or, when that file is out of date, writes its own."""
+    from hopperflow.analysis.runs import analyze
+
+    synthetic_study(tmp_path)
+    analyze(tmp_path, g=9.8, k=1.2, a=2.4, threshold=3.0)
+    before = (tmp_path / "analysis.json").read_bytes()
+    paths = write_report(tmp_path)
+    assert (tmp_path / "analysis.json").read_bytes() == before  # ab06e25 overwrote it with defaults
+    opts = json.loads(before)["options"]
+    assert (opts["g"], opts["k"], opts["a"], opts["threshold"]) == (9.8, 1.2, 2.4, 3.0)
+    assert not (tmp_path / "report_analysis.json").exists()
+    assert "read from" in paths.analysis and "g = 9.8" in paths.analysis and "threshold = 3.0" in paths.analysis
+    text = paths[1].read_text()
+    assert "Analysis read from" in text
+    assert "Π_h > 3" in text or "pi_h > 3" in text  # the criterion threshold chosen in analyze
+    # a case finished since: the report re-analyses with the recorded options into its own file
+    fake_case(tmp_path / "cases" / "Dd12.5", 12.5, True, np.random.default_rng(5))
+    paths = write_report(tmp_path)
+    assert (tmp_path / "analysis.json").read_bytes() == before
+    own = json.loads((tmp_path / "report_analysis.json").read_text())
+    assert own["options"]["g"] == 9.8 and own["options"]["threshold"] == 3.0
+    assert "Dd12.5" in {c["label"] for c in own["cases"]}
+    assert "does not cover" in paths.analysis and "left unchanged" in paths.analysis
+
+
+def test_report_cli_says_which_analysis_it_shows(tmp_path):
+    from typer.testing import CliRunner
+
+    from hopperflow.cli import app
+
+    synthetic_study(tmp_path)
+    r = CliRunner().invoke(app, ["analyze", str(tmp_path), "--g", "9.8", "--threshold", "2.5"])
+    assert r.exit_code == 0, r.output
+    before = (tmp_path / "analysis.json").read_bytes()
+    r = CliRunner().invoke(app, ["report", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    assert "Analysis read from" in r.output and str(tmp_path / "analysis.json") in r.output.replace("\n", "")
+    assert (tmp_path / "analysis.json").read_bytes() == before

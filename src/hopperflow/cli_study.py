@@ -199,16 +199,22 @@ def report_cmd(
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="where report.html/report.md go (default: PATH)"),
     measured: Optional[Path] = typer.Option(None, "--measured", help="measured-flow CSV"),
 ) -> None:
-    """Write report.html (self-contained) and report.md (figures beside it) for a study."""
+    """Write report.html (self-contained) and report.md (figures beside it) for a study.
+
+    Uses the analysis.json that `hopperflow analyze` wrote (never overwrites it); without one, or
+    when it is out of date, analyses the study and writes report_analysis.json. Says which."""
     from rich.console import Console
 
     from .report import write_report
 
     try:
-        html, md = write_report(path, out_dir=out, measured=measured)
+        paths = write_report(path, out_dir=out, measured=measured)
     except _user_errors() as err:
         _fail(err)
-    Console().print(f"wrote {html} and {md}")
+    html, md = paths
+    console = Console()
+    console.print(paths.analysis, highlight=False, soft_wrap=True)
+    console.print(f"wrote {html} and {md}")
 
 
 def register(app: typer.Typer) -> None:

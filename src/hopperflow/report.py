@@ -18,11 +18,12 @@ import html
 import json
 import tomllib
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
-from .analysis.runs import (StudyAnalysis, analyze_run, is_run_dir, is_study_dir, read_timeseries,
-                            write_json, AnalysisError)
+from .analysis.runs import (StudyAnalysis, analyze_run, finished_cases, is_run_dir, is_study_dir,
+                            read_timeseries, write_json, AnalysisError)
 
 
 def _hopper_of(run_dir: Path):
@@ -121,8 +122,64 @@ def _pick_ratio(cases, target):
     return exact[0] if exact else None
 
 
-def write_report(path: str | Path, *, out_dir: str | Path | None = None, measured=None) -> tuple[Path, Path]:
-    """Write report.html and report.md for a study (or run) directory; returns their paths."""
+class ReportPaths(tuple):
+    """(report.html, report.md), plus ``analysis``: one sentence saying which analysis the report
+    shows (read from the study's analysis.json, or run by the report and written where)."""
+
+    analysis: str
+
+    def __new__(cls, html_path: Path, md_path: Path, analysis: str = ""):
+        obj = super().__new__(cls, (html_path, md_path))
+        obj.analysis = analysis
+        return obj
+
+
+def _fmt_options(opts: dict) -> str:
+    keys = ("g", "k", "a", "criterion", "threshold", "measured")
+    return ", ".join(f"{k} = {opts.get(k)!s}" for k in keys if k in opts) or "defaults"
+
+
+def study_analysis(path: Path, out_dir: Path, measured=None) -> tuple[dict, str]:
+    """The analysis a study report shows, and a sentence saying where it came from.
+
+    ``hopperflow analyze`` may have written ``path/analysis.json`` with chosen options (g, k, a,
+    threshold, measured); the report never overwrites it. It reads that file when it covers the
+    cases finished now and ``measured`` (the report's --measured) does not ask for another one;
+    otherwise it analyses the study again — with the options recorded in that file when there is
+    one, else the defaults — and writes the result to ``out_dir/report_analysis.json``.
+    """
+    manifest = json.loads((path / "manifest.json").read_text())
+    written = path / "analysis.json"
+    opts: dict = {}
+    why = f"no {written.name} in {path}"
+    if written.is_file():
+        data = json.loads(written.read_text())
+        opts = dict(data.get("options") or {})
+        recorded = [c["label"] for c in data.get("cases", [])]
+        if data.get("kind") != "study":
+            why, opts = f"{written} is not a study analysis", {}
+        elif sorted(recorded) != sorted(finished_cases(path, manifest)):
+            why = f"{written} does not cover the cases finished now ({len(recorded)} analysed)"
+        elif measured is not None and str(measured) != opts.get("measured"):
+            why = f"--measured {measured} differs from the one in {written}"
+        else:
+            return data, f"Analysis read from {written} (written by hopperflow analyze; {_fmt_options(opts)})."
+    opts = {k: v for k, v in opts.items() if k in ("measured", "g", "k", "a", "criterion", "threshold", "confidence")}
+    if measured is not None:
+        opts["measured"] = measured
+    an = StudyAnalysis(path, **opts).run()
+    data = {"kind": "study", "options": an.options, **an.results.to_dict()}
+    own = out_dir / "report_analysis.json"
+    own.parent.mkdir(parents=True, exist_ok=True)
+    write_json(own, data)
+    data = json.loads(own.read_text())  # the same JSON-safe values as a file read back
+    kept = f"; {written} left unchanged" if written.is_file() else ""
+    return data, (f"Analysis run by the report ({why}; {_fmt_options(an.options)}) and written to {own}{kept}.")
+
+
+def write_report(path: str | Path, *, out_dir: str | Path | None = None, measured=None) -> ReportPaths:
+    """Write report.html and report.md for a study (or run) directory; returns their paths (and,
+    as ``.analysis``, which analysis the report shows: see :func:`study_analysis`)."""
     from . import plotting as P
 
     path = Path(path)
@@ -142,14 +199,17 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         doc.h2("Case")
         _case_table(doc, [rec])
         doc.write(md_path, html_path, path.name)
-        return html_path, md_path
+        return ReportPaths(html_path, md_path, "Analysis of the run recomputed by the report (not written).")
     if not is_study_dir(path):
         raise AnalysisError(f"{path}: neither a study directory (manifest.json) nor a run directory")
-    an = StudyAnalysis(path, measured=measured).run()
-    res = an.results
-    write_json(path / "analysis.json", {"kind": "study", **res.to_dict()})
+    data, source = study_analysis(path, out_dir, measured)
+    manifest = json.loads((path / "manifest.json").read_text())
+    an = SimpleNamespace(manifest=manifest)
+    res = SimpleNamespace(cases=data["cases"], missing=data.get("missing", []), beverloo=data.get("beverloo", {}),
+                          criterion=data.get("criterion", {}), powders=data.get("powders"))
     name = an.manifest.get("name", path.name)
     doc = _Doc(f"hopperflow study {name}", fig_dir, out_dir)
+    doc.p(source)
     cases = res.cases
     series = [c for c in cases if not c["polydisperse"]]
     doc.p(f"{len(cases)} of {len(an.manifest['cases'])} cases finished"
@@ -252,7 +312,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
                     _fmt(r["q_star"], ".3g"), _fmt(g(r["predicted_device_kg_s"]), ".3g"), _fmt(g(r["measured_kg_s"]), ".3g"),
                     _fmt(g(r["measured_std_kg_s"]), ".2g"), r.get("note", "")] for r in pw["rows"]])
     doc.write(md_path, html_path, f"hopperflow study {name}")
-    return html_path, md_path
+    return ReportPaths(html_path, md_path, source)
 
 
 def _psd_panels(manifest: dict) -> list[dict]:

@@ -149,6 +149,14 @@ class StudyAnalysis:
         self.criterion, self.threshold, self.confidence = criterion, threshold, confidence
         self.results = StudyResults()
 
+    @property
+    def options(self) -> dict:
+        """The options of this analysis, as written into analysis.json (``StudyAnalysis(dir,
+        **options)`` repeats it)."""
+        return {"measured": None if self.measured is None else str(self.measured), "g": self.g, "k": self.k,
+                "a": self.a, "criterion": self.criterion, "threshold": self.threshold,
+                "confidence": self.confidence}
+
     def run(self) -> "StudyAnalysis":
         r = self.results
         for case in self.manifest["cases"]:
@@ -213,11 +221,19 @@ def _json_safe(x):
     return x
 
 
+def finished_cases(study_dir: Path, manifest: dict) -> list[str]:
+    """Names of the study's cases whose run directory is finished, in manifest order."""
+    return [c["name"] for c in manifest["cases"] if is_run_dir(study_dir / "cases" / c["name"])]
+
+
 def analyze(path: str | Path, **kwargs) -> dict:
-    """Analyse a run or a study directory, write ``analysis.json`` into it, return its content."""
+    """Analyse a run or a study directory, write ``analysis.json`` into it, return its content.
+    A study's analysis.json records its ``options`` (measured, g, k, a, criterion, threshold,
+    confidence); ``hopperflow report`` reads it rather than overwrite it (report.py)."""
     path = Path(path)
     if is_study_dir(path):
-        out = {"kind": "study", **StudyAnalysis(path, **kwargs).run().results.to_dict()}
+        an = StudyAnalysis(path, **kwargs).run()
+        out = {"kind": "study", "options": an.options, **an.results.to_dict()}
     elif is_run_dir(path):
         out = {"kind": "run", "cases": [analyze_run(path)]}
     else:
