@@ -52,18 +52,39 @@ def test_hertz_history_normal_force_equals_hertz_for_paper_stiffness():
     assert 0.75 * kn == pytest.approx(e_star, rel=1e-12)
 
 
-def test_hertz_history_funnel_damping_gives_roughly_the_restitution():
-    """The LAMMPS-funnel γ_n is exact for a linear spring of stiffness k_n only. In
-    gran/hertz/history both the spring and the dashpot are scaled by a = sqrt(δR*), so the
-    damping ratio becomes sqrt(a) times the linear one: collisions are much less damped than the
-    input e (documented in docs/physics.md; `hopperflow collide` measures the real value)."""
-    res = simulate_collision(CollisionSpec(target="sphere", law="hertz_history", restitution=0.5, speed=1.0))
-    assert 0.5 < res["restitution_normal"] < 1.0
+def test_hertz_history_funnel_damping_is_far_from_the_restitution():
+    """The LAMMPS-funnel γ_n (kept as materials.funnel_gamma_n, no longer used) is exact for a linear
+    spring of stiffness k_n only. In gran/hertz/history both the spring and the dashpot are scaled
+    by a = sqrt(δR*), so collisions are much less damped than the input e (0.956 for e = 0.5:
+    docs/physics.md); the calibrated default rebounds with the input (tests/test_restitution.py)."""
+    kn, _ = mat.hertz_history_stiffness(E, NU)
+    funnel = mat.funnel_gamma_n(kn, 0.5, mat.sphere_mass(2 * R, RHO))
+    res = simulate_collision(CollisionSpec(target="sphere", law="hertz_history", restitution=0.5, speed=1.0,
+                                           gamma_n=funnel))
+    assert res["restitution_normal"] == pytest.approx(0.956, abs=2e-3)
+    default = simulate_collision(CollisionSpec(target="sphere", law="hertz_history", restitution=0.5, speed=1.0))
+    assert default["restitution_normal"] == pytest.approx(0.5, abs=2e-3)
     # explicit γ_n: a larger one damps more
-    lp = mat.law_parameters("hertz_history", E, NU, 0.5, 0.5, reference_mass=mat.sphere_mass(2 * R, RHO))
     res2 = simulate_collision(CollisionSpec(target="sphere", law="hertz_history", restitution=0.5, speed=1.0,
-                                            gamma_n=20 * lp.gamma_n))
+                                            gamma_n=20 * funnel))
     assert res2["restitution_normal"] < res["restitution_normal"]
+
+
+def test_hertz_history_kt_zero_is_refused_with_the_range():
+    """kt = 0: gran/hertz/history's Coulomb rescale divides by kt (LAMMPS: 0/0 in the stored
+    displacement; ab06e25's kernel zeroed the tangential force instead of capping it at μ|F_n|),
+    so it is refused with the allowed range, in a scenario, in collide and in the library."""
+    from hopperflow.scenario import ScenarioError, load_scenario
+
+    with pytest.raises(ScenarioError, match=r"contact\.kt = 0.*kt > 0 Pa"):
+        load_scenario("quick", ["contact.law=hertz_history", "contact.kt=0"])
+    with pytest.raises(ScenarioError, match=r"contact\.kt = -1"):
+        load_scenario("quick", ["contact.law=hertz_history", "contact.kt=-1"])
+    assert load_scenario("quick", ["contact.law=hertz_history", "contact.kt=1e6"]).contact.kt == 1e6
+    with pytest.raises(ValueError, match=r"--kt = 0.0 .* > 0 Pa"):
+        simulate_collision(CollisionSpec(law="hertz_history", kt=0.0))
+    with pytest.raises(ValueError, match="kt > 0"):
+        mat.law_parameters("hertz_history", E, NU, 0.5, 0.5, kt=0.0, gamma_n=1.0)
 
 
 def test_oblique_sticking_impact_conserves_angular_momentum_about_contact():
@@ -102,7 +123,8 @@ def _random_contacts(rng, m=200):
 def test_compiled_law_matches_numpy_reference(law, mu):
     rng = np.random.default_rng(3)
     n, delta, v, hist = _random_contacts(rng)
-    lp = mat.law_parameters(law, E, NU, 0.5, mu, reference_mass=1.5)
+    kn, _ = mat.hertz_history_stiffness(E, NU)
+    lp = mat.law_parameters(law, E, NU, 0.5, mu, gamma_n=mat.funnel_gamma_n(kn, 0.5, 1.5))
     p = lp.pack()
     params = dict(kn=lp.kn, kt=lp.kt, gamma_n=lp.gamma_n, gamma_t=lp.gamma_t, e_star=lp.e_star,
                   g_star=lp.g_star, beta=lp.beta, mu=mu)
@@ -119,7 +141,27 @@ def test_compiled_law_matches_numpy_reference(law, mu):
         assert slid.mean() > 0.5
 
 
-def test_paper_gamma_formula_is_reported_not_used():
-    kn, _ = mat.hertz_history_stiffness(E, NU)
-    assert mat.paper_gamma_n(kn, 0.5, 1.0) > 0
-    assert math.isfinite(mat.hertz_history_gamma_n(kn, 0.5, 1.0))
+def test_paper_gamma_formula_is_reported_not_used(tmp_path):
+    """The paper's printed γ_n formula (units kg^½ Pa^½, SPEC §3.1) is kept for reference, but the
+    γ_n that the engines get for the paper preset — native kernels and LAMMPS deck — is the
+    calibrated one, not the paper's value."""
+    from hopperflow.contact.calibration import reference_impacts, scenario_law_parameters
+    from hopperflow.engine.lammps import write_deck
+    from hopperflow.engine.native.simulation import law_constants
+    from hopperflow.scenario import load_scenario
+
+    s = load_scenario("paper", ["engine.name=lammps"])
+    assert s.contact.law == "hertz_history" and s.contact.gamma_n is None
+    pp, pw = scenario_law_parameters(s)
+    ref = reference_impacts(s)
+    e = s.material.restitution
+    for p, key in ((pp, "particle_particle"), (pw, "particle_wall")):
+        m_eff, r_eff = ref[key]
+        paper = mat.paper_gamma_n(p.kn, e, m_eff)
+        assert paper > 0 and not math.isclose(p.gamma_n, paper, rel_tol=1e-3)
+        assert p.gamma_n == pytest.approx(mat.hertz_history_gamma_n(p.kn, e, m_eff, r_eff, ref["speed_m_s"]), rel=1e-12)
+    kp, kw = law_constants(s)
+    assert kp[3] == pp.gamma_n and kw[3] == pw.gamma_n
+    text = write_deck(s, tmp_path).read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith("pair_style gran/hertz/history"))
+    assert float(line.split()[4]) == pytest.approx(pp.gamma_n, rel=1e-11)

@@ -46,6 +46,7 @@ BAD = [
     ("hopper.colour=1", "hopper.colour"),
     ("protocol.timestep=0.01", "protocol.timestep"),
     ("contact.law=hooke", "contact.law"),
+    ("contact.kt=0", "contact.kt"),
 ]
 
 

@@ -69,6 +69,13 @@ class CollisionSpec:
             checks.append(("wall-poisson-ratio", -1.0 < self.wall_poisson_ratio < 0.5, "in (-1, 0.5)"))
         if self.timestep is not None:
             checks.append(("timestep", self.timestep > 0, "> 0 s"))
+        if self.kn is not None:
+            checks.append(("kn", self.kn > 0, "> 0 Pa"))
+        if self.kt is not None:
+            checks.append(("kt", self.kt > 0, "> 0 Pa (kt = 0 is refused: the Coulomb rescale divides by kt)"))
+        for name in ("gamma_n", "gamma_t"):
+            if getattr(self, name) is not None:
+                checks.append((name.replace("_", "-"), getattr(self, name) >= 0, ">= 0 1/(m s)"))
         for name, ok, allowed in checks:
             if not ok:
                 value = {"angle": self.angle_deg}.get(name, getattr(self, name.replace("-", "_"), None))
@@ -182,13 +189,15 @@ def simulate_collision(spec: CollisionSpec) -> dict:
     else:
         E2 = spec.wall_youngs_modulus if spec.wall_youngs_modulus is not None else spec.youngs_modulus
         nu2 = spec.wall_poisson_ratio if spec.wall_poisson_ratio is not None else spec.poisson_ratio
-    lp = mat.law_parameters(spec.law, spec.youngs_modulus, spec.poisson_ratio, spec.restitution, spec.friction,
-                            E2=E2, nu2=nu2, reference_mass=m, kn=spec.kn, kt=spec.kt,
-                            gamma_n=spec.gamma_n, gamma_t=spec.gamma_t)
-    packed = lp.pack()
     m_eff = 0.5 * m if two else m
     r_eff = 0.5 * R if two else R
     v_rel_n = spec.speed * math.cos(math.radians(spec.angle_deg)) * (2.0 if two else 1.0)
+    # hertz_history: γ_n calibrated at this impact (m*, R*, relative normal speed), so the rebound
+    # restitution of a head-on impact is the input e (materials.hertz_history_gamma_n)
+    lp = mat.law_parameters(spec.law, spec.youngs_modulus, spec.poisson_ratio, spec.restitution, spec.friction,
+                            E2=E2, nu2=nu2, m_eff=m_eff, r_eff=r_eff, impact_speed=v_rel_n, kn=spec.kn,
+                            kt=spec.kt, gamma_n=spec.gamma_n, gamma_t=spec.gamma_t)
+    packed = lp.pack()
     e_star = (0.75 * lp.kn) if spec.law == "hertz_history" else lp.e_star
     tc = mat.hertz_contact_time(m_eff, r_eff, e_star, v_rel_n)
     dt = spec.timestep if spec.timestep is not None else tc / 400.0
@@ -241,6 +250,7 @@ def simulate_collision(spec: CollisionSpec) -> dict:
         "incident_normal_velocity_m_s": vn,
         "incident_tangential_velocity_m_s": vt,
         "separated": bool(steps < nmax),
+        "gamma_n": lp.gamma_n if spec.law == "hertz_history" else None,
         "history": {"time_s": rec[:, 0], "overlap_m": rec[:, 1], "normal_force_N": rec[:, 2],
                     "tangential_force_N": rec[:, 3]},
     }

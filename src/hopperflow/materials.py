@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -51,18 +52,96 @@ def hertz_history_stiffness(E: float, nu: float) -> tuple[float, float]:
     return 4.0 * G / (3.0 * (1.0 - nu)), 4.0 * G / (2.0 - nu)
 
 
-def hertz_history_gamma_n(kn: float, e: float, reference_mass: float) -> float:
+def funnel_gamma_n(kn: float, e: float, reference_mass: float) -> float:
     """γ_n from a restitution coefficient as LAMMPS's ``in.granregion.funnel`` does (1/(m·s)).
 
     It is the exact relation of a *linear* spring–dashpot of stiffness k_n (taken numerically,
     though k_n is in Pa here) between two spheres of mass ``reference_mass`` (m_eff = m/2):
-    a = (2 ln e / π)², γ_n = sqrt(2 a k_n / (m (1 + a/4))). For the Hertzian law it only
-    approximates e; ``hopperflow collide`` measures the actual restitution.
+    a = (2 ln e / π)², γ_n = sqrt(2 a k_n / (m (1 + a/4))). For the Hertzian law it is far off
+    (e = 0.5 in, 0.956 out for d = 0.1 m at 1 m/s): kept for reference only, not used; see
+    :func:`hertz_history_gamma_n`.
     """
     if e >= 1.0:
         return 0.0
     a = (2.0 * math.log(e) / math.pi) ** 2
     return math.sqrt(2.0 * a * kn / (reference_mass * (1.0 + 0.25 * a)))
+
+
+# ----------------------------------------------------------------- hertz_history restitution
+#
+# gran/hertz/history's normal force F_n = sqrt(R* δ) (k_n δ + m* γ_n dδ/dt) makes the head-on
+# collision m* δ'' = −F_n, δ(0) = 0, δ'(0) = v. With δ = δ0 x, t = (δ0/v) τ and
+# δ0 = (m* v² / (√R* k_n))^(2/5) it becomes the one-parameter problem
+#     x'' = −x^(3/2) − c x^(1/2) x',  x(0) = 0, x'(0) = 1,  c = √R* γ_n δ0^(3/2) / v,
+# whose rebound speed −x'(τ_end) at the return to x = 0 is the restitution e(c) (Hertz with a
+# dashpot ∝ √δ has no closed form; e falls from 1 at c = 0). So e depends on the impact only
+# through c ∝ γ_n R*^(1/5) m*^(3/5) v^(1/5) / k_n^(3/5): γ_n is calibrated per contact kind
+# (m*, R*) at a reference speed, by a root find of e(c) = e_input (cached per e).
+
+
+@lru_cache(maxsize=256)
+def hertz_history_restitution_of(c: float) -> float:
+    """e(c) of the dimensionless damped Hertz impact above (solved to rtol 1e-10; 0 when the
+    sphere does not come back to x = 0 within τ = 200, i.e. it sticks)."""
+    from scipy.integrate import solve_ivp
+
+    if c <= 0.0:
+        return 1.0
+
+    def rhs(_tau, y):
+        x = max(y[0], 0.0)
+        sx = math.sqrt(x)
+        return (y[1], -x * sx - c * sx * y[1])
+
+    def back(_tau, y):
+        return y[0]
+
+    back.terminal = True
+    back.direction = -1.0
+    sol = solve_ivp(rhs, (0.0, 200.0), (0.0, 1.0), method="DOP853", rtol=1e-10, atol=1e-13, events=back,
+                    first_step=1e-6)
+    if not len(sol.t_events[0]):
+        return 0.0
+    return float(-sol.y_events[0][0][1])
+
+
+@lru_cache(maxsize=256)
+def hertz_history_damping_number(e: float) -> float:
+    """The c with e(c) = e (Brent root find on :func:`hertz_history_restitution_of`)."""
+    from scipy.optimize import brentq
+
+    if not 0.0 < e <= 1.0:
+        raise ValueError(f"restitution = {e!r}: allowed range (0, 1]")
+    if e >= 1.0:
+        return 0.0
+    hi = 1.0
+    while hertz_history_restitution_of(hi) > e:
+        hi *= 2.0
+        if hi > 1e6:
+            raise ValueError(f"restitution = {e!r} is too small to calibrate for hertz_history")
+    return float(brentq(lambda c: hertz_history_restitution_of(c) - e, 0.0, hi, xtol=1e-13, rtol=1e-12))
+
+
+def _hertz_history_scale(kn: float, m_eff: float, r_eff: float, speed: float) -> float:
+    """√R* δ0^(3/2) / v (m·s), so that c = γ_n × it (γ_n in 1/(m·s))."""
+    if not (kn > 0 and m_eff > 0 and r_eff > 0 and speed > 0):
+        raise ValueError(f"hertz_history calibration needs kn, m_eff, r_eff, speed > 0; got "
+                         f"{kn!r}, {m_eff!r}, {r_eff!r}, {speed!r}")
+    d0 = (m_eff * speed * speed / (math.sqrt(r_eff) * kn)) ** 0.4
+    return math.sqrt(r_eff) * d0**1.5 / speed
+
+
+def hertz_history_gamma_n(kn: float, e: float, m_eff: float, r_eff: float, speed: float) -> float:
+    """γ_n (1/(m·s)) for which a gran/hertz/history head-on impact of effective mass m_eff (kg)
+    and radius r_eff (m) at relative normal speed ``speed`` (m/s) rebounds with restitution e."""
+    return hertz_history_damping_number(float(e)) / _hertz_history_scale(kn, m_eff, r_eff, speed)
+
+
+def hertz_history_effective_restitution(kn: float, gamma_n: float, m_eff: float, r_eff: float,
+                                        speed: float) -> float:
+    """Restitution of a gran/hertz/history head-on impact with these constants (inverse of
+    :func:`hertz_history_gamma_n`)."""
+    return hertz_history_restitution_of(float(gamma_n * _hertz_history_scale(kn, m_eff, r_eff, speed)))
 
 
 def paper_gamma_n(kn: float, e: float, m_eff: float) -> float:
@@ -114,7 +193,9 @@ def law_parameters(
     *,
     E2: float | None = None,
     nu2: float | None = None,
-    reference_mass: float = 1.0,
+    m_eff: float | None = None,
+    r_eff: float | None = None,
+    impact_speed: float | None = None,
     kn: float | None = None,
     kt: float | None = None,
     gamma_n: float | None = None,
@@ -122,15 +203,24 @@ def law_parameters(
     tangential_damping: bool = True,
 ) -> LawParameters:
     """Constants of ``law`` for a body of (E, ν) against one of (E2, ν2) (E2 = inf: rigid; None:
-    the same material). ``reference_mass`` (kg) is the sphere mass the hertz_history damping is
-    derived for. Explicit hertz_history constants override the derived ones."""
+    the same material). For hertz_history, γ_n is calibrated so that a head-on impact of
+    effective mass ``m_eff`` (kg) and radius ``r_eff`` (m) at relative normal speed
+    ``impact_speed`` (m/s) rebounds with restitution e (:func:`hertz_history_gamma_n`); explicit
+    hertz_history constants override the derived ones (γ_t defaults to γ_n/2)."""
     E2 = E if E2 is None else E2
     nu2 = nu if nu2 is None else nu2
     if law == "hertz_history":
         kn_d, kt_d = hertz_history_stiffness(E, nu)
         kn_v = kn if kn is not None else kn_d
         kt_v = kt if kt is not None else kt_d
-        gn = gamma_n if gamma_n is not None else hertz_history_gamma_n(kn_v, e, reference_mass)
+        if not kt_v > 0:
+            raise ValueError(f"contact.kt = {kt_v!r}: allowed range kt > 0 Pa (the Coulomb rescale divides by kt)")
+        if gamma_n is not None:
+            gn = gamma_n
+        elif m_eff is None or r_eff is None or impact_speed is None:
+            raise ValueError("hertz_history: give gamma_n, or m_eff, r_eff and impact_speed to calibrate it")
+        else:
+            gn = hertz_history_gamma_n(kn_v, e, m_eff, r_eff, impact_speed)
         gt = gamma_t if gamma_t is not None else 0.5 * gn
         if not tangential_damping:
             gt = 0.0

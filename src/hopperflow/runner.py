@@ -84,6 +84,7 @@ def _json_safe(x):
 def summarize(s: Scenario, out: EngineOutput) -> dict:
     """summary.json content from an engine's output (engine-independent)."""
     from .analysis.regime import classify_discharge
+    from .contact.calibration import effective_restitution
 
     ts = out.timeseries
     bed = measure_bed(out.bed, s.hopper)
@@ -119,6 +120,9 @@ def summarize(s: Scenario, out: EngineOutput) -> dict:
         "n_layers": bed.bed_height_m / d_mean,
         "pi_h": bed.bed_height_m / D,
         "pi_p": phi * bed.bed_height_m / D if phi == phi else None,
+        # the normal restitution both contact kinds have at the reference impact speed (hertz_history:
+        # from the calibrated or explicit γ_n; contact/calibration.py)
+        "effective_restitution": effective_restitution(s),
         "engine_info": info,
     }
     return _json_safe(summary)

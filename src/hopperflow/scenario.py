@@ -127,6 +127,11 @@ class Material(_Section):
     wall_restitution: float | None = Field(None, gt=0.0, le=1.0)
 
 
+KT_RANGE = ("allowed range: kt > 0 Pa (omit it for the derived 4G/(2 - nu)); kt = 0 is refused because "
+            "gran/hertz/history divides by kt in its Coulomb rescale, so a sliding contact would have no "
+            "defined tangential history (LAMMPS: 0/0)")
+
+
 class Contact(_Section):
     """Force law (SPEC §3).
 
@@ -138,10 +143,20 @@ class Contact(_Section):
 
     law: Literal["hertz_mindlin", "hertz_history"] = "hertz_mindlin"
     kn: float | None = Field(None, gt=0, description="hertz_history normal stiffness, Pa")
-    kt: float | None = Field(None, ge=0, description="hertz_history tangential stiffness, Pa")
+    kt: float | None = Field(None, description="hertz_history tangential stiffness, Pa (> 0)")
     gamma_n: float | None = Field(None, ge=0, description="hertz_history normal damping, 1/(m s)")
     gamma_t: float | None = Field(None, ge=0, description="hertz_history tangential damping, 1/(m s)")
     tangential_damping: bool = Field(True, description="LAMMPS dampflag")
+
+    @field_validator("kt")
+    @classmethod
+    def _kt_positive(cls, v):
+        # gran/hertz/history (LAMMPS and ours) rescales the stored tangential displacement at the
+        # Coulomb limit by dividing by kt: with kt = 0 a sliding contact has no defined history
+        # (LAMMPS: 0/0), so kt = 0 is refused rather than given a tangential force of 0
+        if v is not None and not v > 0:
+            raise ValueError(KT_RANGE)
+        return v
 
 
 class Protocol(_Section):

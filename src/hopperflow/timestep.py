@@ -49,13 +49,20 @@ def effective_normal_modulus(s: Scenario, wall: bool) -> float:
     return mat.effective_modulus(m.youngs_modulus, m.poisson_ratio, m.youngs_modulus, m.poisson_ratio)
 
 
+def reference_speed(s: Scenario) -> float:
+    """v_ref = max(1 m/s, sqrt(2 g H)), H the drop from the top of the hopper to the pipe exit (m/s):
+    the largest impact speed the scenario can produce. The auto time step resolves a contact at
+    this speed, and the hertz_history damping is calibrated at it (contact/calibration.py)."""
+    h = s.hopper
+    drop = h.cylinder_height - h.z_exit
+    return max(1.0, math.sqrt(2.0 * mat.GRAVITY * drop))
+
+
 def choose_timestep(s: Scenario) -> TimestepInfo:
     dmin, _ = diameter_bounds(s.particles)
     rmin = 0.5 * dmin
     m = mat.sphere_mass(dmin, s.particles.density)
-    h = s.hopper
-    drop = h.cylinder_height - h.z_exit
-    v = max(1.0, math.sqrt(2.0 * mat.GRAVITY * drop))
+    v = reference_speed(s)
     tr = mat.rayleigh_time(rmin, s.particles.density, s.material.youngs_modulus, s.material.poisson_ratio)
     tc_pp = mat.hertz_contact_time(0.5 * m, 0.5 * rmin, effective_normal_modulus(s, False), v)
     tc_pw = mat.hertz_contact_time(m, rmin, effective_normal_modulus(s, True), v)

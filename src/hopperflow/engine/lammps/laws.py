@@ -1,7 +1,9 @@
 """Our two contact laws as LAMMPS commands, with the same constants as the native engine.
 
 hertz_history → ``pair_style gran/hertz/history kn kt γn γt μ dampflag`` and
-``fix wall/gran/region hertz/history …`` (constants from :func:`hopperflow.materials.law_parameters`).
+``fix wall/gran/region hertz/history …`` (constants from
+:func:`hopperflow.contact.calibration.scenario_law_parameters`, the native engine's: γ_n of the
+pair and of the wall each calibrated to the input restitution at the reference impact).
 LAMMPS computes, per contact, with a = sqrt(δ R*):
     F_n = a (k_n δ − m* γ_n v_n),   F_t = −a (k_t s + m* γ_t v_t),  |F_t| ≤ μ|F_n| —
 exactly :func:`hopperflow.contact.laws.contact_force` (law 0).
@@ -40,7 +42,8 @@ import math
 from dataclasses import dataclass
 
 from ... import materials as mat
-from ...psd import diameter_bounds
+from ...contact.calibration import scenario_law_parameters as _scenario_law_parameters
+from ...contact.calibration import wall_material
 from ...scenario import Scenario
 
 
@@ -59,36 +62,11 @@ class LawCommands:
     xt_wall: float | None = None
 
 
-def reference_mass(s: Scenario) -> float:
-    """Sphere mass (kg) the hertz_history damping is derived for: the smallest sphere, as
-    LAMMPS's in.granregion.funnel does (``min_mass``)."""
-    dmin, _ = diameter_bounds(s.particles)
-    return mat.sphere_mass(dmin, s.particles.density)
-
-
-def wall_material(s: Scenario) -> tuple[float, float, float, float]:
-    """(E_wall, ν_wall, e_wall, μ_wall) with the particle's values where the scenario leaves None."""
-    m = s.material
-    return (
-        m.wall_youngs_modulus if m.wall_youngs_modulus is not None else m.youngs_modulus,
-        m.wall_poisson_ratio if m.wall_poisson_ratio is not None else m.poisson_ratio,
-        m.wall_restitution if m.wall_restitution is not None else m.restitution,
-        m.wall_friction if m.wall_friction is not None else m.friction,
-    )
-
-
 def scenario_law_parameters(s: Scenario) -> tuple[mat.LawParameters, mat.LawParameters]:
-    """(particle–particle, particle–wall) constants, from :func:`materials.law_parameters`."""
-    m, c = s.material, s.contact
-    Ew, nuw, ew, muw = wall_material(s)
-    mref = reference_mass(s)
-    extra = {}
-    if c.law == "hertz_history":
-        extra = dict(kn=c.kn, kt=c.kt, gamma_n=c.gamma_n, gamma_t=c.gamma_t,
-                     tangential_damping=c.tangential_damping, reference_mass=mref)
-    pp = mat.law_parameters(c.law, m.youngs_modulus, m.poisson_ratio, m.restitution, m.friction, **extra)
-    pw = mat.law_parameters(c.law, m.youngs_modulus, m.poisson_ratio, ew, muw, E2=Ew, nu2=nuw, **extra)
-    return pp, pw
+    """(particle–particle, particle–wall) constants: the native engine's, from
+    :func:`hopperflow.contact.calibration.scenario_law_parameters` (hertz_history: γ_n calibrated
+    per contact kind so that a head-on impact at the reference speed rebounds with the input e)."""
+    return _scenario_law_parameters(s)
 
 
 def mindlin_xt(p: mat.LawParameters) -> float:

@@ -25,19 +25,11 @@ SKIN_FRACTION = 0.2  # neighbour skin / largest diameter
 
 
 def law_constants(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Packed (particle–particle, particle–wall) law parameters for the kernels."""
-    m, c = s.material, s.contact
-    dmin, _ = diameter_bounds(s.particles)
-    ref_mass = mat.sphere_mass(dmin, s.particles.density)
-    common = dict(reference_mass=ref_mass, kn=c.kn, kt=c.kt, gamma_n=c.gamma_n, gamma_t=c.gamma_t,
-                  tangential_damping=c.tangential_damping)
-    pp = mat.law_parameters(c.law, m.youngs_modulus, m.poisson_ratio, m.restitution, m.friction, **common)
-    pw = mat.law_parameters(
-        c.law, m.youngs_modulus, m.poisson_ratio,
-        m.wall_restitution if m.wall_restitution is not None else m.restitution,
-        m.wall_friction if m.wall_friction is not None else m.friction,
-        E2=m.wall_youngs_modulus, nu2=m.wall_poisson_ratio, **common,
-    )
+    """Packed (particle–particle, particle–wall) law parameters for the kernels (the scenario's
+    constants from :func:`hopperflow.contact.calibration.scenario_law_parameters`, as LAMMPS gets)."""
+    from ...contact.calibration import scenario_law_parameters
+
+    pp, pw = scenario_law_parameters(s)
     return pp.pack(), pw.pack()
 
 

@@ -1,0 +1,84 @@
+"""The contact constants of a scenario, shared by every engine, and the restitution they give.
+
+:func:`scenario_law_parameters` is the one place where a scenario's material becomes the
+(particle–particle, particle–wall) law constants: the native kernels
+(engine/native/simulation.py), the LAMMPS deck (engine/lammps/laws.py) and the summary use it.
+
+hertz_history damping: γ_n is calibrated so that ``material.restitution`` (and
+``material.wall_restitution`` at walls) is the rebound restitution of a head-on impact at the
+reference speed of the auto time step (:func:`hopperflow.timestep.reference_speed`), for the
+reference sphere — the smallest one, the sphere the time step resolves — against an equal sphere
+(m* = m/2, R* = r/2) and against a flat wall (m* = m, R* = r). Because gran/hertz/history's
+dashpot scales like the spring (both ∝ √(R*δ)), the restitution of a given γ_n still depends on
+the impact: e falls with c ∝ γ_n R*^(1/5) m*^(3/5) v^(1/5) (materials.py), so slower impacts
+rebound a little more elastically, larger spheres a lot less (c ∝ d² at a fixed γ_n). An
+explicit ``contact.gamma_n`` overrides the calibration (for both contact kinds). SI units.
+"""
+
+from __future__ import annotations
+
+from .. import materials as mat
+from ..psd import diameter_bounds
+from ..scenario import Scenario
+
+
+def wall_material(s: Scenario) -> tuple[float, float, float, float]:
+    """(E_wall, ν_wall, e_wall, μ_wall) with the particle's values where the scenario leaves None."""
+    m = s.material
+    return (
+        m.wall_youngs_modulus if m.wall_youngs_modulus is not None else m.youngs_modulus,
+        m.wall_poisson_ratio if m.wall_poisson_ratio is not None else m.poisson_ratio,
+        m.wall_restitution if m.wall_restitution is not None else m.restitution,
+        m.wall_friction if m.wall_friction is not None else m.friction,
+    )
+
+
+def reference_impacts(s: Scenario) -> dict:
+    """The reference impacts the hertz_history damping is calibrated for: speed (m/s), sphere
+    diameter (m), and (m*, R*) of the particle–particle and particle–wall contacts (kg, m)."""
+    from ..timestep import reference_speed
+
+    dmin, _ = diameter_bounds(s.particles)
+    m = mat.sphere_mass(dmin, s.particles.density)
+    r = 0.5 * dmin
+    return {"speed_m_s": reference_speed(s), "diameter_m": dmin,
+            "particle_particle": (0.5 * m, 0.5 * r), "particle_wall": (m, r)}
+
+
+def scenario_law_parameters(s: Scenario) -> tuple[mat.LawParameters, mat.LawParameters]:
+    """(particle–particle, particle–wall) constants of the scenario (:func:`materials.law_parameters`)."""
+    m, c = s.material, s.contact
+    Ew, nuw, ew, muw = wall_material(s)
+    pp_extra: dict = {}
+    pw_extra: dict = {}
+    if c.law == "hertz_history":
+        ref = reference_impacts(s)
+        common = dict(kn=c.kn, kt=c.kt, gamma_n=c.gamma_n, gamma_t=c.gamma_t,
+                      tangential_damping=c.tangential_damping, impact_speed=ref["speed_m_s"])
+        pp_extra = dict(common, m_eff=ref["particle_particle"][0], r_eff=ref["particle_particle"][1])
+        pw_extra = dict(common, m_eff=ref["particle_wall"][0], r_eff=ref["particle_wall"][1])
+    pp = mat.law_parameters(c.law, m.youngs_modulus, m.poisson_ratio, m.restitution, m.friction, **pp_extra)
+    pw = mat.law_parameters(c.law, m.youngs_modulus, m.poisson_ratio, ew, muw, E2=Ew, nu2=nuw, **pw_extra)
+    return pp, pw
+
+
+def effective_restitution(s: Scenario) -> dict:
+    """The normal restitution of both contact kinds at the reference impact, as the run uses them
+    (written into summary.json). hertz_mindlin: the input (its damping makes e independent of the
+    impact speed, measured to ±0.005 in tests/test_contact.py); hertz_history: computed from the
+    γ_n in use (calibrated, or the explicit contact.gamma_n)."""
+    m = s.material
+    _, _, ew, _ = wall_material(s)
+    ref = reference_impacts(s)
+    out = {"law": s.contact.law, "reference_speed_m_s": ref["speed_m_s"], "reference_diameter_m": ref["diameter_m"],
+           "input_particle_particle": m.restitution, "input_particle_wall": ew}
+    if s.contact.law != "hertz_history":
+        out.update(particle_particle=m.restitution, particle_wall=ew, gamma_n_source=None)
+        return out
+    pp, pw = scenario_law_parameters(s)
+    for key, p in (("particle_particle", pp), ("particle_wall", pw)):
+        m_eff, r_eff = ref[key]
+        out[key] = mat.hertz_history_effective_restitution(p.kn, p.gamma_n, m_eff, r_eff, ref["speed_m_s"])
+        out[f"gamma_n_{key}"] = p.gamma_n
+    out["gamma_n_source"] = "contact.gamma_n" if s.contact.gamma_n is not None else "calibrated"
+    return out
