@@ -144,3 +144,19 @@ def test_requested_versus_inserted_when_the_hopper_is_full(tmp_path):
     res = run_scenario(s, tmp_path)
     assert res.summary["particles_requested"] == 5000
     assert 400 < res.summary["particles_inserted"] < 5000
+
+
+@pytest.mark.parametrize("after", [10, 31])  # during the fill, during the discharge (off the grid)
+def test_resumed_run_writes_snapshots_on_the_same_grid(tmp_path, after):
+    """The snapshot counter is in the checkpoint: an interrupted and resumed run writes its particle
+    snapshots at the same steps as an uninterrupted one (ab06e25 wrote an extra, off-grid one
+    right after the resume)."""
+    snap = ["output.snapshot_interval=0.2", "output.checkpoint_interval=0.000001"]
+    full, part = tmp_path / "full", tmp_path / "resumed"
+    run_scenario(tiny(*snap), full)
+    with pytest.raises(KeyboardInterrupt):
+        run_scenario(tiny(*snap), part, progress=_Interrupt(after))
+    run_scenario(tiny(*snap), part)
+    names = sorted(p.name for p in (full / "snapshots").glob("*.dump"))
+    assert len(names) >= 10
+    assert sorted(p.name for p in (part / "snapshots").glob("*.dump")) == names

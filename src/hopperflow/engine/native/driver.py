@@ -56,6 +56,7 @@ class _Run:
         self.fingerprint = _fingerprint(s, bed)
         self.given_bed = bed
         self.fill_duration = s.protocol.fill_time
+        self.last_snapshot = -1  # index k of the last snapshot written (times k · snapshot_interval)
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
@@ -66,7 +67,7 @@ class _Run:
             last_discharge_time=self.last_discharge_time, last_discharged=self.last_discharged,
             wall_elapsed=self.wall_elapsed + (_time.perf_counter() - self._t0),
             rng=self.rng.bit_generator.state, cap_closed=self.sim.wallset.cap_closed,
-            fill_duration=self.fill_duration, version=__version__,
+            fill_duration=self.fill_duration, last_snapshot=self.last_snapshot, version=__version__,
         )
         arrays = {k: np.asarray(v) for k, v in st.items()}
         arrays["meta"] = np.asarray(json.dumps(meta))
@@ -111,6 +112,10 @@ class _Run:
         self.last_discharged = meta["last_discharged"]
         self.wall_elapsed = meta["wall_elapsed"]
         self.fill_duration = meta["fill_duration"]
+        # the snapshot grid continues where it was (a checkpoint without the counter: take the
+        # snapshot of the current interval as written, rather than writing one off the grid)
+        every = self.s.output.snapshot_interval
+        self.last_snapshot = meta.get("last_snapshot", self._snapshot_index(every) if every else -1)
         self.rng.bit_generator.state = meta["rng"]
         self.sim.wallset.set_cap(meta["cap_closed"])
         return True
@@ -156,6 +161,10 @@ class _Run:
         series.add(t, sim.discharged_mass(), int(sim.in_hopper().sum()), sim.kinetic_energy(), overlap)
         self._maybe_snapshot()
 
+    def _snapshot_index(self, every: float) -> int:
+        """k of the snapshot interval [k·every, (k+1)·every) the clock (s since the fill began) is in."""
+        return int(np.floor((self.sim.time + self.fill_duration) / every + 1e-9))
+
     def _maybe_snapshot(self) -> None:
         """Particle snapshots every ``output.snapshot_interval`` simulated seconds, as numbered
         LAMMPS dump files (OVITO and ParaView open the numbered series as an animation)."""
@@ -163,10 +172,10 @@ class _Run:
         if every is None:
             return
         sim = self.sim
-        k = int(np.floor((sim.time + self.fill_duration) / every + 1e-9))
-        if k <= getattr(self, "_last_snapshot", -1):
+        k = self._snapshot_index(every)
+        if k <= self.last_snapshot:
             return
-        self._last_snapshot = k
+        self.last_snapshot = k
         d = self.out_dir / "snapshots"
         d.mkdir(exist_ok=True)
         from ...geometry import box_bounds
