@@ -1,4 +1,4 @@
-"""Regime detection on synthetic discharges (and on a short real run when the engine exists)."""
+"""Regime detection on synthetic discharges and on two short real runs of the native engine."""
 
 import numpy as np
 import pytest
@@ -75,3 +75,46 @@ def test_to_dict_json_ready():
     for key in ("regime", "steady_flow_rate_kg_s", "steady_flow_rate_err_kg_s", "peak_flow_rate_kg_s",
                 "peak_time_s", "decay_time_s"):
         assert key in d
+
+
+# --------------------------------------------------------------------------- a short real run
+
+REAL = ["particles.count=400", "hopper.cylinder_radius=0.6", "hopper.cone_height=0.4",
+        "hopper.outlet_diameter=0.5", "hopper.outlet_length=0.1", "hopper.cylinder_height=1.0",
+        "protocol.fill_time=0.8", "protocol.run_time=3.0", "protocol.clog_time=0.4",
+        "output.sample_interval=0.05", "engine.threads=1", "output.vtk=false", "output.lammps_dump=false"]
+
+
+@pytest.fixture(scope="module")
+def real_runs(tmp_path_factory):
+    """Two short native discharges of the same tiny hopper: D/d = 5 (flows out) and D/d = 2.2
+    (spheres of 0.227 m arch over the 0.5 m outlet)."""
+    from hopperflow.runner import run_scenario
+    from hopperflow.scenario import load_scenario
+
+    out = {}
+    for name, extra in (("flows", ["particles.diameter=0.1"]),
+                        ("arches", ["particles.diameter=0.227", "particles.count=150"])):
+        d = tmp_path_factory.mktemp(name)
+        out[name] = (d, run_scenario(load_scenario("quick", REAL + extra), d).summary)
+    return out
+
+
+def test_real_run_regimes(real_runs):
+    """The classifier on real records: the wide outlet discharges (steady or decaying, never a clog),
+    the narrow one arches (clogged with spheres left); summary.json and analyze agree, parameters
+    included."""
+    from hopperflow.analysis.runs import analyze_run, read_timeseries
+
+    d, sm = real_runs["flows"]
+    assert sm["regime"] in ("steady", "decaying"), sm["reason"]
+    assert sm["discharged_mass_kg"] > 0.5 * sm["bed_mass_kg"]
+    ts = read_timeseries(d / "timeseries.csv")
+    assert ts["particles_in_hopper"][-1] < 0.5 * ts["particles_in_hopper"][0]
+    d2, sm2 = real_runs["arches"]
+    assert sm2["stop_reason"] == "no_flow" and sm2["regime"] == "clogged", sm2["reason"]
+    assert sm2["particles_left"] > 0.05 * sm2["particles_initial"]
+    for dd, s in ((d, sm), (d2, sm2)):
+        rec = analyze_run(dd)
+        assert rec["regime"] == s["regime"] and rec["regime_parameters"] == s["regime_parameters"]
+        assert s["regime_parameters"]["clog_time_s"] == 0.4
