@@ -122,3 +122,22 @@ def test_native_and_lammps_deck_use_the_calibrated_gamma_n(tmp_path):
     wall = next(ln for ln in text.splitlines() if "wall/gran/region granular hertz" in ln)
     w = wall.split()
     assert float(w[w.index("hertz") + 2]) == pytest.approx(g_pw, rel=1e-9)  # hertz k_n γ_n
+
+
+def test_polydisperse_reference_is_the_mean_sphere_and_the_range_is_reported():
+    from hopperflow.psd import diameter_bounds, number_mean_diameter
+    from hopperflow.scenario import PSD
+
+    s = load_scenario("quick", ["contact.law=hertz_history"])
+    s.particles.psd = PSD(kind="lognormal", median=0.1, gsd=1.3, min_diameter=0.06, max_diameter=0.16)
+    ref = reference_impacts(s)
+    assert ref["diameter_m"] == pytest.approx(number_mean_diameter(s.particles))
+    eff = effective_restitution(s)
+    assert eff["particle_particle"] == pytest.approx(0.5, abs=1e-8)
+    lo_e, hi_e = eff["particle_particle_range"]  # [largest sphere, smallest sphere]
+    assert lo_e < 0.5 < hi_e < 1.0
+    dmin, _ = diameter_bounds(s.particles)
+    pp, _ = scenario_law_parameters(s)
+    m = mat.sphere_mass(dmin, s.particles.density)
+    assert hi_e == pytest.approx(mat.hertz_history_effective_restitution(pp.kn, pp.gamma_n, m / 2, dmin / 4,
+                                                                         ref["speed_m_s"]), rel=1e-12)

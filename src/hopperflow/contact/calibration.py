@@ -7,18 +7,20 @@
 hertz_history damping: γ_n is calibrated so that ``material.restitution`` (and
 ``material.wall_restitution`` at walls) is the rebound restitution of a head-on impact at the
 reference speed of the auto time step (:func:`hopperflow.timestep.reference_speed`), for the
-reference sphere — the smallest one, the sphere the time step resolves — against an equal sphere
-(m* = m/2, R* = r/2) and against a flat wall (m* = m, R* = r). Because gran/hertz/history's
-dashpot scales like the spring (both ∝ √(R*δ)), the restitution of a given γ_n still depends on
-the impact: e falls with c ∝ γ_n R*^(1/5) m*^(3/5) v^(1/5) (materials.py), so slower impacts
-rebound a little more elastically, larger spheres a lot less (c ∝ d² at a fixed γ_n). An
-explicit ``contact.gamma_n`` overrides the calibration (for both contact kinds). SI units.
+reference sphere — of the number-mean diameter (``particles.diameter`` for a monodisperse bed) —
+against an equal sphere (m* = m/2, R* = r/2) and against a flat wall (m* = m, R* = r). Because
+gran/hertz/history's dashpot scales like the spring (both ∝ √(R*δ)) and γ_n is one constant, the
+restitution still depends on the impact: e falls with c ∝ γ_n R*^(1/5) m*^(3/5) v^(1/5)
+(materials.py), so slower impacts rebound a little more elastically, and at a fixed γ_n larger
+spheres far less (c ∝ d²): in a polydisperse bed the smallest spheres are more elastic and the
+largest more damped than the input (``effective_restitution`` reports the range). An explicit
+``contact.gamma_n`` overrides the calibration (for both contact kinds). SI units.
 """
 
 from __future__ import annotations
 
 from .. import materials as mat
-from ..psd import diameter_bounds
+from ..psd import diameter_bounds, number_mean_diameter
 from ..scenario import Scenario
 
 
@@ -38,10 +40,10 @@ def reference_impacts(s: Scenario) -> dict:
     diameter (m), and (m*, R*) of the particle–particle and particle–wall contacts (kg, m)."""
     from ..timestep import reference_speed
 
-    dmin, _ = diameter_bounds(s.particles)
-    m = mat.sphere_mass(dmin, s.particles.density)
-    r = 0.5 * dmin
-    return {"speed_m_s": reference_speed(s), "diameter_m": dmin,
+    d = number_mean_diameter(s.particles)
+    m = mat.sphere_mass(d, s.particles.density)
+    r = 0.5 * d
+    return {"speed_m_s": reference_speed(s), "diameter_m": d,
             "particle_particle": (0.5 * m, 0.5 * r), "particle_wall": (m, r)}
 
 
@@ -76,9 +78,16 @@ def effective_restitution(s: Scenario) -> dict:
         out.update(particle_particle=m.restitution, particle_wall=ew, gamma_n_source=None)
         return out
     pp, pw = scenario_law_parameters(s)
+    v = ref["speed_m_s"]
+    dmin, dmax = diameter_bounds(s.particles)
     for key, p in (("particle_particle", pp), ("particle_wall", pw)):
         m_eff, r_eff = ref[key]
-        out[key] = mat.hertz_history_effective_restitution(p.kn, p.gamma_n, m_eff, r_eff, ref["speed_m_s"])
+        out[key] = mat.hertz_history_effective_restitution(p.kn, p.gamma_n, m_eff, r_eff, v)
         out[f"gamma_n_{key}"] = p.gamma_n
+        if dmax > dmin:  # [largest sphere, smallest sphere] (equal pairs, or on a wall)
+            f = 0.5 if key == "particle_particle" else 1.0
+            out[f"{key}_range"] = [
+                mat.hertz_history_effective_restitution(p.kn, p.gamma_n, f * mat.sphere_mass(d, s.particles.density),
+                                                        f * 0.5 * d, v) for d in (dmax, dmin)]
     out["gamma_n_source"] = "contact.gamma_n" if s.contact.gamma_n is not None else "calibrated"
     return out
