@@ -96,8 +96,8 @@ def hertz_history_restitution_of(c: float) -> float:
     def back(_tau, y):
         return y[0]
 
-    back.terminal = True
-    back.direction = -1.0
+    back.terminal = True  # type: ignore[attr-defined]
+    back.direction = -1.0  # type: ignore[attr-defined]
     sol = solve_ivp(rhs, (0.0, 200.0), (0.0, 1.0), method="DOP853", rtol=1e-10, atol=1e-13, events=back,
                     first_step=1e-6)
     if not len(sol.t_events[0]):

@@ -130,7 +130,8 @@ def classify_discharge(timeseries: dict, *, sample_interval: float, clog_time: f
         overrides["clog_window"] = clog_window_for(sample_interval, clog_time, duration)
     res = classify_run(t, timeseries["discharged_mass_kg"], timeseries["particles_in_hopper"],
                        sample_interval=sample_interval, **overrides)
-    res.regime_parameters["clog_time_s"] = None if clog_time is None else float(clog_time)
+    res.regime_parameters = {**(res.regime_parameters or {}),
+                             "clog_time_s": None if clog_time is None else float(clog_time)}
     return res
 
 
