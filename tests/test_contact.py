@@ -145,7 +145,10 @@ def test_paper_gamma_formula_is_reported_not_used(tmp_path):
     """The paper's printed γ_n formula (units kg^½ Pa^½, SPEC §3.1) is kept for reference, but the
     γ_n that the engines get for the paper preset — native kernels and LAMMPS deck — is the
     calibrated one, not the paper's value."""
-    from hopperflow.contact.calibration import reference_impacts, scenario_law_parameters
+    from hopperflow.contact.calibration import (
+        reference_impacts,
+        scenario_law_parameters,
+    )
     from hopperflow.engine.lammps import write_deck
     from hopperflow.engine.native.simulation import law_constants
     from hopperflow.scenario import load_scenario

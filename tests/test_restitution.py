@@ -12,7 +12,11 @@ import pytest
 
 from hopperflow import materials as mat
 from hopperflow.collide import CollisionSpec, simulate_collision
-from hopperflow.contact.calibration import effective_restitution, reference_impacts, scenario_law_parameters
+from hopperflow.contact.calibration import (
+    effective_restitution,
+    reference_impacts,
+    scenario_law_parameters,
+)
 from hopperflow.scenario import load_scenario
 
 E, NU, RHO, R = 7.1e7, 0.33, 3000.0, 0.05
