@@ -90,14 +90,21 @@ def test_report_reads_the_analysis_that_analyze_wrote(tmp_path):
 
     synthetic_study(tmp_path)
     analyze(tmp_path, g=9.8, k=1.2, a=2.4, threshold=3.0)
+    from typer.testing import CliRunner
+
+    from hopperflow.cli import app
+
     before = (tmp_path / "analysis.json").read_bytes()
-    paths = write_report(tmp_path)
+    r = CliRunner().invoke(app, ["report", str(tmp_path)])  # the command says which analysis it shows
+    assert r.exit_code == 0, r.output
     assert (tmp_path / "analysis.json").read_bytes() == before  # ab06e25 overwrote it with defaults
     opts = json.loads(before)["options"]
     assert (opts["g"], opts["k"], opts["a"], opts["threshold"]) == (9.8, 1.2, 2.4, 3.0)
     assert not (tmp_path / "report_analysis.json").exists()
-    assert "read from" in paths.analysis and "g = 9.8" in paths.analysis and "threshold = 3.0" in paths.analysis
-    text = paths[1].read_text()
+    out = r.output.replace("\n", "")
+    assert "Analysis read from" in out and str(tmp_path / "analysis.json") in out
+    assert "g = 9.8" in out and "threshold = 3.0" in out
+    text = (tmp_path / "report.md").read_text()
     assert "Analysis read from" in text
     assert "Π_h > 3" in text or "pi_h > 3" in text  # the criterion threshold chosen in analyze
     # a case finished since: the report re-analyses with the recorded options into its own file
@@ -109,17 +116,3 @@ def test_report_reads_the_analysis_that_analyze_wrote(tmp_path):
     assert "Dd12.5" in {c["label"] for c in own["cases"]}
     assert "does not cover" in paths.analysis and "left unchanged" in paths.analysis
 
-
-def test_report_cli_says_which_analysis_it_shows(tmp_path):
-    from typer.testing import CliRunner
-
-    from hopperflow.cli import app
-
-    synthetic_study(tmp_path)
-    r = CliRunner().invoke(app, ["analyze", str(tmp_path), "--g", "9.8", "--threshold", "2.5"])
-    assert r.exit_code == 0, r.output
-    before = (tmp_path / "analysis.json").read_bytes()
-    r = CliRunner().invoke(app, ["report", str(tmp_path)])
-    assert r.exit_code == 0, r.output
-    assert "Analysis read from" in r.output and str(tmp_path / "analysis.json") in r.output.replace("\n", "")
-    assert (tmp_path / "analysis.json").read_bytes() == before
