@@ -20,7 +20,7 @@ import numpy as np
 from .beverloo import FITS, G_PAPER, FitError, fit_beverloo
 from .criterion import bed_height_criterion, bed_numbers
 from .experiment import compare_powders, dimensionless_flow_rate, read_measured_flow
-from .regime import classify_run
+from .regime import classify_discharge
 
 TS_COLUMNS = ("time_s", "discharged_mass_kg", "flow_rate_kg_s", "particles_in_hopper")
 
@@ -69,11 +69,9 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
     if dt is None:
         t = ts["time_s"]
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-    clog_time = scen.get("protocol", {}).get("clog_time")
-    if clog_time and "clog_window" not in regime_kwargs:  # the engine stops after clog_time without flow
-        regime_kwargs["clog_window"] = min(float(clog_time), max(5 * dt, 0.01 * float(ts["time_s"][-1]) if len(ts["time_s"]) else 0.0))
-    reg = classify_run(ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"],
-                       sample_interval=dt, **regime_kwargs)
+    # the same call, with the same parameters, as the runner's summary.json (runner.summarize)
+    reg = classify_discharge(ts, sample_interval=dt, clog_time=scen.get("protocol", {}).get("clog_time"),
+                             **regime_kwargs)
     meta = dict(meta or {})
     D = summary.get("outlet_diameter_m") or scen.get("hopper", {}).get("outlet_diameter")
     d = summary.get("particle_diameter_m") or scen.get("particles", {}).get("diameter")
@@ -108,6 +106,10 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
         "psd_mean_diameter_raw_m": meta.get("psd_mean_diameter_raw_m"),
         **reg.to_dict(),
     }
+    if summary.get("regime") is not None and summary["regime"] != reg.regime:
+        # a summary written by another version or with other parameters: say so, never hide it
+        rec["summary_regime"] = summary["regime"]
+        rec["summary_regime_parameters"] = summary.get("regime_parameters")
     rec["flow_rate_kg_s"] = reg.flow_rate_kg_s
     rec["q_star"] = (float(dimensionless_flow_rate(rec["flow_rate_kg_s"], rec["bulk_density_kg_m3"], D))
                      if rec["flow_rate_kg_s"] is not None and rec["bulk_density_kg_m3"] else None)
@@ -146,6 +148,14 @@ class StudyAnalysis:
         self.g, self.k, self.a = g, k, a
         self.criterion, self.threshold, self.confidence = criterion, threshold, confidence
         self.results = StudyResults()
+
+    @property
+    def options(self) -> dict:
+        """The options of this analysis, as written into analysis.json (``StudyAnalysis(dir,
+        **options)`` repeats it)."""
+        return {"measured": None if self.measured is None else str(self.measured), "g": self.g, "k": self.k,
+                "a": self.a, "criterion": self.criterion, "threshold": self.threshold,
+                "confidence": self.confidence}
 
     def run(self) -> "StudyAnalysis":
         r = self.results
@@ -211,11 +221,19 @@ def _json_safe(x):
     return x
 
 
+def finished_cases(study_dir: Path, manifest: dict) -> list[str]:
+    """Names of the study's cases whose run directory is finished, in manifest order."""
+    return [c["name"] for c in manifest["cases"] if is_run_dir(study_dir / "cases" / c["name"])]
+
+
 def analyze(path: str | Path, **kwargs) -> dict:
-    """Analyse a run or a study directory, write ``analysis.json`` into it, return its content."""
+    """Analyse a run or a study directory, write ``analysis.json`` into it, return its content.
+    A study's analysis.json records its ``options`` (measured, g, k, a, criterion, threshold,
+    confidence); ``hopperflow report`` reads it rather than overwrite it (report.py)."""
     path = Path(path)
     if is_study_dir(path):
-        out = {"kind": "study", **StudyAnalysis(path, **kwargs).run().results.to_dict()}
+        an = StudyAnalysis(path, **kwargs).run()
+        out = {"kind": "study", "options": an.options, **an.results.to_dict()}
     elif is_run_dir(path):
         out = {"kind": "run", "cases": [analyze_run(path)]}
     else:
