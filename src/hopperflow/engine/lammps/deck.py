@@ -8,8 +8,10 @@ it without touching the other walls' contact histories (LAMMPS's own funnel exam
 the union instead, which resets them).
 
 Protocol, as the native engine: with a ``bed`` (a settled bed, e.g. a native ``bed.npz``) the
-outlet opens at once; without one, ``fix pour`` fills the upper cylinder in waves and the bed
-settles for ``protocol.fill_time`` with the cap closed. The clock restarts at 0 at the opening.
+outlet opens at once; without one, hopperflow's own insertion waves (engine/native/insertion.py,
+one ``wave_k.data`` each, added with ``read_data … add append``; see fill.py) fill the upper
+cylinder and the bed settles for ``protocol.fill_time`` (or until settled) with the cap closed.
+The clock restarts at 0 at the opening.
 Every ``output.sample_interval`` a ``fix print`` writes one row of ``timeseries.txt``:
 ``time discharged_mass particles_in_hopper ke_total max_overlap_ratio atoms``; the discharged mass
 is the mass present at the opening minus ``mass(all, above)``, ``above`` being the region
@@ -26,13 +28,17 @@ import numpy as np
 
 from ...geometry import box_bounds
 from ...io.particles import ParticleSet, write_lammps_data
-from ...psd import diameter_bounds, histogram_edges, sample_diameters
+from ...psd import diameter_bounds
 from ...scenario import Scenario
 from ...timestep import choose_timestep
 from .laws import law_commands
 
 DECK = "in.hopper"
 DATA = "bed.data"
+SETUP = "setup.in"  # driven fill: everything before the fill
+DISCHARGE = "discharge.in"  # driven fill: release and discharge
+WAVE_DATA = "wave_{}.data"
+WAVE_IN = "wave_{}.in"
 SKIN_FRACTION = 0.2  # neighbour skin / largest diameter (as the native engine)
 
 
@@ -49,6 +55,8 @@ class DeckInfo:
     run_steps: int
     has_bed: bool
     requested: int
+    fill: str = "scheduled"  # "scheduled" (complete in.hopper) or "driven" (setup.in + discharge.in)
+    planned: int | None = None  # spheres in the scheduled waves
 
 
 def _processors(ranks: int) -> list[str]:
@@ -69,34 +77,6 @@ def _balance(ranks: int, every: int) -> list[str]:
         return ["balance 1.05 shift z 20 1.02",
                 f"fix bal all balance {every} 1.05 shift z 10 1.02"]
     return ["balance 1.05 rcb", f"fix bal all balance {every} 1.05 rcb"]
-
-
-def _pour_commands(s: Scenario, rng: np.random.Generator) -> list[str]:
-    """fix pour into the upper cylinder (waves of ``protocol.insertion_packing`` solid fraction)."""
-    h = s.hopper
-    dmin, dmax = diameter_bounds(s.particles)
-    rins = h.cylinder_radius - 0.6 * dmax
-    zlo = 0.0 if h.cone_height > 0 else 0.5 * dmax
-    zhi = h.cylinder_height - 0.6 * dmax
-    if s.particles.psd is None:
-        diam = f"diam one {_g(s.particles.diameter)}"
-    else:
-        edges = histogram_edges(s.particles)
-        d = sample_diameters(s.particles, 20000, rng)
-        if edges is None or len(edges) > 40:
-            edges = np.quantile(d, np.linspace(0, 1, 21))
-        counts, edges = np.histogram(d, bins=edges)
-        keep = counts > 0
-        mids = np.sqrt(edges[:-1] * edges[1:])[keep]
-        frac = counts[keep] / counts[keep].sum()
-        frac[-1] = 1.0 - frac[:-1].sum()
-        diam = "diam poly {} {}".format(len(mids), " ".join(f"{_g(a)} {_g(b)}" for a, b in zip(mids, frac)))
-    seed = 1 + (s.protocol.seed % 900_000_000)
-    return [
-        f"region insreg cylinder z 0 0 {_g(rins)} {_g(zlo)} {_g(zhi)} side in units box",
-        f"fix ins all pour {s.particles.count} 1 {seed} region insreg {diam} "
-        f"dens {_g(s.particles.density)} {_g(s.particles.density)} vol {_g(s.protocol.insertion_packing)} 200",
-    ]
 
 
 def _wall_regions(s: Scenario) -> list[str]:
@@ -130,11 +110,89 @@ def bed_for_lammps(bed: ParticleSet, s: Scenario) -> ParticleSet:
     return bed.select(inside)
 
 
+def _fill_prelude(s: Scenario, dt: float, fill_steps: int, sample: int, ranks: int, every_bal: int) -> list[str]:
+    """The fill's time series (``fill_timeseries.txt``, time counted from −fill_time) and, on
+    several ranks, the load balance (both fill modes)."""
+    L = [f"variable tf equal time-{_g(fill_steps * dt)}",
+         "variable mdf equal mass(all)-mass(all,above)",
+         f'fix fts all print {sample} "${{tf}} ${{mdf}} ${{nin}} ${{ke}} ${{ovl}} ${{nall}}" '
+         'file fill_timeseries.txt screen no title "# time discharged_mass in_hopper ke ovl atoms"']
+    if ranks > 1:
+        L += _balance(ranks, every_bal)
+    return L
+
+
+def wave_file(k: int) -> str:
+    return WAVE_DATA.format(k)
+
+
+def write_wave(out: Path, k: int, wave: ParticleSet, s: Scenario) -> str:
+    """``wave_k.data`` (atom style sphere, with velocities) for ``read_data … add append``."""
+    name = wave_file(k)
+    write_lammps_data(out / name, wave, box_bounds(s.hopper), title=f"hopperflow insertion wave {k} for {s.name}")
+    return name
+
+
+def _scheduled_fill(s: Scenario, out: Path, dt: float, fill_steps: int, sample: int) -> tuple[list[str], int]:
+    """Deck lines of a scheduled fill (fill.plan_waves) and the wave files beside the deck:
+    ``wave_k.data`` (the spheres) and ``wave_k.in`` (when wave k goes in). Returns (lines,
+    spheres planned)."""
+    from .fill import NO_ROOM_KE, insertion_interval, plan_waves, spacing
+
+    waves = plan_waves(s)
+    nw = len(waves)
+    dmax = diameter_bounds(s.particles)[1]
+    iv = insertion_interval(s) - 1e-12
+    ke_room = NO_ROOM_KE * 9.81 * spacing(s)
+    for k, w in enumerate(waves):
+        write_wave(out, k, w.particles, s)
+        if k == 0:
+            continue
+        (out / WAVE_IN.format(k)).write_text("\n".join([
+            f"# insertion wave {k} of {nw - 1}: {len(w.particles)} spheres in z >= {_g(w.z_lo)} m. In once an",
+            "# insertion interval has passed since the last wave and the top of the bed + d_max is below",
+            "# that; no room (no more waves) if the bed has settled first (KE/n < 1e-3 m g s).",
+            f'if "$(time-v_tlast) >= {_g(iv)} && $(c_ztop+{_g(dmax)}) <= {_g(w.z_lo)}" then &',
+            f'  "read_data {wave_file(k)} add append" "variable tlast equal $(time)" "variable wk equal {k + 1}" &',
+            f'elif "$(time-v_tlast) >= {_g(iv)} && $(v_ke/atoms-{_g(ke_room)}*mass(all)/atoms) < 0" then &',
+            f'  "variable wk equal {nw}" "variable noroom equal 1"',
+        ]) + "\n")
+    thr = s.protocol.settle_kinetic_energy
+    nxt = f"(step+{sample})"
+    L = [f"# {nw} insertion wave(s) planned, {sum(len(w.particles) for w in waves)} spheres (see fill.py)",
+         "variable noroom equal 0",
+         "variable tlast equal 0.0",  # LAMMPS time of the last wave (wave 0 at 0)
+         f"variable wk equal {1}"]
+    if nw:
+        L.append(f"read_data {wave_file(0)} add append")
+    L += ["label fill",
+          f"run $({nxt}*({nxt}<{fill_steps})+{fill_steps}*({nxt}>={fill_steps}):%.0f) upto post no"]
+    if nw > 1:
+        L.append(f'if "${{wk}} < {nw}" then "include wave_${{wk}}.in"')
+    if thr is not None:
+        L.append(f'if "${{wk}} >= {nw} && $(atoms) > 0 && $(v_ke/atoms) < {_g(thr)}" then "jump SELF fill_done"')
+    L += [f'if "$(step) >= {fill_steps}" then "jump SELF fill_done"',
+          "jump SELF fill",
+          "label fill_done"]
+    return L, sum(len(w.particles) for w in waves)
+
+
 def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = None,
-               ranks: int | None = None) -> DeckInfo:
-    """Write ``in.hopper`` (and ``bed.data`` when ``bed`` is given) into ``out_dir``."""
+               ranks: int | None = None, fill: str = "scheduled") -> DeckInfo:
+    """Write the LAMMPS input into ``out_dir``: ``bed.data`` when ``bed`` is given; without one,
+    the fill per ``fill``:
+
+    * ``"scheduled"``: ``in.hopper``, complete (wave files ``wave_k.data``/``wave_k.in`` beside
+      it; fill.plan_waves) — what ``--deck-only`` writes, runs without Python;
+    * ``"driven"``: ``setup.in`` (up to the fill) and ``discharge.in`` (release onwards); the
+      fill between them is driven from Python (engine.py, fill.next_wave).
+    """
+    if fill not in ("scheduled", "driven"):
+        raise ValueError(f"fill = {fill!r}: expected 'scheduled' or 'driven'")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    for old in list(out.glob("wave_*.data")) + list(out.glob("wave_*.in")):
+        old.unlink()
     ranks = s.engine.ranks if ranks is None else ranks
     h, p = s.hopper, s.protocol
     dt = choose_timestep(s).dt
@@ -180,6 +238,8 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     add("compute ket all ke")
     add("compute ker all erotate/sphere")
     add("variable ke equal c_ket+c_ker")
+    add("variable ztr atom z+radius")
+    add("compute ztop all reduce max v_ztr")  # top of the bed (insertion); current via thermo
     if monodisperse:
         add("compute pdist all pair/local dist")
         add("compute dmin all reduce min c_pdist inputs local")
@@ -189,76 +249,76 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     add("variable nin equal count(all,above)")
     add("variable nall equal atoms")
     add(f"thermo {sample}")
-    add("thermo_style custom step time atoms v_nin c_ket c_ker")
+    add("thermo_style custom step time atoms v_nin c_ket c_ker c_ztop")
     add("thermo_modify lost ignore norm no flush yes")
     every_bal = max(100, 10 * sample)
     L += _balance(ranks, every_bal) if bed is not None else []
+    planned = 0
     if bed is None:
-        add("# ---- fill: pour, settle with the cap closed")
-        L += _pour_commands(s, np.random.default_rng(p.seed))
-        add(f"variable tf equal time-{_g(fill_steps * dt)}")
-        add("variable mdf equal mass(all)-mass(all,above)")
-        add(f'fix fts all print {sample} "${{tf}} ${{mdf}} ${{nin}} ${{ke}} ${{ovl}} ${{nall}}" '
-            'file fill_timeseries.txt screen no title "# time discharged_mass in_hopper ke ovl atoms"')
-        if ranks > 1:
-            L += _balance(ranks, every_bal)
-        if p.settle_kinetic_energy is not None:
-            add(f"variable settled equal (atoms>0)*(time>{_g(0.1 * fill_steps * dt)})*"
-                f"(v_ke/(atoms+1e-300)<{_g(p.settle_kinetic_energy)})")
-            add(f"fix settle all halt {sample} v_settled > 0.5 error continue")
-        add(f"run {fill_steps}")
-        add("unfix ins")
-        add("unfix fts")
-        if p.settle_kinetic_energy is not None:
-            add("unfix settle")
-    add("# ---- the settled bed at the opening")
-    add("write_dump all custom bed.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
-        "modify sort id format float %.12g")
-    add('print "particles_inserted $(atoms)" file inserted.txt screen no')
-    add("# ---- release: remove the cap, restart the clock")
-    add("unfix cap")
-    add("reset_timestep 0 time 0.0")
-    add("variable m0 equal $(mass(all):%.17g)")
-    add("variable md equal v_m0-mass(all,above)")
-    add(f'fix ts all print {sample} "${{t}} ${{md}} ${{nin}} ${{ke}} ${{ovl}} ${{nall}}" '
-        'file timeseries.txt screen no title "# time discharged_mass in_hopper ke ovl atoms"')
-    add("variable t equal time")
-    add(f"fix overlap all halt {sample} v_ovl > {_g(p.max_overlap_ratio)} error hard message yes")
-    add('print "run_time" file stop_reason.txt screen no')
+        add("# ---- fill: hopperflow's insertion waves (read_data wave_k.data add append), settle with "
+            "the cap closed")
+        L += _fill_prelude(s, dt, fill_steps, sample, ranks, every_bal)
+        if fill == "scheduled":
+            lines, planned = _scheduled_fill(s, out, dt, fill_steps, sample)
+            L += lines
+    D = []
+    dadd = D.append
+    if bed is None:
+        dadd("unfix fts")
+    dadd("# ---- the settled bed at the opening")
+    dadd("write_dump all custom bed.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
+         "modify sort id format float %.12g")
+    dadd('print "particles_inserted $(atoms)" file inserted.txt screen no')
+    dadd("# ---- release: remove the cap, restart the clock")
+    dadd("unfix cap")
+    dadd("reset_timestep 0 time 0.0")
+    dadd("variable m0 equal $(mass(all):%.17g)")
+    dadd("variable md equal v_m0-mass(all,above)")
+    dadd(f'fix ts all print {sample} "${{t}} ${{md}} ${{nin}} ${{ke}} ${{ovl}} ${{nall}}" '
+         'file timeseries.txt screen no title "# time discharged_mass in_hopper ke ovl atoms"')
+    dadd("variable t equal time")
+    dadd(f"fix overlap all halt {sample} v_ovl > {_g(p.max_overlap_ratio)} error hard message yes")
+    dadd('print "run_time" file stop_reason.txt screen no')
     # stopping rules: run in segments; empty → stop; no flow for clog_time → stop
     seg = run_steps
     if p.clog_time is not None:
         seg = max(sample, int(round(p.clog_time / dt)))
     nseg = int(math.ceil(run_steps / seg))
     if p.stop_when_empty:
-        add(f"fix empty all halt {sample} v_nin < 0.5 error continue")
-    add("variable mlast equal 0.0")
-    add(f"variable seg loop {nseg}")
-    add("label segment")
-    add(f"run {seg} upto" if nseg > 1 else f"run {run_steps}")
+        dadd(f"fix empty all halt {sample} v_nin < 0.5 error continue")
+    dadd("variable mlast equal 0.0")
+    dadd(f"variable seg loop {nseg}")
+    dadd("label segment")
+    dadd(f"run {seg} upto" if nseg > 1 else f"run {run_steps}")
     if p.stop_when_empty:
-        add('if "${nin} < 0.5" then "print empty file stop_reason.txt screen no" "jump SELF finish"')
+        dadd('if "${nin} < 0.5" then "print empty file stop_reason.txt screen no" "jump SELF finish"')
     if p.clog_time is not None:
-        add('if "${md} <= ${mlast}" then "print no_flow file stop_reason.txt screen no" "jump SELF finish"')
-        add("variable mlast delete")
-        add("variable mlast equal $(v_md:%.17g)")
+        dadd('if "${md} <= ${mlast}" then "print no_flow file stop_reason.txt screen no" "jump SELF finish"')
+        dadd("variable mlast delete")
+        dadd("variable mlast equal $(v_md:%.17g)")
     if nseg > 1:
-        add(f'if "$(step) >= {run_steps}" then "jump SELF finish"')
-        add("next seg")
-        add("jump SELF segment")
-    add("label finish")
-    add("write_dump all custom final.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
-        "modify sort id format float %.12g")
-    add('print "simulated_time $(time:%.12g) steps $(step)" file final.txt screen no')
-    text = "\n".join(L) + "\n"
+        dadd(f'if "$(step) >= {run_steps}" then "jump SELF finish"')
+        dadd("next seg")
+        dadd("jump SELF segment")
+    dadd("label finish")
+    dadd("write_dump all custom final.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
+         "modify sort id format float %.12g")
+    dadd('print "simulated_time $(time:%.12g) steps $(step)" file final.txt screen no')
+    dtext = "\n".join(D) + "\n"
     # `run N upto` with N = segment end: rewrite the segment runs as absolute targets
     if nseg > 1:
         nxt = f"(step+{seg})"
-        text = text.replace(f"run {seg} upto",
-                            f"run $({nxt}*({nxt}<{run_steps})+{run_steps}*({nxt}>={run_steps}):%.0f) upto")
-    path = out / DECK
-    path.write_text(text)
-    return DeckInfo(path, dt, sample, fill_steps, run_steps, bed is not None, requested)
+        dtext = dtext.replace(f"run {seg} upto",
+                              f"run $({nxt}*({nxt}<{run_steps})+{run_steps}*({nxt}>={run_steps}):%.0f) upto")
+    if bed is None and fill == "driven":
+        (out / SETUP).write_text("\n".join(L) + "\n")
+        (out / DISCHARGE).write_text(dtext)
+        path = out / SETUP
+    else:
+        path = out / DECK
+        path.write_text("\n".join(L) + "\n" + dtext)
+    return DeckInfo(path, dt, sample, fill_steps, run_steps, bed is not None, requested, fill,
+                    planned if fill == "scheduled" else None)
 
 
 def batch_script(s: Scenario, deck: Path, ranks: int) -> str:

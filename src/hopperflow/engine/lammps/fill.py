@@ -1,0 +1,130 @@
+"""The LAMMPS fill: the native engine's insertion waves, handed to LAMMPS one data file per wave.
+
+Positions and diameters come from hopperflow's own insertion code
+(:func:`~hopperflow.engine.native.insertion.make_wave` in the slab
+:func:`~hopperflow.engine.native.insertion.insertion_slab` gives, from the same
+``numpy.random.default_rng(protocol.seed)`` stream), written as ``wave_NNN.data`` and added with
+``read_data wave_NNN.data add append``. Two ways to decide *when* and *where* a wave goes:
+
+* **Driven** (``hopperflow run --engine lammps``): Python drives LAMMPS through its standard input,
+  one ``sample_interval`` at a time, and after each segment applies exactly the native rule
+  (:func:`next_wave`, a mirror of ``engine/native/driver.py`` ``_Run._maybe_insert``): a wave every
+  ``protocol.insertion_interval`` into the slab above the *current* top of the bed, none when the
+  slab is thinner than two lattice spacings ("no room" once the bed has settled), and the fill
+  ends early when ``protocol.settle_kinetic_energy`` is set, everything requested is in (or there
+  is no room) and the kinetic energy per particle is below it. Same waves, same rules as native.
+* **Scheduled** (``--deck-only``: a batch job without Python): the waves are planned in advance
+  (:func:`plan_waves`) with the bed top *predicted* from the inserted volume at a loose packing
+  :data:`PLAN_PACKING`; the deck inserts wave k at the first check, at least one insertion
+  interval after wave k-1, where the real top of the bed (+ d_max) lies below the wave's slab,
+  gives up ("no room") if the bed has settled without that happening, and applies the same
+  settle criterion with LAMMPS ``if``/``jump``. The first wave (the whole cylinder) is identical
+  to the native one; the later ones start from a slightly higher, predicted, floor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ... import materials as mat
+from ...geometry import volume_below
+from ...io.particles import ParticleSet
+from ...psd import diameter_bounds
+from ...scenario import Scenario
+from ..native.insertion import insertion_slab, lattice_spacing, make_wave
+
+PLAN_PACKING = 0.5  # packing fraction assumed for the predicted bed top (settled beds: 0.57–0.6)
+PLAN_MARGIN = 2.0  # … plus this many d_max for the rough surface (the top is max(z + r), not the mean)
+NO_ROOM_KE = 1e-3  # "settled" for the no-room rule: KE per particle < NO_ROOM_KE m g s (as native)
+
+
+def insertion_interval(s: Scenario) -> float:
+    """Seconds between waves: ``protocol.insertion_interval`` or, for ``"auto"``, half the time a
+    sphere takes to fall the cylinder height, 0.5 sqrt(2 H / g) (as the native engine)."""
+    iv = s.protocol.insertion_interval
+    if iv == "auto":
+        return 0.5 * math.sqrt(2.0 * s.hopper.cylinder_height / mat.GRAVITY)
+    return float(iv)
+
+
+def spacing(s: Scenario) -> float:
+    """Insertion lattice spacing s (m) for the largest sphere."""
+    return lattice_spacing(diameter_bounds(s.particles)[1], s.protocol.insertion_packing)
+
+
+def next_wave(s: Scenario, remaining: int, top_of_bed: float, ke_per_particle: float, mean_mass: float,
+              rng: np.random.Generator) -> tuple[ParticleSet | None, bool]:
+    """The native insertion rule once the insertion interval has elapsed (mirrors
+    ``engine/native/driver.py`` ``_Run._maybe_insert``): returns (wave or None, no_room).
+
+    ``top_of_bed``: max(z + r) over the particles in (m; −inf when none); ``ke_per_particle`` (J)
+    and ``mean_mass`` (kg) for the "settled, so no room" test KE/n < 1e-3 m g s."""
+    z_lo, z_hi = insertion_slab(s, top_of_bed)
+    sp = spacing(s)
+    if z_hi - z_lo < 2 * sp:
+        return None, bool(ke_per_particle < NO_ROOM_KE * mean_mass * mat.GRAVITY * sp)
+    wave = make_wave(s, remaining, z_lo, z_hi, rng)
+    return (wave if len(wave) else None), False
+
+
+def settled(s: Scenario, inserted: int, requested: int, no_room: bool, n: int, ke_total: float) -> bool:
+    """The native early end of the fill: ``protocol.settle_kinetic_energy`` set, everything
+    requested inserted (or no room), and total KE / n below it (J per particle)."""
+    thr = s.protocol.settle_kinetic_energy
+    return bool(thr is not None and (inserted >= requested or no_room) and n and ke_total / n < thr)
+
+
+def _predicted_top(s: Scenario, solid_volume: float) -> float:
+    """Predicted top of the bed (m): the height below which ``solid_volume`` at
+    :data:`PLAN_PACKING` fills the hopper, plus :data:`PLAN_MARGIN` d_max."""
+    target = solid_volume / PLAN_PACKING
+    h = s.hopper
+    margin = PLAN_MARGIN * diameter_bounds(s.particles)[1]
+    lo, hi = h.z_exit, h.cylinder_height
+    if volume_below(h, hi) <= target:
+        return hi + margin
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if volume_below(h, mid) < target:
+            lo = mid
+        else:
+            hi = mid
+    return hi + margin
+
+
+@dataclass
+class PlannedWave:
+    """A precomputed wave: its spheres and the floor of its slab (m); it may go in once the top
+    of the bed + d_max is at or below ``z_lo``."""
+
+    particles: ParticleSet
+    z_lo: float
+
+
+def plan_waves(s: Scenario) -> list[PlannedWave]:
+    """The waves of a scheduled (deck-only) fill. Wave 0 is the native first wave (empty hopper);
+    wave k ≥ 1 goes into the slab above the top predicted for waves 0..k-1 settled at
+    :data:`PLAN_PACKING`, with as many spheres as are still missing. At most one wave per
+    insertion interval of ``fill_time``."""
+    rng = np.random.default_rng(s.protocol.seed)
+    requested = s.particles.count
+    sp = spacing(s)
+    max_waves = int(math.floor(s.protocol.fill_time / insertion_interval(s) + 1e-9)) + 1
+    waves: list[PlannedWave] = []
+    inserted, vol = 0, 0.0
+    top = -math.inf
+    while inserted < requested and len(waves) < max_waves:
+        z_lo, z_hi = insertion_slab(s, top)
+        if z_hi - z_lo < 2 * sp:
+            break
+        w = make_wave(s, requested - inserted, z_lo, z_hi, rng)
+        if not len(w):
+            break
+        waves.append(PlannedWave(w, z_lo))
+        inserted += len(w)
+        vol += float(np.sum(np.pi / 6.0 * w.diameters**3))
+        top = _predicted_top(s, vol)
+    return waves
