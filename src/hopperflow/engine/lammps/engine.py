@@ -16,7 +16,8 @@ from ...measure import TimeSeries
 from ...scenario import Scenario
 from ..base import EngineOutput
 from . import deck as D
-from .runner import LammpsError, check_granular, find_lammps, run_lammps
+from . import fill as F
+from .runner import LammpsError, LammpsSession, check_granular, find_lammps, run_lammps
 
 SUBDIR = "lammps"
 
@@ -206,21 +207,84 @@ def read_run_dir(scenario: Scenario, wd: str | Path, info: D.DeckInfo | None = N
     return EngineOutput(ts, bed, final, info_d, fill)
 
 
+def _driven_fill(sess: LammpsSession, s: Scenario, wd: Path, info: D.DeckInfo, poll) -> dict:
+    """The fill, driven segment by segment with the native engine's rules (fill.next_wave,
+    fill.settled; engine/native/driver.py ``_Run.run``): a wave at the start, then after each
+    ``sample_interval`` the state (time, top of the bed, KE, atoms, mass) decides the next wave and
+    whether the bed has settled. Returns the fill's bookkeeping for the summary."""
+    rng = np.random.default_rng(s.protocol.seed)
+    requested = s.particles.count
+    interval = F.insertion_interval(s)
+    fill_time = info.fill_steps * info.dt
+    st = dict(inserted=0, waves=0, last=-np.inf, no_room=False)
+
+    def maybe_insert(t: float, top: float, ke: float, n: int, mass: float) -> None:
+        remaining = requested - st["inserted"]
+        if remaining <= 0 or st["no_room"] or t - st["last"] < interval - 1e-12:
+            return
+        wave, st["no_room"] = F.next_wave(s, remaining, top, ke / max(n, 1), mass / n if n else 1.0, rng)
+        if wave is not None:
+            name = D.write_wave(wd, st["waves"], wave, s)
+            sess.send(f"read_data {name} add append")
+            st["inserted"] += len(wave)
+            st["waves"] += 1
+            st["last"] = t
+
+    settled = False
+    if info.fill_steps > 0:
+        maybe_insert(-fill_time, -np.inf, 0.0, 0, 0.0)
+    step = 0
+    while step < info.fill_steps:
+        step = min(step + info.sample_steps, info.fill_steps)
+        sess.send(f"run {step} upto post no")
+        t, top, ke, n, mass = sess.query("time", "c_ztop", "v_ke", "atoms", "mass(all)")
+        n = int(round(n))
+        maybe_insert(t - fill_time, top if n else -np.inf, ke, n, mass)
+        if poll is not None:
+            poll()
+        if F.settled(s, st["inserted"], requested, st["no_room"], n, ke):
+            settled = True
+            break
+    return dict(insertion_waves=st["waves"], fill_settled=settled, fill_no_room=st["no_room"])
+
+
 def run(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = None, progress=None,
-        timeout: float | None = None) -> EngineOutput:
+        timeout: float | None = None, fill: str = "driven") -> EngineOutput:
     """Run ``scenario`` through LAMMPS (``engine.ranks`` MPI ranks of the PyPI build, or
     ``engine.lammps_command``), from ``bed`` when given (the outlet then opens at once), else
-    filling with ``fix pour``. Raises :class:`LammpsError` (a SimulationError) on failure."""
+    filling with hopperflow's insertion waves: ``fill="driven"`` (default) decides each wave
+    from the state as the native engine does (LAMMPS reads its commands from a pipe; the
+    commands sent are kept as ``lammps/in.hopper``), ``fill="scheduled"`` runs the ``--deck-only``
+    deck with its precomputed waves (fill.py). Raises :class:`LammpsError` (a SimulationError) on
+    failure."""
+    if fill not in ("driven", "scheduled"):
+        raise ValueError(f"fill = {fill!r}: expected 'driven' or 'scheduled'")
     out = Path(out_dir).resolve()
     wd = out / SUBDIR
     wd.mkdir(parents=True, exist_ok=True)
     for stale in ("timeseries.txt", "fill_timeseries.txt", "bed.dump", "final.dump", "final.txt",
-                  "stop_reason.txt", "inserted.txt"):
+                  "stop_reason.txt", "inserted.txt", LammpsSession.QUERY):
         (wd / stale).unlink(missing_ok=True)
     inst = find_lammps(scenario.engine.ranks, scenario.engine.lammps_command)
     check_granular(inst, wd)
-    info = D.write_deck(scenario, wd, bed=bed, ranks=inst.ranks)
-    wall = run_lammps(inst, info.path, wd, poll=_Progress(progress, wd, info, scenario), timeout=timeout)
+    mode = "scheduled" if bed is not None else fill
+    info = D.write_deck(scenario, wd, bed=bed, ranks=inst.ranks, fill=mode)
+    poll = _Progress(progress, wd, info, scenario)
+    extra: dict = {}
+    if mode == "driven":
+        sess = LammpsSession(inst, wd, transcript=wd / D.DECK, timeout=timeout, poll=poll)
+        try:
+            sess.send(f"include {D.SETUP}")
+            extra = _driven_fill(sess, scenario, wd, info, poll)
+            sess.send(f"include {D.DISCHARGE}")
+            wall = sess.close()
+        except BaseException:
+            sess.kill()
+            raise
+    else:
+        wall = run_lammps(inst, info.path, wd, poll=poll, timeout=timeout)
     result = read_run_dir(scenario, wd, info, wall_time=wall)
-    result.info.update(ranks=inst.ranks, lammps_command=inst.describe())
+    result.info.update(ranks=inst.ranks, lammps_command=inst.describe(), **extra)
+    if bed is None:
+        result.info["lammps_fill"] = mode
     return result

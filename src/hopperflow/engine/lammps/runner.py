@@ -244,13 +244,135 @@ def run_lammps(inst: LammpsInstall, deck: Path, workdir: Path, log_name: str = "
     if poll is not None:
         poll()
     if rc != 0:
-        text = ""
-        for p in (log, screen):
-            if p.exists():
-                text += p.read_text(errors="replace") + "\n"
-        msg = last_error(text)
-        if msg is None:
-            tail = screen.read_text(errors="replace").strip().splitlines()[-5:] if screen.exists() else []
-            msg = " / ".join(tail) or f"exit status {rc}"
-        raise LammpsError(f"LAMMPS failed: {msg} (log: {log})", log, msg)
+        raise _failure(rc, log, screen)
     return wall
+
+
+def _failure(rc: int | None, log: Path, screen: Path) -> LammpsError:
+    """The LammpsError for a LAMMPS that stopped with status ``rc``: its last ERROR line."""
+    text = ""
+    for p in (log, screen):
+        if p.exists():
+            text += p.read_text(errors="replace") + "\n"
+    msg = last_error(text)
+    if msg is None:
+        tail = screen.read_text(errors="replace").strip().splitlines()[-5:] if screen.exists() else []
+        msg = " / ".join(tail) or f"exit status {rc}"
+    return LammpsError(f"LAMMPS failed: {msg} (log: {log})", log, msg)
+
+
+class LammpsSession:
+    """LAMMPS (any :class:`LammpsInstall`: the wheel, N ranks under ``mpiexec``, a site command)
+    reading its commands from a pipe, so that Python can decide the next command from the state:
+    ``send`` commands, ``query`` values (LAMMPS ``print``s them to a small file that we wait for),
+    ``close`` (end of input: LAMMPS finishes what it was given and exits).
+
+    Every command except the queries is also written to ``transcript`` (when given): a deck that
+    replays the session with ``lmp -in``. Errors are :class:`LammpsError` with LAMMPS's last
+    ERROR line, as :func:`run_lammps`."""
+
+    QUERY = "hf_query.txt"
+
+    def __init__(self, inst: LammpsInstall, workdir: Path, log_name: str = "log.lammps", *,
+                 transcript: Path | None = None, timeout: float | None = None,
+                 poll: Callable[[], None] | None = None, poll_interval: float = 1.0):
+        self.workdir = Path(workdir).resolve()
+        self.log = self.workdir / log_name
+        self.screen = self.workdir / "lammps.screen"
+        self.timeout, self.poll, self.poll_interval = timeout, poll, poll_interval
+        self.t0 = time.perf_counter()
+        self._last_poll = self.t0
+        self._seq = 0
+        (self.workdir / self.QUERY).unlink(missing_ok=True)
+        self._transcript = open(transcript, "w") if transcript is not None else None
+        argv = inst.argv + ["-log", log_name, "-nocite"]
+        env = {**os.environ, **inst.env, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
+        self._out = open(self.screen, "w")
+        try:
+            self.proc = subprocess.Popen(argv, cwd=self.workdir, env=env, stdin=subprocess.PIPE,
+                                         stdout=self._out, stderr=subprocess.STDOUT, text=True)
+        except OSError as err:
+            self._out.close()
+            raise LammpsError(f"cannot start LAMMPS ({' '.join(argv)}): {err}") from None
+
+    def _check(self) -> None:
+        rc = self.proc.poll()
+        if rc is not None:
+            self._out.flush()
+            raise _failure(rc, self.log, self.screen)
+        now = time.perf_counter()
+        if self.timeout is not None and now - self.t0 > self.timeout:
+            self.kill()
+            raise LammpsError(f"LAMMPS ran longer than {self.timeout:g} s and was stopped; log: {self.log}",
+                              self.log)
+        if self.poll is not None and now - self._last_poll >= self.poll_interval:
+            self._last_poll = now
+            self.poll()
+
+    def send(self, *lines: str, record: bool = True) -> None:
+        text = "".join(line.rstrip("\n") + "\n" for line in lines)
+        if record and self._transcript is not None:
+            self._transcript.write(text)
+            self._transcript.flush()
+        try:
+            self.proc.stdin.write(text)
+            self.proc.stdin.flush()
+        except (BrokenPipeError, OSError):
+            self.proc.wait()
+            self._check()
+            raise
+        self._check()
+
+    def query(self, *exprs: str) -> list[float]:
+        """Values of LAMMPS equal-style formulas (``time``, ``c_ztop``, ``mass(all)`` …) once
+        LAMMPS has executed everything sent before (waits for it)."""
+        self._seq += 1
+        head = f"HF {self._seq} "
+        body = " ".join(f"$({e}:%.17g)" for e in exprs)
+        self.send(f'print "{head}{body} END" file {self.QUERY} screen no', record=False)
+        path = self.workdir / self.QUERY
+        wait = 0.001
+        while True:
+            try:
+                text = path.read_text()
+            except OSError:
+                text = ""
+            if text.startswith(head) and text.rstrip().endswith("END"):
+                return [float(v) for v in text.split()[2:-1]]
+            self._check()
+            time.sleep(wait)
+            wait = min(2 * wait, 0.05)
+
+    def close(self) -> float:
+        """End the input, wait for LAMMPS to finish; returns the session's wall time (s)."""
+        try:
+            self.proc.stdin.close()
+        except (BrokenPipeError, OSError):
+            pass
+        while True:
+            try:
+                rc = self.proc.wait(timeout=self.poll_interval)
+                break
+            except subprocess.TimeoutExpired:
+                if self.poll is not None:
+                    self.poll()
+                if self.timeout is not None and time.perf_counter() - self.t0 > self.timeout:
+                    self.kill()
+                    raise LammpsError(f"LAMMPS ran longer than {self.timeout:g} s and was stopped; "
+                                      f"log: {self.log}", self.log)
+        self._out.close()
+        if self._transcript is not None:
+            self._transcript.close()
+        if self.poll is not None:
+            self.poll()
+        if rc != 0:
+            raise _failure(rc, self.log, self.screen)
+        return time.perf_counter() - self.t0
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        for f in (self._out, self._transcript):
+            if f is not None and not f.closed:
+                f.close()
