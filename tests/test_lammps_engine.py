@@ -38,10 +38,11 @@ def test_deck_only_writes_deck_data_and_batch_script(tmp_path):
     for needle in ("units si", "atom_style sphere", "boundary f f f", "comm_modify vel yes",
                    "pair_style granular", "hertz/material", "coeff_restitution", "tangential mindlin",
                    "region hopper union 3", "fix walls all wall/gran/region", "unfix cap",
-                   "processors 1 1 4", "fix bal all balance", "fix ins all pour 3000",
+                   "processors 1 1 4", "fix bal all balance", "read_data wave_0.data add append",
                    "thermo_modify lost ignore"):
         assert needle in text, needle
     assert "srun lmp -in in.hopper" in (tmp_path / "run_lammps.slurm").read_text()
+    assert "fix pour" not in text and (tmp_path / "wave_0.data").exists()  # the native waves (issue 13)
 
 
 def test_deck_hertz_history_uses_paper_pair_style(tmp_path):
@@ -109,21 +110,3 @@ def test_discharge_parity_with_native(tmp_path, law):
         assert rl.mean_flow_rate_kg_s == pytest.approx(rn.mean_flow_rate_kg_s, rel=0.1)
     assert lam.info["stop_reason"] in ("empty", "no_flow", "run_time")
     assert lam.final is not None and len(lam.final) <= len(bed)
-
-
-def test_lammps_fill_with_pour_gives_a_bed(tmp_path):
-    """Without a bed LAMMPS fills with fix pour: all requested spheres that fit are inserted and
-    the bed height agrees with the native engine's fill within 2 d (surface roughness ±d, and
-    pour's random packing vs the native waves)."""
-    from hopperflow.engine.native import driver
-    from hopperflow.measure import measure_bed
-
-    ov = ["particles.count=600", "protocol.fill_time=1.5", "protocol.run_time=0.05"]
-    s = load_scenario("quick", ov)
-    lam = lammps.run(load_scenario("quick", ov + ["engine.name=lammps"]), tmp_path / "lammps")
-    nat = driver.run(s, tmp_path / "native")
-    assert lam.info["particles_inserted"] == 600
-    h_l = measure_bed(lam.bed, s.hopper).bed_height_m
-    h_n = measure_bed(nat.bed, s.hopper).bed_height_m
-    assert abs(h_l - h_n) < 2.0 * s.particles.diameter, (h_l, h_n)
-    assert len(lam.fill_timeseries["time_s"]) > 5 and lam.fill_timeseries["time_s"][0] < 0

@@ -1,0 +1,150 @@
+"""The LAMMPS engine fills the hopper as the native engine does (issue 13): the same insertion
+waves (engine/native/insertion.py, one ``read_data … add append`` per wave), the same wave and
+settle rules, the same requested/inserted counts, for mono- and polydisperse scenarios, and a
+``--deck-only`` deck that carries its wave files.
+
+Agreement criteria (a granular fill is chaotic: the waves are identical, the beds are statistically
+alike): the same number inserted; packing fraction within 0.02 and bed height within 2 d; the
+discharge that follows with steady Q within 3 combined standard errors (the parity criterion of
+tests/test_lammps_engine.py) and M(t) within 10 % of the total. Kept small for CI (700 spheres);
+the full quick scenario is the slow test at the end (run by hand: docs/lammps.md).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+
+import numpy as np
+import pytest
+
+pytestmark = [
+    pytest.mark.lammps,
+    pytest.mark.skipif(importlib.util.find_spec("lammps") is None, reason="LAMMPS (lammps[mpi]) not installed"),
+]
+
+from hopperflow.analysis.regime import classify_run  # noqa: E402
+from hopperflow.engine import lammps  # noqa: E402
+from hopperflow.engine.lammps.runner import find_lammps, run_lammps  # noqa: E402
+from hopperflow.engine.native import driver  # noqa: E402
+from hopperflow.measure import measure_bed  # noqa: E402
+from hopperflow.psd import number_mean_diameter  # noqa: E402
+from hopperflow.scenario import load_scenario  # noqa: E402
+
+SMALL = ["particles.count=700", "protocol.fill_time=1.5", "protocol.run_time=4.0", "protocol.clog_time=1.0"]
+# polydisperse, in a shorter cylinder that the first wave cannot fill (three waves), filled until settled
+POLY = ["particles.count=700", "protocol.fill_time=4.0", "protocol.settle_kinetic_energy=0.01", "protocol.run_time=0.05",
+        "hopper.cylinder_height=1.0",
+        "particles.psd.kind=lognormal", "particles.psd.median=0.1", "particles.psd.gsd=1.15"]
+
+
+def _lammps(ov):
+    return load_scenario("quick", ov + ["engine.name=lammps"])
+
+
+def _assert_beds_agree(nat, lam, s):
+    assert lam.info["particles_requested"] == nat.info["particles_requested"] == s.particles.count
+    assert lam.info["particles_inserted"] == nat.info["particles_inserted"]
+    bn, bl = measure_bed(nat.bed, s.hopper), measure_bed(lam.bed, s.hopper)
+    d = number_mean_diameter(s.particles)
+    assert abs(bn.packing_fraction - bl.packing_fraction) < 0.02, (bn.packing_fraction, bl.packing_fraction)
+    assert abs(bn.bed_height_m - bl.bed_height_m) < 2.0 * d, (bn.bed_height_m, bl.bed_height_m)
+
+
+def _steady(o, s):
+    ts = o.timeseries
+    return classify_run(ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"],
+                        sample_interval=s.output.sample_interval)
+
+
+def test_fill_and_discharge_match_native(tmp_path):
+    """The quick scenario, scaled to 700 spheres: both engines fill (no bed handed over), then
+    discharge; same count, same bed, same flow rate."""
+    s = load_scenario("quick", SMALL)
+    nat = driver.run(s, tmp_path / "native")
+    lam = lammps.run(_lammps(SMALL), tmp_path / "lammps")
+    assert lam.info["lammps_fill"] == "driven" and lam.info["insertion_waves"] == 1
+    assert nat.info["particles_inserted"] == 700
+    _assert_beds_agree(nat, lam, s)
+    # the discharge that follows
+    tn, mn = nat.timeseries["time_s"], nat.timeseries["discharged_mass_kg"]
+    tl, ml = lam.timeseries["time_s"], lam.timeseries["discharged_mass_kg"]
+    total = float(np.sum(nat.bed.masses))
+    grid = np.linspace(0.0, min(tn[-1], tl[-1]), 40)
+    dm = np.abs(np.interp(grid, tn, mn) - np.interp(grid, tl, ml))
+    assert dm.max() < 0.10 * total, (dm.max(), total)
+    rn, rl = _steady(nat, s), _steady(lam, s)
+    if rn.steady_flow_rate_kg_s is not None and rl.steady_flow_rate_kg_s is not None:
+        sig = math.hypot(rn.steady_flow_rate_err_kg_s or 0.0, rl.steady_flow_rate_err_kg_s or 0.0)
+        assert abs(rn.steady_flow_rate_kg_s - rl.steady_flow_rate_kg_s) <= 3.0 * sig + 1e-9, (rn, rl)
+    else:
+        assert rl.mean_flow_rate_kg_s == pytest.approx(rn.mean_flow_rate_kg_s, rel=0.1)
+    # the fill's time series runs from −fill_time, as the native one
+    assert lam.fill_timeseries["time_s"][0] < -1.4 and len(lam.fill_timeseries["time_s"]) > 20
+
+
+@pytest.fixture(scope="module")
+def poly_native(tmp_path_factory):
+    s = load_scenario("quick", POLY)
+    return s, driver.run(s, tmp_path_factory.mktemp("poly_native"))
+
+
+def test_polydisperse_multiwave_fill_matches_native(tmp_path, poly_native):
+    """Three waves of a size distribution: LAMMPS, driven by the native rules, inserts the native
+    waves (the first one is identical sphere for sphere) and the same count."""
+    s, nat = poly_native
+    lam = lammps.run(_lammps(POLY), tmp_path / "lammps")
+    assert lam.info["insertion_waves"] >= 2
+    assert nat.info["particles_inserted"] == 700
+    _assert_beds_agree(nat, lam, s)
+    # wave 0 = the native engine's first wave: same spheres (diameters and positions)
+    from hopperflow.engine.native.insertion import insertion_slab, make_wave
+    from hopperflow.io.particles import read_lammps_data
+
+    w0 = make_wave(s, s.particles.count, *insertion_slab(s, -np.inf), np.random.default_rng(s.protocol.seed))
+    got = read_lammps_data(tmp_path / "lammps" / "lammps" / "wave_0.data")
+    np.testing.assert_allclose(got.diameters, w0.diameters, rtol=1e-11)
+    np.testing.assert_allclose(got.positions, w0.positions, rtol=0, atol=1e-11)
+
+
+def test_deck_only_carries_its_waves_and_runs_without_python(tmp_path, poly_native):
+    """``--deck-only``: the deck reads wave_k.data files written beside it and decides the waves
+    in LAMMPS (if/jump), so ``lmp -in in.hopper`` in that folder is the whole batch job; the bed
+    it leaves matches the native one."""
+    s, nat = poly_native
+    deck = lammps.write_deck(_lammps(POLY), tmp_path)
+    text = deck.read_text()
+    assert "fix pour" not in text and "read_data wave_0.data add append" in text
+    assert 'include wave_${wk}.in' in text and "jump SELF fill" in text
+    waves = sorted(p.name for p in tmp_path.glob("wave_*.data"))
+    assert len(waves) >= 2 and (tmp_path / "wave_1.in").exists()
+    run_lammps(find_lammps(1), deck, tmp_path)
+    lam = lammps.read_run_dir(_lammps(POLY), tmp_path)
+    _assert_beds_agree(nat, lam, s)
+
+
+def test_settle_criterion_ends_the_fill_early(tmp_path):
+    """``protocol.settle_kinetic_energy``: the fill stops once everything is in and KE/n is below
+    it, in the driven fill and in the deck (the fill time series then ends before 0)."""
+    ov = ["particles.count=300", "protocol.fill_time=3.0", "protocol.run_time=0.05",
+          "protocol.settle_kinetic_energy=0.01"]
+    lam = lammps.run(_lammps(ov), tmp_path / "driven")
+    assert lam.info["fill_settled"] and lam.info["particles_inserted"] == 300
+    t_end = lam.fill_timeseries["time_s"][-1]
+    assert t_end < -0.5
+    sch = lammps.run(_lammps(ov), tmp_path / "scheduled", fill="scheduled")
+    assert sch.info["particles_inserted"] == 300
+    assert sch.fill_timeseries["time_s"][-1] < -0.5
+
+
+@pytest.mark.slow
+def test_cli_quick_lammps_inserts_all_3000(tmp_path):
+    """`hopperflow run quick --engine lammps`: 3000 of 3000 inserted (fix pour gave 2293)."""
+    from typer.testing import CliRunner
+
+    from hopperflow.cli import app
+
+    r = CliRunner().invoke(app, ["run", "quick", "--engine", "lammps", "--out", str(tmp_path / "q"), "-q",
+                                 "--set", "protocol.run_time=0.05"])
+    assert r.exit_code == 0, r.output
+    assert "3000 of 3000 particles inserted" in r.output
