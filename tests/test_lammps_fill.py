@@ -6,14 +6,16 @@ settle rules, the same requested/inserted counts, for mono- and polydisperse sce
 Agreement criteria (a granular fill is chaotic: the waves are identical, the beds are statistically
 alike): the same number inserted; packing fraction within 0.02 and bed height within 2 d; the
 discharge that follows with steady Q within 3 combined standard errors (the parity criterion of
-tests/test_lammps_engine.py) and M(t) within 10 % of the total. Kept small for CI (700 spheres);
-the full quick scenario is the slow test at the end (run by hand: docs/lammps.md).
+tests/test_lammps_engine.py) and M(t) within 10 % of the total. Kept small for CI (700–1000
+spheres); the full quick scenario is the opt-in test at the end (HOPPERFLOW_FULL_CHECKS=1; its
+hand run is recorded in docs/lammps.md).
 """
 
 from __future__ import annotations
 
 import importlib.util
 import math
+import os
 
 import numpy as np
 import pytest
@@ -31,7 +33,9 @@ from hopperflow.measure import measure_bed  # noqa: E402
 from hopperflow.psd import number_mean_diameter  # noqa: E402
 from hopperflow.scenario import load_scenario  # noqa: E402
 
-SMALL = ["particles.count=700", "protocol.fill_time=1.5", "protocol.run_time=4.0", "protocol.clog_time=1.0"]
+# the quick scenario scaled for CI: 1000 spheres in a narrower cylinder (R = 0.6 m; the preset's
+# fill time, one wave as in the preset). fix pour left a denser bed here (phi 0.595 vs 0.567).
+NARROW = ["particles.count=1000", "hopper.cylinder_radius=0.6", "protocol.run_time=4.0", "protocol.clog_time=1.0"]
 # polydisperse, in a shorter cylinder that the first wave cannot fill (three waves), filled until settled
 POLY = ["particles.count=700", "protocol.fill_time=4.0", "protocol.settle_kinetic_energy=0.01", "protocol.run_time=0.05",
         "hopper.cylinder_height=1.0",
@@ -58,13 +62,13 @@ def _steady(o, s):
 
 
 def test_fill_and_discharge_match_native(tmp_path):
-    """The quick scenario, scaled to 700 spheres: both engines fill (no bed handed over), then
+    """The quick scenario, scaled (NARROW): both engines fill (no bed handed over), then
     discharge; same count, same bed, same flow rate."""
-    s = load_scenario("quick", SMALL)
+    s = load_scenario("quick", NARROW)
     nat = driver.run(s, tmp_path / "native")
-    lam = lammps.run(_lammps(SMALL), tmp_path / "lammps")
+    lam = lammps.run(_lammps(NARROW), tmp_path / "lammps")
     assert lam.info["lammps_fill"] == "driven" and lam.info["insertion_waves"] == 1
-    assert nat.info["particles_inserted"] == 700
+    assert nat.info["particles_inserted"] == 1000
     _assert_beds_agree(nat, lam, s)
     # the discharge that follows
     tn, mn = nat.timeseries["time_s"], nat.timeseries["discharged_mass_kg"]
@@ -138,6 +142,8 @@ def test_settle_criterion_ends_the_fill_early(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.skipif(not os.environ.get("HOPPERFLOW_FULL_CHECKS"),
+                    reason="the full quick fill (minutes on 2 cores); set HOPPERFLOW_FULL_CHECKS=1")
 def test_cli_quick_lammps_inserts_all_3000(tmp_path):
     """`hopperflow run quick --engine lammps`: 3000 of 3000 inserted (fix pour gave 2293)."""
     from typer.testing import CliRunner

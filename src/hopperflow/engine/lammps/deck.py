@@ -196,7 +196,7 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     ranks = s.engine.ranks if ranks is None else ranks
     h, p = s.hopper, s.protocol
     dt = choose_timestep(s).dt
-    dmin, dmax = diameter_bounds(s.particles)
+    _, dmax = diameter_bounds(s.particles)
     law = law_commands(s)
     box = box_bounds(h)
     sample = max(1, int(round(s.output.sample_interval / dt)))
@@ -326,7 +326,8 @@ def batch_script(s: Scenario, deck: Path, ranks: int) -> str:
     nodes = max(1, math.ceil(ranks / 64))
     return f"""#!/bin/bash
 # hopperflow: run scenario '{s.name}' with a site LAMMPS build (needs the GRANULAR package).
-# Submit from this directory: sbatch run_lammps.slurm ; then read the results back in Python:
+# Submit from this directory (in.hopper reads the wave_*.data / wave_*.in / bed.data files beside
+# it): sbatch run_lammps.slurm ; then read the results back in Python:
 #   from hopperflow.engine.lammps import read_run_dir; out = read_run_dir(scenario, ".")
 #SBATCH --job-name=hopperflow-{s.name}
 #SBATCH --nodes={nodes}

@@ -8,8 +8,10 @@ subprocess (under the wheel's own ``mpiexec`` for N > 1 ranks) with ``LD_LIBRARY
 by the directory that holds ``libmpi.so.12``. :func:`preload_mpi` is there for anyone who wants the
 Python module anyway.
 
-Errors are :class:`LammpsError` (a :class:`~hopperflow.engine.base.SimulationError`) carrying
-LAMMPS's own last ``ERROR`` line and the log's path.
+:func:`run_lammps` runs a complete deck (``lmp -in``); :class:`LammpsSession` feeds ``lmp`` its
+commands through a pipe so that Python can decide the next one from LAMMPS's state (the driven
+fill, fill.py). Errors are :class:`LammpsError` (a :class:`~hopperflow.engine.base.SimulationError`)
+carrying LAMMPS's own last ``ERROR`` line and the log's path.
 """
 
 from __future__ import annotations
