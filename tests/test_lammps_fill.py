@@ -154,3 +154,20 @@ def test_cli_quick_lammps_inserts_all_3000(tmp_path):
                                  "--set", "protocol.run_time=0.05"])
     assert r.exit_code == 0, r.output
     assert "3000 of 3000 particles inserted" in r.output
+
+
+def test_session_queries_and_reports_lammps_errors(tmp_path):
+    """The pipe the driven fill talks through: values come back; a LAMMPS error ends the session
+    with LAMMPS's own message and the log's path."""
+    from hopperflow.engine.lammps.runner import LammpsError, LammpsSession
+
+    sess = LammpsSession(find_lammps(1), tmp_path, transcript=tmp_path / "in.replay")
+    sess.send("units si", "variable a equal 3.5")
+    assert sess.query("v_a*2", "2^10") == [7.0, 1024.0]
+    with pytest.raises(LammpsError) as err:
+        sess.send("this_is_not_a_command 1 2")
+        sess.query("v_a")
+    assert "this_is_not_a_command" in str(err.value) or "Unknown command" in str(err.value)
+    assert str(tmp_path / "log.lammps") in str(err.value)
+    sess.kill()
+    assert "variable a equal 3.5" in (tmp_path / "in.replay").read_text()
