@@ -45,7 +45,8 @@ def run(
     deck_only: bool = typer.Option(False, "--deck-only", help="lammps: write the input deck and a batch "
                                    "script, do not run"),
     threads: Optional[int] = typer.Option(None, "--threads", help="CPU threads (default: all cores)"),
-    fresh: bool = typer.Option(False, "--fresh", help="ignore a checkpoint or finished run in --out"),
+    fresh: bool = typer.Option(False, "--fresh", help="start over: remove every file of a previous run in "
+                               "--out (its checkpoint, or a finished run of another scenario)"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
 ) -> None:
     """Fill the hopper, open the outlet and measure the discharge; writes a run directory."""
@@ -60,15 +61,11 @@ def run(
         overrides.append(f"engine.threads={threads}")
     try:
         s = load_scenario(scenario, overrides)
+        from .runner import load_start_bed
         from .timestep import choose_timestep
 
-        choose_timestep(s)
-        if from_bed is not None:
-            from .io.particles import read_particles
-
-            bed = read_particles(from_bed, s.particles.density)
-        else:
-            bed = None
+        bed = load_start_bed(s, from_bed) if from_bed is not None else None
+        choose_timestep(s, bed=bed)
     except (ScenarioError, ValueError) as err:
         _fail(str(err))
     out_dir = out or Path("runs") / s.name
@@ -82,15 +79,22 @@ def run(
         return
     from .engine.base import SimulationError
     from .progress import RunProgress
+    from .rundir import RunDirError, interrupt_guard, os_error_line
     from .runner import run_scenario
 
     try:
-        with RunProgress(s.name, disable=quiet) as prog:
+        with interrupt_guard(), RunProgress(s.name, disable=quiet) as prog:
             res = run_scenario(s, out_dir, from_bed=bed, progress=prog, resume=not fresh)
     except SimulationError as err:
         _fail(f"the run stopped: {err}\n(what was measured before is kept in {out_dir})", code=1)
+    except RunDirError as err:
+        _fail(str(err), code=err.code)
+    except (ScenarioError, ValueError) as err:
+        _fail(str(err))
+    except OSError as err:
+        _fail(os_error_line(err), code=1)
     except KeyboardInterrupt:
-        _fail(f"interrupted; rerun the same command to resume from {out_dir}/checkpoint.npz", code=130)
+        _fail(f"interrupted; rerun the same command to resume (from {out_dir / 'checkpoint.npz'})", code=130)
     sm = res.summary
     q = sm.get("steady_flow_rate_kg_s")
     typer.echo(
@@ -153,6 +157,8 @@ def collide(
         _fail("--rigid-wall excludes --wall-youngs-modulus / --wall-poisson-ratio")
     if law is Law.hertz_mindlin and any(v is not None for v in (kn, kt, gamma_n, gamma_t)):
         _fail("--kn/--kt/--gamma-n/--gamma-t apply to --law hertz_history only")
+    if history is not None and not history.parent.is_dir():
+        _fail(f"--history {history}: the directory {history.parent} does not exist")
     spec = CollisionSpec(target.value, law.value, radius, density, youngs_modulus, poisson_ratio, restitution,
                          friction, speed, angle, spin, wall_youngs_modulus, wall_poisson_ratio, rigid_wall,
                          timestep, kn, kt, gamma_n, gamma_t)
@@ -164,8 +170,13 @@ def collide(
     if history is not None:
         import numpy as np
 
-        np.savetxt(history, np.column_stack([hist[k] for k in hist]), delimiter=",",
-                   header=",".join(hist), comments="")
+        try:
+            np.savetxt(history, np.column_stack([hist[k] for k in hist]), delimiter=",",
+                       header=",".join(hist), comments="")
+        except OSError as err:
+            from .rundir import os_error_line
+
+            _fail(os_error_line(err), code=1)
     typer.echo(json.dumps(res, indent=2))
 
 

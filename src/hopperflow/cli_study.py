@@ -20,18 +20,31 @@ def _user_errors() -> tuple:
     from .analysis.beverloo import FitError
     from .analysis.experiment import MeasuredFlowError
     from .analysis.runs import AnalysisError
+    from .io.particles import ParticleFileError
     from .psd import PSDError
+    from .rundir import RunDirError
     from .scenario import ScenarioError
     from .study import StudyError
 
-    return (StudyError, ScenarioError, PSDError, MeasuredFlowError, AnalysisError, FitError)
+    return (StudyError, ScenarioError, PSDError, MeasuredFlowError, AnalysisError, FitError, RunDirError,
+            ParticleFileError, OSError)
 
 
 def _fail(err: Exception) -> None:
+    """One message, printed verbatim (escaped: ``[[psd]]`` is text, not markup); exit 2 for bad
+    input, 1 for a filesystem fault (path and the OS's words)."""
     from rich.console import Console
+    from rich.markup import escape
 
-    Console(stderr=True).print(f"[red]error:[/red] {err}", highlight=False, soft_wrap=True)
-    raise typer.Exit(2)
+    from .rundir import os_error_line
+
+    code = getattr(err, "code", 2)
+    if isinstance(err, OSError):
+        msg, code = os_error_line(err), 1
+    else:
+        msg = str(err)
+    Console(stderr=True).print(f"[red]error:[/red] {escape(msg)}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code)
 
 
 def study_cmd(
@@ -46,6 +59,7 @@ def study_cmd(
     from rich.console import Console
 
     from . import study as S
+    from .rundir import interrupt_guard
 
     console = Console()
     try:
@@ -54,18 +68,21 @@ def study_cmd(
             _print_dry_run(st, console, jobs)
             return
         out_dir = out or Path("runs") / st.name
-        outcome = S.run_study(st, out_dir, jobs=jobs, show_progress=not no_progress)
+        with interrupt_guard():
+            outcome = S.run_study(st, out_dir, jobs=jobs, show_progress=not no_progress)
     except _user_errors() as err:
         _fail(err)
     except KeyboardInterrupt:
-        Console(stderr=True).print("[yellow]interrupted[/yellow]: rerun the same command to resume")
+        Console(stderr=True).print("[yellow]interrupted[/yellow]; rerun the same command to resume")
         raise typer.Exit(130)
     console.print(f"study [bold]{st.name}[/bold] in {outcome.out}: {len(outcome.skipped)} already done, "
                   f"{len(outcome.done)} run now, {len(outcome.failed)} failed "
                   f"({S.format_duration(outcome.elapsed_s)})")
     if outcome.failed:
+        from rich.markup import escape
+
         for nm, why in outcome.failed.items():
-            console.print(f"  [red]{nm}[/red]: {why}")
+            console.print(f"  [red]{escape(nm)}[/red]: {escape(why)}")
         raise typer.Exit(1)
     console.print(f"next: hopperflow analyze {outcome.out} && hopperflow report {outcome.out}")
 
@@ -157,8 +174,10 @@ def print_analysis(res: dict, console) -> None:
                   _f(c.get("decay_time_s"), ".3g"), _f(c.get("bed_height_m"), ".3g"), _f(c.get("pi_h"), ".3g"),
                   _f(c.get("n_layers"), ".3g"), _f(c.get("packing_fraction"), ".3f"), _f(c.get("q_star"), ".3g"))
     console.print(t)
+    from rich.markup import escape
+
     for m in res.get("missing", []):
-        console.print(f"[yellow]{m['label']}[/yellow]: {m['status']}")
+        console.print(f"[yellow]{escape(m['label'])}[/yellow]: {escape(m['status'])}")
     if res.get("kind") != "study":
         return
     bt = Table(title="Beverloo fits  Q = C ρ √g (D − k d)^a")

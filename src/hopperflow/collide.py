@@ -69,6 +69,18 @@ class CollisionSpec:
             checks.append(("wall-poisson-ratio", -1.0 < self.wall_poisson_ratio < 0.5, "in (-1, 0.5)"))
         if self.timestep is not None:
             checks.append(("timestep", self.timestep > 0, "> 0 s"))
+        for name in ("kn", "kt", "gamma-n", "gamma-t"):
+            v = getattr(self, name.replace("-", "_"))
+            if v is not None:
+                checks.append((name, v > 0 if name == "kn" else v >= 0, "> 0" if name == "kn" else ">= 0"))
+        for name in ("radius", "density", "youngs-modulus", "poisson-ratio", "restitution", "friction", "speed",
+                     "spin", "wall-youngs-modulus", "wall-poisson-ratio", "timestep", "kn", "kt", "gamma-n",
+                     "gamma-t"):
+            v = getattr(self, name.replace("-", "_"))
+            if v is not None and not math.isfinite(v):
+                raise ValueError(f"--{name} = {v!r} is not a finite number")
+        if not math.isfinite(self.angle_deg):
+            raise ValueError(f"--angle = {self.angle_deg!r} is not a finite number")
         for name, ok, allowed in checks:
             if not ok:
                 value = {"angle": self.angle_deg}.get(name, getattr(self, name.replace("-", "_"), None))
@@ -192,6 +204,13 @@ def simulate_collision(spec: CollisionSpec) -> dict:
     e_star = (0.75 * lp.kn) if spec.law == "hertz_history" else lp.e_star
     tc = mat.hertz_contact_time(m_eff, r_eff, e_star, v_rel_n)
     dt = spec.timestep if spec.timestep is not None else tc / 400.0
+    # the scenario's rule (timestep.py): stable up to t_c / 10; below t_c / 1e5 the run would
+    # take more than ~5e6 steps (and the history as much memory) for nothing
+    if spec.timestep is not None and not (tc / 1e5 <= dt <= tc / 10.0):
+        raise ValueError(
+            f"--timestep = {dt:g} s is out of range for this impact (Hertz contact time {tc:.3g} s): "
+            f"allowed {tc / 1e5:.3g} to {tc / 10:.3g} s (the stable limit t_c/10); the default is "
+            f"t_c/400 = {tc / 400:.3g} s")
     th = math.radians(spec.angle_deg)
     vt, vn = spec.speed * math.sin(th), spec.speed * math.cos(th)
     if two:

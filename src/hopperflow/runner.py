@@ -16,9 +16,9 @@ import numpy as np
 from . import __version__
 from .engine.base import TIMESERIES_COLUMNS, EngineOutput, SimulationError
 from .geometry import box_bounds
-from .io.particles import ParticleSet, read_particles, save_bed, write_lammps_dump, write_vtk
+from .io.particles import ParticleFileError, ParticleSet, read_particles, save_bed, write_lammps_dump, write_vtk
 from .measure import measure_bed
-from .scenario import Scenario
+from .scenario import Scenario, ScenarioError
 from .timestep import choose_timestep
 
 
@@ -149,39 +149,140 @@ def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict) 
     tmp.replace(out_dir / "summary.json")
 
 
+def check_bed(bed: ParticleSet, s: Scenario, source: str = "the bed") -> None:
+    """Refuse a starting bed with a sphere that is not finite or lies outside the hopper (its
+    centre beyond the wall radius r(z), below the pipe exit or above the cylinder): ValueError
+    with the count and the first such row (1-based)."""
+    from .geometry import profile_points
+
+    if len(bed) == 0:
+        raise ParticleFileError(f"{source}: no particles")
+    h = s.hopper
+    x, y, z = bed.positions.T
+    finite = (np.isfinite(bed.positions).all(axis=1) & np.isfinite(bed.velocities).all(axis=1)
+              & np.isfinite(bed.omegas).all(axis=1) & np.isfinite(bed.diameters) & np.isfinite(bed.densities))
+    bad_size = ~finite | ~(bed.diameters > 0) | ~(bed.densities > 0)
+    if bad_size.any():
+        i = int(np.flatnonzero(bad_size)[0])
+        raise ParticleFileError(
+            f"{source}: {int(bad_size.sum())} of {len(bed)} spheres have a non-finite value or a diameter or "
+            f"density <= 0, e.g. row {i + 1}: x, y, z = {tuple(float(v) for v in bed.positions[i])}, "
+            f"diameter {bed.diameters[i]:g} m, density {bed.densities[i]:g} kg/m^3")
+    prof = np.array(profile_points(h))
+    rw = np.interp(z, prof[:, 1], prof[:, 0])
+    tol = 1e-9 * max(h.cylinder_radius, 1.0)
+    out = (np.hypot(x, y) > rw + tol) | (z < h.z_exit - tol) | (z > h.cylinder_height + tol)
+    if out.any():
+        i = int(np.flatnonzero(out)[0])
+        raise ParticleFileError(
+            f"{source}: {int(out.sum())} of {len(bed)} spheres lie outside the hopper (centre beyond the wall, "
+            f"below the pipe exit z = {h.z_exit:g} m or above the cylinder top z = {h.cylinder_height:g} m), "
+            f"e.g. row {i + 1}: x, y, z = {tuple(float(v) for v in bed.positions[i])} m; "
+            "move the bed into the hopper or change the hopper")
+
+
+def load_start_bed(s: Scenario, from_bed: str | Path | ParticleSet) -> ParticleSet:
+    """The starting bed of ``--from``, read and checked by :func:`check_bed`."""
+    if isinstance(from_bed, ParticleSet):
+        bed, src = from_bed, "the bed"
+    else:
+        bed, src = read_particles(from_bed, s.particles.density), str(from_bed)
+    check_bed(bed, s, src)
+    return bed
+
+
+def check_fills(s: Scenario) -> None:
+    """Refuse, before any computation, a scenario that cannot put a sphere in the hopper."""
+    from .engine.native.insertion import lattice_spacing
+    from .psd import diameter_bounds
+
+    if s.protocol.fill_time <= 0:
+        raise ScenarioError(
+            "protocol.fill_time = 0 s leaves no time to insert spheres: give a fill time > 0 s, or start "
+            "from a bed with --from BED")
+    dmax = diameter_bounds(s.particles)[1]
+    sp = lattice_spacing(dmax, s.protocol.insertion_packing)
+    h = s.hopper
+    if h.cylinder_radius - 0.5 * sp <= 0 or h.cylinder_height - 0.5 * dmax < sp:
+        src = "particles.psd" if s.particles.psd is not None else "particles.diameter"
+        raise ScenarioError(
+            f"{src}: the largest sphere (d = {dmax:.3g} m, insertion lattice {sp:.3g} m) does not fit in the "
+            f"upper cylinder (radius {h.cylinder_radius:g} m, height {h.cylinder_height:g} m): nothing could be "
+            "inserted; use smaller spheres (e.g. a smaller particles.psd.gsd or a max_diameter)")
+
+
+STALE = ("error.txt", "summary_failed.json", "flow_rate.png.error.txt")
+
+
 def run_scenario(s: Scenario, out_dir: str | Path, *, from_bed: str | Path | ParticleSet | None = None,
                  progress=None, resume: bool = True) -> RunResult:
-    """Run ``s`` into ``out_dir``; resumes from its checkpoint; a finished run returns at once."""
+    """Run ``s`` into ``out_dir``; resumes from its checkpoint; a finished run returns at once.
+
+    The directory is locked for this process (:class:`hopperflow.rundir.DirLock`); a directory
+    holding another scenario's run is refused (RunDirError) unless ``resume=False`` (``--fresh``),
+    which first removes every file of the old run. Every refusal happens before anything is
+    written. A run that inserts or simulates nothing raises SimulationError."""
+    from . import rundir
+
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    summary_path = out_dir / "summary.json"
-    if resume and summary_path.exists():
-        return RunResult(out_dir, json.loads(summary_path.read_text()))
-    if not resume:
-        for f in ("checkpoint.npz", "summary.json"):
-            (out_dir / f).unlink(missing_ok=True)
     ts_info = choose_timestep(s)  # refuse an unstable step before anything else
     bed = None
     if from_bed is not None:
-        bed = from_bed if isinstance(from_bed, ParticleSet) else read_particles(from_bed, s.particles.density)
-    s.write(out_dir / "scenario.toml")
-    (out_dir / "versions.json").write_text(json.dumps(_versions(s.engine.name), indent=2) + "\n")
-    (out_dir / "timestep.json").write_text(json.dumps(ts_info.to_dict(), indent=2) + "\n")
-    engine = _engine_module(s.engine.name)
-    t0 = time.time()
-    try:
-        out = engine.run(s, out_dir, bed=bed, progress=progress)
-    except SimulationError as err:
-        partial = getattr(err, "partial", None)
-        if partial is not None:
-            summary = summarize(s, partial)
-            summary["stop_reason"] = f"error: {err}"
-            write_outputs(s, out_dir, partial, summary)
-            (out_dir / "summary.json").rename(out_dir / "summary_failed.json")
-        (out_dir / "error.txt").write_text(str(err) + "\n")
-        raise
-    summary = summarize(s, out)
-    summary["elapsed_s"] = time.time() - t0
-    write_outputs(s, out_dir, out, summary)
-    (out_dir / "checkpoint.npz").unlink(missing_ok=True)
-    return RunResult(out_dir, summary)
+        bed = load_start_bed(s, from_bed)
+        ts_info = choose_timestep(s, bed=bed)
+    else:
+        check_fills(s)
+    fp = rundir.fingerprint(s.to_dict(), rundir.bed_digest(bed))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with rundir.DirLock(out_dir):
+        if resume:
+            rundir.check_fingerprint(out_dir, fp)
+            if (out_dir / "summary.json").exists():
+                if rundir.finished(out_dir):
+                    return RunResult(out_dir, json.loads((out_dir / "summary.json").read_text()))
+                (out_dir / "summary.json").unlink()  # damaged: the run is redone
+        else:
+            rundir.clear_run_dir(out_dir)
+        ckpt = out_dir / "checkpoint.npz"
+        if not ckpt.exists():
+            s.write(out_dir / "scenario.toml")
+            rundir.atomic_write_text(out_dir / rundir.FINGERPRINT_FILE, json.dumps(fp, indent=2) + "\n")
+            (out_dir / "versions.json").write_text(json.dumps(_versions(s.engine.name), indent=2) + "\n")
+            (out_dir / "timestep.json").write_text(json.dumps(ts_info.to_dict(), indent=2) + "\n")
+        engine = _engine_module(s.engine.name)
+        t0 = time.time()
+        try:
+            out = engine.run(s, out_dir, bed=bed, progress=progress)
+            _check_happened(out)
+        except SimulationError as err:
+            partial = getattr(err, "partial", None)
+            if partial is not None and len(partial.timeseries.get("time_s", [])):
+                summary = summarize(s, partial)
+                summary["stop_reason"] = f"error: {err}"
+                write_outputs(s, out_dir, partial, summary)
+                (out_dir / "summary.json").replace(out_dir / "summary_failed.json")
+            (out_dir / "error.txt").write_text(str(err) + "\n")
+            raise
+        summary = summarize(s, out)
+        summary["elapsed_s"] = time.time() - t0
+        for f in STALE:
+            (out_dir / f).unlink(missing_ok=True)
+        write_outputs(s, out_dir, out, summary)
+        ckpt.unlink(missing_ok=True)
+        return RunResult(out_dir, summary)
+
+
+def _check_happened(out: EngineOutput) -> None:
+    """A run that put nothing in the hopper or took no step is not a result."""
+    info = out.info
+    if not info.get("particles_inserted"):
+        err = SimulationError(
+            f"nothing was inserted ({info.get('particles_requested')} spheres requested): the spheres do not fit "
+            "in the insertion region or the fill ended before the first wave; check particles.* and "
+            "protocol.fill_time")
+        err.partial = out
+        raise err
+    if not info.get("steps") and not info.get("particle_steps") or not len(out.timeseries.get("time_s", [])):
+        err = SimulationError("nothing was simulated (0 steps): check protocol.run_time and protocol.timestep")
+        err.partial = out
+        raise err

@@ -33,7 +33,8 @@ class ScenarioError(ValueError):
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    # allow_inf_nan=False: inf, nan and overflowing literals (1e400) are refused in every field
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
 
 class Hopper(_Section):
@@ -195,6 +196,13 @@ class Scenario(_Section):
     output: Output = Output()
     engine: Engine = Engine()
 
+    @field_validator("name")
+    @classmethod
+    def _safe_name(cls, v: str) -> str:
+        from .rundir import check_name
+
+        return check_name(v, "name", segments=True)  # it names the default directory runs/<name>
+
     @model_validator(mode="after")
     def _consistent(self) -> "Scenario":
         d = self.particles.diameter
@@ -237,7 +245,10 @@ def _format_validation_error(err: ValidationError, source: str) -> str:
         loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-after"))
         msg = e["msg"].removeprefix("Value error, ")
         value = e.get("input")
-        if e["type"] == "extra_forbidden":
+        if e["type"] == "finite_number":
+            lines.append(f"{source}: {loc} = {value!r}: must be a finite number (inf, nan and numbers "
+                         "beyond ±1.8e308 are refused)")
+        elif e["type"] == "extra_forbidden":
             lines.append(f"{source}: unknown field '{loc}' (value {value!r}); check the spelling")
         elif isinstance(value, dict):
             lines.append(f"{source}: {msg}" if not loc else f"{source}: {loc}: {msg}")

@@ -318,6 +318,14 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
         raise StudyError(
             f"{source}: the study lists no cases: give a non-empty field 'diameter_ratios', "
             "a [[psd]] table or a [[case]] table")
+    from .rundir import check_name
+
+    try:
+        check_name(name, f"{source}: study name")
+        for c in cases:
+            check_name(c.name, f"{_where(source, text, 'case')}: case name")
+    except ValueError as err:
+        raise StudyError(str(err)) from None
     names = [c.name for c in cases]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
@@ -412,12 +420,9 @@ def format_duration(seconds: float) -> str:
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    tmp.replace(path)
+    from .rundir import atomic_write_text
+
+    atomic_write_text(path, text)
 
 
 def _comparable(scenario: dict) -> dict:
@@ -438,7 +443,14 @@ def prepare_study_dir(study: Study, out: Path) -> dict:
     }
     mpath = out / "manifest.json"
     if mpath.exists():
-        old = json.loads(mpath.read_text())
+        try:
+            old = json.loads(mpath.read_text())
+            if not isinstance(old, dict) or not isinstance(old.get("cases"), list):
+                raise ValueError("no list of cases")
+        except (ValueError, UnicodeDecodeError) as err:
+            raise StudyError(f"{mpath} is unreadable ({err}); remove it and rerun the same command to "
+                             "rewrite it (finished cases are kept: each case directory checks its own "
+                             "scenario)") from None
         old_cases = {c["name"]: c for c in old.get("cases", [])}
         new_cases = {c["name"]: c for c in manifest["cases"]}
         if set(old_cases) != set(new_cases):
@@ -470,9 +482,13 @@ def _tomlable(x):
 
 
 def case_status(out: Path, name: str) -> str:
+    """done (summary and time series read back whole), damaged (a summary that does not: a rerun
+    redoes the case), interrupted, failed or pending."""
+    from .rundir import finished
+
     d = out / "cases" / name
     if (d / "summary.json").exists():
-        return "done"
+        return "done" if finished(d) else "damaged"
     if (d / "checkpoint.npz").exists():
         return "interrupted"
     if (d / "error.txt").exists():
@@ -494,6 +510,7 @@ def run_case(scenario_dict: dict, out_dir: str, threads: int | None = None, prog
     returns at once when finished). Returns {"ok": bool, "error": str, "wall_time_s": float,
     "particle_steps_per_s": float}. Importable by worker processes."""
     from .engine.base import SimulationError
+    from .rundir import RunDirError
     from .runner import run_scenario
 
     d = copy.deepcopy(scenario_dict)
@@ -502,8 +519,12 @@ def run_case(scenario_dict: dict, out_dir: str, threads: int | None = None, prog
     s = from_dict(d, out_dir)
     try:
         res = run_scenario(s, Path(out_dir), from_bed=None, progress=progress, resume=True)
-    except (SimulationError, ScenarioError) as err:
+    except (SimulationError, ScenarioError, RunDirError) as err:
         return {"ok": False, "error": str(err)}
+    except OSError as err:
+        from .rundir import os_error_line
+
+        return {"ok": False, "error": os_error_line(err)}
     (Path(out_dir) / "error.txt").unlink(missing_ok=True)
     sm = res.summary
     return {"ok": True, "error": "", "wall_time_s": sm.get("wall_time_s"),
@@ -535,18 +556,60 @@ def _record(c, r: dict, done: list, failed: dict, console, n_done: int) -> int:
     if r["ok"]:
         done.append(c.name)
         return n_done + 1
+    from rich.markup import escape
+
     failed[c.name] = r["error"]
-    console.print(f"[red]case {c.name} failed:[/red] {r['error']}")
+    console.print(f"[red]case {escape(c.name)} failed:[/red] {escape(r['error'])}")
     return n_done
 
 
 def run_study(study: Study, out: str | Path, *, jobs: int = 1, console=None, show_progress: bool = True) -> StudyOutcome:
-    """Run every unfinished case of ``study`` into ``out`` (see the module docstring)."""
+    """Run every unfinished case of ``study`` into ``out`` (see the module docstring); the study
+    directory is locked for this process (a second writer is refused with the holder's PID)."""
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from .rundir import DirLock
 
     out = Path(out)
     console = console or Console(stderr=True)
+    out.mkdir(parents=True, exist_ok=True)
+    with DirLock(out, "study directory"):
+        return _run_study(study, out, jobs, console, show_progress)
+
+
+def _worker_init(parent_pid: int) -> None:
+    """In each worker: leave SIGINT to the parent (it stops the workers), and end when the parent
+    is gone (killed with -9, it cannot stop them): a watchdog thread checks every 0.5 s."""
+    import signal
+    import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch():
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, daemon=True, name="parent-watchdog").start()
+
+
+def _stop_pool(pool) -> None:
+    """Kill a pool's workers now (an interrupted study; the cases resume from their checkpoints)."""
+    procs = list(getattr(pool, "_processes", {}).values())
+    for p in procs:
+        try:
+            p.kill()
+        except Exception:
+            pass
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.join(5)
+
+
+def _run_study(study: Study, out: Path, jobs: int, console, show_progress: bool) -> StudyOutcome:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
     prepare_study_dir(study, out)
     t0 = time.time()
     costs = {}
@@ -598,7 +661,9 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, console=None, sho
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor, as_completed
 
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+            pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"),
+                                       initializer=_worker_init, initargs=(os.getpid(),))
+            try:
                 futs = {pool.submit(run_case, c.scenario, str(out / "cases" / c.name), threads): c for c in todo}
                 running = [c.name for c in todo[:jobs]]
                 progress.update(task, description=f"running {', '.join(running)}")
@@ -612,4 +677,8 @@ def run_study(study: Study, out: str | Path, *, jobs: int = 1, console=None, sho
                     left = [x.name for x in todo if x.name not in done and x.name not in failed]
                     progress.update(task, advance=costs[c.name], cases=f"{n_done}/{len(study.cases)} cases",
                                     description=f"running {', '.join(left[:jobs])}" if left else "done")
+            except BaseException:
+                _stop_pool(pool)
+                raise
+            pool.shutdown(wait=True)
     return StudyOutcome(out, done, failed, skipped, time.time() - t0)

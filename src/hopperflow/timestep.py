@@ -35,6 +35,15 @@ class TimestepInfo:
         return asdict(self)
 
 
+def particle_extremes(s: Scenario, bed=None) -> tuple[float, float, float]:
+    """(smallest diameter m, largest diameter m, lowest density kg/m^3) of the spheres a run
+    holds: those of the starting ``bed`` when one is given, else those ``particles.*`` produce."""
+    if bed is not None and len(bed):
+        return float(bed.diameters.min()), float(bed.diameters.max()), float(bed.densities.min())
+    dmin, dmax = diameter_bounds(s.particles)
+    return dmin, dmax, s.particles.density
+
+
 def effective_normal_modulus(s: Scenario, wall: bool) -> float:
     """E* (Pa) such that the elastic normal force is (4/3) E* √R* δ^{3/2}, for either law."""
     m = s.material
@@ -49,14 +58,16 @@ def effective_normal_modulus(s: Scenario, wall: bool) -> float:
     return mat.effective_modulus(m.youngs_modulus, m.poisson_ratio, m.youngs_modulus, m.poisson_ratio)
 
 
-def choose_timestep(s: Scenario) -> TimestepInfo:
-    dmin, _ = diameter_bounds(s.particles)
+def choose_timestep(s: Scenario, bed=None) -> TimestepInfo:
+    """The step for ``s``; with a starting ``bed`` (``--from``) its own smallest diameter and
+    lowest density set T_R and t_c, not ``particles.*``."""
+    dmin, rho = particle_extremes(s, bed)[::2]
     rmin = 0.5 * dmin
-    m = mat.sphere_mass(dmin, s.particles.density)
+    m = mat.sphere_mass(dmin, rho)
     h = s.hopper
     drop = h.cylinder_height - h.z_exit
     v = max(1.0, math.sqrt(2.0 * mat.GRAVITY * drop))
-    tr = mat.rayleigh_time(rmin, s.particles.density, s.material.youngs_modulus, s.material.poisson_ratio)
+    tr = mat.rayleigh_time(rmin, rho, s.material.youngs_modulus, s.material.poisson_ratio)
     tc_pp = mat.hertz_contact_time(0.5 * m, 0.5 * rmin, effective_normal_modulus(s, False), v)
     tc_pw = mat.hertz_contact_time(m, rmin, effective_normal_modulus(s, True), v)
     tc = min(tc_pp, tc_pw)

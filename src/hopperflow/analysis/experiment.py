@@ -56,6 +56,8 @@ def convert_flow(mean: float, std: float, unit: str) -> tuple[float, float]:
     m = _TIME_UNIT.match(u)
     if m:
         mass = float(m.group(1)) * (1e-3 if m.group(2) == "g" else 1.0)
+        if not (math.isfinite(mass) and mass > 0):
+            raise ValueError(f"unit {unit!r}: the mass of a flow time must be > 0 (e.g. s/50g)")
         if mean <= 0:
             raise ValueError(f"a flow time must be > 0 s, got {mean:g}")
         q = mass / mean

@@ -29,16 +29,28 @@ class AnalysisError(ValueError):
     """A directory that cannot be analysed: the message names the file and what is missing."""
 
 
+class NoDataError(AnalysisError):
+    """A run whose time series has no rows: "no data" (never a regime such as clogged)."""
+
+
+REDO = "rerun the same run or study command to redo it"
+
+
 def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
     """timeseries.csv → {column: array}; raises AnalysisError naming the file and column."""
     path = Path(path)
     if not path.is_file():
         raise AnalysisError(f"{path}: no such file")
+    from ..rundir import timeseries_problem
+
     with path.open() as fh:
         header = fh.readline().strip().split(",")
     for col in ("time_s", "discharged_mass_kg", "particles_in_hopper"):
         if col not in header:
             raise AnalysisError(f"{path}, line 1: missing column '{col}'")
+    problem = timeseries_problem(path)
+    if problem:
+        raise AnalysisError(f"{problem}; {REDO}")
     data = np.genfromtxt(path, delimiter=",", skip_header=1, ndmin=2)
     if data.size == 0:
         data = np.zeros((0, len(header)))
@@ -60,8 +72,15 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
     run_dir = Path(run_dir)
     if not is_run_dir(run_dir):
         raise AnalysisError(f"{run_dir}: not a finished run (needs summary.json and timeseries.csv)")
-    summary = json.loads((run_dir / "summary.json").read_text())
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text())
+        if not isinstance(summary, dict):
+            raise ValueError("not a JSON object")
+    except (ValueError, UnicodeDecodeError) as err:
+        raise AnalysisError(f"{run_dir / 'summary.json'} is unreadable ({err}); {REDO}") from None
     ts = read_timeseries(run_dir / "timeseries.csv")
+    if not len(ts["time_s"]):
+        raise NoDataError(f"{run_dir / 'timeseries.csv'}: no data (a header and no rows); {REDO}")
     scen = {}
     if (run_dir / "scenario.toml").is_file():
         scen = tomllib.loads((run_dir / "scenario.toml").read_text())
@@ -141,7 +160,14 @@ class StudyAnalysis:
         self.study_dir = Path(study_dir)
         if not is_study_dir(self.study_dir):
             raise AnalysisError(f"{self.study_dir}: not a study directory (no manifest.json)")
-        self.manifest = json.loads((self.study_dir / "manifest.json").read_text())
+        mpath = self.study_dir / "manifest.json"
+        try:
+            self.manifest = json.loads(mpath.read_text())
+            if not isinstance(self.manifest, dict) or not isinstance(self.manifest.get("cases"), list):
+                raise ValueError("no list of cases")
+        except (ValueError, UnicodeDecodeError) as err:
+            raise AnalysisError(f"{mpath} is unreadable ({err}); remove it and rerun the study command to "
+                                "rewrite it (finished cases are kept)") from None
         self.measured = measured if measured is not None else self.manifest.get("measured")
         self.g, self.k, self.a = g, k, a
         self.criterion, self.threshold, self.confidence = criterion, threshold, confidence
@@ -155,7 +181,12 @@ class StudyAnalysis:
                     "psd_label": case.get("psd_label"), "seed": case.get("seed"),
                     "psd_mean_diameter_raw_m": case.get("psd_mean_diameter_raw_m")}
             if is_run_dir(run_dir):
-                r.cases.append(analyze_run(run_dir, meta))
+                try:  # one damaged case must not stop the analysis of the others
+                    r.cases.append(analyze_run(run_dir, meta))
+                except NoDataError as err:
+                    r.missing.append({"label": case["name"], "status": f"no data: {err}"})
+                except AnalysisError as err:
+                    r.missing.append({"label": case["name"], "status": f"unreadable: {err}"})
             else:
                 status = "failed" if (run_dir / "error.txt").exists() else (
                     "interrupted" if (run_dir / "checkpoint.npz").exists() else "not started")

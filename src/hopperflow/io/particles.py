@@ -69,12 +69,31 @@ def save_bed(path: str | Path, p: ParticleSet, **meta) -> None:
     tmp.replace(path)
 
 
+BED_ARRAYS = ("positions", "diameters", "densities", "velocities", "omegas")
+
+
 def load_bed(path: str | Path) -> ParticleSet:
-    with np.load(path, allow_pickle=False) as z:
-        extra = {k[6:]: z[k] for k in z.files if k.startswith("extra_")}
-        p = ParticleSet(z["positions"], z["diameters"], z["densities"], z["velocities"], z["omegas"])
-        p.extra = extra
-        return p
+    """A bed written by :func:`save_bed`; ParticleFileError names the file and what is wrong."""
+    import zipfile
+
+    path = Path(path)
+    if not zipfile.is_zipfile(path):
+        raise ParticleFileError(
+            f"{path}: not an .npz archive (an empty, truncated or other kind of file); a bed .npz is "
+            "written by hopperflow run (bed.npz) or numpy.savez with arrays " + ", ".join(BED_ARRAYS))
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in BED_ARRAYS if k not in z.files]
+            if missing:
+                raise ParticleFileError(f"{path}: not a hopperflow bed: missing array(s) {', '.join(missing)}")
+            extra = {k[6:]: z[k] for k in z.files if k.startswith("extra_")}
+            p = ParticleSet(z["positions"], z["diameters"], z["densities"], z["velocities"], z["omegas"])
+            p.extra = extra
+            return p
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as err:
+        if isinstance(err, ParticleFileError):
+            raise
+        raise ParticleFileError(f"{path}: damaged .npz archive ({type(err).__name__}: {err})") from None
 
 
 # --------------------------------------------------------------------------- CSV
@@ -159,6 +178,10 @@ def read_lammps_data(path: str | Path) -> ParticleSet:
             continue
         if section == "Atoms":
             f = line.split()
+            if len(f) not in (7, 10):  # id type diameter density x y z [ix iy iz]
+                raise ParticleFileError(
+                    f"{path}, line {lineno}: {len(f)} columns; atom style sphere has 7 "
+                    "('id type diameter density x y z') or 10 (with image flags ix iy iz)")
             try:
                 atoms[int(f[0])] = [float(f[2]), float(f[3]), float(f[4]), float(f[5]), float(f[6])]
             except (IndexError, ValueError):

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import json
 import time as _time
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from ... import __version__
 from ...io.particles import ParticleSet
+from ...rundir import CorruptFileError, Interrupted, interrupted, polling
 from ...measure import TimeSeries
 from ...scenario import Scenario
 from ..base import EngineOutput, SimulationError
@@ -40,7 +42,7 @@ class _Run:
         self.s = s
         self.out_dir = out_dir
         self.progress = progress or _NullProgress()
-        self.sim = Simulation(s, threads=s.engine.threads or None)
+        self.sim = Simulation(s, threads=s.engine.threads or None, bed=bed)
         self.rng = np.random.default_rng(s.protocol.seed)
         self.fill_ts = TimeSeries()
         self.ts = TimeSeries()
@@ -89,6 +91,15 @@ class _Run:
         path = self.out_dir / CHECKPOINT
         if not path.exists():
             return False
+        try:
+            return self._resume(path)
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as err:
+            if isinstance(err, OSError) and not isinstance(err, zipfile.BadZipFile) and err.errno is not None:
+                raise
+            raise CorruptFileError(
+                f"{path} is damaged ({type(err).__name__}: {err}); rerun with --fresh to start the run over") from None
+
+    def _resume(self, path: Path) -> bool:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             if meta["fingerprint"] != self.fingerprint:
@@ -210,9 +221,11 @@ class _Run:
                 if (thr is not None and (self.sim.inserted_count >= self.requested or self.no_room)
                         and sim.n and sim.kinetic_energy() / sim.n < thr):
                     break
-                if _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
+                if interrupted() or _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
                     self.save_checkpoint()
                     last_ckpt = _time.perf_counter()
+                    if interrupted():
+                        raise Interrupted()
             # release: the clock restarts at the opening
             self.bed = sim.bed_with_history()
             sim.wallset.set_cap(False)
@@ -240,9 +253,11 @@ class _Run:
             if s.protocol.clog_time is not None and sim.time - self.last_discharge_time >= s.protocol.clog_time:
                 self.stop_reason = "no_flow"
                 break
-            if _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
+            if interrupted() or _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
                 self.save_checkpoint()
                 last_ckpt = _time.perf_counter()
+                if interrupted():
+                    raise Interrupted()
         if not self.stop_reason:
             self.stop_reason = "run_time"
         return self.output()
@@ -268,7 +283,8 @@ def run(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     out_dir.mkdir(parents=True, exist_ok=True)
     r = _Run(scenario, out_dir, bed, progress)
     try:
-        return r.run()
+        with polling():
+            return r.run()
     except SimulationError as err:
         err.partial = r.output()  # what was measured before the failure
         raise

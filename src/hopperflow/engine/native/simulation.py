@@ -15,20 +15,20 @@ import numpy as np
 from ... import materials as mat
 from ...geometry import box_bounds, build_walls, profile_points
 from ...io.particles import ParticleSet
-from ...psd import diameter_bounds
 from ...scenario import Scenario
-from ...timestep import choose_timestep
+from ...timestep import choose_timestep, particle_extremes
 from ..base import SimulationError
 from . import kernels as K
 
 SKIN_FRACTION = 0.2  # neighbour skin / largest diameter
 
 
-def law_constants(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Packed (particle–particle, particle–wall) law parameters for the kernels."""
+def law_constants(s: Scenario, bed: ParticleSet | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Packed (particle–particle, particle–wall) law parameters for the kernels (the reference
+    mass from the smallest sphere of ``bed`` when a run starts from one)."""
     m, c = s.material, s.contact
-    dmin, _ = diameter_bounds(s.particles)
-    ref_mass = mat.sphere_mass(dmin, s.particles.density)
+    dmin, _, rho = particle_extremes(s, bed)
+    ref_mass = mat.sphere_mass(dmin, rho)
     common = dict(reference_mass=ref_mass, kn=c.kn, kt=c.kt, gamma_n=c.gamma_n, gamma_t=c.gamma_t,
                   tangential_damping=c.tangential_damping)
     pp = mat.law_parameters(c.law, m.youngs_modulus, m.poisson_ratio, m.restitution, m.friction, **common)
@@ -45,18 +45,20 @@ class Simulation:
     """State arrays (see kernels module docstring for shapes and units) and the stepping loop."""
 
     def __init__(self, scenario: Scenario, threads: int | None = None, *, walls: np.ndarray | None = None,
-                 gravity: np.ndarray | None = None):
+                 gravity: np.ndarray | None = None, bed: ParticleSet | None = None):
         """``walls`` (n, N_WALL_COLS) replaces the hopper's walls and ``gravity`` (3,) m/s² the
-        default (0, 0, −9.81): used by the physics tests (inclined planes, closed boxes)."""
+        default (0, 0, −9.81): used by the physics tests (inclined planes, closed boxes).
+        ``bed``: the starting bed of a run (``--from``): its diameters and count, not
+        ``particles.*``, size the time step and the neighbour cells."""
         self.scenario = scenario
         if threads:
             numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
         self.nchunk = numba.get_num_threads()
-        self.ts = choose_timestep(scenario)
+        self.ts = choose_timestep(scenario, bed=bed)
         self.dt = self.ts.dt
         self.g = mat.GRAVITY
         self.gvec = np.array([0.0, 0.0, -self.g]) if gravity is None else np.asarray(gravity, float)
-        self.pp, self.pw = law_constants(scenario)
+        self.pp, self.pw = law_constants(scenario, bed)
         self.wallset = build_walls(scenario.hopper)
         if walls is not None:
             self.wallset.elements = np.ascontiguousarray(walls, dtype=float)
@@ -65,13 +67,14 @@ class Simulation:
         box = box_bounds(scenario.hopper)
         self.box_lo = np.ascontiguousarray(box[:, 0])
         self.box_hi = np.ascontiguousarray(box[:, 1])
-        _, dmax = diameter_bounds(scenario.particles)
+        _, dmax, _ = particle_extremes(scenario, bed)
+        count = len(bed) if bed is not None else scenario.particles.count
         self.skin = SKIN_FRACTION * dmax
         cell = dmax + self.skin
         # no more than ~4 cells per requested particle: a huge, nearly empty grid costs more
         # to sweep than the extra candidate pairs of a coarser one
         box_volume = float(np.prod(self.box_hi - self.box_lo))
-        cell = max(cell, (box_volume / (4.0 * scenario.particles.count + 1000.0)) ** (1.0 / 3.0))
+        cell = max(cell, (box_volume / (4.0 * count + 1000.0)) ** (1.0 / 3.0))
         self.dims = np.maximum(1, np.floor((self.box_hi - self.box_lo) / cell)).astype(np.int64)
         # cubic cells at least `cell` wide in every direction
         self.inv_cell = float(np.min(self.dims / (self.box_hi - self.box_lo)))
@@ -210,7 +213,7 @@ class Simulation:
             raise SimulationError(
                 f"{lost} particle(s) left the domain box through its sides or top at t = "
                 f"{self.time:.4g} s: the walls did not hold them (time step too large or overlaps "
-                f"too deep); try protocol.timestep = 'auto' or a smaller protocol.steps_per_contact"
+                f"too deep); try protocol.timestep = 'auto' or a larger protocol.steps_per_contact (a smaller step)"
             )
 
     # ------------------------------------------------------------------ measurements
