@@ -51,7 +51,8 @@ def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
     problem = timeseries_problem(path)
     if problem:
         raise AnalysisError(f"{problem}; {REDO}")
-    data = np.genfromtxt(path, delimiter=",", skip_header=1, ndmin=2)
+    has_rows = any(ln.strip() for ln in path.read_text().splitlines()[1:])
+    data = np.genfromtxt(path, delimiter=",", skip_header=1, ndmin=2) if has_rows else np.zeros((0, 0))
     if data.size == 0:
         data = np.zeros((0, len(header)))
     return {c: data[:, i].astype(float) for i, c in enumerate(header)}
