@@ -12,8 +12,8 @@ import numpy as np
 
 from ... import __version__
 from ...io.particles import ParticleSet
-from ...rundir import CorruptFileError, Interrupted, interrupted, polling
 from ...measure import TimeSeries
+from ...rundir import CorruptFileError, Interrupted, interrupted, polling
 from ...scenario import Scenario
 from ..base import EngineOutput, SimulationError
 from .insertion import insertion_slab, lattice_spacing, make_wave
