@@ -36,9 +36,12 @@ def hf(*args, cwd=None, timeout=300, module="hopperflow.cli"):
                           capture_output=True, text=True, timeout=timeout)
 
 
-def hf_bg(*args, cwd=None, module="hopperflow.cli"):
+def hf_bg(*args, cwd=None, module="hopperflow.cli", pipes=True):
+    """A command in the background; ``pipes=False`` when its children might outlive it (they would
+    hold the pipes open)."""
+    out = subprocess.PIPE if pipes else subprocess.DEVNULL
     return subprocess.Popen([sys.executable, "-m", module, *map(str, args)], cwd=cwd, env=ENV,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=out, stderr=out, text=True)
 
 
 def wait_for(path: Path, proc=None, timeout=120.0) -> None:
@@ -46,7 +49,7 @@ def wait_for(path: Path, proc=None, timeout=120.0) -> None:
     while not path.exists():
         if proc is not None and proc.poll() is not None:
             raise AssertionError(f"process ended (rc {proc.returncode}) before {path} appeared: "
-                                 f"{proc.stderr.read()}")
+                                 f"{proc.stderr.read() if proc.stderr else ''}")
         if time.time() - t0 > timeout:
             raise AssertionError(f"{path} did not appear in {timeout} s")
         time.sleep(0.05)
@@ -311,7 +314,8 @@ def test_item09_study_workers_die_with_parent(tmp_path):
     f.write_text(STUDY.format(name="w", ratios="[5, 7]", extra="").replace(
         '"protocol.fill_time" = 0.4', '"protocol.fill_time" = 30.0, "output.checkpoint_interval" = 0.05'))
     out = tmp_path / "w"
-    p = hf_bg("study", f, "--out", out, "--jobs", "2", "--no-progress", module="hopperflow.cli_study")
+    p = hf_bg("study", f, "--out", out, "--jobs", "2", "--no-progress", module="hopperflow.cli_study",
+              pipes=False)
     workers = []
     try:
         for c in ("Dd5", "Dd7"):
@@ -319,7 +323,7 @@ def test_item09_study_workers_die_with_parent(tmp_path):
         workers = _children(p.pid)
         assert len(workers) == 2
         p.kill()  # kill -9: the parent cannot stop its workers
-        p.communicate()
+        p.wait()
         t0 = time.time()
         while time.time() - t0 < 15 and any(_alive(w) for w in workers):
             time.sleep(0.2)

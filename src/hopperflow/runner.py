@@ -256,7 +256,8 @@ def run_scenario(s: Scenario, out_dir: str | Path, *, from_bed: str | Path | Par
             _check_happened(out)
         except SimulationError as err:
             partial = getattr(err, "partial", None)
-            if partial is not None and len(partial.timeseries.get("time_s", [])):
+            if partial is not None and (len(partial.timeseries.get("time_s", []))
+                                        or len(partial.fill_timeseries.get("time_s", []))):
                 summary = summarize(s, partial)
                 summary["stop_reason"] = f"error: {err}"
                 write_outputs(s, out_dir, partial, summary)
