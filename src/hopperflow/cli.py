@@ -134,7 +134,7 @@ def collide(
     wall_youngs_modulus: Optional[float] = typer.Option(None, "--wall-youngs-modulus", help="Pa"),
     wall_poisson_ratio: Optional[float] = typer.Option(None, "--wall-poisson-ratio"),
     rigid_wall: bool = typer.Option(False, "--rigid-wall", help="infinitely stiff wall"),
-    timestep: Optional[float] = typer.Option(None, "--timestep", help="s (default: contact time / 400)"),
+    timestep: Optional[float] = typer.Option(None, "--timestep", help="s (default: contact time / 400; allowed t_c/1e5 to the stable t_c/10)"),
     kn: Optional[float] = typer.Option(None, "--kn", help="hertz_history normal stiffness (Pa)"),
     kt: Optional[float] = typer.Option(None, "--kt", help="hertz_history tangential stiffness (Pa)"),
     gamma_n: Optional[float] = typer.Option(None, "--gamma-n", help="hertz_history normal damping (1/(m s))"),
