@@ -118,6 +118,7 @@ def test_item01_different_scenario_refused_and_fresh_replaces(finished, tmp_path
     assert snapshot(d) == before
 
 
+@pytest.mark.slow
 def test_item02_second_writer_refused_with_holder_pid(tmp_path):
     d = tmp_path / "L"
     p = hf_bg("run", "quick", "--out", d, "-q", *sets(LONG, **{"protocol.fill_time": 30.0}))
