@@ -107,7 +107,7 @@ class DirLock:
         self.what = what
         self._fd: int | None = None
 
-    def acquire(self) -> "DirLock":
+    def acquire(self) -> DirLock:
         import fcntl
 
         path = self.directory / LOCK_FILE
