@@ -366,10 +366,16 @@ class StudyProgress:
 def holder_pid(run_dir: str | Path) -> int | None:
     """The id of the live process that holds ``run_dir``, or None.
 
-    The one place that decides "running": until the run-directory lock (issue 10) is merged,
-    the holder is the ``pid`` in ``progress.json`` of a run still marked running, when that
-    process is alive on this host. Switch this function to the lock file when it exists.
+    The one place that decides "running": the holder of the run directory's OS lock
+    (:func:`hopperflow.rundir.lock_holder`); for a directory written on another host (a shared
+    file system, where the lock says nothing) the ``pid`` in ``progress.json`` of a run still
+    marked running.
     """
+    from .rundir import lock_holder
+
+    held = lock_holder(Path(run_dir))
+    if held is not None:
+        return held
     p = Path(run_dir) / PROGRESS_FILE
     try:
         st = json.loads(p.read_text())
@@ -380,7 +386,7 @@ def holder_pid(run_dir: str | Path) -> int | None:
         return None
     if st.get("host") not in (None, socket.gethostname()):
         return pid  # another machine: trust the file
-    return pid if _alive(pid) else None
+    return None  # this host: the lock is free, so its writer is gone
 
 
 def _alive(pid: int) -> bool:

@@ -35,26 +35,32 @@ def wall_material(s: Scenario) -> tuple[float, float, float, float]:
     )
 
 
-def reference_impacts(s: Scenario) -> dict:
+def reference_impacts(s: Scenario, bed=None) -> dict:
     """The reference impacts the hertz_history damping is calibrated for: speed (m/s), sphere
-    diameter (m), and (m*, R*) of the particle–particle and particle–wall contacts (kg, m)."""
+    diameter (m), and (m*, R*) of the particle–particle and particle–wall contacts (kg, m).
+    With a starting ``bed`` (``--from``) the reference sphere has the bed's number-mean diameter
+    and mean density instead of what ``particles.*`` would produce."""
     from ..timestep import reference_speed
 
-    d = number_mean_diameter(s.particles)
-    m = mat.sphere_mass(d, s.particles.density)
+    if bed is not None and len(bed):
+        d, rho = float(bed.diameters.mean()), float(bed.densities.mean())
+    else:
+        d, rho = number_mean_diameter(s.particles), s.particles.density
+    m = mat.sphere_mass(d, rho)
     r = 0.5 * d
     return {"speed_m_s": reference_speed(s), "diameter_m": d,
             "particle_particle": (0.5 * m, 0.5 * r), "particle_wall": (m, r)}
 
 
-def scenario_law_parameters(s: Scenario) -> tuple[mat.LawParameters, mat.LawParameters]:
-    """(particle–particle, particle–wall) constants of the scenario (:func:`materials.law_parameters`)."""
+def scenario_law_parameters(s: Scenario, bed=None) -> tuple[mat.LawParameters, mat.LawParameters]:
+    """(particle–particle, particle–wall) constants of the scenario (:func:`materials.law_parameters`);
+    ``bed``: the starting bed of a ``--from`` run (:func:`reference_impacts`)."""
     m, c = s.material, s.contact
     Ew, nuw, ew, muw = wall_material(s)
     pp_extra: dict = {}
     pw_extra: dict = {}
     if c.law == "hertz_history":
-        ref = reference_impacts(s)
+        ref = reference_impacts(s, bed)
         common = dict(kn=c.kn, kt=c.kt, gamma_n=c.gamma_n, gamma_t=c.gamma_t,
                       tangential_damping=c.tangential_damping, impact_speed=ref["speed_m_s"])
         pp_extra = dict(common, m_eff=ref["particle_particle"][0], r_eff=ref["particle_particle"][1])
