@@ -56,7 +56,7 @@ def _linear_law(kn=2.0e4, gamma_n=40.0) -> ContactLaw:
         parameters=lambda pair, reference_mass=1.0, contact=None: dict(kn=kn, gamma_n=gamma_n, mu=pair.friction),
         pack=lambda p: np.array([7.0, p["kn"], p["gamma_n"], 0.0, 0.0, 0.0, 0.0, p["mu"]]),
         reference=_linear_reference,
-        effective_modulus=lambda p: p["kn"],  # only the order of magnitude matters for dt
+        effective_modulus=lambda pair, contact=None: kn,  # only the order of magnitude matters for dt
         scalar=numba.njit(inline="always", error_model="numpy", fastmath=True)(_linear_force),
     )
 

@@ -42,10 +42,10 @@ class RunOutput:
 
 
 def _hooks():
-    from .analysis.regime import classify_run
+    from .analysis.regime import classify_discharge
     from .plotting import plot_flow_rate
 
-    return classify_run, plot_flow_rate
+    return classify_discharge, plot_flow_rate
 
 
 def run_scenario(s: Scenario, out_dir: str | Path, **kw):

@@ -48,7 +48,8 @@ def run(
     deck_only: bool = typer.Option(False, "--deck-only", help="lammps: write the input deck and a batch "
                                    "script, do not run"),
     threads: Optional[int] = typer.Option(None, "--threads", help="CPU threads (default: all cores)"),
-    fresh: bool = typer.Option(False, "--fresh", help="ignore a checkpoint or finished run in --out"),
+    fresh: bool = typer.Option(False, "--fresh", help="start over: remove every file of a previous run in "
+                               "--out (its checkpoint, or a finished run of another scenario)"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
 ) -> None:
     """Fill the hopper, open the outlet and measure the discharge; writes a run directory."""
@@ -63,15 +64,11 @@ def run(
         overrides.append(f"engine.threads={threads}")
     try:
         s = load_scenario(scenario, overrides)
+        from .runner import load_start_bed
         from .timestep import choose_timestep
 
-        choose_timestep(s)
-        if from_bed is not None:
-            from .io.particles import read_particles
-
-            bed = read_particles(from_bed, s.particles.density)
-        else:
-            bed = None
+        bed = load_start_bed(s, from_bed) if from_bed is not None else None
+        choose_timestep(s, bed=bed)
     except (ScenarioError, ValueError) as err:
         _fail(str(err))
     out_dir = out or Path("runs") / s.name
@@ -86,14 +83,21 @@ def run(
     from .engine.base import SimulationError
     from .progress import RunProgress
     from .api import run_scenario
+    from .rundir import RunDirError, interrupt_guard, os_error_line
 
     try:
-        with RunProgress(s.name, disable=quiet) as prog:
+        with interrupt_guard(), RunProgress(s.name, disable=quiet, out_dir=out_dir, run_time=s.protocol.run_time) as prog:
             res = run_scenario(s, out_dir, from_bed=bed, progress=prog, resume=not fresh)
     except SimulationError as err:
         _fail(f"the run stopped: {err}\n(what was measured before is kept in {out_dir})", code=1)
+    except RunDirError as err:
+        _fail(str(err), code=err.code)
+    except (ScenarioError, ValueError) as err:
+        _fail(str(err))
+    except OSError as err:
+        _fail(os_error_line(err), code=1)
     except KeyboardInterrupt:
-        _fail(f"interrupted; rerun the same command to resume from {out_dir}/checkpoint.npz", code=130)
+        _fail(f"interrupted; rerun the same command to resume (from {out_dir / 'checkpoint.npz'})", code=130)
     sm = res.summary
     q = sm.get("steady_flow_rate_kg_s")
     typer.echo(
@@ -131,7 +135,7 @@ def collide(
     wall_youngs_modulus: Optional[float] = typer.Option(None, "--wall-youngs-modulus", help="Pa"),
     wall_poisson_ratio: Optional[float] = typer.Option(None, "--wall-poisson-ratio"),
     rigid_wall: bool = typer.Option(False, "--rigid-wall", help="infinitely stiff wall"),
-    timestep: Optional[float] = typer.Option(None, "--timestep", help="s (default: contact time / 400)"),
+    timestep: Optional[float] = typer.Option(None, "--timestep", help="s (default: contact time / 400; allowed t_c/1e5 to the stable t_c/10)"),
     kn: Optional[float] = typer.Option(None, "--kn", help="hertz_history normal stiffness (Pa)"),
     kt: Optional[float] = typer.Option(None, "--kt", help="hertz_history tangential stiffness (Pa)"),
     gamma_n: Optional[float] = typer.Option(None, "--gamma-n", help="hertz_history normal damping (1/(m s))"),
@@ -154,6 +158,8 @@ def collide(
         _fail("--rigid-wall excludes --wall-youngs-modulus / --wall-poisson-ratio")
     if law.value != "hertz_history" and any(v is not None for v in (kn, kt, gamma_n, gamma_t)):
         _fail("--kn/--kt/--gamma-n/--gamma-t apply to --law hertz_history only")
+    if history is not None and not history.parent.is_dir():
+        _fail(f"--history {history}: the directory {history.parent} does not exist")
     spec = CollisionSpec(target.value, law.value, radius, density, youngs_modulus, poisson_ratio, restitution,
                          friction, speed, angle, spin, wall_youngs_modulus, wall_poisson_ratio, rigid_wall,
                          timestep, kn, kt, gamma_n, gamma_t)
@@ -165,13 +171,19 @@ def collide(
     if history is not None:
         import numpy as np
 
-        np.savetxt(history, np.column_stack([hist[k] for k in hist]), delimiter=",",
-                   header=",".join(hist), comments="")
+        try:
+            np.savetxt(history, np.column_stack([hist[k] for k in hist]), delimiter=",",
+                       header=",".join(hist), comments="")
+        except OSError as err:
+            from .rundir import os_error_line
+
+            _fail(os_error_line(err), code=1)
     typer.echo(json.dumps(res, indent=2))
 
 
-from . import cli_study  # noqa: E402  (a broken study command must fail loudly, not vanish)
+from . import cli_study, cli_tools  # noqa: E402  (plain imports: a broken command fails loudly)
 
+cli_tools.register(app)  # status, movie, init
 cli_study.register(app)
 
 

@@ -72,6 +72,19 @@ class CollisionSpec:
             checks.append(("wall-poisson-ratio", -1.0 < self.wall_poisson_ratio < 0.5, "in (-1, 0.5)"))
         if self.timestep is not None:
             checks.append(("timestep", self.timestep > 0, "> 0 s"))
+        for name in ("kn", "kt", "gamma-n", "gamma-t"):
+            v = getattr(self, name.replace("-", "_"))
+            if v is not None:
+                stiff = name in ("kn", "kt")  # kt = 0: the Coulomb rescale divides by kt
+                checks.append((name, v > 0 if stiff else v >= 0, "> 0 Pa" if stiff else ">= 0"))
+        for name in ("radius", "density", "youngs-modulus", "poisson-ratio", "restitution", "friction", "speed",
+                     "spin", "wall-youngs-modulus", "wall-poisson-ratio", "timestep", "kn", "kt", "gamma-n",
+                     "gamma-t"):
+            v = getattr(self, name.replace("-", "_"))
+            if v is not None and not math.isfinite(v):
+                raise ValueError(f"--{name} = {v!r} is not a finite number")
+        if not math.isfinite(self.angle_deg):
+            raise ValueError(f"--angle = {self.angle_deg!r} is not a finite number")
         for name, ok, allowed in checks:
             if not ok:
                 value = {"angle": self.angle_deg}.get(name, getattr(self, name.replace("-", "_"), None))
@@ -185,18 +198,28 @@ def simulate_collision(spec: CollisionSpec) -> dict:
     else:
         E2 = spec.wall_youngs_modulus if spec.wall_youngs_modulus is not None else spec.youngs_modulus
         nu2 = spec.wall_poisson_ratio if spec.wall_poisson_ratio is not None else spec.poisson_ratio
-    law = get_law(spec.law)  # the registry entry: parameters, packing, E*, kernel
-    pair = mat.MaterialPair(spec.youngs_modulus, spec.poisson_ratio, spec.restitution, spec.friction, E2, nu2)
-    contact = SimpleNamespace(kn=spec.kn, kt=spec.kt, gamma_n=spec.gamma_n, gamma_t=spec.gamma_t,
-                              tangential_damping=True)
-    lp = law.parameters(pair, m, contact)
-    packed = law.pack(lp)
     m_eff = 0.5 * m if two else m
     r_eff = 0.5 * R if two else R
     v_rel_n = spec.speed * math.cos(math.radians(spec.angle_deg)) * (2.0 if two else 1.0)
-    e_star = law.effective_modulus(lp)
+    # the registry entry: parameters, packing, E*, kernel. hertz_history: γ_n calibrated at this
+    # impact (m*, R*, relative normal speed), so the rebound restitution of a head-on impact is the
+    # input e (materials.hertz_history_gamma_n)
+    law = get_law(spec.law)
+    pair = mat.MaterialPair(spec.youngs_modulus, spec.poisson_ratio, spec.restitution, spec.friction, E2, nu2)
+    contact = SimpleNamespace(kn=spec.kn, kt=spec.kt, gamma_n=spec.gamma_n, gamma_t=spec.gamma_t,
+                              tangential_damping=True)
+    lp = law.parameters(pair, dict(m_eff=m_eff, r_eff=r_eff, impact_speed=v_rel_n), contact)
+    packed = law.pack(lp)
+    e_star = law.effective_modulus(pair, contact)
     tc = mat.hertz_contact_time(m_eff, r_eff, e_star, v_rel_n)
     dt = spec.timestep if spec.timestep is not None else tc / 400.0
+    # the scenario's rule (timestep.py): stable up to t_c / 10; below t_c / 1e5 the run would
+    # take more than ~5e6 steps (and the history as much memory) for nothing
+    if spec.timestep is not None and not (tc / 1e5 <= dt <= tc / 10.0):
+        raise ValueError(
+            f"--timestep = {dt:g} s is out of range for this impact (Hertz contact time {tc:.3g} s): "
+            f"allowed {tc / 1e5:.3g} to {tc / 10:.3g} s (the stable limit t_c/10); the default is "
+            f"t_c/400 = {tc / 400:.3g} s")
     th = math.radians(spec.angle_deg)
     vt, vn = spec.speed * math.sin(th), spec.speed * math.cos(th)
     if two:
@@ -248,6 +271,7 @@ def simulate_collision(spec: CollisionSpec) -> dict:
         "incident_normal_velocity_m_s": vn,
         "incident_tangential_velocity_m_s": vt,
         "separated": bool(steps < nmax),
+        "gamma_n": lp.gamma_n if spec.law == "hertz_history" else None,
         "history": {"time_s": rec[:, 0], "overlap_m": rec[:, 1], "normal_force_N": rec[:, 2],
                     "tangential_force_N": rec[:, 3]},
     }

@@ -17,9 +17,9 @@ from .geometry import box_bounds
 from .io.files import json_safe, write_json
 from .io.files import read_timeseries as _read_timeseries
 from .io.files import write_timeseries as _write_timeseries
-from .io.particles import ParticleSet, read_particles, save_bed, write_lammps_dump, write_vtk
+from .io.particles import ParticleFileError, ParticleSet, read_particles, save_bed, write_lammps_dump
 from .measure import measure_bed
-from .scenario import Scenario
+from .scenario import Scenario, ScenarioError
 from .timestep import choose_timestep
 
 
@@ -32,11 +32,11 @@ class RunResult:
 
 def _layer_above():
     """The regime classifier and the flow-rate figure of the analysis/plotting layer, used only
-    when a caller passes none (the Python API and the CLI pass them explicitly)."""
-    from .analysis.regime import classify_run
+    when a caller passes none (the Python API, the CLI and the studies pass them explicitly)."""
+    from .analysis.regime import classify_discharge
     from .plotting import plot_flow_rate
 
-    return classify_run, plot_flow_rate
+    return classify_discharge, plot_flow_rate
 
 
 def _engine_module(name: str):
@@ -71,16 +71,18 @@ _json_safe = json_safe  # the one sanitiser (hopperflow.io.files)
 
 def summarize(s: Scenario, out: EngineOutput, classify=None) -> dict:
     """summary.json content from an engine's output (engine-independent). ``classify`` is the
-    regime classifier of the layer above (``classify_run(time, discharged, in_hopper, *,
-    sample_interval, clog_window)`` → an object with ``regime`` and ``to_dict()``)."""
-    classify_run = classify if classify is not None else _layer_above()[0]
+    regime classifier of the layer above (``classify_discharge(timeseries, *, sample_interval,
+    clog_time)`` → an object with ``regime`` and ``to_dict()``)."""
+    from .contact.calibration import effective_restitution
+
+    classify_discharge = classify if classify is not None else _layer_above()[0]
 
     ts = out.timeseries
     bed = measure_bed(out.bed, s.hopper)
     d_mean = float(np.mean(out.bed.diameters)) if len(out.bed) else s.particles.diameter
     D = s.hopper.outlet_diameter
-    regime = classify_run(ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"],
-                          sample_interval=s.output.sample_interval, clog_window=s.protocol.clog_time)
+    # the same call, with the same parameters, as ``hopperflow analyze`` (analysis/runs.py)
+    regime = classify_discharge(ts, sample_interval=s.output.sample_interval, clog_time=s.protocol.clog_time)
     info = out.info
     el = info.get("wall_time_s", 0.0)
     phi = bed.packing_fraction
@@ -109,6 +111,9 @@ def summarize(s: Scenario, out: EngineOutput, classify=None) -> dict:
         "n_layers": bed.bed_height_m / d_mean,
         "pi_h": bed.bed_height_m / D,
         "pi_p": phi * bed.bed_height_m / D if phi == phi else None,
+        # the normal restitution both contact kinds have at the reference impact speed (hertz_history:
+        # from the calibrated or explicit γ_n; contact/calibration.py)
+        "effective_restitution": effective_restitution(s),
         "engine_info": info,
     }
     return _json_safe(summary)
@@ -128,51 +133,182 @@ def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict, 
         write_lammps_dump(out_dir / "particles_final.dump", out.final, box, time=fin_t,
                           timestep=int(out.info.get("steps", 0)))
     if s.output.vtk:
-        write_vtk(out_dir / "bed.vtk", out.bed)
-        write_vtk(out_dir / "particles_final.vtk", out.final)
+        from .io.vtk import write_particles_vtu
+
+        write_particles_vtu(out_dir / "bed.vtu", out.bed)
+        write_particles_vtu(out_dir / "particles_final.vtu", out.final)
+    if s.output.movie:
+        _movie(out_dir)
     try:
         plot_flow_rate = figure if figure is not None else _layer_above()[1]
         plot_flow_rate(out.timeseries, out_dir / "flow_rate.png", summary=summary, title=s.name)
     except Exception as err:  # a figure must never lose a finished run
         (out_dir / "flow_rate.png.error.txt").write_text(f"could not draw flow_rate.png: {err}\n")
+    _walls(s, out_dir)
     write_json(out_dir / "summary.json", summary)
+
+
+def _walls(s: Scenario, out_dir: Path) -> None:
+    """walls.stl: the hopper's wall surface, for ParaView / OVITO (hopperflow.io.vtk)."""
+    from .io.vtk import write_walls
+
+    try:
+        write_walls(out_dir / "walls.stl", s.hopper)
+    except Exception as err:  # a viewer aid must never lose a run
+        (out_dir / "walls.stl.error.txt").write_text(f"could not write walls.stl: {err}\n")
+
+
+def _movie(out_dir: Path) -> None:
+    """output.movie: movie.gif of the discharge from the snapshots (hopperflow.movie)."""
+    from .movie import MovieError, make_movie
+
+    try:
+        make_movie(out_dir)
+    except (MovieError, Exception) as err:  # a figure must never lose a finished run
+        (out_dir / "movie.gif.error.txt").write_text(f"could not make movie.gif: {err}\n")
+
+
+def check_bed(bed: ParticleSet, s: Scenario, source: str = "the bed") -> None:
+    """Refuse a starting bed with a sphere that is not finite or lies outside the hopper (its
+    centre beyond the wall radius r(z), below the pipe exit or above the cylinder): ValueError
+    with the count and the first such row (1-based)."""
+    from .geometry import profile_points
+
+    if len(bed) == 0:
+        raise ParticleFileError(f"{source}: no particles")
+    h = s.hopper
+    x, y, z = bed.positions.T
+    finite = (np.isfinite(bed.positions).all(axis=1) & np.isfinite(bed.velocities).all(axis=1)
+              & np.isfinite(bed.omegas).all(axis=1) & np.isfinite(bed.diameters) & np.isfinite(bed.densities))
+    bad_size = ~finite | ~(bed.diameters > 0) | ~(bed.densities > 0)
+    if bad_size.any():
+        i = int(np.flatnonzero(bad_size)[0])
+        raise ParticleFileError(
+            f"{source}: {int(bad_size.sum())} of {len(bed)} spheres have a non-finite value or a diameter or "
+            f"density <= 0, e.g. row {i + 1}: x, y, z = {tuple(float(v) for v in bed.positions[i])}, "
+            f"diameter {bed.diameters[i]:g} m, density {bed.densities[i]:g} kg/m^3")
+    prof = np.array(profile_points(h))
+    rw = np.interp(z, prof[:, 1], prof[:, 0])
+    tol = 1e-9 * max(h.cylinder_radius, 1.0)
+    out = (np.hypot(x, y) > rw + tol) | (z < h.z_exit - tol) | (z > h.cylinder_height + tol)
+    if out.any():
+        i = int(np.flatnonzero(out)[0])
+        raise ParticleFileError(
+            f"{source}: {int(out.sum())} of {len(bed)} spheres lie outside the hopper (centre beyond the wall, "
+            f"below the pipe exit z = {h.z_exit:g} m or above the cylinder top z = {h.cylinder_height:g} m), "
+            f"e.g. row {i + 1}: x, y, z = {tuple(float(v) for v in bed.positions[i])} m; "
+            "move the bed into the hopper or change the hopper")
+
+
+def load_start_bed(s: Scenario, from_bed: str | Path | ParticleSet) -> ParticleSet:
+    """The starting bed of ``--from``, read and checked by :func:`check_bed`."""
+    if isinstance(from_bed, ParticleSet):
+        bed, src = from_bed, "the bed"
+    else:
+        bed, src = read_particles(from_bed, s.particles.density), str(from_bed)
+    check_bed(bed, s, src)
+    return bed
+
+
+def check_fills(s: Scenario) -> None:
+    """Refuse, before any computation, a scenario that cannot put a sphere in the hopper."""
+    from .engine.native.insertion import lattice_spacing
+    from .psd import diameter_bounds
+
+    if s.protocol.fill_time <= 0:
+        raise ScenarioError(
+            "protocol.fill_time = 0 s leaves no time to insert spheres: give a fill time > 0 s, or start "
+            "from a bed with --from BED")
+    dmax = diameter_bounds(s.particles)[1]
+    sp = lattice_spacing(dmax, s.protocol.insertion_packing)
+    h = s.hopper
+    if h.cylinder_radius - 0.5 * sp <= 0 or h.cylinder_height - 0.5 * dmax < sp:
+        src = "particles.psd" if s.particles.psd is not None else "particles.diameter"
+        raise ScenarioError(
+            f"{src}: the largest sphere (d = {dmax:.3g} m, insertion lattice {sp:.3g} m) does not fit in the "
+            f"upper cylinder (radius {h.cylinder_radius:g} m, height {h.cylinder_height:g} m): nothing could be "
+            "inserted; use smaller spheres (e.g. a smaller particles.psd.gsd or a max_diameter)")
+
+
+STALE = ("error.txt", "summary_failed.json", "flow_rate.png.error.txt")
 
 
 def run_scenario(s: Scenario, out_dir: str | Path, *, from_bed: str | Path | ParticleSet | None = None,
                  progress=None, resume: bool = True, classify=None, figure=None) -> RunResult:
     """Run ``s`` into ``out_dir``; resumes from its checkpoint; a finished run returns at once.
-    ``classify`` and ``figure``: the regime classifier and flow-rate figure (see
-    :func:`summarize`, :func:`write_outputs`)."""
+    ``classify`` and ``figure``: the regime classifier and flow-rate figure of the layer above
+    (see :func:`summarize`, :func:`write_outputs`).
+
+    The directory is locked for this process (:class:`hopperflow.rundir.DirLock`); a directory
+    holding another scenario's run is refused (RunDirError) unless ``resume=False`` (``--fresh``),
+    which first removes every file of the old run. Every refusal happens before anything is
+    written. A run that inserts or simulates nothing raises SimulationError."""
+    from . import rundir
+
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    summary_path = out_dir / "summary.json"
-    if resume and summary_path.exists():
-        return RunResult(out_dir, json.loads(summary_path.read_text()))
-    if not resume:
-        for f in ("checkpoint.npz", "summary.json"):
-            (out_dir / f).unlink(missing_ok=True)
     ts_info = choose_timestep(s)  # refuse an unstable step before anything else
     bed = None
     if from_bed is not None:
-        bed = from_bed if isinstance(from_bed, ParticleSet) else read_particles(from_bed, s.particles.density)
-    s.write(out_dir / "scenario.toml")
-    (out_dir / "versions.json").write_text(json.dumps(_versions(s.engine.name), indent=2) + "\n")
-    (out_dir / "timestep.json").write_text(json.dumps(ts_info.to_dict(), indent=2) + "\n")
-    engine = _engine_module(s.engine.name)
-    t0 = time.time()
-    try:
-        out = engine.run(s, out_dir, bed=bed, progress=progress)
-    except SimulationError as err:
-        partial = getattr(err, "partial", None)
-        if partial is not None:
-            summary = summarize(s, partial, classify)
-            summary["stop_reason"] = f"error: {err}"
-            write_outputs(s, out_dir, partial, summary, figure)
-            (out_dir / "summary.json").rename(out_dir / "summary_failed.json")
-        (out_dir / "error.txt").write_text(str(err) + "\n")
-        raise
-    summary = summarize(s, out, classify)
-    summary["elapsed_s"] = time.time() - t0
-    write_outputs(s, out_dir, out, summary, figure)
-    (out_dir / "checkpoint.npz").unlink(missing_ok=True)
-    return RunResult(out_dir, summary, out)
+        bed = load_start_bed(s, from_bed)
+        ts_info = choose_timestep(s, bed=bed)
+    else:
+        check_fills(s)
+    fp = rundir.fingerprint(s.to_dict(), rundir.bed_digest(bed))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with rundir.DirLock(out_dir):
+        if resume:
+            rundir.check_fingerprint(out_dir, fp)
+            if (out_dir / "summary.json").exists():
+                if rundir.finished(out_dir):
+                    return RunResult(out_dir, json.loads((out_dir / "summary.json").read_text()))
+                (out_dir / "summary.json").unlink()  # damaged: the run is redone
+        else:
+            rundir.clear_run_dir(out_dir)
+        ckpt = out_dir / "checkpoint.npz"
+        if not ckpt.exists():
+            s.write(out_dir / "scenario.toml")
+            rundir.atomic_write_text(out_dir / rundir.FINGERPRINT_FILE, json.dumps(fp, indent=2) + "\n")
+            (out_dir / "versions.json").write_text(json.dumps(_versions(s.engine.name), indent=2) + "\n")
+            (out_dir / "timestep.json").write_text(json.dumps(ts_info.to_dict(), indent=2) + "\n")
+        _walls(s, out_dir)
+        engine = _engine_module(s.engine.name)
+        t0 = time.time()
+        from .progress import track_run  # progress.json for `hopperflow status`
+
+        try:
+            with track_run(progress, out_dir, s) as prog:
+                out = engine.run(s, out_dir, bed=bed, progress=prog)
+                _check_happened(out)
+        except SimulationError as err:
+            partial = getattr(err, "partial", None)
+            if partial is not None and (len(partial.timeseries.get("time_s", []))
+                                        or len(partial.fill_timeseries.get("time_s", []))):
+                summary = summarize(s, partial, classify)
+                summary["stop_reason"] = f"error: {err}"
+                write_outputs(s, out_dir, partial, summary, figure)
+                (out_dir / "summary.json").replace(out_dir / "summary_failed.json")
+            (out_dir / "error.txt").write_text(str(err) + "\n")
+            raise
+        summary = summarize(s, out, classify)
+        summary["elapsed_s"] = time.time() - t0
+        for f in STALE:
+            (out_dir / f).unlink(missing_ok=True)
+        write_outputs(s, out_dir, out, summary, figure)
+        ckpt.unlink(missing_ok=True)
+        return RunResult(out_dir, summary, out)
+
+
+def _check_happened(out: EngineOutput) -> None:
+    """A run that put nothing in the hopper or took no step is not a result."""
+    info = out.info
+    if not info.get("particles_inserted"):
+        err = SimulationError(
+            f"nothing was inserted ({info.get('particles_requested')} spheres requested): the spheres do not fit "
+            "in the insertion region or the fill ended before the first wave; check particles.* and "
+            "protocol.fill_time")
+        err.partial = out
+        raise err
+    if not info.get("steps") and not info.get("particle_steps") or not len(out.timeseries.get("time_s", [])):
+        err = SimulationError("nothing was simulated (0 steps): check protocol.run_time and protocol.timestep")
+        err.partial = out
+        raise err

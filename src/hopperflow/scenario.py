@@ -33,7 +33,8 @@ class ScenarioError(ValueError):
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    # allow_inf_nan=False: inf, nan and overflowing literals (1e400) are refused in every field
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
 
 class Hopper(_Section):
@@ -151,6 +152,11 @@ class Material(_Section):
         return MaterialPair(self.youngs_modulus, self.poisson_ratio, ew, muw, Ew, nuw)
 
 
+KT_RANGE = ("allowed range: kt > 0 Pa (omit it for the derived 4G/(2 - nu)); kt = 0 is refused because "
+            "gran/hertz/history divides by kt in its Coulomb rescale, so a sliding contact would have no "
+            "defined tangential history (LAMMPS: 0/0)")
+
+
 class Contact(_Section):
     """Force law (SPEC §3).
 
@@ -162,7 +168,7 @@ class Contact(_Section):
 
     law: str = Field("hertz_mindlin", description="a registered law (hopperflow.contact.registry)")
     kn: float | None = Field(None, gt=0, description="hertz_history normal stiffness, Pa")
-    kt: float | None = Field(None, ge=0, description="hertz_history tangential stiffness, Pa")
+    kt: float | None = Field(None, description="hertz_history tangential stiffness, Pa (> 0)")
     gamma_n: float | None = Field(None, ge=0, description="hertz_history normal damping, 1/(m s)")
     gamma_t: float | None = Field(None, ge=0, description="hertz_history tangential damping, 1/(m s)")
     tangential_damping: bool = Field(True, description="LAMMPS dampflag")
@@ -174,6 +180,16 @@ class Contact(_Section):
 
         if v not in LAWS:
             raise ValueError(f"expected one of {', '.join(repr(n) for n in LAWS)}")
+        return v
+
+    @field_validator("kt")
+    @classmethod
+    def _kt_positive(cls, v):
+        # gran/hertz/history (LAMMPS and ours) rescales the stored tangential displacement at the
+        # Coulomb limit by dividing by kt: with kt = 0 a sliding contact has no defined history
+        # (LAMMPS: 0/0), so kt = 0 is refused rather than given a tangential force of 0
+        if v is not None and not v > 0:
+            raise ValueError(KT_RANGE)
         return v
 
 
@@ -209,6 +225,8 @@ class Output(_Section):
     checkpoint_interval: float = Field(60.0, gt=0, description="wall-clock seconds between checkpoints")
     vtk: bool = True
     lammps_dump: bool = True
+    movie: bool = Field(False, description="make movie.gif of the discharge from the snapshots at the end "
+                        "(needs snapshot_interval)")
 
 
 class Engine(_Section):
@@ -236,6 +254,13 @@ class Scenario(_Section):
     protocol: Protocol = Protocol()
     output: Output = Output()
     engine: Engine = Engine()
+
+    @field_validator("name")
+    @classmethod
+    def _safe_name(cls, v: str) -> str:
+        from .rundir import check_name
+
+        return check_name(v, "name", segments=True)  # it names the default directory runs/<name>
 
     @model_validator(mode="after")
     def _consistent(self) -> "Scenario":
@@ -279,7 +304,10 @@ def _format_validation_error(err: ValidationError, source: str) -> str:
         loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-after"))
         msg = e["msg"].removeprefix("Value error, ")
         value = e.get("input")
-        if e["type"] == "extra_forbidden":
+        if e["type"] == "finite_number":
+            lines.append(f"{source}: {loc} = {value!r}: must be a finite number (inf, nan and numbers "
+                         "beyond ±1.8e308 are refused)")
+        elif e["type"] == "extra_forbidden":
             lines.append(f"{source}: unknown field '{loc}' (value {value!r}); check the spelling")
         elif isinstance(value, dict):
             lines.append(f"{source}: {msg}" if not loc else f"{source}: {loc}: {msg}")

@@ -22,7 +22,7 @@ from ..io.files import write_json as _write_json
 from .beverloo import FITS, G_PAPER, FitError, fit_beverloo
 from .criterion import bed_height_criterion, bed_numbers
 from .experiment import compare_powders, dimensionless_flow_rate, read_measured_flow
-from .regime import classify_run
+from .regime import classify_discharge
 
 TS_COLUMNS = ("time_s", "discharged_mass_kg", "flow_rate_kg_s", "particles_in_hopper")
 
@@ -31,9 +31,16 @@ class AnalysisError(ValueError):
     """A directory that cannot be analysed: the message names the file and what is missing."""
 
 
+class NoDataError(AnalysisError):
+    """A run whose time series has no rows: "no data" (never a regime such as clogged)."""
+
+
+REDO = "rerun the same run or study command to redo it"
+
+
 def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
     """timeseries.csv → {column: array}; raises AnalysisError naming the file and column."""
-    return _read_timeseries(path, error=AnalysisError)
+    return _read_timeseries(path, error=AnalysisError, advice=REDO)
 
 
 def is_run_dir(path: Path) -> bool:
@@ -51,8 +58,15 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
     run_dir = Path(run_dir)
     if not is_run_dir(run_dir):
         raise AnalysisError(f"{run_dir}: not a finished run (needs summary.json and timeseries.csv)")
-    summary = json.loads((run_dir / "summary.json").read_text())
+    try:
+        summary = json.loads((run_dir / "summary.json").read_text())
+        if not isinstance(summary, dict):
+            raise ValueError("not a JSON object")
+    except (ValueError, UnicodeDecodeError) as err:
+        raise AnalysisError(f"{run_dir / 'summary.json'} is unreadable ({err}); {REDO}") from None
     ts = read_timeseries(run_dir / "timeseries.csv")
+    if not len(ts["time_s"]):
+        raise NoDataError(f"{run_dir / 'timeseries.csv'}: no data (a header and no rows); {REDO}")
     scen = {}
     if (run_dir / "scenario.toml").is_file():
         scen = tomllib.loads((run_dir / "scenario.toml").read_text())
@@ -60,11 +74,9 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
     if dt is None:
         t = ts["time_s"]
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-    clog_time = scen.get("protocol", {}).get("clog_time")
-    if clog_time and "clog_window" not in regime_kwargs:  # the engine stops after clog_time without flow
-        regime_kwargs["clog_window"] = min(float(clog_time), max(5 * dt, 0.01 * float(ts["time_s"][-1]) if len(ts["time_s"]) else 0.0))
-    reg = classify_run(ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"],
-                       sample_interval=dt, **regime_kwargs)
+    # the same call, with the same parameters, as the runner's summary.json (runner.summarize)
+    reg = classify_discharge(ts, sample_interval=dt, clog_time=scen.get("protocol", {}).get("clog_time"),
+                             **regime_kwargs)
     meta = dict(meta or {})
     D = summary.get("outlet_diameter_m") or scen.get("hopper", {}).get("outlet_diameter")
     d = summary.get("particle_diameter_m") or scen.get("particles", {}).get("diameter")
@@ -99,6 +111,10 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
         "psd_mean_diameter_raw_m": meta.get("psd_mean_diameter_raw_m"),
         **reg.to_dict(),
     }
+    if summary.get("regime") is not None and summary["regime"] != reg.regime:
+        # a summary written by another version or with other parameters: say so, never hide it
+        rec["summary_regime"] = summary["regime"]
+        rec["summary_regime_parameters"] = summary.get("regime_parameters")
     rec["flow_rate_kg_s"] = reg.flow_rate_kg_s
     rec["q_star"] = (float(dimensionless_flow_rate(rec["flow_rate_kg_s"], rec["bulk_density_kg_m3"], D))
                      if rec["flow_rate_kg_s"] is not None and rec["bulk_density_kg_m3"] else None)
@@ -132,11 +148,26 @@ class StudyAnalysis:
         self.study_dir = Path(study_dir)
         if not is_study_dir(self.study_dir):
             raise AnalysisError(f"{self.study_dir}: not a study directory (no manifest.json)")
-        self.manifest = json.loads((self.study_dir / "manifest.json").read_text())
+        mpath = self.study_dir / "manifest.json"
+        try:
+            self.manifest = json.loads(mpath.read_text())
+            if not isinstance(self.manifest, dict) or not isinstance(self.manifest.get("cases"), list):
+                raise ValueError("no list of cases")
+        except (ValueError, UnicodeDecodeError) as err:
+            raise AnalysisError(f"{mpath} is unreadable ({err}); remove it and rerun the study command to "
+                                "rewrite it (finished cases are kept)") from None
         self.measured = measured if measured is not None else self.manifest.get("measured")
         self.g, self.k, self.a = g, k, a
         self.criterion, self.threshold, self.confidence = criterion, threshold, confidence
         self.results = StudyResults()
+
+    @property
+    def options(self) -> dict:
+        """The options of this analysis, as written into analysis.json (``StudyAnalysis(dir,
+        **options)`` repeats it)."""
+        return {"measured": None if self.measured is None else str(self.measured), "g": self.g, "k": self.k,
+                "a": self.a, "criterion": self.criterion, "threshold": self.threshold,
+                "confidence": self.confidence}
 
     def run(self) -> "StudyAnalysis":
         r = self.results
@@ -146,7 +177,12 @@ class StudyAnalysis:
                     "psd_label": case.get("psd_label"), "seed": case.get("seed"),
                     "psd_mean_diameter_raw_m": case.get("psd_mean_diameter_raw_m")}
             if is_run_dir(run_dir):
-                r.cases.append(analyze_run(run_dir, meta))
+                try:  # one damaged case must not stop the analysis of the others
+                    r.cases.append(analyze_run(run_dir, meta))
+                except NoDataError as err:
+                    r.missing.append({"label": case["name"], "status": f"no data: {err}"})
+                except AnalysisError as err:
+                    r.missing.append({"label": case["name"], "status": f"unreadable: {err}"})
             else:
                 status = "failed" if (run_dir / "error.txt").exists() else (
                     "interrupted" if (run_dir / "checkpoint.npz").exists() else "not started")
@@ -189,11 +225,19 @@ def write_json(path: Path, obj) -> None:
 _json_safe = json_safe  # the one sanitiser (hopperflow.io.files)
 
 
+def finished_cases(study_dir: Path, manifest: dict) -> list[str]:
+    """Names of the study's cases whose run directory is finished, in manifest order."""
+    return [c["name"] for c in manifest["cases"] if is_run_dir(study_dir / "cases" / c["name"])]
+
+
 def analyze(path: str | Path, **kwargs) -> dict:
-    """Analyse a run or a study directory, write ``analysis.json`` into it, return its content."""
+    """Analyse a run or a study directory, write ``analysis.json`` into it, return its content.
+    A study's analysis.json records its ``options`` (measured, g, k, a, criterion, threshold,
+    confidence); ``hopperflow report`` reads it rather than overwrite it (report.py)."""
     path = Path(path)
     if is_study_dir(path):
-        out = {"kind": "study", **StudyAnalysis(path, **kwargs).run().results.to_dict()}
+        an = StudyAnalysis(path, **kwargs).run()
+        out = {"kind": "study", "options": an.options, **an.results.to_dict()}
     elif is_run_dir(path):
         out = {"kind": "run", "cases": [analyze_run(path)]}
     else:

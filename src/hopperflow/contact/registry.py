@@ -2,14 +2,16 @@
 
 A :class:`ContactLaw` holds everything the rest of hopperflow needs to know about a law:
 
-- ``parameters(pair, reference_mass, contact)``: its constants for one interaction, from the
+- ``parameters(pair, reference, contact)``: its constants for one interaction, from the
   material pair (:class:`hopperflow.materials.MaterialPair`; "wall value, else particle value"
-  is already resolved there) and the scenario's ``contact`` section;
+  is already resolved there), the reference impact of that contact kind (m_eff, r_eff,
+  impact_speed: what hertz_history calibrates its damping at) and the scenario's ``contact``
+  section;
 - ``pack(params)``: the float vector the kernels read, ``[kernel id, p1, …, p6, μ]``;
 - ``reference(params, …)``: its NumPy twin (vectorised, for the tests);
 - ``lammps(scenario)``: its LAMMPS commands (:mod:`hopperflow.engine.lammps.laws`);
-- ``effective_modulus(params)``: E* (Pa) with the elastic normal force (4/3) E* √R* δ^{3/2}
-  (or its equivalent), for the time step (:mod:`hopperflow.timestep`);
+- ``effective_modulus(pair, contact)``: E* (Pa) with the elastic normal force (4/3) E* √R* δ^{3/2}
+  (or its equivalent), for the time step (:mod:`hopperflow.timestep`) and ``collide``;
 - ``scalar``: the law's portable scalar force function with the signature of
   :func:`hopperflow.contact.laws._contact_force`, or None for the built-in laws (which share the
   compiled dispatcher ``contact_force`` and its cached kernels). A law with its own ``scalar``
@@ -78,13 +80,17 @@ def get_law(name: str) -> ContactLaw:
 
 
 def _builtin_parameters(name: str):
-    def parameters(pair: mat.MaterialPair, reference_mass: float = 1.0, contact=None) -> mat.LawParameters:
+    def parameters(pair: mat.MaterialPair, reference=None, contact=None) -> mat.LawParameters:
+        """``reference``: the reference impact of this contact kind, {"m_eff" kg, "r_eff" m,
+        "impact_speed" m/s} (hertz_history calibrates γ_n at it; see contact/calibration.py)."""
         extra = {}
         if contact is not None:
             extra = dict(kn=contact.kn, kt=contact.kt, gamma_n=contact.gamma_n, gamma_t=contact.gamma_t,
                          tangential_damping=contact.tangential_damping)
+        if name == "hertz_history" and reference is not None:
+            extra.update(m_eff=reference["m_eff"], r_eff=reference["r_eff"], impact_speed=reference["impact_speed"])
         return mat.law_parameters(name, pair.E, pair.nu, pair.restitution, pair.friction, E2=pair.E2,
-                                  nu2=pair.nu2, reference_mass=reference_mass, **extra)
+                                  nu2=pair.nu2, **extra)
     return parameters
 
 
@@ -94,6 +100,13 @@ def _builtin_reference(name: str):
                  e_star=params.e_star, g_star=params.g_star, beta=params.beta, mu=params.mu)
         return reference_contact_force(name, d, n, delta, r_eff, m_eff, vrel, hist, dt)
     return reference
+
+
+def _hertz_history_modulus(pair: mat.MaterialPair, contact=None) -> float:
+    """0.75 k_n: gran/hertz/history uses the same k_n at walls (explicit or from E, ν)."""
+    kn = contact.kn if contact is not None and contact.kn is not None else \
+        mat.hertz_history_stiffness(pair.E, pair.nu)[0]
+    return 0.75 * kn
 
 
 def _lammps_commands(s: "Scenario"):
@@ -106,41 +119,43 @@ register_law(ContactLaw(
     "hertz_mindlin", _laws.LAW_HERTZ_MINDLIN,
     "Hertz normal force, Mindlin no-slip tangential stiffness, damping from the restitution",
     _builtin_parameters("hertz_mindlin"), mat.LawParameters.pack, _builtin_reference("hertz_mindlin"),
-    lambda p: p.e_star, _lammps_commands,
+    lambda pair, contact=None: mat.effective_modulus(pair.E, pair.nu, pair.E2, pair.nu2), _lammps_commands,
 ))
 register_law(ContactLaw(
     "hertz_history", _laws.LAW_HERTZ_HISTORY,
     "LAMMPS gran/hertz/history: a = sqrt(δR*), F_n = a(k_n δ − m*γ_n v_n), F_t = −a(k_t s + m*γ_t v_t)",
     _builtin_parameters("hertz_history"), mat.LawParameters.pack, _builtin_reference("hertz_history"),
-    lambda p: 0.75 * p.kn,  # gran/hertz/history uses the same kn at walls
+    _hertz_history_modulus,
     _lammps_commands,
 ))
 
 # --------------------------------------------------------------------------- from a scenario
 
 
-def reference_mass(s: "Scenario") -> float:
-    """Sphere mass (kg) the hertz_history damping is derived for: the smallest sphere, as
-    LAMMPS's in.granregion.funnel does (``min_mass``)."""
-    from ..psd import diameter_bounds
+def reference_impacts(s: "Scenario", bed=None) -> dict[str, dict]:
+    """The reference impact of each contact kind, {"particle_particle": {...}, "particle_wall":
+    {...}} with m_eff (kg), r_eff (m) and impact_speed (m/s)
+    (:func:`hopperflow.contact.calibration.reference_impacts`)."""
+    from .calibration import reference_impacts as _ref
 
-    dmin, _ = diameter_bounds(s.particles)
-    return mat.sphere_mass(dmin, s.particles.density)
+    r = _ref(s, bed)
+    return {k: dict(m_eff=r[k][0], r_eff=r[k][1], impact_speed=r["speed_m_s"])
+            for k in ("particle_particle", "particle_wall")}
 
 
-def scenario_law_parameters(s: "Scenario"):
+def scenario_law_parameters(s: "Scenario", bed=None):
     """(particle–particle, particle–wall) constants of the scenario's law: the one derivation
-    every engine uses."""
+    every engine uses (``bed``: the starting bed of a ``--from`` run)."""
     law = get_law(s.contact.law)
-    mref = reference_mass(s)
+    ref = reference_impacts(s, bed)
     m = s.material
-    pp = law.parameters(m.particle_pair(), mref, s.contact)
-    pw = law.parameters(m.wall_pair(), mref, s.contact)
+    pp = law.parameters(m.particle_pair(), ref["particle_particle"], s.contact)
+    pw = law.parameters(m.wall_pair(), ref["particle_wall"], s.contact)
     return pp, pw
 
 
-def law_constants(s: "Scenario") -> tuple[np.ndarray, np.ndarray]:
+def law_constants(s: "Scenario", bed=None) -> tuple[np.ndarray, np.ndarray]:
     """Packed (particle–particle, particle–wall) constants for the kernels."""
     law = get_law(s.contact.law)
-    pp, pw = scenario_law_parameters(s)
+    pp, pw = scenario_law_parameters(s, bed)
     return law.pack(pp), law.pack(pw)

@@ -57,9 +57,32 @@ def write_json(path: str | Path, obj, *, fsync: bool = False) -> None:
 REQUIRED_TIMESERIES = ("time_s", "discharged_mass_kg", "particles_in_hopper")
 
 
-def read_timeseries(path: str | Path, *, required=REQUIRED_TIMESERIES, error=ValueError) -> dict[str, np.ndarray]:
+def timeseries_problem(path: Path) -> str | None:
+    """None when every row of a time-series CSV has the header's number of numeric fields."""
+    try:
+        text = Path(path).read_text()
+    except (OSError, UnicodeDecodeError) as err:
+        return f"{path}: {getattr(err, 'strerror', None) or err}"
+    lines = text.split("\n")
+    if not text.endswith("\n"):
+        return f"{path} is truncated (line {len(lines)} is cut off)"
+    header = lines[0].split(",")
+    for i, ln in enumerate(lines[1:-1], start=2):
+        parts = ln.split(",")
+        if len(parts) != len(header):
+            return f"{path}, line {i}: {len(parts)} fields, the header has {len(header)} (the file is damaged)"
+        try:
+            [float(x) for x in parts]
+        except ValueError:
+            return f"{path}, line {i}: a field is not a number (the file is damaged)"
+    return None
+
+
+def read_timeseries(path: str | Path, *, required=REQUIRED_TIMESERIES, error=ValueError,
+                    advice: str = "") -> dict[str, np.ndarray]:
     """timeseries.csv (or fill_timeseries.csv) → {column: array} for every column of its header;
-    ``error`` (a ValueError subclass) names the file and the missing column."""
+    ``error`` (a ValueError subclass) names the file and the missing column, or the damaged line
+    (:func:`timeseries_problem`; ``advice`` is appended to that message)."""
     path = Path(path)
     if not path.is_file():
         raise error(f"{path}: no such file")
@@ -68,7 +91,11 @@ def read_timeseries(path: str | Path, *, required=REQUIRED_TIMESERIES, error=Val
     for col in required:
         if col not in header:
             raise error(f"{path}, line 1: missing column '{col}'")
-    data = np.genfromtxt(path, delimiter=",", skip_header=1, ndmin=2)
+    problem = timeseries_problem(path)
+    if problem:
+        raise error(f"{problem}; {advice}" if advice else problem)
+    has_rows = any(ln.strip() for ln in path.read_text().splitlines()[1:])
+    data = np.genfromtxt(path, delimiter=",", skip_header=1, ndmin=2) if has_rows else np.zeros((0, 0))
     if data.size == 0:
         data = np.zeros((0, len(header)))
     return {c: data[:, i].astype(float) for i, c in enumerate(header)}

@@ -1,7 +1,9 @@
 """Our two contact laws as LAMMPS commands, with the same constants as the native engine.
 
 hertz_history → ``pair_style gran/hertz/history kn kt γn γt μ dampflag`` and
-``fix wall/gran/region hertz/history …`` (constants from :func:`hopperflow.materials.law_parameters`).
+``fix wall/gran/region hertz/history …`` (constants from
+:func:`hopperflow.contact.calibration.scenario_law_parameters`, the native engine's: γ_n of the
+pair and of the wall each calibrated to the input restitution at the reference impact).
 LAMMPS computes, per contact, with a = sqrt(δ R*):
     F_n = a (k_n δ − m* γ_n v_n),   F_t = −a (k_t s + m* γ_t v_t),  |F_t| ≤ μ|F_n| —
 exactly :func:`hopperflow.contact.laws.contact_force` (law 0).
@@ -40,7 +42,8 @@ import math
 from dataclasses import dataclass
 
 from ... import materials as mat
-from ...contact.registry import reference_mass, scenario_law_parameters  # noqa: F401  (re-exported)
+from ...contact.calibration import wall_material  # noqa: F401  (re-exported)
+from ...contact.registry import scenario_law_parameters as _scenario_law_parameters
 from ...scenario import Scenario
 
 
@@ -59,9 +62,12 @@ class LawCommands:
     xt_wall: float | None = None
 
 
-def wall_material(s: Scenario) -> tuple[float, float, float, float]:
-    """(E_wall, ν_wall, e_wall, μ_wall) with the particle's values where the scenario leaves None."""
-    return s.material.wall_values()
+def scenario_law_parameters(s: Scenario) -> tuple[mat.LawParameters, mat.LawParameters]:
+    """(particle–particle, particle–wall) constants: the native engine's, the law's registry
+    entry (:func:`hopperflow.contact.registry.scenario_law_parameters`; hertz_history: γ_n
+    calibrated per contact kind so that a head-on impact at the reference speed rebounds with the
+    input e)."""
+    return _scenario_law_parameters(s)
 
 
 def mindlin_xt(p: mat.LawParameters) -> float:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import time as _time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ from ...io.particles import ParticleSet
 from ...measure import TimeSeries
 from ...measurements import sample_native
 from ...protocol import phases
+from ...rundir import CorruptFileError, Interrupted, interrupted, polling
 from ...scenario import Scenario
 from ..base import EngineOutput, SimulationError
 from .insertion import insertion_slab, lattice_spacing, make_wave
@@ -43,7 +45,7 @@ class _Run:
         self.s = s
         self.out_dir = out_dir
         self.progress = progress or _NullProgress()
-        self.sim = Simulation(s, threads=s.engine.threads or None)
+        self.sim = Simulation(s, threads=s.engine.threads or None, bed=bed)
         self.rng = np.random.default_rng(s.protocol.seed)
         self.fill_ts = TimeSeries()
         self.ts = TimeSeries()
@@ -59,6 +61,7 @@ class _Run:
         self.fingerprint = _fingerprint(s, bed)
         self.given_bed = bed
         self.fill_duration = s.protocol.fill_time
+        self.last_snapshot = -1  # index k of the last snapshot written (times k · snapshot_interval)
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
@@ -71,7 +74,7 @@ class _Run:
             last_discharge_time=self.last_discharge_time, last_discharged=self.last_discharged,
             wall_elapsed=self.wall_elapsed + (_time.perf_counter() - self._t0),
             rng=self.rng.bit_generator.state, cap_closed=self.sim.wallset.cap_closed,
-            fill_duration=self.fill_duration, version=__version__,
+            fill_duration=self.fill_duration, last_snapshot=self.last_snapshot, version=__version__,
         )
         arrays = {k: np.asarray(v) for k, v in st.items()}
         arrays["meta"] = np.asarray(json.dumps(meta))
@@ -93,6 +96,15 @@ class _Run:
         path = self.out_dir / CHECKPOINT
         if not path.exists():
             return False
+        try:
+            return self._resume(path)
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as err:
+            if isinstance(err, OSError) and not isinstance(err, zipfile.BadZipFile) and err.errno is not None:
+                raise
+            raise CorruptFileError(
+                f"{path} is damaged ({type(err).__name__}: {err}); rerun with --fresh to start the run over") from None
+
+    def _resume(self, path: Path) -> bool:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             if meta["fingerprint"] != self.fingerprint:
@@ -115,6 +127,10 @@ class _Run:
         self.last_discharged = meta["last_discharged"]
         self.wall_elapsed = meta["wall_elapsed"]
         self.fill_duration = meta["fill_duration"]
+        # the snapshot grid continues where it was (a checkpoint without the counter: take the
+        # snapshot of the current interval as written, rather than writing one off the grid)
+        every = self.s.output.snapshot_interval
+        self.last_snapshot = meta.get("last_snapshot", self._snapshot_index(every) if every else -1)
         self.rng.bit_generator.state = meta["rng"]
         self.sim.wallset.set_cap(meta["cap_closed"])
         return True
@@ -160,30 +176,41 @@ class _Run:
         series.add_values(t, sample_native(sim, max_overlap_ratio=overlap))
         self._maybe_snapshot()
 
+    def _snapshot_index(self, every: float) -> int:
+        """k of the snapshot interval [k·every, (k+1)·every) the clock (s since the fill began) is in."""
+        return int(np.floor((self.sim.time + self.fill_duration) / every + 1e-9))
+
     def _maybe_snapshot(self) -> None:
         """Particle snapshots every ``output.snapshot_interval`` simulated seconds, as numbered
-        LAMMPS dump files (OVITO and ParaView open the numbered series as an animation)."""
+        LAMMPS dump files (OVITO) and binary .vtu files listed in ``snapshots/particles.pvd``
+        with their simulated times (ParaView); see :mod:`hopperflow.io.vtk`."""
         every = self.s.output.snapshot_interval
         if every is None or self.out_dir is None:
             return
         sim = self.sim
-        k = int(np.floor((sim.time + self.fill_duration) / every + 1e-9))
-        if k <= getattr(self, "_last_snapshot", -1):
+        k = self._snapshot_index(every)
+        if k <= self.last_snapshot:
             return
-        self._last_snapshot = k
+        self.last_snapshot = k
         d = self.out_dir / "snapshots"
         d.mkdir(exist_ok=True)
         from ...geometry import box_bounds
         from ...io.particles import write_lammps_dump
 
-        write_lammps_dump(d / f"particles.{sim.steps:09d}.dump", sim.particles(), box_bounds(self.s.hopper),
-                          timestep=sim.steps, time=sim.time)
+        parts = sim.particles()
+        if self.s.output.lammps_dump:
+            write_lammps_dump(d / f"particles.{sim.steps:09d}.dump", parts, box_bounds(self.s.hopper),
+                              timestep=sim.steps, time=sim.time)
+        if self.s.output.vtk:  # binary .vtu + particles.pvd (ParaView plays it in simulated time)
+            from ...io.vtk import SnapshotSeries
+
+            SnapshotSeries(d).add(sim.steps, sim.time, parts, sim.particle_ids())
 
     def _report(self, t: float, t_end: float) -> None:
         el = self.wall_elapsed + (_time.perf_counter() - self._t0)
         rate = self.sim.particle_steps / el if el > 0 else 0.0
         self.progress.update(phase=self.phase, time=t, end=t_end, particles=int(self.sim.in_hopper().sum()),
-                             rate=rate)
+                             rate=rate, discharged=self.sim.discharged_mass())
 
     def run(self) -> EngineOutput:
         s, sim = self.s, self.sim
@@ -214,9 +241,11 @@ class _Run:
                 if (thr is not None and (self.sim.inserted_count >= self.requested or self.no_room)
                         and sim.n and sim.kinetic_energy() / sim.n < thr):
                     break
-                if _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
+                if interrupted() or _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
                     self.save_checkpoint()
                     last_ckpt = _time.perf_counter()
+                    if interrupted():
+                        raise Interrupted()
             # release: the clock restarts at the opening
             self.bed = sim.bed_with_history()
             sim.wallset.set_cap(False)
@@ -243,9 +272,11 @@ class _Run:
             if reason:  # the protocol's stop rules (hopperflow.protocol)
                 self.stop_reason = reason
                 break
-            if _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
+            if interrupted() or _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
                 self.save_checkpoint()
                 last_ckpt = _time.perf_counter()
+                if interrupted():
+                    raise Interrupted()
         if not self.stop_reason:
             self.stop_reason = "run_time"
         return self.output()
@@ -274,7 +305,8 @@ def run(scenario: Scenario, out_dir: str | Path | None, *, bed: ParticleSet | No
         out_dir.mkdir(parents=True, exist_ok=True)
     r = _Run(scenario, out_dir, bed, progress)
     try:
-        return r.run()
+        with polling():
+            return r.run()
     except SimulationError as err:
         err.partial = r.output()  # what was measured before the failure
         raise

@@ -25,9 +25,8 @@ from ... import materials as mat
 from ...contact.registry import ContactLaw, get_law, law_constants  # noqa: F401  (law_constants re-exported)
 from ...geometry import box_bounds
 from ...io.particles import ParticleSet
-from ...psd import diameter_bounds
 from ...scenario import Scenario
-from ...timestep import choose_timestep
+from ...timestep import choose_timestep, particle_extremes
 from ...walls import WallModel, WallSet, hopper_walls
 from ..base import SKIN_FRACTION, SimulationError
 from . import kernels as K
@@ -74,6 +73,9 @@ PARTICLE_FIELDS: tuple[ParticleField, ...] = (
     ParticleField("whist", ("walls", 3), float, "m", lambda p, s: _zeros(p, s, (s.walls.shape[0], 3)),
                   "extra:wall_hist"),
     ParticleField("wovl", (), float, "1", lambda p, s: _zeros(p, s, ())),
+    # 1-based insertion order: a sphere's id in snapshots
+    ParticleField("pid", (), np.int64, "1",
+                  lambda p, s: np.arange(s.inserted_count + 1, s.inserted_count + len(p) + 1, dtype=np.int64)),
 )
 PARTICLE_FIELD_NAMES = tuple(fd.name for fd in PARTICLE_FIELDS)
 # what a checkpoint keeps besides the particle table (contact lists, walls, overlap maxima)
@@ -94,16 +96,20 @@ class LawSetup:
     pw: np.ndarray
 
     @classmethod
-    def from_scenario(cls, s: Scenario) -> "LawSetup":
-        pp, pw = law_constants(s)
+    def from_scenario(cls, s: Scenario, bed: ParticleSet | None = None) -> "LawSetup":
+        """The scenario's law at its reference impacts (``bed``: the starting bed of a run)."""
+        pp, pw = law_constants(s, bed)
         return cls(get_law(s.contact.law), pp, pw)
 
     @classmethod
-    def from_material(cls, name: str, material, *, reference_mass: float = 1.0, contact=None) -> "LawSetup":
-        """From a :class:`hopperflow.scenario.Material` (particle and wall values)."""
+    def from_material(cls, name: str, material, *, reference: dict | None = None, contact=None) -> "LawSetup":
+        """From a :class:`hopperflow.scenario.Material` (particle and wall values); ``reference``:
+        {"particle_particle": {m_eff, r_eff, impact_speed}, "particle_wall": {...}} for a law that
+        calibrates its damping at a reference impact (hertz_history without contact.gamma_n)."""
         law = get_law(name)
-        pp = law.parameters(material.particle_pair(), reference_mass, contact)
-        pw = law.parameters(material.wall_pair(), reference_mass, contact)
+        ref = reference or {}
+        pp = law.parameters(material.particle_pair(), ref.get("particle_particle"), contact)
+        pw = law.parameters(material.wall_pair(), ref.get("particle_wall"), contact)
         return cls(law, law.pack(pp), law.pack(pw))
 
 
@@ -116,17 +122,20 @@ class Simulation:
     def __init__(self, state=None, walls=None, law: LawSetup | None = None, dt: float | None = None, *,
                  box: np.ndarray | None = None, skin: float | None = None, gravity=None,
                  threads: int | None = None, max_diameter: float | None = None,
-                 expected_count: int | None = None, margin: float = 0.1):
+                 expected_count: int | None = None, margin: float = 0.1, bed: ParticleSet | None = None):
         """``state``: the particles to start from (a :class:`ParticleSet`, may be None = none yet);
         ``walls``: a :class:`WallModel` (or a packed :class:`WallSet` / (n, N_WALL_COLS) array);
         ``law``: a :class:`LawSetup`; ``dt``: time step (s). ``box`` (3, 2) m defaults to the
         walls' outline plus ``margin``; ``skin`` (m) to SKIN_FRACTION × ``max_diameter`` (default:
         the largest sphere of ``state``); ``gravity`` (3,) m/s² to (0, 0, −9.81).
 
-        ``Simulation(scenario, threads=..., walls=array, gravity=...)`` is the scenario form
-        (:meth:`from_scenario`); there ``walls`` replaces the hopper's walls (physics tests)."""
+        ``Simulation(scenario, threads=..., walls=array, gravity=..., bed=...)`` is the scenario
+        form (:meth:`from_scenario`); there ``walls`` replaces the hopper's walls (physics tests)
+        and ``bed``, the starting bed of a run (``--from``), sizes the time step, the law's
+        reference impacts and the neighbour cells with its diameters and count, not
+        ``particles.*``."""
         if isinstance(state, Scenario):
-            self._init_scenario(state, threads=threads, walls=walls, gravity=gravity)
+            self._init_scenario(state, threads=threads, walls=walls, gravity=gravity, bed=bed)
             return
         if law is None or dt is None or walls is None:
             raise TypeError("Simulation(state, walls, law, dt): walls, law and dt are required")
@@ -151,21 +160,23 @@ class Simulation:
             self.add_particles(p)
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, threads: int | None = None, *, walls=None, gravity=None):
-        return cls(scenario, threads=threads, walls=walls, gravity=gravity)
+    def from_scenario(cls, scenario: Scenario, threads: int | None = None, *, walls=None, gravity=None,
+                      bed: ParticleSet | None = None):
+        return cls(scenario, threads=threads, walls=walls, gravity=gravity, bed=bed)
 
-    def _init_scenario(self, scenario: Scenario, threads=None, walls=None, gravity=None) -> None:
+    def _init_scenario(self, scenario: Scenario, threads=None, walls=None, gravity=None, bed=None) -> None:
         self.scenario = scenario
-        self.ts = choose_timestep(scenario)
-        _, dmax = diameter_bounds(scenario.particles)
+        self.ts = choose_timestep(scenario, bed=bed)
+        _, dmax, _ = particle_extremes(scenario, bed)
+        count = len(bed) if bed is not None else scenario.particles.count
         model = hopper_walls(scenario.hopper)
         wallset = model.pack()
         if walls is not None:
             wallset = WallSet(np.ascontiguousarray(walls, dtype=float), [], -1)
             model = None
-        self._setup(walls=wallset, law=LawSetup.from_scenario(scenario), dt=self.ts.dt,
+        self._setup(walls=wallset, law=LawSetup.from_scenario(scenario, bed), dt=self.ts.dt,
                     box=box_bounds(scenario.hopper), skin=SKIN_FRACTION * dmax, dmax=dmax,
-                    count=scenario.particles.count, gravity=gravity, threads=threads)
+                    count=count, gravity=gravity, threads=threads)
         self.wall_model = model if walls is None else None
         self.hopper_model = hopper_walls(scenario.hopper)
         self.z_exit = scenario.hopper.z_exit
@@ -322,7 +333,7 @@ class Simulation:
             raise SimulationError(
                 f"{lost} particle(s) left the domain box through its sides or top at t = "
                 f"{self.time:.4g} s: the walls did not hold them (time step too large or overlaps "
-                f"too deep); try protocol.timestep = 'auto' or a smaller protocol.steps_per_contact"
+                f"too deep); try protocol.timestep = 'auto' or a larger protocol.steps_per_contact (a smaller step)"
             )
 
     # ------------------------------------------------------------------ measurements
@@ -383,6 +394,10 @@ class Simulation:
         return ParticleSet(self.x[a].copy(), 2 * self.rad[a], self.density[a].copy(),
                            self.v[a].copy(), self.w[a].copy())
 
+    def particle_ids(self) -> np.ndarray:
+        """Ids (1-based insertion order) of the spheres :meth:`particles` returns, in its order."""
+        return self.pid[self.alive == 1].copy()
+
     def bed_with_history(self) -> ParticleSet:
         """Particles plus their contact history (pairs in this set's indices), for bed.npz."""
         a = np.nonzero(self.alive == 1)[0]
@@ -413,6 +428,9 @@ class Simulation:
 
     def load_state(self, d: dict) -> None:
         for k in self.STATE_ARRAYS:
+            if k == "pid" and k not in d:  # a checkpoint from before ids: number them now
+                self.pid = np.arange(1, len(d["x"]) + 1, dtype=np.int64)
+                continue
             setattr(self, k, np.ascontiguousarray(d[k]))
         self.wallset.elements = self.walls
         self.time = float(d["time"])
