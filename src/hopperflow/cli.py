@@ -83,7 +83,9 @@ def run(
     from .runner import run_scenario
 
     try:
-        with interrupt_guard(), RunProgress(s.name, disable=quiet, out_dir=out_dir, run_time=s.protocol.run_time) as prog:
+        # progress.json is written by run_scenario (track_run) once the directory is locked and checked,
+        # so a refused run leaves the directory as it was
+        with interrupt_guard(), RunProgress(s.name, disable=quiet, run_time=s.protocol.run_time) as prog:
             res = run_scenario(s, out_dir, from_bed=bed, progress=prog, resume=not fresh)
     except SimulationError as err:
         _fail(f"the run stopped: {err}\n(what was measured before is kept in {out_dir})", code=1)

@@ -69,10 +69,13 @@ class CollisionSpec:
             checks.append(("wall-poisson-ratio", -1.0 < self.wall_poisson_ratio < 0.5, "in (-1, 0.5)"))
         if self.timestep is not None:
             checks.append(("timestep", self.timestep > 0, "> 0 s"))
-        for name in ("kn", "kt", "gamma-n", "gamma-t"):
-            v = getattr(self, name.replace("-", "_"))
-            if v is not None:
-                checks.append((name, v > 0 if name == "kn" else v >= 0, "> 0" if name == "kn" else ">= 0"))
+        if self.kn is not None:
+            checks.append(("kn", self.kn > 0, "> 0 Pa"))
+        if self.kt is not None:
+            checks.append(("kt", self.kt > 0, "> 0 Pa (kt = 0 is refused: the Coulomb rescale divides by kt)"))
+        for name in ("gamma_n", "gamma_t"):
+            if getattr(self, name) is not None:
+                checks.append((name.replace("_", "-"), getattr(self, name) >= 0, ">= 0 1/(m s)"))
         for name in ("radius", "density", "youngs-modulus", "poisson-ratio", "restitution", "friction", "speed",
                      "spin", "wall-youngs-modulus", "wall-poisson-ratio", "timestep", "kn", "kt", "gamma-n",
                      "gamma-t"):

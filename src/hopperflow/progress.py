@@ -386,7 +386,7 @@ def holder_pid(run_dir: str | Path) -> int | None:
         return None
     if st.get("host") not in (None, socket.gethostname()):
         return pid  # another machine: trust the file
-    return None  # this host: the lock is free, so its writer is gone
+    return pid if _alive(pid) else None  # a writer that holds no lock (a plain RunProgress)
 
 
 def _alive(pid: int) -> bool:
