@@ -108,11 +108,13 @@ def test_energy_is_conserved_without_dissipation():
         return sim.kinetic_energy() + float(np.sum(sim.mass * G * sim.x[:, 2])) + _elastic_energy(sim, e_star, e_star)
 
     e0 = energy()
+    ke0 = sim.kinetic_energy()
     energies = []
     for _ in range(40):
         sim.advance(250)
         energies.append(energy())
-    drift = np.max(np.abs(np.array(energies) - e0)) / (sim.kinetic_energy() + 1e-30)
-    scale = abs(e0 - float(np.sum(sim.mass * G * (sim.x[:, 2] - 10))))
-    assert np.max(np.abs(np.array(energies) - e0)) < 2e-3 * scale, drift
+    # relative to the initial kinetic energy (the potential energy has an arbitrary datum);
+    # with wall contacts missed between list builds (before issue 8 §1) the error was ~11 %
+    drift = np.max(np.abs(np.array(energies) - e0)) / ke0
+    assert drift < 0.01, drift
     assert sim.rebuilds > 2

@@ -93,6 +93,33 @@ def wall_gap(walls, e, x, y, z, r):
         return True, s - r, 0.0, 0.0, nz
 
 
+@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
+def wall_reach(walls, e, x, y, z):
+    """Distance (m) from a point (x, y, z) to the *closed* extent of wall element e: to the
+    nearest point of the segment's frustum including its end circles, of the rim circle, of the
+    disc including its edge. It is 1-Lipschitz in the point, and a sphere of radius r can only
+    touch element e (in wall_gap's sense) where wall_reach < r; so a sphere whose centre has
+    moved less than skin/2 since a build where wall_reach >= r + skin cannot touch e."""
+    rho = math.sqrt(x * x + y * y)
+    typ = walls[e, W_TYPE]
+    if typ == SEGMENT:
+        dr = rho - walls[e, W_R0]
+        dz = z - walls[e, W_Z0]
+        t = dr * walls[e, W_TR] + dz * walls[e, W_TZ]
+        t = min(max(t, 0.0), walls[e, W_LEN])
+        pr = dr - t * walls[e, W_TR]
+        pz = dz - t * walls[e, W_TZ]
+        return math.sqrt(pr * pr + pz * pz)
+    elif typ == RIM:
+        dr = rho - walls[e, W_R0]
+        dz = z - walls[e, W_Z0]
+        return math.sqrt(dr * dr + dz * dz)
+    else:  # DISC
+        dr = max(rho - walls[e, W_R0], 0.0)
+        dz = z - walls[e, W_Z0]
+        return math.sqrt(dr * dr + dz * dz)
+
+
 # --------------------------------------------------------------------------- neighbour lists
 
 
@@ -250,17 +277,20 @@ def transfer_history(new_off, new_nbr, old_off, old_nbr, old_hist, perm):
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def wall_candidates(x, rad, alive, walls, skin, wmask, whist):
     """Bit mask of the wall elements each particle may touch before the next build; clears the
-    history of the others (they cannot be in contact). Only an element that was a candidate
-    before can hold history, so only those are cleared (the history array is large)."""
+    history of the others (they cannot be in contact). An element is a candidate when the
+    sphere is within the skin of its closed extent (wall_reach < r + skin), whatever face
+    region the centre is in now: a list is rebuilt before any centre moves skin/2, so no contact
+    can start between builds with an element outside the mask. Only an element that was a
+    candidate before can hold history, so only those are cleared (the history array is large)."""
     n = x.shape[0]
     nw = walls.shape[0]
     for i0 in prange(n):
         i = np.uint64(i0)  # unsigned: see the module docstring
         m = 0
         if alive[i]:
+            reach = rad[i] + skin
             for e in range(nw):
-                ok, gap, nx, ny, nz = wall_gap(walls, e, x[i, 0], x[i, 1], x[i, 2], rad[i])
-                if ok and gap < skin:
+                if wall_reach(walls, e, x[i, 0], x[i, 1], x[i, 2]) < reach:
                     m |= 1 << e
         gone = wmask[i] & ~m
         wmask[i] = m
@@ -270,6 +300,27 @@ def wall_candidates(x, rad, alive, walls, skin, wmask, whist):
                     whist[i, e, 0] = 0.0
                     whist[i, e, 1] = 0.0
                     whist[i, e, 2] = 0.0
+
+
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
+def missed_wall_contacts(x, rad, alive, walls, wmask):
+    """Diagnostic: how many (particle, active element) pairs overlap (wall_gap < 0) while the
+    element is not in the particle's candidate mask — contacts the force loop would miss. 0 by
+    construction of wall_candidates; the tests count it over whole runs."""
+    n = x.shape[0]
+    nw = walls.shape[0]
+    total = 0
+    for i0 in prange(n):
+        i = np.uint64(i0)  # unsigned: see the module docstring
+        if not alive[i]:
+            continue
+        for e in range(nw):
+            if (wmask[i] >> e) & 1 or walls[e, W_ACTIVE] < 0.5:
+                continue
+            ok, gap, nx, ny, nz = wall_gap(walls, e, x[i, 0], x[i, 1], x[i, 2], rad[i])
+            if ok and gap < 0.0:
+                total += 1
+    return total
 
 
 @njit(cache=True, error_model="numpy")
