@@ -42,7 +42,8 @@ class BedMeasurement:
     bed_height_m: above the cone–cylinder junction z = 0 (SPEC §5.4; negative when the bed stays
     in the cone); bed_height_above_outlet_m: above the pipe exit z_exit;
     bed_height_above_orifice_m: above the cone's lower end (where D is defined);
-    packing_fraction: solid volume / hopper volume between z_exit + d and the surface − 2d.
+    packing_fraction: solid volume / hopper volume between z_exit + d and the surface − 2d
+    (d the largest diameter of a polydisperse bed).
     """
 
     bed_height_m: float
@@ -81,8 +82,12 @@ def measure_bed(p: ParticleSet, h: Hopper, n_rings: int | None = None) -> BedMea
     # the bed may end inside the cone, where outer cells are empty: use the global top then
     if surface < 0.0:
         surface = float(np.percentile(top, 99.0))
-    lo = h.z_exit + dmean
-    hi = surface - 2.0 * dmean
+    # margins of the measured region: the largest diameter (= d for one size), so that the rough
+    # surface of a polydisperse bed (big spheres standing out) stays out of it
+    dmax = float(np.max(p.diameters))
+    dm = dmean if dmax == float(np.min(p.diameters)) else dmax
+    lo = h.z_exit + dm
+    hi = surface - 2.0 * dm
     if hi > lo:
         sel = (z >= lo) & (z < hi)
         solid = float(np.sum(np.pi / 6.0 * p.diameters[sel] ** 3))
@@ -90,3 +95,47 @@ def measure_bed(p: ParticleSet, h: Hopper, n_rings: int | None = None) -> BedMea
     else:
         phi = math.nan
     return BedMeasurement(surface, surface - h.z_exit, surface + h.cone_height, phi, surface)
+
+
+DEFAULT_SETTLE_FRACTION = 1e-3  # settled: kinetic energy per sphere < this × m̄ g d̄
+
+
+def settle_threshold(settle_kinetic_energy: float | None, masses: np.ndarray, diameters: np.ndarray,
+                     g: float = 9.81) -> float:
+    """Kinetic energy per sphere (J) below which a bed counts as settled:
+    ``protocol.settle_kinetic_energy`` when given, else 10⁻³ m̄ g d̄ (m̄, d̄ the mean mass and
+    diameter: the energy of lifting the mean sphere by a thousandth of its diameter)."""
+    if settle_kinetic_energy is not None:
+        return float(settle_kinetic_energy)
+    if len(masses) == 0:
+        return math.inf
+    return DEFAULT_SETTLE_FRACTION * float(np.mean(masses)) * g * float(np.mean(diameters))
+
+
+def kinetic_energy_per_particle(p: ParticleSet) -> float:
+    """Mean translational + rotational kinetic energy of the spheres of ``p`` (J); solid
+    spheres, I = m d²/10."""
+    if len(p) == 0:
+        return 0.0
+    m = p.masses
+    trans = 0.5 * m * np.einsum("ij,ij->i", p.velocities, p.velocities)
+    rot = 0.5 * (0.1 * m * p.diameters ** 2) * np.einsum("ij,ij->i", p.omegas, p.omegas)
+    return float(np.sum(trans + rot) / len(p))
+
+
+def fill_state(p: ParticleSet, requested: int | None, settle_kinetic_energy: float | None,
+               g: float = 9.81) -> dict:
+    """Whether a bed at the opening is the requested, settled bed (issue 8 §4): counts, its
+    kinetic energy per sphere against the settle threshold, and ``fill_problem`` ("" when
+    complete, else the reasons; a case with a problem is left out of fits and predictions)."""
+    ke = kinetic_energy_per_particle(p)
+    thr = settle_threshold(settle_kinetic_energy, p.masses, p.diameters, g)
+    settled = bool(len(p) > 0 and ke < thr)
+    problems = []
+    n = len(p)
+    if requested is not None and n < requested:
+        problems.append(f"{n} of {requested} spheres in the bed")
+    if not settled:
+        problems.append(f"bed not settled (kinetic energy {ke:.3g} J per sphere >= {thr:.3g} J)")
+    return {"bed_particles": n, "bed_settled": settled, "bed_kinetic_energy_per_particle_J": ke,
+            "settle_threshold_J": thr, "fill_complete": not problems, "fill_problem": "; ".join(problems)}

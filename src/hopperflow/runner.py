@@ -17,7 +17,7 @@ from . import __version__
 from .engine.base import TIMESERIES_COLUMNS, EngineOutput, SimulationError
 from .geometry import box_bounds
 from .io.particles import ParticleSet, read_particles, save_bed, write_lammps_dump, write_vtk
-from .measure import measure_bed
+from .measure import fill_state, measure_bed
 from .scenario import Scenario
 from .timestep import choose_timestep
 
@@ -101,6 +101,9 @@ def summarize(s: Scenario, out: EngineOutput) -> dict:
         "particles_requested": info.get("particles_requested"),
         "particles_inserted": info.get("particles_inserted"),
         "particles_in_bed": len(out.bed),
+        # requested vs in the bed, settled or not; fill_problem != "" keeps the case out of fits
+        **fill_state(out.bed, info.get("particles_requested"), s.protocol.settle_kinetic_energy),
+        "fill_time_s": info.get("fill_time_s"),
         **bed.to_dict(),
         "regime": regime.regime,
         **{k: v for k, v in regime.to_dict().items() if k != "regime"},

@@ -151,6 +151,10 @@ class Protocol(_Section):
     force_timestep: bool = Field(False, description="accept a fixed timestep above the stable limit")
     steps_per_contact: float = Field(20.0, ge=10.0, description="auto: Hertz contact time / dt")
     fill_time: float = Field(10.0, ge=0, description="duration of the fill (insert + settle), s")
+    max_fill_time: float | None = Field(
+        None, gt=0, description="a fill not complete (all spheres in, bed settled) at fill_time goes on "
+                                "up to this, s (default 3 × fill_time; = fill_time: never longer)"
+    )
     settle_kinetic_energy: float | None = Field(
         None, gt=0, description="end the fill early below this kinetic energy per particle, J"
     )
@@ -168,6 +172,18 @@ class Protocol(_Section):
         if isinstance(v, float) and v <= 0:
             raise ValueError(f"protocol.{info.field_name} = {v:g} must be > 0 s or 'auto'")
         return v
+
+    @model_validator(mode="after")
+    def _fill_cap(self) -> "Protocol":
+        if self.max_fill_time is not None and self.max_fill_time < self.fill_time:
+            raise ValueError(f"protocol.max_fill_time = {self.max_fill_time:g} s must be >= protocol.fill_time "
+                             f"= {self.fill_time:g} s")
+        return self
+
+    @property
+    def fill_cap(self) -> float:
+        """The longest fill, s: max_fill_time, or 3 × fill_time when not given."""
+        return self.max_fill_time if self.max_fill_time is not None else 3.0 * self.fill_time
 
 
 class Output(_Section):

@@ -1,5 +1,11 @@
 """The native engine's protocol: fill (insert in waves, settle with the cap closed), release,
-discharge; time series at fixed intervals; checkpoints that a rerun resumes from bit for bit."""
+discharge; time series at fixed intervals; checkpoints that a rerun resumes from bit for bit.
+
+The fill lasts ``protocol.fill_time``; it ends earlier when ``protocol.settle_kinetic_energy``
+is given and every sphere is in (or no more fit) with the bed below that kinetic energy per
+sphere, and it goes on past ``fill_time`` (up to ``protocol.max_fill_time``, default 3 ×
+fill_time) while spheres remain to insert or the bed has not settled (measure.settle_threshold).
+An extended fill's time series is shifted to end at t = 0, the opening, like any other."""
 
 from __future__ import annotations
 
@@ -11,10 +17,10 @@ import numpy as np
 
 from ... import __version__
 from ...io.particles import ParticleSet
-from ...measure import TimeSeries
+from ...measure import TimeSeries, settle_threshold
 from ...scenario import Scenario
 from ..base import EngineOutput, SimulationError
-from .insertion import insertion_slab, lattice_spacing, make_wave
+from .insertion import insertion_slab, lattice_spacing, make_wave, min_slab_height
 from .simulation import Simulation, steps_for
 
 CHECKPOINT = "checkpoint.npz"
@@ -137,7 +143,7 @@ class _Run:
         from ...psd import diameter_bounds
 
         sp = lattice_spacing(diameter_bounds(s.particles)[1], s.protocol.insertion_packing)
-        if z_hi - z_lo < 2 * sp:
+        if z_hi - z_lo < min_slab_height(s):
             # no room above the bed: if it has settled, what is in is all that fits
             ke = self.sim.kinetic_energy() / max(self.sim.n, 1)
             m = float(np.mean(self.sim.mass)) if self.sim.n else 1.0
@@ -148,6 +154,15 @@ class _Run:
         if len(wave):
             self.sim.add_particles(wave)
             self.last_wave_time = t
+
+    def _settled(self) -> bool:
+        """Kinetic energy per sphere below measure.settle_threshold (spheres in the box)."""
+        sim = self.sim
+        if sim.n == 0:
+            return False
+        a = sim.alive == 1
+        thr = settle_threshold(self.s.protocol.settle_kinetic_energy, sim.mass[a], 2.0 * sim.rad[a], sim.g)
+        return sim.kinetic_energy() / max(int(a.sum()), 1) < thr
 
     def _sample(self, series: TimeSeries, t: float) -> None:
         sim = self.sim
@@ -196,23 +211,34 @@ class _Run:
             sim.time = -self.fill_duration
         # ---------------- fill
         if self.phase == "fill":
-            t_fill_end = 0.0
+            t_fill_end = 0.0  # the clock runs from −fill_time; the nominal fill ends at 0
+            t_cap = s.protocol.fill_cap - self.fill_duration if self.given_bed is None else 0.0
+            explicit = s.protocol.settle_kinetic_energy is not None
             if not resumed and self.fill_duration > 0:
                 self._maybe_insert()
                 self._sample(self.fill_ts, sim.time)
-            while sim.time < t_fill_end - 0.5 * sim.dt:
-                sim.advance(min(n_sample, steps_for(t_fill_end - sim.time, sim.dt) or 1))
+            while True:
+                end = t_fill_end if sim.time < t_fill_end - 0.5 * sim.dt else t_cap
+                if sim.time >= end - 0.5 * sim.dt:
+                    break
+                sim.advance(min(n_sample, steps_for(end - sim.time, sim.dt) or 1))
                 sim.full_rebuild()
                 self._sample(self.fill_ts, sim.time)
                 self._maybe_insert()
                 self._report(sim.time + self.fill_duration, self.fill_duration)
-                thr = s.protocol.settle_kinetic_energy
-                if (thr is not None and (self.sim.inserted_count >= self.requested or self.no_room)
-                        and sim.n and sim.kinetic_energy() / sim.n < thr):
+                # every sphere in (or no room for more) and the bed settled: an explicit
+                # threshold ends the fill at once, the default one ends an extended fill
+                if ((explicit or sim.time >= t_fill_end - 0.5 * sim.dt)
+                        and (self.sim.inserted_count >= self.requested or self.no_room) and self._settled()):
                     break
                 if _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
                     self.save_checkpoint()
                     last_ckpt = _time.perf_counter()
+            # an extended fill: its time series ends at the opening t = 0 like a nominal one
+            extra = max(sim.time, 0.0)
+            if extra > 0.0:
+                self.fill_ts.rows = [(r[0] - extra,) + tuple(r[1:]) for r in self.fill_ts.rows]
+            self.fill_duration += sim.time
             # release: the clock restarts at the opening
             self.bed = sim.bed_with_history()
             sim.wallset.set_cap(False)
@@ -253,7 +279,8 @@ class _Run:
         info = dict(
             engine="native", law=self.s.contact.law, timestep_s=sim.dt,
             particles_requested=self.requested, particles_inserted=sim.inserted_count,
-            simulated_time_s=float(sim.time), fill_time_s=self.fill_duration, wall_time_s=el,
+            simulated_time_s=float(sim.time), fill_time_s=self.fill_duration,
+            fill_time_nominal_s=self.s.protocol.fill_time, fill_cap_s=self.s.protocol.fill_cap, wall_time_s=el,
             particle_steps=int(sim.particle_steps), steps=int(sim.steps), stop_reason=self.stop_reason,
             threads=sim.nchunk, neighbor_rebuilds=int(sim.rebuilds),
             timestep=sim.ts.to_dict(),
