@@ -156,3 +156,30 @@ def test_dimensionless_similarity():
     q2 = beverloo_flow_rate(2.54e-3, 2.54e-4, 3000, 0.58, 1.5)
     assert dimensionless_flow_rate(q1, 1800, 1.0) == pytest.approx(dimensionless_flow_rate(q2, 1800, 2.54e-3))
     assert math.isfinite(float(dimensionless_flow_rate(q1, 1800, 1.0)))
+
+
+def test_cases_with_an_incomplete_fill_are_left_out_of_fits_and_powder_predictions():
+    """Issue 8 §4: a case whose bed is not the requested, settled bed (fill_problem) enters
+    neither the Beverloo fit nor the powder comparison, and the reason is recorded."""
+    q = beverloo_flow_rate(D, d, RHO, 0.58, 1.5, 2.5)
+    cs = cases_from(q, ["steady"] * len(q))
+    cs[0]["fill_problem"] = "1932 of 16200 spheres in the bed"
+    cs[0]["steady_flow_rate_kg_s"] *= 3.0  # would spoil the fit
+    r = fit_beverloo(cs, fit="C", density="particle", k=1.5)
+    assert r.n_cases == len(q) - 1 and r.C == pytest.approx(0.58, rel=1e-6)
+    assert r.excluded == [(cs[0]["label"], "fill incomplete: 1932 of 16200 spheres in the bed")]
+    pw = []
+    for s, (qq, prob) in enumerate([(100.0, ""), (104.0, ""), (50.0, "bed not settled (kinetic energy 1 J)")]):
+        pw.append(dict(label=f"psd-s{s}", psd_label="20-75um", regime="steady", flow_rate_kg_s=qq,
+                       density_kg_m3=3000.0, packing_fraction=0.6 if not prob else 0.08,
+                       outlet_diameter_m=1.0, diameter_ratio=10.0, fill_problem=prob))
+    pw.append(dict(label="other-s1", psd_label="32-75um", regime="steady", flow_rate_kg_s=90.0,
+                   density_kg_m3=3000.0, packing_fraction=0.1, outlet_diameter_m=1.0, diameter_ratio=10.0,
+                   fill_problem="4961 of 16200 spheres in the bed"))
+    rows = {x.label: x for x in compare_powders(pw).rows}
+    assert rows["20-75um"].n_seeds == 2 and rows["20-75um"].flow_rate_kg_s == pytest.approx(102.0)
+    assert rows["20-75um"].q_star == pytest.approx(dimensionless_flow_rate(102.0, 1800.0, 1.0))
+    assert rows["20-75um"].excluded == ["psd-s2: fill incomplete: bed not settled (kinetic energy 1 J)"]
+    assert "1 seed(s) left out" in rows["20-75um"].note
+    assert rows["32-75um"].n_seeds == 0 and rows["32-75um"].q_star is None
+    assert rows["32-75um"].excluded == ["other-s1: fill incomplete: 4961 of 16200 spheres in the bed"]

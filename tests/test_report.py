@@ -74,3 +74,39 @@ def test_report_from_synthetic_study(tmp_path):
     imgs = re.findall(r'src="data:image/png;base64,([^"]+)"', h)
     assert len(imgs) == 6 and all(base64.b64decode(i)[:4] == b"\x89PNG" for i in imgs)
     assert "report_files" not in h  # self-contained
+
+
+def test_report_flags_cases_whose_fill_is_incomplete(tmp_path):
+    """Issue 8 §4: the case table marks a case whose bed is not the requested, settled bed (here
+    an old summary with fewer spheres inserted than requested, and a new one saying it did not
+    settle) and analysis.json leaves it out of the powder comparison with the reason."""
+    rng = np.random.default_rng(1)
+    cases = []
+    for ratio in (5, 8, 10):
+        s = fake_case(tmp_path / "cases" / f"Dd{ratio}", ratio, True, rng)
+        cases.append({"name": f"Dd{ratio}", "kind": "series", "diameter_ratio": ratio, "scenario": s.to_dict()})
+    for seed in (1, 2, 3):
+        name = f"psd-20-75um-s{seed}"
+        s = fake_case(tmp_path / "cases" / name, 10, True, rng, psd="psd_20-75um.csv", seed=seed)
+        cases.append({"name": name, "kind": "psd", "diameter_ratio": 10, "psd_label": "20-75um", "seed": seed,
+                      "psd_mean_diameter_raw_m": 40e-6, "scenario": s.to_dict()})
+    p = tmp_path / "cases" / "psd-20-75um-s1" / "summary.json"
+    sm = json.loads(p.read_text())
+    p.write_text(json.dumps({**sm, "particles_requested": 20000, "particles_inserted": 3000}))
+    p = tmp_path / "cases" / "psd-20-75um-s2" / "summary.json"
+    sm = json.loads(p.read_text())
+    p.write_text(json.dumps({**sm, "bed_settled": False, "fill_problem": "bed not settled (kinetic energy 0.5 J)"}))
+    (tmp_path / "manifest.json").write_text(json.dumps({"name": "synthetic", "cases": cases}))
+    html, md = write_report(tmp_path)
+    text = md.read_text()
+    rows = {}
+    for ln in text.splitlines():  # the case table comes first
+        if ln.startswith("| psd-") or ln.startswith("| Dd"):
+            rows.setdefault(ln.split("|")[1].strip(), ln)
+    assert "NOT USED: 3000 of 20000 spheres in the bed" in rows["psd-20-75um-s1"]
+    assert "NOT USED: bed not settled" in rows["psd-20-75um-s2"]
+    assert "| ok |" in rows["psd-20-75um-s3"] and "| ok |" in rows["Dd10"]
+    an = json.loads((tmp_path / "analysis.json").read_text())
+    row = an["powders"]["rows"][0]
+    assert row["n_seeds"] == 1 and len(row["excluded"]) == 2
+    assert "NOT USED" in html.read_text()

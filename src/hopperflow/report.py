@@ -44,7 +44,7 @@ def _fmt(x, f=".4g"):
 
 CASE_COLUMNS = [
     ("case", "label", None), ("D/d", "diameter_ratio", ".3g"), ("d (m)", "particle_diameter_m", ".4g"),
-    ("N inserted", "particles_inserted", None), ("φ", "packing_fraction", ".3f"), ("h (m)", "bed_height_m", ".3g"),
+    ("N inserted", "particles_inserted", None), ("bed", "fill_problem", "bed"), ("φ", "packing_fraction", ".3f"), ("h (m)", "bed_height_m", ".3g"),
     ("N_layers", "n_layers", ".3g"), ("Π_h", "pi_h", ".3g"), ("Π_p", "pi_p", ".3g"), ("regime", "regime", None),
     ("Q (kg/s)", "flow_rate_kg_s", ".4g"), ("±σ (kg/s)", "steady_flow_rate_err_kg_s", ".2g"),
     ("peak (kg/s)", "peak_flow_rate_kg_s", ".4g"), ("τ (s)", "decay_time_s", ".3g"), ("Q*", "q_star", ".3g"),
@@ -95,9 +95,19 @@ class _Doc:
                              f"<style>{css}</style></head><body>{''.join(self.html)}</body></html>\n")
 
 
+def _bed_flag(problem) -> str:
+    """The case table's bed column: "ok", or why the bed is not the requested, settled one (such a
+    case is left out of the fits and the powder predictions)."""
+    return "ok" if not problem else f"NOT USED: {problem}"
+
+
 def _case_table(doc: _Doc, cases: list[dict]):
-    doc.table([c[0] for c in CASE_COLUMNS],
-              [[_fmt(rec.get(key), f) if f else _fmt(rec.get(key)) for _, key, f in CASE_COLUMNS] for rec in cases])
+    def cell(rec, key, f):
+        if f == "bed":
+            return _bed_flag(rec.get(key))
+        return _fmt(rec.get(key), f) if f else _fmt(rec.get(key))
+
+    doc.table([c[0] for c in CASE_COLUMNS], [[cell(rec, key, f) for _, key, f in CASE_COLUMNS] for rec in cases])
 
 
 def _snapshot(doc: _Doc, rec: dict, fig_dir: Path):

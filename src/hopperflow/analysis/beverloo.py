@@ -211,7 +211,8 @@ def fit_beverloo(cases, *, fit: str = "C", density: str = "particle", k: float =
                  include_polydisperse: bool = False) -> BeverlooFit:
     """Fit over case records (dicts with label, regime, steady_flow_rate_kg_s,
     steady_flow_rate_err_kg_s, outlet_diameter_m, particle_diameter_m, density_kg_m3,
-    packing_fraction, polydisperse). Non-steady cases, cases without a flow rate, polydisperse
+    packing_fraction, polydisperse, fill_problem). Cases whose bed is not the requested, settled
+    bed (a non-empty ``fill_problem``), non-steady cases, cases without a flow rate, polydisperse
     cases (unless ``include_polydisperse``) and, for ``density='bulk'``, cases without a
     measured packing fraction are excluded with the reason. ``density``: 'particle' (ρ) or
     'bulk' (ρ_b = φ ρ)."""
@@ -220,7 +221,9 @@ def fit_beverloo(cases, *, fit: str = "C", density: str = "particle", k: float =
     keep, excluded = [], []
     for c in cases:
         label = c.get("label", "?")
-        if c.get("regime") != "steady":
+        if c.get("fill_problem"):
+            excluded.append((label, f"fill incomplete: {c['fill_problem']}"))
+        elif c.get("regime") != "steady":
             excluded.append((label, f"regime is {c.get('regime')}, not steady"))
         elif c.get("steady_flow_rate_kg_s") is None:
             excluded.append((label, "no steady flow rate"))

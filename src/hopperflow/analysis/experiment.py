@@ -132,6 +132,7 @@ class PowderRow:
     predicted_device_std_kg_s: float | None = None
     device_diameter_ratio: float | None = None
     note: str = ""
+    excluded: list[str] = field(default_factory=list)  # "case: reason" of seeds left out
 
 
 @dataclass
@@ -162,7 +163,16 @@ def compare_powders(cases, measured: list[MeasuredFlow] | None = None, *, g: flo
             groups.setdefault(c["psd_label"], []).append(c)
     meas = {m.label: m for m in (measured or [])}
     out = PowderComparison(measured_file=measured_file)
-    for label, cs in groups.items():
+    for label, all_cs in groups.items():
+        # a seed whose bed is not the requested, settled bed says nothing about this powder
+        excluded = [f"{c.get('label', '?')}: fill incomplete: {c['fill_problem']}" for c in all_cs
+                    if c.get("fill_problem")]
+        cs = [c for c in all_cs if not c.get("fill_problem")]
+        if not cs:
+            out.rows.append(PowderRow(label, 0, [], None, None, None, None, all_cs[0].get("diameter_ratio"),
+                                      note="every seed left out: its bed is not the requested, settled bed",
+                                      excluded=excluded))
+            continue
         qs = np.array([c["flow_rate_kg_s"] for c in cs if c.get("flow_rate_kg_s") is not None], float)
         qstar = np.array([
             dimensionless_flow_rate(c["flow_rate_kg_s"], c["density_kg_m3"] * c["packing_fraction"],
@@ -176,8 +186,11 @@ def compare_powders(cases, measured: list[MeasuredFlow] | None = None, *, g: flo
             float(qstar.std(ddof=1)) if len(qstar) > 1 else None,
             cs[0].get("diameter_ratio"),
         )
+        row.excluded = excluded
         if any(r != "steady" for r in row.regimes):
             row.note = "non-steady seeds use the mean discharge rate between 10 % and 90 % of the mass"
+        if excluded:
+            row.note = (row.note + "; " if row.note else "") + f"{len(excluded)} seed(s) left out (fill incomplete)"
         m = meas.get(label)
         if m is not None:
             row.measured_kg_s, row.measured_std_kg_s = m.mean_kg_s, m.std_kg_s

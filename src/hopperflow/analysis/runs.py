@@ -53,6 +53,18 @@ def is_study_dir(path: Path) -> bool:
     return (path / "manifest.json").is_file()
 
 
+def fill_problem(summary: dict) -> str:
+    """Why a run's bed is not the requested, settled bed ("" when it is), from summary.json:
+    its ``fill_problem`` (runner.summarize), else — a summary written before it existed — the
+    requested and inserted counts."""
+    if summary.get("fill_problem") is not None:
+        return str(summary["fill_problem"])
+    req, ins = summary.get("particles_requested"), summary.get("particles_inserted")
+    if req is not None and ins is not None and ins < req:
+        return f"{ins} of {req} spheres in the bed"
+    return ""
+
+
 def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) -> dict:
     """One finished run → a case record (dict, SI units): the regime analysis recomputed from
     ``timeseries.csv``, the bed numbers from ``summary.json``, Q* and the study metadata ``meta``
@@ -97,6 +109,10 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
         "bulk_density_kg_m3": rho * phi if rho and phi else None,
         "particles_requested": summary.get("particles_requested"),
         "particles_inserted": summary.get("particles_inserted"),
+        # "" when the bed at the opening is the requested, settled bed; else why it is not
+        # (a case with a fill problem is left out of the Beverloo fits and the powder predictions)
+        "bed_settled": summary.get("bed_settled"),
+        "fill_problem": fill_problem(summary),
         "bed_height_m": h,
         "bed_height_above_outlet_m": summary.get("bed_height_above_outlet_m"),
         "n_layers": nl,

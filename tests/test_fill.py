@@ -1,0 +1,85 @@
+"""Fills that give the requested, settled bed (issue 8 §4): polydisperse insertion waves, a fill
+that goes on until every sphere is in and the bed has settled, and the flags in summary.json."""
+
+import numpy as np
+import pytest
+
+from hopperflow.engine.native.insertion import make_wave
+from hopperflow.psd import diameter_bounds, number_mean_diameter
+from hopperflow.runner import run_scenario
+from hopperflow.scenario import load_scenario
+
+PSD_20_75 = "particles.psd={kind='sieve', file='psd_20-75um.csv', unit='um', scale='auto'}"
+
+
+def poly(*extra):
+    """The quick hopper (R = 1 m, D = 0.7 m) with the shipped 20–75 µm powder scaled to a mean
+    diameter of 0.1 m (d from 0.06 to 0.23 m, the paper-mini powder cases' spread)."""
+    return load_scenario("quick", [PSD_20_75, "protocol.run_time=0.05", "name='poly'", *extra])
+
+
+def test_polydisperse_wave_is_dense_non_overlapping_and_follows_the_psd():
+    s = poly("particles.count=100000")
+    rng = np.random.default_rng(3)
+    z_lo, z_hi = 0.0, 1.9
+    w = make_wave(s, 100000, z_lo, z_hi, rng)
+    x, r = w.positions, 0.5 * w.diameters
+    R = s.hopper.cylinder_radius
+    assert np.all(np.hypot(x[:, 0], x[:, 1]) + r <= R + 1e-12)
+    assert np.all(x[:, 2] - r >= z_lo - 1e-12) and np.all(x[:, 2] + r <= z_hi + 1e-12)
+    d2 = np.sum((x[:, None, :] - x[None, :, :]) ** 2, axis=2)
+    np.fill_diagonal(d2, np.inf)
+    assert np.all(np.sqrt(d2) >= (r[:, None] + r[None, :]) * (1 - 1e-12))
+    # solid fraction 0.75 × insertion_packing (0.3): a lattice sized for d_max held 0.04
+    phi = np.sum(np.pi / 6 * w.diameters ** 3) / (np.pi * R * R * (z_hi - z_lo))
+    assert 0.28 < phi < 0.32, phi
+    assert np.mean(w.diameters) == pytest.approx(number_mean_diameter(s.particles), rel=0.03)
+    dmin, dmax = diameter_bounds(s.particles)
+    assert w.diameters.min() >= dmin and w.diameters.max() <= dmax
+
+
+def test_polydisperse_fill_inserts_all_and_settles_into_a_random_packing(tmp_path):
+    """2000 spheres of the 20–75 µm powder (d_max/d_min = 3.75). The bed at the opening holds all
+    of them, has settled, and its packing fraction lies in the range of random packings of such
+    mixtures: 0.55 (random loose packing of frictional spheres, Onoda & Liniger, Phys. Rev.
+    Lett. 64, 2727 (1990)) to 0.68 (random close packing of polydisperse spheres of this spread,
+    ~0.66–0.68: Desmond & Weeks, Phys. Rev. E 90, 022204 (2014); Farr & Groot, J. Chem. Phys.
+    131, 244104 (2009)). Before issue 8 §4 the same fill inserted 555 of the 2000 spheres."""
+    s = poly("particles.count=2000", "protocol.fill_time=1.5")
+    sm = run_scenario(s, tmp_path).summary
+    assert sm["particles_requested"] == 2000
+    assert sm["particles_inserted"] == 2000 and sm["particles_in_bed"] == 2000
+    assert sm["bed_settled"] is True and sm["fill_complete"] is True and sm["fill_problem"] == ""
+    assert sm["bed_kinetic_energy_per_particle_J"] < sm["settle_threshold_J"]
+    assert 0.55 <= sm["packing_fraction"] <= 0.68, sm["packing_fraction"]
+
+
+def test_a_fill_cut_short_is_marked_in_the_summary(tmp_path):
+    """A fill capped before the spheres are in and settled: the summary says so and why."""
+    s = poly("particles.count=4000", "protocol.fill_time=0.3", "protocol.max_fill_time=0.3")
+    sm = run_scenario(s, tmp_path).summary
+    assert sm["particles_inserted"] < 4000
+    assert sm["fill_complete"] is False and sm["bed_settled"] is False
+    assert f"{sm['particles_in_bed']} of 4000 spheres" in sm["fill_problem"]
+    assert "not settled" in sm["fill_problem"]
+    assert sm["fill_time_s"] == pytest.approx(0.3, abs=1e-3)
+
+
+def test_fill_goes_on_past_fill_time_until_settled(tmp_path):
+    """fill_time too short to insert and settle: the fill goes on (up to max_fill_time) and the
+    fill time series is shifted to end at the opening, t = 0."""
+    from hopperflow.runner import read_timeseries
+
+    s = poly("particles.count=600", "protocol.fill_time=0.4", "protocol.max_fill_time=3.0")
+    sm = run_scenario(s, tmp_path).summary
+    assert sm["fill_complete"] is True, sm["fill_problem"]
+    assert 0.4 < sm["fill_time_s"] < 3.0
+    t = read_timeseries(tmp_path / "fill_timeseries.csv")["time_s"]
+    assert t[-1] == pytest.approx(0.0, abs=1e-9) and t[0] == pytest.approx(-sm["fill_time_s"], abs=1e-6)
+
+
+def test_max_fill_time_below_fill_time_is_refused():
+    from hopperflow.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError, match="max_fill_time = 1 s must be >= protocol.fill_time = 2 s"):
+        load_scenario("quick", ["protocol.max_fill_time=1.0"])
