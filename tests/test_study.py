@@ -25,7 +25,7 @@ def cli(*args, cwd=None, timeout=300):
 TINY = """
 name = "{name}"
 base = "quick"
-set = {{ "particles.count" = {count}, "protocol.fill_time" = {fill}, "protocol.run_time" = {run}, "engine.threads" = 1, "output.checkpoint_interval" = 0.5, "output.vtk" = false, "output.lammps_dump" = false }}
+set = {{ "particles.count" = {count}, "protocol.fill_time" = {fill}, "protocol.max_fill_time" = 3.0, "protocol.run_time" = {run}, "engine.threads" = 1, "output.checkpoint_interval" = 0.5, "output.vtk" = false, "output.lammps_dump" = false }}
 diameter_ratios = {ratios}
 {extra}
 """
@@ -145,6 +145,8 @@ def test_real_study_regimes_and_analysis(tiny_study):
     # the summary the runner wrote used the same classifier
     sm = json.loads((out / "cases" / "clog" / "summary.json").read_text())
     assert sm["regime"] == "clogged"
+    # both powder seeds settled (the fill goes on past fill_time until they do): both compared
+    assert cases["psd-20-75um-s1"]["fill_problem"] == "" and cases["psd-20-75um-s2"]["fill_problem"] == ""
     assert res["powders"]["rows"][0]["n_seeds"] == 2
     assert (out / "analysis.json").is_file()
 
