@@ -83,3 +83,16 @@ def test_max_fill_time_below_fill_time_is_refused():
 
     with pytest.raises(ScenarioError, match="max_fill_time = 1 s must be >= protocol.fill_time = 2 s"):
         load_scenario("quick", ["protocol.max_fill_time=1.0"])
+
+
+def test_a_full_hopper_is_not_a_fill_problem(tmp_path):
+    """More spheres requested than the hopper holds: the fill stops when the settled bed leaves no
+    room, the summary says the hopper is full, and the bed (the hopper filled to the top, like
+    the D/d = 5 and 8 cases of the paper-mini study) is not flagged."""
+    s = load_scenario("quick", ["particles.count=2000", "particles.diameter=0.15", "hopper.cylinder_radius=0.6",
+                                "hopper.cone_height=0.4", "hopper.outlet_diameter=0.5", "hopper.outlet_length=0.1",
+                                "hopper.cylinder_height=1.0", "protocol.fill_time=1.0", "protocol.run_time=0.05"])
+    sm = run_scenario(s, tmp_path).summary
+    assert sm["particles_inserted"] < 2000
+    assert sm["hopper_full"] is True and sm["bed_settled"] is True
+    assert sm["fill_problem"] == "" and sm["fill_complete"] is True

@@ -124,18 +124,21 @@ def kinetic_energy_per_particle(p: ParticleSet) -> float:
 
 
 def fill_state(p: ParticleSet, requested: int | None, settle_kinetic_energy: float | None,
-               g: float = 9.81) -> dict:
+               g: float = 9.81, hopper_full: bool = False) -> dict:
     """Whether a bed at the opening is the requested, settled bed (issue 8 §4): counts, its
     kinetic energy per sphere against the settle threshold, and ``fill_problem`` ("" when
-    complete, else the reasons; a case with a problem is left out of fits and predictions)."""
+    complete, else the reasons; a case with a problem is left out of fits and predictions).
+    Fewer spheres than requested is a problem unless ``hopper_full`` (the engine found no room
+    for more above a settled bed: the bed is then the hopper filled to the top, as the D/d = 5
+    and 8 cases of the paper-mini study at fixed N are)."""
     ke = kinetic_energy_per_particle(p)
     thr = settle_threshold(settle_kinetic_energy, p.masses, p.diameters, g)
     settled = bool(len(p) > 0 and ke < thr)
     problems = []
     n = len(p)
-    if requested is not None and n < requested:
+    if requested is not None and n < requested and not hopper_full:
         problems.append(f"{n} of {requested} spheres in the bed")
     if not settled:
         problems.append(f"bed not settled (kinetic energy {ke:.3g} J per sphere >= {thr:.3g} J)")
-    return {"bed_particles": n, "bed_settled": settled, "bed_kinetic_energy_per_particle_J": ke,
+    return {"bed_particles": n, "hopper_full": bool(hopper_full), "bed_settled": settled, "bed_kinetic_energy_per_particle_J": ke,
             "settle_threshold_J": thr, "fill_complete": not problems, "fill_problem": "; ".join(problems)}

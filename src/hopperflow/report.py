@@ -95,16 +95,19 @@ class _Doc:
                              f"<style>{css}</style></head><body>{''.join(self.html)}</body></html>\n")
 
 
-def _bed_flag(problem) -> str:
-    """The case table's bed column: "ok", or why the bed is not the requested, settled one (such a
-    case is left out of the fits and the powder predictions)."""
-    return "ok" if not problem else f"NOT USED: {problem}"
+def _bed_flag(problem, hopper_full=False) -> str:
+    """The case table's bed column: "ok" ("ok (hopper full)" when fewer spheres than requested
+    fitted), or why the bed is not the requested, settled one (such a case is left out of the
+    fits and the powder predictions)."""
+    if problem:
+        return f"NOT USED: {problem}"
+    return "ok (hopper full)" if hopper_full else "ok"
 
 
 def _case_table(doc: _Doc, cases: list[dict]):
     def cell(rec, key, f):
         if f == "bed":
-            return _bed_flag(rec.get(key))
+            return _bed_flag(rec.get(key), rec.get("hopper_full"))
         return _fmt(rec.get(key), f) if f else _fmt(rec.get(key))
 
     doc.table([c[0] for c in CASE_COLUMNS], [[cell(rec, key, f) for _, key, f in CASE_COLUMNS] for rec in cases])

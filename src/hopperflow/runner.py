@@ -102,7 +102,8 @@ def summarize(s: Scenario, out: EngineOutput) -> dict:
         "particles_inserted": info.get("particles_inserted"),
         "particles_in_bed": len(out.bed),
         # requested vs in the bed, settled or not; fill_problem != "" keeps the case out of fits
-        **fill_state(out.bed, info.get("particles_requested"), s.protocol.settle_kinetic_energy),
+        **fill_state(out.bed, info.get("particles_requested"), s.protocol.settle_kinetic_energy,
+                     hopper_full=bool(info.get("hopper_full", False))),
         "fill_time_s": info.get("fill_time_s"),
         **bed.to_dict(),
         "regime": regime.regime,

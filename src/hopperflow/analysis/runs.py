@@ -60,7 +60,7 @@ def fill_problem(summary: dict) -> str:
     if summary.get("fill_problem") is not None:
         return str(summary["fill_problem"])
     req, ins = summary.get("particles_requested"), summary.get("particles_inserted")
-    if req is not None and ins is not None and ins < req:
+    if req is not None and ins is not None and ins < req and not summary.get("hopper_full"):
         return f"{ins} of {req} spheres in the bed"
     return ""
 
@@ -112,6 +112,7 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
         # "" when the bed at the opening is the requested, settled bed; else why it is not
         # (a case with a fill problem is left out of the Beverloo fits and the powder predictions)
         "bed_settled": summary.get("bed_settled"),
+        "hopper_full": summary.get("hopper_full"),
         "fill_problem": fill_problem(summary),
         "bed_height_m": h,
         "bed_height_above_outlet_m": summary.get("bed_height_above_outlet_m"),

@@ -279,6 +279,7 @@ class _Run:
         info = dict(
             engine="native", law=self.s.contact.law, timestep_s=sim.dt,
             particles_requested=self.requested, particles_inserted=sim.inserted_count,
+            hopper_full=bool(self.no_room and sim.inserted_count < self.requested),
             simulated_time_s=float(sim.time), fill_time_s=self.fill_duration,
             fill_time_nominal_s=self.s.protocol.fill_time, fill_cap_s=self.s.protocol.fill_cap, wall_time_s=el,
             particle_steps=int(sim.particle_steps), steps=int(sim.steps), stop_reason=self.stop_reason,
