@@ -65,17 +65,47 @@ def test_a_fill_cut_short_is_marked_in_the_summary(tmp_path):
     assert sm["fill_time_s"] == pytest.approx(0.3, abs=1e-3)
 
 
-def test_fill_goes_on_past_fill_time_until_settled(tmp_path):
+EXTENDED = ("particles.count=600", "protocol.fill_time=0.4", "protocol.max_fill_time=3.0")
+
+
+@pytest.fixture(scope="module")
+def extended_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("extended")
+    return out, run_scenario(poly(*EXTENDED), out).summary
+
+
+def test_fill_goes_on_past_fill_time_until_settled(extended_run):
     """fill_time too short to insert and settle: the fill goes on (up to max_fill_time) and the
     fill time series is shifted to end at the opening, t = 0."""
     from hopperflow.runner import read_timeseries
 
-    s = poly("particles.count=600", "protocol.fill_time=0.4", "protocol.max_fill_time=3.0")
-    sm = run_scenario(s, tmp_path).summary
+    out, sm = extended_run
     assert sm["fill_complete"] is True, sm["fill_problem"]
     assert 0.4 < sm["fill_time_s"] < 3.0
-    t = read_timeseries(tmp_path / "fill_timeseries.csv")["time_s"]
+    t = read_timeseries(out / "fill_timeseries.csv")["time_s"]
     assert t[-1] == pytest.approx(0.0, abs=1e-9) and t[0] == pytest.approx(-sm["fill_time_s"], abs=1e-6)
+
+
+class _Interrupt:
+    def __init__(self, after):
+        self.after, self.calls = after, 0
+
+    def update(self, **kw):
+        self.calls += 1
+        if self.calls == self.after:
+            raise KeyboardInterrupt
+
+
+def test_a_run_interrupted_in_the_extended_fill_resumes_bit_for_bit(extended_run, tmp_path):
+    out, sm = extended_run
+    s = poly(*EXTENDED, "output.checkpoint_interval=0.000001")
+    with pytest.raises(KeyboardInterrupt):  # 8 samples of nominal fill, then 4 of the extension
+        run_scenario(s, tmp_path, progress=_Interrupt(12))
+    assert (tmp_path / "checkpoint.npz").exists() and not (tmp_path / "summary.json").exists()
+    sm2 = run_scenario(s, tmp_path).summary
+    for f in ("fill_timeseries.csv", "timeseries.csv"):
+        assert (tmp_path / f).read_text() == (out / f).read_text(), f
+    assert sm2["fill_time_s"] == sm["fill_time_s"] and sm2["fill_problem"] == sm["fill_problem"]
 
 
 def test_max_fill_time_below_fill_time_is_refused():
