@@ -18,7 +18,7 @@ from .io.files import json_safe, write_json
 from .io.files import read_timeseries as _read_timeseries
 from .io.files import write_timeseries as _write_timeseries
 from .io.particles import ParticleFileError, ParticleSet, read_particles, save_bed, write_lammps_dump
-from .measure import measure_bed
+from .measure import fill_state, measure_bed
 from .scenario import Scenario, ScenarioError
 from .timestep import choose_timestep
 
@@ -93,6 +93,10 @@ def summarize(s: Scenario, out: EngineOutput, classify=None) -> dict:
         "particles_requested": info.get("particles_requested"),
         "particles_inserted": info.get("particles_inserted"),
         "particles_in_bed": len(out.bed),
+        # requested vs in the bed, settled or not; fill_problem != "" keeps the case out of fits
+        **fill_state(out.bed, info.get("particles_requested"), s.protocol.settle_kinetic_energy,
+                     hopper_full=bool(info.get("hopper_full", False))),
+        "fill_time_s": info.get("fill_time_s"),
         **bed.to_dict(),
         "regime": regime.regime,
         **{k: v for k, v in regime.to_dict().items() if k != "regime"},

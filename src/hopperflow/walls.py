@@ -24,8 +24,10 @@ outlet pipe), :func:`silo_walls` (a flat-bottomed silo with an orifice), :func:`
 (any profile r(z) given as a polyline). A new wall shape is one builder (and, for a new kind of
 surface, one element class plus a branch of :func:`_wall_gap`).
 
-The kernel-side gap is :func:`_wall_gap`: scalars in and out, so the same source compiles with
-``numba.njit`` for the CPU and ``numba.cuda.jit(device=True)`` for the GPU (:func:`compile_for`).
+The kernel-side functions are :func:`_wall_gap` (the contact gap) and :func:`_wall_reach` (the
+distance to an element's closed extent: the neighbour-list candidate rule): scalars in and out,
+so the same source compiles with ``numba.njit`` for the CPU and ``numba.cuda.jit(device=True)``
+for the GPU (:func:`compile_for`).
 """
 
 from __future__ import annotations
@@ -102,12 +104,41 @@ def _wall_gap(walls, e, x, y, z, r):
         return True, s - r, 0.0, 0.0, nz
 
 
-def compile_for(decorator):
-    """Compile the wall gap with ``decorator`` (``numba.njit(...)`` or ``numba.cuda.jit(device=True)``)."""
-    return decorator(_wall_gap)
+def _wall_reach(walls, e, x, y, z):
+    """Distance (m) from a point (x, y, z) to the *closed* extent of wall element e: to the
+    nearest point of the segment's frustum including its end circles, of the rim circle, of the
+    disc including its edge. It is 1-Lipschitz in the point, and a sphere of radius r can only
+    touch element e (in wall_gap's sense) where wall_reach < r; so a sphere whose centre has
+    moved less than skin/2 since a build where wall_reach >= r + skin cannot touch e."""
+    rho = math.sqrt(x * x + y * y)
+    typ = walls[e, W_TYPE]
+    if typ == SEGMENT:
+        dr = rho - walls[e, W_R0]
+        dz = z - walls[e, W_Z0]
+        t = dr * walls[e, W_TR] + dz * walls[e, W_TZ]
+        t = min(max(t, 0.0), walls[e, W_LEN])
+        pr = dr - t * walls[e, W_TR]
+        pz = dz - t * walls[e, W_TZ]
+        return math.sqrt(pr * pr + pz * pz)
+    elif typ == RIM:
+        dr = rho - walls[e, W_R0]
+        dz = z - walls[e, W_Z0]
+        return math.sqrt(dr * dr + dz * dz)
+    else:  # DISC
+        dr = max(rho - walls[e, W_R0], 0.0)
+        dz = z - walls[e, W_Z0]
+        return math.sqrt(dr * dr + dz * dz)
 
 
-wall_gap = numba.njit(cache=True, inline="always", error_model="numpy", fastmath=True)(_wall_gap)
+def compile_for(decorator, which: str = "gap"):
+    """Compile the wall gap (``which = "gap"``) or the wall reach (``"reach"``: the candidate
+    rule) with ``decorator`` (``numba.njit(...)`` or ``numba.cuda.jit(device=True)``)."""
+    return decorator({"gap": _wall_gap, "reach": _wall_reach}[which])
+
+
+_JIT = dict(cache=True, inline="always", error_model="numpy", fastmath=True)
+wall_gap = numba.njit(**_JIT)(_wall_gap)
+wall_reach = numba.njit(**_JIT)(_wall_reach)
 
 
 # --------------------------------------------------------------------------- elements (NumPy side)

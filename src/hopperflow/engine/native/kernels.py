@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit, prange
 
 from ...contact.laws import contact_force
-from ...walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap  # noqa: F401  (wall_gap: also the tests')
+from ...walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap, wall_reach  # noqa: F401  (also the tests')
 
 
 # --------------------------------------------------------------------------- neighbour lists
@@ -197,17 +197,20 @@ def transfer_history(new_off, new_nbr, old_off, old_nbr, old_hist, perm):
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def wall_candidates(x, rad, alive, walls, skin, wmask, whist):
     """Bit mask of the wall elements each particle may touch before the next build; clears the
-    history of the others (they cannot be in contact). Only an element that was a candidate
-    before can hold history, so only those are cleared (the history array is large)."""
+    history of the others (they cannot be in contact). An element is a candidate when the
+    sphere is within the skin of its closed extent (wall_reach < r + skin), whatever face
+    region the centre is in now: a list is rebuilt before any centre moves skin/2, so no contact
+    can start between builds with an element outside the mask. Only an element that was a
+    candidate before can hold history, so only those are cleared (the history array is large)."""
     n = x.shape[0]
     nw = walls.shape[0]
     for i0 in prange(n):
         i = np.uint64(i0)  # unsigned: see the module docstring
         m = 0
         if alive[i]:
+            reach = rad[i] + skin
             for e in range(nw):
-                ok, gap, nx, ny, nz = wall_gap(walls, e, x[i, 0], x[i, 1], x[i, 2], rad[i])
-                if ok and gap < skin:
+                if wall_reach(walls, e, x[i, 0], x[i, 1], x[i, 2]) < reach:
                     m |= 1 << e
         gone = wmask[i] & ~m
         wmask[i] = m
@@ -217,6 +220,27 @@ def wall_candidates(x, rad, alive, walls, skin, wmask, whist):
                     whist[i, e, 0] = 0.0
                     whist[i, e, 1] = 0.0
                     whist[i, e, 2] = 0.0
+
+
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
+def missed_wall_contacts(x, rad, alive, walls, wmask):
+    """Diagnostic: how many (particle, active element) pairs overlap (wall_gap < 0) while the
+    element is not in the particle's candidate mask — contacts the force loop would miss. 0 by
+    construction of wall_candidates; the tests count it over whole runs."""
+    n = x.shape[0]
+    nw = walls.shape[0]
+    total = 0
+    for i0 in prange(n):
+        i = np.uint64(i0)  # unsigned: see the module docstring
+        if not alive[i]:
+            continue
+        for e in range(nw):
+            if (wmask[i] >> e) & 1 or walls[e, W_ACTIVE] < 0.5:
+                continue
+            ok, gap, nx, ny, nz = wall_gap(walls, e, x[i, 0], x[i, 1], x[i, 2], rad[i])
+            if ok and gap < 0.0:
+                total += 1
+    return total
 
 
 @njit(cache=True, error_model="numpy")
@@ -579,12 +603,13 @@ def run_steps(nsteps, dt, gvec, state, nlist, walls, law, grid, scratch):
 # --------------------------------------------------------------------------- other laws / walls
 
 # the kernels that call contact_force or wall_gap, and those that call them
-SPECIALISED = ("_wall_forces", "compute_pair_forces", "finish_forces", "wall_candidates", "rebuild", "run_steps")
+SPECIALISED = ("_wall_forces", "compute_pair_forces", "finish_forces", "wall_candidates", "missed_wall_contacts",
+               "rebuild", "run_steps")
 _SPECIALISED: dict = {}
 
 
-def specialise(contact_force_fn=None, wall_gap_fn=None):
-    """The kernels of this module with ``contact_force`` and/or ``wall_gap`` replaced by other
+def specialise(contact_force_fn=None, wall_gap_fn=None, wall_reach_fn=None):
+    """The kernels of this module with ``contact_force``, ``wall_gap`` and/or ``wall_reach`` replaced by other
     compiled scalar functions of the same signature (a registered law's own ``scalar``, compiled
     with :func:`hopperflow.contact.laws.compile_for`-style flags). Same source, compiled in memory
     on first call; memoised per pair of functions. Returns a namespace with the names of
@@ -592,16 +617,19 @@ def specialise(contact_force_fn=None, wall_gap_fn=None):
 
     from ...jitspec import specialise as _spec
 
-    key = (contact_force_fn, wall_gap_fn)
+    key = (contact_force_fn, wall_gap_fn, wall_reach_fn)
     if key not in _SPECIALISED:
         rep = {}
         if contact_force_fn is not None:
             rep["contact_force"] = contact_force_fn
         if wall_gap_fn is not None:
             rep["wall_gap"] = wall_gap_fn
+        if wall_reach_fn is not None:
+            rep["wall_reach"] = wall_reach_fn
         ns = _spec(globals(), SPECIALISED, **rep)
         for name in ("build_neighbors", "transfer_history", "balance_chunks", "kill_escaped", "initial_integrate"):
             setattr(ns, name, globals()[name])
         ns.wall_gap = rep.get("wall_gap", wall_gap)
+        ns.wall_reach = rep.get("wall_reach", wall_reach)
         _SPECIALISED[key] = ns
     return _SPECIALISED[key]
