@@ -112,6 +112,17 @@ def settle_threshold(settle_kinetic_energy: float | None, masses: np.ndarray, di
     return DEFAULT_SETTLE_FRACTION * float(np.mean(masses)) * g * float(np.mean(diameters))
 
 
+def fill_may_end(settle_kinetic_energy: float | None, past_nominal: bool, all_in: bool) -> bool:
+    """The fill's end rule, before its settle test (issue 8 §4; both engines call it after each
+    ``sample_interval`` of the fill): every sphere is in (``all_in``: inserted >= requested, or
+    no room for more) and either ``protocol.settle_kinetic_energy`` is given (an explicit
+    threshold ends the fill at once) or the nominal ``protocol.fill_time`` has passed
+    (``past_nominal``: the default threshold ends only an extended fill). The fill then ends if
+    the kinetic energy per sphere is below :func:`settle_threshold`; otherwise it goes on, up to
+    ``protocol.fill_cap`` (max_fill_time, default 3 × fill_time)."""
+    return bool((settle_kinetic_energy is not None or past_nominal) and all_in)
+
+
 def kinetic_energy_per_particle(p: ParticleSet) -> float:
     """Mean translational + rotational kinetic energy of the spheres of ``p`` (J); solid
     spheres, I = m d²/10."""

@@ -10,8 +10,10 @@ the union instead, which resets them).
 Protocol, as the native engine: with a ``bed`` (a settled bed, e.g. a native ``bed.npz``) the
 outlet opens at once; without one, hopperflow's own insertion waves (engine/native/insertion.py,
 one ``wave_k.data`` each, added with ``read_data … add append``; see fill.py) fill the upper
-cylinder and the bed settles for ``protocol.fill_time`` (or until settled) with the cap closed.
-The clock restarts at 0 at the opening.
+cylinder and the bed settles with the cap closed for ``protocol.fill_time``, or longer (up to
+``protocol.fill_cap``) until every sphere is in and the bed has settled, or shorter with an
+explicit ``protocol.settle_kinetic_energy`` (the native rule, fill.fill_ends). ``fill_state.txt``
+records the fill's end (LAMMPS time, atoms, no room). The clock restarts at 0 at the opening.
 Every ``output.sample_interval`` a ``fix print`` writes one row of ``timeseries.txt``:
 ``time discharged_mass particles_in_hopper ke_total max_overlap_ratio atoms``; the discharged mass
 is the mass present at the opening minus ``mass(all, above)``, ``above`` being the region
@@ -28,6 +30,8 @@ import numpy as np
 
 from ...geometry import box_bounds
 from ...io.particles import ParticleSet, write_lammps_data
+from ...materials import GRAVITY
+from ...measure import DEFAULT_SETTLE_FRACTION
 from ...psd import diameter_bounds
 from ...scenario import Scenario
 from ...timestep import choose_timestep
@@ -57,6 +61,7 @@ class DeckInfo:
     requested: int
     fill: str = "scheduled"  # "scheduled" (complete in.hopper) or "driven" (setup.in + discharge.in)
     planned: int | None = None  # spheres in the scheduled waves
+    cap_steps: int = 0  # the longest fill (protocol.fill_cap), steps
 
 
 def _processors(ranks: int) -> list[str]:
@@ -133,10 +138,14 @@ def write_wave(out: Path, k: int, wave: ParticleSet, s: Scenario) -> str:
     return name
 
 
-def _scheduled_fill(s: Scenario, out: Path, dt: float, fill_steps: int, sample: int) -> tuple[list[str], int]:
+def _scheduled_fill(s: Scenario, out: Path, dt: float, fill_steps: int, sample: int,
+                    cap_steps: int) -> tuple[list[str], int]:
     """Deck lines of a scheduled fill (fill.plan_waves) and the wave files beside the deck:
-    ``wave_k.data`` (the spheres) and ``wave_k.in`` (when wave k goes in). Returns (lines,
-    spheres planned)."""
+    ``wave_k.data`` (the spheres) and ``wave_k.in`` (when wave k goes in). The end rule is the
+    native one (fill.fill_ends): with every planned wave in (or no room) the fill ends once
+    KE/n is below the threshold — an explicit ``protocol.settle_kinetic_energy`` at once, the
+    default 1e-3 (mass(all)/atoms) g (mean diameter) after ``fill_steps`` — else at
+    ``cap_steps``. Returns (lines, spheres planned)."""
     from .fill import NO_ROOM_KE, insertion_interval, plan_waves, spacing
 
     waves = plan_waves(s)
@@ -159,6 +168,8 @@ def _scheduled_fill(s: Scenario, out: Path, dt: float, fill_steps: int, sample: 
         ]) + "\n")
     thr = s.protocol.settle_kinetic_energy
     nxt = f"(step+{sample})"
+    # segment end: the nominal end fill_steps first, then the cap (as native: end = 0, then t_cap)
+    tgt = f"((step<{fill_steps})*{fill_steps}+(step>={fill_steps})*{cap_steps})"
     L = [f"# {nw} insertion wave(s) planned, {sum(len(w.particles) for w in waves)} spheres (see fill.py)",
          "variable noroom equal 0",
          "variable tlast equal 0.0",  # LAMMPS time of the last wave (wave 0 at 0)
@@ -166,14 +177,19 @@ def _scheduled_fill(s: Scenario, out: Path, dt: float, fill_steps: int, sample: 
     if nw:
         L.append(f"read_data {wave_file(0)} add append")
     L += ["label fill",
-          f"run $({nxt}*({nxt}<{fill_steps})+{fill_steps}*({nxt}>={fill_steps}):%.0f) upto post no"]
+          f"run $({nxt}*({nxt}<{tgt})+{tgt}*({nxt}>={tgt}):%.0f) upto post no"]
     if nw > 1:
         L.append(f'if "${{wk}} < {nw}" then "include wave_${{wk}}.in"')
-    if thr is not None:
+    if thr is not None:  # explicit: ends the fill at once
         L.append(f'if "${{wk}} >= {nw} && $(atoms) > 0 && $(v_ke/atoms) < {_g(thr)}" then "jump SELF fill_done"')
-    L += [f'if "$(step) >= {fill_steps}" then "jump SELF fill_done"',
+    else:  # default (measure.settle_threshold): ends only an extended fill
+        L.append(f'if "${{wk}} >= {nw} && $(step) >= {fill_steps} && $(atoms) > 0 && '
+                 f'$(v_ke/atoms-{_g(DEFAULT_SETTLE_FRACTION * GRAVITY)}*mass(all)/atoms*c_dmean) < 0" '
+                 'then "jump SELF fill_done"')
+    L += [f'if "$(step) >= {cap_steps}" then "jump SELF fill_done"',
           "jump SELF fill",
-          "label fill_done"]
+          "label fill_done",
+          'print "no_room ${noroom}" file fill_noroom.txt screen no']
     return L, sum(len(w.particles) for w in waves)
 
 
@@ -201,6 +217,7 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     box = box_bounds(h)
     sample = max(1, int(round(s.output.sample_interval / dt)))
     fill_steps = 0 if bed is not None else max(0, int(round(p.fill_time / dt)))
+    cap_steps = 0 if bed is not None else max(fill_steps, int(round(p.fill_cap / dt)))
     run_steps = max(1, int(round(p.run_time / dt)))
     monodisperse = s.particles.psd is None
     L = []
@@ -240,6 +257,8 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     add("variable ke equal c_ket+c_ker")
     add("variable ztr atom z+radius")
     add("compute ztop all reduce max v_ztr")  # top of the bed (insertion); current via thermo
+    add("variable dsp atom 2.0*radius")
+    add("compute dmean all reduce ave v_dsp")  # mean diameter (settle threshold); current via thermo
     if monodisperse:
         add("compute pdist all pair/local dist")
         add("compute dmin all reduce min c_pdist inputs local")
@@ -249,7 +268,7 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     add("variable nin equal count(all,above)")
     add("variable nall equal atoms")
     add(f"thermo {sample}")
-    add("thermo_style custom step time atoms v_nin c_ket c_ker c_ztop")
+    add("thermo_style custom step time atoms v_nin c_ket c_ker c_ztop c_dmean")
     add("thermo_modify lost ignore norm no flush yes")
     every_bal = max(100, 10 * sample)
     L += _balance(ranks, every_bal) if bed is not None else []
@@ -259,7 +278,7 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
             "the cap closed")
         L += _fill_prelude(s, dt, fill_steps, sample, ranks, every_bal)
         if fill == "scheduled":
-            lines, planned = _scheduled_fill(s, out, dt, fill_steps, sample)
+            lines, planned = _scheduled_fill(s, out, dt, fill_steps, sample, cap_steps)
             L += lines
     D = []
     dadd = D.append
@@ -268,7 +287,7 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     dadd("# ---- the settled bed at the opening")
     dadd("write_dump all custom bed.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
          "modify sort id format float %.12g")
-    dadd('print "particles_inserted $(atoms)" file inserted.txt screen no')
+    dadd('print "particles_inserted $(atoms) fill_end_time $(time:%.12g)" file inserted.txt screen no')
     dadd("# ---- release: remove the cap, restart the clock")
     dadd("unfix cap")
     dadd("reset_timestep 0 time 0.0")
@@ -318,7 +337,7 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
         path = out / DECK
         path.write_text("\n".join(L) + "\n" + dtext)
     return DeckInfo(path, dt, sample, fill_steps, run_steps, bed is not None, requested, fill,
-                    planned if fill == "scheduled" else None)
+                    planned if fill == "scheduled" else None, cap_steps)
 
 
 def batch_script(s: Scenario, deck: Path, ranks: int) -> str:

@@ -186,6 +186,23 @@ def read_run_dir(scenario: Scenario, wd: str | Path, info: D.DeckInfo | None = N
     first = (0.0, 0.0, n_bed, _kinetic_energy(bed), float("nan"))
     ts = read_timeseries(wd / "timeseries.txt", first)
     fill = read_timeseries(wd / "fill_timeseries.txt")
+    # the fill's end (LAMMPS time since the fill began; atoms); no room (the scheduled deck)
+    nominal = info.fill_steps * dt if info else scenario.protocol.fill_time
+    fill_time, no_room = nominal, False
+    if info is None or not info.has_bed:
+        try:
+            f = (wd / "inserted.txt").read_text().split()
+            fill_time = float(f[f.index("fill_end_time") + 1])
+        except (OSError, ValueError, IndexError):
+            pass
+        try:
+            no_room = float((wd / "fill_noroom.txt").read_text().split()[1]) > 0.5
+        except (OSError, ValueError, IndexError):
+            pass
+    # an extended fill: its time series is shifted to end at the opening t = 0 (as native)
+    extra = max(fill_time - nominal, 0.0)
+    if extra > 0.0 and len(fill["time_s"]):
+        fill["time_s"] = fill["time_s"] - extra
     stop = (wd / "stop_reason.txt").read_text().strip() if (wd / "stop_reason.txt").exists() else "unknown"
     sim_time = float(ts["time_s"][-1]) if len(ts["time_s"]) else 0.0
     if (wd / "final.txt").exists():
@@ -199,7 +216,9 @@ def read_run_dir(scenario: Scenario, wd: str | Path, info: D.DeckInfo | None = N
         engine="lammps", law=scenario.contact.law, timestep_s=dt,
         particles_requested=int(requested if info and info.has_bed else scenario.particles.count),
         particles_inserted=len(bed), simulated_time_s=sim_time,
-        fill_time_s=(info.fill_steps * dt if info else scenario.protocol.fill_time),
+        hopper_full=bool(no_room and len(bed) < requested),
+        fill_time_s=fill_time, fill_time_nominal_s=scenario.protocol.fill_time,
+        fill_cap_s=scenario.protocol.fill_cap,
         wall_time_s=wall_time, particle_steps=int(steps), stop_reason=stop,
         lammps_loop_time_s=_loop_time(wd / "log.lammps"),
         lammps_dir=str(wd),
@@ -209,9 +228,10 @@ def read_run_dir(scenario: Scenario, wd: str | Path, info: D.DeckInfo | None = N
 
 def _driven_fill(sess: LammpsSession, s: Scenario, wd: Path, info: D.DeckInfo, poll) -> dict:
     """The fill, driven segment by segment with the native engine's rules (fill.next_wave,
-    fill.settled; engine/native/driver.py ``_Run.run``): a wave at the start, then after each
-    ``sample_interval`` the state (time, top of the bed, KE, atoms, mass) decides the next wave and
-    whether the bed has settled. Returns the fill's bookkeeping for the summary."""
+    fill.fill_ends; engine/native/driver.py ``_Run.run``): a wave at the start, then after each
+    ``sample_interval`` the state (time, top of the bed, KE, atoms, mass, mean diameter) decides
+    the next wave and whether the fill ends; segments run to the nominal ``fill_time`` and then
+    on to ``protocol.fill_cap``. Returns the fill's bookkeeping for the summary."""
     rng = np.random.default_rng(s.protocol.seed)
     requested = s.particles.count
     interval = F.insertion_interval(s)
@@ -234,18 +254,22 @@ def _driven_fill(sess: LammpsSession, s: Scenario, wd: Path, info: D.DeckInfo, p
     if info.fill_steps > 0:
         maybe_insert(-fill_time, -np.inf, 0.0, 0, 0.0)
     step = 0
-    while step < info.fill_steps:
-        step = min(step + info.sample_steps, info.fill_steps)
+    while True:
+        end = info.fill_steps if step < info.fill_steps else info.cap_steps
+        if step >= end:
+            break
+        step = min(step + info.sample_steps, end)
         sess.send(f"run {step} upto post no")
-        t, top, ke, n, mass = sess.query("time", "c_ztop", "v_ke", "atoms", "mass(all)")
+        t, top, ke, n, mass, dmean = sess.query("time", "c_ztop", "v_ke", "atoms", "mass(all)", "c_dmean")
         n = int(round(n))
         maybe_insert(t - fill_time, top if n else -np.inf, ke, n, mass)
         if poll is not None:
             poll()
-        if F.settled(s, st["inserted"], requested, st["no_room"], n, ke):
+        if F.fill_ends(s, step >= info.fill_steps, st["inserted"], requested, st["no_room"], n, ke, mass, dmean):
             settled = True
             break
-    return dict(insertion_waves=st["waves"], fill_settled=settled, fill_no_room=st["no_room"])
+    return dict(insertion_waves=st["waves"], fill_settled=settled, fill_no_room=st["no_room"],
+                hopper_full=bool(st["no_room"] and st["inserted"] < requested))
 
 
 def run(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = None, progress=None,
@@ -263,7 +287,7 @@ def run(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     wd = out / SUBDIR
     wd.mkdir(parents=True, exist_ok=True)
     for stale in ("timeseries.txt", "fill_timeseries.txt", "bed.dump", "final.dump", "final.txt",
-                  "stop_reason.txt", "inserted.txt", LammpsSession.QUERY):
+                  "stop_reason.txt", "inserted.txt", "fill_noroom.txt", LammpsSession.QUERY):
         (wd / stale).unlink(missing_ok=True)
     inst = find_lammps(scenario.engine.ranks, scenario.engine.lammps_command)
     check_granular(inst, wd)

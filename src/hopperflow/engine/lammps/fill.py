@@ -10,15 +10,20 @@ Positions and diameters come from hopperflow's own insertion code
   one ``sample_interval`` at a time, and after each segment applies exactly the native rule
   (:func:`next_wave`, a mirror of ``engine/native/driver.py`` ``_Run._maybe_insert``): a wave every
   ``protocol.insertion_interval`` into the slab above the *current* top of the bed, none when the
-  slab is thinner than two lattice spacings ("no room" once the bed has settled), and the fill
-  ends early when ``protocol.settle_kinetic_energy`` is set, everything requested is in (or there
-  is no room) and the kinetic energy per particle is below it. Same waves, same rules as native.
+  slab is thinner than ``insertion.min_slab_height`` ("no room" once the bed has settled), and
+  the native end rule (:func:`fill_ends`: ``measure.fill_may_end`` and ``measure.settle_threshold``,
+  the functions ``_Run.run`` calls): once everything requested is in (or there is no room) the fill
+  ends when the kinetic energy per sphere is below the threshold — at once for an explicit
+  ``protocol.settle_kinetic_energy``, after ``fill_time`` for the default 1e-3 m̄ g d̄ — and goes
+  on past ``fill_time`` up to ``protocol.fill_cap`` (max_fill_time) until then. Same waves, same
+  rules as native.
 * **Scheduled** (``--deck-only``: a batch job without Python): the waves are planned in advance
   (:func:`plan_waves`) with the bed top *predicted* from the inserted volume at a loose packing
   :data:`PLAN_PACKING`; the deck inserts wave k at the first check, at least one insertion
   interval after wave k-1, where the real top of the bed (+ d_max) lies below the wave's slab,
   gives up ("no room") if the bed has settled without that happening, and applies the same
-  settle criterion with LAMMPS ``if``/``jump``. The first wave (the whole cylinder) is identical
+  end rule with LAMMPS ``if``/``jump`` (the default threshold from ``mass(all)/atoms`` and the
+  mean diameter, a ``compute reduce ave``), up to ``protocol.fill_cap``. The first wave (the whole cylinder) is identical
   to the native one; the later ones start from a slightly higher, predicted, floor.
 """
 
@@ -32,9 +37,10 @@ import numpy as np
 from ... import materials as mat
 from ...geometry import volume_below
 from ...io.particles import ParticleSet
+from ...measure import fill_may_end, settle_threshold
 from ...psd import diameter_bounds
 from ...scenario import Scenario
-from ..native.insertion import insertion_slab, lattice_spacing, make_wave
+from ..native.insertion import insertion_slab, lattice_spacing, make_wave, min_slab_height
 
 PLAN_PACKING = 0.5  # packing fraction assumed for the predicted bed top (settled beds: 0.57–0.6)
 PLAN_MARGIN = 2.0  # … plus this many d_max for the rough surface (the top is max(z + r), not the mean)
@@ -64,17 +70,26 @@ def next_wave(s: Scenario, remaining: int, top_of_bed: float, ke_per_particle: f
     and ``mean_mass`` (kg) for the "settled, so no room" test KE/n < 1e-3 m g s."""
     z_lo, z_hi = insertion_slab(s, top_of_bed)
     sp = spacing(s)
-    if z_hi - z_lo < 2 * sp:
+    if z_hi - z_lo < min_slab_height(s):
         return None, bool(ke_per_particle < NO_ROOM_KE * mean_mass * mat.GRAVITY * sp)
     wave = make_wave(s, remaining, z_lo, z_hi, rng)
     return (wave if len(wave) else None), False
 
 
-def settled(s: Scenario, inserted: int, requested: int, no_room: bool, n: int, ke_total: float) -> bool:
-    """The native early end of the fill: ``protocol.settle_kinetic_energy`` set, everything
-    requested inserted (or no room), and total KE / n below it (J per particle)."""
-    thr = s.protocol.settle_kinetic_energy
-    return bool(thr is not None and (inserted >= requested or no_room) and n and ke_total / n < thr)
+def fill_ends(s: Scenario, past_nominal: bool, inserted: int, requested: int, no_room: bool, n: int,
+              ke_total: float, mass_total: float, mean_diameter: float) -> bool:
+    """The native end of the fill (``engine/native/driver.py`` ``_Run.run``: the same
+    ``measure.fill_may_end`` and ``measure.settle_threshold``): everything requested in (or no
+    room), an explicit threshold or ``past_nominal`` (the fill is past ``fill_time``), and the
+    kinetic energy per sphere ``ke_total / n`` (J) below the threshold, from the mean mass
+    ``mass_total / n`` (kg) and ``mean_diameter`` (m) of the spheres in."""
+    if not fill_may_end(s.protocol.settle_kinetic_energy, past_nominal, inserted >= requested or no_room):
+        return False
+    if n <= 0:
+        return False
+    thr = settle_threshold(s.protocol.settle_kinetic_energy, np.array([mass_total / n]),
+                           np.array([mean_diameter]), mat.GRAVITY)
+    return bool(ke_total / n < thr)
 
 
 def _predicted_top(s: Scenario, solid_volume: float) -> float:
@@ -108,17 +123,16 @@ def plan_waves(s: Scenario) -> list[PlannedWave]:
     """The waves of a scheduled (deck-only) fill. Wave 0 is the native first wave (empty hopper);
     wave k ≥ 1 goes into the slab above the top predicted for waves 0..k-1 settled at
     :data:`PLAN_PACKING`, with as many spheres as are still missing. At most one wave per
-    insertion interval of ``fill_time``."""
+    insertion interval of the longest fill, ``protocol.fill_cap``."""
     rng = np.random.default_rng(s.protocol.seed)
     requested = s.particles.count
-    sp = spacing(s)
-    max_waves = int(math.floor(s.protocol.fill_time / insertion_interval(s) + 1e-9)) + 1
+    max_waves = int(math.floor(s.protocol.fill_cap / insertion_interval(s) + 1e-9)) + 1
     waves: list[PlannedWave] = []
     inserted, vol = 0, 0.0
     top = -math.inf
     while inserted < requested and len(waves) < max_waves:
         z_lo, z_hi = insertion_slab(s, top)
-        if z_hi - z_lo < 2 * sp:
+        if z_hi - z_lo < min_slab_height(s):
             break
         w = make_wave(s, requested - inserted, z_lo, z_hi, rng)
         if not len(w):

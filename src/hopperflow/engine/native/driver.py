@@ -18,7 +18,7 @@ import numpy as np
 
 from ... import __version__
 from ...io.particles import ParticleSet
-from ...measure import TimeSeries, settle_threshold
+from ...measure import TimeSeries, fill_may_end, settle_threshold
 from ...rundir import CorruptFileError, Interrupted, interrupted, polling
 from ...scenario import Scenario
 from ..base import EngineOutput, SimulationError
@@ -240,7 +240,6 @@ class _Run:
         if self.phase == "fill":
             t_fill_end = 0.0  # the clock runs from −fill_time; the nominal fill ends at 0
             t_cap = s.protocol.fill_cap - self.fill_duration if self.given_bed is None else 0.0
-            explicit = s.protocol.settle_kinetic_energy is not None
             if not resumed and self.fill_duration > 0:
                 self._maybe_insert()
                 self._sample(self.fill_ts, sim.time)
@@ -255,8 +254,8 @@ class _Run:
                 self._report(sim.time + self.fill_duration, self.fill_duration)
                 # every sphere in (or no room for more) and the bed settled: an explicit
                 # threshold ends the fill at once, the default one ends an extended fill
-                if ((explicit or sim.time >= t_fill_end - 0.5 * sim.dt)
-                        and (self.sim.inserted_count >= self.requested or self.no_room) and self._settled()):
+                if (fill_may_end(s.protocol.settle_kinetic_energy, sim.time >= t_fill_end - 0.5 * sim.dt,
+                                 self.sim.inserted_count >= self.requested or self.no_room) and self._settled()):
                     break
                 if interrupted() or _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
                     self.save_checkpoint()
