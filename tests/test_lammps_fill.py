@@ -141,6 +141,36 @@ def test_settle_criterion_ends_the_fill_early(tmp_path):
     assert sch.fill_timeseries["time_s"][-1] < -0.5
 
 
+# a nominal fill too short to settle (issue 8 §4): the native fill goes on past fill_time
+EXTENDED = ["particles.count=300", "protocol.fill_time=0.3", "protocol.max_fill_time=3.0", "protocol.run_time=0.05"]
+
+
+def test_a_fill_too_short_extends_as_native(tmp_path):
+    """fill_time = 0.3 s does not settle 300 spheres: the native fill extends (default settle
+    threshold, up to max_fill_time) and so do the driven LAMMPS fill and the deck's if/jump fill;
+    same count, same bed, the fill's real length in the info, its time series shifted to end at
+    the opening, and summary.json's fill flags clean for LAMMPS too."""
+    from hopperflow.runner import run_scenario
+
+    s = load_scenario("quick", EXTENDED)
+    nat = driver.run(s, tmp_path / "native")
+    assert 0.4 < nat.info["fill_time_s"] < 3.0
+    sch = lammps.run(_lammps(EXTENDED), tmp_path / "scheduled", fill="scheduled")
+    # the driven fill through the runner: summary.json's fill flags from the engine info
+    sm = run_scenario(_lammps(EXTENDED), tmp_path / "driven").summary
+    assert sm["fill_complete"] is True and sm["bed_settled"] is True and sm["hopper_full"] is False, sm["fill_problem"]
+    lam = lammps.read_run_dir(_lammps(EXTENDED), tmp_path / "driven" / "lammps")
+    assert lam.info["fill_time_s"] == pytest.approx(sm["fill_time_s"], abs=1e-9)
+    for o in (lam, sch):
+        assert 0.4 < o.info["fill_time_s"] < 3.0, o.info["fill_time_s"]
+        assert o.info["fill_time_nominal_s"] == 0.3 and o.info["fill_cap_s"] == 3.0
+        assert o.info["hopper_full"] is False
+        _assert_beds_agree(nat, o, s)
+        t = o.fill_timeseries["time_s"]  # shifted: ends at the opening, begins at −(fill length)
+        assert -s.output.sample_interval - 1e-9 <= t[-1] <= 1e-9, t[-1]
+        assert t[0] == pytest.approx(-o.info["fill_time_s"], abs=1e-6)
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not os.environ.get("HOPPERFLOW_FULL_CHECKS"),
                     reason="the full quick fill (minutes on 2 cores); set HOPPERFLOW_FULL_CHECKS=1")

@@ -187,7 +187,7 @@ def read_run_dir(scenario: Scenario, wd: str | Path, info: D.DeckInfo | None = N
     ts = read_timeseries(wd / "timeseries.txt", first)
     fill = read_timeseries(wd / "fill_timeseries.txt")
     # the fill's end (LAMMPS time since the fill began; atoms); no room (the scheduled deck)
-    nominal = info.fill_steps * dt if info else scenario.protocol.fill_time
+    nominal = (info.fill_steps if info else max(0, round(scenario.protocol.fill_time / dt))) * dt
     fill_time, no_room = nominal, False
     if info is None or not info.has_bed:
         try:
