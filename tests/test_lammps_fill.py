@@ -36,9 +36,11 @@ from hopperflow.scenario import load_scenario  # noqa: E402
 # the quick scenario scaled for CI: 1000 spheres in a narrower cylinder (R = 0.6 m; the preset's
 # fill time, one wave as in the preset). fix pour left a denser bed here (phi 0.595 vs 0.567).
 NARROW = ["particles.count=1000", "hopper.cylinder_radius=0.6", "protocol.run_time=4.0", "protocol.clog_time=1.0"]
-# polydisperse, in a shorter cylinder that the first wave cannot fill (three waves), filled until settled
+# polydisperse, in a shorter cylinder that the first wave cannot fill (several waves), filled until
+# settled. Since issue 8 §4 a polydisperse wave is placed by random sequential addition and holds
+# all 700 at the default insertion_packing 0.4; at 0.15 the first wave holds 581 (plan: 581 + 119)
 POLY = ["particles.count=700", "protocol.fill_time=4.0", "protocol.settle_kinetic_energy=0.01", "protocol.run_time=0.05",
-        "hopper.cylinder_height=1.0",
+        "hopper.cylinder_height=1.0", "protocol.insertion_packing=0.15",
         "particles.psd.kind=lognormal", "particles.psd.median=0.1", "particles.psd.gsd=1.15"]
 
 
