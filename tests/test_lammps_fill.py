@@ -173,6 +173,42 @@ def test_a_fill_too_short_extends_as_native(tmp_path):
         assert t[0] == pytest.approx(-o.info["fill_time_s"], abs=1e-6)
 
 
+def test_a_full_hopper_is_reported_by_the_lammps_engine(tmp_path):
+    """More spheres requested than the hopper holds (tests/test_fill.py's full hopper): the driven
+    LAMMPS fill finds no room above the settled bed, as native, and says so through the engine
+    info (``hopper_full``), so summary.json's fill_state does not flag the bed."""
+    from hopperflow.measure import fill_state
+
+    full = ["particles.count=2000", "particles.diameter=0.15", "hopper.cylinder_radius=0.6",
+            "hopper.cone_height=0.4", "hopper.outlet_diameter=0.5", "hopper.outlet_length=0.1",
+            "hopper.cylinder_height=1.0", "protocol.fill_time=1.0", "protocol.run_time=0.05"]
+    lam = lammps.run(_lammps(full), tmp_path / "driven")
+    assert lam.info["particles_inserted"] < 2000 and lam.info["fill_no_room"] is True
+    assert lam.info["hopper_full"] is True
+    st = fill_state(lam.bed, lam.info["particles_requested"], None, hopper_full=lam.info["hopper_full"])
+    assert st["bed_settled"] is True and st["fill_problem"] == "" and st["fill_complete"] is True
+
+
+def test_the_end_rule_is_the_native_one():
+    """fill.fill_ends is measure.fill_may_end + measure.settle_threshold (the native rule): an
+    explicit threshold ends the fill before fill_time, the default one only past it, and never
+    while spheres remain to insert (with room)."""
+    from hopperflow.engine.lammps.fill import fill_ends
+
+    s = load_scenario("quick", ["particles.count=10"])
+    m, d = 3000 * math.pi / 6 * 0.1**3, 0.1
+    thr = 1e-3 * m * 9.81 * d  # measure.settle_threshold's default
+    calm, busy = 0.5 * thr * 10, 2.0 * thr * 10  # total KE of 10 spheres
+    assert not fill_ends(s, False, 10, 10, False, 10, calm, 10 * m, d)  # default: not before fill_time
+    assert fill_ends(s, True, 10, 10, False, 10, calm, 10 * m, d)
+    assert not fill_ends(s, True, 10, 10, False, 10, busy, 10 * m, d)
+    assert not fill_ends(s, True, 8, 10, False, 10, calm, 10 * m, d)  # spheres remain …
+    assert fill_ends(s, True, 8, 10, True, 10, calm, 10 * m, d)  # … unless there is no room
+    e = load_scenario("quick", ["particles.count=10", "protocol.settle_kinetic_energy=1e-3"])
+    assert fill_ends(e, False, 10, 10, False, 10, 0.5e-3 * 10, 10 * m, d)  # explicit: at once
+    assert not fill_ends(e, False, 10, 10, False, 10, 2e-3 * 10, 10 * m, d)
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not os.environ.get("HOPPERFLOW_FULL_CHECKS"),
                     reason="the full quick fill (minutes on 2 cores); set HOPPERFLOW_FULL_CHECKS=1")

@@ -146,6 +146,7 @@ def _scheduled_fill(s: Scenario, out: Path, dt: float, fill_steps: int, sample: 
     KE/n is below the threshold — an explicit ``protocol.settle_kinetic_energy`` at once, the
     default 1e-3 (mass(all)/atoms) g (mean diameter) after ``fill_steps`` — else at
     ``cap_steps``. Returns (lines, spheres planned)."""
+    from ..native.insertion import insertion_slab, min_slab_height
     from .fill import NO_ROOM_KE, insertion_interval, plan_waves, spacing
 
     waves = plan_waves(s)
@@ -188,9 +189,16 @@ def _scheduled_fill(s: Scenario, out: Path, dt: float, fill_steps: int, sample: 
                  'then "jump SELF fill_done"')
     L += [f'if "$(step) >= {cap_steps}" then "jump SELF fill_done"',
           "jump SELF fill",
-          "label fill_done",
-          'print "no_room ${noroom}" file fill_noroom.txt screen no']
-    return L, sum(len(w.particles) for w in waves)
+          "label fill_done"]
+    planned = sum(len(w.particles) for w in waves)
+    if planned < s.particles.count:
+        # the plan found no room for the rest above the predicted bed: the native no-room test
+        # on the real one (slab above it thinner than min_slab_height, bed settled)
+        z_hi = insertion_slab(s, -math.inf)[1]
+        L.append(f'if "${{wk}} >= {nw} && $(c_ztop+{_g(dmax)}) > {_g(z_hi - min_slab_height(s))} && '
+                 f'$(v_ke/atoms-{_g(ke_room)}*mass(all)/atoms) < 0" then "variable noroom equal 1"')
+    L.append('print "no_room ${noroom}" file fill_noroom.txt screen no')
+    return L, planned
 
 
 def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = None,
