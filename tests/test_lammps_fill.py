@@ -36,9 +36,11 @@ from hopperflow.scenario import load_scenario  # noqa: E402
 # the quick scenario scaled for CI: 1000 spheres in a narrower cylinder (R = 0.6 m; the preset's
 # fill time, one wave as in the preset). fix pour left a denser bed here (phi 0.595 vs 0.567).
 NARROW = ["particles.count=1000", "hopper.cylinder_radius=0.6", "protocol.run_time=4.0", "protocol.clog_time=1.0"]
-# polydisperse, in a shorter cylinder that the first wave cannot fill (three waves), filled until settled
+# polydisperse, in a shorter cylinder that the first wave cannot fill (several waves), filled until
+# settled. Since issue 8 §4 a polydisperse wave is placed by random sequential addition and holds
+# all 700 at the default insertion_packing 0.4; at 0.15 the first wave holds 581 (plan: 581 + 119)
 POLY = ["particles.count=700", "protocol.fill_time=4.0", "protocol.settle_kinetic_energy=0.01", "protocol.run_time=0.05",
-        "hopper.cylinder_height=1.0",
+        "hopper.cylinder_height=1.0", "protocol.insertion_packing=0.15",
         "particles.psd.kind=lognormal", "particles.psd.median=0.1", "particles.psd.gsd=1.15"]
 
 
@@ -139,6 +141,72 @@ def test_settle_criterion_ends_the_fill_early(tmp_path):
     sch = lammps.run(_lammps(ov), tmp_path / "scheduled", fill="scheduled")
     assert sch.info["particles_inserted"] == 300
     assert sch.fill_timeseries["time_s"][-1] < -0.5
+
+
+# a nominal fill too short to settle (issue 8 §4): the native fill goes on past fill_time
+EXTENDED = ["particles.count=300", "protocol.fill_time=0.3", "protocol.max_fill_time=3.0", "protocol.run_time=0.05"]
+
+
+def test_a_fill_too_short_extends_as_native(tmp_path):
+    """fill_time = 0.3 s does not settle 300 spheres: the native fill extends (default settle
+    threshold, up to max_fill_time) and so do the driven LAMMPS fill and the deck's if/jump fill;
+    same count, same bed, the fill's real length in the info, its time series shifted to end at
+    the opening, and summary.json's fill flags clean for LAMMPS too."""
+    from hopperflow.runner import run_scenario
+
+    s = load_scenario("quick", EXTENDED)
+    nat = driver.run(s, tmp_path / "native")
+    assert 0.4 < nat.info["fill_time_s"] < 3.0
+    sch = lammps.run(_lammps(EXTENDED), tmp_path / "scheduled", fill="scheduled")
+    # the driven fill through the runner: summary.json's fill flags from the engine info
+    sm = run_scenario(_lammps(EXTENDED), tmp_path / "driven").summary
+    assert sm["fill_complete"] is True and sm["bed_settled"] is True and sm["hopper_full"] is False, sm["fill_problem"]
+    lam = lammps.read_run_dir(_lammps(EXTENDED), tmp_path / "driven" / "lammps")
+    assert lam.info["fill_time_s"] == pytest.approx(sm["fill_time_s"], abs=1e-9)
+    for o in (lam, sch):
+        assert 0.4 < o.info["fill_time_s"] < 3.0, o.info["fill_time_s"]
+        assert o.info["fill_time_nominal_s"] == 0.3 and o.info["fill_cap_s"] == 3.0
+        assert o.info["hopper_full"] is False
+        _assert_beds_agree(nat, o, s)
+        t = o.fill_timeseries["time_s"]  # shifted: ends at the opening, begins at −(fill length)
+        assert -s.output.sample_interval - 1e-9 <= t[-1] <= 1e-9, t[-1]
+        assert t[0] == pytest.approx(-o.info["fill_time_s"], abs=1e-6)
+
+
+def test_a_full_hopper_is_reported_by_the_lammps_engine(tmp_path):
+    """More spheres requested than the hopper holds (tests/test_fill.py's full hopper): the driven
+    LAMMPS fill finds no room above the settled bed, as native, and says so through the engine
+    info (``hopper_full``), so summary.json's fill_state does not flag the bed."""
+    from hopperflow.measure import fill_state
+
+    full = ["particles.count=2000", "particles.diameter=0.15", "hopper.cylinder_radius=0.6",
+            "hopper.cone_height=0.4", "hopper.outlet_diameter=0.5", "hopper.outlet_length=0.1",
+            "hopper.cylinder_height=1.0", "protocol.fill_time=1.0", "protocol.run_time=0.05"]
+    lam = lammps.run(_lammps(full), tmp_path / "driven")
+    assert lam.info["particles_inserted"] < 2000 and lam.info["fill_no_room"] is True
+    assert lam.info["hopper_full"] is True
+    st = fill_state(lam.bed, lam.info["particles_requested"], None, hopper_full=lam.info["hopper_full"])
+    assert st["bed_settled"] is True and st["fill_problem"] == "" and st["fill_complete"] is True
+
+
+def test_the_end_rule_is_the_native_one():
+    """fill.fill_ends is measure.fill_may_end + measure.settle_threshold (the native rule): an
+    explicit threshold ends the fill before fill_time, the default one only past it, and never
+    while spheres remain to insert (with room)."""
+    from hopperflow.engine.lammps.fill import fill_ends
+
+    s = load_scenario("quick", ["particles.count=10"])
+    m, d = 3000 * math.pi / 6 * 0.1**3, 0.1
+    thr = 1e-3 * m * 9.81 * d  # measure.settle_threshold's default
+    calm, busy = 0.5 * thr * 10, 2.0 * thr * 10  # total KE of 10 spheres
+    assert not fill_ends(s, False, 10, 10, False, 10, calm, 10 * m, d)  # default: not before fill_time
+    assert fill_ends(s, True, 10, 10, False, 10, calm, 10 * m, d)
+    assert not fill_ends(s, True, 10, 10, False, 10, busy, 10 * m, d)
+    assert not fill_ends(s, True, 8, 10, False, 10, calm, 10 * m, d)  # spheres remain …
+    assert fill_ends(s, True, 8, 10, True, 10, calm, 10 * m, d)  # … unless there is no room
+    e = load_scenario("quick", ["particles.count=10", "protocol.settle_kinetic_energy=1e-3"])
+    assert fill_ends(e, False, 10, 10, False, 10, 0.5e-3 * 10, 10 * m, d)  # explicit: at once
+    assert not fill_ends(e, False, 10, 10, False, 10, 2e-3 * 10, 10 * m, d)
 
 
 @pytest.mark.slow
