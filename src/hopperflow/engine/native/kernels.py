@@ -45,11 +45,13 @@ from ...geometry import (
 # --------------------------------------------------------------------------- walls
 
 
-@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
-def wall_gap(walls, e, x, y, z, r):
+def _wall_gap(walls, e, x, y, z, r):
     """Signed gap (m) between a sphere (centre x, y, z; radius r) and wall element e, and the unit
     normal from the wall to the sphere. valid = False when the sphere is outside the element's
-    face region (another element is the closest feature) or through the wall by more than r."""
+    face region (another element is the closest feature) or through the wall by more than r.
+
+    Portable: scalars and one 2-D array only, so the same source compiles with ``njit`` here and
+    with ``numba.cuda.jit(device=True)`` for the GPU engine (:func:`compile_wall_gap`)."""
     typ = walls[e, W_TYPE]
     rho = math.sqrt(x * x + y * y)
     if rho > 1e-300:
@@ -91,6 +93,14 @@ def wall_gap(walls, e, x, y, z, r):
         if s <= -r:
             return False, 0.0, 0.0, 0.0, 0.0
         return True, s - r, 0.0, 0.0, nz
+
+
+def compile_wall_gap(decorator):
+    """Compile the wall gap with ``decorator`` (``njit(...)`` or ``numba.cuda.jit(device=True)``)."""
+    return decorator(_wall_gap)
+
+
+wall_gap = njit(cache=True, inline="always", error_model="numpy", fastmath=True)(_wall_gap)
 
 
 # --------------------------------------------------------------------------- neighbour lists
