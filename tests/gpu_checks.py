@@ -1,0 +1,177 @@
+"""GPU-engine checks against the native engine, run by tests/test_gpu*.py in a subprocess.
+
+Each check runs in its own interpreter because numba's CUDA simulator (NUMBA_ENABLE_CUDASIM=1)
+must be switched on before numba.cuda is first imported, and must not leak into the other
+tests' numba. On a machine with a GPU the same checks run on the device (benchmarks/gpu_check.sh
+calls them without the simulator). Usage: python tests/gpu_checks.py CHECK [ARG ...]; prints
+one JSON line of results; an AssertionError (exit 1) is a failure.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+
+from hopperflow.engine.native import kernels as K  # noqa: E402
+from hopperflow.engine.native.simulation import Simulation  # noqa: E402
+from hopperflow.geometry import wall_radius_at  # noqa: E402
+from hopperflow.io.particles import ParticleSet  # noqa: E402
+from hopperflow.scenario import load_scenario  # noqa: E402
+
+SMALL = ["hopper.cylinder_radius=0.3", "hopper.cylinder_height=0.5", "hopper.cone_height=0.2",
+         "hopper.outlet_diameter=0.2", "hopper.outlet_length=0.05", "particles.diameter=0.05"]
+
+
+def _static_bed(s, n, seed):
+    """n spheres at random in the hopper (cylinder, cone, pipe), pressed into each other and
+    into the walls: many pair and wall contacts, polydisperse, random velocities and spins."""
+    rng = np.random.default_rng(seed)
+    h = s.hopper
+    z_lo = h.z_exit + 0.01
+    pts = []
+    d = rng.uniform(0.035, 0.05, n)
+    while len(pts) < n:
+        z = rng.uniform(z_lo, 0.3)
+        rw = wall_radius_at(h, z)
+        r = np.sqrt(rng.uniform(0, 1)) * (rw + 0.01)
+        phi = rng.uniform(0, 2 * np.pi)
+        pts.append((r * np.cos(phi), r * np.sin(phi), z))
+    x = np.array(pts)
+    v = rng.normal(scale=0.3, size=(n, 3))
+    w = rng.normal(scale=5.0, size=(n, 3))
+    return ParticleSet(x, d, s.particles.density, v, w)
+
+
+def _random_history(st, rng):
+    st = dict(st)
+    k = int(st["off"][-1])
+    hist = np.array(st["hist"], copy=True)
+    hist[:k] = rng.normal(scale=2e-4, size=(k, 3))
+    st["hist"] = hist
+    st["whist"] = rng.normal(scale=2e-4, size=np.shape(st["whist"]))
+    return st
+
+
+def _pair_dict(off, nbr, hist):
+    i = np.repeat(np.arange(len(off) - 1), np.diff(off))
+    return {(int(a), int(b)): hist[q] for q, (a, b) in enumerate(zip(i, nbr[: len(i)]))}
+
+
+def static(law: str, n: str = "300") -> dict:
+    """One force evaluation (pairs, walls, gravity, half kick) on a static configuration:
+    forces, torques, velocities, pair and wall histories of the GPU engine equal the native
+    engine's to 1e-12 relative (of the largest value)."""
+    from hopperflow.engine.gpu import kernels as GK
+    from hopperflow.engine.gpu.simulation import GpuSimulation
+
+    s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
+    bed = _static_bed(s, int(n), 5)
+    nat = Simulation(s, threads=1)
+    nat.add_particles(bed)
+    st = _random_history(nat.state(), np.random.default_rng(6))
+    nat.load_state(st)
+    gpu = GpuSimulation(s)
+    gpu.load_state(st)  # a native state on the GPU engine
+    assert gpu.n == nat.n
+    # native: one force evaluation (as run_steps does it)
+    nchunk = nat.nchunk
+    K.compute_pair_forces(nat.x, nat.v, nat.w, nat.f, nat.tq, nat.rad, nat.mass, nat.off, nat.nbr, nat.hist,
+                          nat.chunks, nat.fbuf, nat.tbuf, nat.spill_hi, nat.pp, nat.dt, np.zeros(nchunk))
+    K.finish_forces(nat.x, nat.v, nat.w, nat.f, nat.tq, nat.rad, nat.mass, nat.inv_inertia, nat.alive, nat.walls,
+                    nat.wmask, nat.whist, nat.fbuf, nat.tbuf, nat.spill_hi, nat.chunks, nat.pw, nat.gvec, nat.dt,
+                    nat.wovl, False, nat.x0, 0.5 * nat.skin)
+    GK.pair_forces_once(gpu)
+    GK.finish_once(gpu, False)
+    gpu._touch()
+    res = {}
+    for name in ("f", "tq", "v", "w", "whist"):
+        a, b = getattr(gpu, name), getattr(nat, name)
+        scale = float(np.abs(b).max())
+        err = float(np.abs(a - b).max()) / scale
+        res[name] = err
+        assert scale > 0 and err <= 1e-12, (name, err)
+    hn = _pair_dict(nat.off, nat.nbr, nat.hist)
+    hg = _pair_dict(gpu.off, gpu.nbr, gpu.hist)
+    assert set(hn) == set(hg), "the neighbour lists differ"
+    a = np.array([hg[k] for k in hn])
+    b = np.array([hn[k] for k in hn])
+    res["hist"] = float(np.abs(a - b).max() / np.abs(b).max())
+    assert res["hist"] <= 1e-12, res
+    touching = int(np.sum(np.any(b != 0, axis=1)))
+    walls = int(np.sum(np.asarray(nat.wovl) > 0))
+    res.update(pairs=len(hn), touching=touching, wall_contacts=walls)
+    assert touching > 100 and walls > 20, res
+    return res
+
+
+def _tiny(law, extra=()):
+    return load_scenario("quick", SMALL + [
+        f"contact.law='{law}'", "particles.count=120", "protocol.fill_time=0.25", "protocol.run_time=0.3",
+        "output.sample_interval=0.05", "protocol.stop_when_empty=false",
+        "particles.diameter=0.06", "hopper.outlet_diameter=0.25", "name='tiny'"] + list(extra))
+
+
+def discharge(law: str, engine: str, seed: str = "12345") -> dict:
+    """A short fill and discharge through the whole protocol; the inserted count and the mass
+    discharged."""
+    import tempfile
+
+    from hopperflow.runner import read_timeseries, run_scenario
+
+    s = _tiny(law, [f"engine.name='{engine}'", f"protocol.seed={seed}"])
+    with tempfile.TemporaryDirectory() as tmp:
+        res = run_scenario(s, Path(tmp) / "run")
+        ts = read_timeseries(Path(tmp) / "run" / "timeseries.csv")
+    sm = res.summary
+    return dict(inserted=sm["particles_inserted"], discharged=float(ts["discharged_mass_kg"][-1]),
+                engine=sm["engine"], device=sm["engine_info"].get("device"),
+                steps=sm["particle_steps"])
+
+
+def resume(law: str, n: str = "80") -> dict:
+    """Advance, take the checkpoint state, advance more (skin rebuilds and a re-sort); a new GPU
+    simulation loaded from that state follows the same trajectory bit for bit, and the native
+    engine loaded from it follows the same physics."""
+    from hopperflow.engine.gpu.simulation import GpuSimulation
+
+    def copy(st):
+        return {k: np.array(v) if isinstance(v, np.ndarray) else v for k, v in st.items()}
+
+    s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
+    bed = _static_bed(s, int(n), 8)
+    a = GpuSimulation(s)
+    a.add_particles(bed)
+    a.wallset.set_cap(False)
+    a.full_rebuild()
+    a.advance(6)
+    st = copy(a.state())
+    reb0 = a.rebuilds
+    a.advance(6)
+    xa = np.array(a.x)
+    a.full_rebuild()
+    a.advance(4)
+    b = GpuSimulation(s)
+    b.load_state(copy(st))
+    b.advance(6)
+    b.full_rebuild()
+    b.advance(4)
+    for name in ("x", "v", "w", "f", "tq", "whist", "off", "nbr", "hist"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.rebuilds == b.rebuilds and a.steps == b.steps and a.rebuilds - reb0 > 2
+    # the GPU state on the native engine: the same physics (round-off apart: sums in another order)
+    c = Simulation(s, threads=1)
+    c.load_state(copy(st))
+    c.advance(6)
+    err = float(np.abs(c.x - xa).max())
+    assert err < 1e-12, err
+    return dict(rebuilds=a.rebuilds - reb0, native_vs_gpu_dx=err)
+
+
+if __name__ == "__main__":
+    name, *args = sys.argv[1:]
+    print(json.dumps({name: globals()[name](*args)}))
