@@ -113,7 +113,8 @@ def _tiny(law, extra=()):
     return load_scenario("quick", SMALL + [
         f"contact.law='{law}'", "particles.count=120", "protocol.fill_time=0.25", "protocol.run_time=0.3",
         "output.sample_interval=0.05", "protocol.stop_when_empty=false",
-        "particles.diameter=0.06", "hopper.outlet_diameter=0.25", "name='tiny'"] + list(extra))
+        "particles.diameter=0.06", "hopper.outlet_diameter=0.25", "material.youngs_modulus=1e6",
+        "name='tiny'"] + list(extra))
 
 
 def discharge(law: str, engine: str, seed: str = "12345") -> dict:

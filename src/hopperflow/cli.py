@@ -71,6 +71,11 @@ def run(
             bed = None
     except (ScenarioError, ValueError) as err:
         _fail(str(err))
+    if s.engine.name == "gpu" and not deck_only:
+        from .engine.gpu import unavailable_reason
+
+        if why := unavailable_reason():
+            _fail(why)
     out_dir = out or Path("runs") / s.name
     if deck_only:
         if s.engine.name != "lammps":

@@ -1,0 +1,112 @@
+"""The GPU engine against the native engine, through numba's CUDA simulator (CI has no GPU).
+
+The simulator must be switched on before numba.cuda is first imported and must not change the
+other tests' numba, so every check runs in a subprocess (tests/gpu_checks.py) with
+NUMBA_ENABLE_CUDASIM=1. On a machine with a GPU, benchmarks/gpu_check.sh runs the same checks
+on the device (HOPPERFLOW_GPU_DEVICE=1: no simulator).
+"""
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+HAVE_NUMBA_CUDA = importlib.util.find_spec("numba_cuda") is not None
+ON_DEVICE = os.environ.get("HOPPERFLOW_GPU_DEVICE") == "1"
+
+needs_numba_cuda = pytest.mark.skipif(not HAVE_NUMBA_CUDA, reason="needs the gpu extra (numba-cuda)")
+pytestmark = pytest.mark.gpu
+
+
+def _env(simulator: bool) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    env.pop("NUMBA_ENABLE_CUDASIM", None)
+    if simulator:
+        env["NUMBA_ENABLE_CUDASIM"] = "1"
+    env.setdefault("NUMBA_NUM_THREADS", "2")
+    return env
+
+
+def check(name: str, *args: str, simulator: bool | None = None) -> dict:
+    sim = (not ON_DEVICE) if simulator is None else simulator
+    r = subprocess.run([sys.executable, str(ROOT / "tests" / "gpu_checks.py"), name, *args], env=_env(sim),
+                       capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])[name]
+
+
+@needs_numba_cuda
+@pytest.mark.parametrize("law", ["hertz_history", "hertz_mindlin"])
+def test_static_forces_torques_histories_equal_native(law):
+    """300 polydisperse spheres pressed into each other and into the hopper walls, random
+    velocities, spins and histories: one force evaluation agrees with the native engine."""
+    r = check("static", law, "300")
+    for k in ("f", "tq", "v", "w", "whist", "hist"):
+        assert r[k] <= 1e-12, (k, r)
+    assert r["touching"] > 100 and r["wall_contacts"] > 20
+
+
+@needs_numba_cuda
+@pytest.mark.slow
+def test_resume_from_checkpoint_state_is_exact():
+    """A GPU simulation restarted from a checkpoint state (skin rebuilds and a re-sort after it)
+    follows the uninterrupted one bit for bit; the native engine resumes the GPU state too."""
+    r = check("resume", "hertz_history", "80")
+    assert r["rebuilds"] > 2
+    assert r["native_vs_gpu_dx"] < 1e-12
+
+
+@needs_numba_cuda
+@pytest.mark.slow
+def test_fill_and_discharge_agrees_with_native():
+    """The whole protocol (insertion waves, fill with the cap, release, discharge, removal at the
+    box) on 120 spheres: the same inserted count as the native engine, and a discharged mass
+    within the native engine's run-to-run spread (three seeds)."""
+    g = check("discharge", "hertz_history", "gpu", "12345")
+    assert g["engine"] == "gpu" and g["device"]
+    natives = [check("discharge", "hertz_history", "native", seed, simulator=False) for seed in ("12345", "1", "2")]
+    assert g["inserted"] == natives[0]["inserted"] == 120
+    lo = min(n["discharged"] for n in natives)
+    hi = max(n["discharged"] for n in natives)
+    m = 3000 * 3.141592653589793 / 6 * 0.06**3  # one sphere
+    assert lo - m <= g["discharged"] <= hi + m, (g, natives)
+    assert g["discharged"] > 20 * m
+
+
+def _cli_gpu(tmp_path, prelude: str = "") -> subprocess.CompletedProcess:
+    code = (f"import sys\n{prelude}\nfrom hopperflow.cli import main\n"
+            f"sys.argv = ['hopperflow', 'run', 'quick', '--engine', 'gpu', '--out', {str(tmp_path / 'run')!r}]\n"
+            "main()\n")
+    return subprocess.run([sys.executable, "-c", code], env=_env(False), capture_output=True, text=True,
+                          timeout=300)
+
+
+def _one_line_exit_2(r, *words):
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+def test_engine_gpu_without_the_extra_exits_2_with_one_line(tmp_path):
+    r = _cli_gpu(tmp_path, "sys.modules['numba_cuda'] = None  # as if the gpu extra were not installed")
+    _one_line_exit_2(r, "numba-cuda", "hopperflow[gpu]")
+    assert not (tmp_path / "run").exists()
+
+
+@needs_numba_cuda
+def test_engine_gpu_without_a_device_exits_2_with_one_line(tmp_path):
+    r0 = subprocess.run([sys.executable, "-c", "from numba import cuda; print(cuda.is_available())"],
+                        env=_env(False), capture_output=True, text=True, timeout=300)
+    if r0.stdout.strip() == "True":
+        pytest.skip("this machine has a CUDA device")
+    r = _cli_gpu(tmp_path)
+    _one_line_exit_2(r, "CUDA device", "hopperflow[gpu]")
+    assert not (tmp_path / "run").exists()
