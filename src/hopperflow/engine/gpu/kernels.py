@@ -66,6 +66,27 @@ def strided_blocks(n: int) -> int:
     return 1 if SIMULATOR else blocks(n)
 
 
+# --------------------------------------------------------------------------- scratch buffers
+
+
+@cuda.jit(cache=True)
+def k_zero1(a):
+    for i in range(cuda.grid(1), a.shape[0], cuda.gridsize(1)):
+        a[i] = 0
+
+
+def scratch(g, name: str, n: int, dtype, zero: bool = False):
+    """A device buffer of g reused across rebuilds (allocated again only when it must grow)."""
+    buf = g.scratch.get(name)
+    if buf is None or buf.shape[0] < n or buf.dtype != np.dtype(dtype):
+        buf = cuda.device_array(max(n, 1), dtype)
+        g.scratch[name] = buf
+    buf = buf[:n] if buf.shape[0] != n else buf
+    if zero and n:
+        k_zero1[strided_blocks(n), TPB](buf)
+    return buf
+
+
 # --------------------------------------------------------------------------- binning
 
 
@@ -80,7 +101,7 @@ def _cell_of(px, py, pz, box_lo, inv_cell, dims):
     return ix, iy, iz
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_cell_ids(x, alive, box_lo, inv_cell, dims, cid, counts):
     i = cuda.grid(1)
     if i < x.shape[0]:
@@ -93,7 +114,7 @@ def k_cell_ids(x, alive, box_lo, inv_cell, dims, cid, counts):
             cid[i] = -1
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_scan_chunks(a, tot, chunk):
     """tot[t] = sum of a[t*chunk : (t+1)*chunk]."""
     n = a.shape[0]
@@ -104,7 +125,7 @@ def k_scan_chunks(a, tot, chunk):
         tot[t] = s
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_scan_apply(a, base, out, chunk):
     """out[q + 1] = base[t] + inclusive sum of a within chunk t (out[0] = 0 by thread 0)."""
     n = a.shape[0]
@@ -117,7 +138,7 @@ def k_scan_apply(a, base, out, chunk):
             out[q + 1] = s
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_scan_serial(a, out):
     """Exclusive scan by one thread (short arrays): out[0] = 0, out[q + 1] = out[q] + a[q]."""
     if cuda.grid(1) == 0:
@@ -130,13 +151,18 @@ def k_scan_serial(a, out):
 
 def exclusive_scan(a, out) -> None:
     """out (len(a) + 1,) ← [0, a0, a0 + a1, ...] on the device (int64)."""
+    global _cp
     n = a.shape[0]
     if _cp is not None:
-        ca = _cp.asarray(a)
-        co = _cp.asarray(out)
-        co[0] = 0
-        _cp.cumsum(ca, out=co[1:])
-        return
+        try:
+            ca = _cp.asarray(a)
+            co = _cp.asarray(out)
+            co[0] = 0
+            _cp.cumsum(ca, out=co[1:])
+            _cp.cuda.get_current_stream().synchronize()
+            return
+        except Exception:  # noqa: BLE001 - CuPy unusable here: the portable scan below
+            _cp = None
     if n <= 4 * SCAN_CHUNK:
         k_scan_serial[1, 1](a, out)
         return
@@ -148,7 +174,7 @@ def exclusive_scan(a, out) -> None:
     k_scan_apply[strided_blocks(m), TPB](a, base, out, SCAN_CHUNK)
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_place(cid, start, fill, items):
     i = cuda.grid(1)
     if i < cid.shape[0]:
@@ -158,7 +184,7 @@ def k_place(cid, start, fill, items):
             items[start[c] + p] = i
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_sort_cells(start, items):
     """Each cell's items in increasing index (they were placed in atomic order)."""
     for c in range(cuda.grid(1), start.shape[0] - 1, cuda.gridsize(1)):
@@ -173,17 +199,22 @@ def k_sort_cells(start, items):
             items[q + 1] = v
 
 
-def bin_particles(d_x, d_alive, d_box_lo, inv_cell, d_dims, ncell: int):
-    """Stable counting sort of the alive particles by cell: (start (ncell+1,), items, n_alive)."""
+def bin_particles(g, d_x, fresh_items: bool = False):
+    """Stable counting sort of g's alive particles (at positions d_x) by cell: (start
+    (ncell+1,), items, n_alive). ``fresh_items``: items in a new buffer (the caller keeps it)."""
     n = d_x.shape[0]
-    cid = cuda.device_array(n, np.int64)
-    counts = cuda.to_device(np.zeros(ncell, np.int64))
-    k_cell_ids[blocks(n), TPB](d_x, d_alive, d_box_lo, inv_cell, d_dims, cid, counts)
-    start = cuda.device_array(ncell + 1, np.int64)
+    ncell = g.ncell
+    cid = scratch(g, "cid", n, np.int64)
+    counts = scratch(g, "counts", ncell, np.int64, zero=True)
+    k_cell_ids[blocks(n), TPB](d_x, g.d["alive"], g.d_box_lo, g.inv_cell, g.d_dims, cid, counts)
+    start = scratch(g, "start", ncell + 1, np.int64)
     exclusive_scan(counts, start)
     n_alive = int(start[ncell:ncell + 1].copy_to_host()[0])
-    items = cuda.device_array(max(n_alive, 1), np.int64)
-    fill = cuda.to_device(np.zeros(ncell, np.int64))
+    if fresh_items:
+        items = cuda.device_array(max(n_alive, 1), np.int64)
+    else:
+        items = scratch(g, "items", max(n_alive, 1), np.int64)
+    fill = scratch(g, "fill", ncell, np.int64, zero=True)
     k_place[blocks(n), TPB](cid, start, fill, items)
     k_sort_cells[strided_blocks(ncell), TPB](start, items)
     return start, items, n_alive
@@ -192,7 +223,7 @@ def bin_particles(d_x, d_alive, d_box_lo, inv_cell, d_dims, ncell: int):
 # --------------------------------------------------------------------------- neighbour list
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_build_full(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, nbr, cnt, maxcnt):
     """Row i of the full list: every j ≠ i closer than r_i + r_j + skin, in the native sweep
     order (z, y rows of three x-adjacent cells, items by index); cnt[i] may exceed the
@@ -241,7 +272,7 @@ def _find_row(nbr, cnt, i, j):
     return -1
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_transfer_full(nbr, cnt, onbr, ocnt, ohist, perm, n_old, hist):
     """hist of the new list from the old full list: entry (i, j) takes old entry
     (perm[i], perm[j]) (perm: new → old index; ≥ n_old or < 0 = new particle, no history)."""
@@ -265,7 +296,7 @@ def k_transfer_full(nbr, cnt, onbr, ocnt, ohist, perm, n_old, hist):
             hist[2, k, i] = ohist[2, q, oi]
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_transfer_half(nbr, cnt, hoff, hnbr, hhist, perm, n_old, hist):
     """hist of the new full list from a native half list (CSR off/nbr/hist, pairs stored under
     their lower index, see the native kernels): entry (i, j) takes the pair (perm[i], perm[j]),
@@ -299,7 +330,7 @@ def k_transfer_half(nbr, cnt, hoff, hnbr, hhist, perm, n_old, hist):
                 break
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_wall_candidates(x, rad, alive, walls, skin, wmask, whist):
     """As native kernels.wall_candidates: bit mask of the elements within the skin, histories of
     the elements that left it cleared."""
@@ -323,7 +354,7 @@ def k_wall_candidates(x, rad, alive, walls, skin, wmask, whist):
                 whist[i, e, 2] = 0.0
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_kill_escaped(x, alive, box_lo, box_hi, counts):
     """Particles outside the box are gone; counts[0] += through the bottom, counts[1] += other."""
     i = cuda.grid(1)
@@ -340,7 +371,7 @@ def k_kill_escaped(x, alive, box_lo, box_hi, counts):
                 cuda.atomic.add(counts, 1, 1)
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_copy_rows(src, dst):
     i = cuda.grid(1)
     if i < src.shape[0]:
@@ -351,14 +382,14 @@ def k_copy_rows(src, dst):
 # --------------------------------------------------------------------------- gathers (re-sort)
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_gather1(src, perm, dst):
     i = cuda.grid(1)
     if i < dst.shape[0]:
         dst[i] = src[perm[i]]
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_gather2(src, perm, dst):
     i = cuda.grid(1)
     if i < dst.shape[0]:
@@ -367,7 +398,7 @@ def k_gather2(src, perm, dst):
             dst[i, d] = src[p, d]
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_gather3(src, perm, dst):
     i = cuda.grid(1)
     if i < dst.shape[0]:
@@ -389,7 +420,7 @@ def gather(d_src, d_perm, n: int):
 # --------------------------------------------------------------------------- forces
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
     """f, tq ← the particle–particle contact forces and torques on particle i (one thread per
     particle, full list); histories of i's entries updated; povl[i] = max(povl[i], largest
@@ -556,7 +587,7 @@ def _drift(i, x, v, x0, dt, lim2):
     return dx * dx + dy * dy + dz * dz > lim2
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_finish(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, pw, gvec, dt, wovl,
              then_drift, x0, half_skin, moved):
     """f, tq (pair part) += wall contacts + gravity m·gvec; the second half kick of velocity
@@ -583,7 +614,7 @@ def k_finish(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist,
             moved[0] = 1
 
 
-@cuda.jit
+@cuda.jit(cache=True)
 def k_initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_skin, moved):
     """Velocity Verlet, first half (nve/sphere): v, ω by half a step, x by a full step."""
     i = cuda.grid(1)
@@ -597,14 +628,19 @@ def k_initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_s
 
 
 class Lists:
-    """The full neighbour list on the device (ELL, column-major) and its history."""
+    """The full neighbour list on the device (ELL, column-major) and its history; the entries
+    k < cnt[i] of every row are written by the build and the history transfer, the rest are
+    never read (uninitialised memory)."""
 
     def __init__(self, n: int, cap: int):
         self.cap = max(1, cap)
         self.n = n
         self.nbr = cuda.device_array((self.cap, max(n, 1)), np.int32)
-        self.cnt = cuda.to_device(np.zeros(max(n, 1), np.int32))
-        self.hist = cuda.to_device(np.zeros((3, self.cap, max(n, 1))))
+        self.cnt = cuda.device_array(max(n, 1), np.int32)
+        self.hist = cuda.device_array((3, self.cap, max(n, 1)), np.float64)
+
+    def nbytes(self) -> int:
+        return int(self.nbr.nbytes + self.cnt.nbytes + self.hist.nbytes)
 
 
 INITIAL_CAP = 32
@@ -612,18 +648,23 @@ INITIAL_CAP = 32
 
 def build_full_list(g, n: int, cap_hint: int, xs=None) -> Lists:
     """A new full list for the positions ``xs`` (default: the current ones) of ``g`` (a
-    GpuSimulation's device arrays)."""
+    GpuSimulation's device arrays); reuses g's spare list buffers when they are large enough."""
     if xs is None:
         xs = g.d["x"]
-    start, items, _ = bin_particles(xs, g.d["alive"], g.d_box_lo, g.inv_cell, g.d_dims, g.ncell)
+    start, items, _ = bin_particles(g, xs)
     cap = max(cap_hint, 1)
     while True:
-        L = Lists(n, cap)
-        mx = cuda.to_device(np.zeros(1, np.int32))
+        spare = g.spare_lists
+        if spare is not None and spare.n == n and spare.cap >= cap:
+            L = spare
+            g.spare_lists = None
+        else:
+            L = Lists(n, cap)
+        mx = cuda.to_device(np.zeros(1, np.int64))
         k_build_full[blocks(n), TPB](xs, g.d["rad"], g.d["alive"], g.skin, g.d_box_lo, g.inv_cell,
                                      g.d_dims, start, items, L.nbr, L.cnt, mx)
         m = int(mx.copy_to_host()[0])
-        if m <= cap:
+        if m <= L.cap:
             return L
         cap = m + 8  # overflow: grow and sweep again
 
@@ -653,7 +694,11 @@ def rebuild_lists(g, perm=None, n_old: int | None = None, half=None) -> None:
         k_transfer_half[blocks(n), TPB](L.nbr, L.cnt, half[0], half[1], half[2], perm, n_old, L.hist)
     elif old is not None and old.n > 0:
         k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, old.nbr, old.cnt, old.hist, perm, n_old, L.hist)
+    else:  # no history anywhere: the transfer with n_old = 0 only zeroes the entries
+        k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, L.nbr, L.cnt, L.hist, perm, 0, L.hist)
     g.lists = L
+    if old is not None and old.n == n:
+        g.spare_lists = old  # double buffering: the next build reuses its memory
     k_wall_candidates[blocks(n), TPB](g.d["x"], g.d["rad"], g.d["alive"], g.d_walls, g.skin, g.d["wmask"],
                                       g.d["whist"])
     k_copy_rows[blocks(n), TPB](g.d["x"], g.d["x0"])
@@ -693,7 +738,7 @@ def run_steps(g, nsteps: int) -> tuple[int, int]:
 def resort(g):
     """Drop the particles that left the box and sort the rest by cell (native full_rebuild's
     order: a stable sort by cell id); returns (perm new → old (device), n_new)."""
-    start, items, n_alive = bin_particles(g.d["x"], g.d["alive"], g.d_box_lo, g.inv_cell, g.d_dims, g.ncell)
+    start, items, n_alive = bin_particles(g, g.d["x"], fresh_items=True)
     return items, n_alive
 
 

@@ -85,6 +85,8 @@ class GpuSimulation(Simulation):
         self._epoch = 0
         self._n = 0
         self.lists: GK.Lists | None = None
+        self.spare_lists: GK.Lists | None = None  # the previous list's memory, reused
+        self.scratch: dict = {}  # binning buffers, reused
         self._pending_half = None
         self._ovl_carry = 0.0
         self._walls_sent = None
@@ -327,6 +329,7 @@ class GpuSimulation(Simulation):
         self._ovl_carry = float(np.max(d["ovl"], initial=0.0))
         self._set_n(n)
         self.lists = None
+        self.spare_lists = None
         if n:
             L = GK.build_full_list(self, n, GK.INITIAL_CAP, xs=self.d["x0"])
             half = (cuda.to_device(np.ascontiguousarray(d["off"], np.int64)),
