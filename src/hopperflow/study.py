@@ -61,7 +61,8 @@ THROUGHPUT_PARTICLE_STEPS_PER_S = {"native": 9.5e6, "gpu": 3.0e7, "lammps": 2.7e
 THROUGHPUT_SOURCE = {
     "native": "measured: benchmarks/bench_native.py, hertz_history, 24 000 spheres discharging, "
               "2 cores, the lowest of three runs at 09:00 on 2026-12-13 (docs/benchmarks.md)",
-    "gpu": "provisional estimate (one GPU), not measured: the gpu engine is not built yet",
+    "gpu": "provisional estimate (one GPU), not measured: benchmarks/gpu_check.sh has not run on a "
+           "device yet (docs/gpu.md)",
     "lammps": "measured per MPI rank: benchmarks/bench_lammps.py, 1 rank, hertz_history, "
               "24 000 spheres (docs/lammps.md, 2026-12-13 09:17)",
 }
