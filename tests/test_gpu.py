@@ -79,6 +79,16 @@ def test_fill_and_discharge_agrees_with_native():
     assert g["discharged"] > 20 * m
 
 
+@needs_numba_cuda
+def test_every_kernel_types_and_lowers_for_sm90():
+    """The simulator runs the kernels as Python; this compiles them (type inference and lowering
+    to NVVM IR, no GPU needed) for an H100 with the engine's argument types."""
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "gpu_typecheck.py")], env=_env(False),
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-4000:]
+    assert r.stdout.count("ok ") >= 20
+
+
 def _cli_gpu(tmp_path, prelude: str = "") -> subprocess.CompletedProcess:
     code = (f"import sys\n{prelude}\nfrom hopperflow.cli import main\n"
             f"sys.argv = ['hopperflow', 'run', 'quick', '--engine', 'gpu', '--out', {str(tmp_path / 'run')!r}]\n"
