@@ -62,7 +62,7 @@ def _pair_dict(off, nbr, hist):
     return {(int(a), int(b)): hist[q] for q, (a, b) in enumerate(zip(i, nbr[: len(i)]))}
 
 
-def static(law: str, n: str = "300") -> dict:
+def static(law: str, n: str = "300", lists: str = "full") -> dict:
     """One force evaluation (pairs, walls, gravity, half kick) on a static configuration:
     forces, torques, velocities, pair and wall histories of the GPU engine equal the native
     engine's to 1e-12 relative (of the largest value)."""
@@ -75,7 +75,7 @@ def static(law: str, n: str = "300") -> dict:
     nat.add_particles(bed)
     st = _random_history(nat.state(), np.random.default_rng(6))
     nat.load_state(st)
-    gpu = GpuSimulation(s)
+    gpu = GpuSimulation(s, half_list=lists == "half")
     gpu.load_state(st)  # a native state on the GPU engine
     assert gpu.n == nat.n
     # native: one force evaluation (as run_steps does it)

@@ -42,11 +42,13 @@ def check(name: str, *args: str, simulator: bool | None = None) -> dict:
 
 
 @needs_numba_cuda
-@pytest.mark.parametrize("law", ["hertz_history", "hertz_mindlin"])
-def test_static_forces_torques_histories_equal_native(law):
+@pytest.mark.parametrize("law,lists", [("hertz_history", "full"), ("hertz_mindlin", "full"),
+                                       ("hertz_history", "half")])
+def test_static_forces_torques_histories_equal_native(law, lists):
     """300 polydisperse spheres pressed into each other and into the hopper walls, random
-    velocities, spins and histories: one force evaluation agrees with the native engine."""
-    r = check("static", law, "300")
+    velocities, spins and histories: one force evaluation agrees with the native engine (the
+    default full list on both laws; the alternative half list with atomics)."""
+    r = check("static", law, "300", lists)
     for k in ("f", "tq", "v", "w", "whist", "hist"):
         assert r[k] <= 1e-12, (k, r)
     assert r["touching"] > 100 and r["wall_contacts"] > 20

@@ -224,10 +224,11 @@ def bin_particles(g, d_x, fresh_items: bool = False):
 
 
 @cuda.jit(cache=True)
-def k_build_full(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, nbr, cnt, maxcnt):
-    """Row i of the full list: every j ≠ i closer than r_i + r_j + skin, in the native sweep
-    order (z, y rows of three x-adjacent cells, items by index); cnt[i] may exceed the
-    capacity nbr.shape[0] (then maxcnt tells the host to grow it and build again)."""
+def k_build_full(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, nbr, cnt, maxcnt, half):
+    """Row i of the full list: every j ≠ i closer than r_i + r_j + skin (with ``half``: only
+    j > i, the native half list), in the native sweep order (z, y rows of three x-adjacent
+    cells, items by index); cnt[i] may exceed the capacity nbr.shape[0] (then maxcnt tells the
+    host to grow it and build again)."""
     i = cuda.grid(1)
     n = x.shape[0]
     if i >= n:
@@ -249,7 +250,7 @@ def k_build_full(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, nbr,
             q1 = start[row + min(ix + 2, dims[0])]
             for q in range(q0, q1):
                 j = items[q]
-                if j == i:
+                if j == i or (half and j < i):
                     continue
                 dx = xi - x[j, 0]
                 dy = yi - x[j, 1]
@@ -273,9 +274,10 @@ def _find_row(nbr, cnt, i, j):
 
 
 @cuda.jit(cache=True)
-def k_transfer_full(nbr, cnt, onbr, ocnt, ohist, perm, n_old, hist):
-    """hist of the new list from the old full list: entry (i, j) takes old entry
-    (perm[i], perm[j]) (perm: new → old index; ≥ n_old or < 0 = new particle, no history)."""
+def k_transfer_full(nbr, cnt, onbr, ocnt, ohist, perm, n_old, hist, half):
+    """hist of the new list from the old one: entry (i, j) takes old entry (perm[i], perm[j])
+    (perm: new → old index; ≥ n_old or < 0 = new particle, no history). With ``half`` (both
+    lists half lists) a pair whose order flipped is found in the other row, negated."""
     i = cuda.grid(1)
     if i >= cnt.shape[0]:
         return
@@ -289,11 +291,18 @@ def k_transfer_full(nbr, cnt, onbr, ocnt, ohist, perm, n_old, hist):
         oj = perm[nbr[k, i]]
         if oj < 0 or oj >= n_old:
             continue
-        q = _find_row(onbr, ocnt, oi, oj)
+        a = oi
+        b = oj
+        sg = 1.0
+        if half and oj < oi:
+            a = oj
+            b = oi
+            sg = -1.0
+        q = _find_row(onbr, ocnt, a, b)
         if q >= 0:
-            hist[0, k, i] = ohist[0, q, oi]
-            hist[1, k, i] = ohist[1, q, oi]
-            hist[2, k, i] = ohist[2, q, oi]
+            hist[0, k, i] = sg * ohist[0, q, a]
+            hist[1, k, i] = sg * ohist[1, q, a]
+            hist[2, k, i] = sg * ohist[2, q, a]
 
 
 @cuda.jit(cache=True)
@@ -505,6 +514,112 @@ def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
     povl[i] = omax
 
 
+@cuda.jit(cache=True)
+def k_zero_forces(f, tq):
+    i = cuda.grid(1)
+    if i < f.shape[0]:
+        for d in range(3):
+            f[i, d] = 0.0
+            tq[i, d] = 0.0
+
+
+@cuda.jit(cache=True)
+def k_pair_forces_half(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
+    """The alternative to k_pair_forces: a half list (j > i only), each pair evaluated once by
+    thread i, the reaction on j added with atomics (f, tq zeroed before by k_zero_forces).
+    Half the arithmetic and history memory, but the order of the atomic sums varies from run to
+    run: not bit-reproducible on a device (the simulator tests compare it to 1e-12)."""
+    i = cuda.grid(1)
+    if i >= x.shape[0]:
+        return
+    law = int(pp[0])
+    ri = rad[i]
+    mi = mass[i]
+    xi = x[i, 0]
+    yi = x[i, 1]
+    zi = x[i, 2]
+    fix = 0.0
+    fiy = 0.0
+    fiz = 0.0
+    tix = 0.0
+    tiy = 0.0
+    tiz = 0.0
+    omax = povl[i]
+    for k in range(cnt[i]):
+        j = nbr[k, i]
+        dx = xi - x[j, 0]
+        dy = yi - x[j, 1]
+        dz = zi - x[j, 2]
+        rj = rad[j]
+        rs = ri + rj
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 >= rs * rs:
+            hist[0, k, i] = 0.0
+            hist[1, k, i] = 0.0
+            hist[2, k, i] = 0.0
+            continue
+        dist = math.sqrt(d2)
+        inv = 1.0 / dist
+        nx = dx * inv
+        ny = dy * inv
+        nz = dz * inv
+        delta = rs - dist
+        r_eff = ri * rj / rs
+        mj = mass[j]
+        m_eff = mi * mj / (mi + mj)
+        wx = ri * w[i, 0] + rj * w[j, 0]
+        wy = ri * w[i, 1] + rj * w[j, 1]
+        wz = ri * w[i, 2] + rj * w[j, 2]
+        vx = v[i, 0] - v[j, 0] + (ny * wz - nz * wy)
+        vy = v[i, 1] - v[j, 1] + (nz * wx - nx * wz)
+        vz = v[i, 2] - v[j, 2] + (nx * wy - ny * wx)
+        fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
+            law, pp[1], pp[2], pp[3], pp[4], pp[5], pp[6], pp[7], nx, ny, nz, delta, r_eff, m_eff,
+            vx, vy, vz, hist[0, k, i], hist[1, k, i], hist[2, k, i], dt)
+        hist[0, k, i] = sx
+        hist[1, k, i] = sy
+        hist[2, k, i] = sz
+        cx = ny * ftz - nz * fty
+        cy = nz * ftx - nx * ftz
+        cz = nx * fty - ny * ftx
+        fix += fx
+        fiy += fy
+        fiz += fz
+        tix -= ri * cx
+        tiy -= ri * cy
+        tiz -= ri * cz
+        cuda.atomic.add(f, (j, 0), -fx)
+        cuda.atomic.add(f, (j, 1), -fy)
+        cuda.atomic.add(f, (j, 2), -fz)
+        cuda.atomic.add(tq, (j, 0), -rj * cx)
+        cuda.atomic.add(tq, (j, 1), -rj * cy)
+        cuda.atomic.add(tq, (j, 2), -rj * cz)
+        o = delta / (2.0 * min(ri, rj))
+        if o > omax:
+            omax = o
+    cuda.atomic.add(f, (i, 0), fix)
+    cuda.atomic.add(f, (i, 1), fiy)
+    cuda.atomic.add(f, (i, 2), fiz)
+    cuda.atomic.add(tq, (i, 0), tix)
+    cuda.atomic.add(tq, (i, 1), tiy)
+    cuda.atomic.add(tq, (i, 2), tiz)
+    povl[i] = omax
+
+
+def pair_forces(g) -> None:
+    """This step's pair forces and torques into f, tq (full or half list, see g.half_list)."""
+    d = g.d
+    L = g.lists
+    nb = blocks(g.n)
+    if g.half_list:
+        k_zero_forces[nb, TPB](d["f"], d["tq"])
+        k = k_pair_forces_half
+    else:
+        k = k_pair_forces
+    k[nb, TPB](d["x"], d["v"], d["w"], d["rad"], d["mass"], L.nbr, L.cnt, L.hist, g.d_pp, g.dt, d["f"], d["tq"],
+               d["povl"])
+
+
 @cuda.jit(device=True)
 def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
     """Total wall force and torque on particle i; updates its wall histories (the native
@@ -662,7 +777,7 @@ def build_full_list(g, n: int, cap_hint: int, xs=None) -> Lists:
             L = Lists(n, cap)
         mx = cuda.to_device(np.zeros(1, np.int64))
         k_build_full[blocks(n), TPB](xs, g.d["rad"], g.d["alive"], g.skin, g.d_box_lo, g.inv_cell,
-                                     g.d_dims, start, items, L.nbr, L.cnt, mx)
+                                     g.d_dims, start, items, L.nbr, L.cnt, mx, g.half_list)
         m = int(mx.copy_to_host()[0])
         if m <= L.cap:
             return L
@@ -693,9 +808,10 @@ def rebuild_lists(g, perm=None, n_old: int | None = None, half=None) -> None:
     if half is not None:
         k_transfer_half[blocks(n), TPB](L.nbr, L.cnt, half[0], half[1], half[2], perm, n_old, L.hist)
     elif old is not None and old.n > 0:
-        k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, old.nbr, old.cnt, old.hist, perm, n_old, L.hist)
+        k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, old.nbr, old.cnt, old.hist, perm, n_old, L.hist,
+                                        g.half_list)
     else:  # no history anywhere: the transfer with n_old = 0 only zeroes the entries
-        k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, L.nbr, L.cnt, L.hist, perm, 0, L.hist)
+        k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, L.nbr, L.cnt, L.hist, perm, 0, L.hist, g.half_list)
     g.lists = L
     if old is not None and old.n == n:
         g.spare_lists = old  # double buffering: the next build reuses its memory
@@ -726,9 +842,7 @@ def run_steps(g, nsteps: int) -> tuple[int, int]:
             lost += other
             rebuild_lists(g)
             nreb += 1
-        L = g.lists
-        k_pair_forces[nb, TPB](d["x"], d["v"], d["w"], d["rad"], d["mass"], L.nbr, L.cnt, L.hist, g.d_pp, g.dt,
-                               d["f"], d["tq"], d["povl"])
+        pair_forces(g)
         k_finish[nb, TPB](d["x"], d["v"], d["w"], d["f"], d["tq"], d["rad"], d["mass"], d["inv_inertia"],
                           d["alive"], g.d_walls, d["wmask"], d["whist"], g.d_pw, g.d_gvec, g.dt, d["wovl"],
                           step + 1 < nsteps, d["x0"], hs, flag)
@@ -744,10 +858,7 @@ def resort(g):
 
 def pair_forces_once(g) -> None:
     """One pair-force evaluation (the tests' static comparison with the native engine)."""
-    d = g.d
-    L = g.lists
-    k_pair_forces[blocks(g.n), TPB](d["x"], d["v"], d["w"], d["rad"], d["mass"], L.nbr, L.cnt, L.hist, g.d_pp,
-                                    g.dt, d["f"], d["tq"], d["povl"])
+    pair_forces(g)
 
 
 def finish_once(g, then_drift: bool) -> int:

@@ -78,7 +78,10 @@ class GpuSimulation(Simulation):
     wovl = _Mirror()
 
     def __init__(self, scenario: Scenario, threads: int | None = None, *, walls: np.ndarray | None = None,
-                 gravity: np.ndarray | None = None):
+                 gravity: np.ndarray | None = None, half_list: bool = False):
+        """As the native Simulation (``threads`` is ignored). ``half_list``: the alternative
+        pair loop (half list, reactions by atomics; not bit-reproducible on a device)."""
+        self.half_list = bool(half_list)
         self.d: dict = {}
         self._empty: dict = {}
         self._cache: dict = {}
