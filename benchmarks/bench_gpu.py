@@ -125,7 +125,7 @@ def _step_for(sim, seconds: float, rebuild_every: int = 500) -> dict:
             "skin_rebuilds": sim.rebuilds - r0, "particles_end": sim.n}
 
 
-def measure_gpu(n: int, law: str, seconds: float) -> dict:
+def measure_gpu(n: int, law: str, seconds: float, half_list: bool = False) -> dict:
     from numba import cuda
 
     from hopperflow.engine.gpu.simulation import GpuSimulation, device_name
@@ -133,7 +133,7 @@ def measure_gpu(n: int, law: str, seconds: float) -> dict:
     s = load_scenario("paper", bed_overrides(n, law))
     t = time.perf_counter()
     bed = lattice_bed(s, n)
-    sim = GpuSimulation(s)
+    sim = GpuSimulation(s, half_list=half_list)
     sim.add_particles(bed)
     sim.wallset.set_cap(False)
     sim.full_rebuild()
@@ -141,7 +141,8 @@ def measure_gpu(n: int, law: str, seconds: float) -> dict:
     cuda.synchronize()
     setup = time.perf_counter() - t
     used, total = _device_memory()
-    row = {"engine": "gpu", "device": device_name(), "law": law, "particles": n, "timestep_s": sim.dt,
+    row = {"engine": "gpu", "lists": "half (atomics)" if half_list else "full", "device": device_name(),
+           "law": law, "particles": n, "timestep_s": sim.dt,
            "setup_s": setup, "gpu_memory_used_gib": used, "gpu_memory_total_gib": total,
            "engine_arrays_gib": _engine_bytes(sim) / 2**30, "list_capacity": sim.lists.cap}
     row.update(_step_for(sim, seconds))
@@ -214,6 +215,7 @@ def main() -> None:
     ap.add_argument("--native-threads", type=int, default=16)
     ap.add_argument("--native-seconds", type=float, default=20.0)
     ap.add_argument("--no-native", action="store_true")
+    ap.add_argument("--no-half", action="store_true", help="skip the half-list (atomics) variant")
     ap.add_argument("--paper-seconds", type=float, default=45.0)
     ap.add_argument("--no-paper", action="store_true")
     ap.add_argument("--paper-particles", type=int, default=400_000, help="(smaller only for smoke tests)")
@@ -235,28 +237,35 @@ def main() -> None:
     sizes = [int(float(x)) for x in a.sizes.split(",") if x]
     laws = [x for x in a.laws.split(",") if x]
     plan = []
-    # the target figure first (4×10⁵, hertz_history), then the native ratio, then the rest
+    # the target figures first (4×10⁵ hertz_history, the native ratio, the paper projection),
+    # then the half-list variant, the other law, the other sizes
     for n in sizes:
         for law in laws:
             plan.append(("gpu", n, law))
-            if n == 400_000 and law == "hertz_history" and not a.no_native:
-                plan.append(("native", n, law))
-    if not a.no_paper:
+            if n == 400_000 and law == "hertz_history":
+                if not a.no_native:
+                    plan.append(("native", n, law))
+                if not a.no_paper:
+                    plan.append(("paper", n, law))
+                if not a.no_half:
+                    plan.append(("gpu-half", n, law))
+    if not a.no_paper and not any(k == "paper" for k, _, _ in plan):
         plan.append(("paper", 400_000, "hertz_history"))
     for kind, n, law in plan:
-        need = {"gpu": a.seconds + 10 + n / 1e5, "native": a.native_seconds + 40, "paper": a.paper_seconds + 30}[kind]
+        need = {"gpu": a.seconds + 10 + n / 1e5, "gpu-half": a.seconds + 10 + n / 1e5, "native": a.native_seconds + 40,
+                "paper": a.paper_seconds + 30}[kind]
         if left() < need:
             skipped.append(f"{kind} {n} {law} (budget)")
             print(f"skipped {kind} N={n} {law}: not enough of the time budget left", flush=True)
             continue
         try:
-            if kind == "gpu":
-                r = measure_gpu(n, law, a.seconds)
+            if kind in ("gpu", "gpu-half"):
+                r = measure_gpu(n, law, a.seconds, half_list=kind == "gpu-half")
             elif kind == "native":
                 r = measure_native(n, law, a.native_seconds, a.native_threads)
             else:
                 g = [x for x in rows if x.get("engine") == "gpu" and x["particles"] == 400_000
-                     and x["law"] == "hertz_history"]
+                     and x["law"] == "hertz_history" and "particle_steps_per_s" in x]
                 r = paper_case(a.paper_seconds, g[0]["particle_steps_per_s"] if g else 1e8, a.paper_particles,
                                a.paper_run_time)
         except Exception as err:  # noqa: BLE001 - one failed figure must not lose the others
@@ -274,7 +283,8 @@ def main() -> None:
         elif r.get("engine") == "gpu":
             nat = ratio_ref.get((r["particles"], r["law"]))
             extra = f"  ×{r['particle_steps_per_s'] / nat:.1f} native" if nat else ""
-            print(f"   gpu N={r['particles']:>8} {r['law']:<14} {r['particle_steps_per_s']:.3g} particle-steps/s  "
+            print(f"   gpu N={r['particles']:>8} {r['law']:<14} {r['lists']:<14} {r['particle_steps_per_s']:.3g} "
+                  f"particle-steps/s  "
                   f"GPU memory used {r['gpu_memory_used_gib']:.2f} GiB (engine arrays "
                   f"{r['engine_arrays_gib']:.2f} GiB){extra}  [{r['device']}]")
         elif r.get("engine") == "native":

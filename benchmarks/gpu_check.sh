@@ -39,13 +39,13 @@ if [ "${GPU_CHECK_SMOKE:-0}" = 1 ]; then
   export NUMBA_ENABLE_CUDASIM=1
   DEVICE_TESTS=0
   TEST_ARGS=(-m "not slow")
-  BENCH_ARGS=(--sizes 400 --laws hertz_history --seconds 1 --no-native --paper-particles 300
+  BENCH_ARGS=(--sizes 400 --laws hertz_history --seconds 1 --no-native --no-half --paper-particles 300
               --paper-run-time 0.002 --paper-seconds 1 --budget 600)
 else
   unset NUMBA_ENABLE_CUDASIM
   DEVICE_TESTS=1
   TEST_ARGS=()
-  BENCH_ARGS=(--seconds 8 --native-seconds 15 --paper-seconds 40 --budget 225)
+  BENCH_ARGS=(--seconds 8 --native-seconds 15 --paper-seconds 40 --budget 220)
 fi
 
 echo "== device"
@@ -67,11 +67,11 @@ print("device:", getattr(d, "name", "?"), "compute capability", getattr(d, "comp
 EOF
 
 echo "== 1. GPU tests on the device"
-HOPPERFLOW_GPU_DEVICE=$DEVICE_TESTS NUMBA_NUM_THREADS=16 timeout 170 $PY -m pytest -q -p no:cacheprovider \
+HOPPERFLOW_GPU_DEVICE=$DEVICE_TESTS NUMBA_NUM_THREADS=16 timeout 200 $PY -m pytest -q -p no:cacheprovider \
   tests/test_gpu.py "${TEST_ARGS[@]}" --durations=8 2>&1 | tee "$OUT/tests.log"
 echo "tests exit: ${PIPESTATUS[0]}  (elapsed $(( $(date +%s) - t0 )) s)"
 
 echo "== 2. benchmarks"
-timeout 250 $PY benchmarks/bench_gpu.py "${BENCH_ARGS[@]}" --json "$OUT/bench_gpu.json" 2>&1 | tee "$OUT/bench.log"
+timeout 245 $PY benchmarks/bench_gpu.py "${BENCH_ARGS[@]}" --json "$OUT/bench_gpu.json" 2>&1 | tee "$OUT/bench.log"
 echo "bench exit: ${PIPESTATUS[0]}  (elapsed $(( $(date +%s) - t0 )) s)"
 nvidia-smi --query-gpu=name,memory.used,memory.total --format=csv 2>&1 | tail -1
