@@ -44,8 +44,8 @@ def bed_overrides(n: int, law: str) -> list[str]:
     R = 5.0 * (n / 4.0e5) ** (1.0 / 3.0)
     D = min(1.0, 0.6 * R)  # D = 1 m from N ≈ 2×10⁴ up (smaller only for smoke tests)
     return [f"hopper.cylinder_radius={R!r}", f"hopper.cone_height={(R - 0.5 * D) / TAN_CONE!r}",
-            f"hopper.outlet_diameter={D!r}", f"hopper.cylinder_height={3.0 * R!r}", f"particles.count={n}", "protocol.timestep='auto'",
-            f"contact.law='{law}'", "name='bench-gpu'"]
+            f"hopper.outlet_diameter={D!r}", f"hopper.cylinder_height={3.0 * R!r}", f"particles.count={n}",
+            "protocol.timestep='auto'", f"contact.law='{law}'", "name='bench-gpu'"]
 
 
 def lattice_bed(s, n: int) -> ParticleSet:

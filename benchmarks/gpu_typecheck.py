@@ -29,19 +29,19 @@ from hopperflow.engine.gpu import kernels as GK  # noqa: E402
 
 f1, f2, f3 = T.float64[::1], T.float64[:, ::1], T.float64[:, :, ::1]
 i1, i32, i32_2, u8 = T.int64[::1], T.int32[::1], T.int32[:, ::1], T.uint8[::1]
-F, I, B = T.float64, T.int64, T.boolean
+F, INT, B = T.float64, T.int64, T.boolean
 
 SIGS = {
     "k_zero1": [(i1,)],
     "k_cell_ids": [(f2, u8, f1, F, i1, i1, i1)],
-    "k_scan_chunks": [(i1, i1, I)],
-    "k_scan_apply": [(i1, i1, i1, I)],
+    "k_scan_chunks": [(i1, i1, INT)],
+    "k_scan_apply": [(i1, i1, i1, INT)],
     "k_scan_serial": [(i1, i1)],
     "k_place": [(i1, i1, i1, i1)],
     "k_sort_cells": [(i1, i1)],
     "k_build_full": [(f2, f1, u8, F, f1, F, i1, i1, i1, i32_2, i32, i1, B)],
-    "k_transfer_full": [(i32_2, i32, i32_2, i32, f3, i1, I, f3, B)],
-    "k_transfer_half": [(i32_2, i32, i1, i1, f2, i1, I, f3)],
+    "k_transfer_full": [(i32_2, i32, i32_2, i32, f3, i1, INT, f3, B)],
+    "k_transfer_half": [(i32_2, i32, i1, i1, f2, i1, INT, f3)],
     "k_wall_candidates": [(f2, f1, u8, f2, F, i1, f3)],
     "k_kill_escaped": [(f2, u8, f1, f1, i1)],
     "k_copy_rows": [(f2, f2)],

@@ -173,6 +173,34 @@ def resume(law: str, n: str = "80") -> dict:
     return dict(rebuilds=a.rebuilds - reb0, native_vs_gpu_dx=err)
 
 
+def bed(law: str, n: str = "80") -> dict:
+    """A bed with its contact history saved by the GPU engine (bed_with_history, what bed.npz
+    holds) starts the native engine and the GPU engine alike (histories restored, not zero)."""
+    from hopperflow.engine.gpu.simulation import GpuSimulation
+
+    s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
+    a = GpuSimulation(s)
+    a.add_particles(_static_bed(s, int(n), 9))
+    a.advance(8)
+    a.full_rebuild()
+    saved = a.bed_with_history()
+    assert np.abs(saved.extra["pair_hist"]).max() > 0 and np.abs(saved.extra["wall_hist"]).max() > 0
+    c = Simulation(s, threads=1)
+    c.add_particles(saved)
+    b = GpuSimulation(s)
+    b.add_particles(saved)
+    hn = _pair_dict(c.off, c.nbr, c.hist)
+    hg = _pair_dict(b.off, b.nbr, b.hist)
+    assert set(hn) == set(hg)
+    assert all(np.array_equal(hn[k], hg[k]) for k in hn), "restored pair histories differ"
+    assert np.array_equal(c.whist, b.whist) and np.abs(b.hist).max() > 0
+    c.advance(6)
+    b.advance(6)
+    err = float(np.abs(c.x - b.x).max())
+    assert err < 1e-12, err
+    return dict(pairs=len(hn), native_vs_gpu_dx=err)
+
+
 if __name__ == "__main__":
     name, *args = sys.argv[1:]
     print(json.dumps({name: globals()[name](*args)}))

@@ -65,6 +65,14 @@ def test_resume_from_checkpoint_state_is_exact():
 
 
 @needs_numba_cuda
+def test_bed_with_history_from_gpu_starts_native_and_gpu_alike():
+    """bed.npz as the GPU engine writes it (pairs and wall histories) restores the same
+    histories in the native and the GPU engine, and both then follow the same trajectory."""
+    r = check("bed", "hertz_mindlin", "80")
+    assert r["pairs"] > 10 and r["native_vs_gpu_dx"] < 1e-12
+
+
+@needs_numba_cuda
 @pytest.mark.slow
 def test_fill_and_discharge_agrees_with_native():
     """The whole protocol (insertion waves, fill with the cap, release, discharge, removal at the
