@@ -21,9 +21,16 @@ from numba import cuda  # noqa: E402
 from numba import types as T  # noqa: E402
 
 # device functions are compiled for the current device's compute capability: pretend an H100
-_disp = importlib.import_module(cuda.dispatcher.__name__)
-_disp.get_current_device = lambda: pytypes.SimpleNamespace(compute_capability=(9, 0))
-_compiler = importlib.import_module(cuda.compiler.__name__)
+# (numba-cuda internals: exit 3 = this numba-cuda has not the hooks, nothing was checked)
+try:
+    _disp = importlib.import_module(cuda.dispatcher.__name__)
+    assert hasattr(_disp, "get_current_device")
+    _disp.get_current_device = lambda: pytypes.SimpleNamespace(compute_capability=(9, 0))
+    _compiler = importlib.import_module(cuda.compiler.__name__)
+    assert hasattr(_compiler, "compile_cuda")
+except (AttributeError, AssertionError, ImportError) as _err:
+    print(f"this numba-cuda has not the internals the type check uses ({_err!r}); nothing checked")
+    sys.exit(3)
 
 from hopperflow.engine.gpu import kernels as GK  # noqa: E402
 

@@ -95,6 +95,8 @@ def test_every_kernel_types_and_lowers_for_sm90():
     to NVVM IR, no GPU needed) for an H100 with the engine's argument types."""
     r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "gpu_typecheck.py")], env=_env(False),
                        capture_output=True, text=True, timeout=600)
+    if r.returncode == 3:
+        pytest.skip(r.stdout.strip())
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-4000:]
     assert r.stdout.count("ok ") >= 20
 
