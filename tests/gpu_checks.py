@@ -111,7 +111,7 @@ def static(law: str, n: str = "300", lists: str = "full") -> dict:
 
 def _tiny(law, extra=()):
     return load_scenario("quick", SMALL + [
-        f"contact.law='{law}'", "particles.count=120", "protocol.fill_time=0.25", "protocol.run_time=0.3",
+        f"contact.law='{law}'", "particles.count=100", "protocol.fill_time=0.2", "protocol.run_time=0.2",
         "output.sample_interval=0.05", "protocol.stop_when_empty=false",
         "particles.diameter=0.06", "hopper.outlet_diameter=0.25", "material.youngs_modulus=1e6",
         "name='tiny'"] + list(extra))

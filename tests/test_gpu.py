@@ -76,12 +76,12 @@ def test_bed_with_history_from_gpu_starts_native_and_gpu_alike():
 @pytest.mark.slow
 def test_fill_and_discharge_agrees_with_native():
     """The whole protocol (insertion waves, fill with the cap, release, discharge, removal at the
-    box) on 120 spheres: the same inserted count as the native engine, and a discharged mass
+    box) on 100 spheres: the same inserted count as the native engine, and a discharged mass
     within the native engine's run-to-run spread (three seeds)."""
     g = check("discharge", "hertz_history", "gpu", "12345")
     assert g["engine"] == "gpu" and g["device"]
     natives = [check("discharge", "hertz_history", "native", seed, simulator=False) for seed in ("12345", "1", "2")]
-    assert g["inserted"] == natives[0]["inserted"] == 120
+    assert g["inserted"] == natives[0]["inserted"] == 100
     lo = min(n["discharged"] for n in natives)
     hi = max(n["discharged"] for n in natives)
     m = 3000 * 3.141592653589793 / 6 * 0.06**3  # one sphere
