@@ -101,9 +101,9 @@ def test_every_kernel_types_and_lowers_for_sm90():
     assert r.stdout.count("ok ") >= 20
 
 
-def _cli_gpu(tmp_path, prelude: str = "") -> subprocess.CompletedProcess:
+def _cli_gpu(tmp_path, prelude: str = "", verb: str = "run", what: str = "quick") -> subprocess.CompletedProcess:
     code = (f"import sys\n{prelude}\nfrom hopperflow.cli import main\n"
-            f"sys.argv = ['hopperflow', 'run', 'quick', '--engine', 'gpu', '--out', {str(tmp_path / 'run')!r}]\n"
+            f"sys.argv = ['hopperflow', {verb!r}, {what!r}, '--engine', 'gpu', '--out', {str(tmp_path / 'run')!r}]\n"
             "main()\n")
     return subprocess.run([sys.executable, "-c", code], env=_env(False), capture_output=True, text=True,
                           timeout=300)
@@ -130,5 +130,16 @@ def test_engine_gpu_without_a_device_exits_2_with_one_line(tmp_path):
     if r0.stdout.strip() == "True":
         pytest.skip("this machine has a CUDA device")
     r = _cli_gpu(tmp_path)
+    _one_line_exit_2(r, "CUDA device", "hopperflow[gpu]")
+    assert not (tmp_path / "run").exists()
+
+
+@needs_numba_cuda
+def test_study_engine_gpu_without_a_device_exits_2_with_one_line(tmp_path):
+    r0 = subprocess.run([sys.executable, "-c", "from numba import cuda; print(cuda.is_available())"],
+                        env=_env(False), capture_output=True, text=True, timeout=300)
+    if r0.stdout.strip() == "True":
+        pytest.skip("this machine has a CUDA device")
+    r = _cli_gpu(tmp_path, verb="study", what="paper-mini")
     _one_line_exit_2(r, "CUDA device", "hopperflow[gpu]")
     assert not (tmp_path / "run").exists()

@@ -53,6 +53,13 @@ def study_cmd(
         if dry_run:
             _print_dry_run(st, console, jobs)
             return
+        if any(c.scenario.get("engine", {}).get("name") == "gpu" for c in st.cases):
+            from .engine.gpu import unavailable_reason
+
+            if why := unavailable_reason():
+                from rich.markup import escape
+
+                _fail(escape(why))  # type: ignore[arg-type]
         out_dir = out or Path("runs") / st.name
         outcome = S.run_study(st, out_dir, jobs=jobs, show_progress=not no_progress)
     except _user_errors() as err:
