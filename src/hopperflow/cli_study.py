@@ -75,6 +75,13 @@ def study_cmd(
             else:
                 typer.echo(dry_run_text(data, page_width(), wide))
             return
+        if any(c.scenario.get("engine", {}).get("name") == "gpu" for c in st.cases):
+            from .engine.gpu import unavailable_reason
+
+            if why := unavailable_reason():
+                from rich.markup import escape
+
+                _fail(escape(why))  # type: ignore[arg-type]
         out_dir = out or Path("runs") / st.name
         with interrupt_guard():
             outcome = S.run_study(st, out_dir, jobs=jobs, show_progress=not no_progress)
