@@ -26,3 +26,17 @@ def specialise(module_globals: dict, names: tuple[str, ...], **replace) -> Simpl
         opts = {k: v for k, v in disp.targetoptions.items() if k not in ("nopython", "boundscheck")}
         g[name] = numba.njit(**opts)(f)
     return SimpleNamespace(**{name: g[name] for name in names})
+
+
+def retarget(fn, decorator, **replace):
+    """Compile the Python source of ``fn`` (a jitted function's ``py_func``, or a plain
+    function) with another ``decorator`` — ``numba.cuda.jit(device=True)`` for the GPU engine —
+    with its globals ``replace``-d (the device versions of the functions it calls). One source,
+    two targets: the native kernels' helpers (``_wall_forces``, ``_half_kick``, ``_drift``) are
+    the GPU engine's device functions."""
+    py = getattr(fn, "py_func", fn)
+    g = dict(py.__globals__)
+    g.update(replace)
+    f = types.FunctionType(py.__code__, g, py.__name__, py.__defaults__, py.__closure__)
+    f.__doc__ = py.__doc__
+    return decorator(f)

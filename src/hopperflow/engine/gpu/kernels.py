@@ -1,9 +1,11 @@
 """CUDA kernels of the GPU engine (numba-cuda), and the host loops that launch them.
 
 Every hot loop of the GPU engine is in this module; :mod:`.simulation` only holds the state and
-calls :func:`run_steps`, :func:`rebuild_lists` and :func:`resort`. The contact law and the wall
-gap are the native engine's own scalar functions (:func:`hopperflow.contact.laws.compile_for`,
-:func:`hopperflow.engine.native.kernels.compile_wall_gap`), compiled here as device functions.
+calls :func:`run_steps`, :func:`rebuild_lists` and :func:`resort`. The contact law, the wall
+gap and the wall reach are the shared scalar functions (:func:`hopperflow.contact.laws.compile_for`,
+:func:`hopperflow.walls.compile_for`), and the per-particle wall forces and the Verlet half kick
+and drift are the native kernels' own helpers (:func:`hopperflow.jitspec.retarget`), all
+compiled here as device functions from the one source.
 
 Data layout (float64 throughout, SI units; the per-particle arrays are the native engine's,
 see :mod:`hopperflow.engine.native.kernels`):
@@ -38,15 +40,17 @@ import numpy as np
 from numba import cuda
 
 from ...contact.laws import compile_for
-from ...geometry import SEGMENT, W_ACTIVE, W_TYPE
-from ..native.kernels import compile_wall_gap
+from ...jitspec import retarget
+from ...walls import compile_for as compile_walls
+from ..native import kernels as NK
 
 SIMULATOR = os.environ.get("NUMBA_ENABLE_CUDASIM", "0") == "1"
 TPB = 32 if SIMULATOR else 128  # threads per block (the simulator runs each thread in Python)
 SCAN_CHUNK = 32  # elements summed serially per thread in the portable prefix sum
 
 contact_force = compile_for(cuda.jit(device=True))
-wall_gap = compile_wall_gap(cuda.jit(device=True))
+wall_gap = compile_walls(cuda.jit(device=True))
+wall_reach = compile_walls(cuda.jit(device=True), "reach")
 
 try:  # CuPy is optional: the prefix sum of the binning uses it when present
     if SIMULATOR:
@@ -341,17 +345,18 @@ def k_transfer_half(nbr, cnt, hoff, hnbr, hhist, perm, n_old, hist):
 
 @cuda.jit(cache=True)
 def k_wall_candidates(x, rad, alive, walls, skin, wmask, whist):
-    """As native kernels.wall_candidates: bit mask of the elements within the skin, histories of
-    the elements that left it cleared."""
+    """As native kernels.wall_candidates: bit mask of the elements whose closed extent is
+    within the skin (wall_reach < r + skin, issue 8 §1), histories of the elements that left it
+    cleared."""
     i = cuda.grid(1)
     if i >= x.shape[0]:
         return
     nw = walls.shape[0]
     m = 0
     if alive[i]:
+        reach = rad[i] + skin
         for e in range(nw):
-            ok, gap, nx, ny, nz = wall_gap(walls, e, x[i, 0], x[i, 1], x[i, 2], rad[i])
-            if ok and gap < skin:
+            if wall_reach(walls, e, x[i, 0], x[i, 1], x[i, 2]) < reach:
                 m |= 1 << e
     gone = wmask[i] & ~m
     wmask[i] = m
@@ -620,86 +625,11 @@ def pair_forces(g) -> None:
                d["povl"])
 
 
-@cuda.jit(device=True)
-def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
-    """Total wall force and torque on particle i; updates its wall histories (the native
-    kernels._wall_forces, line for line)."""
-    fx = 0.0
-    fy = 0.0
-    fz = 0.0
-    tx = 0.0
-    ty = 0.0
-    tz = 0.0
-    omax = 0.0
-    m = wmask[i]
-    if m == 0:
-        return fx, fy, fz, tx, ty, tz, omax
-    law = int(pw[0])
-    ri = rad[i]
-    for e in range(walls.shape[0]):
-        if not (m >> e) & 1:
-            continue
-        ok, gap, nx, ny, nz = wall_gap(walls, e, x[i, 0], x[i, 1], x[i, 2], ri)
-        if (not ok) or gap >= 0.0 or walls[e, W_ACTIVE] < 0.5:
-            whist[i, e, 0] = 0.0
-            whist[i, e, 1] = 0.0
-            whist[i, e, 2] = 0.0
-            continue
-        delta = -gap
-        # concave curvature of the pipe, cone and cylinder (docs/physics.md)
-        r_eff = ri
-        if walls[e, W_TYPE] == SEGMENT:
-            rho = math.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])
-            if rho > 1e-300:
-                nr = (nx * x[i, 0] + ny * x[i, 1]) / rho
-                if nr < -1e-12:
-                    rho_c = rho - (gap + ri) * nr
-                    r_eff = ri * 2.0 * rho_c / (2.0 * rho_c - ri)
-        wx = ri * w[i, 0]
-        wy = ri * w[i, 1]
-        wz = ri * w[i, 2]
-        vx = v[i, 0] + (ny * wz - nz * wy)
-        vy = v[i, 1] + (nz * wx - nx * wz)
-        vz = v[i, 2] + (nx * wy - ny * wx)
-        cfx, cfy, cfz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-            law, pw[1], pw[2], pw[3], pw[4], pw[5], pw[6], pw[7], nx, ny, nz, delta, r_eff, mass[i],
-            vx, vy, vz, whist[i, e, 0], whist[i, e, 1], whist[i, e, 2], dt)
-        whist[i, e, 0] = sx
-        whist[i, e, 1] = sy
-        whist[i, e, 2] = sz
-        fx += cfx
-        fy += cfy
-        fz += cfz
-        tx -= ri * (ny * ftz - nz * fty)
-        ty -= ri * (nz * ftx - nx * ftz)
-        tz -= ri * (nx * fty - ny * ftx)
-        o = delta / (2.0 * ri)
-        if o > omax:
-            omax = o
-    return fx, fy, fz, tx, ty, tz, omax
-
-
-@cuda.jit(device=True)
-def _half_kick(i, v, w, f, tq, mass, inv_inertia, dtf):
-    im = dtf / mass[i]
-    ii = dtf * inv_inertia[i]
-    v[i, 0] += im * f[i, 0]
-    v[i, 1] += im * f[i, 1]
-    v[i, 2] += im * f[i, 2]
-    w[i, 0] += ii * tq[i, 0]
-    w[i, 1] += ii * tq[i, 1]
-    w[i, 2] += ii * tq[i, 2]
-
-
-@cuda.jit(device=True)
-def _drift(i, x, v, x0, dt, lim2):
-    x[i, 0] += dt * v[i, 0]
-    x[i, 1] += dt * v[i, 1]
-    x[i, 2] += dt * v[i, 2]
-    dx = x[i, 0] - x0[i, 0]
-    dy = x[i, 1] - x0[i, 1]
-    dz = x[i, 2] - x0[i, 2]
-    return dx * dx + dy * dy + dz * dz > lim2
+# the native kernels' own helpers, compiled from their source as device functions (one source:
+# jitspec.retarget), with the device wall gap and contact law in place of the CPU ones
+_wall_forces = retarget(NK._wall_forces, cuda.jit(device=True), wall_gap=wall_gap, contact_force=contact_force)
+_half_kick = retarget(NK._half_kick, cuda.jit(device=True))
+_drift = retarget(NK._drift, cuda.jit(device=True))
 
 
 @cuda.jit(cache=True)

@@ -1,18 +1,23 @@
 """The GPU simulation: the native :class:`~hopperflow.engine.native.simulation.Simulation` with
 its state on the device and its hot loops (:mod:`.kernels`) replaced.
 
-The particle arrays live on the device between samples. The attributes the protocol driver and
-the native measurement methods read (``x``, ``v``, ``alive``, ``mass`` ..., and the native half
-list ``off``, ``nbr``, ``hist``) are lazy, read-only host views: the first read after the device
-state changed copies that one array to the host, later reads reuse the copy. So a sample
-interval costs one copy of the arrays it actually reads, and the protocol code, the
-measurements (``in_hopper``, ``kinetic_energy``, ``check_health``, ``particles``,
-``bed_with_history``) and the checkpoint format are the native engine's, unchanged: a GPU
-checkpoint or bed resumes on the native engine and back.
+The per-particle arrays are the native state table's, :data:`PARTICLE_FIELDS` (names, shapes,
+dtypes, how an added sphere's row is made, what a bed keeps), plus one device-only scratch
+array ``povl`` (the largest pair overlap ratio of each sphere since the last sample). They live
+on the device between samples. Every table field is an attribute that reads as a lazy,
+read-only host view: the first read after the device state changed copies that one array to
+the host, later reads reuse the copy; assigning one uploads it. The native half list (``off``,
+``nbr``, ``hist``) is derived from the device's full list the same way. So a sample interval
+costs one copy of the arrays it actually reads, and the protocol (the native driver, with this
+class swapped in), the measurements (``in_hopper``, ``kinetic_energy``, ``check_health``,
+``particles``, ``particle_ids``, ``bed_with_history``) and the checkpoint format
+(``STATE_ARRAYS``, ``state``) are the native engine's, inherited: a GPU checkpoint or bed
+resumes on the native engine and back.
 
-Overridden: ``_alloc``, ``add_particles``, ``full_rebuild``, ``advance``, ``take_max_overlap``,
-``state``, ``load_state`` (the hot loops and what owns device memory); everything else is
-inherited.
+Overridden (the GPU boundary): the hot loops ``advance`` and ``_build_lists``, and what owns
+device memory -- ``_setup`` (device constants), ``_alloc``, ``add_particles`` (rows from the
+table, uploaded), ``full_rebuild`` (kill, re-sort and gather on the device), ``take_max_overlap``
+and ``load_state`` (arrays to the device; the full list rebuilt at the saved build positions).
 """
 
 from __future__ import annotations
@@ -21,24 +26,20 @@ import numpy as np
 from numba import cuda
 
 from ...io.particles import ParticleSet
-from ...scenario import Scenario
 from ..base import SimulationError
-from ..native.simulation import Simulation
+from ..native.simulation import PARTICLE_FIELD_NAMES, PARTICLE_FIELDS, Simulation, _tail
 from . import kernels as GK
 
-# per-particle arrays: name -> dtype (and trailing shape is taken from the data)
-PARTICLE_ARRAYS = {
-    "x": np.float64, "v": np.float64, "w": np.float64, "f": np.float64, "tq": np.float64,
-    "rad": np.float64, "mass": np.float64, "density": np.float64, "inv_inertia": np.float64,
-    "alive": np.uint8, "x0": np.float64, "wmask": np.int64, "whist": np.float64, "wovl": np.float64,
-    "povl": np.float64,
-}
+# device-only per-particle scratch beside the state table: largest pair overlap ratio
+DEVICE_SCRATCH = {"povl": np.float64}
+# per-particle arrays on the device: the state table's dtypes, then the scratch
+PARTICLE_ARRAYS: dict = {fd.name: np.dtype(fd.dtype).type for fd in PARTICLE_FIELDS} | DEVICE_SCRATCH
 
 
 class _Mirror:
     """A per-particle array kept on the device; reading gives a cached read-only host copy."""
 
-    def __set_name__(self, owner, name):
+    def __init__(self, name: str):
         self.name = name
 
     def __get__(self, obj, typ=None):
@@ -60,27 +61,15 @@ def device_name() -> str:
 
 
 class GpuSimulation(Simulation):
-    """Same interface as the native Simulation; state on the device (see the module docstring)."""
+    """Same interface as the native Simulation (both constructor forms:
+    ``GpuSimulation(state, walls, law, dt, ...)`` and ``GpuSimulation(scenario, ...)``); the
+    state table on the device (see the module docstring). ``threads`` is ignored."""
 
-    x = _Mirror()
-    v = _Mirror()
-    w = _Mirror()
-    f = _Mirror()
-    tq = _Mirror()
-    rad = _Mirror()
-    mass = _Mirror()
-    density = _Mirror()
-    inv_inertia = _Mirror()
-    alive = _Mirror()
-    x0 = _Mirror()
-    wmask = _Mirror()
-    whist = _Mirror()
-    wovl = _Mirror()
+    engine_name = "gpu"
 
-    def __init__(self, scenario: Scenario, threads: int | None = None, *, walls: np.ndarray | None = None,
-                 gravity: np.ndarray | None = None, half_list: bool = False):
-        """As the native Simulation (``threads`` is ignored). ``half_list``: the alternative
-        pair loop (half list, reactions by atomics; not bit-reproducible on a device)."""
+    def __init__(self, *args, half_list: bool = False, **kwargs):
+        """As the native Simulation. ``half_list``: the alternative pair loop (half list,
+        reactions by atomics; not bit-reproducible on a device)."""
         self.half_list = bool(half_list)
         self.d: dict = {}
         self._empty: dict = {}
@@ -93,7 +82,15 @@ class GpuSimulation(Simulation):
         self._pending_half = None
         self._ovl_carry = 0.0
         self._walls_sent = None
-        super().__init__(scenario, None, walls=walls, gravity=gravity)
+        super().__init__(*args, **kwargs)
+
+    def _setup(self, **kw) -> None:
+        law = kw["law"]
+        if law.law.scalar is not None:
+            raise SimulationError(
+                f"contact.law = {law.law.name!r}: the GPU engine's kernels are compiled for the "
+                f"built-in laws only (a registered law's own scalar needs --engine native)")
+        super()._setup(**kw)
         self.nchunk = 1
         self.ncell = int(np.prod(self.dims))
         self.d_box_lo = cuda.to_device(self.box_lo)
@@ -102,8 +99,10 @@ class GpuSimulation(Simulation):
         self.d_pp = cuda.to_device(np.ascontiguousarray(self.pp, np.float64))
         self.d_pw = cuda.to_device(np.ascontiguousarray(self.pw, np.float64))
         self.d_gvec = cuda.to_device(np.ascontiguousarray(self.gvec, np.float64))
-        self.d_ident = None
         self._send_walls()
+
+    def engine_info(self) -> dict:
+        return {"device": device_name()}
 
     # ------------------------------------------------------------------ device <-> host
     def _touch(self) -> None:
@@ -194,45 +193,39 @@ class GpuSimulation(Simulation):
     # ------------------------------------------------------------------ arrays
     def _alloc(self, n: int) -> None:
         nw = self.walls.shape[0]
-        for name, dt in PARTICLE_ARRAYS.items():
-            shape = {"x": (n, 3), "v": (n, 3), "w": (n, 3), "f": (n, 3), "tq": (n, 3), "x0": (n, 3),
-                     "whist": (n, nw, 3)}.get(name, (n,))
-            self._put(name, np.zeros(shape, dt))
+        for fd in PARTICLE_FIELDS:
+            self._put(fd.name, np.zeros((n,) + _tail(fd, nw), fd.dtype))
+        for name, dt in DEVICE_SCRATCH.items():
+            self._put(name, np.zeros(n, dt))
         self.lists = None
         self._set_n(n)
         self._touch()
 
     def add_particles(self, p: ParticleSet) -> None:
-        """Append spheres (no contact history, unless a bed's history comes with them into an
-        empty simulation) and re-sort; the device list keeps the old particles' histories."""
+        """Append spheres (rows made by the state table; no contact history, unless a bed's
+        history comes with them into an empty simulation) and re-sort; the device list keeps
+        the old particles' histories."""
         k = len(p)
         if k == 0:
             return
         n0 = self._n
-        rad = 0.5 * p.diameters
-        mass = p.masses
         nw = self.walls.shape[0]
-        new = {
-            "x": p.positions, "v": p.velocities, "w": p.omegas, "f": mass[:, None] * self.gvec,
-            "tq": np.zeros((k, 3)), "rad": rad, "mass": mass, "density": p.densities,
-            "inv_inertia": 1.0 / (0.4 * mass * rad * rad), "alive": np.ones(k, np.uint8),
-            "x0": p.positions, "wmask": np.zeros(k, np.int64), "whist": np.zeros((k, nw, 3)),
-            "wovl": np.zeros(k), "povl": np.zeros(k),
-        }
+        new = {fd.name: np.asarray(fd.new(p, self), fd.dtype).reshape((k,) + _tail(fd, nw))
+               for fd in PARTICLE_FIELDS}
+        new.update({name: np.zeros(k, dt) for name, dt in DEVICE_SCRATCH.items()})
         if "pair_i" in p.extra and n0 == 0:
-            extra = p.extra
-            if "forces" in extra and extra["forces"].shape == (k, 3):
-                new["f"] = extra["forces"]
-                new["tq"] = extra["torques"]
-            if "wall_hist" in extra and extra["wall_hist"].shape == (k, nw, 3):
-                new["whist"] = extra["wall_hist"]
-                new["wmask"] = np.full(k, (1 << nw) - 1, np.int64)
-            self._pending_half = self._half_from_pairs(extra, k)
-        for name in PARTICLE_ARRAYS:
-            old = self._host(name)
-            self._put(name, np.concatenate([old, np.asarray(new[name], dtype=PARTICLE_ARRAYS[name])]))
+            for fd in PARTICLE_FIELDS:  # engine state the bed kept (forces, torques, wall histories)
+                if fd.bed and fd.bed.startswith("extra:"):
+                    a = p.extra.get(fd.bed[len("extra:"):])
+                    if a is not None and a.shape == new[fd.name].shape:
+                        new[fd.name] = np.asarray(a, fd.dtype)
+                        if fd.name == "whist":
+                            new["wmask"] = np.full(k, (1 << nw) - 1, np.int64)
+            self._pending_half = self._half_from_pairs(p.extra, k)
+        for name, dt in PARTICLE_ARRAYS.items():
+            self._put(name, np.concatenate([self._host(name), np.asarray(new[name], dtype=dt)]))
         self._set_n(n0 + k)
-        self.inserted_mass += float(mass.sum())
+        self.inserted_mass += float(p.masses.sum())
         self.inserted_count += k
         self._touch()
         self.full_rebuild()
@@ -270,12 +263,19 @@ class GpuSimulation(Simulation):
         half, self._pending_half = self._pending_half, None
         if n_new == 0:
             self.lists = None
-        elif half is not None:
-            GK.rebuild_lists(self, perm=perm, n_old=half[3], half=half[:3])
         else:
-            GK.rebuild_lists(self, perm=perm, n_old=n_old)
+            self._build_lists(half, n_old, None, perm)
         self.rebuilds += 1
         self._touch()
+
+    def _build_lists(self, old_half, n_old, _unused, perm) -> None:
+        """The hot loop of a rebuild, on the device: the full neighbour list, the pair
+        histories carried over (from the device list, or from ``old_half``, a bed's native half
+        list on the device), the wall candidates (closed extent, as native), x0 ← x."""
+        if old_half is not None:
+            GK.rebuild_lists(self, perm=perm, n_old=old_half[3], half=old_half[:3])
+        else:
+            GK.rebuild_lists(self, perm=perm, n_old=n_old)
 
     # ------------------------------------------------------------------ stepping
     def advance(self, nsteps: int) -> None:
@@ -308,17 +308,15 @@ class GpuSimulation(Simulation):
         return o
 
     # ------------------------------------------------------------------ checkpoint state
-    def state(self) -> dict:
-        """The native checkpoint state (half list, one chunk), from the device."""
-        return super().state()
-
     def load_state(self, d: dict) -> None:
         """Native or GPU checkpoint state: arrays to the device; the full list rebuilt at the
         saved build positions x0 (the same list the run had) with the saved pair histories."""
-        for k in PARTICLE_ARRAYS:
+        n = int(np.asarray(d["x"]).shape[0])
+        for k in PARTICLE_FIELD_NAMES:
             if k in d:
                 self._put(k, d[k])
-        n = int(np.asarray(d["x"]).shape[0])
+            elif k == "pid":  # a checkpoint from before ids: number them now (as native)
+                self._put(k, np.arange(1, n + 1, dtype=np.int64))
         self._put("povl", np.zeros(n))
         self.walls = np.ascontiguousarray(d["walls"])
         self.wallset.elements = self.walls
@@ -342,3 +340,7 @@ class GpuSimulation(Simulation):
                                                       n, L.hist)
             self.lists = L
         self._touch()
+
+
+for _fd in PARTICLE_FIELDS:  # every field of the state table reads from / writes to the device
+    setattr(GpuSimulation, _fd.name, _Mirror(_fd.name))

@@ -47,11 +47,13 @@ def _fingerprint(s: Scenario, bed: ParticleSet | None) -> str:
 class _Run:
     """One discharge: holds the simulation, the recorders and the phase bookkeeping."""
 
-    def __init__(self, s: Scenario, out_dir: Path | None, bed: ParticleSet | None, progress):
+    def __init__(self, s: Scenario, out_dir: Path | None, bed: ParticleSet | None, progress,
+                 simulation: type = Simulation):
         self.s = s
         self.out_dir = out_dir
         self.progress = progress or _NullProgress()
-        self.sim = Simulation(s, threads=s.engine.threads or None, bed=bed)
+        # ``simulation``: the Simulation class (the GPU engine passes its subclass)
+        self.sim = simulation(s, threads=s.engine.threads or None, bed=bed)
         self.rng = np.random.default_rng(s.protocol.seed)
         self.fill_ts = TimeSeries()
         self.ts = TimeSeries()
@@ -310,7 +312,7 @@ class _Run:
         sim = self.sim
         el = self.wall_elapsed + (_time.perf_counter() - self._t0)
         info = dict(
-            engine="native", law=self.s.contact.law, timestep_s=sim.dt,
+            engine=sim.engine_name, law=self.s.contact.law, timestep_s=sim.dt,
             particles_requested=self.requested, particles_inserted=sim.inserted_count,
             hopper_full=bool(self.no_room and sim.inserted_count < self.requested),
             simulated_time_s=float(sim.time), fill_time_s=self.fill_duration,
@@ -319,18 +321,20 @@ class _Run:
             threads=sim.nchunk, neighbor_rebuilds=int(sim.rebuilds),
             timestep=sim.ts.to_dict(),
         )
+        info.update(sim.engine_info())
         bed = self.bed if self.bed is not None else sim.particles()
         return EngineOutput(self.ts.arrays(), bed, sim.particles(), info, self.fill_ts.arrays())
 
 
 def run(scenario: Scenario, out_dir: str | Path | None, *, bed: ParticleSet | None = None,
-        progress=None) -> EngineOutput:
+        progress=None, simulation: type = Simulation) -> EngineOutput:
     """Fill (or start from ``bed``), release and discharge ``scenario`` on the CPU; with
-    ``out_dir`` None nothing is written (no checkpoints, no snapshots)."""
+    ``out_dir`` None nothing is written (no checkpoints, no snapshots). ``simulation``: the
+    Simulation class to run the protocol with (the GPU engine passes ``GpuSimulation``)."""
     if out_dir is not None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-    r = _Run(scenario, out_dir, bed, progress)
+    r = _Run(scenario, out_dir, bed, progress, simulation)
     try:
         with polling():
             return r.run()

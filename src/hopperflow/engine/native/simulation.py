@@ -118,6 +118,7 @@ class Simulation:
     units) and the stepping loop."""
 
     max_overlap_ratio = 0.35  # check_health's default limit (overlap / diameter)
+    engine_name = "native"  # the run's info["engine"] (a subclass for another backend renames it)
 
     def __init__(self, state=None, walls=None, law: LawSetup | None = None, dt: float | None = None, *,
                  box: np.ndarray | None = None, skin: float | None = None, gravity=None,
@@ -335,6 +336,10 @@ class Simulation:
                 f"{self.time:.4g} s: the walls did not hold them (time step too large or overlaps "
                 f"too deep); try protocol.timestep = 'auto' or a larger protocol.steps_per_contact (a smaller step)"
             )
+
+    def engine_info(self) -> dict:
+        """Backend-specific entries of a run's info (the GPU engine: its device)."""
+        return {}
 
     # ------------------------------------------------------------------ measurements
     def in_hopper(self) -> np.ndarray:
