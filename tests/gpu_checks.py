@@ -109,6 +109,42 @@ def static(law: str, n: str = "300", lists: str = "full") -> dict:
     return res
 
 
+def candidates(law: str = "hertz_history", n: str = "300") -> dict:
+    """Wall candidates after a rebuild: the GPU engine's masks equal the native engine's
+    (closed-extent rule, wall_reach < r + skin, issue 8 §1), sphere by sphere (matched by the
+    state table's pid); and the old face-region rule (wall_gap < skin) gives other masks on
+    this bed, so the check tells the two rules apart. Built with the generic constructor
+    ``GpuSimulation(state, walls, law, dt)`` (no scenario)."""
+    from hopperflow.engine.gpu.simulation import GpuSimulation
+    from hopperflow.engine.native.simulation import LawSetup
+    from hopperflow.walls import hopper_walls, wall_gap
+
+    s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
+    bed = _static_bed(s, int(n), 11)
+    model = hopper_walls(s.hopper)
+    law_setup = LawSetup.from_scenario(s)
+    dt = 1e-5
+    nat = Simulation(bed, model, law_setup, dt, threads=1)
+    gpu = GpuSimulation(bed, model, law_setup, dt)
+    assert gpu.n == nat.n == int(n)
+    on = np.argsort(nat.pid)
+    og = np.argsort(gpu.pid)
+    assert np.array_equal(nat.pid[on], gpu.pid[og])
+    mn, mg = np.asarray(nat.wmask)[on], np.asarray(gpu.wmask)[og]
+    assert np.array_equal(mn, mg), int(np.sum(mn != mg))
+    # the old rule on the same positions
+    x, r, w = nat.x[on], nat.rad[on], nat.walls
+    old = np.zeros(len(x), np.int64)
+    for i in range(len(x)):
+        for e in range(w.shape[0]):
+            ok, gap, *_ = wall_gap(w, e, x[i, 0], x[i, 1], x[i, 2], r[i])
+            if ok and gap < nat.skin:
+                old[i] |= 1 << e
+    differ = int(np.sum(old != mg))
+    assert differ > 0, "the bed does not tell the closed-extent rule from the face-region rule"
+    return dict(candidates=int(sum(bin(int(m)).count("1") for m in mg)), differ_from_face_rule=differ)
+
+
 def _tiny(law, extra=()):
     return load_scenario("quick", SMALL + [
         f"contact.law='{law}'", "particles.count=100", "protocol.fill_time=0.2", "protocol.run_time=0.2",
