@@ -79,9 +79,7 @@ def study_cmd(
             from .engine.gpu import unavailable_reason
 
             if why := unavailable_reason():
-                from rich.markup import escape
-
-                _fail(escape(why))  # type: ignore[arg-type]
+                _fail(ValueError(why))  # _fail escapes the markup itself
         out_dir = out or Path("runs") / st.name
         with interrupt_guard():
             outcome = S.run_study(st, out_dir, jobs=jobs, show_progress=not no_progress)
