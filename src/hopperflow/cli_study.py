@@ -75,6 +75,11 @@ def study_cmd(
             else:
                 typer.echo(dry_run_text(data, page_width(), wide))
             return
+        if any(c.scenario.get("engine", {}).get("name") == "gpu" for c in st.cases):
+            from .engine.gpu import unavailable_reason
+
+            if why := unavailable_reason():
+                _fail(ValueError(why))  # _fail escapes the markup itself
         out_dir = out or Path("runs") / st.name
         with interrupt_guard():
             outcome = S.run_study(st, out_dir, jobs=jobs, show_progress=not no_progress)
