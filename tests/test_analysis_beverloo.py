@@ -135,7 +135,7 @@ def test_shipped_measured_csv_and_powder_comparison():
     assert {r.label for r in rows} == {"20-75um", "32-75um"}
     cs = []
     for lab, q in (("20-75um", [100.0, 104.0, 96.0]), ("32-75um", [120.0])):
-        for s, qq in enumerate(q):
+        for qq in q:
             cs.append(dict(psd_label=lab, regime="steady", flow_rate_kg_s=qq, density_kg_m3=3000.0,
                            packing_fraction=0.6, outlet_diameter_m=1.0, diameter_ratio=10.0,
                            psd_mean_diameter_raw_m=45e-6))

@@ -50,7 +50,6 @@ def test_sphere_slides_then_rolls_on_incline(law):
     gvec = G * np.array([math.sin(theta), 0.0, -math.cos(theta)])
     sim = Simulation(s, walls=_plane(0.0), gravity=gvec)
     # rest on the plane at the static overlap
-    m = mat.sphere_mass(2 * r, 3000.0)
     sim.add_particles(ParticleSet(np.array([[-4.5, 0.0, r]]), np.array([2 * r]), 3000.0,
                                   np.array([[v0, 0.0, 0.0]])))
     dt = sim.dt

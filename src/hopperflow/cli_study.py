@@ -82,7 +82,7 @@ def study_cmd(
         _fail(err)
     except KeyboardInterrupt:
         Console(stderr=True).print("[yellow]interrupted[/yellow]; rerun the same command to resume")
-        raise typer.Exit(130)
+        raise typer.Exit(130) from None
     console.print(f"study [bold]{st.name}[/bold] in {outcome.out}: {len(outcome.skipped)} already done, "
                   f"{len(outcome.done)} run now, {len(outcome.failed)} failed "
                   f"({S.format_duration(outcome.elapsed_s)})")

@@ -236,7 +236,7 @@ def run_lammps(inst: LammpsInstall, deck: Path, workdir: Path, log_name: str = "
                         proc.kill()
                         proc.wait()
                         raise LammpsError(f"LAMMPS ran longer than {timeout:g} s and was stopped; "
-                                          f"log: {log}", log)
+                                          f"log: {log}", log) from None
         except BaseException:
             if proc.poll() is None:
                 proc.kill()
@@ -361,7 +361,7 @@ class LammpsSession:
                 if self.timeout is not None and time.perf_counter() - self.t0 > self.timeout:
                     self.kill()
                     raise LammpsError(f"LAMMPS ran longer than {self.timeout:g} s and was stopped; "
-                                      f"log: {self.log}", self.log)
+                                      f"log: {self.log}", self.log) from None
         self._out.close()
         if self._transcript is not None:
             self._transcript.close()
