@@ -74,13 +74,13 @@ def run(scenario: Scenario | str, out_dir: str | Path | None = None, *, bed: Par
     if out_dir is not None:
         res = runner.run_scenario(s, out_dir, from_bed=bed, progress=progress, resume=resume,
                                   classify=classify, figure=figure)
-        out = res.output
-        if out is None:  # a finished run: read its data back
+        done = res.output
+        if done is None:  # a finished run: read its data back
             d = Path(out_dir)
             fill = d / "fill_timeseries.csv"
             return RunOutput(runner.read_timeseries(d / "timeseries.csv"), load_bed(d / "bed.npz"), None,
                              res.summary, runner.read_timeseries(fill) if fill.exists() else {}, d)
-        return RunOutput(out.timeseries, out.bed, out.final, res.summary, out.fill_timeseries, Path(out_dir))
+        return RunOutput(done.timeseries, done.bed, done.final, res.summary, done.fill_timeseries, Path(out_dir))
     runner.choose_timestep(s)  # refuse an unstable step before anything else
     engine = runner._engine_module(s.engine.name)
     if s.engine.name == "native":

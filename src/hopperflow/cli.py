@@ -29,7 +29,7 @@ def _fail(msg: str, code: int = 2) -> None:
 from .contact.registry import law_names  # noqa: E402
 from .engine.registry import available_engines  # noqa: E402
 
-EngineName = Enum("EngineName", {n: n for n in available_engines()}, type=str)
+EngineName = Enum("EngineName", {n: n for n in available_engines()}, type=str)  # type: ignore[misc]  # members from the registry
 
 
 @app.command()
@@ -116,7 +116,7 @@ class Target(str, Enum):
     sphere = "sphere"
 
 
-Law = Enum("Law", {n: n for n in law_names()}, type=str)
+Law = Enum("Law", {n: n for n in law_names()}, type=str)  # type: ignore[misc]  # members from the registry
 
 
 @app.command()

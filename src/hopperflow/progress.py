@@ -24,7 +24,7 @@ import time
 from collections import deque
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Callable, TextIO
+from typing import Any, Callable, TextIO
 
 PROGRESS_FILE = "progress.json"
 PLAIN_INTERVAL_S = 30.0
@@ -88,7 +88,7 @@ class RunProgress:
             mode = "bar" if getattr(self.stream, "isatty", lambda: False)() else "plain"
         self.mode = mode
         self._bar = None
-        self._task = None
+        self._task: Any = None  # rich TaskID once the bar has one
         self._phase: str | None = None
         self._last_line = -float("inf")
         self._last_json = -float("inf")
@@ -162,6 +162,7 @@ class RunProgress:
             q = (self._hist[-1][1] - self._hist[0][1]) / (self._hist[-1][0] - self._hist[0][0])
         wall = now - self._t_start
         eta = None
+        assert self._phase_start is not None  # set on the first update (a new phase)
         w0, t0 = self._phase_start
         if time > t0 and now > w0:
             sim_per_wall = (time - t0) / (now - w0)
@@ -252,7 +253,7 @@ class StudyProgress:
         self._last_line = -float("inf")
         self._last_json = -float("inf")
         self._last_desc = None
-        self.state = {"kind": "study", "label": label, "state": "running", "pid": os.getpid(),
+        self.state: dict[str, Any] = {"kind": "study", "label": label, "state": "running", "pid": os.getpid(),
                       "host": socket.gethostname(), "started": _now_iso(), "cases_total": n_cases}
         self._bar = None
         if mode == "bar":
@@ -282,7 +283,7 @@ class StudyProgress:
     def add_task(self, description: str, total: float, completed: float = 0.0, **fields) -> int:
         self.tasks.append(_Task(description, total, completed, fields))
         if self._bar is not None:
-            self._bar.add_task(description, total=total, completed=completed, **fields)
+            self._bar.add_task(description, total=total, completed=completed, **fields)  # type: ignore[arg-type]  # rich accepts a float
         self._refresh(len(self.tasks) - 1, force=True)
         return len(self.tasks) - 1
 
@@ -297,9 +298,9 @@ class StudyProgress:
             t.description = description
         t.fields.update(fields)
         if self._bar is not None:
-            kw = {k: v for k, v in (("completed", completed), ("advance", advance),
+            kw: dict[str, Any] = {k: v for k, v in (("completed", completed), ("advance", advance),
                                     ("description", description)) if v is not None}
-            self._bar.update(task, **kw, **fields)
+            self._bar.update(task, **kw, **fields)  # type: ignore[arg-type]  # rich TaskID: a NewType of int
         self._refresh(task)
 
     def finish(self, state: str, message: str = "") -> None:

@@ -39,6 +39,7 @@ class StopRule:
         if self.reason == "empty":
             return in_hopper == 0
         if self.reason == "no_flow":
+            assert self.window is not None, "a no_flow stop rule needs its window"
             return time - last_discharge_time >= self.window
         raise ValueError(f"unknown stop rule {self.reason!r}")
 

@@ -292,7 +292,7 @@ _state = {"flag": False, "polled": 0}
 
 def interrupted() -> bool:
     """True once SIGINT or SIGTERM has arrived inside :func:`interrupt_guard`."""
-    return _state["flag"]
+    return bool(_state["flag"])
 
 
 @contextmanager

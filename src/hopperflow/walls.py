@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numba
 import numpy as np
@@ -136,7 +137,7 @@ def compile_for(decorator, which: str = "gap"):
     return decorator({"gap": _wall_gap, "reach": _wall_reach}[which])
 
 
-_JIT = dict(cache=True, inline="always", error_model="numpy", fastmath=True)
+_JIT: dict[str, Any] = dict(cache=True, inline="always", error_model="numpy", fastmath=True)
 wall_gap = numba.njit(**_JIT)(_wall_gap)
 wall_reach = numba.njit(**_JIT)(_wall_reach)
 

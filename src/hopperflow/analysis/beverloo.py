@@ -191,7 +191,7 @@ def fit_beverloo_arrays(
         params[nm] = Parameter(nm, float(popt[i]), se, lo, hi)
     for nm, val in (("C", None), ("k", k), ("a", a)):
         if nm not in params:
-            params[nm] = Parameter(nm, float(val), None, None, None, fixed=True)
+            params[nm] = Parameter(nm, float(val), None, None, None, fixed=True)  # type: ignore[arg-type]  # C (None) is always fitted
     params = {nm: params[nm] for nm in ("C", "k", "a")}
     fitted = model(x, *popt)
     res = Q - fitted

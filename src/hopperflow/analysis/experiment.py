@@ -19,6 +19,7 @@ import math
 import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -77,7 +78,7 @@ def read_measured_flow(path: str | Path) -> list[MeasuredFlow]:
         for col in ("label", "mean", "std", "unit"):
             if not rec.get(col):
                 raise MeasuredFlowError(f"{path}, line {lineno}: field '{col}' is empty")
-        nums = {}
+        nums: dict[str, Any] = {}  # float, or None for an empty optional field
         for col in ("mean", "std", "orifice_diameter_m", "bulk_density_kg_m3"):
             raw = rec.get(col)
             if raw in (None, "") and col not in ("mean", "std"):
@@ -122,7 +123,7 @@ class PowderRow:
 
     label: str
     n_seeds: int
-    regimes: list[str]
+    regimes: list[str | None]
     flow_rate_kg_s: float | None
     flow_rate_std_kg_s: float | None
     q_star: float | None

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -177,7 +178,7 @@ def _classify(time_s, discharged_mass_kg, particles_in_hopper, *, sample_interva
         npart = np.concatenate([[npart[0]], npart])
     n0 = int(npart[0]) if len(npart) else None
     nend = int(npart[-1]) if len(npart) else None
-    base = dict(particles_initial=n0, particles_left=nend)
+    base: dict[str, Any] = dict(particles_initial=n0, particles_left=nend)
     if len(t) < 4:
         return RegimeResult("decaying" if len(m) and m[-1] > 0 else "clogged", None, None, None, None, None,
                             discharged_mass_kg=float(m[-1]) if len(m) else 0.0,
@@ -231,6 +232,7 @@ def _classify(time_s, discharged_mass_kg, particles_in_hopper, *, sample_interva
         res.plateau_start_s, res.plateau_end_s = float(ts), float(te)
     if stopped and remaining_enough:
         res.regime = "clogged"
+        assert nend is not None and n0  # remaining_enough
         res.reason = (f"no discharge for the last {t[-1] - t_last:.3g} s with {nend} of {n0} "
                       f"particles ({100 * nend / n0:.1f} %) left")
         return res

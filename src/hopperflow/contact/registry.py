@@ -46,7 +46,7 @@ class ContactLaw:
     parameters: Callable[..., Any]
     pack: Callable[[Any], np.ndarray]
     reference: Callable[..., tuple]
-    effective_modulus: Callable[[Any], float]
+    effective_modulus: Callable[..., float]  # (pair, contact=None) -> E* (Pa)
     lammps: Callable[["Scenario"], Any] | None = None
     scalar: Callable | None = None  # portable scalar force function (None: built-in dispatcher)
 

@@ -31,6 +31,8 @@ SKIN_FRACTION = 0.2
 class SimulationError(RuntimeError):
     """A run that blew up (NaN, escape through a wall, excessive overlap); message = diagnosis."""
 
+    partial: EngineOutput  # set (not always) to what the run produced before it failed
+
 
 @dataclass
 class EngineOutput:

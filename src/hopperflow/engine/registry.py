@@ -13,7 +13,7 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 from .base import EngineOutput, SimulationError
 
@@ -35,7 +35,7 @@ class EngineEntry:
         """The engine, or None when its module does not provide ``run`` (not available)."""
         mod_name, _, attr = self.module.partition(":")
         try:
-            obj = importlib.import_module(mod_name)
+            obj: Any = importlib.import_module(mod_name)
         except ImportError:
             return None
         if attr:

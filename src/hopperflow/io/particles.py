@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 from dataclasses import dataclass, field
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +25,9 @@ class ParticleSet:
     positions: np.ndarray
     diameters: np.ndarray
     densities: np.ndarray
-    velocities: np.ndarray | None = None
-    omegas: np.ndarray | None = None
+    # None (the default) becomes zeros in __post_init__, so afterwards both are always arrays
+    velocities: np.ndarray = None  # type: ignore[assignment]
+    omegas: np.ndarray = None  # type: ignore[assignment]
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -57,7 +59,7 @@ class ParticleSet:
 
 def save_bed(path: str | Path, p: ParticleSet, **meta) -> None:
     """hopperflow's own bed: all particle arrays plus any engine state in ``p.extra``."""
-    arrays = {
+    arrays: dict[str, Any] = {  # Any: numpy stubs type savez **kwds against allow_pickle
         "positions": p.positions, "velocities": p.velocities, "omegas": p.omegas,
         "diameters": p.diameters, "densities": p.densities,
     }

@@ -212,7 +212,7 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     cap_steps = 0 if bed is not None else max(fill_steps, int(round(p.fill_cap / dt)))
     run_steps = max(1, int(round(p.run_time / dt)))
     monodisperse = s.particles.psd is None
-    L = []
+    L: list[str] = []
     add = L.append
     add(f"# hopperflow LAMMPS deck for scenario '{s.name}' (law {s.contact.law}); SI units")
     add("units si")
@@ -272,7 +272,7 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
         if fill == "scheduled":
             lines, planned = _scheduled_fill(s, out, dt, fill_steps, sample, cap_steps)
             L += lines
-    D = []
+    D: list[str] = []
     dadd = D.append
     if bed is None:
         dadd("unfix fts")

@@ -316,6 +316,7 @@ class LammpsSession:
         if record and self._transcript is not None:
             self._transcript.write(text)
             self._transcript.flush()
+        assert self.proc.stdin is not None  # opened with stdin=PIPE
         try:
             self.proc.stdin.write(text)
             self.proc.stdin.flush()
@@ -347,6 +348,7 @@ class LammpsSession:
 
     def close(self) -> float:
         """End the input, wait for LAMMPS to finish; returns the session's wall time (s)."""
+        assert self.proc.stdin is not None  # opened with stdin=PIPE
         try:
             self.proc.stdin.close()
         except (BrokenPipeError, OSError):

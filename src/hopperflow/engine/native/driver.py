@@ -13,6 +13,7 @@ import json
 import time as _time
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -82,7 +83,7 @@ class _Run:
             rng=self.rng.bit_generator.state, cap_closed=self.sim.wallset.cap_closed,
             fill_duration=self.fill_duration, last_snapshot=self.last_snapshot, version=__version__,
         )
-        arrays = {k: np.asarray(v) for k, v in st.items()}
+        arrays: dict[str, Any] = {k: np.asarray(v) for k, v in st.items()}  # Any: numpy stubs type savez **kwds
         arrays["meta"] = np.asarray(json.dumps(meta))
         arrays.update(self.fill_ts.to_checkpoint("fill_rows"))
         arrays.update(self.ts.to_checkpoint("rows"))

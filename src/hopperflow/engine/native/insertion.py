@@ -132,12 +132,12 @@ def _polydisperse_wave(s: Scenario, count: int, z_lo: float, z_hi: float,
     volume = math.pi * R * R * max(z_hi - z_lo, 0.0)
     k = min(count, int(RSA_FILL * s.protocol.insertion_packing * volume / mean_particle_volume(s.particles)))
     if k <= 0:
-        return ParticleSet(np.zeros((0, 3)), np.zeros(0), s.particles.density)
+        return ParticleSet(np.zeros((0, 3)), np.zeros(0), np.asarray(s.particles.density))
     d = np.sort(sample_diameters(s.particles, k, rng))[::-1].copy()  # largest first
     pos, placed = _rsa_place(0.5 * d, R, z_lo, z_hi, int(rng.integers(2**31 - 1)), RSA_ATTEMPTS)
     keep = placed == 1
     vel = np.tile(np.asarray(s.particles.initial_velocity, float), (int(keep.sum()), 1))
-    return ParticleSet(pos[keep], d[keep], s.particles.density, vel)
+    return ParticleSet(pos[keep], d[keep], np.asarray(s.particles.density), vel)
 
 
 def min_slab_height(s: Scenario) -> float:
@@ -158,14 +158,14 @@ def make_wave(s: Scenario, count: int, z_lo: float, z_hi: float, rng: np.random.
     sites = wave_sites(s, z_lo, z_hi)
     k = min(count, len(sites))
     if k == 0:
-        return ParticleSet(np.zeros((0, 3)), np.zeros(0), s.particles.density)
+        return ParticleSet(np.zeros((0, 3)), np.zeros(0), np.asarray(s.particles.density))
     _, dmax = diameter_bounds(s.particles)
     sp = lattice_spacing(dmax, s.protocol.insertion_packing)
     chosen = sites[np.sort(rng.choice(len(sites), size=k, replace=False))]
     jitter = rng.uniform(-0.5, 0.5, size=(k, 3)) * (sp - dmax)
     d = sample_diameters(s.particles, k, rng)
     vel = np.tile(np.asarray(s.particles.initial_velocity, float), (k, 1))
-    return ParticleSet(chosen + jitter, d, s.particles.density, vel)
+    return ParticleSet(chosen + jitter, d, np.asarray(s.particles.density), vel)
 
 
 def insertion_slab(s: Scenario, top_of_bed: float) -> tuple[float, float]:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numba
 import numpy as np
@@ -119,6 +119,10 @@ class Simulation:
 
     max_overlap_ratio = 0.35  # check_health's default limit (overlap / diameter)
 
+    if TYPE_CHECKING:  # for mypy only: the PARTICLE_FIELDS arrays (x, v, rad, ...) are set by setattr
+
+        def __getattr__(self, name: str) -> np.ndarray: ...
+
     def __init__(self, state=None, walls=None, law: LawSetup | None = None, dt: float | None = None, *,
                  box: np.ndarray | None = None, skin: float | None = None, gravity=None,
                  threads: int | None = None, max_diameter: float | None = None,
@@ -171,9 +175,8 @@ class Simulation:
         count = len(bed) if bed is not None else scenario.particles.count
         model = hopper_walls(scenario.hopper)
         wallset = model.pack()
-        if walls is not None:
+        if walls is not None:  # (then wall_model is None, below)
             wallset = WallSet(np.ascontiguousarray(walls, dtype=float), [], -1)
-            model = None
         self._setup(walls=wallset, law=LawSetup.from_scenario(scenario, bed), dt=self.ts.dt,
                     box=box_bounds(scenario.hopper), skin=SKIN_FRACTION * dmax, dmax=dmax,
                     count=count, gravity=gravity, threads=threads)
@@ -185,7 +188,7 @@ class Simulation:
     def _setup(self, *, walls, law: LawSetup, dt: float, box: np.ndarray, skin: float, dmax: float,
                count: int, gravity, threads) -> None:
         if threads:
-            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]  # set at import
         self.nchunk = numba.get_num_threads()
         self.dt = float(dt)
         self.g = mat.GRAVITY
@@ -245,7 +248,7 @@ class Simulation:
         n0 = self.n
         nw = self.walls.shape[0]
         for fd in PARTICLE_FIELDS:
-            new = np.asarray(fd.new(p, self), fd.dtype).reshape((k,) + _tail(fd, nw))
+            new: np.ndarray = np.asarray(fd.new(p, self), fd.dtype).reshape((k,) + _tail(fd, nw))
             setattr(self, fd.name, np.concatenate([getattr(self, fd.name), new]))
         self.off = np.concatenate([self.off, np.full(k, self.off[-1])])
         self.inserted_mass += float(p.masses.sum())
