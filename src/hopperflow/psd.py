@@ -183,6 +183,7 @@ def _read_sieve_cached(path_s: str, _mtime: int, unit: str) -> SieveTable:
 
 
 def _lognormal_bounds(psd: PSD) -> tuple[float, float]:
+    assert psd.median is not None and psd.gsd is not None  # a lognormal PSD has both (scenario validation)
     lo = psd.min_diameter if psd.min_diameter is not None else psd.median * psd.gsd**-LOGNORMAL_TAIL_SIGMAS
     hi = psd.max_diameter if psd.max_diameter is not None else psd.median * psd.gsd**LOGNORMAL_TAIL_SIGMAS
     if hi <= lo:
@@ -194,6 +195,7 @@ def _lognormal_u_range(psd: PSD) -> tuple[float, float, float, float]:
     from scipy.stats import norm
 
     lo, hi = _lognormal_bounds(psd)
+    assert psd.median is not None and psd.gsd is not None  # a lognormal PSD has both (scenario validation)
     mu, s = math.log(psd.median), math.log(psd.gsd)
     return float(norm.cdf((math.log(lo) - mu) / s)), float(norm.cdf((math.log(hi) - mu) / s)), mu, s
 
@@ -203,6 +205,7 @@ def _lognormal_moment(psd: PSD, k: float) -> float:
     from scipy.stats import norm
 
     lo, hi = _lognormal_bounds(psd)
+    assert psd.median is not None and psd.gsd is not None  # a lognormal PSD has both (scenario validation)
     mu, s = math.log(psd.median), math.log(psd.gsd)
     zlo, zhi = (math.log(lo) - mu) / s, (math.log(hi) - mu) / s
     num = norm.cdf(zhi - k * s) - norm.cdf(zlo - k * s)
@@ -216,6 +219,7 @@ def _lognormal_moment(psd: PSD, k: float) -> float:
 def _raw_mean_and_bounds(psd: PSD) -> tuple[float, float, float]:
     """Unscaled (number mean, smallest, largest) diameter in m."""
     if psd.kind == "sieve":
+        assert psd.file is not None  # a sieve PSD has its file (scenario validation)
         t = read_sieve_csv(psd.file, psd.unit)
         return t.number_mean, float(t.lower.min()), float(t.upper.max())
     lo, hi = _lognormal_bounds(psd)
@@ -242,6 +246,7 @@ def sample_diameters(particles: Particles, n: int, rng: np.random.Generator) -> 
     psd = particles.psd
     s = scale_factor(particles)
     if psd.kind == "sieve":
+        assert psd.file is not None  # a sieve PSD has its file (scenario validation)
         t = read_sieve_csv(psd.file, psd.unit)
         k = rng.choice(len(t.number), size=n, p=t.number)
         a, b = t.lower[k], t.upper[k]
@@ -279,6 +284,7 @@ def mean_particle_volume(particles: Particles) -> float:
     psd = particles.psd
     s = scale_factor(particles)
     if psd.kind == "sieve":
+        assert psd.file is not None  # a sieve PSD has its file (scenario validation)
         m3 = read_sieve_csv(psd.file, psd.unit).moment(3)
     else:
         m3 = _lognormal_moment(psd, 3.0)
@@ -290,5 +296,6 @@ def histogram_edges(particles: Particles) -> np.ndarray | None:
     psd = particles.psd
     if psd is None or psd.kind != "sieve":
         return None
+    assert psd.file is not None  # a sieve PSD has its file (scenario validation)
     t = read_sieve_csv(psd.file, psd.unit)
     return np.unique(np.concatenate([t.lower, t.upper])) * scale_factor(particles)

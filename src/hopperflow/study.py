@@ -295,9 +295,9 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
         where = _where(source, text, "case")
         if not isinstance(c, dict) or not c.get("name"):
             raise StudyError(f"{where}: [[case]] #{i + 1}: missing field 'name'")
-        unknown = set(c) - {"name", "set"}
+        unknown = sorted(set(c) - {"name", "set"})
         if unknown:
-            raise StudyError(f"{where}: [[case]] '{c['name']}': unknown field '{sorted(unknown)[0]}' (allowed: name, set)")
+            raise StudyError(f"{where}: [[case]] '{c['name']}': unknown field '{unknown[0]}' (allowed: name, set)")
         ov = c.get("set", {})
         sc = _apply(copy.deepcopy(base_data), ov, source)
         cases.append(Case(str(c["name"]), "custom", sc, None, None, None,
@@ -434,7 +434,7 @@ def prepare_study_dir(study: Study, out: Path) -> dict:
     """Write (or check) ``study.toml`` and ``manifest.json`` in ``out``; return the manifest."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "cases").mkdir(exist_ok=True)
-    manifest = {
+    manifest: dict[str, Any] = {
         "name": study.name,
         "source": study.source,
         "measured": study.measured,

@@ -8,6 +8,7 @@ returns, so the runner writes the standard run directory.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -236,7 +237,7 @@ def _driven_fill(sess: LammpsSession, s: Scenario, wd: Path, info: D.DeckInfo, p
     requested = s.particles.count
     interval = F.insertion_interval(s)
     fill_time = info.fill_steps * info.dt
-    st = dict(inserted=0, waves=0, last=-np.inf, no_room=False)
+    st: dict[str, Any] = dict(inserted=0, waves=0, last=-np.inf, no_room=False)
 
     def maybe_insert(t: float, top: float, ke: float, n: int, mass: float) -> None:
         remaining = requested - st["inserted"]
