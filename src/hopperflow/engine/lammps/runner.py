@@ -236,7 +236,7 @@ def run_lammps(inst: LammpsInstall, deck: Path, workdir: Path, log_name: str = "
                         proc.kill()
                         proc.wait()
                         raise LammpsError(f"LAMMPS ran longer than {timeout:g} s and was stopped; "
-                                          f"log: {log}", log)
+                                          f"log: {log}", log) from None
         except BaseException:
             if proc.poll() is None:
                 proc.kill()
@@ -316,6 +316,7 @@ class LammpsSession:
         if record and self._transcript is not None:
             self._transcript.write(text)
             self._transcript.flush()
+        assert self.proc.stdin is not None  # opened with stdin=PIPE
         try:
             self.proc.stdin.write(text)
             self.proc.stdin.flush()
@@ -347,6 +348,7 @@ class LammpsSession:
 
     def close(self) -> float:
         """End the input, wait for LAMMPS to finish; returns the session's wall time (s)."""
+        assert self.proc.stdin is not None  # opened with stdin=PIPE
         try:
             self.proc.stdin.close()
         except (BrokenPipeError, OSError):
@@ -361,7 +363,7 @@ class LammpsSession:
                 if self.timeout is not None and time.perf_counter() - self.t0 > self.timeout:
                     self.kill()
                     raise LammpsError(f"LAMMPS ran longer than {self.timeout:g} s and was stopped; "
-                                      f"log: {self.log}", self.log)
+                                      f"log: {self.log}", self.log) from None
         self._out.close()
         if self._transcript is not None:
             self._transcript.close()
