@@ -145,6 +145,30 @@ def candidates(law: str = "hertz_history", n: str = "300") -> dict:
     return dict(candidates=int(sum(bin(int(m)).count("1") for m in mg)), differ_from_face_rule=differ)
 
 
+def own_scalar_law() -> dict:
+    """A law with its own scalar force function is refused by the GPU engine with one clear
+    line (its device kernels are compiled for the built-in laws), before any device work."""
+    import dataclasses
+
+    from hopperflow.contact import laws
+    from hopperflow.contact.registry import get_law
+    from hopperflow.engine.base import SimulationError
+    from hopperflow.engine.gpu.simulation import GpuSimulation
+    from hopperflow.engine.native.simulation import LawSetup
+    from hopperflow.walls import hopper_walls
+
+    s = load_scenario("quick", SMALL)
+    base = LawSetup.from_scenario(s)
+    toy = dataclasses.replace(get_law("hertz_history"), name="toy_law", scalar=laws.contact_force)
+    try:
+        GpuSimulation(None, hopper_walls(s.hopper), LawSetup(toy, base.pp, base.pw), 1e-5, max_diameter=0.05)
+    except SimulationError as err:
+        msg = str(err)
+        assert "toy_law" in msg and "--engine native" in msg and "\n" not in msg, msg
+        return dict(message=msg)
+    raise AssertionError("a law with its own scalar was accepted")
+
+
 def _tiny(law, extra=()):
     return load_scenario("quick", SMALL + [
         f"contact.law='{law}'", "particles.count=100", "protocol.fill_time=0.2", "protocol.run_time=0.2",

@@ -64,6 +64,14 @@ def test_wall_candidates_closed_extent_rule_equal_native():
 
 
 @needs_numba_cuda
+def test_law_with_its_own_scalar_is_refused_in_one_line():
+    """The GPU kernels are compiled for the built-in laws: a registered law's own scalar is
+    refused with a line naming the law and the way out (--engine native)."""
+    r = check("own_scalar_law")
+    assert "toy_law" in r["message"]
+
+
+@needs_numba_cuda
 @pytest.mark.slow
 def test_resume_from_checkpoint_state_is_exact():
     """A GPU simulation restarted from a checkpoint state (skin rebuilds and a re-sort after it)
