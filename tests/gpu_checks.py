@@ -221,12 +221,13 @@ def resume(law: str, n: str = "80") -> dict:
     b.advance(6)
     b.full_rebuild()
     b.advance(4)
-    for name in ("x", "v", "w", "f", "tq", "whist", "off", "nbr", "hist"):
+    for name in ("x", "v", "w", "f", "tq", "whist", "pid", "off", "nbr", "hist"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert a.rebuilds == b.rebuilds and a.steps == b.steps and a.rebuilds - reb0 > 2
     # the GPU state on the native engine: the same physics (round-off apart: sums in another order)
     c = Simulation(s, threads=1)
     c.load_state(copy(st))
+    assert np.array_equal(c.pid, st["pid"]) and sorted(st["pid"]) == list(range(1, int(n) + 1))
     c.advance(6)
     err = float(np.abs(c.x - xa).max())
     assert err < 1e-12, err
