@@ -53,8 +53,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         sys.path.insert(0, str(root))
-        sims = {"A": load_copy(a.before.resolve(), "hf_before", root, a.law),
-                "B": load_copy(a.after.resolve(), "hf_after", root, a.law)}
+        sims = {
+            "A": load_copy(a.before.resolve(), "hf_before", root, a.law),
+            "B": load_copy(a.after.resolve(), "hf_after", root, a.law),
+        }
         wall = {"A": 0.0, "B": 0.0}
         work = {"A": 0, "B": 0}
         for k in range(a.slices):

@@ -43,9 +43,16 @@ def bed_overrides(n: int, law: str) -> list[str]:
     """The paper hopper with R scaled for n spheres (R = 5 m at n = 4×10⁵, the paper's)."""
     R = 5.0 * (n / 4.0e5) ** (1.0 / 3.0)
     D = min(1.0, 0.6 * R)  # D = 1 m from N ≈ 2×10⁴ up (smaller only for smoke tests)
-    return [f"hopper.cylinder_radius={R!r}", f"hopper.cone_height={(R - 0.5 * D) / TAN_CONE!r}",
-            f"hopper.outlet_diameter={D!r}", f"hopper.cylinder_height={3.0 * R!r}", f"particles.count={n}",
-            "protocol.timestep='auto'", f"contact.law='{law}'", "name='bench-gpu'"]
+    return [
+        f"hopper.cylinder_radius={R!r}",
+        f"hopper.cone_height={(R - 0.5 * D) / TAN_CONE!r}",
+        f"hopper.outlet_diameter={D!r}",
+        f"hopper.cylinder_height={3.0 * R!r}",
+        f"particles.count={n}",
+        "protocol.timestep='auto'",
+        f"contact.law='{law}'",
+        "name='bench-gpu'",
+    ]
 
 
 def lattice_bed(s, n: int) -> ParticleSet:
@@ -121,8 +128,13 @@ def _step_for(sim, seconds: float, rebuild_every: int = 500) -> dict:
         # chunks of about a second
         rate = (sim.steps - st0) / el
         chunk = int(min(max(10, rate * 1.0), rebuild_every - since if since < rebuild_every else rebuild_every))
-    return {"wall_s": el, "steps": sim.steps - st0, "particle_steps_per_s": (sim.particle_steps - ps0) / el,
-            "skin_rebuilds": sim.rebuilds - r0, "particles_end": sim.n}
+    return {
+        "wall_s": el,
+        "steps": sim.steps - st0,
+        "particle_steps_per_s": (sim.particle_steps - ps0) / el,
+        "skin_rebuilds": sim.rebuilds - r0,
+        "particles_end": sim.n,
+    }
 
 
 def measure_gpu(n: int, law: str, seconds: float, half_list: bool = False) -> dict:
@@ -141,10 +153,19 @@ def measure_gpu(n: int, law: str, seconds: float, half_list: bool = False) -> di
     cuda.synchronize()
     setup = time.perf_counter() - t
     used, total = _device_memory()
-    row = {"engine": "gpu", "lists": "half (atomics)" if half_list else "full", "device": device_name(),
-           "law": law, "particles": n, "timestep_s": sim.dt,
-           "setup_s": setup, "gpu_memory_used_gib": used, "gpu_memory_total_gib": total,
-           "engine_arrays_gib": _engine_bytes(sim) / 2**30, "list_capacity": sim.lists.cap}
+    row = {
+        "engine": "gpu",
+        "lists": "half (atomics)" if half_list else "full",
+        "device": device_name(),
+        "law": law,
+        "particles": n,
+        "timestep_s": sim.dt,
+        "setup_s": setup,
+        "gpu_memory_used_gib": used,
+        "gpu_memory_total_gib": total,
+        "engine_arrays_gib": _engine_bytes(sim) / 2**30,
+        "list_capacity": sim.lists.cap,
+    }
     row.update(_step_for(sim, seconds))
     del sim
     return row
@@ -164,8 +185,15 @@ def measure_native(n: int, law: str, seconds: float, threads: int) -> dict:
     while time.perf_counter() - t0 < seconds:
         sim.advance(20)
     el = time.perf_counter() - t0
-    return {"engine": "native", "threads": sim.nchunk, "law": law, "particles": n, "wall_s": el,
-            "steps": sim.steps - st0, "particle_steps_per_s": (sim.particle_steps - ps0) / el}
+    return {
+        "engine": "native",
+        "threads": sim.nchunk,
+        "law": law,
+        "particles": n,
+        "wall_s": el,
+        "steps": sim.steps - st0,
+        "particle_steps_per_s": (sim.particle_steps - ps0) / el,
+    }
 
 
 def study_paper_auto_particle_steps() -> float:
@@ -191,8 +219,17 @@ def paper_case(seconds: float, throughput_guess: float, n: int = 400_000, run_ti
     dt = choose_timestep(base).dt
     sim_s = float(np.clip(seconds * throughput_guess * dt / n, 0.2, 5.0)) if run_time is None else run_time
     sim_s = round(sim_s, 4)
-    s = load_scenario("paper", ["protocol.timestep='auto'", "engine.name='gpu'", f"protocol.run_time={sim_s}",
-                                f"particles.count={n}", "output.sample_interval=0.1", "name='paper-gpu'"])
+    s = load_scenario(
+        "paper",
+        [
+            "protocol.timestep='auto'",
+            "engine.name='gpu'",
+            f"protocol.run_time={sim_s}",
+            f"particles.count={n}",
+            "output.sample_interval=0.1",
+            "name='paper-gpu'",
+        ],
+    )
     bed = lattice_bed(s, n)
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
@@ -201,10 +238,16 @@ def paper_case(seconds: float, throughput_guess: float, n: int = 400_000, run_ti
     sm = res.summary
     ps = study_paper_auto_particle_steps()
     thr = sm["particle_steps_per_s"]
-    return {"case": "paper D/d=10", "simulated_s": sm["simulated_time_s"], "wall_s": wall,
-            "particle_steps_per_s": thr, "discharged_mass_kg": sm["discharged_mass_kg"],
-            "study_paper_auto_particle_steps": ps, "study_paper_projected_h": ps / thr / 3600.0,
-            "device": sm["engine_info"].get("device")}
+    return {
+        "case": "paper D/d=10",
+        "simulated_s": sm["simulated_time_s"],
+        "wall_s": wall,
+        "particle_steps_per_s": thr,
+        "discharged_mass_kg": sm["discharged_mass_kg"],
+        "study_paper_auto_particle_steps": ps,
+        "study_paper_projected_h": ps / thr / 3600.0,
+        "device": sm["engine_info"].get("device"),
+    }
 
 
 def main() -> None:
@@ -252,8 +295,12 @@ def main() -> None:
     if not a.no_paper and not any(k == "paper" for k, _, _ in plan):
         plan.append(("paper", 400_000, "hertz_history"))
     for kind, n, law in plan:
-        need = {"gpu": a.seconds + 10 + n / 1e5, "gpu-half": a.seconds + 10 + n / 1e5, "native": a.native_seconds + 40,
-                "paper": a.paper_seconds + 30}[kind]
+        need = {
+            "gpu": a.seconds + 10 + n / 1e5,
+            "gpu-half": a.seconds + 10 + n / 1e5,
+            "native": a.native_seconds + 40,
+            "paper": a.paper_seconds + 30,
+        }[kind]
         if left() < need:
             skipped.append(f"{kind} {n} {law} (budget)")
             print(f"skipped {kind} N={n} {law}: not enough of the time budget left", flush=True)
@@ -264,10 +311,17 @@ def main() -> None:
             elif kind == "native":
                 r = measure_native(n, law, a.native_seconds, a.native_threads)
             else:
-                g = [x for x in rows if x.get("engine") == "gpu" and x["particles"] == 400_000
-                     and x["law"] == "hertz_history" and "particle_steps_per_s" in x]
-                r = paper_case(a.paper_seconds, g[0]["particle_steps_per_s"] if g else 1e8, a.paper_particles,
-                               a.paper_run_time)
+                g = [
+                    x
+                    for x in rows
+                    if x.get("engine") == "gpu"
+                    and x["particles"] == 400_000
+                    and x["law"] == "hertz_history"
+                    and "particle_steps_per_s" in x
+                ]
+                r = paper_case(
+                    a.paper_seconds, g[0]["particle_steps_per_s"] if g else 1e8, a.paper_particles, a.paper_run_time
+                )
         except Exception as err:  # noqa: BLE001 - one failed figure must not lose the others
             r = {"engine": kind, "particles": n, "law": law, "error": f"{type(err).__name__}: {err}"}
         rows.append(r)
@@ -275,26 +329,35 @@ def main() -> None:
         save()
     # the summary table
     print("\n== GPU engine benchmark ==")
-    ratio_ref = {(r["particles"], r["law"]): r["particle_steps_per_s"] for r in rows
-                 if r.get("engine") == "native" and "particle_steps_per_s" in r}
+    ratio_ref = {
+        (r["particles"], r["law"]): r["particle_steps_per_s"]
+        for r in rows
+        if r.get("engine") == "native" and "particle_steps_per_s" in r
+    }
     for r in rows:
         if "error" in r:
             print(f"{r['engine']:>6} N={r['particles']:>8} {r['law']:<14} ERROR {r['error']}")
         elif r.get("engine") == "gpu":
             nat = ratio_ref.get((r["particles"], r["law"]))
             extra = f"  ×{r['particle_steps_per_s'] / nat:.1f} native" if nat else ""
-            print(f"   gpu N={r['particles']:>8} {r['law']:<14} {r['lists']:<14} {r['particle_steps_per_s']:.3g} "
-                  f"particle-steps/s  "
-                  f"GPU memory used {r['gpu_memory_used_gib']:.2f} GiB (engine arrays "
-                  f"{r['engine_arrays_gib']:.2f} GiB){extra}  [{r['device']}]")
+            print(
+                f"   gpu N={r['particles']:>8} {r['law']:<14} {r['lists']:<14} {r['particle_steps_per_s']:.3g} "
+                f"particle-steps/s  "
+                f"GPU memory used {r['gpu_memory_used_gib']:.2f} GiB (engine arrays "
+                f"{r['engine_arrays_gib']:.2f} GiB){extra}  [{r['device']}]"
+            )
         elif r.get("engine") == "native":
-            print(f"native N={r['particles']:>8} {r['law']:<14} {r['particle_steps_per_s']:.3g} particle-steps/s "
-                  f"({r['threads']} threads)")
+            print(
+                f"native N={r['particles']:>8} {r['law']:<14} {r['particle_steps_per_s']:.3g} particle-steps/s "
+                f"({r['threads']} threads)"
+            )
         else:
-            print(f" paper D/d=10: {r['simulated_s']:.3g} s simulated in {r['wall_s']:.0f} s, "
-                  f"{r['particle_steps_per_s']:.3g} particle-steps/s -> study paper (auto dt, "
-                  f"{r['study_paper_auto_particle_steps']:.3g} particle-steps) projected "
-                  f"{r['study_paper_projected_h']:.2f} h on this GPU")
+            print(
+                f" paper D/d=10: {r['simulated_s']:.3g} s simulated in {r['wall_s']:.0f} s, "
+                f"{r['particle_steps_per_s']:.3g} particle-steps/s -> study paper (auto dt, "
+                f"{r['study_paper_auto_particle_steps']:.3g} particle-steps) projected "
+                f"{r['study_paper_projected_h']:.2f} h on this GPU"
+            )
     for sk in skipped:
         print(f"skipped: {sk}")
     save()

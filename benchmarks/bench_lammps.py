@@ -28,8 +28,8 @@ sys.path.insert(0, str(HERE))
 
 import bench_native  # noqa: E402  (same bed, same native measurement)
 
-from hopperflow.engine.lammps.engine import loop_stats  # noqa: E402
 from hopperflow.engine.lammps import deck as D  # noqa: E402
+from hopperflow.engine.lammps.engine import loop_stats  # noqa: E402
 from hopperflow.engine.lammps.runner import check_granular, find_lammps, run_lammps  # noqa: E402
 from hopperflow.io.particles import load_bed  # noqa: E402
 from hopperflow.scenario import load_scenario  # noqa: E402
@@ -40,9 +40,17 @@ def measure_lammps(law: str, steps: int, ranks: int) -> dict:
     base = bench_native.BED_OVERRIDES + [f"contact.law='{law}'"]
     s0 = load_scenario("paper-mini", base)
     dt = choose_timestep(s0).dt
-    s = load_scenario("paper-mini", base + [
-        f"protocol.run_time={steps * dt!r}", f"output.sample_interval={600 * dt!r}",
-        "protocol.stop_when_empty=false", f"engine.ranks={ranks}", "engine.name='lammps'"])
+    s = load_scenario(
+        "paper-mini",
+        base
+        + [
+            f"protocol.run_time={steps * dt!r}",
+            f"output.sample_interval={600 * dt!r}",
+            "protocol.stop_when_empty=false",
+            f"engine.ranks={ranks}",
+            "engine.name='lammps'",
+        ],
+    )
     s.protocol.clog_time = None
     bed = load_bed(bench_native.make_bed())
     inst = find_lammps(ranks)
@@ -55,8 +63,16 @@ def measure_lammps(law: str, steps: int, ranks: int) -> dict:
     # the discharge is the last run: particles × steps with the mean of the start and end counts
     loop, nsteps, n_end = runs[-1]
     ps = nsteps * 0.5 * (len(bed) + n_end)
-    return {"engine": f"lammps x{ranks}", "law": law, "particles": len(bed), "steps": nsteps,
-            "wall_s": loop, "particle_steps_per_s": ps / loop, "ranks": ranks, "timestep_s": dt}
+    return {
+        "engine": f"lammps x{ranks}",
+        "law": law,
+        "particles": len(bed),
+        "steps": nsteps,
+        "wall_s": loop,
+        "particle_steps_per_s": ps / loop,
+        "ranks": ranks,
+        "timestep_s": dt,
+    }
 
 
 def main() -> None:
@@ -65,8 +81,12 @@ def main() -> None:
     ap.add_argument("--laws", nargs="+", default=["hertz_history", "hertz_mindlin"])
     ap.add_argument("--ranks", nargs="+", type=int, default=None, help="LAMMPS rank counts (default 1 and all cores)")
     ap.add_argument("--threads", type=int, default=None, help="native threads (default: all cores)")
-    ap.add_argument("--repeat", type=int, default=1, help="measure each case this many times, keep the fastest "
-                    "(a shared machine's load only ever slows a run down)")
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="measure each case this many times, keep the fastest (a shared machine's load only ever slows a run down)",
+    )
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args()
     cores = os.cpu_count() or 1
@@ -80,15 +100,19 @@ def main() -> None:
         for r in ranks:
             rows.append(best(lambda: measure_lammps(law, a.steps, r)))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"machine: {platform.processor() or platform.machine()}, {cores} cores; {a.steps} steps; "
-          f"best of {a.repeat}; load average at the end {load:.2f}")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {cores} cores; {a.steps} steps; "
+        f"best of {a.repeat}; load average at the end {load:.2f}"
+    )
     print(f"{'law':<14} {'engine':<22} {'N':>7} {'wall s':>8} {'particle-steps/s':>17} {'native / this':>13}")
     for law in a.laws:
         lr = [r for r in rows if r["law"] == law]
         ref = lr[0]["particle_steps_per_s"]
         for r in lr:
-            print(f"{law:<14} {r['engine']:<22} {r['particles']:7d} {r['wall_s']:8.2f} "
-                  f"{r['particle_steps_per_s']:17.3g} {ref / r['particle_steps_per_s']:13.2f}")
+            print(
+                f"{law:<14} {r['engine']:<22} {r['particles']:7d} {r['wall_s']:8.2f} "
+                f"{r['particle_steps_per_s']:17.3g} {ref / r['particle_steps_per_s']:13.2f}"
+            )
     if a.json:
         a.json.write_text(json.dumps({"cores": cores, "results": rows}, indent=2) + "\n")
 

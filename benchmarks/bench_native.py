@@ -30,8 +30,12 @@ from hopperflow.scenario import load_scenario
 HERE = Path(__file__).resolve().parent
 CACHE = HERE / ".cache"
 BED_OVERRIDES = [
-    "hopper.cylinder_radius=1.5", "hopper.cone_height=1.3333333333333333", "hopper.cylinder_height=4.5",
-    "particles.count=24000", "protocol.fill_time=3.0", "name='bench-bed'",
+    "hopper.cylinder_radius=1.5",
+    "hopper.cone_height=1.3333333333333333",
+    "hopper.cylinder_height=4.5",
+    "particles.count=24000",
+    "protocol.fill_time=3.0",
+    "name='bench-bed'",
 ]
 
 
@@ -66,9 +70,16 @@ def measure(law: str, steps: int, threads: int | None) -> dict:
         sim.full_rebuild()  # what the driver does at every sample (0.05 s)
         done += k
     el = time.perf_counter() - t0
-    return {"law": law, "particles": n0, "steps": steps, "wall_s": el,
-            "particle_steps_per_s": (sim.particle_steps - ps0) / el,
-            "neighbor_rebuilds": sim.rebuilds - r0, "threads": sim.nchunk, "timestep_s": sim.dt}
+    return {
+        "law": law,
+        "particles": n0,
+        "steps": steps,
+        "wall_s": el,
+        "particle_steps_per_s": (sim.particle_steps - ps0) / el,
+        "neighbor_rebuilds": sim.rebuilds - r0,
+        "threads": sim.nchunk,
+        "timestep_s": sim.dt,
+    }
 
 
 def main() -> None:
@@ -78,12 +89,18 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None, help="also write the results here")
     a = ap.parse_args()
     rows = [measure(law, a.steps, a.threads) for law in ("hertz_history", "hertz_mindlin")]
-    machine = {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
-               "numba": numba.__version__, "numpy": np.__version__}
+    machine = {
+        "cpu": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "numba": numba.__version__,
+        "numpy": np.__version__,
+    }
     for r in rows:
-        print(f"{r['law']:<14} N = {r['particles']:6d}  {r['steps']} steps  {r['wall_s']:.2f} s  "
-              f"{r['particle_steps_per_s']:.3g} particle-steps/s  ({r['threads']} threads, "
-              f"{r['neighbor_rebuilds']} list rebuilds)")
+        print(
+            f"{r['law']:<14} N = {r['particles']:6d}  {r['steps']} steps  {r['wall_s']:.2f} s  "
+            f"{r['particle_steps_per_s']:.3g} particle-steps/s  ({r['threads']} threads, "
+            f"{r['neighbor_rebuilds']} list rebuilds)"
+        )
     if a.json:
         a.json.write_text(json.dumps({"machine": machine, "results": rows}, indent=2) + "\n")
 

@@ -24,16 +24,24 @@ def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 400_000
     reps = int(sys.argv[2]) if len(sys.argv) > 2 else 3
     rng = np.random.default_rng(0)
-    p = ParticleSet(rng.uniform(-5, 5, (n, 3)), rng.uniform(0.09, 0.11, n), np.full(n, 3000.0),
-                    rng.normal(0, 1, (n, 3)), rng.normal(0, 10, (n, 3)))
+    p = ParticleSet(
+        rng.uniform(-5, 5, (n, 3)),
+        rng.uniform(0.09, 0.11, n),
+        np.full(n, 3000.0),
+        rng.normal(0, 1, (n, 3)),
+        rng.normal(0, 10, (n, 3)),
+    )
     ids = np.arange(1, n + 1)
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         cases = [
             ("legacy ASCII .vtk (write_vtk)", d / "a.vtk", lambda f: write_vtk(f, p)),
             ("binary .vtu, zlib (meshio)", d / "b.vtu", lambda f: write_particles_vtu(f, p, ids)),
-            ("binary .vtu, uncompressed (meshio)", d / "c.vtu",
-             lambda f: write_particles_vtu(f, p, ids, compression=None)),
+            (
+                "binary .vtu, uncompressed (meshio)",
+                d / "c.vtu",
+                lambda f: write_particles_vtu(f, p, ids, compression=None),
+            ),
         ]
         print(f"N = {n} spheres, best of {reps} writes")
         for label, f, fn in cases:
@@ -43,8 +51,7 @@ def main() -> None:
                 fn(f)
                 best = min(best, time.perf_counter() - t0)
             size = f.stat().st_size
-            print(f"{label:38s} {size:>11d} B  {size / 1e6:7.1f} MB  {best:7.2f} s  "
-                  f"({size / n:.0f} B/sphere)")
+            print(f"{label:38s} {size:>11d} B  {size / 1e6:7.1f} MB  {best:7.2f} s  ({size / n:.0f} B/sphere)")
 
 
 if __name__ == "__main__":

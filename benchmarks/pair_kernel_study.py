@@ -53,7 +53,13 @@ NFIELD = 26
 
 @njit(cache=False, inline="always", fastmath=True, error_model="numpy")
 def _block_body(law, nt, b, pp, dt):
-    p1 = pp[1]; p2 = pp[2]; p3 = pp[3]; p4 = pp[4]; p5 = pp[5]; p6 = pp[6]; mu = pp[7]
+    p1 = pp[1]
+    p2 = pp[2]
+    p3 = pp[3]
+    p4 = pp[4]
+    p5 = pp[5]
+    p6 = pp[6]
+    mu = pp[7]
     for q in range(nt):
         dx = b[_DX * BLOCK + q]
         dy = b[_DY * BLOCK + q]
@@ -78,8 +84,28 @@ def _block_body(law, nt, b, pp, dt):
         vy = b[_VY * BLOCK + q] + (nz * wx - nx * wz)
         vz = b[_VZ * BLOCK + q] + (nx * wy - ny * wx)
         fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-            law, p1, p2, p3, p4, p5, p6, mu, nx, ny, nz, delta, r_eff, m_eff,
-            vx, vy, vz, b[_S0 * BLOCK + q], b[_S1 * BLOCK + q], b[_S2 * BLOCK + q], dt)
+            law,
+            p1,
+            p2,
+            p3,
+            p4,
+            p5,
+            p6,
+            mu,
+            nx,
+            ny,
+            nz,
+            delta,
+            r_eff,
+            m_eff,
+            vx,
+            vy,
+            vz,
+            b[_S0 * BLOCK + q],
+            b[_S1 * BLOCK + q],
+            b[_S2 * BLOCK + q],
+            dt,
+        )
         b[_FX * BLOCK + q] = fx
         b[_FY * BLOCK + q] = fy
         b[_FZ * BLOCK + q] = fz
@@ -108,11 +134,17 @@ def _flush(c, nseg, seg_i, seg_end, kq, jq, b, x, v, w, rad, mass, hist, fbuf, t
     for r in range(nseg):
         i = np.uint64(seg_i[r])
         q1 = seg_end[r]
-        xi = x[i, 0]; yi = x[i, 1]; zi = x[i, 2]
-        vxi = v[i, 0]; vyi = v[i, 1]; vzi = v[i, 2]
+        xi = x[i, 0]
+        yi = x[i, 1]
+        zi = x[i, 2]
+        vxi = v[i, 0]
+        vyi = v[i, 1]
+        vzi = v[i, 2]
         ri = rad[i]
         mi = mass[i]
-        wxi = ri * w[i, 0]; wyi = ri * w[i, 1]; wzi = ri * w[i, 2]
+        wxi = ri * w[i, 0]
+        wyi = ri * w[i, 1]
+        wzi = ri * w[i, 2]
         for q in range(q0, q1):
             k = np.uint64(kq[q])
             j = np.uint64(jq[q])
@@ -145,7 +177,12 @@ def _flush(c, nseg, seg_i, seg_end, kq, jq, b, x, v, w, rad, mass, hist, fbuf, t
         i = np.uint64(seg_i[r])
         q1 = seg_end[r]
         ri = rad[i]
-        fix = 0.0; fiy = 0.0; fiz = 0.0; cix = 0.0; ciy = 0.0; ciz = 0.0
+        fix = 0.0
+        fiy = 0.0
+        fiz = 0.0
+        cix = 0.0
+        ciy = 0.0
+        ciz = 0.0
         for q in range(q0, q1):
             k = np.uint64(kq[q])
             j = np.uint64(jq[q])
@@ -159,8 +196,12 @@ def _flush(c, nseg, seg_i, seg_end, kq, jq, b, x, v, w, rad, mass, hist, fbuf, t
             cy = b[_CY * BLOCK + q]
             cz = b[_CZ * BLOCK + q]
             rj = b[_RJ * BLOCK + q]
-            fix += fx; fiy += fy; fiz += fz
-            cix += cx; ciy += cy; ciz += cz
+            fix += fx
+            fiy += fy
+            fiz += fz
+            cix += cx
+            ciy += cy
+            ciz += cz
             fbuf[c, j, 0] -= fx
             fbuf[c, j, 1] -= fy
             fbuf[c, j, 2] -= fz
@@ -179,8 +220,9 @@ def _flush(c, nseg, seg_i, seg_end, kq, jq, b, x, v, w, rad, mass, hist, fbuf, t
 
 
 @njit(parallel=True, cache=False, fastmath=True, error_model="numpy")
-def compute_pair_forces_blocked(x, v, w, rad, mass, off, nbr, hist, touch, chunks, fbuf, tbuf, pp, dt, ovl,
-                                blk, kqa, jqa, segia, segea):
+def compute_pair_forces_blocked(
+    x, v, w, rad, mass, off, nbr, hist, touch, chunks, fbuf, tbuf, pp, dt, ovl, blk, kqa, jqa, segia, segea
+):
     nchunk = chunks.shape[0] - 1
     for c0 in prange(nchunk):
         c = np.uint64(c0)
@@ -215,16 +257,17 @@ def compute_pair_forces_blocked(x, v, w, rad, mass, off, nbr, hist, touch, chunk
                 if nt == BLOCK:
                     seg_i[nseg] = i
                     seg_end[nseg] = nt
-                    omax = max(omax, _flush(c, nseg + 1, seg_i, seg_end, kq, jq, b, x, v, w, rad, mass, hist,
-                                            fbuf, tbuf, pp, dt))
+                    omax = max(
+                        omax,
+                        _flush(c, nseg + 1, seg_i, seg_end, kq, jq, b, x, v, w, rad, mass, hist, fbuf, tbuf, pp, dt),
+                    )
                     nt = 0
                     nseg = 0
             seg_i[nseg] = i
             seg_end[nseg] = nt
             nseg += (nseg == 0 and nt > 0) or (nseg > 0 and nt > seg_end[nseg - 1])
         if nt > 0:
-            omax = max(omax, _flush(c, nseg, seg_i, seg_end, kq, jq, b, x, v, w, rad, mass, hist, fbuf, tbuf,
-                                    pp, dt))
+            omax = max(omax, _flush(c, nseg, seg_i, seg_end, kq, jq, b, x, v, w, rad, mass, hist, fbuf, tbuf, pp, dt))
         ovl[c] = max(ovl[c], omax)
 
 
@@ -267,8 +310,18 @@ def skeleton_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf
                     continue
                 dist = math.sqrt(d2)
                 delta = rs - dist
-                g = kn * delta / dist + 0.0 * (v[j, 0] + v[j, 1] + v[j, 2] + w[j, 0] + w[j, 1] + w[j, 2]
-                                               + mass[j] + hist[k, 0] + hist[k, 1] + hist[k, 2])
+                g = kn * delta / dist + 0.0 * (
+                    v[j, 0]
+                    + v[j, 1]
+                    + v[j, 2]
+                    + w[j, 0]
+                    + w[j, 1]
+                    + w[j, 2]
+                    + mass[j]
+                    + hist[k, 0]
+                    + hist[k, 1]
+                    + hist[k, 2]
+                )
                 hist[k, 0] = g * dt
                 hist[k, 1] = g * dt
                 hist[k, 2] = g * dt
@@ -305,31 +358,74 @@ def skeleton_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf
 def fused_gather_law(nch, iq, jq, kq, x, v, w, rad, mass, hist, out, pp, dt):
     """The law applied to the touching contacts (iq, jq, kq), reading x, v, ω, r, m and the
     history straight through the indices; the outputs go to out[field, q] (no scatter)."""
-    p1 = pp[1]; p2 = pp[2]; p3 = pp[3]; p4 = pp[4]; p5 = pp[5]; p6 = pp[6]; mu = pp[7]
+    p1 = pp[1]
+    p2 = pp[2]
+    p3 = pp[3]
+    p4 = pp[4]
+    p5 = pp[5]
+    p6 = pp[6]
+    mu = pp[7]
     nt = iq.shape[0]
     per = (nt + nch - 1) // nch
     for c in prange(nch):
         for q in range(c * per, min(nt, c * per + per)):
-            i = np.uint64(iq[q]); j = np.uint64(jq[q]); k = np.uint64(kq[q])
-            dx = x[i, 0] - x[j, 0]; dy = x[i, 1] - x[j, 1]; dz = x[i, 2] - x[j, 2]
-            ri = rad[i]; rj = rad[j]; mi = mass[i]; mj = mass[j]
+            i = np.uint64(iq[q])
+            j = np.uint64(jq[q])
+            k = np.uint64(kq[q])
+            dx = x[i, 0] - x[j, 0]
+            dy = x[i, 1] - x[j, 1]
+            dz = x[i, 2] - x[j, 2]
+            ri = rad[i]
+            rj = rad[j]
+            mi = mass[i]
+            mj = mass[j]
             rs = ri + rj
             dist = math.sqrt(dx * dx + dy * dy + dz * dz)
             inv = 1.0 / dist
-            nx = dx * inv; ny = dy * inv; nz = dz * inv
+            nx = dx * inv
+            ny = dy * inv
+            nz = dz * inv
             delta = rs - dist
             r_eff = ri * rj / rs
             m_eff = mi * mj / (mi + mj)
-            wx = ri * w[i, 0] + rj * w[j, 0]; wy = ri * w[i, 1] + rj * w[j, 1]; wz = ri * w[i, 2] + rj * w[j, 2]
+            wx = ri * w[i, 0] + rj * w[j, 0]
+            wy = ri * w[i, 1] + rj * w[j, 1]
+            wz = ri * w[i, 2] + rj * w[j, 2]
             vx = v[i, 0] - v[j, 0] + (ny * wz - nz * wy)
             vy = v[i, 1] - v[j, 1] + (nz * wx - nx * wz)
             vz = v[i, 2] - v[j, 2] + (nx * wy - ny * wx)
             fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-                LAW_HERTZ_HISTORY, p1, p2, p3, p4, p5, p6, mu, nx, ny, nz, delta, r_eff, m_eff,
-                vx, vy, vz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
-            out[0, q] = fx; out[1, q] = fy; out[2, q] = fz
-            out[3, q] = ny * ftz - nz * fty; out[4, q] = nz * ftx - nx * ftz; out[5, q] = nx * fty - ny * ftx
-            out[6, q] = sx; out[7, q] = sy; out[8, q] = sz
+                LAW_HERTZ_HISTORY,
+                p1,
+                p2,
+                p3,
+                p4,
+                p5,
+                p6,
+                mu,
+                nx,
+                ny,
+                nz,
+                delta,
+                r_eff,
+                m_eff,
+                vx,
+                vy,
+                vz,
+                hist[k, 0],
+                hist[k, 1],
+                hist[k, 2],
+                dt,
+            )
+            out[0, q] = fx
+            out[1, q] = fy
+            out[2, q] = fz
+            out[3, q] = ny * ftz - nz * fty
+            out[4, q] = nz * ftx - nx * ftz
+            out[5, q] = nx * fty - ny * ftx
+            out[6, q] = sx
+            out[7, q] = sy
+            out[8, q] = sz
 
 
 @njit(parallel=True)
@@ -345,14 +441,30 @@ def latency_chain(n, out):
 @njit(fastmath=True, error_model="numpy")
 def _block_scalar(nt, b2, pp, dt):
     """The arithmetic of _block_body over a 2-D block b2[field, q] (LLVM does not vectorise it)."""
-    p1 = pp[1]; p2 = pp[2]; p3 = pp[3]; p4 = pp[4]; p5 = pp[5]; p6 = pp[6]; mu = pp[7]
+    p1 = pp[1]
+    p2 = pp[2]
+    p3 = pp[3]
+    p4 = pp[4]
+    p5 = pp[5]
+    p6 = pp[6]
+    mu = pp[7]
     for q in range(nt):
-        dx = b2[_DX, q]; dy = b2[_DY, q]; dz = b2[_DZ, q]; ri = b2[_RI, q]; rj = b2[_RJ, q]
-        mi = b2[_MI, q]; mj = b2[_MJ, q]; wx = b2[_WX, q]; wy = b2[_WY, q]; wz = b2[_WZ, q]
+        dx = b2[_DX, q]
+        dy = b2[_DY, q]
+        dz = b2[_DZ, q]
+        ri = b2[_RI, q]
+        rj = b2[_RJ, q]
+        mi = b2[_MI, q]
+        mj = b2[_MJ, q]
+        wx = b2[_WX, q]
+        wy = b2[_WY, q]
+        wz = b2[_WZ, q]
         rs = ri + rj
         dist = math.sqrt(dx * dx + dy * dy + dz * dz)
         inv = 1.0 / dist
-        nx = dx * inv; ny = dy * inv; nz = dz * inv
+        nx = dx * inv
+        ny = dy * inv
+        nz = dz * inv
         delta = rs - dist
         r_eff = ri * rj / rs
         m_eff = mi * mj / (mi + mj)
@@ -360,11 +472,37 @@ def _block_scalar(nt, b2, pp, dt):
         vy = b2[_VY, q] + (nz * wx - nx * wz)
         vz = b2[_VZ, q] + (nx * wy - ny * wx)
         fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-            LAW_HERTZ_HISTORY, p1, p2, p3, p4, p5, p6, mu, nx, ny, nz, delta, r_eff, m_eff,
-            vx, vy, vz, b2[_S0, q], b2[_S1, q], b2[_S2, q], dt)
-        b2[_FX, q] = fx; b2[_FY, q] = fy; b2[_FZ, q] = fz
-        b2[_CX, q] = ny * ftz - nz * fty; b2[_CY, q] = nz * ftx - nx * ftz; b2[_CZ, q] = nx * fty - ny * ftx
-        b2[_N0, q] = sx; b2[_N1, q] = sy; b2[_N2, q] = sz
+            LAW_HERTZ_HISTORY,
+            p1,
+            p2,
+            p3,
+            p4,
+            p5,
+            p6,
+            mu,
+            nx,
+            ny,
+            nz,
+            delta,
+            r_eff,
+            m_eff,
+            vx,
+            vy,
+            vz,
+            b2[_S0, q],
+            b2[_S1, q],
+            b2[_S2, q],
+            dt,
+        )
+        b2[_FX, q] = fx
+        b2[_FY, q] = fy
+        b2[_FZ, q] = fz
+        b2[_CX, q] = ny * ftz - nz * fty
+        b2[_CY, q] = nz * ftx - nx * ftz
+        b2[_CZ, q] = nx * fty - ny * ftx
+        b2[_N0, q] = sx
+        b2[_N1, q] = sy
+        b2[_N2, q] = sz
         b2[_OV, q] = delta / (2.0 * min(ri, rj))
 
 
@@ -404,12 +542,49 @@ def main() -> None:
 
     def engine(h, fb, tb, ov):
         """The engine's pair forces: in place in fe, te, plus the spilled reactions in fb, tb."""
-        K.compute_pair_forces(sim.x, sim.v, sim.w, fe, te, sim.rad, sim.mass, sim.off, sim.nbr, h, sim.chunks,
-                              fb, tb, spill, sim.pp, sim.dt, ov)
+        K.compute_pair_forces(
+            sim.x,
+            sim.v,
+            sim.w,
+            fe,
+            te,
+            sim.rad,
+            sim.mass,
+            sim.off,
+            sim.nbr,
+            h,
+            sim.chunks,
+            fb,
+            tb,
+            spill,
+            sim.pp,
+            sim.dt,
+            ov,
+        )
 
     def blocked(h, fb, tb, ov, tch=touch):
-        compute_pair_forces_blocked(sim.x, sim.v, sim.w, sim.rad, sim.mass, sim.off, sim.nbr, h, tch, sim.chunks,
-                                    fb, tb, sim.pp, sim.dt, ov, blk, kq, jq, si, se)
+        compute_pair_forces_blocked(
+            sim.x,
+            sim.v,
+            sim.w,
+            sim.rad,
+            sim.mass,
+            sim.off,
+            sim.nbr,
+            h,
+            tch,
+            sim.chunks,
+            fb,
+            tb,
+            sim.pp,
+            sim.dt,
+            ov,
+            blk,
+            kq,
+            jq,
+            si,
+            se,
+        )
 
     # same forces and histories from one call on the same state
     outs = []
@@ -431,14 +606,20 @@ def main() -> None:
     touch_k = np.nonzero(np.linalg.norm(sim.x[ii] - sim.x[jj], axis=1) < sim.rad[ii] + sim.rad[jj])[0]
     iq, jq_all = ii[touch_k].astype(np.int64), jj[touch_k].astype(np.int64)
     out = np.zeros((9, len(touch_k)))
-    fused_gather_law(nch, iq, jq_all, touch_k, sim.x, sim.v, sim.w, sim.rad, sim.mass, sim.hist.copy(), out,
-                     sim.pp, sim.dt)
+    fused_gather_law(
+        nch, iq, jq_all, touch_k, sim.x, sim.v, sim.w, sim.rad, sim.mass, sim.hist.copy(), out, sim.pp, sim.dt
+    )
     asm = "\n".join(fused_gather_law.inspect_asm().values())
-    fused_ms = best_ms(lambda: fused_gather_law(nch, iq, jq_all, touch_k, sim.x, sim.v, sim.w, sim.rad, sim.mass,
-                                                sim.hist.copy(), out, sim.pp, sim.dt))
-    print(f"law read through the indices (no scatter), {nch} thread(s): {fused_ms * 1e6 / touching:.1f} ns/contact;"
-          f" assembly: {asm.count('vgather')} gathers, {asm.count('vsqrtpd')} packed / "
-          f"{asm.count('vsqrtsd')} scalar square roots")
+    fused_ms = best_ms(
+        lambda: fused_gather_law(
+            nch, iq, jq_all, touch_k, sim.x, sim.v, sim.w, sim.rad, sim.mass, sim.hist.copy(), out, sim.pp, sim.dt
+        )
+    )
+    print(
+        f"law read through the indices (no scatter), {nch} thread(s): {fused_ms * 1e6 / touching:.1f} ns/contact;"
+        f" assembly: {asm.count('vgather')} gathers, {asm.count('vsqrtpd')} packed / "
+        f"{asm.count('vsqrtsd')} scalar square roots"
+    )
 
     chain = np.zeros(2)
     lat = {}
@@ -455,15 +636,54 @@ def main() -> None:
     xr, alive, wmask = sim.x.copy(), sim.alive.copy(), sim.wmask.copy()
 
     def finish():
-        K.finish_forces(x, v, w, f, tq, sim.rad, sim.mass, sim.inv_inertia, sim.alive, sim.walls, sim.wmask,
-                        whist, fb, tb, spill, sim.chunks, sim.pw, sim.gvec, sim.dt, wovl, True, x0,
-                        0.5 * sim.skin)
+        K.finish_forces(
+            x,
+            v,
+            w,
+            f,
+            tq,
+            sim.rad,
+            sim.mass,
+            sim.inv_inertia,
+            sim.alive,
+            sim.walls,
+            sim.wmask,
+            whist,
+            fb,
+            tb,
+            spill,
+            sim.chunks,
+            sim.pw,
+            sim.gvec,
+            sim.dt,
+            wovl,
+            True,
+            x0,
+            0.5 * sim.skin,
+        )
 
     ident = np.arange(sim.n, dtype=np.int64)
 
     def rebuild():
-        K.rebuild(xr, sim.rad, alive, x0, sim.off, sim.nbr, sim.hist, wmask, whist, sim.walls, sim.skin, sim.box_lo, sim.box_hi, sim.inv_cell,
-                  sim.dims, nch, ident)
+        K.rebuild(
+            xr,
+            sim.rad,
+            alive,
+            x0,
+            sim.off,
+            sim.nbr,
+            sim.hist,
+            wmask,
+            whist,
+            sim.walls,
+            sim.skin,
+            sim.box_lo,
+            sim.box_hi,
+            sim.inv_cell,
+            sim.dims,
+            nch,
+            ident,
+        )
 
     steps_per_rebuild = 2000 / 74  # bench_native.py: 74 rebuilds in the first 2000 steps
     for th in (1, 2):
@@ -475,27 +695,81 @@ def main() -> None:
         h0 = sim.hist.copy()
         cp = best_ms(lambda: np.copyto(h, h0))
         e = best_ms(lambda: (np.copyto(h, h0), engine(h, fb, tb, ov))) - cp
-        sk = best_ms(lambda: (np.copyto(h, h0), skeleton_pair_forces(
-            sim.x, sim.v, sim.w, fe, te, sim.rad, sim.mass, sim.off, sim.nbr, h, sim.chunks, fb, tb, spill, sim.pp,
-            sim.dt, ov))) - cp
+        sk = (
+            best_ms(
+                lambda: (
+                    np.copyto(h, h0),
+                    skeleton_pair_forces(
+                        sim.x,
+                        sim.v,
+                        sim.w,
+                        fe,
+                        te,
+                        sim.rad,
+                        sim.mass,
+                        sim.off,
+                        sim.nbr,
+                        h,
+                        sim.chunks,
+                        fb,
+                        tb,
+                        spill,
+                        sim.pp,
+                        sim.dt,
+                        ov,
+                    ),
+                )
+            )
+            - cp
+        )
         b = best_ms(lambda: (np.copyto(h, h0), touch.fill(1), blocked(h, fb, tb, ov))) - cp
         fi, rb = best_ms(finish), best_ms(rebuild, reps=5)
         if th == 1:
             alone = []
             for c in range(nch):
                 one = np.array([sim.chunks[c], sim.chunks[c + 1]], np.int64)
-                alone.append(best_ms(lambda: (np.copyto(h, h0), K.compute_pair_forces(
-                    sim.x, sim.v, sim.w, fe, te, sim.rad, sim.mass, sim.off, sim.nbr, h, one, fb[:1], tb[:1],
-                    spill[:1], sim.pp, sim.dt, ov[:1]))) - cp)
+                alone.append(
+                    best_ms(
+                        lambda: (
+                            np.copyto(h, h0),
+                            K.compute_pair_forces(
+                                sim.x,
+                                sim.v,
+                                sim.w,
+                                fe,
+                                te,
+                                sim.rad,
+                                sim.mass,
+                                sim.off,
+                                sim.nbr,
+                                h,
+                                one,
+                                fb[:1],
+                                tb[:1],
+                                spill[:1],
+                                sim.pp,
+                                sim.dt,
+                                ov[:1],
+                            ),
+                        )
+                    )
+                    - cp
+                )
             print("    each chunk of the pair kernel alone: " + ", ".join(f"{t:.3f} ms" for t in alone))
         other = fi + rb / steps_per_rebuild
-        print(f"{th} thread(s): engine pair kernel {e:.3f} ms ({e * 1e6 / touching:.0f} ns/touching contact); "
-              f"law-free skeleton {sk:.3f} ms ({sk * 1e6 / touching:.0f} ns); "
-              f"blocked prototype {b:.3f} ms ({b * 1e6 / touching:.0f} ns)")
-        print(f"    rest of a step: walls + half kicks + drift {fi:.3f} ms + rebuild {rb:.2f} ms / "
-              f"{steps_per_rebuild:.0f} steps = {other:.3f} ms")
-        print(f"    best-case step {e + other:.3f} ms = {sim.n / (e + other) * 1e3:.3g} particle-steps/s; "
-              f"ceiling with a free contact law {sim.n / (sk + other) * 1e3:.3g} particle-steps/s")
+        print(
+            f"{th} thread(s): engine pair kernel {e:.3f} ms ({e * 1e6 / touching:.0f} ns/touching contact); "
+            f"law-free skeleton {sk:.3f} ms ({sk * 1e6 / touching:.0f} ns); "
+            f"blocked prototype {b:.3f} ms ({b * 1e6 / touching:.0f} ns)"
+        )
+        print(
+            f"    rest of a step: walls + half kicks + drift {fi:.3f} ms + rebuild {rb:.2f} ms / "
+            f"{steps_per_rebuild:.0f} steps = {other:.3f} ms"
+        )
+        print(
+            f"    best-case step {e + other:.3f} ms = {sim.n / (e + other) * 1e3:.3g} particle-steps/s; "
+            f"ceiling with a free contact law {sim.n / (sk + other) * 1e3:.3g} particle-steps/s"
+        )
 
 
 if __name__ == "__main__":

@@ -15,9 +15,14 @@ def tmp_run(tmp_path):
 # whole scenarios, studies or LAMMPS are marked slow here (one list, so the test files stay as
 # they are); a test file may also mark its own with @pytest.mark.slow.
 SLOW_FILES = {"test_engine.py", "test_lammps_engine.py", "test_lammps_collision.py"}
-SLOW_TESTS = {"test_real_study_regimes_and_analysis", "test_analyze_and_report_cli",
-              "test_kill_and_resume_gives_the_same_study", "test_sphere_slides_then_rolls_on_incline",
-              "test_energy_is_conserved_without_dissipation", "test_hertz_mindlin_restitution_equals_input"}
+SLOW_TESTS = {
+    "test_real_study_regimes_and_analysis",
+    "test_analyze_and_report_cli",
+    "test_kill_and_resume_gives_the_same_study",
+    "test_sphere_slides_then_rolls_on_incline",
+    "test_energy_is_conserved_without_dissipation",
+    "test_hertz_mindlin_restitution_equals_input",
+}
 
 
 def pytest_collection_modifyitems(config, items):

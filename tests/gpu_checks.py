@@ -23,8 +23,14 @@ from hopperflow.geometry import wall_radius_at  # noqa: E402
 from hopperflow.io.particles import ParticleSet  # noqa: E402
 from hopperflow.scenario import load_scenario  # noqa: E402
 
-SMALL = ["hopper.cylinder_radius=0.3", "hopper.cylinder_height=0.5", "hopper.cone_height=0.2",
-         "hopper.outlet_diameter=0.2", "hopper.outlet_length=0.05", "particles.diameter=0.05"]
+SMALL = [
+    "hopper.cylinder_radius=0.3",
+    "hopper.cylinder_height=0.5",
+    "hopper.cone_height=0.2",
+    "hopper.outlet_diameter=0.2",
+    "hopper.outlet_length=0.05",
+    "particles.diameter=0.05",
+]
 
 
 def _static_bed(s, n, seed):
@@ -80,11 +86,50 @@ def static(law: str, n: str = "300", lists: str = "full") -> dict:
     assert gpu.n == nat.n
     # native: one force evaluation (as run_steps does it)
     nchunk = nat.nchunk
-    K.compute_pair_forces(nat.x, nat.v, nat.w, nat.f, nat.tq, nat.rad, nat.mass, nat.off, nat.nbr, nat.hist,
-                          nat.chunks, nat.fbuf, nat.tbuf, nat.spill_hi, nat.pp, nat.dt, np.zeros(nchunk))
-    K.finish_forces(nat.x, nat.v, nat.w, nat.f, nat.tq, nat.rad, nat.mass, nat.inv_inertia, nat.alive, nat.walls,
-                    nat.wmask, nat.whist, nat.fbuf, nat.tbuf, nat.spill_hi, nat.chunks, nat.pw, nat.gvec, nat.dt,
-                    nat.wovl, False, nat.x0, 0.5 * nat.skin)
+    K.compute_pair_forces(
+        nat.x,
+        nat.v,
+        nat.w,
+        nat.f,
+        nat.tq,
+        nat.rad,
+        nat.mass,
+        nat.off,
+        nat.nbr,
+        nat.hist,
+        nat.chunks,
+        nat.fbuf,
+        nat.tbuf,
+        nat.spill_hi,
+        nat.pp,
+        nat.dt,
+        np.zeros(nchunk),
+    )
+    K.finish_forces(
+        nat.x,
+        nat.v,
+        nat.w,
+        nat.f,
+        nat.tq,
+        nat.rad,
+        nat.mass,
+        nat.inv_inertia,
+        nat.alive,
+        nat.walls,
+        nat.wmask,
+        nat.whist,
+        nat.fbuf,
+        nat.tbuf,
+        nat.spill_hi,
+        nat.chunks,
+        nat.pw,
+        nat.gvec,
+        nat.dt,
+        nat.wovl,
+        False,
+        nat.x0,
+        0.5 * nat.skin,
+    )
     GK.pair_forces_once(gpu)
     GK.finish_once(gpu, False)
     gpu._touch()
@@ -170,11 +215,23 @@ def own_scalar_law() -> dict:
 
 
 def _tiny(law, extra=()):
-    return load_scenario("quick", SMALL + [
-        f"contact.law='{law}'", "particles.count=100", "protocol.fill_time=0.2", "protocol.run_time=0.2",
-        "output.sample_interval=0.05", "protocol.stop_when_empty=false",
-        "particles.diameter=0.06", "hopper.outlet_diameter=0.25", "material.youngs_modulus=1e6",
-        "name='tiny'"] + list(extra))
+    return load_scenario(
+        "quick",
+        SMALL
+        + [
+            f"contact.law='{law}'",
+            "particles.count=100",
+            "protocol.fill_time=0.2",
+            "protocol.run_time=0.2",
+            "output.sample_interval=0.05",
+            "protocol.stop_when_empty=false",
+            "particles.diameter=0.06",
+            "hopper.outlet_diameter=0.25",
+            "material.youngs_modulus=1e6",
+            "name='tiny'",
+        ]
+        + list(extra),
+    )
 
 
 def discharge(law: str, engine: str, seed: str = "12345") -> dict:
@@ -189,9 +246,13 @@ def discharge(law: str, engine: str, seed: str = "12345") -> dict:
         res = run_scenario(s, Path(tmp) / "run")
         ts = read_timeseries(Path(tmp) / "run" / "timeseries.csv")
     sm = res.summary
-    return dict(inserted=sm["particles_inserted"], discharged=float(ts["discharged_mass_kg"][-1]),
-                engine=sm["engine"], device=sm["engine_info"].get("device"),
-                steps=sm["particle_steps"])
+    return dict(
+        inserted=sm["particles_inserted"],
+        discharged=float(ts["discharged_mass_kg"][-1]),
+        engine=sm["engine"],
+        device=sm["engine_info"].get("device"),
+        steps=sm["particle_steps"],
+    )
 
 
 def resume(law: str, n: str = "80") -> dict:

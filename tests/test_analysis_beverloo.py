@@ -5,9 +5,18 @@ import math
 import numpy as np
 import pytest
 
-from hopperflow.analysis import (FitError, MeasuredFlowError, beverloo_flow_rate, bed_height_criterion,
-                                 compare_powders, convert_flow, dimensionless_flow_rate, fit_beverloo,
-                                 fit_beverloo_arrays, read_measured_flow)
+from hopperflow.analysis import (
+    FitError,
+    MeasuredFlowError,
+    bed_height_criterion,
+    beverloo_flow_rate,
+    compare_powders,
+    convert_flow,
+    dimensionless_flow_rate,
+    fit_beverloo,
+    fit_beverloo_arrays,
+    read_measured_flow,
+)
 
 D = 1.0
 RATIOS = np.array([5, 6, 8, 10, 12.5, 15, 17.5, 20, 25, 30])
@@ -29,8 +38,7 @@ def test_fit_recovers_parameters_within_interval(fit):
     trials = 40
     for seed in range(trials):
         q, err = synthetic(true["C"], true["k"], true["a"], 0.02, seed)
-        r = fit_beverloo_arrays(np.full_like(d, D), d, q, RHO, flow_rate_err=err, fit=fit,
-                                k=true["k"], a=true["a"])
+        r = fit_beverloo_arrays(np.full_like(d, D), d, q, RHO, flow_rate_err=err, fit=fit, k=true["k"], a=true["a"])
         for p in fit:
             par = r.params[p]
             assert not par.fixed
@@ -58,10 +66,20 @@ def test_fit_exact_data_and_residuals():
 
 
 def cases_from(q, regimes, phi=0.6):
-    return [dict(label=f"Dd{x:g}", regime=reg, steady_flow_rate_kg_s=qq, steady_flow_rate_err_kg_s=0.02 * qq,
-                 outlet_diameter_m=D, particle_diameter_m=D / x, density_kg_m3=RHO, packing_fraction=phi,
-                 polydisperse=False)
-            for x, qq, reg in zip(RATIOS, q, regimes)]
+    return [
+        dict(
+            label=f"Dd{x:g}",
+            regime=reg,
+            steady_flow_rate_kg_s=qq,
+            steady_flow_rate_err_kg_s=0.02 * qq,
+            outlet_diameter_m=D,
+            particle_diameter_m=D / x,
+            density_kg_m3=RHO,
+            packing_fraction=phi,
+            polydisperse=False,
+        )
+        for x, qq, reg in zip(RATIOS, q, regimes)
+    ]
 
 
 def test_case_level_fit_excludes_non_steady_and_bulk_density():
@@ -89,10 +107,24 @@ def test_fit_errors():
 
 def test_criterion_predictions():
     cs = []
-    for x, h, reg in [(5, 10.0, "steady"), (10, 2.2, "steady"), (12.5, 0.02, "decaying"),
-                      (20, -3.0, "decaying"), (8, 6.4, "decaying"), (15, -1.0, "clogged")]:
-        cs.append(dict(label=f"Dd{x}", regime=reg, bed_height_m=h, outlet_diameter_m=1.0,
-                       particle_diameter_m=1.0 / x, packing_fraction=0.6))
+    for x, h, reg in [
+        (5, 10.0, "steady"),
+        (10, 2.2, "steady"),
+        (12.5, 0.02, "decaying"),
+        (20, -3.0, "decaying"),
+        (8, 6.4, "decaying"),
+        (15, -1.0, "clogged"),
+    ]:
+        cs.append(
+            dict(
+                label=f"Dd{x}",
+                regime=reg,
+                bed_height_m=h,
+                outlet_diameter_m=1.0,
+                particle_diameter_m=1.0 / x,
+                packing_fraction=0.6,
+            )
+        )
     r = bed_height_criterion(cs)
     rows = {row.label: row for row in r.rows}
     assert rows["Dd10"].pi_h == pytest.approx(2.2) and rows["Dd10"].n_layers == pytest.approx(22)
@@ -131,14 +163,26 @@ def test_measured_csv_missing_column(tmp_path):
 
 def test_shipped_measured_csv_and_powder_comparison():
     from pathlib import Path
-    rows = read_measured_flow(Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv")
+
+    rows = read_measured_flow(
+        Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv"
+    )
     assert {r.label for r in rows} == {"20-75um", "32-75um"}
     cs = []
     for lab, q in (("20-75um", [100.0, 104.0, 96.0]), ("32-75um", [120.0])):
         for qq in q:
-            cs.append(dict(psd_label=lab, regime="steady", flow_rate_kg_s=qq, density_kg_m3=3000.0,
-                           packing_fraction=0.6, outlet_diameter_m=1.0, diameter_ratio=10.0,
-                           psd_mean_diameter_raw_m=45e-6))
+            cs.append(
+                dict(
+                    psd_label=lab,
+                    regime="steady",
+                    flow_rate_kg_s=qq,
+                    density_kg_m3=3000.0,
+                    packing_fraction=0.6,
+                    outlet_diameter_m=1.0,
+                    diameter_ratio=10.0,
+                    psd_mean_diameter_raw_m=45e-6,
+                )
+            )
     r = compare_powders(cs, rows, k=1.5)
     row = {x.label: x for x in r.rows}
     assert row["20-75um"].flow_rate_kg_s == pytest.approx(100.0)
@@ -170,12 +214,32 @@ def test_cases_with_an_incomplete_fill_are_left_out_of_fits_and_powder_predictio
     assert r.excluded == [(cs[0]["label"], "fill incomplete: 1932 of 16200 spheres in the bed")]
     pw = []
     for s, (qq, prob) in enumerate([(100.0, ""), (104.0, ""), (50.0, "bed not settled (kinetic energy 1 J)")]):
-        pw.append(dict(label=f"psd-s{s}", psd_label="20-75um", regime="steady", flow_rate_kg_s=qq,
-                       density_kg_m3=3000.0, packing_fraction=0.6 if not prob else 0.08,
-                       outlet_diameter_m=1.0, diameter_ratio=10.0, fill_problem=prob))
-    pw.append(dict(label="other-s1", psd_label="32-75um", regime="steady", flow_rate_kg_s=90.0,
-                   density_kg_m3=3000.0, packing_fraction=0.1, outlet_diameter_m=1.0, diameter_ratio=10.0,
-                   fill_problem="4961 of 16200 spheres in the bed"))
+        pw.append(
+            dict(
+                label=f"psd-s{s}",
+                psd_label="20-75um",
+                regime="steady",
+                flow_rate_kg_s=qq,
+                density_kg_m3=3000.0,
+                packing_fraction=0.6 if not prob else 0.08,
+                outlet_diameter_m=1.0,
+                diameter_ratio=10.0,
+                fill_problem=prob,
+            )
+        )
+    pw.append(
+        dict(
+            label="other-s1",
+            psd_label="32-75um",
+            regime="steady",
+            flow_rate_kg_s=90.0,
+            density_kg_m3=3000.0,
+            packing_fraction=0.1,
+            outlet_diameter_m=1.0,
+            diameter_ratio=10.0,
+            fill_problem="4961 of 16200 spheres in the bed",
+        )
+    )
     rows = {x.label: x for x in compare_powders(pw).rows}
     assert rows["20-75um"].n_seeds == 2 and rows["20-75um"].flow_rate_kg_s == pytest.approx(102.0)
     assert rows["20-75um"].q_star == pytest.approx(dimensionless_flow_rate(102.0, 1800.0, 1.0))

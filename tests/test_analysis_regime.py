@@ -71,18 +71,36 @@ def test_to_dict_json_ready():
     rate = lambda t: 100 + 0 * t
     d = classify_run(*discharge(rate, 50_000), sample_interval=DT).to_dict()
     import json
+
     json.dumps(d)
-    for key in ("regime", "steady_flow_rate_kg_s", "steady_flow_rate_err_kg_s", "peak_flow_rate_kg_s",
-                "peak_time_s", "decay_time_s"):
+    for key in (
+        "regime",
+        "steady_flow_rate_kg_s",
+        "steady_flow_rate_err_kg_s",
+        "peak_flow_rate_kg_s",
+        "peak_time_s",
+        "decay_time_s",
+    ):
         assert key in d
 
 
 # --------------------------------------------------------------------------- a short real run
 
-REAL = ["particles.count=400", "hopper.cylinder_radius=0.6", "hopper.cone_height=0.4",
-        "hopper.outlet_diameter=0.5", "hopper.outlet_length=0.1", "hopper.cylinder_height=1.0",
-        "protocol.fill_time=0.8", "protocol.run_time=3.0", "protocol.clog_time=0.4",
-        "output.sample_interval=0.05", "engine.threads=1", "output.vtk=false", "output.lammps_dump=false"]
+REAL = [
+    "particles.count=400",
+    "hopper.cylinder_radius=0.6",
+    "hopper.cone_height=0.4",
+    "hopper.outlet_diameter=0.5",
+    "hopper.outlet_length=0.1",
+    "hopper.cylinder_height=1.0",
+    "protocol.fill_time=0.8",
+    "protocol.run_time=3.0",
+    "protocol.clog_time=0.4",
+    "output.sample_interval=0.05",
+    "engine.threads=1",
+    "output.vtk=false",
+    "output.lammps_dump=false",
+]
 
 
 @pytest.fixture(scope="module")
@@ -93,8 +111,10 @@ def real_runs(tmp_path_factory):
     from hopperflow.scenario import load_scenario
 
     out = {}
-    for name, extra in (("flows", ["particles.diameter=0.1"]),
-                        ("arches", ["particles.diameter=0.227", "particles.count=150"])):
+    for name, extra in (
+        ("flows", ["particles.diameter=0.1"]),
+        ("arches", ["particles.diameter=0.227", "particles.count=150"]),
+    ):
         d = tmp_path_factory.mktemp(name)
         out[name] = (d, run_scenario(load_scenario("quick", REAL + extra), d).summary)
     return out

@@ -16,8 +16,18 @@ E, NU, RHO, R = 7.1e7, 0.33, 3000.0, 0.05
 @pytest.mark.parametrize("target", ["wall", "sphere"])
 @pytest.mark.parametrize("speed", [0.3, 3.0])
 def test_elastic_hertz_impact_matches_closed_form(target, speed):
-    res = simulate_collision(CollisionSpec(target=target, radius=R, density=RHO, youngs_modulus=E,
-                                           poisson_ratio=NU, restitution=1.0, friction=0.0, speed=speed))
+    res = simulate_collision(
+        CollisionSpec(
+            target=target,
+            radius=R,
+            density=RHO,
+            youngs_modulus=E,
+            poisson_ratio=NU,
+            restitution=1.0,
+            friction=0.0,
+            speed=speed,
+        )
+    )
     m = mat.sphere_mass(2 * R, RHO)
     if target == "wall":
         m_eff, r_eff, v = m, R, speed
@@ -59,14 +69,16 @@ def test_hertz_history_funnel_damping_is_far_from_the_restitution():
     docs/physics.md); the calibrated default rebounds with the input (tests/test_restitution.py)."""
     kn, _ = mat.hertz_history_stiffness(E, NU)
     funnel = mat.funnel_gamma_n(kn, 0.5, mat.sphere_mass(2 * R, RHO))
-    res = simulate_collision(CollisionSpec(target="sphere", law="hertz_history", restitution=0.5, speed=1.0,
-                                           gamma_n=funnel))
+    res = simulate_collision(
+        CollisionSpec(target="sphere", law="hertz_history", restitution=0.5, speed=1.0, gamma_n=funnel)
+    )
     assert res["restitution_normal"] == pytest.approx(0.956, abs=2e-3)
     default = simulate_collision(CollisionSpec(target="sphere", law="hertz_history", restitution=0.5, speed=1.0))
     assert default["restitution_normal"] == pytest.approx(0.5, abs=2e-3)
     # explicit γ_n: a larger one damps more
-    res2 = simulate_collision(CollisionSpec(target="sphere", law="hertz_history", restitution=0.5, speed=1.0,
-                                            gamma_n=20 * funnel))
+    res2 = simulate_collision(
+        CollisionSpec(target="sphere", law="hertz_history", restitution=0.5, speed=1.0, gamma_n=20 * funnel)
+    )
     assert res2["restitution_normal"] < res["restitution_normal"]
 
 
@@ -126,12 +138,21 @@ def test_compiled_law_matches_numpy_reference(law, mu):
     kn, _ = mat.hertz_history_stiffness(E, NU)
     lp = mat.law_parameters(law, E, NU, 0.5, mu, gamma_n=mat.funnel_gamma_n(kn, 0.5, 1.5))
     p = lp.pack()
-    params = dict(kn=lp.kn, kt=lp.kt, gamma_n=lp.gamma_n, gamma_t=lp.gamma_t, e_star=lp.e_star,
-                  g_star=lp.g_star, beta=lp.beta, mu=mu)
+    params = dict(
+        kn=lp.kn,
+        kt=lp.kt,
+        gamma_n=lp.gamma_n,
+        gamma_t=lp.gamma_t,
+        e_star=lp.e_star,
+        g_star=lp.g_star,
+        beta=lp.beta,
+        mu=mu,
+    )
     f_ref, ft_ref, s_ref, fn_ref = reference_contact_force(law, params, n, delta, 0.025, 0.8, v, hist, 1e-4)
     for k in range(len(delta)):
-        out = contact_force(int(p[0]), p[1], p[2], p[3], p[4], p[5], p[6], p[7], *n[k], delta[k], 0.025, 0.8,
-                            *v[k], *hist[k], 1e-4)
+        out = contact_force(
+            int(p[0]), p[1], p[2], p[3], p[4], p[5], p[6], p[7], *n[k], delta[k], 0.025, 0.8, *v[k], *hist[k], 1e-4
+        )
         np.testing.assert_allclose(out[0:3], f_ref[k], rtol=1e-9, atol=1e-9 * abs(fn_ref[k]))
         np.testing.assert_allclose(out[3:6], ft_ref[k], rtol=1e-9, atol=1e-9 * abs(fn_ref[k]))
         np.testing.assert_allclose(out[6:9], s_ref[k], rtol=1e-8, atol=1e-15)

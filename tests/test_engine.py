@@ -1,8 +1,6 @@
 """The native engine end to end: run directory, reproducibility, bit-for-bit resume, starting
 from a saved bed, blow-up diagnosis, requested vs inserted counts."""
 
-import json
-
 import numpy as np
 import pytest
 
@@ -11,10 +9,18 @@ from hopperflow.io.particles import load_bed, read_lammps_data, write_csv, write
 from hopperflow.runner import read_timeseries, run_scenario
 from hopperflow.scenario import load_scenario
 
-TINY = ["particles.count=400", "hopper.cylinder_radius=0.6", "hopper.cone_height=0.4",
-        "hopper.outlet_diameter=0.5", "hopper.outlet_length=0.1", "hopper.cylinder_height=1.0",
-        "protocol.fill_time=0.8", "protocol.run_time=1.5", "output.sample_interval=0.05",
-        "name='tiny'"]
+TINY = [
+    "particles.count=400",
+    "hopper.cylinder_radius=0.6",
+    "hopper.cone_height=0.4",
+    "hopper.outlet_diameter=0.5",
+    "hopper.outlet_length=0.1",
+    "hopper.cylinder_height=1.0",
+    "protocol.fill_time=0.8",
+    "protocol.run_time=1.5",
+    "output.sample_interval=0.05",
+    "name='tiny'",
+]
 
 
 def tiny(*extra):
@@ -30,18 +36,49 @@ def tiny_run(tmp_path_factory):
 
 def test_run_directory_is_complete(tiny_run):
     out, sm = tiny_run
-    for f in ("scenario.toml", "versions.json", "timeseries.csv", "fill_timeseries.csv", "summary.json",
-              "bed.npz", "particles_final.dump", "particles_final.vtu", "walls.stl", "flow_rate.png", "progress.json"):
+    for f in (
+        "scenario.toml",
+        "versions.json",
+        "timeseries.csv",
+        "fill_timeseries.csv",
+        "summary.json",
+        "bed.npz",
+        "particles_final.dump",
+        "particles_final.vtu",
+        "walls.stl",
+        "flow_rate.png",
+        "progress.json",
+    ):
         assert (out / f).is_file(), f
     assert not (out / "checkpoint.npz").exists()
-    for k in ("engine", "law", "timestep_s", "particles_requested", "particles_inserted", "bed_height_m",
-              "bed_height_above_outlet_m", "packing_fraction", "regime", "steady_flow_rate_kg_s",
-              "discharged_mass_kg", "simulated_time_s", "wall_time_s", "particle_steps_per_s",
-              "hopperflow_version", "seed"):
+    for k in (
+        "engine",
+        "law",
+        "timestep_s",
+        "particles_requested",
+        "particles_inserted",
+        "bed_height_m",
+        "bed_height_above_outlet_m",
+        "packing_fraction",
+        "regime",
+        "steady_flow_rate_kg_s",
+        "discharged_mass_kg",
+        "simulated_time_s",
+        "wall_time_s",
+        "particle_steps_per_s",
+        "hopperflow_version",
+        "seed",
+    ):
         assert k in sm, k
     ts = read_timeseries(out / "timeseries.csv")
-    assert list(ts) == ["time_s", "discharged_mass_kg", "flow_rate_kg_s", "particles_in_hopper",
-                        "kinetic_energy_J", "max_overlap_ratio"]
+    assert list(ts) == [
+        "time_s",
+        "discharged_mass_kg",
+        "flow_rate_kg_s",
+        "particles_in_hopper",
+        "kinetic_energy_J",
+        "max_overlap_ratio",
+    ]
     assert sm["particles_inserted"] == 400
     # the mass balance: discharged + still in the hopper = inserted
     m = 3000 * np.pi / 6 * 0.1**3

@@ -28,9 +28,18 @@ from hopperflow.timestep import choose_timestep
 from hopperflow.walls import Disc, Rim, Segment, WallModel, hopper_walls, silo_walls
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "hopperflow"
-TINY = ["particles.count=300", "hopper.cylinder_radius=0.6", "hopper.cone_height=0.4",
-        "hopper.outlet_diameter=0.5", "hopper.outlet_length=0.1", "hopper.cylinder_height=1.0",
-        "protocol.fill_time=0.6", "protocol.run_time=0.6", "output.sample_interval=0.05", "name='tiny'"]
+TINY = [
+    "particles.count=300",
+    "hopper.cylinder_radius=0.6",
+    "hopper.cone_height=0.4",
+    "hopper.outlet_diameter=0.5",
+    "hopper.outlet_length=0.1",
+    "hopper.cylinder_height=1.0",
+    "protocol.fill_time=0.6",
+    "protocol.run_time=0.6",
+    "output.sample_interval=0.05",
+    "name='tiny'",
+]
 
 
 # --------------------------------------------------------------------------- a contact law
@@ -52,7 +61,9 @@ def _linear_reference(params, n, delta, r_eff, m_eff, vrel, hist, dt):
 
 def _linear_law(kn=2.0e4, gamma_n=40.0) -> ContactLaw:
     return ContactLaw(
-        name="linear_spring_dashpot", kernel_id=7, description="linear spring-dashpot (toy)",
+        name="linear_spring_dashpot",
+        kernel_id=7,
+        description="linear spring-dashpot (toy)",
         parameters=lambda pair, reference_mass=1.0, contact=None: dict(kn=kn, gamma_n=gamma_n, mu=pair.friction),
         pack=lambda p: np.array([7.0, p["kn"], p["gamma_n"], 0.0, 0.0, 0.0, 0.0, p["mu"]]),
         reference=_linear_reference,
@@ -73,8 +84,16 @@ def test_add_a_contact_law_linear_spring_dashpot():
         # reference twin = compiled scalar
         p = law.pack(law.parameters(Material().particle_pair()))
         n = np.array([[0.0, 0.0, 1.0]])
-        f_ref = law.reference(dict(kn=p[1], gamma_n=p[2]), n, np.array([1e-3]), 0.05, 0.5,
-                              np.array([[0.0, 0.0, -1.0]]), np.zeros((1, 3)), 1e-5)[0]
+        f_ref = law.reference(
+            dict(kn=p[1], gamma_n=p[2]),
+            n,
+            np.array([1e-3]),
+            0.05,
+            0.5,
+            np.array([[0.0, 0.0, -1.0]]),
+            np.zeros((1, 3)),
+            1e-5,
+        )[0]
         out = law.scalar(7, *p[1:8], 0.0, 0.0, 1.0, 1e-3, 0.05, 0.5, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 1e-5)
         np.testing.assert_allclose(out[:3], f_ref[0], rtol=1e-12)
         # a head-on collision in the native kernels reproduces the analytic restitution
@@ -87,8 +106,9 @@ def test_add_a_contact_law_linear_spring_dashpot():
         e_exact = math.exp(-math.pi * zeta / math.sqrt(1 - zeta * zeta))
         dt = 2 * math.pi / w0 / 400
         box = np.array([[-1.0, 1.0], [-1.0, 1.0], [-1.0, 1.0]])
-        p2 = ParticleSet(np.array([[-0.06, 0, 0], [0.06, 0, 0]]), np.full(2, 2 * r), rho,
-                         np.array([[v0, 0, 0], [-v0, 0, 0]]))
+        p2 = ParticleSet(
+            np.array([[-0.06, 0, 0], [0.06, 0, 0]]), np.full(2, 2 * r), rho, np.array([[v0, 0, 0], [-v0, 0, 0]])
+        )
         sim = Simulation(p2, WallModel(()), setup, dt, box=box, gravity=np.zeros(3))
         assert sim.kernels is not K  # kernels compiled for the law's own scalar function
         sim.step(int(0.3 / dt))
@@ -106,13 +126,16 @@ def test_add_a_contact_law_linear_spring_dashpot():
 def toy_silo(radius: float, height: float, outlet_diameter: float) -> WallModel:
     """A flat-bottomed silo, composed directly from elements (the recipe's builder)."""
     r0 = 0.5 * outlet_diameter
-    return WallModel((
-        Segment("flat_bottom", r0, 0.0, radius, 0.0),
-        Segment("cylinder", radius, 0.0, radius, height),
-        Rim("outlet_edge", r0, 0.0, (0.0, 0.0), (1.0, 0.0)),
-        Disc("bottom_cap", 0.0, r0, 1.0, removable=True),
-        Disc("top_cover", height, radius, -1.0),
-    ), ((r0, 0.0), (radius, 0.0), (radius, height)))
+    return WallModel(
+        (
+            Segment("flat_bottom", r0, 0.0, radius, 0.0),
+            Segment("cylinder", radius, 0.0, radius, height),
+            Rim("outlet_edge", r0, 0.0, (0.0, 0.0), (1.0, 0.0)),
+            Disc("bottom_cap", 0.0, r0, 1.0, removable=True),
+            Disc("top_cover", height, radius, -1.0),
+        ),
+        ((r0, 0.0), (radius, 0.0), (radius, height)),
+    )
 
 
 def test_add_a_wall_shape_flat_bottomed_silo():
@@ -136,7 +159,8 @@ def test_add_a_wall_shape_flat_bottomed_silo():
     assert wall_regions(model) == [
         "region w_cyl cylinder z 0 0 0.5 0 1 side in units box open 1",
         "region w_cone cone z 0 0 0.15 0.5 -5e-07 0 side in units box open 1 open 2",
-        "region hopper union 2 w_cyl w_cone"]
+        "region hopper union 2 w_cyl w_cone",
+    ]
     # a scenario-free simulation in it: the bed rests on the floor, then drains through the orifice
     s = load_scenario("quick")
     setup = LawSetup.from_scenario(s)
@@ -174,8 +198,7 @@ def _mean_speed(sim) -> float:
 
 @pytest.mark.slow
 def test_add_a_measurement_mean_speed_and_the_python_api(tmp_path, monkeypatch):
-    register_measurement(Measurement("mean_speed_m_s", "m/s", "mean speed of the particles in the hopper",
-                                     _mean_speed))
+    register_measurement(Measurement("mean_speed_m_s", "m/s", "mean speed of the particles in the hopper", _mean_speed))
     try:
         monkeypatch.chdir(tmp_path)
         r = hf.run(hf.load_scenario("quick", TINY))  # in memory: writes nothing
@@ -209,15 +232,30 @@ class ToyEngine:
         left = np.maximum(n - np.floor(t / t[-1] * n * 0.8), 0)
         mass = (n - left) * m1
         q = np.concatenate([[0.0], np.diff(mass) / np.diff(t)])
-        ts = dict(time_s=t, discharged_mass_kg=mass, flow_rate_kg_s=q, particles_in_hopper=left,
-                  kinetic_energy_J=np.zeros_like(t), max_overlap_ratio=np.zeros_like(t))
+        ts = dict(
+            time_s=t,
+            discharged_mass_kg=mass,
+            flow_rate_kg_s=q,
+            particles_in_hopper=left,
+            kinetic_energy_J=np.zeros_like(t),
+            max_overlap_ratio=np.zeros_like(t),
+        )
         rng = np.random.default_rng(0)
         h = scenario.hopper
         pos = np.column_stack([rng.uniform(-0.2, 0.2, n), rng.uniform(-0.2, 0.2, n), rng.uniform(0, 0.5, n)])
         p = ParticleSet(pos, np.full(n, d), scenario.particles.density)
-        info = dict(engine="toy", law=scenario.contact.law, timestep_s=1e-4, particles_requested=n,
-                    particles_inserted=n, simulated_time_s=float(t[-1]), wall_time_s=0.01, particle_steps=n,
-                    stop_reason="run_time", z_exit=h.z_exit)
+        info = dict(
+            engine="toy",
+            law=scenario.contact.law,
+            timestep_s=1e-4,
+            particles_requested=n,
+            particles_inserted=n,
+            simulated_time_s=float(t[-1]),
+            wall_time_s=0.01,
+            particle_steps=n,
+            stop_reason="run_time",
+            z_exit=h.z_exit,
+        )
         return EngineOutput(ts, p, p.select(np.arange(n) < left[-1]), info)
 
 
@@ -245,8 +283,21 @@ def test_gpu_is_not_offered_until_it_exists():
 # --------------------------------------------------------------------------- layering
 
 
-CORE = ["scenario.py", "geometry.py", "walls.py", "materials.py", "timestep.py", "measure.py",
-        "measurements.py", "jitspec.py", "psd.py", "protocol.py", "contact", "engine", "io"]
+CORE = [
+    "scenario.py",
+    "geometry.py",
+    "walls.py",
+    "materials.py",
+    "timestep.py",
+    "measure.py",
+    "measurements.py",
+    "jitspec.py",
+    "psd.py",
+    "protocol.py",
+    "contact",
+    "engine",
+    "io",
+]
 ABOVE = ("analysis", "plotting", "study", "cli", "cli_study", "report")
 
 
@@ -268,8 +319,14 @@ def test_core_never_imports_the_layers_above():
     for c in CORE:
         p = SRC / c
         files += sorted(p.rglob("*.py")) if p.is_dir() else [p]
-    bad = sorted({f"{f.relative_to(SRC)}: {m}" for f in files for m in _imported_modules(f)
-                  if m.split(".")[0] == "hopperflow" and len(m.split(".")) > 1 and m.split(".")[1] in ABOVE})
+    bad = sorted(
+        {
+            f"{f.relative_to(SRC)}: {m}"
+            for f in files
+            for m in _imported_modules(f)
+            if m.split(".")[0] == "hopperflow" and len(m.split(".")) > 1 and m.split(".")[1] in ABOVE
+        }
+    )
     assert bad == []
 
 
@@ -279,10 +336,16 @@ def test_cli_imports_the_study_commands_plainly():
 
 
 def test_plotting_selects_no_backend():
-    code = ("import sys, hopperflow.plotting as p; assert 'matplotlib.pyplot' not in sys.modules; "
-            "import matplotlib; print(matplotlib.rcParams._get_backend_or_none())")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env={"PYTHONPATH": str(SRC.parent), "PATH": "/usr/bin:/bin"})
+    code = (
+        "import sys, hopperflow.plotting as p; assert 'matplotlib.pyplot' not in sys.modules; "
+        "import matplotlib; print(matplotlib.rcParams._get_backend_or_none())"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={"PYTHONPATH": str(SRC.parent), "PATH": "/usr/bin:/bin"},
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() in ("None", "")  # nothing forced
 

@@ -16,10 +16,20 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV = {**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""),
-       "COLUMNS": "200", "NUMBA_NUM_THREADS": "1"}
-TINY = {"particles.count": 300, "protocol.fill_time": 0.5, "protocol.run_time": 0.3, "engine.threads": 1,
-        "output.vtk": "false", "output.lammps_dump": "false"}
+ENV = {
+    **os.environ,
+    "PYTHONPATH": str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""),
+    "COLUMNS": "200",
+    "NUMBA_NUM_THREADS": "1",
+}
+TINY = {
+    "particles.count": 300,
+    "protocol.fill_time": 0.5,
+    "protocol.run_time": 0.3,
+    "engine.threads": 1,
+    "output.vtk": "false",
+    "output.lammps_dump": "false",
+}
 # a run that lasts several seconds (a long settle), checkpointing often
 LONG = {**TINY, "protocol.fill_time": 3.0, "output.checkpoint_interval": 0.05}
 
@@ -32,24 +42,33 @@ def sets(d: dict, **more) -> list[str]:
 
 
 def hf(*args, cwd=None, timeout=300, module="hopperflow.cli"):
-    return subprocess.run([sys.executable, "-m", module, *map(str, args)], cwd=cwd, env=ENV,
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", module, *map(str, args)],
+        cwd=cwd,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def hf_bg(*args, cwd=None, module="hopperflow.cli", pipes=True):
     """A command in the background; ``pipes=False`` when its children might outlive it (they would
     hold the pipes open)."""
     out = subprocess.PIPE if pipes else subprocess.DEVNULL
-    return subprocess.Popen([sys.executable, "-m", module, *map(str, args)], cwd=cwd, env=ENV,
-                            stdout=out, stderr=out, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", module, *map(str, args)], cwd=cwd, env=ENV, stdout=out, stderr=out, text=True
+    )
 
 
 def wait_for(path: Path, proc=None, timeout=120.0) -> None:
     t0 = time.time()
     while not path.exists():
         if proc is not None and proc.poll() is not None:
-            raise AssertionError(f"process ended (rc {proc.returncode}) before {path} appeared: "
-                                 f"{proc.stderr.read() if proc.stderr else ''}")
+            raise AssertionError(
+                f"process ended (rc {proc.returncode}) before {path} appeared: "
+                f"{proc.stderr.read() if proc.stderr else ''}"
+            )
         if time.time() - t0 > timeout:
             raise AssertionError(f"{path} did not appear in {timeout} s")
         time.sleep(0.05)
@@ -64,8 +83,11 @@ def one_line(stderr: str) -> str:
 
 
 def snapshot(d: Path) -> dict:
-    return {str(p.relative_to(d)): (p.stat().st_mtime_ns, p.read_bytes()) for p in sorted(d.rglob("*"))
-            if p.is_file() and p.name != ".lock"}
+    return {
+        str(p.relative_to(d)): (p.stat().st_mtime_ns, p.read_bytes())
+        for p in sorted(d.rglob("*"))
+        if p.is_file() and p.name != ".lock"
+    }
 
 
 def run_tiny(out, *extra, cwd=None, **over):
@@ -145,8 +167,11 @@ def test_item02_second_writer_refused_with_holder_pid(tmp_path):
         q.communicate()
     # a study directory is locked too
     study = tmp_path / "st.toml"
-    study.write_text(STUDY.format(name="st", ratios="[5]", extra="").replace(
-        '"protocol.fill_time" = 0.4', '"protocol.fill_time" = 30.0, "output.checkpoint_interval" = 0.05'))
+    study.write_text(
+        STUDY.format(name="st", ratios="[5]", extra="").replace(
+            '"protocol.fill_time" = 0.4', '"protocol.fill_time" = 30.0, "output.checkpoint_interval" = 0.05'
+        )
+    )
     out = tmp_path / "st"
     p = hf_bg("study", study, "--out", out, "--no-progress", module="hopperflow.cli_study")
     try:
@@ -218,9 +243,13 @@ def test_item05_unsafe_names_refused(tmp_path):
 
 
 def test_item06_non_finite_refused_and_empty_runs_fail(tmp_path):
-    for field, value in (("particles.density", "inf"), ("material.friction", "nan"),
-                         ("hopper.cylinder_height", "1e400"), ("protocol.run_time", "-inf"),
-                         ("particles.initial_velocity", "[0.0, 0.0, nan]")):
+    for field, value in (
+        ("particles.density", "inf"),
+        ("material.friction", "nan"),
+        ("hopper.cylinder_height", "1e400"),
+        ("protocol.run_time", "-inf"),
+        ("particles.initial_velocity", "[0.0, 0.0, nan]"),
+    ):
         r = run_tiny(tmp_path / "X", **{field: value})
         assert r.returncode == 2, (field, r.stderr)
         assert field.split(".")[-1] in one_line(r.stderr) and "finite" in r.stderr
@@ -232,8 +261,9 @@ def test_item06_non_finite_refused_and_empty_runs_fail(tmp_path):
     assert not (tmp_path / "X" / "summary.json").exists()
     # in a study such a case is failed, never done
     f = tmp_path / "s.toml"
-    f.write_text(STUDY.format(name="s", ratios="[]", extra='[[case]]\nname = "nofill"\n'
-                              'set = { "protocol.fill_time" = 0.0 }\n'))
+    f.write_text(
+        STUDY.format(name="s", ratios="[]", extra='[[case]]\nname = "nofill"\nset = { "protocol.fill_time" = 0.0 }\n')
+    )
     r = hf("study", f, "--out", tmp_path / "s", "--no-progress", module="hopperflow.cli_study")
     assert r.returncode == 1, r.stdout + r.stderr
     assert "nofill" in r.stdout and "fill_time" in r.stdout
@@ -254,8 +284,16 @@ def test_item07_from_bed_sizes_step_and_refuses_beds_outside(tmp_path):
     bed = tmp_path / "bed.csv"
     np.savetxt(bed, rows, delimiter=",", header="x,y,z,diameter", comments="")
     d = tmp_path / "R"
-    r = hf("run", "quick", "--out", d, "-q", "--from", bed,
-           *sets(TINY, **{"particles.diameter": 0.5, "protocol.run_time": 0.05}))
+    r = hf(
+        "run",
+        "quick",
+        "--out",
+        d,
+        "-q",
+        "--from",
+        bed,
+        *sets(TINY, **{"particles.diameter": 0.5, "protocol.run_time": 0.05}),
+    )
     assert r.returncode == 0, r.stderr
     dt = json.loads((d / "timestep.json").read_text())["dt"]
     assert dt == pytest.approx(choose_timestep(load_scenario("quick", ["particles.diameter=0.1"])).dt)
@@ -312,11 +350,13 @@ def _alive(pid: int) -> bool:
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
 def test_item09_study_workers_die_with_parent(tmp_path):
     f = tmp_path / "w.toml"
-    f.write_text(STUDY.format(name="w", ratios="[5, 7]", extra="").replace(
-        '"protocol.fill_time" = 0.4', '"protocol.fill_time" = 30.0, "output.checkpoint_interval" = 0.05'))
+    f.write_text(
+        STUDY.format(name="w", ratios="[5, 7]", extra="").replace(
+            '"protocol.fill_time" = 0.4', '"protocol.fill_time" = 30.0, "output.checkpoint_interval" = 0.05'
+        )
+    )
     out = tmp_path / "w"
-    p = hf_bg("study", f, "--out", out, "--jobs", "2", "--no-progress", module="hopperflow.cli_study",
-              pipes=False)
+    p = hf_bg("study", f, "--out", out, "--jobs", "2", "--no-progress", module="hopperflow.cli_study", pipes=False)
     workers = []
     try:
         for c in ("Dd5", "Dd7"):
@@ -370,8 +410,11 @@ def test_item10_corrupt_files_one_line_and_redone(study_done, interrupted, tmp_p
     assert r.returncode == 2 and "no data" in one_line(r.stderr) and "clogged" not in r.stderr + r.stdout
     (s / "manifest.json").write_text((s / "manifest.json").read_text()[:100])
     for cmd in ("analyze", "study"):
-        r = hf(cmd, s, module="hopperflow.cli_study") if cmd == "analyze" else hf(
-            "study", f, "--out", s, "--no-progress", module="hopperflow.cli_study")
+        r = (
+            hf(cmd, s, module="hopperflow.cli_study")
+            if cmd == "analyze"
+            else hf("study", f, "--out", s, "--no-progress", module="hopperflow.cli_study")
+        )
         assert r.returncode == 2 and "manifest.json" in one_line(r.stderr), r.stderr
     # a damaged checkpoint: exit 2, the file and --fresh named
     b = copy_run(interrupted[0], tmp_path / "B")
@@ -415,10 +458,14 @@ def test_item11_filesystem_faults_one_line_exit_1(tmp_path):
 
 
 def test_item12_collide_validates(tmp_path):
-    for args, word in ((["--timestep", "1"], "--timestep"), (["--timestep", "1e-15"], "--timestep"),
-                       (["--spin", "nan"], "--spin"), (["--youngs-modulus", "inf"], "--youngs-modulus"),
-                       (["--law", "hertz_history", "--gamma-n", "-5"], "--gamma-n"),
-                       (["--history", tmp_path / "missing" / "h.csv"], "--history")):
+    for args, word in (
+        (["--timestep", "1"], "--timestep"),
+        (["--timestep", "1e-15"], "--timestep"),
+        (["--spin", "nan"], "--spin"),
+        (["--youngs-modulus", "inf"], "--youngs-modulus"),
+        (["--law", "hertz_history", "--gamma-n", "-5"], "--gamma-n"),
+        (["--history", tmp_path / "missing" / "h.csv"], "--history"),
+    ):
         r = hf("collide", *args, timeout=120)
         assert r.returncode == 2, (args, r.stdout, r.stderr)
         assert word in one_line(r.stderr)
@@ -439,7 +486,7 @@ def test_item13_messages(tmp_path):
     f.write_text(STUDY.format(name="s", ratios="[]", extra='[[psd]]\nfile = "psd_20-75um.csv"\n'))
     r = hf("study", f, "--dry-run", module="hopperflow.cli_study")
     assert r.returncode == 2 and "[[psd]]" in r.stderr, r.stderr
-    f.write_text(STUDY.format(name="s", ratios="[]", extra='[[case]]\nset = {}\n'))
+    f.write_text(STUDY.format(name="s", ratios="[]", extra="[[case]]\nset = {}\n"))
     r = hf("study", f, "--dry-run", module="hopperflow.cli_study")
     assert r.returncode == 2 and "[[case]]" in r.stderr, r.stderr
     # the blow-up advice points the right way
@@ -452,8 +499,10 @@ def test_item13_messages(tmp_path):
     r = hf("run", "quick", "--out", tmp_path / "E", "-q", "--from", tmp_path / "bed.npz", *sets(TINY))
     assert r.returncode == 2 and "not an .npz archive" in one_line(r.stderr) and "pickle" not in r.stderr
     # a LAMMPS data file whose columns are not atom style sphere's
-    (tmp_path / "bed.data").write_text("# atomic\n\n2 atoms\n1 atom types\n\n-1 1 xlo xhi\n-1 1 ylo yhi\n"
-                                       "-1 1 zlo zhi\n\nAtoms\n\n1 1 0.0 0.0 0.5 0 0 0\n2 1 0.2 0.0 0.5 0 0 0\n")
+    (tmp_path / "bed.data").write_text(
+        "# atomic\n\n2 atoms\n1 atom types\n\n-1 1 xlo xhi\n-1 1 ylo yhi\n"
+        "-1 1 zlo zhi\n\nAtoms\n\n1 1 0.0 0.0 0.5 0 0 0\n2 1 0.2 0.0 0.5 0 0 0\n"
+    )
     r = hf("run", "quick", "--out", tmp_path / "E", "-q", "--from", tmp_path / "bed.data", *sets(TINY))
     assert r.returncode == 2 and "columns" in one_line(r.stderr) and "line 12" in r.stderr, r.stderr
     # a flow time of zero mass

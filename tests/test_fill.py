@@ -31,7 +31,7 @@ def test_polydisperse_wave_is_dense_non_overlapping_and_follows_the_psd():
     np.fill_diagonal(d2, np.inf)
     assert np.all(np.sqrt(d2) >= (r[:, None] + r[None, :]) * (1 - 1e-12))
     # solid fraction 0.75 × insertion_packing (0.3): a lattice sized for d_max held 0.04
-    phi = np.sum(np.pi / 6 * w.diameters ** 3) / (np.pi * R * R * (z_hi - z_lo))
+    phi = np.sum(np.pi / 6 * w.diameters**3) / (np.pi * R * R * (z_hi - z_lo))
     assert 0.28 < phi < 0.32, phi
     assert np.mean(w.diameters) == pytest.approx(number_mean_diameter(s.particles), rel=0.03)
     dmin, dmax = diameter_bounds(s.particles)
@@ -119,9 +119,20 @@ def test_a_full_hopper_is_not_a_fill_problem(tmp_path):
     """More spheres requested than the hopper holds: the fill stops when the settled bed leaves no
     room, the summary says the hopper is full, and the bed (the hopper filled to the top, like
     the D/d = 5 and 8 cases of the paper-mini study) is not flagged."""
-    s = load_scenario("quick", ["particles.count=2000", "particles.diameter=0.15", "hopper.cylinder_radius=0.6",
-                                "hopper.cone_height=0.4", "hopper.outlet_diameter=0.5", "hopper.outlet_length=0.1",
-                                "hopper.cylinder_height=1.0", "protocol.fill_time=1.0", "protocol.run_time=0.05"])
+    s = load_scenario(
+        "quick",
+        [
+            "particles.count=2000",
+            "particles.diameter=0.15",
+            "hopper.cylinder_radius=0.6",
+            "hopper.cone_height=0.4",
+            "hopper.outlet_diameter=0.5",
+            "hopper.outlet_length=0.1",
+            "hopper.cylinder_height=1.0",
+            "protocol.fill_time=1.0",
+            "protocol.run_time=0.05",
+        ],
+    )
     sm = run_scenario(s, tmp_path).summary
     assert sm["particles_inserted"] < 2000
     assert sm["hopper_full"] is True and sm["bed_settled"] is True

@@ -35,15 +35,19 @@ def _env(simulator: bool) -> dict:
 
 def check(name: str, *args: str, simulator: bool | None = None) -> dict:
     sim = (not ON_DEVICE) if simulator is None else simulator
-    r = subprocess.run([sys.executable, str(ROOT / "tests" / "gpu_checks.py"), name, *args], env=_env(sim),
-                       capture_output=True, text=True, timeout=1800)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "tests" / "gpu_checks.py"), name, *args],
+        env=_env(sim),
+        capture_output=True,
+        text=True,
+        timeout=1800,
+    )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])[name]
 
 
 @needs_numba_cuda
-@pytest.mark.parametrize("law,lists", [("hertz_history", "full"), ("hertz_mindlin", "full"),
-                                       ("hertz_history", "half")])
+@pytest.mark.parametrize("law,lists", [("hertz_history", "full"), ("hertz_mindlin", "full"), ("hertz_history", "half")])
 def test_static_forces_torques_histories_equal_native(law, lists):
     """300 polydisperse spheres pressed into each other and into the hopper walls, random
     velocities, spins and histories: one force evaluation agrees with the native engine (the
@@ -110,8 +114,13 @@ def test_fill_and_discharge_agrees_with_native():
 def test_every_kernel_types_and_lowers_for_sm90():
     """The simulator runs the kernels as Python; this compiles them (type inference and lowering
     to NVVM IR, no GPU needed) for an H100 with the engine's argument types."""
-    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "gpu_typecheck.py")], env=_env(False),
-                       capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "gpu_typecheck.py")],
+        env=_env(False),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     if r.returncode == 3:
         pytest.skip(r.stdout.strip())
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-4000:]
@@ -119,11 +128,12 @@ def test_every_kernel_types_and_lowers_for_sm90():
 
 
 def _cli_gpu(tmp_path, prelude: str = "", verb: str = "run", what: str = "quick") -> subprocess.CompletedProcess:
-    code = (f"import sys\n{prelude}\nfrom hopperflow.cli import main\n"
-            f"sys.argv = ['hopperflow', {verb!r}, {what!r}, '--engine', 'gpu', '--out', {str(tmp_path / 'run')!r}]\n"
-            "main()\n")
-    return subprocess.run([sys.executable, "-c", code], env=_env(False), capture_output=True, text=True,
-                          timeout=300)
+    code = (
+        f"import sys\n{prelude}\nfrom hopperflow.cli import main\n"
+        f"sys.argv = ['hopperflow', {verb!r}, {what!r}, '--engine', 'gpu', '--out', {str(tmp_path / 'run')!r}]\n"
+        "main()\n"
+    )
+    return subprocess.run([sys.executable, "-c", code], env=_env(False), capture_output=True, text=True, timeout=300)
 
 
 def _one_line_exit_2(r, *words):
@@ -142,8 +152,13 @@ def test_engine_gpu_without_the_extra_exits_2_with_one_line(tmp_path):
 
 @needs_numba_cuda
 def test_engine_gpu_without_a_device_exits_2_with_one_line(tmp_path):
-    r0 = subprocess.run([sys.executable, "-c", "from numba import cuda; print(cuda.is_available())"],
-                        env=_env(False), capture_output=True, text=True, timeout=300)
+    r0 = subprocess.run(
+        [sys.executable, "-c", "from numba import cuda; print(cuda.is_available())"],
+        env=_env(False),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     if r0.stdout.strip() == "True":
         pytest.skip("this machine has a CUDA device")
     r = _cli_gpu(tmp_path)
@@ -153,8 +168,13 @@ def test_engine_gpu_without_a_device_exits_2_with_one_line(tmp_path):
 
 @needs_numba_cuda
 def test_study_engine_gpu_without_a_device_exits_2_with_one_line(tmp_path):
-    r0 = subprocess.run([sys.executable, "-c", "from numba import cuda; print(cuda.is_available())"],
-                        env=_env(False), capture_output=True, text=True, timeout=300)
+    r0 = subprocess.run(
+        [sys.executable, "-c", "from numba import cuda; print(cuda.is_available())"],
+        env=_env(False),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     if r0.stdout.strip() == "True":
         pytest.skip("this machine has a CUDA device")
     r = _cli_gpu(tmp_path, verb="study", what="paper-mini")

@@ -36,8 +36,9 @@ from hopperflow.scenario import Scenario  # noqa: E402
 TOL = 1e-9
 
 
-def reference_collision(s, *, speed, angle_deg, spin, wall, dt, steps, torque_arm_half=False,
-                        rotate_history_first=False):
+def reference_collision(
+    s, *, speed, angle_deg, spin, wall, dt, steps, torque_arm_half=False, rotate_history_first=False
+):
     """nve/sphere-identical velocity Verlet around our contact law (same set-up as
     :func:`lammps_collision`)."""
     d = s.particles.diameter
@@ -82,8 +83,24 @@ def reference_collision(s, *, speed, angle_deg, spin, wall, dt, steps, torque_ar
             hn = np.linalg.norm(hist)
             if hn > 0:
                 hist *= hm / hn
-        out = contact_force(int(p[0]), *p[1:7], p[7], n[0], n[1], n[2], delta, reff, meff,
-                            vrel[0], vrel[1], vrel[2], hist[0], hist[1], hist[2], dt)
+        out = contact_force(
+            int(p[0]),
+            *p[1:7],
+            p[7],
+            n[0],
+            n[1],
+            n[2],
+            delta,
+            reff,
+            meff,
+            vrel[0],
+            vrel[1],
+            vrel[2],
+            hist[0],
+            hist[1],
+            hist[2],
+            dt,
+        )
         F, Ft = np.array(out[:3]), np.array(out[3:6])
         hist = np.array(out[6:9])
         arm = r - 0.5 * delta if (torque_arm_half and not wall) else r
@@ -115,9 +132,17 @@ def test_force_history_matches_our_law(law, wall, angle, spin):
     s = Scenario.model_validate({"contact": {"law": law}, "material": {"friction": 0.3}})
     L = lammps_collision(s, speed=1.0, angle_deg=angle, spin=spin, wall=wall)
     mirror = law == "hertz_mindlin" and not wall
-    fn, v_out, w_out = reference_collision(s, speed=1.0, angle_deg=angle, spin=spin, wall=wall, dt=L["dt"],
-                                           steps=L["steps"], torque_arm_half=mirror,
-                                           rotate_history_first=mirror)
+    fn, v_out, w_out = reference_collision(
+        s,
+        speed=1.0,
+        angle_deg=angle,
+        spin=spin,
+        wall=wall,
+        dt=L["dt"],
+        steps=L["steps"],
+        torque_arm_half=mirror,
+        rotate_history_first=mirror,
+    )
     peak = np.abs(fn).max()
     assert peak > 0 and np.count_nonzero(fn) > 50  # a resolved contact
     assert np.abs(L["normal_force"] - fn).max() <= TOL * peak
@@ -130,8 +155,7 @@ def test_mindlin_pair_conventions_matter():
     the tolerance above is tight enough to see a convention, not only a wrong constant."""
     s = Scenario.model_validate({"contact": {"law": "hertz_mindlin"}, "material": {"friction": 0.3}})
     L = lammps_collision(s, speed=1.0, angle_deg=30.0, spin=0.0)
-    _, _, w_out = reference_collision(s, speed=1.0, angle_deg=30.0, spin=0.0, wall=False, dt=L["dt"],
-                                      steps=L["steps"])
+    _, _, w_out = reference_collision(s, speed=1.0, angle_deg=30.0, spin=0.0, wall=False, dt=L["dt"], steps=L["steps"])
     assert np.abs(L["w1"][-1] - w_out).max() > 1e-4 * np.abs(w_out).max()
 
 

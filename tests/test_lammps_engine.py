@@ -35,11 +35,23 @@ def test_deck_only_writes_deck_data_and_batch_script(tmp_path):
     s = load_scenario("quick", ["engine.name=lammps", "engine.ranks=4"])
     deck = lammps.write_deck(s, tmp_path)
     text = deck.read_text()
-    for needle in ("units si", "atom_style sphere", "boundary f f f", "comm_modify vel yes",
-                   "pair_style granular", "hertz/material", "coeff_restitution", "tangential mindlin",
-                   "region hopper union 3", "fix walls all wall/gran/region", "unfix cap",
-                   "processors 1 1 4", "fix bal all balance", "read_data wave_0.data add append",
-                   "thermo_modify lost ignore"):
+    for needle in (
+        "units si",
+        "atom_style sphere",
+        "boundary f f f",
+        "comm_modify vel yes",
+        "pair_style granular",
+        "hertz/material",
+        "coeff_restitution",
+        "tangential mindlin",
+        "region hopper union 3",
+        "fix walls all wall/gran/region",
+        "unfix cap",
+        "processors 1 1 4",
+        "fix bal all balance",
+        "read_data wave_0.data add append",
+        "thermo_modify lost ignore",
+    ):
         assert needle in text, needle
     assert "srun lmp -in in.hopper" in (tmp_path / "run_lammps.slurm").read_text()
     assert "fix pour" not in text and (tmp_path / "wave_0.data").exists()  # the native waves (issue 13)
@@ -71,8 +83,9 @@ def test_failed_run_reports_lammps_message_and_log(tmp_path):
 
 def _steady(o, s):
     ts = o.timeseries
-    return classify_run(ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"],
-                        sample_interval=s.output.sample_interval)
+    return classify_run(
+        ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"], sample_interval=s.output.sample_interval
+    )
 
 
 @pytest.mark.parametrize("law", ["hertz_mindlin", "hertz_history"])
@@ -81,15 +94,17 @@ def test_discharge_parity_with_native(tmp_path, law):
     from hopperflow.measure import measure_bed
 
     s = load_scenario("quick", SMALL + [f"contact.law={law}"])
-    filled = driver.run(load_scenario("quick", SMALL + [f"contact.law={law}", "protocol.run_time=0.05"]),
-                        tmp_path / "fill")
+    filled = driver.run(
+        load_scenario("quick", SMALL + [f"contact.law={law}", "protocol.run_time=0.05"]), tmp_path / "fill"
+    )
     # the identical initial state for both: LAMMPS cannot read contact histories, so the native
     # run starts from the same bed without them (with them its Q is ~2 % lower here)
     b = filled.bed
     bed = ParticleSet(b.positions, b.diameters, b.densities, b.velocities, b.omegas)
     nat = driver.run(s, tmp_path / "native", bed=bed)
-    lam = lammps.run(load_scenario("quick", SMALL + [f"contact.law={law}", "engine.name=lammps"]),
-                     tmp_path / "lammps", bed=bed)
+    lam = lammps.run(
+        load_scenario("quick", SMALL + [f"contact.law={law}", "engine.name=lammps"]), tmp_path / "lammps", bed=bed
+    )
     assert lam.info["engine"] == "lammps" and lam.info["particles_inserted"] == len(bed)
     # the bed LAMMPS started from is the native one: same height
     hb_n = measure_bed(nat.bed, s.hopper).bed_height_m

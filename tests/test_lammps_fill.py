@@ -39,9 +39,17 @@ NARROW = ["particles.count=1000", "hopper.cylinder_radius=0.6", "protocol.run_ti
 # polydisperse, in a shorter cylinder that the first wave cannot fill (several waves), filled until
 # settled. Since issue 8 §4 a polydisperse wave is placed by random sequential addition and holds
 # all 700 at the default insertion_packing 0.4; at 0.15 the first wave holds 581 (plan: 581 + 119)
-POLY = ["particles.count=700", "protocol.fill_time=4.0", "protocol.settle_kinetic_energy=0.01", "protocol.run_time=0.05",
-        "hopper.cylinder_height=1.0", "protocol.insertion_packing=0.15",
-        "particles.psd.kind=lognormal", "particles.psd.median=0.1", "particles.psd.gsd=1.15"]
+POLY = [
+    "particles.count=700",
+    "protocol.fill_time=4.0",
+    "protocol.settle_kinetic_energy=0.01",
+    "protocol.run_time=0.05",
+    "hopper.cylinder_height=1.0",
+    "protocol.insertion_packing=0.15",
+    "particles.psd.kind=lognormal",
+    "particles.psd.median=0.1",
+    "particles.psd.gsd=1.15",
+]
 
 
 def _lammps(ov):
@@ -59,8 +67,9 @@ def _assert_beds_agree(nat, lam, s):
 
 def _steady(o, s):
     ts = o.timeseries
-    return classify_run(ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"],
-                        sample_interval=s.output.sample_interval)
+    return classify_run(
+        ts["time_s"], ts["discharged_mass_kg"], ts["particles_in_hopper"], sample_interval=s.output.sample_interval
+    )
 
 
 def test_fill_and_discharge_match_native(tmp_path):
@@ -121,7 +130,7 @@ def test_deck_only_carries_its_waves_and_runs_without_python(tmp_path, poly_nati
     deck = lammps.write_deck(_lammps(POLY), tmp_path)
     text = deck.read_text()
     assert "fix pour" not in text and "read_data wave_0.data add append" in text
-    assert 'include wave_${wk}.in' in text and "jump SELF fill" in text
+    assert "include wave_${wk}.in" in text and "jump SELF fill" in text
     waves = sorted(p.name for p in tmp_path.glob("wave_*.data"))
     assert len(waves) >= 2 and (tmp_path / "wave_1.in").exists()
     run_lammps(find_lammps(1), deck, tmp_path)
@@ -132,8 +141,12 @@ def test_deck_only_carries_its_waves_and_runs_without_python(tmp_path, poly_nati
 def test_settle_criterion_ends_the_fill_early(tmp_path):
     """``protocol.settle_kinetic_energy``: the fill stops once everything is in and KE/n is below
     it, in the driven fill and in the deck (the fill time series then ends before 0)."""
-    ov = ["particles.count=300", "protocol.fill_time=3.0", "protocol.run_time=0.05",
-          "protocol.settle_kinetic_energy=0.01"]
+    ov = [
+        "particles.count=300",
+        "protocol.fill_time=3.0",
+        "protocol.run_time=0.05",
+        "protocol.settle_kinetic_energy=0.01",
+    ]
     lam = lammps.run(_lammps(ov), tmp_path / "driven")
     assert lam.info["fill_settled"] and lam.info["particles_inserted"] == 300
     t_end = lam.fill_timeseries["time_s"][-1]
@@ -179,9 +192,17 @@ def test_a_full_hopper_is_reported_by_the_lammps_engine(tmp_path):
     info (``hopper_full``), so summary.json's fill_state does not flag the bed."""
     from hopperflow.measure import fill_state
 
-    full = ["particles.count=2000", "particles.diameter=0.15", "hopper.cylinder_radius=0.6",
-            "hopper.cone_height=0.4", "hopper.outlet_diameter=0.5", "hopper.outlet_length=0.1",
-            "hopper.cylinder_height=1.0", "protocol.fill_time=1.0", "protocol.run_time=0.05"]
+    full = [
+        "particles.count=2000",
+        "particles.diameter=0.15",
+        "hopper.cylinder_radius=0.6",
+        "hopper.cone_height=0.4",
+        "hopper.outlet_diameter=0.5",
+        "hopper.outlet_length=0.1",
+        "hopper.cylinder_height=1.0",
+        "protocol.fill_time=1.0",
+        "protocol.run_time=0.05",
+    ]
     lam = lammps.run(_lammps(full), tmp_path / "driven")
     assert lam.info["particles_inserted"] < 2000 and lam.info["fill_no_room"] is True
     assert lam.info["hopper_full"] is True
@@ -210,16 +231,20 @@ def test_the_end_rule_is_the_native_one():
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not os.environ.get("HOPPERFLOW_FULL_CHECKS"),
-                    reason="the full quick fill (minutes on 2 cores); set HOPPERFLOW_FULL_CHECKS=1")
+@pytest.mark.skipif(
+    not os.environ.get("HOPPERFLOW_FULL_CHECKS"),
+    reason="the full quick fill (minutes on 2 cores); set HOPPERFLOW_FULL_CHECKS=1",
+)
 def test_cli_quick_lammps_inserts_all_3000(tmp_path):
     """`hopperflow run quick --engine lammps`: 3000 of 3000 inserted (fix pour gave 2293)."""
     from typer.testing import CliRunner
 
     from hopperflow.cli import app
 
-    r = CliRunner().invoke(app, ["run", "quick", "--engine", "lammps", "--out", str(tmp_path / "q"), "-q",
-                                 "--set", "protocol.run_time=0.05"])
+    r = CliRunner().invoke(
+        app,
+        ["run", "quick", "--engine", "lammps", "--out", str(tmp_path / "q"), "-q", "--set", "protocol.run_time=0.05"],
+    )
     assert r.exit_code == 0, r.output
     assert "3000 of 3000 particles inserted" in r.output
 

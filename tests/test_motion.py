@@ -22,16 +22,23 @@ def _plane(z=0.0, radius=1e3):
 
 
 def _box_scenario(extra=()):
-    return load_scenario("quick", ["hopper.cylinder_radius=5.0", "hopper.cone_height=0.0",
-                                   "hopper.outlet_diameter=0.5", "hopper.outlet_length=1.0",
-                                   "hopper.cylinder_height=5.0", *extra])
+    return load_scenario(
+        "quick",
+        [
+            "hopper.cylinder_radius=5.0",
+            "hopper.cone_height=0.0",
+            "hopper.outlet_diameter=0.5",
+            "hopper.outlet_length=1.0",
+            "hopper.cylinder_height=5.0",
+            *extra,
+        ],
+    )
 
 
 def test_free_fall_is_exact():
     s = _box_scenario()
     sim = Simulation(s, walls=_plane(-50.0))
-    sim.add_particles(ParticleSet(np.array([[0.0, 0.0, 4.0]]), np.array([0.1]), 3000.0,
-                                  np.array([[0.3, 0.0, 1.0]])))
+    sim.add_particles(ParticleSet(np.array([[0.0, 0.0, 4.0]]), np.array([0.1]), 3000.0, np.array([[0.3, 0.0, 1.0]])))
     n = 2000
     sim.advance(n)
     t = n * sim.dt
@@ -45,13 +52,13 @@ def test_sphere_slides_then_rolls_on_incline(law):
     """Launched down a 20° incline without spin, the sphere first slides with
     a = g (sin θ − μ cos θ), then rolls without slipping with a = 5/7 g sin θ."""
     theta, mu, v0, r = math.radians(20.0), 0.3, 2.0, 0.05
-    s = _box_scenario([f"contact.law='{law}'", f"material.friction={mu}", "material.restitution=0.5",
-                       "material.youngs_modulus=1e8"])
+    s = _box_scenario(
+        [f"contact.law='{law}'", f"material.friction={mu}", "material.restitution=0.5", "material.youngs_modulus=1e8"]
+    )
     gvec = G * np.array([math.sin(theta), 0.0, -math.cos(theta)])
     sim = Simulation(s, walls=_plane(0.0), gravity=gvec)
     # rest on the plane at the static overlap
-    sim.add_particles(ParticleSet(np.array([[-4.5, 0.0, r]]), np.array([2 * r]), 3000.0,
-                                  np.array([[v0, 0.0, 0.0]])))
+    sim.add_particles(ParticleSet(np.array([[-4.5, 0.0, r]]), np.array([2 * r]), 3000.0, np.array([[v0, 0.0, 0.0]])))
     dt = sim.dt
     t, vx, slip = [], [], []
     for _ in range(140):

@@ -84,9 +84,16 @@ def test_wall_gap_matches_direct_geometry():
                 gaps.append(gap)
                 assert math.isclose(nx * nx + ny * ny + nz * nz, 1.0, rel_tol=1e-12)
         # direct: distance from (rho, z) to the wall profile polyline, by dense sampling
-        prof = np.array([[0.0, h.z_exit], [h.outlet_radius, h.z_exit], [h.outlet_radius, -h.cone_height],
-                         [h.cylinder_radius, 0.0], [h.cylinder_radius, h.cylinder_height],
-                         [0.0, h.cylinder_height]])  # bottom cap, pipe, cone, cylinder, top cover
+        prof = np.array(
+            [
+                [0.0, h.z_exit],
+                [h.outlet_radius, h.z_exit],
+                [h.outlet_radius, -h.cone_height],
+                [h.cylinder_radius, 0.0],
+                [h.cylinder_radius, h.cylinder_height],
+                [0.0, h.cylinder_height],
+            ]
+        )  # bottom cap, pipe, cone, cylinder, top cover
         tt = np.linspace(0, 1, 20001)[:, None]
         pts = np.vstack([prof[k] + tt * (prof[k + 1] - prof[k]) for k in range(len(prof) - 1)])
         dist = np.min(np.hypot(pts[:, 0] - rho, pts[:, 1] - z))
@@ -101,8 +108,11 @@ def test_outlet_edge_rim_contact():
     # edge at (0.5, −6); a sphere centred 0.04 m from it, in the wedge between the normals
     ang = math.radians(60)
     x, z = 0.5 - 0.04 * math.sin(ang), -6.0 + 0.04 * math.cos(ang)
-    hits = [e for e in range(ws.elements.shape[0]) if K.wall_gap(ws.elements, e, x, 0.0, z, 0.05)[0]
-            and K.wall_gap(ws.elements, e, x, 0.0, z, 0.05)[1] < 0]
+    hits = [
+        e
+        for e in range(ws.elements.shape[0])
+        if K.wall_gap(ws.elements, e, x, 0.0, z, 0.05)[0] and K.wall_gap(ws.elements, e, x, 0.0, z, 0.05)[1] < 0
+    ]
     assert hits == [e_rim]
     ok, gap, nx, ny, nz = K.wall_gap(ws.elements, e_rim, x, 0.0, z, 0.05)
     assert gap == pytest.approx(-0.01)
@@ -118,11 +128,50 @@ def _forces_with_chunks(sim, nchunk, hist, v, w):
     chunks = K.balance_chunks(sim.off, nchunk)
     h = hist.copy()
     v, w = v.copy(), w.copy()
-    K.compute_pair_forces(sim.x, v, w, f, tq, sim.rad, sim.mass, sim.off, sim.nbr, h, chunks, fbuf, tbuf,
-                          spill_hi, sim.pp, sim.dt, np.zeros(nchunk))
-    K.finish_forces(sim.x, v, w, f, tq, sim.rad, sim.mass, sim.inv_inertia, sim.alive, sim.walls, sim.wmask,
-                    sim.whist.copy(), fbuf, tbuf, spill_hi, chunks, sim.pw, sim.gvec, sim.dt, np.zeros(n), False,
-                    sim.x0, 0.5 * sim.skin)
+    K.compute_pair_forces(
+        sim.x,
+        v,
+        w,
+        f,
+        tq,
+        sim.rad,
+        sim.mass,
+        sim.off,
+        sim.nbr,
+        h,
+        chunks,
+        fbuf,
+        tbuf,
+        spill_hi,
+        sim.pp,
+        sim.dt,
+        np.zeros(nchunk),
+    )
+    K.finish_forces(
+        sim.x,
+        v,
+        w,
+        f,
+        tq,
+        sim.rad,
+        sim.mass,
+        sim.inv_inertia,
+        sim.alive,
+        sim.walls,
+        sim.wmask,
+        sim.whist.copy(),
+        fbuf,
+        tbuf,
+        spill_hi,
+        chunks,
+        sim.pw,
+        sim.gvec,
+        sim.dt,
+        np.zeros(n),
+        False,
+        sim.x0,
+        0.5 * sim.skin,
+    )
     return f, tq, h, fbuf, tbuf
 
 

@@ -26,21 +26,34 @@ def _record(tail_s: float, t_end: float = 30.0, rate: float = 0.3, n0: int = 100
     out = np.minimum(np.cumsum(k), n0 - 1000)
     m = out * mp
     q = np.concatenate([[0.0], np.diff(m) / DT])
-    return {"time_s": t, "discharged_mass_kg": m, "flow_rate_kg_s": q,
-            "particles_in_hopper": (n0 - out).astype(float), "kinetic_energy_J": np.zeros(len(t)),
-            "max_overlap_ratio": np.zeros(len(t))}
+    return {
+        "time_s": t,
+        "discharged_mass_kg": m,
+        "flow_rate_kg_s": q,
+        "particles_in_hopper": (n0 - out).astype(float),
+        "kinetic_energy_J": np.zeros(len(t)),
+        "max_overlap_ratio": np.zeros(len(t)),
+    }
 
 
 def _run_dir(tmp_path, ts, clog_time):
-    s = load_scenario("quick", [f"protocol.clog_time={clog_time}", f"output.sample_interval={DT}",
-                                "protocol.run_time=30.0"])
+    s = load_scenario(
+        "quick", [f"protocol.clog_time={clog_time}", f"output.sample_interval={DT}", "protocol.run_time=30.0"]
+    )
     rng = np.random.default_rng(0)
     n = 400
     pos = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(0.1, 1.0, n)])
     bed = ParticleSet(pos, np.full(n, s.particles.diameter), np.full(n, s.particles.density))
-    info = {"engine": "native", "timestep_s": 1e-4, "particles_requested": n, "particles_inserted": n,
-            "simulated_time_s": float(ts["time_s"][-1]), "wall_time_s": 1.0, "particle_steps": 1,
-            "stop_reason": "run_time"}
+    info = {
+        "engine": "native",
+        "timestep_s": 1e-4,
+        "particles_requested": n,
+        "particles_inserted": n,
+        "simulated_time_s": float(ts["time_s"][-1]),
+        "wall_time_s": 1.0,
+        "particle_steps": 1,
+        "stop_reason": "run_time",
+    }
     out = EngineOutput(ts, bed, bed, info)
     summary = summarize(s, out)
     tmp_path.mkdir(parents=True, exist_ok=True)

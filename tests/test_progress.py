@@ -34,8 +34,7 @@ def test_plain_lines_every_30_s_and_at_each_phase_change(tmp_path):
             p.update(phase="fill", time=0.1 * k, end=1.0, particles=500, rate=2e6, discharged=0.0)
         for k in range(1, 8):  # discharge
             clock.t = 70.0 + 10.0 * k
-            p.update(phase="discharge", time=0.5 * k, end=10.0, particles=500 - 20 * k, rate=2.5e6,
-                     discharged=2.0 * k)
+            p.update(phase="discharge", time=0.5 * k, end=10.0, particles=500 - 20 * k, rate=2.5e6, discharged=2.0 * k)
     lines = out.getvalue().splitlines()
     # fill lines at 0 (phase start), 30, 60; discharge at 80 (phase change), 110, 140; the end
     assert len(lines) == 7, lines
@@ -119,8 +118,9 @@ def test_status_running_finished_killed(tmp_path):
             proc.wait()
     code, text = _status(run)
     assert code == 1 and ": interrupted" in text and "is gone" in text, text
-    (run / "summary.json").write_text(json.dumps({"regime": "steady", "steady_flow_rate_kg_s": 1.5,
-                                                  "wall_time_s": 12.0}))
+    (run / "summary.json").write_text(
+        json.dumps({"regime": "steady", "steady_flow_rate_kg_s": 1.5, "wall_time_s": 12.0})
+    )
     code, text = _status(run)
     assert code == 0 and ": finished" in text and "steady Q: 1.50 kg/s" in text, text
     # a study of the two: one finished case, one that never started

@@ -112,13 +112,16 @@ def test_masses_are_normalised(tmp_path):
     assert np.allclose(t.mass, [0.25, 0.75])
 
 
-@pytest.mark.parametrize("text,line,field", [
-    ("lower,upper\n20,32\n", 1, "mass_fraction"),
-    ("lower,mass_fraction\n20,1\n", 1, "upper"),
-    ("lower,upper,mass_fraction\n20,32,abc\n", 2, "mass_fraction"),
-    ("lower,upper,mass_fraction\n0,32,1\n", 2, "lower"),
-    ("lower,upper,mass_fraction\n20,32,0.5\n40,30,0.5\n", 3, "upper"),
-])
+@pytest.mark.parametrize(
+    "text,line,field",
+    [
+        ("lower,upper\n20,32\n", 1, "mass_fraction"),
+        ("lower,mass_fraction\n20,1\n", 1, "upper"),
+        ("lower,upper,mass_fraction\n20,32,abc\n", 2, "mass_fraction"),
+        ("lower,upper,mass_fraction\n0,32,1\n", 2, "lower"),
+        ("lower,upper,mass_fraction\n20,32,0.5\n40,30,0.5\n", 3, "upper"),
+    ],
+)
 def test_bad_files_name_line_and_field(tmp_path, text, line, field):
     f = write(tmp_path, text)
     with pytest.raises(P.PSDError) as e:

@@ -17,11 +17,23 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def fake_case(d: Path, ratio: float, steady: bool, rng, psd=None, seed=1):
     d.mkdir(parents=True)
-    s = load_scenario("quick", [f"particles.diameter={1.0 / ratio}", "hopper.outlet_diameter=1.0",
-                                "hopper.cylinder_radius=3.0", f"protocol.seed={seed}"])
+    s = load_scenario(
+        "quick",
+        [
+            f"particles.diameter={1.0 / ratio}",
+            "hopper.outlet_diameter=1.0",
+            "hopper.cylinder_radius=3.0",
+            f"protocol.seed={seed}",
+        ],
+    )
     if psd:
         from hopperflow.scenario import PSD
-        s.particles.psd = PSD(kind="sieve", file=str(Path(__import__("hopperflow").__file__).resolve().parent / "examples" / psd), label=psd)
+
+        s.particles.psd = PSD(
+            kind="sieve",
+            file=str(Path(__import__("hopperflow").__file__).resolve().parent / "examples" / psd),
+            label=psd,
+        )
     s.write(d / "scenario.toml")
     dt = 0.05
     t = np.arange(1, 401) * dt
@@ -34,9 +46,19 @@ def fake_case(d: Path, ratio: float, steady: bool, rng, psd=None, seed=1):
         for ti, mi, ni in zip(t, m, n):
             fh.write(f"{ti},{mi},0,{ni},0,0\n")
     h = 3.0 if steady else 0.5
-    (d / "summary.json").write_text(json.dumps({
-        "outlet_diameter_m": 1.0, "particle_diameter_m": 1.0 / ratio, "density_kg_m3": 3000.0,
-        "packing_fraction": 0.6, "bed_height_m": h, "seed": seed, "particles_inserted": 20000}))
+    (d / "summary.json").write_text(
+        json.dumps(
+            {
+                "outlet_diameter_m": 1.0,
+                "particle_diameter_m": 1.0 / ratio,
+                "density_kg_m3": 3000.0,
+                "packing_fraction": 0.6,
+                "bed_height_m": h,
+                "seed": seed,
+                "particles_inserted": 20000,
+            }
+        )
+    )
     pos = rng.uniform(-1, 1, (500, 3)) * [2.5, 0.2, 1.0] + [0, 0, 0.5]
     save_bed(d / "bed.npz", ParticleSet(pos, np.full(500, 1.0 / ratio), np.full(500, 3000.0)))
     return s
@@ -52,11 +74,29 @@ def synthetic_study(tmp_path):
     for seed in (1, 2):
         name = f"psd-20-75um-s{seed}"
         s = fake_case(tmp_path / "cases" / name, 10, True, rng, psd="psd_20-75um.csv", seed=seed)
-        cases.append({"name": name, "kind": "psd", "diameter_ratio": 10, "psd_label": "20-75um", "seed": seed,
-                      "psd_mean_diameter_raw_m": 40e-6, "scenario": s.to_dict()})
+        cases.append(
+            {
+                "name": name,
+                "kind": "psd",
+                "diameter_ratio": 10,
+                "psd_label": "20-75um",
+                "seed": seed,
+                "psd_mean_diameter_raw_m": 40e-6,
+                "scenario": s.to_dict(),
+            }
+        )
     cases.append({"name": "Dd12.5", "kind": "series", "diameter_ratio": 12.5, "scenario": cases[0]["scenario"]})
-    (tmp_path / "manifest.json").write_text(json.dumps(
-        {"name": "synthetic", "measured": str(Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv"), "cases": cases}))
+    (tmp_path / "manifest.json").write_text(
+        json.dumps(
+            {
+                "name": "synthetic",
+                "measured": str(
+                    Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv"
+                ),
+                "cases": cases,
+            }
+        )
+    )
 
 
 def test_report_from_synthetic_study(tmp_path):
@@ -129,8 +169,17 @@ def test_report_flags_cases_whose_fill_is_incomplete(tmp_path):
     for seed in (1, 2, 3):
         name = f"psd-20-75um-s{seed}"
         s = fake_case(tmp_path / "cases" / name, 10, True, rng, psd="psd_20-75um.csv", seed=seed)
-        cases.append({"name": name, "kind": "psd", "diameter_ratio": 10, "psd_label": "20-75um", "seed": seed,
-                      "psd_mean_diameter_raw_m": 40e-6, "scenario": s.to_dict()})
+        cases.append(
+            {
+                "name": name,
+                "kind": "psd",
+                "diameter_ratio": 10,
+                "psd_label": "20-75um",
+                "seed": seed,
+                "psd_mean_diameter_raw_m": 40e-6,
+                "scenario": s.to_dict(),
+            }
+        )
     p = tmp_path / "cases" / "psd-20-75um-s1" / "summary.json"
     sm = json.loads(p.read_text())
     p.write_text(json.dumps({**sm, "particles_requested": 20000, "particles_inserted": 3000}))

@@ -9,7 +9,6 @@ import os
 import re
 import shutil
 import subprocess
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,12 +19,23 @@ from hopperflow.report import write_report
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 pytestmark = pytest.mark.skipif(
-    CHROMIUM is None, reason="headless Chromium not found: install the Debian package 'chromium' "
-    "(apt-get install -y chromium; .ci/run does) to run the report's browser test")
+    CHROMIUM is None,
+    reason="headless Chromium not found: install the Debian package 'chromium' "
+    "(apt-get install -y chromium; .ci/run does) to run the report's browser test",
+)
 
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--disable-dev-shm-usage", "--hide-scrollbars"]
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+    "--hide-scrollbars",
+]
 
 # runs before the report's own content: records console errors and uncaught exceptions, then,
 # at the load event (every image decoded), writes the checks into <pre id="hf-result">
@@ -73,8 +83,11 @@ def _small_study(tmp_path):
             for k in range(4):
                 n = 400 - 60 * k
                 pos = rng.uniform(-1, 1, (n, 3)) * [2.5, 0.2, 1.0] + [0, 0, 0.5 - 0.3 * k]
-                ser.add(k * 100, 0.5 * k, ParticleSet(pos, np.full(n, 1.0 / ratio), np.full(n, 3000.0),
-                                                      rng.normal(0, 1, (n, 3))))
+                ser.add(
+                    k * 100,
+                    0.5 * k,
+                    ParticleSet(pos, np.full(n, 1.0 / ratio), np.full(n, 3000.0), rng.normal(0, 1, (n, 3))),
+                )
     (tmp_path / "manifest.json").write_text(json.dumps({"name": "browser", "cases": cases}))
     html, _ = write_report(tmp_path)
     return html
@@ -85,8 +98,9 @@ def test_report_in_headless_chromium(tmp_path):
     text = html.read_text()
     probed = tmp_path / "probed.html"
     probed.write_text(text.replace("<head>", "<head>" + PROBE, 1))
-    r = _chromium(["--virtual-time-budget=10000", "--enable-logging=stderr", "--v=0", "--dump-dom",
-                   probed.as_uri()], tmp_path)
+    r = _chromium(
+        ["--virtual-time-budget=10000", "--enable-logging=stderr", "--v=0", "--dump-dom", probed.as_uri()], tmp_path
+    )
     m = re.search(r'<pre id="hf-result">(.*?)</pre>', r.stdout, re.S)
     assert m, f"no result from the page (rc {r.returncode}, {len(r.stdout)} bytes of DOM): {r.stderr[-1500:]}"
     res = json.loads(m.group(1).replace("&quot;", '"').replace("&amp;", "&").replace("&lt;", "<").replace("&gt;", ">"))

@@ -50,18 +50,27 @@ def test_dimensionless_calibration_inverts():
     # e depends on the impact only through c ∝ γ_n R*^(1/5) m*^(3/5) v^(1/5) k_n^(-3/5)
     kn = mat.hertz_history_stiffness(E, NU)[0]
     g = mat.hertz_history_gamma_n(kn, 0.5, 1.0, 0.01, 2.0)
-    assert mat.hertz_history_effective_restitution(kn, g * 2 ** -0.2, 1.0, 0.01, 4.0) == pytest.approx(0.5, abs=1e-9)
+    assert mat.hertz_history_effective_restitution(kn, g * 2**-0.2, 1.0, 0.01, 4.0) == pytest.approx(0.5, abs=1e-9)
 
 
 def _measured(s, wall: bool, gamma_n: float) -> float:
     """Restitution of a head-on impact at the scenario's reference speed, measured with collide."""
     ref = reference_impacts(s)
     v = ref["speed_m_s"]
-    res = simulate_collision(CollisionSpec(
-        target="wall" if wall else "sphere", law="hertz_history", radius=0.5 * ref["diameter_m"],
-        density=s.particles.density, youngs_modulus=s.material.youngs_modulus,
-        poisson_ratio=s.material.poisson_ratio, restitution=s.material.restitution, friction=0.0,
-        speed=v if wall else 0.5 * v, gamma_n=gamma_n))
+    res = simulate_collision(
+        CollisionSpec(
+            target="wall" if wall else "sphere",
+            law="hertz_history",
+            radius=0.5 * ref["diameter_m"],
+            density=s.particles.density,
+            youngs_modulus=s.material.youngs_modulus,
+            poisson_ratio=s.material.poisson_ratio,
+            restitution=s.material.restitution,
+            friction=0.0,
+            speed=v if wall else 0.5 * v,
+            gamma_n=gamma_n,
+        )
+    )
     return res["restitution_normal"]
 
 
@@ -96,14 +105,26 @@ def test_summary_json_carries_the_effective_restitution(tmp_path):
 
     from hopperflow.runner import run_scenario
 
-    s = load_scenario("quick", ["contact.law=hertz_history", "particles.count=60", "protocol.fill_time=0.3", "protocol.run_time=0.2",
-                                "engine.threads=1", "output.vtk=false", "output.lammps_dump=false",
-                                "material.wall_restitution=0.7"])
+    s = load_scenario(
+        "quick",
+        [
+            "contact.law=hertz_history",
+            "particles.count=60",
+            "protocol.fill_time=0.3",
+            "protocol.run_time=0.2",
+            "engine.threads=1",
+            "output.vtk=false",
+            "output.lammps_dump=false",
+            "material.wall_restitution=0.7",
+        ],
+    )
     run_scenario(s, tmp_path)
     eff = json.loads((tmp_path / "summary.json").read_text())["effective_restitution"]
     assert eff["particle_particle"] == pytest.approx(0.5, abs=1e-8)
     assert eff["particle_wall"] == pytest.approx(0.7, abs=1e-8)
-    assert eff["reference_speed_m_s"] == pytest.approx(json.loads((tmp_path / "timestep.json").read_text())["reference_speed"])
+    assert eff["reference_speed_m_s"] == pytest.approx(
+        json.loads((tmp_path / "timestep.json").read_text())["reference_speed"]
+    )
 
 
 def test_native_and_lammps_deck_use_the_calibrated_gamma_n(tmp_path):
@@ -143,5 +164,6 @@ def test_polydisperse_reference_is_the_mean_sphere_and_the_range_is_reported():
     dmin, _ = diameter_bounds(s.particles)
     pp, _ = scenario_law_parameters(s)
     m = mat.sphere_mass(dmin, s.particles.density)
-    assert hi_e == pytest.approx(mat.hertz_history_effective_restitution(pp.kn, pp.gamma_n, m / 2, dmin / 4,
-                                                                         ref["speed_m_s"]), rel=1e-12)
+    assert hi_e == pytest.approx(
+        mat.hertz_history_effective_restitution(pp.kn, pp.gamma_n, m / 2, dmin / 4, ref["speed_m_s"]), rel=1e-12
+    )

@@ -24,14 +24,24 @@ def test_paper_preset_is_the_papers_numbers():
     assert s.hopper.outlet_diameter / s.particles.diameter == pytest.approx(10)
     assert s.protocol.timestep == 1e-6 and s.protocol.fill_time == 10 and s.protocol.run_time == 100
     assert s.material.friction == 76 and s.contact.law == "hertz_history"
-    assert (s.hopper.cylinder_radius, s.hopper.cylinder_height, s.hopper.cone_height,
-            s.hopper.outlet_length) == (5.0, 15.0, 6.0, 4.0)
+    assert (s.hopper.cylinder_radius, s.hopper.cylinder_height, s.hopper.cone_height, s.hopper.outlet_length) == (
+        5.0,
+        15.0,
+        6.0,
+        4.0,
+    )
 
 
 def test_overrides_reach_any_field():
-    s = load_scenario("quick", ["particles.count=123", "contact.law=hertz_history", "protocol.timestep=1e-5",
-                                "material.friction=0.3"])
-    assert (s.particles.count, s.contact.law, s.protocol.timestep, s.material.friction) == (123, "hertz_history", 1e-5, 0.3)
+    s = load_scenario(
+        "quick", ["particles.count=123", "contact.law=hertz_history", "protocol.timestep=1e-5", "material.friction=0.3"]
+    )
+    assert (s.particles.count, s.contact.law, s.protocol.timestep, s.material.friction) == (
+        123,
+        "hertz_history",
+        1e-5,
+        0.3,
+    )
 
 
 BAD = [
@@ -87,9 +97,16 @@ def test_collide_cli_prints_json_and_refuses_bad_values():
     res = runner.invoke(app, ["collide", "--target", "sphere", "--speed", "2", "--restitution", "0.7"])
     assert res.exit_code == 0, res.output
     out = json.loads(res.output)
-    for key in ("contact_duration_s", "max_normal_force_N", "max_overlap_m", "restitution_normal",
-                "rebound_normal_velocity_m_s", "rebound_tangential_velocity_m_s",
-                "rebound_angular_velocity_rad_s", "rebound_angle_deg"):
+    for key in (
+        "contact_duration_s",
+        "max_normal_force_N",
+        "max_overlap_m",
+        "restitution_normal",
+        "rebound_normal_velocity_m_s",
+        "rebound_tangential_velocity_m_s",
+        "rebound_angular_velocity_rad_s",
+        "rebound_angle_deg",
+    ):
         assert key in out
     assert out["restitution_normal"] == pytest.approx(0.7, abs=0.01)
     res = runner.invoke(app, ["collide", "--poisson-ratio", "0.6"])

@@ -15,10 +15,21 @@ from hopperflow.movie import _read_dump, snapshot_frames
 from hopperflow.runner import run_scenario
 from hopperflow.scenario import load_scenario
 
-TINY = ["particles.count=300", "hopper.cylinder_radius=0.6", "hopper.cone_height=0.4",
-        "hopper.outlet_diameter=0.5", "hopper.outlet_length=0.1", "hopper.cylinder_height=1.0",
-        "protocol.fill_time=0.6", "protocol.run_time=0.9", "output.sample_interval=0.05",
-        "output.snapshot_interval=0.25", "output.movie=true", "engine.threads=1", "name='snap'"]
+TINY = [
+    "particles.count=300",
+    "hopper.cylinder_radius=0.6",
+    "hopper.cone_height=0.4",
+    "hopper.outlet_diameter=0.5",
+    "hopper.outlet_length=0.1",
+    "hopper.cylinder_height=1.0",
+    "protocol.fill_time=0.6",
+    "protocol.run_time=0.9",
+    "output.sample_interval=0.05",
+    "output.snapshot_interval=0.25",
+    "output.movie=true",
+    "engine.threads=1",
+    "name='snap'",
+]
 
 
 @pytest.fixture(scope="module")
@@ -93,6 +104,9 @@ def test_series_replaces_a_rewritten_snapshot(tmp_path):
     s.add(5, 0.5, p)
     s.add(3, 0.3, p)
     s.add(5, 0.5, p)
-    assert [f for _, f in read_pvd(tmp_path / "particles.pvd")] == ["particles.000000003.vtu", "particles.000000005.vtu"]
+    assert [f for _, f in read_pvd(tmp_path / "particles.pvd")] == [
+        "particles.000000003.vtu",
+        "particles.000000005.vtu",
+    ]
     assert re.search(r'timestep="0.3"', (tmp_path / "particles.pvd").read_text())
     assert np.array_equal(read_particles_vtu(tmp_path / "particles.000000003.vtu")["positions"], p.positions)

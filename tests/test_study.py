@@ -10,16 +10,21 @@ from pathlib import Path
 
 import pytest
 
-from hopperflow.study import StudyError, estimate_cost, load_study, prepare_study_dir, run_study
+from hopperflow.study import StudyError, estimate_cost, load_study, prepare_study_dir
 
 ROOT = Path(__file__).resolve().parents[1]
-ENV = {**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""),
-       "COLUMNS": "200"}
+ENV = {**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""), "COLUMNS": "200"}
 
 
 def cli(*args, cwd=None, timeout=300):
-    return subprocess.run([sys.executable, "-m", "hopperflow.cli_study", *map(str, args)], cwd=cwd, env=ENV,
-                          capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "hopperflow.cli_study", *map(str, args)],
+        cwd=cwd,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 TINY = """
@@ -70,8 +75,11 @@ def test_dry_run_states_cost_for_each_engine():
 
 
 def test_vary_and_custom_cases(tmp_path):
-    f = write_study(tmp_path, extra='[[case]]\nname = "mu"\nset = { "material.friction" = 0.9 }\n'
-                                   '[vary]\n"material.restitution" = [0.3, 0.6]\n')
+    f = write_study(
+        tmp_path,
+        extra='[[case]]\nname = "mu"\nset = { "material.friction" = 0.9 }\n'
+        '[vary]\n"material.restitution" = [0.3, 0.6]\n',
+    )
     st = load_study(f)
     assert len(st.cases) == 6
     names = {c.name for c in st.cases}
@@ -120,10 +128,12 @@ def test_changed_definition_is_refused(tmp_path):
 def tiny_study(tmp_path_factory):
     """A real 4-case study (steady, a clog, and two PSD seeds) run with --jobs 2."""
     d = tmp_path_factory.mktemp("tiny")
-    clog = (f'measured = "{Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv"}"\n'
-            '[[case]]\nname = "clog"\nset = { "particles.diameter" = 0.28, "protocol.clog_time" = 0.4, '
-            '"protocol.run_time" = 3.0 }\n'
-            '[[psd]]\nlabel = "20-75um"\nfile = "psd_20-75um.csv"\ndiameter_ratio = 7\nseeds = [1, 2]\n')
+    clog = (
+        f'measured = "{Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv"}"\n'
+        '[[case]]\nname = "clog"\nset = { "particles.diameter" = 0.28, "protocol.clog_time" = 0.4, '
+        '"protocol.run_time" = 3.0 }\n'
+        '[[psd]]\nlabel = "20-75um"\nfile = "psd_20-75um.csv"\ndiameter_ratio = 7\nseeds = [1, 2]\n'
+    )
     f = write_study(d, ratios="[7]", extra=clog)
     out = d / "out"
     r = cli("study", f, "--out", out, "--jobs", "2", "--no-progress", timeout=400)
@@ -174,8 +184,12 @@ def test_kill_and_resume_gives_the_same_study(tmp_path):
     r = cli("study", f, "--out", ref, "--no-progress")
     assert r.returncode == 0, r.stderr
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "hopperflow.cli_study", "study", str(f), "--out", str(out),
-                             "--no-progress"], env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hopperflow.cli_study", "study", str(f), "--out", str(out), "--no-progress"],
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     ck = out / "cases" / "Dd7" / "checkpoint.npz"
     t0 = time.time()
     while not ck.exists() and proc.poll() is None and time.time() - t0 < 200:
@@ -192,10 +206,19 @@ def test_kill_and_resume_gives_the_same_study(tmp_path):
     for name in ("Dd6", "Dd7"):
         a = json.loads((ref / "cases" / name / "summary.json").read_text())
         b = json.loads((out / "cases" / name / "summary.json").read_text())
-        for key in ("particles_inserted", "discharged_mass_kg", "regime", "steady_flow_rate_kg_s",
-                    "bed_height_m", "packing_fraction", "simulated_time_s"):
+        for key in (
+            "particles_inserted",
+            "discharged_mass_kg",
+            "regime",
+            "steady_flow_rate_kg_s",
+            "bed_height_m",
+            "packing_fraction",
+            "simulated_time_s",
+        ):
             assert a[key] == b[key], (name, key, a[key], b[key])
-        assert (ref / "cases" / name / "timeseries.csv").read_text() == (out / "cases" / name / "timeseries.csv").read_text()
+        assert (ref / "cases" / name / "timeseries.csv").read_text() == (
+            out / "cases" / name / "timeseries.csv"
+        ).read_text()
     assert sorted(p.name for p in (out / "cases").iterdir()) == sorted(p.name for p in (ref / "cases").iterdir())
     # the rerun of a finished study runs nothing
     r = cli("study", f, "--out", out, "--no-progress")

@@ -16,8 +16,20 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_sig_and_duration():
     assert [sig(x) for x in (4e5, 1.1e6, 53.6, 0.1, 1e-6, 4.4e-5, 12.5, 5.0, 0, None, 16200.0, 0.99999, 400.0)] == [
-        "4.00e5", "1.10e6", "53.6", "0.100", "1.00e-6", "4.40e-5", "12.5", "5.00", "0", "-", "1.62e4", "1.00",
-        "400"]
+        "4.00e5",
+        "1.10e6",
+        "53.6",
+        "0.100",
+        "1.00e-6",
+        "4.40e-5",
+        "12.5",
+        "5.00",
+        "0",
+        "-",
+        "1.62e4",
+        "1.00",
+        "400",
+    ]
     assert sig(300) == "300" and sig(16200) == "16200" and sig(400000) == "4.00e5"  # counts
     assert duration(53.6 * 86400) == "53.6 d" and duration(90) == "1.50 min" and duration(2.0) == "2.00 s"
 
@@ -25,9 +37,13 @@ def test_sig_and_duration():
 def test_dry_run_fits_80_columns_piped():
     """Piped (a subprocess, not a terminal): every line <= 80 columns, nothing cut, every case
     and every engine's wall time present."""
-    r = subprocess.run([sys.executable, "-m", "hopperflow.cli", "study", "paper", "--dry-run"],
-                       capture_output=True, text=True, env={"PYTHONPATH": str(ROOT / "src"), "COLUMNS": "80"},
-                       timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "hopperflow.cli", "study", "paper", "--dry-run"],
+        capture_output=True,
+        text=True,
+        env={"PYTHONPATH": str(ROOT / "src"), "COLUMNS": "80"},
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     lines = r.stdout.splitlines()
     assert max(len(ln) for ln in lines) <= 80, max(lines, key=len)

@@ -59,8 +59,9 @@ def _wall_force(walls, mask, xyz, r, pw, dt):
     x = np.array([xyz], float)
     zero = np.zeros((1, 3))
     whist = np.zeros((1, walls.shape[0], 3))
-    fx, fy, fz, *_ = K._wall_forces(0, x, zero, zero, np.array([r]), np.array([1.0]), walls,
-                                   np.array([mask], np.int64), whist, pw, dt)
+    fx, fy, fz, *_ = K._wall_forces(
+        0, x, zero, zero, np.array([r]), np.array([1.0]), walls, np.array([mask], np.int64), whist, pw, dt
+    )
     return np.array([fx, fy, fz])
 
 
@@ -91,13 +92,15 @@ def test_wall_force_is_continuous_across_every_junction_without_a_rebuild(law):
         for k0 in range(0, len(xyz), 5):  # a build at every 5th point of the path
             x0 = xyz[k0][None, :]
             wmask = np.zeros(1, np.int64)
-            K.wall_candidates(x0, np.array([r]), np.ones(1, np.uint8), walls, skin, wmask,
-                              np.zeros((1, walls.shape[0], 3)))
+            K.wall_candidates(
+                x0, np.array([r]), np.ones(1, np.uint8), walls, skin, wmask, np.zeros((1, walls.shape[0], 3))
+            )
             near = np.nonzero(np.linalg.norm(xyz - x0, axis=1) <= 0.5 * skin)[0]
             for k in near:
                 f = _wall_force(walls, int(wmask[0]), xyz[k], r, pw, 1e-6)
-                np.testing.assert_allclose(f, full[k], rtol=1e-12, atol=0.0,
-                                           err_msg=f"{name}: built at {xyz[k0]}, sphere at {xyz[k]}")
+                np.testing.assert_allclose(
+                    f, full[k], rtol=1e-12, atol=0.0, err_msg=f"{name}: built at {xyz[k0]}, sphere at {xyz[k]}"
+                )
 
 
 def test_no_wall_contact_is_missed_over_a_fill_and_discharge(tmp_path, monkeypatch):
@@ -107,11 +110,21 @@ def test_no_wall_contact_is_missed_over_a_fill_and_discharge(tmp_path, monkeypat
     this counted hundreds)."""
     from hopperflow.runner import run_scenario
 
-    s = load_scenario("quick", [
-        "particles.count=300", "hopper.cylinder_radius=0.5", "hopper.cone_height=0.35",
-        "hopper.outlet_diameter=0.45", "hopper.outlet_length=0.1", "hopper.cylinder_height=0.8",
-        "protocol.fill_time=0.6", "protocol.run_time=0.5", "output.sample_interval=0.05",
-        "name='missed'"])
+    s = load_scenario(
+        "quick",
+        [
+            "particles.count=300",
+            "hopper.cylinder_radius=0.5",
+            "hopper.cone_height=0.35",
+            "hopper.outlet_diameter=0.45",
+            "hopper.outlet_length=0.1",
+            "hopper.cylinder_height=0.8",
+            "protocol.fill_time=0.6",
+            "protocol.run_time=0.5",
+            "output.sample_interval=0.05",
+            "name='missed'",
+        ],
+    )
     counts = {"missed": 0, "checks": 0}
     orig = Simulation.advance
 
@@ -121,8 +134,7 @@ def test_no_wall_contact_is_missed_over_a_fill_and_discharge(tmp_path, monkeypat
             orig(self, k)  # bit-identical to one call of nsteps (the drift of a step is split off)
             nsteps -= k
             if self.n:
-                counts["missed"] += int(K.missed_wall_contacts(self.x, self.rad, self.alive, self.walls,
-                                                               self.wmask))
+                counts["missed"] += int(K.missed_wall_contacts(self.x, self.rad, self.alive, self.walls, self.wmask))
             counts["checks"] += 1
 
     monkeypatch.setattr(Simulation, "advance", stepwise)

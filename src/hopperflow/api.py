@@ -57,8 +57,14 @@ def run_scenario(s: Scenario, out_dir: str | Path, **kw):
     return runner.run_scenario(s, out_dir, classify=classify, figure=figure, **kw)
 
 
-def run(scenario: Scenario | str, out_dir: str | Path | None = None, *, bed: ParticleSet | str | Path | None = None,
-        progress=None, resume: bool = True) -> RunOutput:
+def run(
+    scenario: Scenario | str,
+    out_dir: str | Path | None = None,
+    *,
+    bed: ParticleSet | str | Path | None = None,
+    progress=None,
+    resume: bool = True,
+) -> RunOutput:
     """Run ``scenario`` (a Scenario, or a preset name / TOML path) with the engine it names.
 
     Without ``out_dir`` nothing is written anywhere (the native engine keeps no checkpoint; the
@@ -72,14 +78,21 @@ def run(scenario: Scenario | str, out_dir: str | Path | None = None, *, bed: Par
     if bed is not None and not isinstance(bed, ParticleSet):
         bed = read_particles(bed, s.particles.density)
     if out_dir is not None:
-        res = runner.run_scenario(s, out_dir, from_bed=bed, progress=progress, resume=resume,
-                                  classify=classify, figure=figure)
+        res = runner.run_scenario(
+            s, out_dir, from_bed=bed, progress=progress, resume=resume, classify=classify, figure=figure
+        )
         done = res.output
         if done is None:  # a finished run: read its data back
             d = Path(out_dir)
             fill = d / "fill_timeseries.csv"
-            return RunOutput(runner.read_timeseries(d / "timeseries.csv"), load_bed(d / "bed.npz"), None,
-                             res.summary, runner.read_timeseries(fill) if fill.exists() else {}, d)
+            return RunOutput(
+                runner.read_timeseries(d / "timeseries.csv"),
+                load_bed(d / "bed.npz"),
+                None,
+                res.summary,
+                runner.read_timeseries(fill) if fill.exists() else {},
+                d,
+            )
         return RunOutput(done.timeseries, done.bed, done.final, res.summary, done.fill_timeseries, Path(out_dir))
     runner.choose_timestep(s)  # refuse an unstable step before anything else
     engine = runner._engine_module(s.engine.name)

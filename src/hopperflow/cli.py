@@ -9,14 +9,16 @@ import json
 import sys
 from enum import Enum
 from pathlib import Path
-from typing import Optional
 
 import typer
 
 from .scenario import ScenarioError, load_scenario
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
-                  help="DEM simulation of granular discharge from hoppers, and the Beverloo-law analysis.")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="DEM simulation of granular discharge from hoppers, and the Beverloo-law analysis.",
+)
 
 
 def _fail(msg: str, code: int = 2) -> None:
@@ -35,21 +37,29 @@ EngineName = Enum("EngineName", {n: n for n in available_engines()}, type=str)  
 @app.command()
 def run(
     scenario: str = typer.Argument(..., help="a preset (quick, paper-mini, paper) or a scenario TOML file"),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="run directory (default runs/<name>)"),
+    out: Path | None = typer.Option(None, "--out", "-o", help="run directory (default runs/<name>)"),
     set_: list[str] = typer.Option([], "--set", help="override a field: section.field=value (repeatable)"),
-    from_bed: Optional[Path] = typer.Option(
-        None, "--from", help="start from a bed instead of filling: a run's bed.npz, a CSV "
-        "(x,y,z,diameter[,vx,vy,vz]) or a LAMMPS data file (atom style sphere)"),
-    engine: Optional[EngineName] = typer.Option(None, "--engine", help="native (default), "
-                                                + ", ".join(n for n in available_engines() if n != "native")),
-    ranks: Optional[int] = typer.Option(None, "--ranks", help="MPI ranks for --engine lammps"),
-    lammps_command: Optional[str] = typer.Option(None, "--lammps-command",
-                                                 help="site LAMMPS command, e.g. 'srun lmp'"),
-    deck_only: bool = typer.Option(False, "--deck-only", help="lammps: write the input deck and a batch "
-                                   "script, do not run"),
-    threads: Optional[int] = typer.Option(None, "--threads", help="CPU threads (default: all cores)"),
-    fresh: bool = typer.Option(False, "--fresh", help="start over: remove every file of a previous run in "
-                               "--out (its checkpoint, or a finished run of another scenario)"),
+    from_bed: Path | None = typer.Option(
+        None,
+        "--from",
+        help="start from a bed instead of filling: a run's bed.npz, a CSV "
+        "(x,y,z,diameter[,vx,vy,vz]) or a LAMMPS data file (atom style sphere)",
+    ),
+    engine: EngineName | None = typer.Option(
+        None, "--engine", help="native (default), " + ", ".join(n for n in available_engines() if n != "native")
+    ),
+    ranks: int | None = typer.Option(None, "--ranks", help="MPI ranks for --engine lammps"),
+    lammps_command: str | None = typer.Option(None, "--lammps-command", help="site LAMMPS command, e.g. 'srun lmp'"),
+    deck_only: bool = typer.Option(
+        False, "--deck-only", help="lammps: write the input deck and a batch script, do not run"
+    ),
+    threads: int | None = typer.Option(None, "--threads", help="CPU threads (default: all cores)"),
+    fresh: bool = typer.Option(
+        False,
+        "--fresh",
+        help="start over: remove every file of a previous run in "
+        "--out (its checkpoint, or a finished run of another scenario)",
+    ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
 ) -> None:
     """Fill the hopper, open the outlet and measure the discharge; writes a run directory."""
@@ -85,9 +95,9 @@ def run(
         path = lammps.write_deck(s, out_dir, bed=bed)
         typer.echo(f"wrote {path}")
         return
+    from .api import run_scenario
     from .engine.base import SimulationError
     from .progress import RunProgress
-    from .api import run_scenario
     from .rundir import RunDirError, interrupt_guard, os_error_line
 
     try:
@@ -110,8 +120,9 @@ def run(
     typer.echo(
         f"{out_dir}: {sm['particles_inserted']} of {sm['particles_requested']} particles inserted; "
         f"bed height h = {sm['bed_height_m']:.3g} m above z = 0 (Pi_h = {sm['pi_h']:.3g}); "
-        f"regime {sm['regime']}; steady Q = " + (f"{q:.4g} kg/s" if q else "none") +
-        f"; {sm['particle_steps_per_s']:.3g} particle-steps/s"
+        f"regime {sm['regime']}; steady Q = "
+        + (f"{q:.4g} kg/s" if q else "none")
+        + f"; {sm['particle_steps_per_s']:.3g} particle-steps/s"
     )
     typer.echo(f"figure: {out_dir / 'flow_rate.png'}")
 
@@ -126,8 +137,11 @@ Law = Enum("Law", {n: n for n in law_names()}, type=str)  # type: ignore[misc]  
 
 @app.command()
 def collide(
-    target: Target = typer.Option(Target.wall, "--target", help="wall: one sphere on a flat wall; "
-                                  "sphere: two equal spheres, each at --speed towards the other"),
+    target: Target = typer.Option(
+        Target.wall,
+        "--target",
+        help="wall: one sphere on a flat wall; sphere: two equal spheres, each at --speed towards the other",
+    ),
     law: Law = typer.Option(Law["hertz_mindlin"], "--law"),
     radius: float = typer.Option(0.05, "--radius", help="sphere radius R (m)"),
     density: float = typer.Option(3000.0, "--density", help="solid density (kg/m^3)"),
@@ -137,17 +151,22 @@ def collide(
     friction: float = typer.Option(0.5, "--friction", help="Coulomb friction mu"),
     speed: float = typer.Option(1.0, "--speed", help="impact speed V of each body (m/s)"),
     angle: float = typer.Option(0.0, "--angle", help="incidence angle from the normal (degrees, [0, 90))"),
-    spin: float = typer.Option(0.0, "--spin", help="spin about the axis normal to the plane of "
-                               "incidence (rad/s); > 0 = rolling forward (topspin)"),
-    wall_youngs_modulus: Optional[float] = typer.Option(None, "--wall-youngs-modulus", help="Pa"),
-    wall_poisson_ratio: Optional[float] = typer.Option(None, "--wall-poisson-ratio"),
+    spin: float = typer.Option(
+        0.0,
+        "--spin",
+        help="spin about the axis normal to the plane of incidence (rad/s); > 0 = rolling forward (topspin)",
+    ),
+    wall_youngs_modulus: float | None = typer.Option(None, "--wall-youngs-modulus", help="Pa"),
+    wall_poisson_ratio: float | None = typer.Option(None, "--wall-poisson-ratio"),
     rigid_wall: bool = typer.Option(False, "--rigid-wall", help="infinitely stiff wall"),
-    timestep: Optional[float] = typer.Option(None, "--timestep", help="s (default: contact time / 400; allowed t_c/1e5 to the stable t_c/10)"),
-    kn: Optional[float] = typer.Option(None, "--kn", help="hertz_history normal stiffness (Pa)"),
-    kt: Optional[float] = typer.Option(None, "--kt", help="hertz_history tangential stiffness (Pa)"),
-    gamma_n: Optional[float] = typer.Option(None, "--gamma-n", help="hertz_history normal damping (1/(m s))"),
-    gamma_t: Optional[float] = typer.Option(None, "--gamma-t", help="hertz_history tangential damping"),
-    history: Optional[Path] = typer.Option(None, "--history", help="write the force-time history CSV here"),
+    timestep: float | None = typer.Option(
+        None, "--timestep", help="s (default: contact time / 400; allowed t_c/1e5 to the stable t_c/10)"
+    ),
+    kn: float | None = typer.Option(None, "--kn", help="hertz_history normal stiffness (Pa)"),
+    kt: float | None = typer.Option(None, "--kt", help="hertz_history tangential stiffness (Pa)"),
+    gamma_n: float | None = typer.Option(None, "--gamma-n", help="hertz_history normal damping (1/(m s))"),
+    gamma_t: float | None = typer.Option(None, "--gamma-t", help="hertz_history tangential damping"),
+    history: Path | None = typer.Option(None, "--history", help="write the force-time history CSV here"),
 ) -> None:
     """A binary collision with the engine's contact law, printed as JSON.
 
@@ -167,9 +186,27 @@ def collide(
         _fail("--kn/--kt/--gamma-n/--gamma-t apply to --law hertz_history only")
     if history is not None and not history.parent.is_dir():
         _fail(f"--history {history}: the directory {history.parent} does not exist")
-    spec = CollisionSpec(target.value, law.value, radius, density, youngs_modulus, poisson_ratio, restitution,
-                         friction, speed, angle, spin, wall_youngs_modulus, wall_poisson_ratio, rigid_wall,
-                         timestep, kn, kt, gamma_n, gamma_t)
+    spec = CollisionSpec(
+        target.value,
+        law.value,
+        radius,
+        density,
+        youngs_modulus,
+        poisson_ratio,
+        restitution,
+        friction,
+        speed,
+        angle,
+        spin,
+        wall_youngs_modulus,
+        wall_poisson_ratio,
+        rigid_wall,
+        timestep,
+        kn,
+        kt,
+        gamma_n,
+        gamma_t,
+    )
     try:
         res = simulate_collision(spec)
     except ValueError as err:
@@ -179,8 +216,9 @@ def collide(
         import numpy as np
 
         try:
-            np.savetxt(history, np.column_stack([hist[k] for k in hist]), delimiter=",",
-                       header=",".join(hist), comments="")
+            np.savetxt(
+                history, np.column_stack([hist[k] for k in hist]), delimiter=",", header=",".join(hist), comments=""
+            )
         except OSError as err:
             from .rundir import os_error_line
 

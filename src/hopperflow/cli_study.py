@@ -7,7 +7,6 @@ Bad input exits with status 2 and a one-paragraph message naming the file, line 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -24,8 +23,17 @@ def _user_errors() -> tuple:
     from .scenario import ScenarioError
     from .study import StudyError
 
-    return (StudyError, ScenarioError, PSDError, MeasuredFlowError, AnalysisError, FitError, RunDirError,
-            ParticleFileError, OSError)
+    return (
+        StudyError,
+        ScenarioError,
+        PSDError,
+        MeasuredFlowError,
+        AnalysisError,
+        FitError,
+        RunDirError,
+        ParticleFileError,
+        OSError,
+    )
 
 
 def _fail(err: Exception) -> None:
@@ -47,9 +55,9 @@ def _fail(err: Exception) -> None:
 
 def study_cmd(
     study: str = typer.Argument(..., help="study preset (paper, paper-mini) or a study TOML file"),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="study directory (default: runs/<study name>)"),
+    out: Path | None = typer.Option(None, "--out", "-o", help="study directory (default: runs/<study name>)"),
     jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="cases run in parallel processes"),
-    engine: Optional[str] = typer.Option(None, "--engine", help="native | gpu | lammps (all cases)"),
+    engine: str | None = typer.Option(None, "--engine", help="native | gpu | lammps (all cases)"),
     dry_run: bool = typer.Option(False, "--dry-run", help="print the cases and their cost, run nothing"),
     no_progress: bool = typer.Option(False, "--no-progress", help="no progress bar"),
     wide: bool = typer.Option(False, "--wide", help="dry run: one table, however wide"),
@@ -88,9 +96,11 @@ def study_cmd(
     except KeyboardInterrupt:
         Console(stderr=True).print("[yellow]interrupted[/yellow]; rerun the same command to resume")
         raise typer.Exit(130) from None
-    console.print(f"study [bold]{st.name}[/bold] in {outcome.out}: {len(outcome.skipped)} already done, "
-                  f"{len(outcome.done)} run now, {len(outcome.failed)} failed "
-                  f"({S.format_duration(outcome.elapsed_s)})")
+    console.print(
+        f"study [bold]{st.name}[/bold] in {outcome.out}: {len(outcome.skipped)} already done, "
+        f"{len(outcome.done)} run now, {len(outcome.failed)} failed "
+        f"({S.format_duration(outcome.elapsed_s)})"
+    )
     if outcome.failed:
         from rich.markup import escape
 
@@ -102,11 +112,11 @@ def study_cmd(
 
 def analyze_cmd(
     path: Path = typer.Argument(..., help="a run directory or a study directory"),
-    measured: Optional[Path] = typer.Option(None, "--measured", help="measured-flow CSV (label,mean,std,unit)"),
+    measured: Path | None = typer.Option(None, "--measured", help="measured-flow CSV (label,mean,std,unit)"),
     g: float = typer.Option(9.81, "--g", help="g in the Beverloo fits (9.8: the paper's convention)"),
     k: float = typer.Option(1.5, "--k", help="fixed Beverloo k for the C-only fit"),
     a: float = typer.Option(2.5, "--a", help="fixed Beverloo exponent"),
-    threshold: Optional[float] = typer.Option(None, "--threshold", help="criterion threshold on Π_h (default 2)"),
+    threshold: float | None = typer.Option(None, "--threshold", help="criterion threshold on Π_h (default 2)"),
     wide: bool = typer.Option(False, "--wide", help="one table per kind, however wide"),
     as_json: bool = typer.Option(False, "--json", help="print the analysis as JSON (as in analysis.json)"),
 ) -> None:
@@ -131,8 +141,8 @@ def analyze_cmd(
 
 def report_cmd(
     path: Path = typer.Argument(..., help="a study directory (or a single run directory)"),
-    out: Optional[Path] = typer.Option(None, "--out", "-o", help="where report.html/report.md go (default: PATH)"),
-    measured: Optional[Path] = typer.Option(None, "--measured", help="measured-flow CSV"),
+    out: Path | None = typer.Option(None, "--out", "-o", help="where report.html/report.md go (default: PATH)"),
+    measured: Path | None = typer.Option(None, "--measured", help="measured-flow CSV"),
 ) -> None:
     """Write report.html (self-contained) and report.md (figures beside it) for a study.
 

@@ -79,9 +79,23 @@ class CollisionSpec:
         for name in ("gamma_n", "gamma_t"):
             if getattr(self, name) is not None:
                 checks.append((name.replace("_", "-"), getattr(self, name) >= 0, ">= 0 1/(m s)"))
-        for name in ("radius", "density", "youngs-modulus", "poisson-ratio", "restitution", "friction", "speed",
-                     "spin", "wall-youngs-modulus", "wall-poisson-ratio", "timestep", "kn", "kt", "gamma-n",
-                     "gamma-t"):
+        for name in (
+            "radius",
+            "density",
+            "youngs-modulus",
+            "poisson-ratio",
+            "restitution",
+            "friction",
+            "speed",
+            "spin",
+            "wall-youngs-modulus",
+            "wall-poisson-ratio",
+            "timestep",
+            "kn",
+            "kt",
+            "gamma-n",
+            "gamma-t",
+        ):
             v = getattr(self, name.replace("-", "_"))
             if v is not None and not math.isfinite(v):
                 raise ValueError(f"--{name} = {v!r} is not a finite number")
@@ -144,8 +158,28 @@ def _integrate(two, dt, nmax, g, x, v, w, rad, mass, inertia, law, p, mu, rec):
         if delta > 0.0:
             touched = True
             fx, fy, fz, ftx, fty, ftz, s[0], s[1], s[2], fn = contact_force(
-                law, p[0], p[1], p[2], p[3], p[4], p[5], mu, nx, ny, nz, delta, r_eff, m_eff,
-                vx, vy, vz, s[0], s[1], s[2], dt)
+                law,
+                p[0],
+                p[1],
+                p[2],
+                p[3],
+                p[4],
+                p[5],
+                mu,
+                nx,
+                ny,
+                nz,
+                delta,
+                r_eff,
+                m_eff,
+                vx,
+                vy,
+                vz,
+                s[0],
+                s[1],
+                s[2],
+                dt,
+            )
             cx = ny * ftz - nz * fty
             cy = nz * ftx - nx * ftz
             cz = nx * fty - ny * ftx
@@ -208,8 +242,9 @@ def simulate_collision(spec: CollisionSpec) -> dict:
     # input e (materials.hertz_history_gamma_n)
     law = get_law(spec.law)
     pair = mat.MaterialPair(spec.youngs_modulus, spec.poisson_ratio, spec.restitution, spec.friction, E2, nu2)
-    contact = SimpleNamespace(kn=spec.kn, kt=spec.kt, gamma_n=spec.gamma_n, gamma_t=spec.gamma_t,
-                              tangential_damping=True)
+    contact = SimpleNamespace(
+        kn=spec.kn, kt=spec.kt, gamma_n=spec.gamma_n, gamma_t=spec.gamma_t, tangential_damping=True
+    )
     lp = law.parameters(pair, dict(m_eff=m_eff, r_eff=r_eff, impact_speed=v_rel_n), contact)
     packed = law.pack(lp)
     e_star = law.effective_modulus(pair, contact)
@@ -221,7 +256,8 @@ def simulate_collision(spec: CollisionSpec) -> dict:
         raise ValueError(
             f"--timestep = {dt:g} s is out of range for this impact (Hertz contact time {tc:.3g} s): "
             f"allowed {tc / 1e5:.3g} to {tc / 10:.3g} s (the stable limit t_c/10); the default is "
-            f"t_c/400 = {tc / 400:.3g} s")
+            f"t_c/400 = {tc / 400:.3g} s"
+        )
     th = math.radians(spec.angle_deg)
     vt, vn = spec.speed * math.sin(th), spec.speed * math.cos(th)
     if two:
@@ -239,10 +275,27 @@ def simulate_collision(spec: CollisionSpec) -> dict:
         rad, mass, inert = np.array([R]), np.array([m]), np.array([inertia])
     nmax = int(50 * tc / dt) + 1000
     rec = np.zeros((nmax, 4))
-    integrate = _integrate if law.scalar is None else specialise(
-        globals(), ("_integrate",), contact_force=law.scalar)._integrate  # a law's own scalar
-    k, steps = integrate(two, dt, nmax, spec.gravity, x, v, w, rad, mass, inert, int(packed[0]),
-                          packed[1:7].copy(), float(packed[7]), rec)
+    integrate = (
+        _integrate
+        if law.scalar is None
+        else specialise(globals(), ("_integrate",), contact_force=law.scalar)._integrate
+    )  # a law's own scalar
+    k, steps = integrate(
+        two,
+        dt,
+        nmax,
+        spec.gravity,
+        x,
+        v,
+        w,
+        rad,
+        mass,
+        inert,
+        int(packed[0]),
+        packed[1:7].copy(),
+        float(packed[7]),
+        rec,
+    )
     rec = rec[:k]
     # report body A: on the wall it is the sphere; for two spheres body 0, its +z towards B
     if two:
@@ -274,6 +327,10 @@ def simulate_collision(spec: CollisionSpec) -> dict:
         "incident_tangential_velocity_m_s": vt,
         "separated": bool(steps < nmax),
         "gamma_n": lp.gamma_n if spec.law == "hertz_history" else None,
-        "history": {"time_s": rec[:, 0], "overlap_m": rec[:, 1], "normal_force_N": rec[:, 2],
-                    "tangential_force_N": rec[:, 3]},
+        "history": {
+            "time_s": rec[:, 0],
+            "overlap_m": rec[:, 1],
+            "normal_force_N": rec[:, 2],
+            "tangential_force_N": rec[:, 3],
+        },
     }

@@ -12,8 +12,25 @@ import numpy as np
 
 from .scenario import Hopper
 from .walls import (  # noqa: F401  (the packed layout, re-exported)
-    DISC, MAX_WALL_ELEMENTS, N_WALL_COLS, RIM, SEGMENT, W_ACTIVE, W_LEN, W_NR, W_NZ, W_R0, W_T2R,
-    W_T2Z, W_TR, W_TYPE, W_TZ, W_Z0, WallSet, hopper_points, hopper_walls,
+    DISC,
+    MAX_WALL_ELEMENTS,
+    N_WALL_COLS,
+    RIM,
+    SEGMENT,
+    W_ACTIVE,
+    W_LEN,
+    W_NR,
+    W_NZ,
+    W_R0,
+    W_T2R,
+    W_T2Z,
+    W_TR,
+    W_TYPE,
+    W_TZ,
+    W_Z0,
+    WallSet,
+    hopper_points,
+    hopper_walls,
 )
 
 

@@ -73,7 +73,11 @@ def _model_of(annotation) -> type[BaseModel] | None:
 
 def _type_words(annotation) -> str:
     names = []
-    args = typing.get_args(annotation) if typing.get_origin(annotation) in (typing.Union, types.UnionType) else (annotation,)
+    args = (
+        typing.get_args(annotation)
+        if typing.get_origin(annotation) in (typing.Union, types.UnionType)
+        else (annotation,)
+    )
     for a in args:
         if a is type(None):
             continue
@@ -109,8 +113,10 @@ def _doc(model: type[BaseModel]) -> list[str]:
 
 _EXAMPLES = {  # shown for fields left unset (None), so a user sees the shape of a value
     ("particles", "psd"): None,
-    ("protocol", "settle_kinetic_energy"): 1e-3, ("protocol", "clog_time"): 2.0,
-    ("output", "snapshot_interval"): 0.5, ("engine", "lammps_command"): "srun lmp",
+    ("protocol", "settle_kinetic_energy"): 1e-3,
+    ("protocol", "clog_time"): 2.0,
+    ("output", "snapshot_interval"): 0.5,
+    ("engine", "lammps_command"): "srun lmp",
 }
 
 
@@ -143,9 +149,11 @@ def _section(path: list[str], model: type[BaseModel], values: dict, lines: list[
             for fname, finfo in sub_model.model_fields.items():
                 d = finfo.get_default()
                 rng = _range(finfo)
-                lines.append(f"# {fname} = {_toml_value(d) if d is not None else '...'}"
-                             f"    # {describe(name, fname, finfo) or _type_words(finfo.annotation)}"
-                             + (f"; allowed: {rng}" if rng else ""))
+                lines.append(
+                    f"# {fname} = {_toml_value(d) if d is not None else '...'}"
+                    f"    # {describe(name, fname, finfo) or _type_words(finfo.annotation)}"
+                    + (f"; allowed: {rng}" if rng else "")
+                )
         else:
             _section(path + [name], sub_model, v, lines)
 

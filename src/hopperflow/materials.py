@@ -114,8 +114,9 @@ def hertz_history_restitution_of(c: float) -> float:
 
     back.terminal = True  # type: ignore[attr-defined]
     back.direction = -1.0  # type: ignore[attr-defined]
-    sol = solve_ivp(rhs, (0.0, 200.0), (0.0, 1.0), method="DOP853", rtol=1e-10, atol=1e-13, events=back,
-                    first_step=1e-6)
+    sol = solve_ivp(
+        rhs, (0.0, 200.0), (0.0, 1.0), method="DOP853", rtol=1e-10, atol=1e-13, events=back, first_step=1e-6
+    )
     if not len(sol.t_events[0]):
         return 0.0
     return float(-sol.y_events[0][0][1])
@@ -141,8 +142,9 @@ def hertz_history_damping_number(e: float) -> float:
 def _hertz_history_scale(kn: float, m_eff: float, r_eff: float, speed: float) -> float:
     """√R* δ0^(3/2) / v (m·s), so that c = γ_n × it (γ_n in 1/(m·s))."""
     if not (kn > 0 and m_eff > 0 and r_eff > 0 and speed > 0):
-        raise ValueError(f"hertz_history calibration needs kn, m_eff, r_eff, speed > 0; got "
-                         f"{kn!r}, {m_eff!r}, {r_eff!r}, {speed!r}")
+        raise ValueError(
+            f"hertz_history calibration needs kn, m_eff, r_eff, speed > 0; got {kn!r}, {m_eff!r}, {r_eff!r}, {speed!r}"
+        )
     d0 = (m_eff * speed * speed / (math.sqrt(r_eff) * kn)) ** 0.4
     return math.sqrt(r_eff) * d0**1.5 / speed
 
@@ -153,8 +155,7 @@ def hertz_history_gamma_n(kn: float, e: float, m_eff: float, r_eff: float, speed
     return hertz_history_damping_number(float(e)) / _hertz_history_scale(kn, m_eff, r_eff, speed)
 
 
-def hertz_history_effective_restitution(kn: float, gamma_n: float, m_eff: float, r_eff: float,
-                                        speed: float) -> float:
+def hertz_history_effective_restitution(kn: float, gamma_n: float, m_eff: float, r_eff: float, speed: float) -> float:
     """Restitution of a gran/hertz/history head-on impact with these constants (inverse of
     :func:`hertz_history_gamma_n`)."""
     return hertz_history_restitution_of(float(gamma_n * _hertz_history_scale(kn, m_eff, r_eff, speed)))
@@ -195,8 +196,16 @@ class LawParameters:
         if self.law == LAW_HERTZ_HISTORY:
             v = [self.law, self.kn, self.kt, self.gamma_n, self.gamma_t, 0.0, 0.0, self.mu]
         else:
-            v = [self.law, self.e_star, self.g_star, self.beta, 0.0,
-                 math.sqrt(2.0 * self.e_star), math.sqrt(8.0 * self.g_star), self.mu]
+            v = [
+                self.law,
+                self.e_star,
+                self.g_star,
+                self.beta,
+                0.0,
+                math.sqrt(2.0 * self.e_star),
+                math.sqrt(8.0 * self.g_star),
+                self.mu,
+            ]
         return np.asarray(v, dtype=np.float64)
 
 

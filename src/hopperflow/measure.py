@@ -25,12 +25,25 @@ class TimeSeries:
         self.columns = tuple(columns) if columns is not None else timeseries_columns()
         self.rows: list[tuple[float, ...]] = []
 
-    def add(self, time_s: float, discharged_mass_kg: float, particles_in_hopper: int,
-            kinetic_energy_J: float, max_overlap_ratio: float, **more: float) -> None:
-        self.add_values(time_s, dict(discharged_mass_kg=discharged_mass_kg,
-                                     particles_in_hopper=float(particles_in_hopper),
-                                     kinetic_energy_J=kinetic_energy_J, max_overlap_ratio=max_overlap_ratio,
-                                     **more))
+    def add(
+        self,
+        time_s: float,
+        discharged_mass_kg: float,
+        particles_in_hopper: int,
+        kinetic_energy_J: float,
+        max_overlap_ratio: float,
+        **more: float,
+    ) -> None:
+        self.add_values(
+            time_s,
+            dict(
+                discharged_mass_kg=discharged_mass_kg,
+                particles_in_hopper=float(particles_in_hopper),
+                kinetic_energy_J=kinetic_energy_J,
+                max_overlap_ratio=max_overlap_ratio,
+                **more,
+            ),
+        )
 
     def add_values(self, time_s: float, values: dict[str, float]) -> None:
         """One row at ``time_s`` from values by column name (missing ones: NaN)."""
@@ -49,8 +62,10 @@ class TimeSeries:
 
     # checkpoints keep the columns by name
     def to_checkpoint(self, key: str) -> dict[str, np.ndarray]:
-        return {key: np.array(self.rows, float).reshape(-1, len(self.columns)),
-                f"{key}_columns": np.array(self.columns)}
+        return {
+            key: np.array(self.rows, float).reshape(-1, len(self.columns)),
+            f"{key}_columns": np.array(self.columns),
+        }
 
     def load_checkpoint(self, z, key: str) -> None:
         rows = np.asarray(z[key], float)
@@ -124,8 +139,9 @@ def measure_bed(p: ParticleSet, h: Hopper, n_rings: int | None = None) -> BedMea
 DEFAULT_SETTLE_FRACTION = 1e-3  # settled: kinetic energy per sphere < this × m̄ g d̄
 
 
-def settle_threshold(settle_kinetic_energy: float | None, masses: np.ndarray, diameters: np.ndarray,
-                     g: float = 9.81) -> float:
+def settle_threshold(
+    settle_kinetic_energy: float | None, masses: np.ndarray, diameters: np.ndarray, g: float = 9.81
+) -> float:
     """Kinetic energy per sphere (J) below which a bed counts as settled:
     ``protocol.settle_kinetic_energy`` when given, else 10⁻³ m̄ g d̄ (m̄, d̄ the mean mass and
     diameter: the energy of lifting the mean sphere by a thousandth of its diameter)."""
@@ -154,12 +170,17 @@ def kinetic_energy_per_particle(p: ParticleSet) -> float:
         return 0.0
     m = p.masses
     trans = 0.5 * m * np.einsum("ij,ij->i", p.velocities, p.velocities)
-    rot = 0.5 * (0.1 * m * p.diameters ** 2) * np.einsum("ij,ij->i", p.omegas, p.omegas)
+    rot = 0.5 * (0.1 * m * p.diameters**2) * np.einsum("ij,ij->i", p.omegas, p.omegas)
     return float(np.sum(trans + rot) / len(p))
 
 
-def fill_state(p: ParticleSet, requested: int | None, settle_kinetic_energy: float | None,
-               g: float = 9.81, hopper_full: bool = False) -> dict:
+def fill_state(
+    p: ParticleSet,
+    requested: int | None,
+    settle_kinetic_energy: float | None,
+    g: float = 9.81,
+    hopper_full: bool = False,
+) -> dict:
     """Whether a bed at the opening is the requested, settled bed (issue 8 §4): counts, its
     kinetic energy per sphere against the settle threshold, and ``fill_problem`` ("" when
     complete, else the reasons; a case with a problem is left out of fits and predictions).
@@ -175,5 +196,12 @@ def fill_state(p: ParticleSet, requested: int | None, settle_kinetic_energy: flo
         problems.append(f"{n} of {requested} spheres in the bed")
     if not settled:
         problems.append(f"bed not settled (kinetic energy {ke:.3g} J per sphere >= {thr:.3g} J)")
-    return {"bed_particles": n, "hopper_full": bool(hopper_full), "bed_settled": settled, "bed_kinetic_energy_per_particle_J": ke,
-            "settle_threshold_J": thr, "fill_complete": not problems, "fill_problem": "; ".join(problems)}
+    return {
+        "bed_particles": n,
+        "hopper_full": bool(hopper_full),
+        "bed_settled": settled,
+        "bed_kinetic_energy_per_particle_J": ke,
+        "settle_threshold_J": thr,
+        "fill_complete": not problems,
+        "fill_problem": "; ".join(problems),
+    }

@@ -12,8 +12,8 @@ the sampler (it is taken, and reset, before the health check).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -64,15 +64,22 @@ def _in_hopper(sim) -> float:
 
 for _m in (
     Measurement("time_s", "s", "time since the opening of the outlet (< 0 during the fill)", kind="time"),
-    Measurement("discharged_mass_kg", "kg", "mass that crossed the pipe exit plane z_exit since the opening",
-                lambda sim: sim.discharged_mass(), "inserted mass − mass(all, above z_exit)"),
-    Measurement("flow_rate_kg_s", "kg/s", "discharged mass in the bin ending at this row / bin width",
-                kind="derived"),
-    Measurement("particles_in_hopper", "1", "particles above the pipe exit plane", _in_hopper,
-                "count(above)"),
-    Measurement("kinetic_energy_J", "J", "translational + rotational kinetic energy",
-                lambda sim: sim.kinetic_energy(), "ke + erotate/sphere"),
-    Measurement("max_overlap_ratio", "1", "largest overlap / diameter since the previous row",
-                kind="supplied"),
+    Measurement(
+        "discharged_mass_kg",
+        "kg",
+        "mass that crossed the pipe exit plane z_exit since the opening",
+        lambda sim: sim.discharged_mass(),
+        "inserted mass − mass(all, above z_exit)",
+    ),
+    Measurement("flow_rate_kg_s", "kg/s", "discharged mass in the bin ending at this row / bin width", kind="derived"),
+    Measurement("particles_in_hopper", "1", "particles above the pipe exit plane", _in_hopper, "count(above)"),
+    Measurement(
+        "kinetic_energy_J",
+        "J",
+        "translational + rotational kinetic energy",
+        lambda sim: sim.kinetic_energy(),
+        "ke + erotate/sphere",
+    ),
+    Measurement("max_overlap_ratio", "1", "largest overlap / diameter since the previous row", kind="supplied"),
 ):
     register_measurement(_m)

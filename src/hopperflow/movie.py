@@ -35,12 +35,11 @@ def _read_dump(path: Path) -> tuple[float, dict]:
     t = float(lines[lines.index("ITEM: TIME") + 1]) if "ITEM: TIME" in lines else float("nan")
     k = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: ATOMS"))
     cols = lines[k].split()[2:]
-    a = np.loadtxt(lines[k + 1:], ndmin=2) if len(lines) > k + 1 else np.zeros((0, len(cols)))
+    a = np.loadtxt(lines[k + 1 :], ndmin=2) if len(lines) > k + 1 else np.zeros((0, len(cols)))
     c = {n: a[:, i] for i, n in enumerate(cols)}
     pos = np.column_stack([c["x"], c["y"], c["z"]]) if len(a) else np.zeros((0, 3))
     vel = np.column_stack([c["vx"], c["vy"], c["vz"]]) if len(a) else np.zeros((0, 3))
-    return t, {"positions": pos, "diameter": c.get("diameter", np.zeros(0)),
-               "speed": np.linalg.norm(vel, axis=1)}
+    return t, {"positions": pos, "diameter": c.get("diameter", np.zeros(0)), "speed": np.linalg.norm(vel, axis=1)}
 
 
 def snapshot_frames(run_dir: str | Path) -> list[tuple[float, Path]]:
@@ -91,9 +90,17 @@ def _flow_rate(run_dir: Path, window: float):
     return q
 
 
-def make_movie(run_dir: str | Path, out: str | Path | None = None, *, max_frames: int | None = None,
-               fps: float = 8.0, color_by: str = "auto", dpi: int = 80, q_window: float = 0.25,
-               width_in: float = 4.0) -> Path:
+def make_movie(
+    run_dir: str | Path,
+    out: str | Path | None = None,
+    *,
+    max_frames: int | None = None,
+    fps: float = 8.0,
+    color_by: str = "auto",
+    dpi: int = 80,
+    q_window: float = 0.25,
+    width_in: float = 4.0,
+) -> Path:
     """Write ``out`` (default ``run_dir/movie.gif``) from the run's snapshots; returns its path.
 
     ``max_frames``: keep at most this many snapshots, evenly spaced (first and last kept);
@@ -114,8 +121,9 @@ def make_movie(run_dir: str | Path, out: str | Path | None = None, *, max_frames
         raise MovieError(f"{run_dir}: not a run directory (no scenario.toml)")
     frames = snapshot_frames(run_dir)
     if not frames:
-        raise MovieError(f"{run_dir}: no snapshots; run with output.snapshot_interval set "
-                         "(e.g. --set output.snapshot_interval=0.2)")
+        raise MovieError(
+            f"{run_dir}: no snapshots; run with output.snapshot_interval set (e.g. --set output.snapshot_interval=0.2)"
+        )
     if color_by not in ("auto", "speed", "diameter"):
         raise MovieError(f"--color-by = {color_by!r}: expected auto, speed or diameter")
     if max_frames is not None:
@@ -131,8 +139,11 @@ def make_movie(run_dir: str | Path, out: str | Path | None = None, *, max_frames
     q_of = _flow_rate(run_dir, q_window)
     data = [(t, _load(p)) for t, p in frames]
     allc = np.concatenate([d["speed"] if color_by == "speed" else d["diameter"] for _, d in data] or [np.zeros(1)])
-    vmin, vmax = (0.0, float(np.percentile(allc, 99)) if allc.size else 1.0) if color_by == "speed" else (
-        float(allc.min()) if allc.size else 0.0, float(allc.max()) if allc.size else 1.0)
+    vmin, vmax = (
+        (0.0, float(np.percentile(allc, 99)) if allc.size else 1.0)
+        if color_by == "speed"
+        else (float(allc.min()) if allc.size else 0.0, float(allc.max()) if allc.size else 1.0)
+    )
     if vmax <= vmin:
         vmax = vmin + 1e-12
     prof = np.array(profile_points(h))
@@ -154,8 +165,16 @@ def make_movie(run_dir: str | Path, out: str | Path | None = None, *, max_frames
         if sel.any():
             r = np.sqrt(np.clip((dia[sel] / 2) ** 2 - pos[sel, 1] ** 2, 0, None))
             c = (d["speed"] if color_by == "speed" else dia)[sel]
-            ec = EllipseCollection(2 * r, 2 * r, np.zeros(len(r)), units="xy", offsets=pos[sel][:, [0, 2]],
-                                   offset_transform=ax.transData, cmap=cmap, norm=sm.norm)
+            ec = EllipseCollection(
+                2 * r,
+                2 * r,
+                np.zeros(len(r)),
+                units="xy",
+                offsets=pos[sel][:, [0, 2]],
+                offset_transform=ax.transData,
+                cmap=cmap,
+                norm=sm.norm,
+            )
             ec.set_array(np.asarray(c, float))
             ax.add_collection(ec)
         q = q_of(t)
@@ -172,6 +191,13 @@ def make_movie(run_dir: str | Path, out: str | Path | None = None, *, max_frames
         images.append(Image.open(buf).convert("RGB").convert("P", palette=Image.Palette.ADAPTIVE))
     plt.close(fig)
     out = Path(out) if out is not None else run_dir / "movie.gif"
-    images[0].save(out, save_all=True, append_images=images[1:], duration=int(round(1000 / fps)), loop=0,
-                   optimize=False, disposal=1)
+    images[0].save(
+        out,
+        save_all=True,
+        append_images=images[1:],
+        duration=int(round(1000 / fps)),
+        loop=0,
+        optimize=False,
+        disposal=1,
+    )
     return out

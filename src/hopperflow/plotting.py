@@ -39,8 +39,7 @@ def plot_flow_rate(timeseries: dict, path: str | Path, *, summary: dict | None =
     if summary and summary.get("steady_flow_rate_kg_s"):
         qs = summary["steady_flow_rate_kg_s"]
         err = summary.get("steady_flow_rate_err_kg_s") or 0.0
-        ax.axhline(qs, color="tab:red", ls="--", lw=1,
-                   label=f"steady Q = {qs:.4g} ± {err:.2g} kg/s")
+        ax.axhline(qs, color="tab:red", ls="--", lw=1, label=f"steady Q = {qs:.4g} ± {err:.2g} kg/s")
     ax.set_xlabel("time since opening t (s)")
     ax.set_ylabel("mass flow rate Q (kg/s)")
     ax2 = ax.twinx()
@@ -150,16 +149,32 @@ def plot_flow_rate_cases(panels: list[dict], path) -> Path:
         ax.plot(tm, q, color="k", lw=0.8, label="DEM, binned Q(t)")
         if rec.get("steady_flow_rate_kg_s"):
             qs, e = rec["steady_flow_rate_kg_s"], rec.get("steady_flow_rate_err_kg_s") or 0
-            ax.hlines(qs, rec["plateau_start_s"], rec["plateau_end_s"], color="tab:red", lw=2,
-                      label=f"steady Q = {qs:.4g} ± {e:.2g} kg/s")
+            ax.hlines(
+                qs,
+                rec["plateau_start_s"],
+                rec["plateau_end_s"],
+                color="tab:red",
+                lw=2,
+                label=f"steady Q = {qs:.4g} ± {e:.2g} kg/s",
+            )
         if rec.get("decay_time_s") and rec.get("decay_initial_rate_kg_s"):
             tt = np.linspace(rec["peak_time_s"], tm[-1], 200)
-            ax.plot(tt, rec["decay_initial_rate_kg_s"] * np.exp(-(tt - rec["peak_time_s"]) / rec["decay_time_s"]),
-                    color="tab:orange", lw=2, ls="--",
-                    label=f"Q₀ e^(−t/τ), τ = {rec['decay_time_s']:.3g} s")
+            ax.plot(
+                tt,
+                rec["decay_initial_rate_kg_s"] * np.exp(-(tt - rec["peak_time_s"]) / rec["decay_time_s"]),
+                color="tab:orange",
+                lw=2,
+                ls="--",
+                label=f"Q₀ e^(−t/τ), τ = {rec['decay_time_s']:.3g} s",
+            )
         if rec.get("peak_time_s") is not None:
-            ax.plot([rec["peak_time_s"]], [rec["peak_flow_rate_kg_s"]], "v", color="tab:blue",
-                    label=f"peak {rec['peak_flow_rate_kg_s']:.4g} kg/s")
+            ax.plot(
+                [rec["peak_time_s"]],
+                [rec["peak_flow_rate_kg_s"]],
+                "v",
+                color="tab:blue",
+                label=f"peak {rec['peak_flow_rate_kg_s']:.4g} kg/s",
+            )
         ax.set_xlabel("time since opening t (s)")
         ax.set_ylabel("mass flow rate Q (kg/s)")
         ax.set_title(f"{p['label']}: {rec.get('regime')}")
@@ -180,8 +195,16 @@ def plot_beverloo(cases: list[dict], fit: dict | None, path, *, fit_label: str =
         d = [c["particle_diameter_m"] for c in cs]
         q = [c["flow_rate_kg_s"] for c in cs]
         e = [c.get("steady_flow_rate_err_kg_s") or 0 for c in cs] if reg == "steady" else None
-        ax.errorbar(d, q, yerr=e, fmt=mk, color=col, mfc=col if reg == "steady" else "none", capsize=3,
-                    label="DEM, steady Q" if reg == "steady" else f"DEM, {reg} (mean rate, not fitted)")
+        ax.errorbar(
+            d,
+            q,
+            yerr=e,
+            fmt=mk,
+            color=col,
+            mfc=col if reg == "steady" else "none",
+            capsize=3,
+            label="DEM, steady Q" if reg == "steady" else f"DEM, {reg} (mean rate, not fitted)",
+        )
     if fit and "params" in fit:
         pr = fit["params"]
         D = cases[0]["outlet_diameter_m"]
@@ -194,11 +217,19 @@ def plot_beverloo(cases: list[dict], fit: dict | None, path, *, fit_label: str =
         qq = beverloo_flow_rate(D, dd, rho, pr["C"]["value"], pr["k"]["value"], pr["a"]["value"], fit["g"])
         txt = "\n".join(
             f"{n} = {p['value']:.3g}" + (" (fixed)" if p["fixed"] else (f" ± {p['stderr']:.2g}" if p["stderr"] else ""))
-            for n, p in pr.items())
+            for n, p in pr.items()
+        )
         ax.plot(dd, qq, color="tab:red", lw=1.5, label=f"Beverloo Q = C ρ √g (D − k d)^a {fit_label}")
-        ax.text(0.97, 0.95, f"{txt}\nρ = {rho:.4g} kg/m³ ({fit['density']})\ng = {fit['g']:g} m/s²",
-                transform=ax.transAxes, ha="right", va="top", fontsize=9,
-                bbox=dict(boxstyle="round", fc="white", ec="0.7"))
+        ax.text(
+            0.97,
+            0.95,
+            f"{txt}\nρ = {rho:.4g} kg/m³ ({fit['density']})\ng = {fit['g']:g} m/s²",
+            transform=ax.transAxes,
+            ha="right",
+            va="top",
+            fontsize=9,
+            bbox=dict(boxstyle="round", fc="white", ec="0.7"),
+        )
     ax.set_xlabel("particle diameter d (m)")
     ax.set_ylabel("mass flow rate Q (kg/s)")
     ax.set_title("flow rate vs particle diameter")
@@ -213,10 +244,20 @@ def plot_bed_height(rows: list[dict], outlet_diameter: float, threshold: float, 
     for reg, (mk, col) in REGIME_STYLE.items():
         rs = [r for r in rows if r["observed"] == reg and r["bed_height_m"] is not None]
         if rs:
-            ax.plot([r["diameter_ratio"] for r in rs], [r["bed_height_m"] for r in rs], mk, color=col,
-                    ms=8, label=f"observed {reg}")
-    ax.axhline(threshold * outlet_diameter, color="tab:red", ls="--",
-               label=f"Π_h = h/D = {threshold:g}  (h = {threshold * outlet_diameter:.3g} m)")
+            ax.plot(
+                [r["diameter_ratio"] for r in rs],
+                [r["bed_height_m"] for r in rs],
+                mk,
+                color=col,
+                ms=8,
+                label=f"observed {reg}",
+            )
+    ax.axhline(
+        threshold * outlet_diameter,
+        color="tab:red",
+        ls="--",
+        label=f"Π_h = h/D = {threshold:g}  (h = {threshold * outlet_diameter:.3g} m)",
+    )
     ax.axhline(0, color="0.6", lw=0.8)
     ax.set_xlabel("diameter ratio D/d (–)")
     ax.set_ylabel("initial bed height h above z = 0 (m)")
@@ -236,13 +277,26 @@ def plot_powders(rows: list[dict], path, *, device: bool) -> Path:
     sim_e = [r["predicted_device_std_kg_s"] if device else r["flow_rate_std_kg_s"] for r in rows]
     ok = [i for i, v in enumerate(sim) if v is not None]
     if ok:
-        ax.errorbar(x[ok] - 0.08, [scale * sim[i] for i in ok], yerr=[scale * (sim_e[i] or 0) for i in ok],
-                    fmt="s", color="k", capsize=4, label="DEM (mean ± std over seeds)" + (", scaled by Q*" if device else ""))
+        ax.errorbar(
+            x[ok] - 0.08,
+            [scale * sim[i] for i in ok],
+            yerr=[scale * (sim_e[i] or 0) for i in ok],
+            fmt="s",
+            color="k",
+            capsize=4,
+            label="DEM (mean ± std over seeds)" + (", scaled by Q*" if device else ""),
+        )
     mo = [i for i, r in enumerate(rows) if r["measured_kg_s"] is not None]
     if mo:
-        ax.errorbar(x[mo] + 0.08, [scale * rows[i]["measured_kg_s"] for i in mo],
-                    yerr=[scale * (rows[i]["measured_std_kg_s"] or 0) for i in mo], fmt="o", color="tab:red",
-                    capsize=4, label="measured (± std)")
+        ax.errorbar(
+            x[mo] + 0.08,
+            [scale * rows[i]["measured_kg_s"] for i in mo],
+            yerr=[scale * (rows[i]["measured_std_kg_s"] or 0) for i in mo],
+            fmt="o",
+            color="tab:red",
+            capsize=4,
+            label="measured (± std)",
+        )
     ax.set_xticks(x, labels)
     ax.set_xlim(-0.6, len(rows) - 0.4)
     ax.set_xlabel("particle size distribution")

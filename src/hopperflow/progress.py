@@ -22,9 +22,10 @@ import socket
 import sys
 import time
 from collections import deque
-from datetime import datetime, timezone
+from collections.abc import Callable
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Callable, TextIO
+from typing import Any, TextIO
 
 PROGRESS_FILE = "progress.json"
 PLAIN_INTERVAL_S = 30.0
@@ -56,7 +57,7 @@ def atomic_write_json(path: Path, data: dict) -> None:
 
 
 def _now_iso() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+    return datetime.now(UTC).isoformat(timespec="seconds")
 
 
 # --------------------------------------------------------------------------- one run
@@ -73,10 +74,19 @@ class RunProgress:
     (s, the discharge's planned duration) lets the ETA during the fill include the discharge.
     """
 
-    def __init__(self, label: str = "", disable: bool = False, out_dir: str | Path | None = None, *,
-                 mode: str = "auto", stream: TextIO | None = None, clock: Callable[[], float] | None = None,
-                 interval: float = PLAIN_INTERVAL_S, json_interval: float = JSON_INTERVAL_S,
-                 run_time: float | None = None):
+    def __init__(
+        self,
+        label: str = "",
+        disable: bool = False,
+        out_dir: str | Path | None = None,
+        *,
+        mode: str = "auto",
+        stream: TextIO | None = None,
+        clock: Callable[[], float] | None = None,
+        interval: float = PLAIN_INTERVAL_S,
+        json_interval: float = JSON_INTERVAL_S,
+        run_time: float | None = None,
+    ):
         self.label = label
         self.stream = stream if stream is not None else sys.stdout
         self.clock = clock or time.monotonic
@@ -95,8 +105,14 @@ class RunProgress:
         self._t_start = self.clock()
         self._phase_start: tuple[float, float] | None = None  # (wall, simulated) at the phase's start
         self._hist: deque = deque(maxlen=20)  # (simulated t, discharged kg) in the discharge
-        self.state: dict = {"kind": "run", "label": label, "state": "running", "pid": os.getpid(),
-                            "host": socket.gethostname(), "started": _now_iso()}
+        self.state: dict = {
+            "kind": "run",
+            "label": label,
+            "state": "running",
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "started": _now_iso(),
+        }
         if run_time is not None:
             self.state["run_time_s"] = float(run_time)
         if mode == "bar":
@@ -104,13 +120,16 @@ class RunProgress:
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
             self._bar = Progress(
-                TextColumn("[bold]{task.fields[phase]:<9}"), BarColumn(),
+                TextColumn("[bold]{task.fields[phase]:<9}"),
+                BarColumn(),
                 TextColumn("t = {task.completed:.2f} / {task.total:.2f} s"),
                 TextColumn("· {task.fields[particles]} in hopper"),
                 TextColumn("· Q = {task.fields[q]}"),
                 TextColumn("· {task.fields[rate]:.3g} p-steps/s"),
-                TimeElapsedColumn(), TimeRemainingColumn(),
-                console=Console(file=self.stream), transient=False,
+                TimeElapsedColumn(),
+                TimeRemainingColumn(),
+                console=Console(file=self.stream),
+                transient=False,
             )
 
     # ------------------------------------------------------------------ context
@@ -147,8 +166,17 @@ class RunProgress:
         self._write_json(force=True)
 
     # ------------------------------------------------------------------ engine protocol
-    def update(self, *, phase: str, time: float, end: float, particles: int, rate: float,
-               discharged: float | None = None, **_ignored) -> None:
+    def update(
+        self,
+        *,
+        phase: str,
+        time: float,
+        end: float,
+        particles: int,
+        rate: float,
+        discharged: float | None = None,
+        **_ignored,
+    ) -> None:
         now = self.clock()
         new_phase = phase != self._phase
         if new_phase:
@@ -169,15 +197,31 @@ class RunProgress:
             eta = max(end - time, 0.0) / sim_per_wall
             if phase == "fill" and self.state.get("run_time_s"):
                 eta += self.state["run_time_s"] / sim_per_wall  # discharge at the fill's pace (upper bound)
-        self.state.update(phase=phase, time_s=time, end_s=end, particles_left=int(particles),
-                          discharged_mass_kg=discharged, flow_rate_kg_s=q, particle_steps_per_s=rate,
-                          wall_s=wall, eta_s=eta, updated=_now_iso())
+        self.state.update(
+            phase=phase,
+            time_s=time,
+            end_s=end,
+            particles_left=int(particles),
+            discharged_mass_kg=discharged,
+            flow_rate_kg_s=q,
+            particle_steps_per_s=rate,
+            wall_s=wall,
+            eta_s=eta,
+            updated=_now_iso(),
+        )
         if self._bar is not None:
             if new_phase:
-                self._task = self._bar.add_task(self.label, total=max(end, 1e-12), phase=phase,
-                                                particles=particles, rate=rate, q="-")
-            self._bar.update(self._task, completed=min(max(time, 0.0), end), total=max(end, 1e-12),
-                             particles=particles, rate=rate, q="-" if q is None else f"{q:.3g} kg/s")
+                self._task = self._bar.add_task(
+                    self.label, total=max(end, 1e-12), phase=phase, particles=particles, rate=rate, q="-"
+                )
+            self._bar.update(
+                self._task,
+                completed=min(max(time, 0.0), end),
+                total=max(end, 1e-12),
+                particles=particles,
+                rate=rate,
+                q="-" if q is None else f"{q:.3g} kg/s",
+            )
         elif self.mode == "plain" and (new_phase or now - self._last_line >= self.interval):
             self._emit()
             self._last_line = now
@@ -186,13 +230,18 @@ class RunProgress:
     # ------------------------------------------------------------------ output
     def line(self) -> str:
         st = self.state
-        parts = [f"[{self.label}] {st.get('phase', '-')} t = {st.get('time_s', 0.0):.2f} / {st.get('end_s', 0.0):.2f} s",
-                 f"{_g3(st.get('particles_left'))} left"]
+        parts = [
+            f"[{self.label}] {st.get('phase', '-')} t = {st.get('time_s', 0.0):.2f} / {st.get('end_s', 0.0):.2f} s",
+            f"{_g3(st.get('particles_left'))} left",
+        ]
         if st.get("discharged_mass_kg") is not None:
             parts.append(f"{_g3(st['discharged_mass_kg'])} kg out")
         parts.append("Q = -" if st.get("flow_rate_kg_s") is None else f"Q = {_g3(st['flow_rate_kg_s'])} kg/s")
-        parts += [f"{_g3(st.get('particle_steps_per_s'))} p-steps/s", f"wall {fmt_hms(st.get('wall_s'))}",
-                  f"ETA {fmt_hms(st.get('eta_s'))}"]
+        parts += [
+            f"{_g3(st.get('particle_steps_per_s'))} p-steps/s",
+            f"wall {fmt_hms(st.get('wall_s'))}",
+            f"ETA {fmt_hms(st.get('eta_s'))}",
+        ]
         return " | ".join(parts)
 
     def _emit(self, prefix: str = "") -> None:
@@ -232,9 +281,20 @@ class StudyProgress:
     cost of a case being its estimated particle-steps.
     """
 
-    def __init__(self, label: str, out_dir: str | Path | None, *, console=None, disable: bool = False,
-                 mode: str = "auto", stream: TextIO | None = None, clock: Callable[[], float] | None = None,
-                 interval: float = PLAIN_INTERVAL_S, json_interval: float = JSON_INTERVAL_S, n_cases: int = 0):
+    def __init__(
+        self,
+        label: str,
+        out_dir: str | Path | None,
+        *,
+        console=None,
+        disable: bool = False,
+        mode: str = "auto",
+        stream: TextIO | None = None,
+        clock: Callable[[], float] | None = None,
+        interval: float = PLAIN_INTERVAL_S,
+        json_interval: float = JSON_INTERVAL_S,
+        n_cases: int = 0,
+    ):
         self.label = label
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.clock = clock or time.monotonic
@@ -253,16 +313,29 @@ class StudyProgress:
         self._last_line = -float("inf")
         self._last_json = -float("inf")
         self._last_desc = None
-        self.state: dict[str, Any] = {"kind": "study", "label": label, "state": "running", "pid": os.getpid(),
-                      "host": socket.gethostname(), "started": _now_iso(), "cases_total": n_cases}
+        self.state: dict[str, Any] = {
+            "kind": "study",
+            "label": label,
+            "state": "running",
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "started": _now_iso(),
+            "cases_total": n_cases,
+        }
         self._bar = None
         if mode == "bar":
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
             self._bar = Progress(
-                TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[cases]}"),
-                TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console,
-                transient=False)
+                TextColumn("[bold]{task.description}"),
+                BarColumn(),
+                TextColumn("{task.fields[cases]}"),
+                TimeElapsedColumn(),
+                TextColumn("ETA"),
+                TimeRemainingColumn(),
+                console=console,
+                transient=False,
+            )
 
     def __enter__(self):
         if self._bar is not None:
@@ -287,8 +360,15 @@ class StudyProgress:
         self._refresh(len(self.tasks) - 1, force=True)
         return len(self.tasks) - 1
 
-    def update(self, task: int, *, completed: float | None = None, advance: float | None = None,
-               description: str | None = None, **fields) -> None:
+    def update(
+        self,
+        task: int,
+        *,
+        completed: float | None = None,
+        advance: float | None = None,
+        description: str | None = None,
+        **fields,
+    ) -> None:
         t = self.tasks[task]
         if completed is not None:
             t.completed = completed
@@ -298,8 +378,11 @@ class StudyProgress:
             t.description = description
         t.fields.update(fields)
         if self._bar is not None:
-            kw: dict[str, Any] = {k: v for k, v in (("completed", completed), ("advance", advance),
-                                    ("description", description)) if v is not None}
+            kw: dict[str, Any] = {
+                k: v
+                for k, v in (("completed", completed), ("advance", advance), ("description", description))
+                if v is not None
+            }
             self._bar.update(task, **kw, **fields)  # type: ignore[arg-type]  # rich TaskID: a NewType of int
         self._refresh(task)
 
@@ -318,9 +401,15 @@ class StudyProgress:
 
     def line(self) -> str:
         st = self.state
-        return " | ".join([f"[study {self.label}] {st.get('cases', '-')}", f"{100 * st.get('fraction', 0.0):.0f} %",
-                           st.get("running", "-"), f"wall {fmt_hms(st.get('wall_s'))}",
-                           f"ETA {fmt_hms(st.get('eta_s'))}"])
+        return " | ".join(
+            [
+                f"[study {self.label}] {st.get('cases', '-')}",
+                f"{100 * st.get('fraction', 0.0):.0f} %",
+                st.get("running", "-"),
+                f"wall {fmt_hms(st.get('wall_s'))}",
+                f"ETA {fmt_hms(st.get('eta_s'))}",
+            ]
+        )
 
     def _refresh(self, task: int, force: bool = False) -> None:
         t = self.tasks[task]
@@ -336,8 +425,15 @@ class StudyProgress:
             n_done = int(str(cases).split("/")[0])
         except ValueError:
             n_done = None
-        self.state.update(cases=cases, cases_done=n_done, running=t.description, fraction=frac,
-                          wall_s=el, eta_s=eta, updated=_now_iso())
+        self.state.update(
+            cases=cases,
+            cases_done=n_done,
+            running=t.description,
+            fraction=frac,
+            wall_s=el,
+            eta_s=eta,
+            updated=_now_iso(),
+        )
         # a new case (or a phase change inside it) is a "phase change" of the study
         key = t.description.split(" t=")[0]
         changed = key != self._last_desc
@@ -425,9 +521,13 @@ def run_status(run_dir: str | Path) -> dict:
         out["state"] = "finished"
         try:
             sm = json.loads((d / "summary.json").read_text())
-            out.update(regime=sm.get("regime"), steady_flow_rate_kg_s=sm.get("steady_flow_rate_kg_s"),
-                       simulated_time_s=sm.get("simulated_time_s"), wall_s=sm.get("wall_time_s"),
-                       particles_inserted=sm.get("particles_inserted"))
+            out.update(
+                regime=sm.get("regime"),
+                steady_flow_rate_kg_s=sm.get("steady_flow_rate_kg_s"),
+                simulated_time_s=sm.get("simulated_time_s"),
+                wall_s=sm.get("wall_time_s"),
+                particles_inserted=sm.get("particles_inserted"),
+            )
         except (OSError, ValueError):
             pass
     elif (d / "error.txt").is_file() or (d / "summary_failed.json").is_file():
@@ -515,7 +615,11 @@ def track_run(progress, out_dir: str | Path, scenario=None):
     import contextlib
 
     out_dir = Path(out_dir)
-    if isinstance(progress, RunProgress) and progress.out_dir is not None and progress.out_dir.resolve() == out_dir.resolve():
+    if (
+        isinstance(progress, RunProgress)
+        and progress.out_dir is not None
+        and progress.out_dir.resolve() == out_dir.resolve()
+    ):
         return contextlib.nullcontext(progress)
     label = getattr(scenario, "name", "") or out_dir.name
     rt = scenario.protocol.run_time if scenario is not None else None

@@ -78,7 +78,9 @@ def phases(s, *, from_bed: bool = False) -> tuple:
 
 def reporters(s) -> tuple[Reporter, ...]:
     o = s.output
-    return (Reporter("timeseries", o.sample_interval, "simulated"),
-            Reporter("snapshots", o.snapshot_interval, "simulated"),
-            Reporter("checkpoint", o.checkpoint_interval, "wall"),
-            Reporter("progress", o.sample_interval, "simulated"))
+    return (
+        Reporter("timeseries", o.sample_interval, "simulated"),
+        Reporter("snapshots", o.snapshot_interval, "simulated"),
+        Reporter("checkpoint", o.checkpoint_interval, "wall"),
+        Reporter("progress", o.sample_interval, "simulated"),
+    )

@@ -123,16 +123,16 @@ def _read_sieve_cached(path_s: str, _mtime: int, unit: str) -> SieveTable:
     if unit not in UNIT_FACTORS:
         raise PSDError(f"{path}: particles.psd.unit = {unit!r}; allowed: {', '.join(UNIT_FACTORS)}")
     factor = UNIT_FACTORS[unit]
-    header_line, names, table = read_table(path, ("lower", "upper"), PSDError,
-                                           "columns lower,upper,mass_fraction (or mass_retained)")
+    header_line, names, table = read_table(
+        path, ("lower", "upper"), PSDError, "columns lower,upper,mass_fraction (or mass_retained)"
+    )
     if "mass_fraction" in names:
         mcol = "mass_fraction"
     elif "mass_retained" in names:
         mcol = "mass_retained"
     else:
         raise PSDError(
-            f"{path}, line {header_line}: missing column 'mass_fraction' or 'mass_retained' "
-            f"(header: {','.join(names)})"
+            f"{path}, line {header_line}: missing column 'mass_fraction' or 'mass_retained' (header: {','.join(names)})"
         )
     rows = []
     for lineno, rec in table:

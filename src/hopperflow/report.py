@@ -22,8 +22,16 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .analysis.runs import (StudyAnalysis, analyze_run, finished_cases, is_run_dir, is_study_dir,
-                            read_timeseries, write_json, AnalysisError)
+from .analysis.runs import (
+    AnalysisError,
+    StudyAnalysis,
+    analyze_run,
+    finished_cases,
+    is_run_dir,
+    is_study_dir,
+    read_timeseries,
+    write_json,
+)
 
 
 def _hopper_of(run_dir: Path):
@@ -44,12 +52,24 @@ def _fmt(x, f=".4g"):
 
 
 CASE_COLUMNS = [
-    ("case", "label", None), ("D/d", "diameter_ratio", ".3g"), ("d (m)", "particle_diameter_m", ".4g"),
-    ("N inserted", "particles_inserted", None), ("bed", "fill_problem", "bed"), ("φ", "packing_fraction", ".3f"), ("h (m)", "bed_height_m", ".3g"),
-    ("N_layers", "n_layers", ".3g"), ("Π_h", "pi_h", ".3g"), ("Π_p", "pi_p", ".3g"), ("regime", "regime", None),
-    ("Q (kg/s)", "flow_rate_kg_s", ".4g"), ("±σ (kg/s)", "steady_flow_rate_err_kg_s", ".2g"),
-    ("peak (kg/s)", "peak_flow_rate_kg_s", ".4g"), ("τ (s)", "decay_time_s", ".3g"), ("Q*", "q_star", ".3g"),
-    ("seed", "seed", None), ("wall (s)", "wall_time_s", ".3g"),
+    ("case", "label", None),
+    ("D/d", "diameter_ratio", ".3g"),
+    ("d (m)", "particle_diameter_m", ".4g"),
+    ("N inserted", "particles_inserted", None),
+    ("bed", "fill_problem", "bed"),
+    ("φ", "packing_fraction", ".3f"),
+    ("h (m)", "bed_height_m", ".3g"),
+    ("N_layers", "n_layers", ".3g"),
+    ("Π_h", "pi_h", ".3g"),
+    ("Π_p", "pi_p", ".3g"),
+    ("regime", "regime", None),
+    ("Q (kg/s)", "flow_rate_kg_s", ".4g"),
+    ("±σ (kg/s)", "steady_flow_rate_err_kg_s", ".2g"),
+    ("peak (kg/s)", "peak_flow_rate_kg_s", ".4g"),
+    ("τ (s)", "decay_time_s", ".3g"),
+    ("Q*", "q_star", ".3g"),
+    ("seed", "seed", None),
+    ("wall (s)", "wall_time_s", ".3g"),
 ]
 
 
@@ -74,8 +94,10 @@ class _Doc:
         self.md += [f"![{caption}]({rel})", "", f"*{caption}*", ""]
         b64 = base64.b64encode(path.read_bytes()).decode()
         mime = "image/gif" if path.suffix == ".gif" else "image/png"
-        self.html.append(f'<figure><img src="data:{mime};base64,{b64}" alt="{html.escape(caption)}">'
-                         f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+        self.html.append(
+            f'<figure><img src="data:{mime};base64,{b64}" alt="{html.escape(caption)}">'
+            f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+        )
 
     def table(self, header: list[str], rows: list[list[str]]):
         self.md.append("| " + " | ".join(header) + " |")
@@ -89,12 +111,16 @@ class _Doc:
 
     def write(self, md_path: Path, html_path: Path, title: str):
         md_path.write_text("\n".join(self.md) + "\n")
-        css = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
-               "table{border-collapse:collapse;font-size:12px;margin:1em 0}"
-               "td,th{border:1px solid #bbb;padding:3px 6px;text-align:right}"
-               "th{background:#eee}img{max-width:100%}figcaption{font-style:italic;color:#444}")
-        html_path.write_text(f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-                             f"<style>{css}</style></head><body>{''.join(self.html)}</body></html>\n")
+        css = (
+            "body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+            "table{border-collapse:collapse;font-size:12px;margin:1em 0}"
+            "td,th{border:1px solid #bbb;padding:3px 6px;text-align:right}"
+            "th{background:#eee}img{max-width:100%}figcaption{font-style:italic;color:#444}"
+        )
+        html_path.write_text(
+            f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+            f"<style>{css}</style></head><body>{''.join(self.html)}</body></html>\n"
+        )
 
 
 def _bed_flag(problem, hopper_full=False) -> str:
@@ -124,10 +150,18 @@ def _snapshot(doc: _Doc, rec: dict, fig_dir: Path):
         return
     bed = load_bed(run_dir / "bed.npz")
     s = _hopper_of(run_dir)
-    path = plot_hopper_snapshot(bed.positions, bed.diameters, s.hopper, fig_dir / "snapshot.png",
-                                title=f"{rec['label']}: settled bed at the opening (section |y| < d)")
-    doc.figure(path, f"Hopper snapshot of case {rec['label']} ({len(bed)} spheres): the bed at the opening, "
-                     "a section through the axis, with R_max, R_min and D.")
+    path = plot_hopper_snapshot(
+        bed.positions,
+        bed.diameters,
+        s.hopper,
+        fig_dir / "snapshot.png",
+        title=f"{rec['label']}: settled bed at the opening (section |y| < d)",
+    )
+    doc.figure(
+        path,
+        f"Hopper snapshot of case {rec['label']} ({len(bed)} spheres): the bed at the opening, "
+        "a section through the axis, with R_max, R_min and D.",
+    )
 
 
 def _movie(doc: _Doc, rec: dict, target: float, fig_dir: Path) -> None:
@@ -136,16 +170,21 @@ def _movie(doc: _Doc, rec: dict, target: float, fig_dir: Path) -> None:
 
     run_dir = Path(rec["run_dir"])
     if not snapshot_frames(run_dir):
-        doc.p(f"No movie of D/d = {target:g}: case {rec['label']} has no snapshots "
-              "(set output.snapshot_interval in the study to get one).")
+        doc.p(
+            f"No movie of D/d = {target:g}: case {rec['label']} has no snapshots "
+            "(set output.snapshot_interval in the study to get one)."
+        )
         return
     try:
         path = make_movie(run_dir, fig_dir / f"movie_Dd{target:g}.gif", max_frames=24, dpi=60, width_in=3.2)
     except (MovieError, OSError, ValueError) as err:
         doc.p(f"No movie of D/d = {target:g}: {err}")
         return
-    doc.figure(path, f"Discharge of D/d = {target:g} (case {rec['label']}): axial section |y| < d, spheres "
-                     "coloured by speed, with the simulated time and the current Q on each frame.")
+    doc.figure(
+        path,
+        f"Discharge of D/d = {target:g} (case {rec['label']}): axial section |y| < d, spheres "
+        "coloured by speed, with the simulated time and the current Q on each frame.",
+    )
 
 
 def _pick_ratio(cases, target):
@@ -224,9 +263,17 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         doc = _Doc(f"hopperflow run {path.name}", fig_dir, out_dir)
         _snapshot(doc, rec, fig_dir)
         ts = read_timeseries(path / "timeseries.csv")
-        f = P.plot_flow_rate_cases([{"label": rec["label"], "time_s": ts["time_s"],
-                                     "discharged_mass_kg": ts["discharged_mass_kg"], "rec": rec}],
-                                   fig_dir / "flow_rate_cases.png")
+        f = P.plot_flow_rate_cases(
+            [
+                {
+                    "label": rec["label"],
+                    "time_s": ts["time_s"],
+                    "discharged_mass_kg": ts["discharged_mass_kg"],
+                    "rec": rec,
+                }
+            ],
+            fig_dir / "flow_rate_cases.png",
+        )
         doc.figure(f, f"Flow rate Q(t) of {rec['label']}: {rec['regime']} ({rec['reason']}).")
         doc.h2("Case")
         _case_table(doc, [rec])
@@ -237,17 +284,28 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
     data, source = study_analysis(path, out_dir, measured)
     manifest = json.loads((path / "manifest.json").read_text())
     an = SimpleNamespace(manifest=manifest)
-    res = SimpleNamespace(cases=data["cases"], missing=data.get("missing", []), beverloo=data.get("beverloo", {}),
-                          criterion=data.get("criterion", {}), powders=data.get("powders"))
+    res = SimpleNamespace(
+        cases=data["cases"],
+        missing=data.get("missing", []),
+        beverloo=data.get("beverloo", {}),
+        criterion=data.get("criterion", {}),
+        powders=data.get("powders"),
+    )
     name = an.manifest.get("name", path.name)
     doc = _Doc(f"hopperflow study {name}", fig_dir, out_dir)
     doc.p(source)
     cases = res.cases
     series = [c for c in cases if not c["polydisperse"]]
-    doc.p(f"{len(cases)} of {len(an.manifest['cases'])} cases finished"
-          + (f"; not finished: {', '.join(m['label'] + ' (' + m['status'] + ')' for m in res.missing)}" if res.missing else "")
-          + ". Units SI; Q is the steady flow rate for steady cases and the mean discharge rate between 10 % and "
-            "90 % of the discharged mass otherwise.")
+    doc.p(
+        f"{len(cases)} of {len(an.manifest['cases'])} cases finished"
+        + (
+            f"; not finished: {', '.join(m['label'] + ' (' + m['status'] + ')' for m in res.missing)}"
+            if res.missing
+            else ""
+        )
+        + ". Units SI; Q is the steady flow rate for steady cases and the mean discharge rate between 10 % and "
+        "90 % of the discharged mass otherwise."
+    )
 
     # conclusions, in the paper's order
     doc.h2("Findings")
@@ -255,23 +313,32 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
     for target in (10, 20):
         c = _pick_ratio(cases, target)
         if c:
-            extra = (f", Q = {c['flow_rate_kg_s']:.4g} ± {c['steady_flow_rate_err_kg_s'] or 0:.2g} kg/s" if c["regime"] == "steady"
-                     else (f", τ = {c['decay_time_s']:.3g} s" if c.get("decay_time_s") else ""))
+            extra = (
+                f", Q = {c['flow_rate_kg_s']:.4g} ± {c['steady_flow_rate_err_kg_s'] or 0:.2g} kg/s"
+                if c["regime"] == "steady"
+                else (f", τ = {c['decay_time_s']:.3g} s" if c.get("decay_time_s") else "")
+            )
             lines.append(f"D/d = {target}: {c['regime']}{extra} (Π_h = {_fmt(c.get('pi_h'), '.3g')}).")
     fitC = res.beverloo.get("C_particle", {})
     if "params" in fitC:
-        lines.append(f"Beverloo fit over {fitC['n_cases']} steady case(s), particle density, g = {fitC['g']:g}: "
-                     f"{fitC['description']}.")
+        lines.append(
+            f"Beverloo fit over {fitC['n_cases']} steady case(s), particle density, g = {fitC['g']:g}: "
+            f"{fitC['description']}."
+        )
     elif fitC:
         lines.append(f"Beverloo fit: {fitC.get('error')}")
     paper_fit = res.beverloo.get("C_particle_g9.8", {})
     if "params" in paper_fit:
-        lines.append(f"With the paper's convention (g = 9.8 m/s², a = 2.5): C = {paper_fit['params']['C']['value']:.3g} "
-                     "(paper: 0.56).")
+        lines.append(
+            f"With the paper's convention (g = 9.8 m/s², a = 2.5): C = {paper_fit['params']['C']['value']:.3g} "
+            "(paper: 0.56)."
+        )
     cr = res.criterion
     if cr.get("rows"):
-        lines.append(f"Bed-height criterion {cr['quantity']} > {cr['threshold']:g}: predicts the observed regime in "
-                     f"{cr['n_agree']} of {cr['n_tested']} steady/decaying cases.")
+        lines.append(
+            f"Bed-height criterion {cr['quantity']} > {cr['threshold']:g}: predicts the observed regime in "
+            f"{cr['n_agree']} of {cr['n_tested']} steady/decaying cases."
+        )
     for ln in lines:
         doc.p(ln)
 
@@ -283,40 +350,62 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
     psd_info = _psd_panels(an.manifest)
     if psd_info:
         f = P.plot_psd_histograms(psd_info, fig_dir / "psd.png")
-        doc.figure(f, "Particle size distributions: sieve analysis (solid, mass fraction per µm) and the mass "
-                      "histogram of 50 000 sampled diameters (dashed). The shipped PSDs are illustrative.")
+        doc.figure(
+            f,
+            "Particle size distributions: sieve analysis (solid, mass fraction per µm) and the mass "
+            "histogram of 50 000 sampled diameters (dashed). The shipped PSDs are illustrative.",
+        )
     panels = []
     for target in (10, 20):
         c = _pick_ratio(cases, target)
         if c:
             ts = read_timeseries(Path(c["run_dir"]) / "timeseries.csv")
-            panels.append({"label": f"D/d = {target}", "time_s": ts["time_s"],
-                           "discharged_mass_kg": ts["discharged_mass_kg"], "rec": c})
+            panels.append(
+                {
+                    "label": f"D/d = {target}",
+                    "time_s": ts["time_s"],
+                    "discharged_mass_kg": ts["discharged_mass_kg"],
+                    "rec": c,
+                }
+            )
     if panels:
         f = P.plot_flow_rate_cases(panels, fig_dir / "flow_rate_cases.png")
-        doc.figure(f, "Flow rate Q(t) after the opening for " + " and ".join(p["label"] for p in panels)
-                      + ": steady plateau (red), exponential fit (orange dashed), transient peak (triangle).")
+        doc.figure(
+            f,
+            "Flow rate Q(t) after the opening for "
+            + " and ".join(p["label"] for p in panels)
+            + ": steady plateau (red), exponential fit (orange dashed), transient peak (triangle).",
+        )
     for target in (10, 20):  # a short movie of each, next to its Q(t), when the case has snapshots
         c = _pick_ratio(cases, target)
         if c:
             _movie(doc, c, target, fig_dir)
     if series:
-        f = P.plot_beverloo(series, fitC if "params" in fitC else None, fig_dir / "beverloo.png",
-                            fit_label="(C fitted)")
-        doc.figure(f, "Flow rate vs particle diameter: steady DEM cases (filled, ±σ block average) fitted with "
-                      "Beverloo's law (red); non-steady cases shown open, not fitted.")
+        f = P.plot_beverloo(
+            series, fitC if "params" in fitC else None, fig_dir / "beverloo.png", fit_label="(C fitted)"
+        )
+        doc.figure(
+            f,
+            "Flow rate vs particle diameter: steady DEM cases (filled, ±σ block average) fitted with "
+            "Beverloo's law (red); non-steady cases shown open, not fitted.",
+        )
     if cr.get("rows"):
         D = series[0]["outlet_diameter_m"]
-        f = P.plot_bed_height(cr["rows"], D, cr["threshold"] if cr["quantity"] == "pi_h" else 2.0,
-                              fig_dir / "bed_height.png")
+        f = P.plot_bed_height(
+            cr["rows"], D, cr["threshold"] if cr["quantity"] == "pi_h" else 2.0, fig_dir / "bed_height.png"
+        )
         doc.figure(f, "Initial bed height h above the cone–cylinder junction vs D/d; dashed: Π_h = h/D = 2.")
     pw = res.powders
     if pw and pw.get("rows"):
         device = pw.get("compared_in", "").startswith("device")
         f = P.plot_powders(pw["rows"], fig_dir / "powders.png", device=device)
-        doc.figure(f, "Simulated (black squares, mean ± std over seeds) vs measured (red circles, ± std) flow "
-                      "rates" + (", simulations scaled to the device by Q* = Q/(ρ_b √g D^{5/2})" if device else "")
-                      + ". The shipped measurements are illustrative.")
+        doc.figure(
+            f,
+            "Simulated (black squares, mean ± std over seeds) vs measured (red circles, ± std) flow "
+            "rates"
+            + (", simulations scaled to the device by Q* = Q/(ρ_b √g D^{5/2})" if device else "")
+            + ". The shipped measurements are illustrative.",
+        )
 
     # tables
     doc.h2("Cases")
@@ -325,28 +414,82 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
     rows = []
     for key, fit in res.beverloo.items():
         if "params" in fit:
-            rows.append([key, fit["density"], _fmt(fit["g"]), fit["description"], str(fit["n_cases"]),
-                         _fmt(fit.get("chi2_reduced"), ".3g"),
-                         "; ".join(f"{e['label']}: {e['reason']}" for e in fit["excluded"]) or "–"])
+            rows.append(
+                [
+                    key,
+                    fit["density"],
+                    _fmt(fit["g"]),
+                    fit["description"],
+                    str(fit["n_cases"]),
+                    _fmt(fit.get("chi2_reduced"), ".3g"),
+                    "; ".join(f"{e['label']}: {e['reason']}" for e in fit["excluded"]) or "–",
+                ]
+            )
         else:
             rows.append([key, fit.get("density", ""), "", fit.get("error", ""), "0", "–", "–"])
     doc.table(["fit", "density", "g (m/s²)", "parameters (95 % CI)", "cases", "χ²_red", "excluded"], rows)
     if "residuals" in fitC:
-        doc.table(["case", "Q (kg/s)", "Beverloo (kg/s)", "residual (kg/s)", "relative"],
-                  [[r["label"], _fmt(r["flow_rate_kg_s"]), _fmt(r["fitted_kg_s"]), _fmt(r["residual_kg_s"], ".3g"),
-                    _fmt(r["relative_residual"], ".3f")] for r in fitC["residuals"]])
+        doc.table(
+            ["case", "Q (kg/s)", "Beverloo (kg/s)", "residual (kg/s)", "relative"],
+            [
+                [
+                    r["label"],
+                    _fmt(r["flow_rate_kg_s"]),
+                    _fmt(r["fitted_kg_s"]),
+                    _fmt(r["residual_kg_s"], ".3g"),
+                    _fmt(r["relative_residual"], ".3f"),
+                ]
+                for r in fitC["residuals"]
+            ],
+        )
     doc.h2("Bed-height criterion")
-    doc.table(["case", "D/d", "h (m)", "N_layers", "Π_h", "Π_p", "predicted", "observed", "agrees"],
-              [[r["label"], _fmt(r["diameter_ratio"], ".3g"), _fmt(r["bed_height_m"], ".3g"), _fmt(r["n_layers"], ".3g"),
-                _fmt(r["pi_h"], ".3g"), _fmt(r["pi_p"], ".3g"), _fmt(r["predicted"]), _fmt(r["observed"]),
-                _fmt(r["agrees"])] for r in cr.get("rows", [])])
+    doc.table(
+        ["case", "D/d", "h (m)", "N_layers", "Π_h", "Π_p", "predicted", "observed", "agrees"],
+        [
+            [
+                r["label"],
+                _fmt(r["diameter_ratio"], ".3g"),
+                _fmt(r["bed_height_m"], ".3g"),
+                _fmt(r["n_layers"], ".3g"),
+                _fmt(r["pi_h"], ".3g"),
+                _fmt(r["pi_p"], ".3g"),
+                _fmt(r["predicted"]),
+                _fmt(r["observed"]),
+                _fmt(r["agrees"]),
+            ]
+            for r in cr.get("rows", [])
+        ],
+    )
     if pw and pw.get("rows"):
         doc.h2("Powders")
         g = lambda x: None if x is None else 1e3 * x  # noqa: E731
-        doc.table(["PSD", "seeds", "Q sim (kg/s)", "std", "Q*", "device prediction (g/s)", "measured (g/s)", "std (g/s)", "note"],
-                  [[r["label"], str(r["n_seeds"]), _fmt(r["flow_rate_kg_s"]), _fmt(r["flow_rate_std_kg_s"], ".2g"),
-                    _fmt(r["q_star"], ".3g"), _fmt(g(r["predicted_device_kg_s"]), ".3g"), _fmt(g(r["measured_kg_s"]), ".3g"),
-                    _fmt(g(r["measured_std_kg_s"]), ".2g"), r.get("note", "")] for r in pw["rows"]])
+        doc.table(
+            [
+                "PSD",
+                "seeds",
+                "Q sim (kg/s)",
+                "std",
+                "Q*",
+                "device prediction (g/s)",
+                "measured (g/s)",
+                "std (g/s)",
+                "note",
+            ],
+            [
+                [
+                    r["label"],
+                    str(r["n_seeds"]),
+                    _fmt(r["flow_rate_kg_s"]),
+                    _fmt(r["flow_rate_std_kg_s"], ".2g"),
+                    _fmt(r["q_star"], ".3g"),
+                    _fmt(g(r["predicted_device_kg_s"]), ".3g"),
+                    _fmt(g(r["measured_kg_s"]), ".3g"),
+                    _fmt(g(r["measured_std_kg_s"]), ".2g"),
+                    r.get("note", ""),
+                ]
+                for r in pw["rows"]
+            ],
+        )
     doc.write(md_path, html_path, f"hopperflow study {name}")
     return ReportPaths(html_path, md_path, source)
 

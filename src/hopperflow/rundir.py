@@ -63,7 +63,8 @@ def check_name(name: str, what: str, *, segments: bool = False) -> str:
         if not SAFE_NAME.match(p):
             raise ValueError(
                 f"{what} = {name!r} is not a safe name: use letters, digits and _ . + = - "
-                "(no path separators, not starting with '.' or '-', 1 to 128 characters)")
+                "(no path separators, not starting with '.' or '-', 1 to 128 characters)"
+            )
     return name
 
 
@@ -118,7 +119,8 @@ class DirLock:
                 os.close(fd)
             raise RunDirError(
                 f"{self.directory}: this {self.what} is in use by process {pid}; wait for it to end "
-                "or use another --out") from None
+                "or use another --out"
+            ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         self._fd = fd
@@ -213,8 +215,7 @@ def stored_fingerprint(out_dir: Path) -> dict | None:
                 raise ValueError("no 'scenario' entry")
             return fp
         except (ValueError, UnicodeDecodeError) as err:
-            raise CorruptFileError(f"{fpath} is unreadable ({err}); rerun with --fresh to start the run "
-                                   "over") from None
+            raise CorruptFileError(f"{fpath} is unreadable ({err}); rerun with --fresh to start the run over") from None
     spath = out_dir / "scenario.toml"
     if spath.exists() and any((out_dir / f).exists() for f in ("summary.json", "checkpoint.npz")):
         import tomllib
@@ -239,11 +240,14 @@ def check_fingerprint(out_dir: Path, new: dict) -> None:
     if not fields:
         return
     shown = ", ".join(
-        f"{f} ({_describe(f, old['scenario'])} there, {_describe(f, new['scenario'])} now)" if f != "bed"
-        else "the starting bed (--from)" for f in fields[:6]) + (f" and {len(fields) - 6} more" if len(fields) > 6 else "")
+        f"{f} ({_describe(f, old['scenario'])} there, {_describe(f, new['scenario'])} now)"
+        if f != "bed"
+        else "the starting bed (--from)"
+        for f in fields[:6]
+    ) + (f" and {len(fields) - 6} more" if len(fields) > 6 else "")
     raise RunDirError(
-        f"{out_dir} holds a run of a different scenario: {shown}; "
-        "use another --out, or --fresh to replace that run")
+        f"{out_dir} holds a run of a different scenario: {shown}; use another --out, or --fresh to replace that run"
+    )
 
 
 def clear_run_dir(out_dir: Path) -> None:
@@ -254,8 +258,10 @@ def clear_run_dir(out_dir: Path) -> None:
     if not entries:
         return
     if not any((out_dir / m).exists() for m in RUN_MARKERS):
-        raise RunDirError(f"{out_dir} is not a run directory (it has no scenario.toml, summary.json or "
-                          "checkpoint.npz); --fresh removes only a previous run; use another --out")
+        raise RunDirError(
+            f"{out_dir} is not a run directory (it has no scenario.toml, summary.json or "
+            "checkpoint.npz); --fresh removes only a previous run; use another --out"
+        )
     for p in entries:
         if p.is_dir() and not p.is_symlink():
             shutil.rmtree(p)
@@ -310,6 +316,7 @@ def polling():
 def interrupt_guard():
     """SIGINT and SIGTERM become :class:`Interrupted`: at once where nothing polls, or at the next
     sample boundary inside :func:`polling` (a second signal does not wait)."""
+
     def handler(signum, frame):
         first = not _state["flag"]
         _state["flag"] = True

@@ -61,9 +61,15 @@ def _versions(engine: str) -> dict:
     import numba
     import scipy
 
-    return {"hopperflow": __version__, "python": platform.python_version(), "numpy": np.__version__,
-            "numba": numba.__version__, "scipy": scipy.__version__, "engine": engine,
-            "platform": platform.platform()}
+    return {
+        "hopperflow": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "scipy": scipy.__version__,
+        "engine": engine,
+        "platform": platform.platform(),
+    }
 
 
 _json_safe = json_safe  # the one sanitiser (hopperflow.io.files)
@@ -94,8 +100,12 @@ def summarize(s: Scenario, out: EngineOutput, classify=None) -> dict:
         "particles_inserted": info.get("particles_inserted"),
         "particles_in_bed": len(out.bed),
         # requested vs in the bed, settled or not; fill_problem != "" keeps the case out of fits
-        **fill_state(out.bed, info.get("particles_requested"), s.protocol.settle_kinetic_energy,
-                     hopper_full=bool(info.get("hopper_full", False))),
+        **fill_state(
+            out.bed,
+            info.get("particles_requested"),
+            s.protocol.settle_kinetic_energy,
+            hopper_full=bool(info.get("hopper_full", False)),
+        ),
         "fill_time_s": info.get("fill_time_s"),
         **bed.to_dict(),
         "regime": regime.regime,
@@ -134,8 +144,9 @@ def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict, 
     write_lammps_dump(out_dir / "bed.dump", out.bed, box, time=0.0)
     fin_t = float(out.info.get("simulated_time_s", 0.0))
     if s.output.lammps_dump:
-        write_lammps_dump(out_dir / "particles_final.dump", out.final, box, time=fin_t,
-                          timestep=int(out.info.get("steps", 0)))
+        write_lammps_dump(
+            out_dir / "particles_final.dump", out.final, box, time=fin_t, timestep=int(out.info.get("steps", 0))
+        )
     if s.output.vtk:
         from .io.vtk import write_particles_vtu
 
@@ -182,15 +193,21 @@ def check_bed(bed: ParticleSet, s: Scenario, source: str = "the bed") -> None:
         raise ParticleFileError(f"{source}: no particles")
     h = s.hopper
     x, y, z = bed.positions.T
-    finite = (np.isfinite(bed.positions).all(axis=1) & np.isfinite(bed.velocities).all(axis=1)
-              & np.isfinite(bed.omegas).all(axis=1) & np.isfinite(bed.diameters) & np.isfinite(bed.densities))
+    finite = (
+        np.isfinite(bed.positions).all(axis=1)
+        & np.isfinite(bed.velocities).all(axis=1)
+        & np.isfinite(bed.omegas).all(axis=1)
+        & np.isfinite(bed.diameters)
+        & np.isfinite(bed.densities)
+    )
     bad_size = ~finite | ~(bed.diameters > 0) | ~(bed.densities > 0)
     if bad_size.any():
         i = int(np.flatnonzero(bad_size)[0])
         raise ParticleFileError(
             f"{source}: {int(bad_size.sum())} of {len(bed)} spheres have a non-finite value or a diameter or "
             f"density <= 0, e.g. row {i + 1}: x, y, z = {tuple(float(v) for v in bed.positions[i])}, "
-            f"diameter {bed.diameters[i]:g} m, density {bed.densities[i]:g} kg/m^3")
+            f"diameter {bed.diameters[i]:g} m, density {bed.densities[i]:g} kg/m^3"
+        )
     prof = np.array(profile_points(h))
     rw = np.interp(z, prof[:, 1], prof[:, 0])
     tol = 1e-9 * max(h.cylinder_radius, 1.0)
@@ -201,7 +218,8 @@ def check_bed(bed: ParticleSet, s: Scenario, source: str = "the bed") -> None:
             f"{source}: {int(out.sum())} of {len(bed)} spheres lie outside the hopper (centre beyond the wall, "
             f"below the pipe exit z = {h.z_exit:g} m or above the cylinder top z = {h.cylinder_height:g} m), "
             f"e.g. row {i + 1}: x, y, z = {tuple(float(v) for v in bed.positions[i])} m; "
-            "move the bed into the hopper or change the hopper")
+            "move the bed into the hopper or change the hopper"
+        )
 
 
 def load_start_bed(s: Scenario, from_bed: str | Path | ParticleSet) -> ParticleSet:
@@ -222,7 +240,8 @@ def check_fills(s: Scenario) -> None:
     if s.protocol.fill_time <= 0:
         raise ScenarioError(
             "protocol.fill_time = 0 s leaves no time to insert spheres: give a fill time > 0 s, or start "
-            "from a bed with --from BED")
+            "from a bed with --from BED"
+        )
     dmax = diameter_bounds(s.particles)[1]
     sp = lattice_spacing(dmax, s.protocol.insertion_packing)
     h = s.hopper
@@ -231,14 +250,23 @@ def check_fills(s: Scenario) -> None:
         raise ScenarioError(
             f"{src}: the largest sphere (d = {dmax:.3g} m, insertion lattice {sp:.3g} m) does not fit in the "
             f"upper cylinder (radius {h.cylinder_radius:g} m, height {h.cylinder_height:g} m): nothing could be "
-            "inserted; use smaller spheres (e.g. a smaller particles.psd.gsd or a max_diameter)")
+            "inserted; use smaller spheres (e.g. a smaller particles.psd.gsd or a max_diameter)"
+        )
 
 
 STALE = ("error.txt", "summary_failed.json", "flow_rate.png.error.txt")
 
 
-def run_scenario(s: Scenario, out_dir: str | Path, *, from_bed: str | Path | ParticleSet | None = None,
-                 progress=None, resume: bool = True, classify=None, figure=None) -> RunResult:
+def run_scenario(
+    s: Scenario,
+    out_dir: str | Path,
+    *,
+    from_bed: str | Path | ParticleSet | None = None,
+    progress=None,
+    resume: bool = True,
+    classify=None,
+    figure=None,
+) -> RunResult:
     """Run ``s`` into ``out_dir``; resumes from its checkpoint; a finished run returns at once.
     ``classify`` and ``figure``: the regime classifier and flow-rate figure of the layer above
     (see :func:`summarize`, :func:`write_outputs`).
@@ -285,8 +313,9 @@ def run_scenario(s: Scenario, out_dir: str | Path, *, from_bed: str | Path | Par
                 _check_happened(out)
         except SimulationError as err:
             partial = getattr(err, "partial", None)
-            if partial is not None and (len(partial.timeseries.get("time_s", []))
-                                        or len(partial.fill_timeseries.get("time_s", []))):
+            if partial is not None and (
+                len(partial.timeseries.get("time_s", [])) or len(partial.fill_timeseries.get("time_s", []))
+            ):
                 summary = summarize(s, partial, classify)
                 summary["stop_reason"] = f"error: {err}"
                 write_outputs(s, out_dir, partial, summary, figure)
@@ -309,7 +338,8 @@ def _check_happened(out: EngineOutput) -> None:
         err = SimulationError(
             f"nothing was inserted ({info.get('particles_requested')} spheres requested): the spheres do not fit "
             "in the insertion region or the fill ended before the first wave; check particles.* and "
-            "protocol.fill_time")
+            "protocol.fill_time"
+        )
         err.partial = out
         raise err
     if not info.get("steps") and not info.get("particle_steps") or not len(out.timeseries.get("time_s", [])):

@@ -55,7 +55,7 @@ class Hopper(_Section):
     top_cover: bool = Field(True, description="close the cylinder's top with a wall")
 
     @model_validator(mode="after")
-    def _outlet_fits(self) -> "Hopper":
+    def _outlet_fits(self) -> Hopper:
         if self.outlet_diameter >= 2.0 * self.cylinder_radius:
             raise ValueError(
                 f"hopper.outlet_diameter = {self.outlet_diameter:g} m must be smaller than the "
@@ -93,7 +93,7 @@ class PSD(_Section):
     label: str = ""
 
     @model_validator(mode="after")
-    def _complete(self) -> "PSD":
+    def _complete(self) -> PSD:
         if self.kind == "sieve" and not self.file:
             raise ValueError("particles.psd.file is required when particles.psd.kind = 'sieve'")
         if self.kind == "lognormal" and (self.median is None or self.gsd is None):
@@ -152,9 +152,11 @@ class Material(_Section):
         return MaterialPair(self.youngs_modulus, self.poisson_ratio, ew, muw, Ew, nuw)
 
 
-KT_RANGE = ("allowed range: kt > 0 Pa (omit it for the derived 4G/(2 - nu)); kt = 0 is refused because "
-            "gran/hertz/history divides by kt in its Coulomb rescale, so a sliding contact would have no "
-            "defined tangential history (LAMMPS: 0/0)")
+KT_RANGE = (
+    "allowed range: kt > 0 Pa (omit it for the derived 4G/(2 - nu)); kt = 0 is refused because "
+    "gran/hertz/history divides by kt in its Coulomb rescale, so a sliding contact would have no "
+    "defined tangential history (LAMMPS: 0/0)"
+)
 
 
 class Contact(_Section):
@@ -201,8 +203,10 @@ class Protocol(_Section):
     steps_per_contact: float = Field(20.0, ge=10.0, description="auto: Hertz contact time / dt")
     fill_time: float = Field(10.0, ge=0, description="duration of the fill (insert + settle), s")
     max_fill_time: float | None = Field(
-        None, gt=0, description="a fill not complete (all spheres in, bed settled) at fill_time goes on "
-                                "up to this, s (default 3 × fill_time; = fill_time: never longer)"
+        None,
+        gt=0,
+        description="a fill not complete (all spheres in, bed settled) at fill_time goes on "
+        "up to this, s (default 3 × fill_time; = fill_time: never longer)",
     )
     settle_kinetic_energy: float | None = Field(
         None, gt=0, description="end the fill early below this kinetic energy per particle, J"
@@ -223,10 +227,12 @@ class Protocol(_Section):
         return v
 
     @model_validator(mode="after")
-    def _fill_cap(self) -> "Protocol":
+    def _fill_cap(self) -> Protocol:
         if self.max_fill_time is not None and self.max_fill_time < self.fill_time:
-            raise ValueError(f"protocol.max_fill_time = {self.max_fill_time:g} s must be >= protocol.fill_time "
-                             f"= {self.fill_time:g} s")
+            raise ValueError(
+                f"protocol.max_fill_time = {self.max_fill_time:g} s must be >= protocol.fill_time "
+                f"= {self.fill_time:g} s"
+            )
         return self
 
     @property
@@ -241,8 +247,9 @@ class Output(_Section):
     checkpoint_interval: float = Field(60.0, gt=0, description="wall-clock seconds between checkpoints")
     vtk: bool = True
     lammps_dump: bool = True
-    movie: bool = Field(False, description="make movie.gif of the discharge from the snapshots at the end "
-                        "(needs snapshot_interval)")
+    movie: bool = Field(
+        False, description="make movie.gif of the discharge from the snapshots at the end (needs snapshot_interval)"
+    )
 
 
 class Engine(_Section):
@@ -279,7 +286,7 @@ class Scenario(_Section):
         return check_name(v, "name", segments=True)  # it names the default directory runs/<name>
 
     @model_validator(mode="after")
-    def _consistent(self) -> "Scenario":
+    def _consistent(self) -> Scenario:
         d = self.particles.diameter
         D = self.hopper.outlet_diameter
         if self.particles.psd is None and D <= d:
@@ -321,8 +328,10 @@ def _format_validation_error(err: ValidationError, source: str) -> str:
         msg = e["msg"].removeprefix("Value error, ")
         value = e.get("input")
         if e["type"] == "finite_number":
-            lines.append(f"{source}: {loc} = {value!r}: must be a finite number (inf, nan and numbers "
-                         "beyond ±1.8e308 are refused)")
+            lines.append(
+                f"{source}: {loc} = {value!r}: must be a finite number (inf, nan and numbers "
+                "beyond ±1.8e308 are refused)"
+            )
         elif e["type"] == "extra_forbidden":
             lines.append(f"{source}: unknown field '{loc}' (value {value!r}); check the spelling")
         elif isinstance(value, dict):
@@ -394,9 +403,7 @@ def load_scenario(spec: str | Path, overrides: list[str] | tuple[str, ...] = ())
     else:
         path = Path(spec)
         if not path.is_file():
-            raise ScenarioError(
-                f"scenario '{spec}' is neither a preset ({', '.join(PRESETS)}) nor a TOML file"
-            )
+            raise ScenarioError(f"scenario '{spec}' is neither a preset ({', '.join(PRESETS)}) nor a TOML file")
         try:
             data = tomllib.loads(path.read_text())
         except tomllib.TOMLDecodeError as err:

@@ -61,11 +61,11 @@ INSERT_PACKING = 0.6  # packing fraction assumed for the "fits in the hopper" es
 THROUGHPUT_PARTICLE_STEPS_PER_S = {"native": 9.5e6, "gpu": 3.0e7, "lammps": 2.7e6}
 THROUGHPUT_SOURCE = {
     "native": "measured: benchmarks/bench_native.py, hertz_history, 24 000 spheres discharging, "
-              "2 cores, the lowest of three runs at 09:00 on 2026-12-13 (docs/benchmarks.md)",
+    "2 cores, the lowest of three runs at 09:00 on 2026-12-13 (docs/benchmarks.md)",
     "gpu": "provisional estimate (one GPU), not measured: benchmarks/gpu_check.sh has not run on a "
-           "device yet (docs/gpu.md)",
+    "device yet (docs/gpu.md)",
     "lammps": "measured per MPI rank: benchmarks/bench_lammps.py, 1 rank, hertz_history, "
-              "24 000 spheres (docs/lammps.md, 2026-12-13 09:17)",
+    "24 000 spheres (docs/lammps.md, 2026-12-13 09:17)",
 }
 
 
@@ -199,8 +199,10 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
     data, text, source, base_dir = load_study_text(spec)
     unknown = sorted(set(data) - KNOWN_KEYS)
     if unknown:
-        raise StudyError(f"{_where(source, text, unknown[0])}: unknown field '{unknown[0]}' "
-                         f"(allowed: {', '.join(sorted(KNOWN_KEYS))})")
+        raise StudyError(
+            f"{_where(source, text, unknown[0])}: unknown field '{unknown[0]}' "
+            f"(allowed: {', '.join(sorted(KNOWN_KEYS))})"
+        )
     name = str(data.get("name", Path(str(spec)).stem))
     base = data.get("base")
     if base is None:
@@ -213,8 +215,10 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
             if not bp.is_absolute() and base_dir is not None:
                 bp = base_dir / bp
             if not bp.is_file():
-                raise StudyError(f"{_where(source, text, 'base')}: field 'base' = {base!r} is neither a "
-                                 f"preset ({', '.join(PRESETS)}) nor a file")
+                raise StudyError(
+                    f"{_where(source, text, 'base')}: field 'base' = {base!r} is neither a "
+                    f"preset ({', '.join(PRESETS)}) nor a file"
+                )
             base_data = tomllib.loads(bp.read_text())
     elif isinstance(base, dict):
         base = copy.deepcopy(base)
@@ -244,8 +248,10 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
         raise StudyError(f"{_where(source, text, 'diameter_ratios')}: field 'diameter_ratios' must be a list")
     for r in ratios:
         if not isinstance(r, (int, float)) or r <= 1:
-            raise StudyError(f"{_where(source, text, 'diameter_ratios')}: field 'diameter_ratios' "
-                             f"value {r!r}: D/d must be a number > 1")
+            raise StudyError(
+                f"{_where(source, text, 'diameter_ratios')}: field 'diameter_ratios' "
+                f"value {r!r}: D/d must be a number > 1"
+            )
         for seed in seeds:
             nm = f"Dd{_fmt(r)}" + (f"-s{seed}" if len(seeds) > 1 else "")
             ov = {"particles.diameter": D / r, "protocol.seed": seed}
@@ -301,8 +307,9 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
             raise StudyError(f"{where}: [[case]] '{c['name']}': unknown field '{unknown[0]}' (allowed: name, set)")
         ov = c.get("set", {})
         sc = _apply(copy.deepcopy(base_data), ov, source)
-        cases.append(Case(str(c["name"]), "custom", sc, None, None, None,
-                          _flatten(ov) if isinstance(ov, dict) else {"set": ov}))
+        cases.append(
+            Case(str(c["name"]), "custom", sc, None, None, None, _flatten(ov) if isinstance(ov, dict) else {"set": ov})
+        )
     vary = data.get("vary")
     if vary:
         if not isinstance(vary, dict) or not all(isinstance(v, list) and v for v in vary.values()):
@@ -312,14 +319,23 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
             for c in cases:
                 for v in values:
                     sc = _apply(copy.deepcopy(c.scenario), {key: v}, source)
-                    nc = Case(f"{c.name}-{key.split('.')[-1]}{v}", c.kind, sc, c.diameter_ratio, c.psd_label,
-                              c.seed, {**c.overrides, key: v}, c.psd_mean_diameter_raw_m)
+                    nc = Case(
+                        f"{c.name}-{key.split('.')[-1]}{v}",
+                        c.kind,
+                        sc,
+                        c.diameter_ratio,
+                        c.psd_label,
+                        c.seed,
+                        {**c.overrides, key: v},
+                        c.psd_mean_diameter_raw_m,
+                    )
                     new.append(nc)
             cases = new
     if not cases:
         raise StudyError(
             f"{source}: the study lists no cases: give a non-empty field 'diameter_ratios', "
-            "a [[psd]] table or a [[case]] table")
+            "a [[psd]] table or a [[case]] table"
+        )
     from .rundir import check_name
 
     try:
@@ -342,8 +358,7 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
     if measured:
         mp = Path(measured)
         if not mp.is_absolute():
-            cands = ([base_dir / mp] if base_dir else []) + [Path.cwd() / mp] + [
-                d / mp.name for d in _example_dirs()]
+            cands = ([base_dir / mp] if base_dir else []) + [Path.cwd() / mp] + [d / mp.name for d in _example_dirs()]
             mp = next((c for c in cands if c.is_file()), mp)
         measured = str(mp.resolve()) if mp.is_file() else str(mp)
     definition = {k: v for k, v in data.items()}
@@ -448,9 +463,11 @@ def prepare_study_dir(study: Study, out: Path) -> dict:
             if not isinstance(old, dict) or not isinstance(old.get("cases"), list):
                 raise ValueError("no list of cases")
         except (ValueError, UnicodeDecodeError) as err:
-            raise StudyError(f"{mpath} is unreadable ({err}); remove it and rerun the same command to "
-                             "rewrite it (finished cases are kept: each case directory checks its own "
-                             "scenario)") from None
+            raise StudyError(
+                f"{mpath} is unreadable ({err}); remove it and rerun the same command to "
+                "rewrite it (finished cases are kept: each case directory checks its own "
+                "scenario)"
+            ) from None
         old_cases = {c["name"]: c for c in old.get("cases", [])}
         new_cases = {c["name"]: c for c in manifest["cases"]}
         if set(old_cases) != set(new_cases):
@@ -459,16 +476,19 @@ def prepare_study_dir(study: Study, out: Path) -> dict:
             raise StudyError(
                 f"{out}: this directory holds study '{old.get('name')}' with other cases "
                 f"(new: {', '.join(added) or '-'}; missing: {', '.join(removed) or '-'}); "
-                "use another --out or remove the directory")
+                "use another --out or remove the directory"
+            )
         for nm, c in new_cases.items():
             if _comparable(c["scenario"]) != _comparable(old_cases[nm]["scenario"]):
                 raise StudyError(
                     f"{out}: case '{nm}' was started with a different scenario (e.g. another --engine or "
-                    "edited study file); use another --out or remove the directory")
+                    "edited study file); use another --out or remove the directory"
+                )
         return old
     defn = _tomlable(study.definition)
-    _atomic_write(out / "study.toml", "# resolved study definition (see manifest.json for every case)\n"
-                  + tomli_w.dumps(defn))
+    _atomic_write(
+        out / "study.toml", "# resolved study definition (see manifest.json for every case)\n" + tomli_w.dumps(defn)
+    )
     _atomic_write(mpath, json.dumps(manifest, indent=2) + "\n")
     return manifest
 
@@ -509,8 +529,8 @@ def run_case(scenario_dict: dict, out_dir: str, threads: int | None = None, prog
     """Run one case into ``out_dir`` via :func:`hopperflow.runner.run_scenario` (resumes, or
     returns at once when finished). Returns {"ok": bool, "error": str, "wall_time_s": float,
     "particle_steps_per_s": float}. Importable by worker processes."""
-    from .engine.base import SimulationError
     from .api import run_scenario
+    from .engine.base import SimulationError
     from .rundir import RunDirError
 
     d = copy.deepcopy(scenario_dict)
@@ -527,8 +547,12 @@ def run_case(scenario_dict: dict, out_dir: str, threads: int | None = None, prog
         return {"ok": False, "error": os_error_line(err)}
     (Path(out_dir) / "error.txt").unlink(missing_ok=True)
     sm = res.summary
-    return {"ok": True, "error": "", "wall_time_s": sm.get("wall_time_s"),
-            "particle_steps_per_s": sm.get("particle_steps_per_s")}
+    return {
+        "ok": True,
+        "error": "",
+        "wall_time_s": sm.get("wall_time_s"),
+        "particle_steps_per_s": sm.get("particle_steps_per_s"),
+    }
 
 
 class _CaseProgress:
@@ -563,7 +587,9 @@ def _record(c, r: dict, done: list, failed: dict, console, n_done: int) -> int:
     return n_done
 
 
-def run_study(study: Study, out: str | Path, *, jobs: int = 1, console=None, show_progress: bool = True) -> StudyOutcome:
+def run_study(
+    study: Study, out: str | Path, *, jobs: int = 1, console=None, show_progress: bool = True
+) -> StudyOutcome:
     """Run every unfinished case of ``study`` into ``out`` (see the module docstring); the study
     directory is locked for this process (a second writer is refused with the holder's PID)."""
     from rich.console import Console
@@ -608,7 +634,6 @@ def _stop_pool(pool) -> None:
 
 
 def _run_study(study: Study, out: Path, jobs: int, console, show_progress: bool) -> StudyOutcome:
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     prepare_study_dir(study, out)
     t0 = time.time()
@@ -626,13 +651,15 @@ def _run_study(study: Study, out: Path, jobs: int, console, show_progress: bool)
     total = sum(costs.values())
     from .progress import StudyProgress  # rich bar on a terminal, plain lines otherwise; OUT/progress.json
 
-    progress = StudyProgress(study.name, out, console=console, disable=not show_progress,
-                             n_cases=len(study.cases))
+    progress = StudyProgress(study.name, out, console=console, disable=not show_progress, n_cases=len(study.cases))
     n_done = len(skipped)
     with progress:
-        task = progress.add_task(f"study {study.name}", total=total,
-                                 completed=sum(costs[n] for n in skipped),
-                                 cases=f"{n_done}/{len(study.cases)} cases")
+        task = progress.add_task(
+            f"study {study.name}",
+            total=total,
+            completed=sum(costs[n] for n in skipped),
+            cases=f"{n_done}/{len(study.cases)} cases",
+        )
         if skipped:
             console.print(f"{len(skipped)} case(s) already finished: {', '.join(skipped)}")
         if jobs <= 1:
@@ -648,20 +675,23 @@ def _run_study(study: Study, out: Path, jobs: int, console, show_progress: bool)
                     elapsed = (tt + fill if tt < 0 else tt) if kw.get("phase") == "fill" else fill + tt
                     frac = elapsed / span
                     frac = min(max(frac, 0.0), 1.0)
-                    progress.update(task, completed=base_done + frac * costs[c.name],
-                                    description=f"{c.name} ({kw.get('phase', '')} t={tt:.2f}/{end:.2f} s)")
+                    progress.update(
+                        task,
+                        completed=base_done + frac * costs[c.name],
+                        description=f"{c.name} ({kw.get('phase', '')} t={tt:.2f}/{end:.2f} s)",
+                    )
 
                 progress.update(task, description=f"running {c.name}")
                 r = run_case(c.scenario, str(out / "cases" / c.name), threads, _CaseProgress(cb))
                 n_done = _record(c, r, done, failed, console, n_done)
-                progress.update(task, completed=base_done + costs[c.name],
-                                cases=f"{n_done}/{len(study.cases)} cases")
+                progress.update(task, completed=base_done + costs[c.name], cases=f"{n_done}/{len(study.cases)} cases")
         else:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor, as_completed
 
-            pool = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"),
-                                       initializer=_worker_init, initargs=(os.getpid(),))
+            pool = ProcessPoolExecutor(
+                max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_worker_init, initargs=(os.getpid(),)
+            )
             try:
                 futs = {pool.submit(run_case, c.scenario, str(out / "cases" / c.name), threads): c for c in todo}
                 running = [c.name for c in todo[:jobs]]
@@ -674,8 +704,12 @@ def _run_study(study: Study, out: Path, jobs: int, console, show_progress: bool)
                         r = {"ok": False, "error": f"{type(err).__name__}: {err}"}
                     n_done = _record(c, r, done, failed, console, n_done)
                     left = [x.name for x in todo if x.name not in done and x.name not in failed]
-                    progress.update(task, advance=costs[c.name], cases=f"{n_done}/{len(study.cases)} cases",
-                                    description=f"running {', '.join(left[:jobs])}" if left else "done")
+                    progress.update(
+                        task,
+                        advance=costs[c.name],
+                        cases=f"{n_done}/{len(study.cases)} cases",
+                        description=f"running {', '.join(left[:jobs])}" if left else "done",
+                    )
             except BaseException:
                 _stop_pool(pool)
                 raise

@@ -91,8 +91,9 @@ class Table:
             out += textwrap.wrap(title, width) if not wide else [title]
 
             def line(cells, cols=cols):
-                return "  ".join(c.ljust(w[j]) if align[j] == "l" else c.rjust(w[j])
-                                 for j, c in zip(cols, cells)).rstrip()
+                return "  ".join(
+                    c.ljust(w[j]) if align[j] == "l" else c.rjust(w[j]) for j, c in zip(cols, cells)
+                ).rstrip()
 
             head = line([self.headers[j] for j in cols])
             out.append(head)
@@ -101,7 +102,7 @@ class Table:
                 out.append(line([r[j] for j in cols]))
             out.append("")
         for n in self.notes:
-            out += (textwrap.wrap(n, width, subsequent_indent="  ") if not wide else [n])
+            out += textwrap.wrap(n, width, subsequent_indent="  ") if not wide else [n]
         if self.notes:
             out.append("")
         return "\n".join(out)
@@ -140,14 +141,23 @@ def dry_run_data(st, jobs: int = 1) -> dict:
             auto_ps += S.estimate_cost(sc, c.name).particle_steps
         else:
             auto_ps += cost.particle_steps
-        rows.append({"case": c.name, "diameter_ratio": c.diameter_ratio,
-                     "particle_diameter_m": cost.particle_diameter_m,
-                     "particles_requested": cost.particles_requested,
-                     "particles_estimate": cost.particles_estimate, "timestep_s": cost.timestep_s,
-                     "steps": cost.steps, "particle_steps": cost.particle_steps,
-                     "wall_time_s": dict(cost.wall_time_s)})
+        rows.append(
+            {
+                "case": c.name,
+                "diameter_ratio": c.diameter_ratio,
+                "particle_diameter_m": cost.particle_diameter_m,
+                "particles_requested": cost.particles_requested,
+                "particles_estimate": cost.particles_estimate,
+                "timestep_s": cost.timestep_s,
+                "steps": cost.steps,
+                "particle_steps": cost.particle_steps,
+                "wall_time_s": dict(cost.wall_time_s),
+            }
+        )
     return {
-        "study": st.name, "jobs": jobs, "cases": rows,
+        "study": st.name,
+        "jobs": jobs,
+        "cases": rows,
         "total": {"particle_steps": tot_ps, "wall_time_s": tot_wall},
         "engine": st.cases[0].scenario.get("engine", {}).get("name", "native") if st.cases else None,
         "lammps_ranks": st.cases[0].scenario.get("engine", {}).get("ranks", 1) if st.cases else 1,
@@ -160,16 +170,26 @@ def dry_run_data(st, jobs: int = 1) -> dict:
 def dry_run_text(data: dict, width: int = PAGE, wide: bool = False) -> str:
     from .study import ENGINES
 
-    t = Table(f"study {data['study']}: {len(data['cases'])} cases (dry run, nothing is run)",
-              ["case", "D/d", "d [m]", "N", "N fit", "dt [s]", "steps", "p-steps",
-               *(f"{e} wall" for e in ENGINES)])
+    t = Table(
+        f"study {data['study']}: {len(data['cases'])} cases (dry run, nothing is run)",
+        ["case", "D/d", "d [m]", "N", "N fit", "dt [s]", "steps", "p-steps", *(f"{e} wall" for e in ENGINES)],
+    )
     for r in data["cases"]:
-        t.add(r["case"], sig(r["diameter_ratio"]), sig(r["particle_diameter_m"]), sig(r["particles_requested"]),
-              sig(r["particles_estimate"]), sig(r["timestep_s"]), sig(r["steps"]), sig(r["particle_steps"]),
-              *(duration(r["wall_time_s"][e]) for e in ENGINES))
+        t.add(
+            r["case"],
+            sig(r["diameter_ratio"]),
+            sig(r["particle_diameter_m"]),
+            sig(r["particles_requested"]),
+            sig(r["particles_estimate"]),
+            sig(r["timestep_s"]),
+            sig(r["steps"]),
+            sig(r["particle_steps"]),
+            *(duration(r["wall_time_s"][e]) for e in ENGINES),
+        )
     tot = data["total"]
-    t.add("total", "", "", "", "", "", "", sig(tot["particle_steps"]),
-          *(duration(tot["wall_time_s"][e]) for e in ENGINES))
+    t.add(
+        "total", "", "", "", "", "", "", sig(tot["particle_steps"]), *(duration(tot["wall_time_s"][e]) for e in ENGINES)
+    )
     ps, auto = tot["particle_steps"], data["particle_steps_with_auto_timestep"]
     t.notes = [
         "N = spheres requested; N fit = min(N, spheres that fit at phi = 0.6 in the hopper); "
@@ -180,12 +200,16 @@ def dry_run_text(data: dict, width: int = PAGE, wide: bool = False) -> str:
         f"{duration(tot['wall_time_s']['lammps'] * data['lammps_ranks'] / 256)} if scaling were perfect).",
     ]
     for e in ENGINES:
-        t.notes.append(f"throughput {e}: {sig(data['throughput_particle_steps_per_s'][e])} particle-steps/s "
-                       f"({data['throughput_source'][e]})")
+        t.notes.append(
+            f"throughput {e}: {sig(data['throughput_particle_steps_per_s'][e])} particle-steps/s "
+            f"({data['throughput_source'][e]})"
+        )
     if auto < 0.99 * ps:
-        t.notes.append(f"with protocol.timestep = 'auto' the same study needs {sig(auto)} particle-steps "
-                       f"({ps / auto:.0f}x fewer; native ~ "
-                       f"{duration(auto / data['throughput_particle_steps_per_s']['native'])}).")
+        t.notes.append(
+            f"with protocol.timestep = 'auto' the same study needs {sig(auto)} particle-steps "
+            f"({ps / auto:.0f}x fewer; native ~ "
+            f"{duration(auto / data['throughput_particle_steps_per_s']['native'])})."
+        )
     return t.render(width, wide)
 
 
@@ -195,13 +219,26 @@ def dry_run_text(data: dict, width: int = PAGE, wide: bool = False) -> str:
 def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
     """The tables ``hopperflow analyze`` prints (cases, Beverloo fits, criterion, powders)."""
     parts = []
-    t = Table("cases", ["case", "D/d", "regime", "Q [kg/s]", "+-", "peak", "tau [s]", "h [m]", "Pi_h",
-                        "layers", "phi", "Q*"], align=["l", "r", "l"] + ["r"] * 9)
+    t = Table(
+        "cases",
+        ["case", "D/d", "regime", "Q [kg/s]", "+-", "peak", "tau [s]", "h [m]", "Pi_h", "layers", "phi", "Q*"],
+        align=["l", "r", "l"] + ["r"] * 9,
+    )
     for c in res["cases"]:
-        t.add(c["label"], sig(c.get("diameter_ratio")), c["regime"], sig(c.get("flow_rate_kg_s")),
-              sig(c.get("steady_flow_rate_err_kg_s")), sig(c.get("peak_flow_rate_kg_s")), sig(c.get("decay_time_s")),
-              sig(c.get("bed_height_m")), sig(c.get("pi_h")), sig(c.get("n_layers")), sig(c.get("packing_fraction")),
-              sig(c.get("q_star")))
+        t.add(
+            c["label"],
+            sig(c.get("diameter_ratio")),
+            c["regime"],
+            sig(c.get("flow_rate_kg_s")),
+            sig(c.get("steady_flow_rate_err_kg_s")),
+            sig(c.get("peak_flow_rate_kg_s")),
+            sig(c.get("decay_time_s")),
+            sig(c.get("bed_height_m")),
+            sig(c.get("pi_h")),
+            sig(c.get("n_layers")),
+            sig(c.get("packing_fraction")),
+            sig(c.get("q_star")),
+        )
     t.notes = [f"{m['label']}: {m['status']}" for m in res.get("missing", [])]
     parts.append(t.render(width, wide))
     if res.get("kind") != "study":
@@ -211,28 +248,53 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
         if "error" in fit:
             lines.append(wrap(f"- {key} ({fit.get('density', '')}): {fit['error']}", width))
             continue
-        lines.append(wrap(f"- {key} ({fit['density']} density, g = {fit['g']:g}): {fit['description']}; "
-                          f"{fit['n_cases']} cases, chi2_red = {sig(fit.get('chi2_reduced'))}, "
-                          f"{len(fit['excluded'])} excluded", width))
+        lines.append(
+            wrap(
+                f"- {key} ({fit['density']} density, g = {fit['g']:g}): {fit['description']}; "
+                f"{fit['n_cases']} cases, chi2_red = {sig(fit.get('chi2_reduced'))}, "
+                f"{len(fit['excluded'])} excluded",
+                width,
+            )
+        )
     parts.append("\n".join(lines) + "\n")
     cr = res["criterion"]
-    ct = Table(f"bed-height criterion: {cr['quantity']} > {cr['threshold']:g} -> steady "
-               f"({cr['n_agree']}/{cr['n_tested']} agree)",
-               ["case", "D/d", "h [m]", "layers", "Pi_h", "Pi_p", "predicted", "observed", "agrees"],
-               align=["l"] + ["r"] * 5 + ["l"] * 3)
+    ct = Table(
+        f"bed-height criterion: {cr['quantity']} > {cr['threshold']:g} -> steady "
+        f"({cr['n_agree']}/{cr['n_tested']} agree)",
+        ["case", "D/d", "h [m]", "layers", "Pi_h", "Pi_p", "predicted", "observed", "agrees"],
+        align=["l"] + ["r"] * 5 + ["l"] * 3,
+    )
     for r in cr["rows"]:
-        ct.add(r["label"], sig(r["diameter_ratio"]), sig(r["bed_height_m"]), sig(r["n_layers"]), sig(r["pi_h"]),
-               sig(r["pi_p"]), str(r["predicted"]), str(r["observed"]), {True: "yes", False: "NO", None: "-"}[r["agrees"]])
+        ct.add(
+            r["label"],
+            sig(r["diameter_ratio"]),
+            sig(r["bed_height_m"]),
+            sig(r["n_layers"]),
+            sig(r["pi_h"]),
+            sig(r["pi_p"]),
+            str(r["predicted"]),
+            str(r["observed"]),
+            {True: "yes", False: "NO", None: "-"}[r["agrees"]],
+        )
     parts.append(ct.render(width, wide))
     pw = res.get("powders")
     if pw:
-        pt = Table("powders: simulated vs measured",
-                   ["PSD", "seeds", "Q sim [kg/s]", "std", "Q*", "device [g/s]", "measured [g/s]", "std [g/s]"])
+        pt = Table(
+            "powders: simulated vs measured",
+            ["PSD", "seeds", "Q sim [kg/s]", "std", "Q*", "device [g/s]", "measured [g/s]", "std [g/s]"],
+        )
         g = lambda x: None if x is None else 1e3 * x  # noqa: E731
         for r in pw["rows"]:
-            pt.add(r["label"], str(r["n_seeds"]), sig(r["flow_rate_kg_s"]), sig(r["flow_rate_std_kg_s"]),
-                   sig(r["q_star"]), sig(g(r["predicted_device_kg_s"])), sig(g(r["measured_kg_s"])),
-                   sig(g(r["measured_std_kg_s"])))
+            pt.add(
+                r["label"],
+                str(r["n_seeds"]),
+                sig(r["flow_rate_kg_s"]),
+                sig(r["flow_rate_std_kg_s"]),
+                sig(r["q_star"]),
+                sig(g(r["predicted_device_kg_s"])),
+                sig(g(r["measured_kg_s"])),
+                sig(g(r["measured_std_kg_s"])),
+            )
         parts.append(pt.render(width, wide))
     return "\n".join(parts)
 
@@ -245,18 +307,30 @@ def status_text(st: dict, width: int = PAGE, wide: bool = False) -> str:
     from .progress import fmt_hms
 
     def run_lines(s: dict) -> list[str]:
-        out = [wrap(f"{s['dir']}: {s['state']}" + (f" (pid {s['pid']})" if s["state"] == "running" and s.get("pid")
-                                                    else ""), width)]
+        out = [
+            wrap(
+                f"{s['dir']}: {s['state']}"
+                + (f" (pid {s['pid']})" if s["state"] == "running" and s.get("pid") else ""),
+                width,
+            )
+        ]
         if s.get("phase"):
             out.append(f"  phase {s['phase']}: t = {sig(s.get('time_s'))} / {sig(s.get('end_s'))} s")
-        for label, key, unit in (("particles left", "particles_left", ""), ("discharged", "discharged_mass_kg", " kg"),
-                                 ("current Q", "flow_rate_kg_s", " kg/s"), ("speed", "particle_steps_per_s", " particle-steps/s"),
-                                 ("regime", "regime", ""), ("steady Q", "steady_flow_rate_kg_s", " kg/s")):
+        for label, key, unit in (
+            ("particles left", "particles_left", ""),
+            ("discharged", "discharged_mass_kg", " kg"),
+            ("current Q", "flow_rate_kg_s", " kg/s"),
+            ("speed", "particle_steps_per_s", " particle-steps/s"),
+            ("regime", "regime", ""),
+            ("steady Q", "steady_flow_rate_kg_s", " kg/s"),
+        ):
             if s.get(key) is not None:
                 out.append(f"  {label}: {sig(s[key])}{unit}")
         if s.get("wall_s") is not None:
-            out.append(f"  wall time: {fmt_hms(s['wall_s'])}" +
-                       (f", ETA {fmt_hms(s.get('eta_s'))}" if s["state"] == "running" else ""))
+            out.append(
+                f"  wall time: {fmt_hms(s['wall_s'])}"
+                + (f", ETA {fmt_hms(s.get('eta_s'))}" if s["state"] == "running" else "")
+            )
         if s.get("updated"):
             out.append(f"  last update: {s['updated']}")
         if s.get("message"):
@@ -269,11 +343,20 @@ def status_text(st: dict, width: int = PAGE, wide: bool = False) -> str:
     head = [wrap(f"{st['dir']}: study {st['state']} ({counts}; {st['cases_total']} cases)", width)]
     if st.get("state") == "running" and st.get("running"):
         head.append(f"  running {st['running']}; wall {fmt_hms(st.get('wall_s'))}, ETA {fmt_hms(st.get('eta_s'))}")
-    t = Table("cases", ["case", "state", "phase", "t [s]", "T [s]", "left", "Q [kg/s]", "wall"],
-              align=["l", "l", "l"] + ["r"] * 5)
+    t = Table(
+        "cases",
+        ["case", "state", "phase", "t [s]", "T [s]", "left", "Q [kg/s]", "wall"],
+        align=["l", "l", "l"] + ["r"] * 5,
+    )
     for c in st["cases"]:
-        t.add(c["name"], c["state"], c.get("phase") or "-", sig(c.get("time_s")), sig(c.get("end_s")),
-              sig(c.get("particles_left")),
-              sig(c.get("steady_flow_rate_kg_s") if c["state"] == "finished" else c.get("flow_rate_kg_s")),
-              fmt_hms(c.get("wall_s")))
+        t.add(
+            c["name"],
+            c["state"],
+            c.get("phase") or "-",
+            sig(c.get("time_s")),
+            sig(c.get("end_s")),
+            sig(c.get("particles_left")),
+            sig(c.get("steady_flow_rate_kg_s") if c["state"] == "finished" else c.get("flow_rate_kg_s")),
+            fmt_hms(c.get("wall_s")),
+        )
     return "\n".join(head) + "\n" + t.render(width, wide)

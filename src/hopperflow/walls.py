@@ -182,7 +182,15 @@ class Segment:
         tr, tz = (self.r1 - self.r0) / L, (self.z1 - self.z0) / L
         row = np.zeros(N_WALL_COLS)
         row[[W_TYPE, W_ACTIVE, W_R0, W_Z0, W_TR, W_TZ, W_LEN, W_NR, W_NZ]] = [
-            SEGMENT, 1.0, self.r0, self.z0, tr, tz, L, -tz, tr,  # left normal of an upward profile
+            SEGMENT,
+            1.0,
+            self.r0,
+            self.z0,
+            tr,
+            tz,
+            L,
+            -tz,
+            tr,  # left normal of an upward profile
         ]
         return row
 
@@ -213,7 +221,14 @@ class Rim:
     def pack(self) -> np.ndarray:
         row = np.zeros(N_WALL_COLS)
         row[[W_TYPE, W_ACTIVE, W_R0, W_Z0, W_TR, W_TZ, W_T2R, W_T2Z]] = [
-            RIM, 1.0, self.r, self.z, self.before[0], self.before[1], self.after[0], self.after[1],
+            RIM,
+            1.0,
+            self.r,
+            self.z,
+            self.before[0],
+            self.before[1],
+            self.after[0],
+            self.after[1],
         ]
         return row
 
@@ -221,8 +236,11 @@ class Rim:
         rho, erx, ery = _radial(x, y)
         dr, dz = rho - self.r, np.asarray(z, float) - self.z
         dist = np.hypot(dr, dz)
-        valid = ((dr * self.before[0] + dz * self.before[1]) >= 0.0) & \
-                ((dr * self.after[0] + dz * self.after[1]) < 0.0) & (dist > 1e-300)
+        valid = (
+            ((dr * self.before[0] + dz * self.before[1]) >= 0.0)
+            & ((dr * self.after[0] + dz * self.after[1]) < 0.0)
+            & (dist > 1e-300)
+        )
         safe = np.where(dist > 1e-300, dist, 1.0)
         return _result(valid, dist - r, dr / safe, dz / safe, erx, ery)
 
@@ -313,8 +331,13 @@ class WallModel:
         """Domain box [[xlo, xhi], [ylo, yhi], [zlo, zhi]] (m) around the outline plus ``margin``."""
         prof = np.asarray(self.outline, float)
         R = float(prof[:, 0].max())
-        return np.array([[-R - margin, R + margin], [-R - margin, R + margin],
-                         [float(prof[:, 1].min()) - margin, float(prof[:, 1].max()) + margin]])
+        return np.array(
+            [
+                [-R - margin, R + margin],
+                [-R - margin, R + margin],
+                [float(prof[:, 1].min()) - margin, float(prof[:, 1].max()) + margin],
+            ]
+        )
 
 
 # --------------------------------------------------------------------------- builders
@@ -365,7 +388,9 @@ def hopper_points(h) -> list[tuple[float, float]]:
 def hopper_walls(h) -> WallModel:
     """The conical–cylindrical hopper with its outlet pipe (scenario section ``hopper``)."""
     names = (["outlet_pipe"] if h.outlet_length > 0 else []) + [
-        "cone" if h.cone_height > 0 else "flat_bottom", "cylinder"]
+        "cone" if h.cone_height > 0 else "flat_bottom",
+        "cylinder",
+    ]
     pts = hopper_points(h)
     rims = {k: "outlet_edge" for k in range(1, len(pts))}
     return profile_walls(pts, names, rim_names=rims, top=h.top_cover)

@@ -13,12 +13,21 @@ and uncertainties (docs/analysis.md).
 
 from .beverloo import BeverlooFit, FitError, beverloo_flow_rate, fit_beverloo, fit_beverloo_arrays
 from .criterion import bed_height_criterion
-from .experiment import (MeasuredFlowError, compare_powders, convert_flow, dimensionless_flow_rate,
-                         read_measured_flow)
+from .experiment import MeasuredFlowError, compare_powders, convert_flow, dimensionless_flow_rate, read_measured_flow
 from .regime import RegimeResult, classify_run
 
 __all__ = [
-    "BeverlooFit", "FitError", "beverloo_flow_rate", "fit_beverloo", "fit_beverloo_arrays",
-    "bed_height_criterion", "MeasuredFlowError", "compare_powders", "convert_flow",
-    "dimensionless_flow_rate", "read_measured_flow", "RegimeResult", "classify_run",
+    "BeverlooFit",
+    "FitError",
+    "beverloo_flow_rate",
+    "fit_beverloo",
+    "fit_beverloo_arrays",
+    "bed_height_criterion",
+    "MeasuredFlowError",
+    "compare_powders",
+    "convert_flow",
+    "dimensionless_flow_rate",
+    "read_measured_flow",
+    "RegimeResult",
+    "classify_run",
 ]

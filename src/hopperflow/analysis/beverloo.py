@@ -99,8 +99,10 @@ class BeverlooFit:
             elif p.stderr is None or p.ci_low is None:
                 parts.append(f"{p.name} = {p.value:.4g}")
             else:
-                parts.append(f"{p.name} = {p.value:.4g} ± {p.stderr:.2g} "
-                             f"[{100 * self.confidence:.0f}% CI {p.ci_low:.4g}, {p.ci_high:.4g}]")
+                parts.append(
+                    f"{p.name} = {p.value:.4g} ± {p.stderr:.2g} "
+                    f"[{100 * self.confidence:.0f}% CI {p.ci_low:.4g}, {p.ci_high:.4g}]"
+                )
         return ", ".join(parts)
 
     def to_dict(self) -> dict:
@@ -129,9 +131,19 @@ def beverloo_flow_rate(outlet_diameter, particle_diameter, density, C, k, a=DEFA
 
 
 def fit_beverloo_arrays(
-    outlet_diameter, particle_diameter, flow_rate, density, *, flow_rate_err=None, labels=None,
-    fit: str = "C", k: float = DEFAULT_K, a: float = DEFAULT_A, g: float = 9.81,
-    confidence: float = 0.95, density_convention: str = "particle",
+    outlet_diameter,
+    particle_diameter,
+    flow_rate,
+    density,
+    *,
+    flow_rate_err=None,
+    labels=None,
+    fit: str = "C",
+    k: float = DEFAULT_K,
+    a: float = DEFAULT_A,
+    g: float = 9.81,
+    confidence: float = 0.95,
+    density_convention: str = "particle",
 ) -> BeverlooFit:
     """Fit Q = C ρ √g (D − k d)^a to arrays (SI). ``fit`` is 'C', 'Ck' or 'Cka'; ``k`` and ``a``
     are the fixed values (and starting values when fitted)."""
@@ -168,8 +180,10 @@ def fit_beverloo_arrays(
     kmax = float(np.min(D / d)) * (1 - 1e-6)
     lower = [0.0, 0.0, 0.5][: len(names)]
     upper = [np.inf, kmax, 6.0][: len(names)]
-    p0 = [min(max(v, lo + 1e-9), hi - 1e-9) if math.isfinite(hi) else max(v, lo + 1e-9)
-          for v, lo, hi in zip(p0, lower, upper)]
+    p0 = [
+        min(max(v, lo + 1e-9), hi - 1e-9) if math.isfinite(hi) else max(v, lo + 1e-9)
+        for v, lo, hi in zip(p0, lower, upper)
+    ]
     import warnings
 
     from scipy.optimize import OptimizeWarning
@@ -177,8 +191,9 @@ def fit_beverloo_arrays(
     try:
         with warnings.catch_warnings():  # n = p: no covariance, reported as missing intervals
             warnings.simplefilter("ignore", OptimizeWarning)
-            popt, pcov = curve_fit(model, x, Q, p0=p0, sigma=sigma, absolute_sigma=False,
-                                   bounds=(lower, upper), maxfev=20000)
+            popt, pcov = curve_fit(
+                model, x, Q, p0=p0, sigma=sigma, absolute_sigma=False, bounds=(lower, upper), maxfev=20000
+            )
     except (RuntimeError, ValueError) as err:
         raise FitError(f"Beverloo fit '{fit}' did not converge: {err}") from None
     dof = n - len(names)
@@ -198,17 +213,33 @@ def fit_beverloo_arrays(
     w = 1.0 / sigma**2 if sigma is not None else np.ones(n)
     chi2 = float(np.sum(w * res**2) / dof) if dof > 0 else None
     residuals = [
-        CaseResidual(labels[i], float(D[i]), float(d[i]), float(rho[i]), float(Q[i]),
-                     None if sigma is None else float(sigma[i]), float(fitted[i]), float(res[i]),
-                     float(res[i] / fitted[i]) if fitted[i] else math.nan)
+        CaseResidual(
+            labels[i],
+            float(D[i]),
+            float(d[i]),
+            float(rho[i]),
+            float(Q[i]),
+            None if sigma is None else float(sigma[i]),
+            float(fitted[i]),
+            float(res[i]),
+            float(res[i] / fitted[i]) if fitted[i] else math.nan,
+        )
         for i in range(n)
     ]
     return BeverlooFit(fit, density_convention, g, confidence, params, residuals, [], chi2, dof, n)
 
 
-def fit_beverloo(cases, *, fit: str = "C", density: str = "particle", k: float = DEFAULT_K,
-                 a: float = DEFAULT_A, g: float = 9.81, confidence: float = 0.95,
-                 include_polydisperse: bool = False) -> BeverlooFit:
+def fit_beverloo(
+    cases,
+    *,
+    fit: str = "C",
+    density: str = "particle",
+    k: float = DEFAULT_K,
+    a: float = DEFAULT_A,
+    g: float = 9.81,
+    confidence: float = 0.95,
+    include_polydisperse: bool = False,
+) -> BeverlooFit:
     """Fit over case records (dicts with label, regime, steady_flow_rate_kg_s,
     steady_flow_rate_err_kg_s, outlet_diameter_m, particle_diameter_m, density_kg_m3,
     packing_fraction, polydisperse, fill_problem). Cases whose bed is not the requested, settled
@@ -234,14 +265,22 @@ def fit_beverloo(cases, *, fit: str = "C", density: str = "particle", k: float =
         else:
             keep.append(c)
     if not keep:
-        raise FitError("Beverloo fit: no steady cases to fit (excluded: "
-                       + "; ".join(f"{a}: {b}" for a, b in excluded) + ")")
+        raise FitError(
+            "Beverloo fit: no steady cases to fit (excluded: " + "; ".join(f"{a}: {b}" for a, b in excluded) + ")"
+        )
     rho = [c["density_kg_m3"] * (c["packing_fraction"] if density == "bulk" else 1.0) for c in keep]
     out = fit_beverloo_arrays(
-        [c["outlet_diameter_m"] for c in keep], [c["particle_diameter_m"] for c in keep],
-        [c["steady_flow_rate_kg_s"] for c in keep], rho,
+        [c["outlet_diameter_m"] for c in keep],
+        [c["particle_diameter_m"] for c in keep],
+        [c["steady_flow_rate_kg_s"] for c in keep],
+        rho,
         flow_rate_err=[c.get("steady_flow_rate_err_kg_s") for c in keep],
-        labels=[c.get("label", "?") for c in keep], fit=fit, k=k, a=a, g=g, confidence=confidence,
+        labels=[c.get("label", "?") for c in keep],
+        fit=fit,
+        k=k,
+        a=a,
+        g=g,
+        confidence=confidence,
         density_convention=density,
     )
     out.excluded = excluded

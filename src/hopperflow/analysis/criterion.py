@@ -85,6 +85,7 @@ def bed_height_criterion(cases, *, quantity: str = "pi_h", threshold: float | No
         predicted = None if value is None else ("steady" if value > thr else "decaying")
         obs = c.get("regime")
         agrees = None if predicted is None or obs not in ("steady", "decaying") else predicted == obs
-        out.rows.append(CriterionRow(c.get("label", "?"), D / d, c.get("bed_height_m"), nl, ph, pp,
-                                     predicted, obs, agrees))
+        out.rows.append(
+            CriterionRow(c.get("label", "?"), D / d, c.get("bed_height_m"), nl, ph, pp, predicted, obs, agrees)
+        )
     return out

@@ -71,8 +71,9 @@ def read_measured_flow(path: str | Path) -> list[MeasuredFlow]:
     path = Path(path)
     if not path.is_file():
         raise MeasuredFlowError(f"{path}: measured-flow file not found")
-    hline, _, rows = read_table(path, ("label", "mean", "std", "unit"), MeasuredFlowError,
-                                "a header label,mean,std,unit")
+    hline, _, rows = read_table(
+        path, ("label", "mean", "std", "unit"), MeasuredFlowError, "a header label,mean,std,unit"
+    )
     out = []
     for lineno, rec in rows:
         for col in ("label", "mean", "std", "unit"):
@@ -94,8 +95,18 @@ def read_measured_flow(path: str | Path) -> list[MeasuredFlow]:
             q, s = convert_flow(nums["mean"], nums["std"], rec["unit"])
         except ValueError as err:
             raise MeasuredFlowError(f"{path}, line {lineno}: field 'unit': {err}") from None
-        out.append(MeasuredFlow(rec["label"], q, s, rec["unit"], nums["mean"], nums["std"],
-                                nums["orifice_diameter_m"], nums["bulk_density_kg_m3"]))
+        out.append(
+            MeasuredFlow(
+                rec["label"],
+                q,
+                s,
+                rec["unit"],
+                nums["mean"],
+                nums["std"],
+                nums["orifice_diameter_m"],
+                nums["bulk_density_kg_m3"],
+            )
+        )
     if not out:
         raise MeasuredFlowError(f"{path}: no rows below the header (line {hline})")
     return out
@@ -104,11 +115,13 @@ def read_measured_flow(path: str | Path) -> list[MeasuredFlow]:
 def dimensionless_flow_rate(flow_rate_kg_s, bulk_density_kg_m3, outlet_diameter_m, g: float = G_DEFAULT):
     """Q* = Q / (ρ_b √g D^{5/2}) (dimensionless; SPEC §6)."""
     return np.asarray(flow_rate_kg_s, float) / (
-        np.asarray(bulk_density_kg_m3, float) * math.sqrt(g) * np.asarray(outlet_diameter_m, float) ** 2.5)
+        np.asarray(bulk_density_kg_m3, float) * math.sqrt(g) * np.asarray(outlet_diameter_m, float) ** 2.5
+    )
 
 
-def scale_to_device(q_star, bulk_density_kg_m3, orifice_diameter_m, g: float = G_DEFAULT,
-                    ratio_sim=None, ratio_device=None, k=None):
+def scale_to_device(
+    q_star, bulk_density_kg_m3, orifice_diameter_m, g: float = G_DEFAULT, ratio_sim=None, ratio_device=None, k=None
+):
     """Q_device = Q* ρ_b √g D^{5/2} (kg/s), optionally Beverloo-corrected from D/d = ratio_sim to
     ratio_device with shape factor k."""
     q = float(q_star) * bulk_density_kg_m3 * math.sqrt(g) * orifice_diameter_m**2.5
@@ -153,8 +166,14 @@ class PowderComparison:
         return d
 
 
-def compare_powders(cases, measured: list[MeasuredFlow] | None = None, *, g: float = G_DEFAULT,
-                    k: float | None = None, measured_file: str | None = None) -> PowderComparison:
+def compare_powders(
+    cases,
+    measured: list[MeasuredFlow] | None = None,
+    *,
+    g: float = G_DEFAULT,
+    k: float | None = None,
+    measured_file: str | None = None,
+) -> PowderComparison:
     """Group polydisperse case records (dicts with psd_label, regime, flow_rate_kg_s, density_kg_m3,
     packing_fraction, outlet_diameter_m, diameter_ratio) by PSD label; mean ± sample std of Q over
     seeds; Q* with ρ_b = φρ; matched to the measurement of the same label. When the measurement
@@ -168,21 +187,41 @@ def compare_powders(cases, measured: list[MeasuredFlow] | None = None, *, g: flo
     out = PowderComparison(measured_file=measured_file)
     for label, all_cs in groups.items():
         # a seed whose bed is not the requested, settled bed says nothing about this powder
-        excluded = [f"{c.get('label', '?')}: fill incomplete: {c['fill_problem']}" for c in all_cs
-                    if c.get("fill_problem")]
+        excluded = [
+            f"{c.get('label', '?')}: fill incomplete: {c['fill_problem']}" for c in all_cs if c.get("fill_problem")
+        ]
         cs = [c for c in all_cs if not c.get("fill_problem")]
         if not cs:
-            out.rows.append(PowderRow(label, 0, [], None, None, None, None, all_cs[0].get("diameter_ratio"),
-                                      note="every seed left out: its bed is not the requested, settled bed",
-                                      excluded=excluded))
+            out.rows.append(
+                PowderRow(
+                    label,
+                    0,
+                    [],
+                    None,
+                    None,
+                    None,
+                    None,
+                    all_cs[0].get("diameter_ratio"),
+                    note="every seed left out: its bed is not the requested, settled bed",
+                    excluded=excluded,
+                )
+            )
             continue
         qs = np.array([c["flow_rate_kg_s"] for c in cs if c.get("flow_rate_kg_s") is not None], float)
-        qstar = np.array([
-            dimensionless_flow_rate(c["flow_rate_kg_s"], c["density_kg_m3"] * c["packing_fraction"],
-                                    c["outlet_diameter_m"], g)
-            for c in cs if c.get("flow_rate_kg_s") is not None and c.get("packing_fraction")], float)
+        qstar = np.array(
+            [
+                dimensionless_flow_rate(
+                    c["flow_rate_kg_s"], c["density_kg_m3"] * c["packing_fraction"], c["outlet_diameter_m"], g
+                )
+                for c in cs
+                if c.get("flow_rate_kg_s") is not None and c.get("packing_fraction")
+            ],
+            float,
+        )
         row = PowderRow(
-            label, len(cs), [c.get("regime") for c in cs],
+            label,
+            len(cs),
+            [c.get("regime") for c in cs],
             float(qs.mean()) if len(qs) else None,
             float(qs.std(ddof=1)) if len(qs) > 1 else None,
             float(qstar.mean()) if len(qstar) else None,
@@ -200,8 +239,9 @@ def compare_powders(cases, measured: list[MeasuredFlow] | None = None, *, g: flo
             if m.orifice_diameter_m and m.bulk_density_kg_m3 and row.q_star is not None:
                 dmean = cs[0].get("psd_mean_diameter_raw_m")
                 row.device_diameter_ratio = m.orifice_diameter_m / dmean if dmean else None
-                f = scale_to_device(1.0, m.bulk_density_kg_m3, m.orifice_diameter_m, g,
-                                    row.diameter_ratio, row.device_diameter_ratio, k)
+                f = scale_to_device(
+                    1.0, m.bulk_density_kg_m3, m.orifice_diameter_m, g, row.diameter_ratio, row.device_diameter_ratio, k
+                )
                 row.predicted_device_kg_s = row.q_star * f
                 row.predicted_device_std_kg_s = row.q_star_std * f if row.q_star_std is not None else None
                 out.compared_in = "device (scaled by Q*)"
@@ -209,6 +249,19 @@ def compare_powders(cases, measured: list[MeasuredFlow] | None = None, *, g: flo
     extra = sorted(set(meas) - set(groups))
     for label in extra:
         m = meas[label]
-        out.rows.append(PowderRow(label, 0, [], None, None, None, None, None, m.mean_kg_s, m.std_kg_s,
-                                  note="measured only: no simulated PSD with this label"))
+        out.rows.append(
+            PowderRow(
+                label,
+                0,
+                [],
+                None,
+                None,
+                None,
+                None,
+                None,
+                m.mean_kg_s,
+                m.std_kg_s,
+                note="measured only: no simulated PSD with this label",
+            )
+        )
     return out

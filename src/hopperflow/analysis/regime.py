@@ -117,8 +117,9 @@ def clog_window_for(sample_interval: float, clog_time: float | None, duration: f
     return max(5.0 * float(sample_interval), 0.01 * float(duration))
 
 
-def classify_discharge(timeseries: dict, *, sample_interval: float, clog_time: float | None = None,
-                       **overrides) -> RegimeResult:
+def classify_discharge(
+    timeseries: dict, *, sample_interval: float, clog_time: float | None = None, **overrides
+) -> RegimeResult:
     """The one classification of a run, used by the runner (``summary.json``) and by
     ``hopperflow analyze`` (``analysis.json``): :func:`classify_run` on the record
     ``timeseries`` (columns time_s, discharged_mass_kg, particles_in_hopper) with the clog window
@@ -129,10 +130,17 @@ def classify_discharge(timeseries: dict, *, sample_interval: float, clog_time: f
     if overrides.get("clog_window") is None:
         duration = float(t[-1]) - min(0.0, float(t[0])) if len(t) else 0.0
         overrides["clog_window"] = clog_window_for(sample_interval, clog_time, duration)
-    res = classify_run(t, timeseries["discharged_mass_kg"], timeseries["particles_in_hopper"],
-                       sample_interval=sample_interval, **overrides)
-    res.regime_parameters = {**(res.regime_parameters or {}),
-                             "clog_time_s": None if clog_time is None else float(clog_time)}
+    res = classify_run(
+        t,
+        timeseries["discharged_mass_kg"],
+        timeseries["particles_in_hopper"],
+        sample_interval=sample_interval,
+        **overrides,
+    )
+    res.regime_parameters = {
+        **(res.regime_parameters or {}),
+        "clog_time_s": None if clog_time is None else float(clog_time),
+    }
     return res
 
 
@@ -155,20 +163,38 @@ def classify_run(
     """
     if clog_window is None:
         t = np.asarray(time_s, float)
-        clog_window = clog_window_for(sample_interval, None,
-                                      float(t[-1]) - min(0.0, float(t[0])) if len(t) else 0.0)
-    res = _classify(time_s, discharged_mass_kg, particles_in_hopper, sample_interval=sample_interval,
-                    steady_tolerance=steady_tolerance, min_plateau_fraction=min_plateau_fraction,
-                    clog_window=clog_window, clog_min_remaining=clog_min_remaining)
-    res.regime_parameters = {"sample_interval_s": float(sample_interval), "clog_window_s": float(clog_window),
-                             "clog_min_remaining": float(clog_min_remaining),
-                             "steady_tolerance": float(steady_tolerance),
-                             "min_plateau_fraction": float(min_plateau_fraction)}
+        clog_window = clog_window_for(sample_interval, None, float(t[-1]) - min(0.0, float(t[0])) if len(t) else 0.0)
+    res = _classify(
+        time_s,
+        discharged_mass_kg,
+        particles_in_hopper,
+        sample_interval=sample_interval,
+        steady_tolerance=steady_tolerance,
+        min_plateau_fraction=min_plateau_fraction,
+        clog_window=clog_window,
+        clog_min_remaining=clog_min_remaining,
+    )
+    res.regime_parameters = {
+        "sample_interval_s": float(sample_interval),
+        "clog_window_s": float(clog_window),
+        "clog_min_remaining": float(clog_min_remaining),
+        "steady_tolerance": float(steady_tolerance),
+        "min_plateau_fraction": float(min_plateau_fraction),
+    }
     return res
 
 
-def _classify(time_s, discharged_mass_kg, particles_in_hopper, *, sample_interval, steady_tolerance,
-              min_plateau_fraction, clog_window, clog_min_remaining) -> RegimeResult:
+def _classify(
+    time_s,
+    discharged_mass_kg,
+    particles_in_hopper,
+    *,
+    sample_interval,
+    steady_tolerance,
+    min_plateau_fraction,
+    clog_window,
+    clog_min_remaining,
+) -> RegimeResult:
     t = np.asarray(time_s, float)
     m = np.maximum.accumulate(np.asarray(discharged_mass_kg, float))
     npart = np.asarray(particles_in_hopper, float)
@@ -180,15 +206,32 @@ def _classify(time_s, discharged_mass_kg, particles_in_hopper, *, sample_interva
     nend = int(npart[-1]) if len(npart) else None
     base: dict[str, Any] = dict(particles_initial=n0, particles_left=nend)
     if len(t) < 4:
-        return RegimeResult("decaying" if len(m) and m[-1] > 0 else "clogged", None, None, None, None, None,
-                            discharged_mass_kg=float(m[-1]) if len(m) else 0.0,
-                            reason="too few samples to classify", **base)
+        return RegimeResult(
+            "decaying" if len(m) and m[-1] > 0 else "clogged",
+            None,
+            None,
+            None,
+            None,
+            None,
+            discharged_mass_kg=float(m[-1]) if len(m) else 0.0,
+            reason="too few samples to classify",
+            **base,
+        )
     mfin = float(m[-1])
     remaining_enough = nend is not None and n0 and nend >= max(1.0, clog_min_remaining * n0)
     if mfin <= 0:
-        return RegimeResult("clogged" if nend else "decaying", None, None, 0.0, None, None,
-                            discharged_mass_kg=0.0, flow_stopped=True,
-                            reason="nothing was discharged" if nend else "empty hopper", **base)
+        return RegimeResult(
+            "clogged" if nend else "decaying",
+            None,
+            None,
+            0.0,
+            None,
+            None,
+            discharged_mass_kg=0.0,
+            flow_stopped=True,
+            reason="nothing was discharged" if nend else "empty hopper",
+            **base,
+        )
     dm = np.diff(m)
     last_flow = int(np.nonzero(dm > 0)[0][-1]) + 1
     t_last = float(t[last_flow])
@@ -210,8 +253,19 @@ def _classify(time_s, discharged_mass_kg, particles_in_hopper, *, sample_interva
     ip = int(np.argmax(qp))
     peak, t_peak = float(qp[ip]), float(tf[ip])
 
-    res = RegimeResult("decaying", None, None, peak, t_peak, None, mean_flow_rate_kg_s=mean_rate,
-                       discharged_mass_kg=mfin, flow_end_s=t_end, flow_stopped=bool(stopped), **base)
+    res = RegimeResult(
+        "decaying",
+        None,
+        None,
+        peak,
+        t_peak,
+        None,
+        mean_flow_rate_kg_s=mean_rate,
+        discharged_mass_kg=mfin,
+        flow_end_s=t_end,
+        flow_stopped=bool(stopped),
+        **base,
+    )
 
     # plateau
     w = max(3, round(0.05 * nf))
@@ -233,17 +287,23 @@ def _classify(time_s, discharged_mass_kg, particles_in_hopper, *, sample_interva
     if stopped and remaining_enough:
         res.regime = "clogged"
         assert nend is not None and n0  # remaining_enough
-        res.reason = (f"no discharge for the last {t[-1] - t_last:.3g} s with {nend} of {n0} "
-                      f"particles ({100 * nend / n0:.1f} %) left")
+        res.reason = (
+            f"no discharge for the last {t[-1] - t_last:.3g} s with {nend} of {n0} "
+            f"particles ({100 * nend / n0:.1f} %) left"
+        )
         return res
     if res.steady_flow_rate_kg_s is not None:
         res.regime = "steady"
-        res.reason = (f"plateau within ±{100 * steady_tolerance:.0f} % for {plateau_duration:.3g} s "
-                      f"= {100 * frac:.0f} % of the flow phase")
+        res.reason = (
+            f"plateau within ±{100 * steady_tolerance:.0f} % for {plateau_duration:.3g} s "
+            f"= {100 * frac:.0f} % of the flow phase"
+        )
         return res
     res.regime = "decaying"
-    res.reason = (f"longest ±{100 * steady_tolerance:.0f} % plateau covers only {100 * frac:.0f} % of the "
-                  f"flow phase (needs {100 * min_plateau_fraction:.0f} %)")
+    res.reason = (
+        f"longest ±{100 * steady_tolerance:.0f} % plateau covers only {100 * frac:.0f} % of the "
+        f"flow phase (needs {100 * min_plateau_fraction:.0f} %)"
+    )
     tau, tau_err, q0 = _fit_decay(tf, qf, t_peak, peak, t_end, t_start, mfin, m, t)
     res.decay_time_s, res.decay_time_err_s, res.decay_initial_rate_kg_s = tau, tau_err, q0
     return res

@@ -87,8 +87,9 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
         t = ts["time_s"]
         dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
     # the same call, with the same parameters, as the runner's summary.json (runner.summarize)
-    reg = classify_discharge(ts, sample_interval=dt, clog_time=scen.get("protocol", {}).get("clog_time"),
-                             **regime_kwargs)
+    reg = classify_discharge(
+        ts, sample_interval=dt, clog_time=scen.get("protocol", {}).get("clog_time"), **regime_kwargs
+    )
     meta = dict(meta or {})
     D = summary.get("outlet_diameter_m") or scen.get("hopper", {}).get("outlet_diameter")
     d = summary.get("particle_diameter_m") or scen.get("particles", {}).get("diameter")
@@ -101,7 +102,8 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
         "label": meta.get("label", run_dir.name),
         "run_dir": str(run_dir),
         "diameter_ratio": meta.get("diameter_ratio", D / d if D and d else None),
-        "psd_label": meta.get("psd_label") or ((psd.get("label") or Path(psd.get("file", "psd")).stem) if psd else None),
+        "psd_label": meta.get("psd_label")
+        or ((psd.get("label") or Path(psd.get("file", "psd")).stem) if psd else None),
         "polydisperse": psd is not None,
         "seed": summary.get("seed", meta.get("seed")),
         "engine": summary.get("engine"),
@@ -133,8 +135,11 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
         rec["summary_regime"] = summary["regime"]
         rec["summary_regime_parameters"] = summary.get("regime_parameters")
     rec["flow_rate_kg_s"] = reg.flow_rate_kg_s
-    rec["q_star"] = (float(dimensionless_flow_rate(rec["flow_rate_kg_s"], rec["bulk_density_kg_m3"], D))
-                     if rec["flow_rate_kg_s"] is not None and rec["bulk_density_kg_m3"] else None)
+    rec["q_star"] = (
+        float(dimensionless_flow_rate(rec["flow_rate_kg_s"], rec["bulk_density_kg_m3"], D))
+        if rec["flow_rate_kg_s"] is not None and rec["bulk_density_kg_m3"]
+        else None
+    )
     return rec
 
 
@@ -147,8 +152,13 @@ class StudyResults:
     powders: dict | None = None
 
     def to_dict(self) -> dict:
-        return {"cases": self.cases, "missing": self.missing, "beverloo": self.beverloo,
-                "criterion": self.criterion, "powders": self.powders}
+        return {
+            "cases": self.cases,
+            "missing": self.missing,
+            "beverloo": self.beverloo,
+            "criterion": self.criterion,
+            "powders": self.powders,
+        }
 
 
 class StudyAnalysis:
@@ -159,9 +169,18 @@ class StudyAnalysis:
     k, a: the fixed shape factor and exponent; criterion: 'pi_h' | 'n_layers' | 'pi_p'.
     """
 
-    def __init__(self, study_dir: str | Path, *, measured: str | Path | None = None, g: float = 9.81,
-                 k: float = 1.5, a: float = 2.5, criterion: str = "pi_h", threshold: float | None = None,
-                 confidence: float = 0.95):
+    def __init__(
+        self,
+        study_dir: str | Path,
+        *,
+        measured: str | Path | None = None,
+        g: float = 9.81,
+        k: float = 1.5,
+        a: float = 2.5,
+        criterion: str = "pi_h",
+        threshold: float | None = None,
+        confidence: float = 0.95,
+    ):
         self.study_dir = Path(study_dir)
         if not is_study_dir(self.study_dir):
             raise AnalysisError(f"{self.study_dir}: not a study directory (no manifest.json)")
@@ -171,8 +190,10 @@ class StudyAnalysis:
             if not isinstance(self.manifest, dict) or not isinstance(self.manifest.get("cases"), list):
                 raise ValueError("no list of cases")
         except (ValueError, UnicodeDecodeError) as err:
-            raise AnalysisError(f"{mpath} is unreadable ({err}); remove it and rerun the study command to "
-                                "rewrite it (finished cases are kept)") from None
+            raise AnalysisError(
+                f"{mpath} is unreadable ({err}); remove it and rerun the study command to "
+                "rewrite it (finished cases are kept)"
+            ) from None
         self.measured = measured if measured is not None else self.manifest.get("measured")
         self.g, self.k, self.a = g, k, a
         self.criterion, self.threshold, self.confidence = criterion, threshold, confidence
@@ -182,17 +203,27 @@ class StudyAnalysis:
     def options(self) -> dict:
         """The options of this analysis, as written into analysis.json (``StudyAnalysis(dir,
         **options)`` repeats it)."""
-        return {"measured": None if self.measured is None else str(self.measured), "g": self.g, "k": self.k,
-                "a": self.a, "criterion": self.criterion, "threshold": self.threshold,
-                "confidence": self.confidence}
+        return {
+            "measured": None if self.measured is None else str(self.measured),
+            "g": self.g,
+            "k": self.k,
+            "a": self.a,
+            "criterion": self.criterion,
+            "threshold": self.threshold,
+            "confidence": self.confidence,
+        }
 
-    def run(self) -> "StudyAnalysis":
+    def run(self) -> StudyAnalysis:
         r = self.results
         for case in self.manifest["cases"]:
             run_dir = self.study_dir / "cases" / case["name"]
-            meta = {"label": case["name"], "diameter_ratio": case.get("diameter_ratio"),
-                    "psd_label": case.get("psd_label"), "seed": case.get("seed"),
-                    "psd_mean_diameter_raw_m": case.get("psd_mean_diameter_raw_m")}
+            meta = {
+                "label": case["name"],
+                "diameter_ratio": case.get("diameter_ratio"),
+                "psd_label": case.get("psd_label"),
+                "seed": case.get("seed"),
+                "psd_mean_diameter_raw_m": case.get("psd_mean_diameter_raw_m"),
+            }
             if is_run_dir(run_dir):
                 try:  # one damaged case must not stop the analysis of the others
                     r.cases.append(analyze_run(run_dir, meta))
@@ -201,22 +232,27 @@ class StudyAnalysis:
                 except AnalysisError as err:
                     r.missing.append({"label": case["name"], "status": f"unreadable: {err}"})
             else:
-                status = "failed" if (run_dir / "error.txt").exists() else (
-                    "interrupted" if (run_dir / "checkpoint.npz").exists() else "not started")
+                status = (
+                    "failed"
+                    if (run_dir / "error.txt").exists()
+                    else ("interrupted" if (run_dir / "checkpoint.npz").exists() else "not started")
+                )
                 r.missing.append({"label": case["name"], "status": status})
         mono = [c for c in r.cases if not c["polydisperse"]]
         for density in ("particle", "bulk"):
             for fit in FITS:
                 key = f"{fit}_{density}"
                 try:
-                    r.beverloo[key] = fit_beverloo(mono, fit=fit, density=density, k=self.k, a=self.a,
-                                                   g=self.g, confidence=self.confidence).to_dict()
+                    r.beverloo[key] = fit_beverloo(
+                        mono, fit=fit, density=density, k=self.k, a=self.a, g=self.g, confidence=self.confidence
+                    ).to_dict()
                 except FitError as err:
                     r.beverloo[key] = {"error": str(err), "fit": fit, "density": density}
         if self.g != G_PAPER:  # the paper's own convention, for comparison with its C = 0.56
             try:
-                r.beverloo["C_particle_g9.8"] = fit_beverloo(mono, fit="C", density="particle", k=self.k,
-                                                             a=self.a, g=G_PAPER).to_dict()
+                r.beverloo["C_particle_g9.8"] = fit_beverloo(
+                    mono, fit="C", density="particle", k=self.k, a=self.a, g=G_PAPER
+                ).to_dict()
             except FitError as err:
                 r.beverloo["C_particle_g9.8"] = {"error": str(err)}
         r.criterion = bed_height_criterion(mono, quantity=self.criterion, threshold=self.threshold).to_dict()
@@ -230,8 +266,9 @@ class StudyAnalysis:
                     mpath = self.study_dir / mpath
                 measured, mfile = read_measured_flow(mpath), str(mpath)
             kfit = r.beverloo.get("Ck_particle", {}).get("params", {}).get("k", {}).get("value")
-            r.powders = compare_powders(poly, measured, g=self.g, k=kfit if kfit is not None else self.k,
-                                        measured_file=mfile).to_dict()
+            r.powders = compare_powders(
+                poly, measured, g=self.g, k=kfit if kfit is not None else self.k, measured_file=mfile
+            ).to_dict()
         return self
 
 
@@ -258,7 +295,8 @@ def analyze(path: str | Path, **kwargs) -> dict:
     elif is_run_dir(path):
         out = {"kind": "run", "cases": [analyze_run(path)]}
     else:
-        raise AnalysisError(f"{path}: neither a run directory (summary.json + timeseries.csv) nor a "
-                            "study directory (manifest.json)")
+        raise AnalysisError(
+            f"{path}: neither a run directory (summary.json + timeseries.csv) nor a study directory (manifest.json)"
+        )
     write_json(path / "analysis.json", out)
     return out

@@ -43,8 +43,12 @@ def reference_impacts(s: Scenario, bed=None) -> dict:
         d, rho = number_mean_diameter(s.particles), s.particles.density
     m = mat.sphere_mass(d, rho)
     r = 0.5 * d
-    return {"speed_m_s": reference_speed(s), "diameter_m": d,
-            "particle_particle": (0.5 * m, 0.5 * r), "particle_wall": (m, r)}
+    return {
+        "speed_m_s": reference_speed(s),
+        "diameter_m": d,
+        "particle_particle": (0.5 * m, 0.5 * r),
+        "particle_wall": (m, r),
+    }
 
 
 def scenario_law_parameters(s: Scenario, bed=None) -> tuple[mat.LawParameters, mat.LawParameters]:
@@ -64,8 +68,13 @@ def effective_restitution(s: Scenario) -> dict:
     m = s.material
     _, _, ew, _ = wall_material(s)
     ref = reference_impacts(s)
-    out = {"law": s.contact.law, "reference_speed_m_s": ref["speed_m_s"], "reference_diameter_m": ref["diameter_m"],
-           "input_particle_particle": m.restitution, "input_particle_wall": ew}
+    out = {
+        "law": s.contact.law,
+        "reference_speed_m_s": ref["speed_m_s"],
+        "reference_diameter_m": ref["diameter_m"],
+        "input_particle_particle": m.restitution,
+        "input_particle_wall": ew,
+    }
     if s.contact.law != "hertz_history":
         out.update(particle_particle=m.restitution, particle_wall=ew, gamma_n_source=None)
         return out
@@ -79,7 +88,10 @@ def effective_restitution(s: Scenario) -> dict:
         if dmax > dmin:  # [largest sphere, smallest sphere] (equal pairs, or on a wall)
             f = 0.5 if key == "particle_particle" else 1.0
             out[f"{key}_range"] = [
-                mat.hertz_history_effective_restitution(p.kn, p.gamma_n, f * mat.sphere_mass(d, s.particles.density),
-                                                        f * 0.5 * d, v) for d in (dmax, dmin)]
+                mat.hertz_history_effective_restitution(
+                    p.kn, p.gamma_n, f * mat.sphere_mass(d, s.particles.density), f * 0.5 * d, v
+                )
+                for d in (dmax, dmin)
+            ]
     out["gamma_n_source"] = "contact.gamma_n" if s.contact.gamma_n is not None else "calibrated"
     return out

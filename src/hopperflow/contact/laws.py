@@ -28,8 +28,7 @@ LAW_HERTZ_MINDLIN = 1
 _SQRT_5_6 = math.sqrt(5.0 / 6.0)
 
 
-def _contact_force(law, p1, p2, p3, p4, p5, p6, mu, nx, ny, nz, delta, r_eff, m_eff,
-                   vx, vy, vz, sx, sy, sz, dt):
+def _contact_force(law, p1, p2, p3, p4, p5, p6, mu, nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz, sx, sy, sz, dt):
     """Force on i from one contact, for either law (see module docstring for arguments).
 
     hertz_history (LAMMPS gran/hertz/history, dampflag 1), p = (kn, kt, γn, γt, −, −):

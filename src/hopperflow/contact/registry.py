@@ -23,8 +23,9 @@ from :data:`LAWS`. A new law is one class (or instance) and one :func:`register_
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -47,7 +48,7 @@ class ContactLaw:
     pack: Callable[[Any], np.ndarray]
     reference: Callable[..., tuple]
     effective_modulus: Callable[..., float]  # (pair, contact=None) -> E* (Pa)
-    lammps: Callable[["Scenario"], Any] | None = None
+    lammps: Callable[[Scenario], Any] | None = None
     scalar: Callable | None = None  # portable scalar force function (None: built-in dispatcher)
 
 
@@ -85,65 +86,97 @@ def _builtin_parameters(name: str):
         "impact_speed" m/s} (hertz_history calibrates γ_n at it; see contact/calibration.py)."""
         extra = {}
         if contact is not None:
-            extra = dict(kn=contact.kn, kt=contact.kt, gamma_n=contact.gamma_n, gamma_t=contact.gamma_t,
-                         tangential_damping=contact.tangential_damping)
+            extra = dict(
+                kn=contact.kn,
+                kt=contact.kt,
+                gamma_n=contact.gamma_n,
+                gamma_t=contact.gamma_t,
+                tangential_damping=contact.tangential_damping,
+            )
         if name == "hertz_history" and reference is not None:
             extra.update(m_eff=reference["m_eff"], r_eff=reference["r_eff"], impact_speed=reference["impact_speed"])
-        return mat.law_parameters(name, pair.E, pair.nu, pair.restitution, pair.friction, E2=pair.E2,
-                                  nu2=pair.nu2, **extra)
+        return mat.law_parameters(
+            name, pair.E, pair.nu, pair.restitution, pair.friction, E2=pair.E2, nu2=pair.nu2, **extra
+        )
+
     return parameters
 
 
 def _builtin_reference(name: str):
     def reference(params: mat.LawParameters, n, delta, r_eff, m_eff, vrel, hist, dt):
-        d = dict(kn=params.kn, kt=params.kt, gamma_n=params.gamma_n, gamma_t=params.gamma_t,
-                 e_star=params.e_star, g_star=params.g_star, beta=params.beta, mu=params.mu)
+        d = dict(
+            kn=params.kn,
+            kt=params.kt,
+            gamma_n=params.gamma_n,
+            gamma_t=params.gamma_t,
+            e_star=params.e_star,
+            g_star=params.g_star,
+            beta=params.beta,
+            mu=params.mu,
+        )
         return reference_contact_force(name, d, n, delta, r_eff, m_eff, vrel, hist, dt)
+
     return reference
 
 
 def _hertz_history_modulus(pair: mat.MaterialPair, contact=None) -> float:
     """0.75 k_n: gran/hertz/history uses the same k_n at walls (explicit or from E, ν)."""
-    kn = contact.kn if contact is not None and contact.kn is not None else \
-        mat.hertz_history_stiffness(pair.E, pair.nu)[0]
+    kn = (
+        contact.kn
+        if contact is not None and contact.kn is not None
+        else mat.hertz_history_stiffness(pair.E, pair.nu)[0]
+    )
     return 0.75 * kn
 
 
-def _lammps_commands(s: "Scenario"):
+def _lammps_commands(s: Scenario):
     from ..engine.lammps.laws import law_commands
 
     return law_commands(s)
 
 
-register_law(ContactLaw(
-    "hertz_mindlin", _laws.LAW_HERTZ_MINDLIN,
-    "Hertz normal force, Mindlin no-slip tangential stiffness, damping from the restitution",
-    _builtin_parameters("hertz_mindlin"), mat.LawParameters.pack, _builtin_reference("hertz_mindlin"),
-    lambda pair, contact=None: mat.effective_modulus(pair.E, pair.nu, pair.E2, pair.nu2), _lammps_commands,
-))
-register_law(ContactLaw(
-    "hertz_history", _laws.LAW_HERTZ_HISTORY,
-    "LAMMPS gran/hertz/history: a = sqrt(δR*), F_n = a(k_n δ − m*γ_n v_n), F_t = −a(k_t s + m*γ_t v_t)",
-    _builtin_parameters("hertz_history"), mat.LawParameters.pack, _builtin_reference("hertz_history"),
-    _hertz_history_modulus,
-    _lammps_commands,
-))
+register_law(
+    ContactLaw(
+        "hertz_mindlin",
+        _laws.LAW_HERTZ_MINDLIN,
+        "Hertz normal force, Mindlin no-slip tangential stiffness, damping from the restitution",
+        _builtin_parameters("hertz_mindlin"),
+        mat.LawParameters.pack,
+        _builtin_reference("hertz_mindlin"),
+        lambda pair, contact=None: mat.effective_modulus(pair.E, pair.nu, pair.E2, pair.nu2),
+        _lammps_commands,
+    )
+)
+register_law(
+    ContactLaw(
+        "hertz_history",
+        _laws.LAW_HERTZ_HISTORY,
+        "LAMMPS gran/hertz/history: a = sqrt(δR*), F_n = a(k_n δ − m*γ_n v_n), F_t = −a(k_t s + m*γ_t v_t)",
+        _builtin_parameters("hertz_history"),
+        mat.LawParameters.pack,
+        _builtin_reference("hertz_history"),
+        _hertz_history_modulus,
+        _lammps_commands,
+    )
+)
 
 # --------------------------------------------------------------------------- from a scenario
 
 
-def reference_impacts(s: "Scenario", bed=None) -> dict[str, dict]:
+def reference_impacts(s: Scenario, bed=None) -> dict[str, dict]:
     """The reference impact of each contact kind, {"particle_particle": {...}, "particle_wall":
     {...}} with m_eff (kg), r_eff (m) and impact_speed (m/s)
     (:func:`hopperflow.contact.calibration.reference_impacts`)."""
     from .calibration import reference_impacts as _ref
 
     r = _ref(s, bed)
-    return {k: dict(m_eff=r[k][0], r_eff=r[k][1], impact_speed=r["speed_m_s"])
-            for k in ("particle_particle", "particle_wall")}
+    return {
+        k: dict(m_eff=r[k][0], r_eff=r[k][1], impact_speed=r["speed_m_s"])
+        for k in ("particle_particle", "particle_wall")
+    }
 
 
-def scenario_law_parameters(s: "Scenario", bed=None):
+def scenario_law_parameters(s: Scenario, bed=None):
     """(particle–particle, particle–wall) constants of the scenario's law: the one derivation
     every engine uses (``bed``: the starting bed of a ``--from`` run)."""
     law = get_law(s.contact.law)
@@ -154,7 +187,7 @@ def scenario_law_parameters(s: "Scenario", bed=None):
     return pp, pw
 
 
-def law_constants(s: "Scenario", bed=None) -> tuple[np.ndarray, np.ndarray]:
+def law_constants(s: Scenario, bed=None) -> tuple[np.ndarray, np.ndarray]:
     """Packed (particle–particle, particle–wall) constants for the kernels."""
     law = get_law(s.contact.law)
     pp, pw = scenario_law_parameters(s, bed)

@@ -83,8 +83,10 @@ def get_engine(name: str) -> Engine:
         raise SimulationError(f"engine.name = {name!r}: expected one of {', '.join(available_engines())}")
     eng = entry.load()
     if eng is None:
-        raise SimulationError(f"engine {name!r} is not available in this version; use "
-                              f"{' or '.join(repr(n) for n in available_engines() if n != name)}")
+        raise SimulationError(
+            f"engine {name!r} is not available in this version; use "
+            f"{' or '.join(repr(n) for n in available_engines() if n != name)}"
+        )
     return eng
 
 

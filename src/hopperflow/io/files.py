@@ -7,8 +7,8 @@ import csv
 import json
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -29,6 +29,7 @@ def atomic_write_text(path: str | Path, text: str, *, fsync: bool = False) -> No
             if fsync:
                 fh.flush()
                 os.fsync(fh.fileno())
+
     atomic_write(path, write)
 
 
@@ -78,8 +79,9 @@ def timeseries_problem(path: Path) -> str | None:
     return None
 
 
-def read_timeseries(path: str | Path, *, required=REQUIRED_TIMESERIES, error=ValueError,
-                    advice: str = "") -> dict[str, np.ndarray]:
+def read_timeseries(
+    path: str | Path, *, required=REQUIRED_TIMESERIES, error=ValueError, advice: str = ""
+) -> dict[str, np.ndarray]:
     """timeseries.csv (or fill_timeseries.csv) → {column: array} for every column of its header;
     ``error`` (a ValueError subclass) names the file and the missing column, or the damaged line
     (:func:`timeseries_problem`; ``advice`` is appended to that message)."""

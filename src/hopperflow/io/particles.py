@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import csv
 from dataclasses import dataclass, field
-from typing import Any
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -47,10 +47,13 @@ class ParticleSet:
     def masses(self) -> np.ndarray:
         return self.densities * np.pi / 6.0 * self.diameters**3
 
-    def select(self, mask: np.ndarray) -> "ParticleSet":
+    def select(self, mask: np.ndarray) -> ParticleSet:
         return ParticleSet(
-            self.positions[mask], self.diameters[mask], self.densities[mask],
-            self.velocities[mask], self.omegas[mask],
+            self.positions[mask],
+            self.diameters[mask],
+            self.densities[mask],
+            self.velocities[mask],
+            self.omegas[mask],
         )
 
 
@@ -60,8 +63,11 @@ class ParticleSet:
 def save_bed(path: str | Path, p: ParticleSet, **meta) -> None:
     """hopperflow's own bed: all particle arrays plus any engine state in ``p.extra``."""
     arrays: dict[str, Any] = {  # Any: numpy stubs type savez **kwds against allow_pickle
-        "positions": p.positions, "velocities": p.velocities, "omegas": p.omegas,
-        "diameters": p.diameters, "densities": p.densities,
+        "positions": p.positions,
+        "velocities": p.velocities,
+        "omegas": p.omegas,
+        "diameters": p.diameters,
+        "densities": p.densities,
     }
     for k, v in p.extra.items():
         arrays[f"extra_{k}"] = np.asarray(v)
@@ -81,7 +87,8 @@ def load_bed(path: str | Path) -> ParticleSet:
     if not zipfile.is_zipfile(path):
         raise ParticleFileError(
             f"{path}: not an .npz archive (an empty, truncated or other kind of file); a bed .npz is "
-            "written by hopperflow run (bed.npz) or numpy.savez with arrays " + ", ".join(BED_ARRAYS))
+            "written by hopperflow run (bed.npz) or numpy.savez with arrays " + ", ".join(BED_ARRAYS)
+        )
     try:
         with np.load(path, allow_pickle=False) as z:
             missing = [k for k in BED_ARRAYS if k not in z.files]
@@ -182,7 +189,8 @@ def read_lammps_data(path: str | Path) -> ParticleSet:
             if len(f) not in (7, 10):  # id type diameter density x y z [ix iy iz]
                 raise ParticleFileError(
                     f"{path}, line {lineno}: {len(f)} columns; atom style sphere has 7 "
-                    "('id type diameter density x y z') or 10 (with image flags ix iy iz)")
+                    "('id type diameter density x y z') or 10 (with image flags ix iy iz)"
+                )
             try:
                 atoms[int(f[0])] = [float(f[2]), float(f[3]), float(f[4]), float(f[5]), float(f[6])]
             except (IndexError, ValueError):
@@ -224,16 +232,28 @@ def write_lammps_dump(path: str | Path, p: ParticleSet, box: np.ndarray, timeste
     """LAMMPS dump text (ITEM: ATOMS id type x y z vx vy vz radius diameter mass), OVITO-readable."""
     n = len(p)
     head = [
-        "ITEM: TIME", f"{time:.10g}",
-        "ITEM: TIMESTEP", str(timestep), "ITEM: NUMBER OF ATOMS", str(n),
+        "ITEM: TIME",
+        f"{time:.10g}",
+        "ITEM: TIMESTEP",
+        str(timestep),
+        "ITEM: NUMBER OF ATOMS",
+        str(n),
         "ITEM: BOX BOUNDS ff ff ff",
     ]
     head += [f"{box[k, 0]:.10g} {box[k, 1]:.10g}" for k in range(3)]
     head.append("ITEM: ATOMS id type x y z vx vy vz wx wy wz radius diameter mass")
-    a = np.column_stack([
-        np.arange(1, n + 1), np.ones(n), p.positions, p.velocities, p.omegas,
-        0.5 * p.diameters, p.diameters, p.masses,
-    ])
+    a = np.column_stack(
+        [
+            np.arange(1, n + 1),
+            np.ones(n),
+            p.positions,
+            p.velocities,
+            p.omegas,
+            0.5 * p.diameters,
+            p.diameters,
+            p.masses,
+        ]
+    )
     with open(path, "w") as fh:
         fh.write("\n".join(head) + "\n")
         np.savetxt(fh, a, fmt=["%d", "%d"] + ["%.9g"] * 12)
@@ -248,8 +268,12 @@ def write_vtk(path: str | Path, p: ParticleSet) -> None:
     out.append(f"VERTICES {n} {2 * n}")
     out += [f"1 {i}" for i in range(n)]
     out.append(f"POINT_DATA {n}")
-    for name, arr in (("diameter", p.diameters), ("radius", 0.5 * p.diameters),
-                      ("speed", np.linalg.norm(p.velocities, axis=1)), ("mass", p.masses)):
+    for name, arr in (
+        ("diameter", p.diameters),
+        ("radius", 0.5 * p.diameters),
+        ("speed", np.linalg.norm(p.velocities, axis=1)),
+        ("mass", p.masses),
+    ):
         out += [f"SCALARS {name} double 1", "LOOKUP_TABLE default"]
         out += [f"{v:.9g}" for v in arr]
     for name, arr in (("velocity", p.velocities), ("angular_velocity", p.omegas)):

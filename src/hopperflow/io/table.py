@@ -22,8 +22,9 @@ def read_table(path: str | Path, required: tuple[str, ...], error: type[Exceptio
     names = [c.strip().lower() for c in next(csv.reader([header]))]
     for col in required:
         if col not in names:
-            raise error(f"{path}, line {header_line}: missing column '{col}' (header: {header.strip()}; "
-                        f"required: {', '.join(required)})")
-    rows = [(n, dict(zip(names, (v.strip() for v in next(csv.reader([text]))))))
-            for n, text in body[1:]]
+            raise error(
+                f"{path}, line {header_line}: missing column '{col}' (header: {header.strip()}; "
+                f"required: {', '.join(required)})"
+            )
+    rows = [(n, dict(zip(names, (v.strip() for v in next(csv.reader([text])))))) for n, text in body[1:]]
     return header_line, names, rows

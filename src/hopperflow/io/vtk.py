@@ -34,8 +34,9 @@ from .particles import ParticleSet
 PVD_NAME = "particles.pvd"
 
 
-def write_particles_vtu(path: str | Path, p: ParticleSet, ids: np.ndarray | None = None,
-                        compression: str | None = "zlib") -> Path:
+def write_particles_vtu(
+    path: str | Path, p: ParticleSet, ids: np.ndarray | None = None, compression: str | None = "zlib"
+) -> Path:
     """One binary ``.vtu`` snapshot of ``p`` (see the module docstring for the fields)."""
     import meshio
 
@@ -44,10 +45,15 @@ def write_particles_vtu(path: str | Path, p: ParticleSet, ids: np.ndarray | None
     ids = np.arange(1, n + 1, dtype=np.int32) if ids is None else np.asarray(ids, np.int32)
     f32 = np.float32  # per-sphere fields for display: 7 significant digits; positions stay float64
     mesh = meshio.Mesh(
-        p.positions, [("vertex", np.arange(n, dtype=np.int32).reshape(-1, 1))],
-        point_data={"diameter": p.diameters.astype(f32), "velocity": p.velocities.astype(f32),
-                    "speed": np.linalg.norm(p.velocities, axis=1).astype(f32),
-                    "angular_velocity": p.omegas.astype(f32), "id": ids},
+        p.positions,
+        [("vertex", np.arange(n, dtype=np.int32).reshape(-1, 1))],
+        point_data={
+            "diameter": p.diameters.astype(f32),
+            "velocity": p.velocities.astype(f32),
+            "speed": np.linalg.norm(p.velocities, axis=1).astype(f32),
+            "angular_velocity": p.omegas.astype(f32),
+            "id": ids,
+        },
     )
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
     meshio.write(tmp, mesh, file_format="vtu", binary=True, compression=compression)
@@ -82,8 +88,11 @@ def read_pvd(path: str | Path) -> list[tuple[float, str]]:
 def write_pvd(path: str | Path, entries: list[tuple[float, str]]) -> Path:
     """A ParaView collection: one DataSet per (time s, relative file), rewritten atomically."""
     path = Path(path)
-    lines = ['<?xml version="1.0"?>',
-             '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">', "  <Collection>"]
+    lines = [
+        '<?xml version="1.0"?>',
+        '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+        "  <Collection>",
+    ]
     for t, f in sorted(entries):
         lines.append(f'    <DataSet timestep="{t:.10g}" group="" part="0" file={xs.quoteattr(f)}/>')
     lines += ["  </Collection>", "</VTKFile>"]
@@ -126,8 +135,14 @@ def wall_surface(hopper, n_theta: int = 72) -> tuple[np.ndarray, np.ndarray]:
     prof = np.array(profile_points(hopper), float)  # (r, z) from the pipe exit up
     th = np.linspace(0.0, 2 * np.pi, n_theta, endpoint=False)
     r, z = prof[:, 0], prof[:, 1]
-    pts = np.stack([r[:, None] * np.cos(th)[None, :], r[:, None] * np.sin(th)[None, :],
-                    np.broadcast_to(z[:, None], (len(r), n_theta))], axis=-1).reshape(-1, 3)
+    pts = np.stack(
+        [
+            r[:, None] * np.cos(th)[None, :],
+            r[:, None] * np.sin(th)[None, :],
+            np.broadcast_to(z[:, None], (len(r), n_theta)),
+        ],
+        axis=-1,
+    ).reshape(-1, 3)
     tris = []
     for i in range(len(r) - 1):
         for j in range(n_theta):

@@ -23,8 +23,10 @@ def unavailable_reason() -> str | None:
     except Exception:  # noqa: BLE001
         ok = False
     if not ok:
-        return ("--engine gpu needs a CUDA device, and none is usable here (no NVIDIA GPU or driver "
-                f"found by numba-cuda): {INSTALL_HINT}; or use --engine native")
+        return (
+            "--engine gpu needs a CUDA device, and none is usable here (no NVIDIA GPU or driver "
+            f"found by numba-cuda): {INSTALL_HINT}; or use --engine native"
+        )
     return None
 
 

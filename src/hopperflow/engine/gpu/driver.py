@@ -13,6 +13,7 @@ from ..native import driver as native_driver
 from .simulation import GpuSimulation
 
 
-def run(scenario: Scenario, out_dir: str | Path | None, *, bed: ParticleSet | None = None,
-        progress=None) -> EngineOutput:
+def run(
+    scenario: Scenario, out_dir: str | Path | None, *, bed: ParticleSet | None = None, progress=None
+) -> EngineOutput:
     return native_driver.run(scenario, out_dir, bed=bed, progress=progress, simulation=GpuSimulation)

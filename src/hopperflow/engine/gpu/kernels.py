@@ -213,7 +213,7 @@ def bin_particles(g, d_x, fresh_items: bool = False):
     k_cell_ids[blocks(n), TPB](d_x, g.d["alive"], g.d_box_lo, g.inv_cell, g.d_dims, cid, counts)
     start = scratch(g, "start", ncell + 1, np.int64)
     exclusive_scan(counts, start)
-    n_alive = int(start[ncell:ncell + 1].copy_to_host()[0])
+    n_alive = int(start[ncell : ncell + 1].copy_to_host()[0])
     if fresh_items:
         items = cuda.device_array(max(n_alive, 1), np.int64)
     else:
@@ -492,8 +492,28 @@ def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
         vy = v[a, 1] - v[b, 1] + (nz * wx - nx * wz)
         vz = v[a, 2] - v[b, 2] + (nx * wy - ny * wx)
         fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-            law, pp[1], pp[2], pp[3], pp[4], pp[5], pp[6], pp[7], nx, ny, nz, delta, r_eff, m_eff,
-            vx, vy, vz, sg * hist[0, k, i], sg * hist[1, k, i], sg * hist[2, k, i], dt)
+            law,
+            pp[1],
+            pp[2],
+            pp[3],
+            pp[4],
+            pp[5],
+            pp[6],
+            pp[7],
+            nx,
+            ny,
+            nz,
+            delta,
+            r_eff,
+            m_eff,
+            vx,
+            vy,
+            vz,
+            sg * hist[0, k, i],
+            sg * hist[1, k, i],
+            sg * hist[2, k, i],
+            dt,
+        )
         hist[0, k, i] = sg * sx
         hist[1, k, i] = sg * sy
         hist[2, k, i] = sg * sz
@@ -579,8 +599,28 @@ def k_pair_forces_half(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
         vy = v[i, 1] - v[j, 1] + (nz * wx - nx * wz)
         vz = v[i, 2] - v[j, 2] + (nx * wy - ny * wx)
         fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-            law, pp[1], pp[2], pp[3], pp[4], pp[5], pp[6], pp[7], nx, ny, nz, delta, r_eff, m_eff,
-            vx, vy, vz, hist[0, k, i], hist[1, k, i], hist[2, k, i], dt)
+            law,
+            pp[1],
+            pp[2],
+            pp[3],
+            pp[4],
+            pp[5],
+            pp[6],
+            pp[7],
+            nx,
+            ny,
+            nz,
+            delta,
+            r_eff,
+            m_eff,
+            vx,
+            vy,
+            vz,
+            hist[0, k, i],
+            hist[1, k, i],
+            hist[2, k, i],
+            dt,
+        )
         hist[0, k, i] = sx
         hist[1, k, i] = sy
         hist[2, k, i] = sz
@@ -621,8 +661,9 @@ def pair_forces(g) -> None:
         k = k_pair_forces_half
     else:
         k = k_pair_forces
-    k[nb, TPB](d["x"], d["v"], d["w"], d["rad"], d["mass"], L.nbr, L.cnt, L.hist, g.d_pp, g.dt, d["f"], d["tq"],
-               d["povl"])
+    k[nb, TPB](
+        d["x"], d["v"], d["w"], d["rad"], d["mass"], L.nbr, L.cnt, L.hist, g.d_pp, g.dt, d["f"], d["tq"], d["povl"]
+    )
 
 
 # the native kernels' own helpers, compiled from their source as device functions (one source:
@@ -633,8 +674,28 @@ _drift = retarget(NK._drift, cuda.jit(device=True))
 
 
 @cuda.jit(cache=True)
-def k_finish(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, pw, gvec, dt, wovl,
-             then_drift, x0, half_skin, moved):
+def k_finish(
+    x,
+    v,
+    w,
+    f,
+    tq,
+    rad,
+    mass,
+    inv_inertia,
+    alive,
+    walls,
+    wmask,
+    whist,
+    pw,
+    gvec,
+    dt,
+    wovl,
+    then_drift,
+    x0,
+    half_skin,
+    moved,
+):
     """f, tq (pair part) += wall contacts + gravity m·gvec; the second half kick of velocity
     Verlet; with then_drift the next step's first half kick and drift too (as the native
     finish_forces). moved[0] ← 1 when a particle moved more than half_skin since the last build."""
@@ -706,8 +767,21 @@ def build_full_list(g, n: int, cap_hint: int, xs=None) -> Lists:
         else:
             L = Lists(n, cap)
         mx = cuda.to_device(np.zeros(1, np.int64))
-        k_build_full[blocks(n), TPB](xs, g.d["rad"], g.d["alive"], g.skin, g.d_box_lo, g.inv_cell,
-                                     g.d_dims, start, items, L.nbr, L.cnt, mx, g.half_list)
+        k_build_full[blocks(n), TPB](
+            xs,
+            g.d["rad"],
+            g.d["alive"],
+            g.skin,
+            g.d_box_lo,
+            g.inv_cell,
+            g.d_dims,
+            start,
+            items,
+            L.nbr,
+            L.cnt,
+            mx,
+            g.half_list,
+        )
         m = int(mx.copy_to_host()[0])
         if m <= L.cap:
             return L
@@ -738,15 +812,13 @@ def rebuild_lists(g, perm=None, n_old: int | None = None, half=None) -> None:
     if half is not None:
         k_transfer_half[blocks(n), TPB](L.nbr, L.cnt, half[0], half[1], half[2], perm, n_old, L.hist)
     elif old is not None and old.n > 0:
-        k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, old.nbr, old.cnt, old.hist, perm, n_old, L.hist,
-                                        g.half_list)
+        k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, old.nbr, old.cnt, old.hist, perm, n_old, L.hist, g.half_list)
     else:  # no history anywhere: the transfer with n_old = 0 only zeroes the entries
         k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, L.nbr, L.cnt, L.hist, perm, 0, L.hist, g.half_list)
     g.lists = L
     if old is not None and old.n == n:
         g.spare_lists = old  # double buffering: the next build reuses its memory
-    k_wall_candidates[blocks(n), TPB](g.d["x"], g.d["rad"], g.d["alive"], g.d_walls, g.skin, g.d["wmask"],
-                                      g.d["whist"])
+    k_wall_candidates[blocks(n), TPB](g.d["x"], g.d["rad"], g.d["alive"], g.d_walls, g.skin, g.d["wmask"], g.d["whist"])
     k_copy_rows[blocks(n), TPB](g.d["x"], g.d["x0"])
 
 
@@ -762,8 +834,9 @@ def run_steps(g, nsteps: int) -> tuple[int, int]:
     lost = 0
     flag = cuda.to_device(np.zeros(1, np.int32))
     zero = np.zeros(1, np.int32)
-    k_initial_integrate[nb, TPB](d["x"], d["v"], d["w"], d["f"], d["tq"], d["mass"], d["inv_inertia"],
-                                 d["alive"], d["x0"], g.dt, hs, flag)
+    k_initial_integrate[nb, TPB](
+        d["x"], d["v"], d["w"], d["f"], d["tq"], d["mass"], d["inv_inertia"], d["alive"], d["x0"], g.dt, hs, flag
+    )
     for step in range(nsteps):
         moved = int(flag.copy_to_host()[0])
         if moved:
@@ -773,9 +846,28 @@ def run_steps(g, nsteps: int) -> tuple[int, int]:
             rebuild_lists(g)
             nreb += 1
         pair_forces(g)
-        k_finish[nb, TPB](d["x"], d["v"], d["w"], d["f"], d["tq"], d["rad"], d["mass"], d["inv_inertia"],
-                          d["alive"], g.d_walls, d["wmask"], d["whist"], g.d_pw, g.d_gvec, g.dt, d["wovl"],
-                          step + 1 < nsteps, d["x0"], hs, flag)
+        k_finish[nb, TPB](
+            d["x"],
+            d["v"],
+            d["w"],
+            d["f"],
+            d["tq"],
+            d["rad"],
+            d["mass"],
+            d["inv_inertia"],
+            d["alive"],
+            g.d_walls,
+            d["wmask"],
+            d["whist"],
+            g.d_pw,
+            g.d_gvec,
+            g.dt,
+            d["wovl"],
+            step + 1 < nsteps,
+            d["x0"],
+            hs,
+            flag,
+        )
     return nreb, lost
 
 
@@ -794,7 +886,26 @@ def pair_forces_once(g) -> None:
 def finish_once(g, then_drift: bool) -> int:
     d = g.d
     flag = cuda.to_device(np.zeros(1, np.int32))
-    k_finish[blocks(g.n), TPB](d["x"], d["v"], d["w"], d["f"], d["tq"], d["rad"], d["mass"], d["inv_inertia"],
-                               d["alive"], g.d_walls, d["wmask"], d["whist"], g.d_pw, g.d_gvec, g.dt, d["wovl"],
-                               then_drift, d["x0"], 0.5 * g.skin, flag)
+    k_finish[blocks(g.n), TPB](
+        d["x"],
+        d["v"],
+        d["w"],
+        d["f"],
+        d["tq"],
+        d["rad"],
+        d["mass"],
+        d["inv_inertia"],
+        d["alive"],
+        g.d_walls,
+        d["wmask"],
+        d["whist"],
+        g.d_pw,
+        g.d_gvec,
+        g.dt,
+        d["wovl"],
+        then_drift,
+        d["x0"],
+        0.5 * g.skin,
+        flag,
+    )
     return int(flag.copy_to_host()[0])

@@ -89,7 +89,8 @@ class GpuSimulation(Simulation):
         if law.law.scalar is not None:
             raise SimulationError(
                 f"contact.law = {law.law.name!r}: the GPU engine's kernels are compiled for the "
-                f"built-in laws only (a registered law's own scalar needs --engine native)")
+                f"built-in laws only (a registered law's own scalar needs --engine native)"
+            )
         super()._setup(**kw)
         self.nchunk = 1
         self.ncell = int(np.prod(self.dims))
@@ -210,13 +211,12 @@ class GpuSimulation(Simulation):
             return
         n0 = self._n
         nw = self.walls.shape[0]
-        new = {fd.name: np.asarray(fd.new(p, self), fd.dtype).reshape((k,) + _tail(fd, nw))
-               for fd in PARTICLE_FIELDS}
+        new = {fd.name: np.asarray(fd.new(p, self), fd.dtype).reshape((k,) + _tail(fd, nw)) for fd in PARTICLE_FIELDS}
         new.update({name: np.zeros(k, dt) for name, dt in DEVICE_SCRATCH.items()})
         if "pair_i" in p.extra and n0 == 0:
             for fd in PARTICLE_FIELDS:  # engine state the bed kept (forces, torques, wall histories)
                 if fd.bed and fd.bed.startswith("extra:"):
-                    a = p.extra.get(fd.bed[len("extra:"):])
+                    a = p.extra.get(fd.bed[len("extra:") :])
                     if a is not None and a.shape == new[fd.name].shape:
                         new[fd.name] = np.asarray(a, fd.dtype)
                         if fd.name == "whist":
@@ -333,11 +333,12 @@ class GpuSimulation(Simulation):
         self.spare_lists = None
         if n:
             L = GK.build_full_list(self, n, GK.INITIAL_CAP, xs=self.d["x0"])
-            half = (cuda.to_device(np.ascontiguousarray(d["off"], np.int64)),
-                    cuda.to_device(np.ascontiguousarray(d["nbr"], np.int64)),
-                    cuda.to_device(np.ascontiguousarray(d["hist"], np.float64).reshape(-1, 3)))
-            GK.k_transfer_half[GK.blocks(n), GK.TPB](L.nbr, L.cnt, half[0], half[1], half[2], self.d_ident,
-                                                      n, L.hist)
+            half = (
+                cuda.to_device(np.ascontiguousarray(d["off"], np.int64)),
+                cuda.to_device(np.ascontiguousarray(d["nbr"], np.int64)),
+                cuda.to_device(np.ascontiguousarray(d["hist"], np.float64).reshape(-1, 3)),
+            )
+            GK.k_transfer_half[GK.blocks(n), GK.TPB](L.nbr, L.cnt, half[0], half[1], half[2], self.d_ident, n, L.hist)
             self.lists = L
         self._touch()
 

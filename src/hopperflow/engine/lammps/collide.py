@@ -20,15 +20,23 @@ from .laws import law_commands
 from .runner import LammpsError, find_lammps, run_lammps
 
 
-def lammps_collision(scenario: Scenario, *, diameter: float | None = None, speed: float = 1.0,
-                     angle_deg: float = 0.0, spin: float = 0.0, wall: bool = False,
-                     dt: float | None = None, steps: int | None = None,
-                     workdir: str | Path | None = None) -> dict[str, np.ndarray | float]:
+def lammps_collision(
+    scenario: Scenario,
+    *,
+    diameter: float | None = None,
+    speed: float = 1.0,
+    angle_deg: float = 0.0,
+    spin: float = 0.0,
+    wall: bool = False,
+    dt: float | None = None,
+    steps: int | None = None,
+    workdir: str | Path | None = None,
+) -> dict[str, np.ndarray | float]:
     """Run one collision; returns per-step arrays ``time`` (s), ``overlap`` (m), ``normal_force``
     (N, on sphere 1 along the contact normal, > 0 repulsive), ``tangential_force`` (N, z
     component on sphere 1), ``x1 v1 w1`` (sphere 1 state, (n,3)), and the rebound values
     ``restitution`` (−v_n,out / v_n,in), ``v_out`` (3,), ``w_out`` (3,)."""
-    from ...materials import hertz_contact_time, sphere_mass, effective_modulus
+    from ...materials import effective_modulus, hertz_contact_time, sphere_mass
 
     d = diameter if diameter is not None else scenario.particles.diameter
     rho = scenario.particles.density
@@ -46,8 +54,12 @@ def lammps_collision(scenario: Scenario, *, diameter: float | None = None, speed
     law = law_commands(scenario)
     L = 4.0 * d + gap
     lines = [
-        "units si", "atom_style sphere", "atom_modify map array", "boundary f f f",
-        "newton off", "comm_modify vel yes",
+        "units si",
+        "atom_style sphere",
+        "atom_modify map array",
+        "boundary f f f",
+        "newton off",
+        "comm_modify vel yes",
         f"region box block {-L:.12g} {L:.12g} {-L:.12g} {L:.12g} {-L:.12g} {L:.12g}",
         "create_box 1 box",
     ]
@@ -57,19 +69,27 @@ def lammps_collision(scenario: Scenario, *, diameter: float | None = None, speed
     else:
         lines += ["create_atoms 1 single 0 0 0", f"create_atoms 1 single {d + gap:.15g} 0 0"]
     lines += [
-        f"set group all diameter {d:.15g}", f"set group all density {rho:.15g}",
-        law.pair_style, law.pair_coeff,
-        f"neighbor {0.5 * d:.12g} bin", "neigh_modify delay 0 every 1 check yes",
+        f"set group all diameter {d:.15g}",
+        f"set group all density {rho:.15g}",
+        law.pair_style,
+        law.pair_coeff,
+        f"neighbor {0.5 * d:.12g} bin",
+        "neigh_modify delay 0 every 1 check yes",
         f"timestep {dt:.15g}",
     ]
     if wall:
-        lines += [f"velocity all set {-vn:.15g} 0 {vt:.15g}",
-                  f"set atom 1 omega 0 {spin:.15g} 0",
-                  f"fix w all wall/gran {law.wall_args} xplane 0 NULL"]
+        lines += [
+            f"velocity all set {-vn:.15g} 0 {vt:.15g}",
+            f"set atom 1 omega 0 {spin:.15g} 0",
+            f"fix w all wall/gran {law.wall_args} xplane 0 NULL",
+        ]
         sx = "-1"  # normal from the wall to the sphere is +x; sphere 1 moves in −x
     else:
-        lines += [f"velocity all set 0 0 0", f"set atom 1 vx {vn:.15g} vz {vt:.15g}",
-                  f"set atom 1 omega 0 {spin:.15g} 0"]
+        lines += [
+            "velocity all set 0 0 0",
+            f"set atom 1 vx {vn:.15g} vz {vt:.15g}",
+            f"set atom 1 omega 0 {spin:.15g} 0",
+        ]
         sx = "1"
     lines += [
         "fix nve all nve/sphere",
@@ -108,9 +128,18 @@ def lammps_collision(scenario: Scenario, *, diameter: float | None = None, speed
         v2_out = np.array([vn, 0.0, vt]) - v_out
         e = np.dot(v_out - v2_out, n[-1]) / vn
     return {
-        "time": step * dt, "overlap": np.maximum(overlap, 0.0) * (overlap > 0),
-        "normal_force": fn, "tangential_force": ft[:, 2], "x1": x1, "v1": v1, "w1": w1,
-        "restitution": float(e), "v_out": v_out, "w_out": w1[-1], "dt": dt, "steps": steps,
+        "time": step * dt,
+        "overlap": np.maximum(overlap, 0.0) * (overlap > 0),
+        "normal_force": fn,
+        "tangential_force": ft[:, 2],
+        "x1": x1,
+        "v1": v1,
+        "w1": w1,
+        "restitution": float(e),
+        "v_out": v_out,
+        "w_out": w1[-1],
+        "dt": dt,
+        "steps": steps,
         "sign": float(sx),
     }
 

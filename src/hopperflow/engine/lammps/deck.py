@@ -81,8 +81,7 @@ def _balance(ranks: int, every: int) -> list[str]:
     if ranks <= 1:
         return []
     if ranks <= 8:
-        return ["balance 1.05 shift z 20 1.02",
-                f"fix bal all balance {every} 1.05 shift z 10 1.02"]
+        return ["balance 1.05 shift z 20 1.02", f"fix bal all balance {every} 1.05 shift z 10 1.02"]
     return ["balance 1.05 rcb", f"fix bal all balance {every} 1.05 rcb"]
 
 
@@ -102,10 +101,12 @@ def bed_for_lammps(bed: ParticleSet, s: Scenario) -> ParticleSet:
 def _fill_prelude(s: Scenario, dt: float, fill_steps: int, sample: int, ranks: int, every_bal: int) -> list[str]:
     """The fill's time series (``fill_timeseries.txt``, time counted from −fill_time) and, on
     several ranks, the load balance (both fill modes)."""
-    L = [f"variable tf equal time-{_g(fill_steps * dt)}",
-         "variable mdf equal mass(all)-mass(all,above)",
-         f'fix fts all print {sample} "${{tf}} ${{mdf}} ${{nin}} ${{ke}} ${{ovl}} ${{nall}}" '
-         'file fill_timeseries.txt screen no title "# time discharged_mass in_hopper ke ovl atoms"']
+    L = [
+        f"variable tf equal time-{_g(fill_steps * dt)}",
+        "variable mdf equal mass(all)-mass(all,above)",
+        f'fix fts all print {sample} "${{tf}} ${{mdf}} ${{nin}} ${{ke}} ${{ovl}} ${{nall}}" '
+        'file fill_timeseries.txt screen no title "# time discharged_mass in_hopper ke ovl atoms"',
+    ]
     if ranks > 1:
         L += _balance(ranks, every_bal)
     return L
@@ -122,8 +123,9 @@ def write_wave(out: Path, k: int, wave: ParticleSet, s: Scenario) -> str:
     return name
 
 
-def _scheduled_fill(s: Scenario, out: Path, dt: float, fill_steps: int, sample: int,
-                    cap_steps: int) -> tuple[list[str], int]:
+def _scheduled_fill(
+    s: Scenario, out: Path, dt: float, fill_steps: int, sample: int, cap_steps: int
+) -> tuple[list[str], int]:
     """Deck lines of a scheduled fill (fill.plan_waves) and the wave files beside the deck:
     ``wave_k.data`` (the spheres) and ``wave_k.in`` (when wave k goes in). The end rule is the
     native one (fill.fill_ends): with every planned wave in (or no room) the fill ends once
@@ -142,51 +144,65 @@ def _scheduled_fill(s: Scenario, out: Path, dt: float, fill_steps: int, sample: 
         write_wave(out, k, w.particles, s)
         if k == 0:
             continue
-        (out / WAVE_IN.format(k)).write_text("\n".join([
-            f"# insertion wave {k} of {nw - 1}: {len(w.particles)} spheres in z >= {_g(w.z_lo)} m. In once an",
-            "# insertion interval has passed since the last wave and the top of the bed + d_max is below",
-            "# that; no room (no more waves) if the bed has settled first (KE/n < 1e-3 m g s).",
-            f'if "$(time-v_tlast) >= {_g(iv)} && $(c_ztop+{_g(dmax)}) <= {_g(w.z_lo)}" then &',
-            f'  "read_data {wave_file(k)} add append" "variable tlast equal $(time)" "variable wk equal {k + 1}" &',
-            f'elif "$(time-v_tlast) >= {_g(iv)} && $(v_ke/atoms-{_g(ke_room)}*mass(all)/atoms) < 0" then &',
-            f'  "variable wk equal {nw}" "variable noroom equal 1"',
-        ]) + "\n")
+        (out / WAVE_IN.format(k)).write_text(
+            "\n".join(
+                [
+                    f"# insertion wave {k} of {nw - 1}: {len(w.particles)} spheres in z >= {_g(w.z_lo)} m. In once an",
+                    "# insertion interval has passed since the last wave and the top of the bed + d_max is below",
+                    "# that; no room (no more waves) if the bed has settled first (KE/n < 1e-3 m g s).",
+                    f'if "$(time-v_tlast) >= {_g(iv)} && $(c_ztop+{_g(dmax)}) <= {_g(w.z_lo)}" then &',
+                    f'  "read_data {wave_file(k)} add append" "variable tlast equal $(time)" "variable wk equal {k + 1}" &',
+                    f'elif "$(time-v_tlast) >= {_g(iv)} && $(v_ke/atoms-{_g(ke_room)}*mass(all)/atoms) < 0" then &',
+                    f'  "variable wk equal {nw}" "variable noroom equal 1"',
+                ]
+            )
+            + "\n"
+        )
     thr = s.protocol.settle_kinetic_energy
     nxt = f"(step+{sample})"
     # segment end: the nominal end fill_steps first, then the cap (as native: end = 0, then t_cap)
     tgt = f"((step<{fill_steps})*{fill_steps}+(step>={fill_steps})*{cap_steps})"
-    L = [f"# {nw} insertion wave(s) planned, {sum(len(w.particles) for w in waves)} spheres (see fill.py)",
-         "variable noroom equal 0",
-         "variable tlast equal 0.0",  # LAMMPS time of the last wave (wave 0 at 0)
-         f"variable wk equal {1}"]
+    L = [
+        f"# {nw} insertion wave(s) planned, {sum(len(w.particles) for w in waves)} spheres (see fill.py)",
+        "variable noroom equal 0",
+        "variable tlast equal 0.0",  # LAMMPS time of the last wave (wave 0 at 0)
+        f"variable wk equal {1}",
+    ]
     if nw:
         L.append(f"read_data {wave_file(0)} add append")
-    L += ["label fill",
-          f"run $({nxt}*({nxt}<{tgt})+{tgt}*({nxt}>={tgt}):%.0f) upto post no"]
+    L += ["label fill", f"run $({nxt}*({nxt}<{tgt})+{tgt}*({nxt}>={tgt}):%.0f) upto post no"]
     if nw > 1:
         L.append(f'if "${{wk}} < {nw}" then "include wave_${{wk}}.in"')
     if thr is not None:  # explicit: ends the fill at once
         L.append(f'if "${{wk}} >= {nw} && $(atoms) > 0 && $(v_ke/atoms) < {_g(thr)}" then "jump SELF fill_done"')
     else:  # default (measure.settle_threshold): ends only an extended fill
-        L.append(f'if "${{wk}} >= {nw} && $(step) >= {fill_steps} && $(atoms) > 0 && '
-                 f'$(v_ke/atoms-{_g(DEFAULT_SETTLE_FRACTION * GRAVITY)}*mass(all)/atoms*c_dmean) < 0" '
-                 'then "jump SELF fill_done"')
-    L += [f'if "$(step) >= {cap_steps}" then "jump SELF fill_done"',
-          "jump SELF fill",
-          "label fill_done"]
+        L.append(
+            f'if "${{wk}} >= {nw} && $(step) >= {fill_steps} && $(atoms) > 0 && '
+            f'$(v_ke/atoms-{_g(DEFAULT_SETTLE_FRACTION * GRAVITY)}*mass(all)/atoms*c_dmean) < 0" '
+            'then "jump SELF fill_done"'
+        )
+    L += [f'if "$(step) >= {cap_steps}" then "jump SELF fill_done"', "jump SELF fill", "label fill_done"]
     planned = sum(len(w.particles) for w in waves)
     if planned < s.particles.count:
         # the plan found no room for the rest above the predicted bed: the native no-room test
         # on the real one (slab above it thinner than min_slab_height, bed settled)
         z_hi = insertion_slab(s, -math.inf)[1]
-        L.append(f'if "${{wk}} >= {nw} && $(c_ztop+{_g(dmax)}) > {_g(z_hi - min_slab_height(s))} && '
-                 f'$(v_ke/atoms-{_g(ke_room)}*mass(all)/atoms) < 0" then "variable noroom equal 1"')
+        L.append(
+            f'if "${{wk}} >= {nw} && $(c_ztop+{_g(dmax)}) > {_g(z_hi - min_slab_height(s))} && '
+            f'$(v_ke/atoms-{_g(ke_room)}*mass(all)/atoms) < 0" then "variable noroom equal 1"'
+        )
     L.append('print "no_room ${noroom}" file fill_noroom.txt screen no')
     return L, planned
 
 
-def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = None,
-               ranks: int | None = None, fill: str = "scheduled") -> DeckInfo:
+def write_deck(
+    s: Scenario,
+    out_dir: str | Path,
+    *,
+    bed: ParticleSet | None = None,
+    ranks: int | None = None,
+    fill: str = "scheduled",
+) -> DeckInfo:
     """Write the LAMMPS input into ``out_dir``: ``bed.data`` when ``bed`` is given; without one,
     the fill per ``fill``:
 
@@ -228,8 +244,10 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
         add(f"read_data {DATA}")
         requested = len(b)
     else:
-        add(f"region box block {_g(box[0,0])} {_g(box[0,1])} {_g(box[1,0])} {_g(box[1,1])} "
-            f"{_g(box[2,0])} {_g(box[2,1])} units box")
+        add(
+            f"region box block {_g(box[0, 0])} {_g(box[0, 1])} {_g(box[1, 0])} {_g(box[1, 1])} "
+            f"{_g(box[2, 0])} {_g(box[2, 1])} units box"
+        )
         add("create_box 1 box")
         requested = s.particles.count
     add(f"neighbor {_g(SKIN_FRACTION * dmax)} bin")
@@ -266,8 +284,7 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     L += _balance(ranks, every_bal) if bed is not None else []
     planned = 0
     if bed is None:
-        add("# ---- fill: hopperflow's insertion waves (read_data wave_k.data add append), settle with "
-            "the cap closed")
+        add("# ---- fill: hopperflow's insertion waves (read_data wave_k.data add append), settle with the cap closed")
         L += _fill_prelude(s, dt, fill_steps, sample, ranks, every_bal)
         if fill == "scheduled":
             lines, planned = _scheduled_fill(s, out, dt, fill_steps, sample, cap_steps)
@@ -277,16 +294,20 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     if bed is None:
         dadd("unfix fts")
     dadd("# ---- the settled bed at the opening")
-    dadd("write_dump all custom bed.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
-         "modify sort id format float %.12g")
+    dadd(
+        "write_dump all custom bed.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
+        "modify sort id format float %.12g"
+    )
     dadd('print "particles_inserted $(atoms) fill_end_time $(time:%.12g)" file inserted.txt screen no')
     dadd("# ---- release: remove the cap, restart the clock")
     dadd("unfix cap")
     dadd("reset_timestep 0 time 0.0")
     dadd("variable m0 equal $(mass(all):%.17g)")
     dadd("variable md equal v_m0-mass(all,above)")
-    dadd(f'fix ts all print {sample} "${{t}} ${{md}} ${{nin}} ${{ke}} ${{ovl}} ${{nall}}" '
-         'file timeseries.txt screen no title "# time discharged_mass in_hopper ke ovl atoms"')
+    dadd(
+        f'fix ts all print {sample} "${{t}} ${{md}} ${{nin}} ${{ke}} ${{ovl}} ${{nall}}" '
+        'file timeseries.txt screen no title "# time discharged_mass in_hopper ke ovl atoms"'
+    )
     dadd("variable t equal time")
     dadd(f"fix overlap all halt {sample} v_ovl > {_g(p.max_overlap_ratio)} error hard message yes")
     dadd('print "run_time" file stop_reason.txt screen no')
@@ -312,15 +333,18 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
         dadd("next seg")
         dadd("jump SELF segment")
     dadd("label finish")
-    dadd("write_dump all custom final.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
-         "modify sort id format float %.12g")
+    dadd(
+        "write_dump all custom final.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
+        "modify sort id format float %.12g"
+    )
     dadd('print "simulated_time $(time:%.12g) steps $(step)" file final.txt screen no')
     dtext = "\n".join(D) + "\n"
     # `run N upto` with N = segment end: rewrite the segment runs as absolute targets
     if nseg > 1:
         nxt = f"(step+{seg})"
-        dtext = dtext.replace(f"run {seg} upto",
-                              f"run $({nxt}*({nxt}<{run_steps})+{run_steps}*({nxt}>={run_steps}):%.0f) upto")
+        dtext = dtext.replace(
+            f"run {seg} upto", f"run $({nxt}*({nxt}<{run_steps})+{run_steps}*({nxt}>={run_steps}):%.0f) upto"
+        )
     if bed is None and fill == "driven":
         (out / SETUP).write_text("\n".join(L) + "\n")
         (out / DISCHARGE).write_text(dtext)
@@ -328,8 +352,18 @@ def write_deck(s: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     else:
         path = out / DECK
         path.write_text("\n".join(L) + "\n" + dtext)
-    return DeckInfo(path, dt, sample, fill_steps, run_steps, bed is not None, requested, fill,
-                    planned if fill == "scheduled" else None, cap_steps)
+    return DeckInfo(
+        path,
+        dt,
+        sample,
+        fill_steps,
+        run_steps,
+        bed is not None,
+        requested,
+        fill,
+        planned if fill == "scheduled" else None,
+        cap_steps,
+    )
 
 
 def batch_script(s: Scenario, deck: Path, ranks: int) -> str:

@@ -35,7 +35,7 @@ def read_dump(path: str | Path) -> ParticleSet:
     if k is None:
         raise LammpsError(f"{path}: not a LAMMPS dump (no 'ITEM: ATOMS' line)")
     cols = lines[k].split()[2:]
-    body = lines[k + 1:]
+    body = lines[k + 1 :]
     if not body:
         z = np.zeros((0, 3))
         return ParticleSet(z, np.zeros(0), np.zeros(0), z, z)
@@ -138,16 +138,18 @@ class _Progress:
         import time
 
         el = time.perf_counter() - self.t0
-        ps = (_particle_steps(self.wd / "fill_timeseries.txt", self.info.sample_steps)
-              + _particle_steps(self.wd / "timeseries.txt", self.info.sample_steps))
+        ps = _particle_steps(self.wd / "fill_timeseries.txt", self.info.sample_steps) + _particle_steps(
+            self.wd / "timeseries.txt", self.info.sample_steps
+        )
         return ps / el if el > 0 else 0.0
 
     def __call__(self) -> None:
         if self.progress is None:
             return
-        for name, phase, end, off in (("timeseries.txt", "discharge", self.s.protocol.run_time, 0.0),
-                                      ("fill_timeseries.txt", "fill", self.info.fill_steps * self.info.dt,
-                                       self.info.fill_steps * self.info.dt)):
+        for name, phase, end, off in (
+            ("timeseries.txt", "discharge", self.s.protocol.run_time, 0.0),
+            ("fill_timeseries.txt", "fill", self.info.fill_steps * self.info.dt, self.info.fill_steps * self.info.dt),
+        ):
             p = self.wd / name
             if p.exists():
                 try:
@@ -155,8 +157,14 @@ class _Progress:
                     t = float(last[0])
                 except (IndexError, ValueError, OSError):
                     continue
-                self.progress.update(phase=phase, time=t + off, end=end, particles=int(float(last[2])),
-                                     rate=self._rate(), discharged=float(last[1]))
+                self.progress.update(
+                    phase=phase,
+                    time=t + off,
+                    end=end,
+                    particles=int(float(last[2])),
+                    rate=self._rate(),
+                    discharged=float(last[1]),
+                )
                 return
 
 
@@ -170,8 +178,9 @@ def write_deck(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | No
     return info.path
 
 
-def read_run_dir(scenario: Scenario, wd: str | Path, info: D.DeckInfo | None = None, *,
-                 wall_time: float = float("nan")) -> EngineOutput:
+def read_run_dir(
+    scenario: Scenario, wd: str | Path, info: D.DeckInfo | None = None, *, wall_time: float = float("nan")
+) -> EngineOutput:
     """Turn a finished LAMMPS run directory (this engine's, or a cluster run of ``write_deck``'s
     deck) into an EngineOutput."""
     wd = Path(wd)
@@ -214,13 +223,19 @@ def read_run_dir(scenario: Scenario, wd: str | Path, info: D.DeckInfo | None = N
     steps = _particle_steps(wd / "fill_timeseries.txt", sample) + _particle_steps(wd / "timeseries.txt", sample)
     requested = info.requested if info else scenario.particles.count
     info_d = dict(
-        engine="lammps", law=scenario.contact.law, timestep_s=dt,
+        engine="lammps",
+        law=scenario.contact.law,
+        timestep_s=dt,
         particles_requested=int(requested if info and info.has_bed else scenario.particles.count),
-        particles_inserted=len(bed), simulated_time_s=sim_time,
+        particles_inserted=len(bed),
+        simulated_time_s=sim_time,
         hopper_full=bool(no_room and len(bed) < requested),
-        fill_time_s=fill_time, fill_time_nominal_s=scenario.protocol.fill_time,
+        fill_time_s=fill_time,
+        fill_time_nominal_s=scenario.protocol.fill_time,
         fill_cap_s=scenario.protocol.fill_cap,
-        wall_time_s=wall_time, particle_steps=int(steps), stop_reason=stop,
+        wall_time_s=wall_time,
+        particle_steps=int(steps),
+        stop_reason=stop,
         lammps_loop_time_s=_loop_time(wd / "log.lammps"),
         lammps_dir=str(wd),
     )
@@ -269,12 +284,23 @@ def _driven_fill(sess: LammpsSession, s: Scenario, wd: Path, info: D.DeckInfo, p
         if F.fill_ends(s, step >= info.fill_steps, st["inserted"], requested, st["no_room"], n, ke, mass, dmean):
             settled = True
             break
-    return dict(insertion_waves=st["waves"], fill_settled=settled, fill_no_room=st["no_room"],
-                hopper_full=bool(st["no_room"] and st["inserted"] < requested))
+    return dict(
+        insertion_waves=st["waves"],
+        fill_settled=settled,
+        fill_no_room=st["no_room"],
+        hopper_full=bool(st["no_room"] and st["inserted"] < requested),
+    )
 
 
-def run(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = None, progress=None,
-        timeout: float | None = None, fill: str = "driven") -> EngineOutput:
+def run(
+    scenario: Scenario,
+    out_dir: str | Path,
+    *,
+    bed: ParticleSet | None = None,
+    progress=None,
+    timeout: float | None = None,
+    fill: str = "driven",
+) -> EngineOutput:
     """Run ``scenario`` through LAMMPS (``engine.ranks`` MPI ranks of the PyPI build, or
     ``engine.lammps_command``), from ``bed`` when given (the outlet then opens at once), else
     filling with hopperflow's insertion waves: ``fill="driven"`` (default) decides each wave
@@ -287,8 +313,17 @@ def run(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = No
     out = Path(out_dir).resolve()
     wd = out / SUBDIR
     wd.mkdir(parents=True, exist_ok=True)
-    for stale in ("timeseries.txt", "fill_timeseries.txt", "bed.dump", "final.dump", "final.txt",
-                  "stop_reason.txt", "inserted.txt", "fill_noroom.txt", LammpsSession.QUERY):
+    for stale in (
+        "timeseries.txt",
+        "fill_timeseries.txt",
+        "bed.dump",
+        "final.dump",
+        "final.txt",
+        "stop_reason.txt",
+        "inserted.txt",
+        "fill_noroom.txt",
+        LammpsSession.QUERY,
+    ):
         (wd / stale).unlink(missing_ok=True)
     inst = find_lammps(scenario.engine.ranks, scenario.engine.lammps_command)
     check_granular(inst, wd)

@@ -61,8 +61,9 @@ def spacing(s: Scenario) -> float:
     return lattice_spacing(diameter_bounds(s.particles)[1], s.protocol.insertion_packing)
 
 
-def next_wave(s: Scenario, remaining: int, top_of_bed: float, ke_per_particle: float, mean_mass: float,
-              rng: np.random.Generator) -> tuple[ParticleSet | None, bool]:
+def next_wave(
+    s: Scenario, remaining: int, top_of_bed: float, ke_per_particle: float, mean_mass: float, rng: np.random.Generator
+) -> tuple[ParticleSet | None, bool]:
     """The native insertion rule once the insertion interval has elapsed (mirrors
     ``engine/native/driver.py`` ``_Run._maybe_insert``): returns (wave or None, no_room).
 
@@ -76,8 +77,17 @@ def next_wave(s: Scenario, remaining: int, top_of_bed: float, ke_per_particle: f
     return (wave if len(wave) else None), False
 
 
-def fill_ends(s: Scenario, past_nominal: bool, inserted: int, requested: int, no_room: bool, n: int,
-              ke_total: float, mass_total: float, mean_diameter: float) -> bool:
+def fill_ends(
+    s: Scenario,
+    past_nominal: bool,
+    inserted: int,
+    requested: int,
+    no_room: bool,
+    n: int,
+    ke_total: float,
+    mass_total: float,
+    mean_diameter: float,
+) -> bool:
     """The native end of the fill (``engine/native/driver.py`` ``_Run.run``: the same
     ``measure.fill_may_end`` and ``measure.settle_threshold``): everything requested in (or no
     room), an explicit threshold or ``past_nominal`` (the fill is past ``fill_time``), and the
@@ -87,8 +97,9 @@ def fill_ends(s: Scenario, past_nominal: bool, inserted: int, requested: int, no
         return False
     if n <= 0:
         return False
-    thr = settle_threshold(s.protocol.settle_kinetic_energy, np.array([mass_total / n]),
-                           np.array([mean_diameter]), mat.GRAVITY)
+    thr = settle_threshold(
+        s.protocol.settle_kinetic_energy, np.array([mass_total / n]), np.array([mean_diameter]), mat.GRAVITY
+    )
     return bool(ke_total / n < thr)
 
 

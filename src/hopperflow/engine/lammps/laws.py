@@ -86,18 +86,23 @@ def law_commands(s: Scenario) -> LawCommands:
         xt_w = pw.gamma_t / pw.gamma_n if pw.gamma_n > 0 else 0.0
         if pw.gamma_n == 0.0 and pw.gamma_t > 0.0:
             raise ValueError("contact.gamma_t > 0 with gamma_n = 0 cannot be expressed for LAMMPS walls")
-        wall = (f"granular hertz {_g(pw.kn)} {_g(pw.gamma_n)} damping viscoelastic "
-                f"tangential mindlin {_g(pw.kt)} {_g(xt_w)} {_g(pw.mu)}")
-        return LawCommands(f"pair_style gran/hertz/history {args_p}", "pair_coeff * *", wall, pp, pw,
-                           None, xt_w)
+        wall = (
+            f"granular hertz {_g(pw.kn)} {_g(pw.gamma_n)} damping viscoelastic "
+            f"tangential mindlin {_g(pw.kt)} {_g(xt_w)} {_g(pw.mu)}"
+        )
+        return LawCommands(f"pair_style gran/hertz/history {args_p}", "pair_coeff * *", wall, pp, pw, None, xt_w)
     m = s.material
     nu = m.poisson_ratio
     Ew, nuw, ew, muw = wall_material(s)
     xt_p, xt_w = mindlin_xt(pp), mindlin_xt(pw)
-    coeff = (f"hertz/material {_g(m.youngs_modulus)} {_g(m.restitution)} {_g(nu)} "
-             f"damping coeff_restitution tangential mindlin NULL {_g(xt_p)} {_g(m.friction)}")
+    coeff = (
+        f"hertz/material {_g(m.youngs_modulus)} {_g(m.restitution)} {_g(nu)} "
+        f"damping coeff_restitution tangential mindlin NULL {_g(xt_p)} {_g(m.friction)}"
+    )
     # wall: E' such that LAMMPS's wall mixing E'/(2(1-ν²)) is our E*_wall; k_t = 8 G*_wall given
     e_prime = 2.0 * (1.0 - nu * nu) * pw.e_star
-    wall = (f"granular hertz/material {_g(e_prime)} {_g(ew)} {_g(nu)} damping coeff_restitution "
-            f"tangential mindlin {_g(8.0 * pw.g_star)} {_g(xt_w)} {_g(muw)}")
+    wall = (
+        f"granular hertz/material {_g(e_prime)} {_g(ew)} {_g(nu)} damping coeff_restitution "
+        f"tangential mindlin {_g(8.0 * pw.g_star)} {_g(xt_w)} {_g(muw)}"
+    )
     return LawCommands("pair_style granular", f"pair_coeff * * {coeff}", wall, pp, pw, xt_p, xt_w)

@@ -22,9 +22,9 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from ..base import SimulationError
 
@@ -122,8 +122,7 @@ def find_lammps(ranks: int = 1, command: str | None = None) -> LammpsInstall:
         argv = shlex.split(command)
         if not argv or shutil.which(argv[0]) is None and not Path(argv[0]).exists():
             raise LammpsError(
-                f"engine.lammps_command = {command!r}: '{argv[0] if argv else ''}' is not an executable "
-                "on PATH"
+                f"engine.lammps_command = {command!r}: '{argv[0] if argv else ''}' is not an executable on PATH"
             )
         return LammpsInstall(argv, {}, "site", ranks)
     d = _pypi_lammps_dir()
@@ -173,8 +172,9 @@ def check_granular(inst: LammpsInstall, workdir: Path) -> None:
         probe.write_text("info config styles pair\n")
         argv = _serial_argv(inst) + ["-in", str(probe), "-log", "none", "-nocite"]
         try:
-            out = subprocess.run(argv, cwd=workdir, env={**os.environ, **inst.env}, capture_output=True,
-                                 text=True, timeout=120)
+            out = subprocess.run(
+                argv, cwd=workdir, env={**os.environ, **inst.env}, capture_output=True, text=True, timeout=120
+            )
         except (OSError, subprocess.TimeoutExpired) as err:
             raise LammpsError(f"cannot start LAMMPS ({' '.join(argv)}): {err}") from None
         finally:
@@ -205,9 +205,16 @@ def _serial_argv(inst: LammpsInstall) -> list[str]:
     return argv
 
 
-def run_lammps(inst: LammpsInstall, deck: Path, workdir: Path, log_name: str = "log.lammps", *,
-               poll: Callable[[], None] | None = None, poll_interval: float = 1.0,
-               timeout: float | None = None) -> float:
+def run_lammps(
+    inst: LammpsInstall,
+    deck: Path,
+    workdir: Path,
+    log_name: str = "log.lammps",
+    *,
+    poll: Callable[[], None] | None = None,
+    poll_interval: float = 1.0,
+    timeout: float | None = None,
+) -> float:
     """Run ``deck`` in ``workdir``; returns the wall time (s). Screen output goes to
     ``lammps.screen``; ``poll`` is called every ``poll_interval`` s while LAMMPS runs (progress).
 
@@ -235,8 +242,9 @@ def run_lammps(inst: LammpsInstall, deck: Path, workdir: Path, log_name: str = "
                     if timeout is not None and time.perf_counter() - t0 > timeout:
                         proc.kill()
                         proc.wait()
-                        raise LammpsError(f"LAMMPS ran longer than {timeout:g} s and was stopped; "
-                                          f"log: {log}", log) from None
+                        raise LammpsError(
+                            f"LAMMPS ran longer than {timeout:g} s and was stopped; log: {log}", log
+                        ) from None
         except BaseException:
             if proc.poll() is None:
                 proc.kill()
@@ -275,9 +283,17 @@ class LammpsSession:
 
     QUERY = "hf_query.txt"
 
-    def __init__(self, inst: LammpsInstall, workdir: Path, log_name: str = "log.lammps", *,
-                 transcript: Path | None = None, timeout: float | None = None,
-                 poll: Callable[[], None] | None = None, poll_interval: float = 1.0):
+    def __init__(
+        self,
+        inst: LammpsInstall,
+        workdir: Path,
+        log_name: str = "log.lammps",
+        *,
+        transcript: Path | None = None,
+        timeout: float | None = None,
+        poll: Callable[[], None] | None = None,
+        poll_interval: float = 1.0,
+    ):
         self.workdir = Path(workdir).resolve()
         self.log = self.workdir / log_name
         self.screen = self.workdir / "lammps.screen"
@@ -291,8 +307,15 @@ class LammpsSession:
         env = {**os.environ, **inst.env, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")}
         self._out = open(self.screen, "w")
         try:
-            self.proc = subprocess.Popen(argv, cwd=self.workdir, env=env, stdin=subprocess.PIPE,
-                                         stdout=self._out, stderr=subprocess.STDOUT, text=True)
+            self.proc = subprocess.Popen(
+                argv,
+                cwd=self.workdir,
+                env=env,
+                stdin=subprocess.PIPE,
+                stdout=self._out,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )
         except OSError as err:
             self._out.close()
             raise LammpsError(f"cannot start LAMMPS ({' '.join(argv)}): {err}") from None
@@ -305,8 +328,7 @@ class LammpsSession:
         now = time.perf_counter()
         if self.timeout is not None and now - self.t0 > self.timeout:
             self.kill()
-            raise LammpsError(f"LAMMPS ran longer than {self.timeout:g} s and was stopped; log: {self.log}",
-                              self.log)
+            raise LammpsError(f"LAMMPS ran longer than {self.timeout:g} s and was stopped; log: {self.log}", self.log)
         if self.poll is not None and now - self._last_poll >= self.poll_interval:
             self._last_poll = now
             self.poll()
@@ -362,8 +384,9 @@ class LammpsSession:
                     self.poll()
                 if self.timeout is not None and time.perf_counter() - self.t0 > self.timeout:
                     self.kill()
-                    raise LammpsError(f"LAMMPS ran longer than {self.timeout:g} s and was stopped; "
-                                      f"log: {self.log}", self.log) from None
+                    raise LammpsError(
+                        f"LAMMPS ran longer than {self.timeout:g} s and was stopped; log: {self.log}", self.log
+                    ) from None
         self._out.close()
         if self._transcript is not None:
             self._transcript.close()

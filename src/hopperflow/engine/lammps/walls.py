@@ -42,8 +42,9 @@ def wall_regions(model: WallModel, union: str = "hopper") -> list[str]:
                 eps = 1e-6 * R
                 lo_r, hi_r, lo_z = r_in, r_out, hi_z - eps
                 z_top_shift = lo_z
-            lines.append(f"region {name} cone z 0 0 {_g(lo_r)} {_g(hi_r)} {_g(lo_z)} {_g(hi_z)} side in units box "
-                         "open 1 open 2")
+            lines.append(
+                f"region {name} cone z 0 0 {_g(lo_r)} {_g(hi_r)} {_g(lo_z)} {_g(hi_z)} side in units box open 1 open 2"
+            )
         names.append(name)
     lines.append(f"region {union} union {len(names)} {' '.join(names)}")
     return lines

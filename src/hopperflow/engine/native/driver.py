@@ -48,8 +48,9 @@ def _fingerprint(s: Scenario, bed: ParticleSet | None) -> str:
 class _Run:
     """One discharge: holds the simulation, the recorders and the phase bookkeeping."""
 
-    def __init__(self, s: Scenario, out_dir: Path | None, bed: ParticleSet | None, progress,
-                 simulation: type = Simulation):
+    def __init__(
+        self, s: Scenario, out_dir: Path | None, bed: ParticleSet | None, progress, simulation: type = Simulation
+    ):
         self.s = s
         self.out_dir = out_dir
         self.progress = progress or _NullProgress()
@@ -78,12 +79,19 @@ class _Run:
             return
         st = self.sim.state()
         meta = dict(
-            fingerprint=self.fingerprint, phase=self.phase, requested=self.requested,
-            last_wave_time=self.last_wave_time, no_room=self.no_room,
-            last_discharge_time=self.last_discharge_time, last_discharged=self.last_discharged,
+            fingerprint=self.fingerprint,
+            phase=self.phase,
+            requested=self.requested,
+            last_wave_time=self.last_wave_time,
+            no_room=self.no_room,
+            last_discharge_time=self.last_discharge_time,
+            last_discharged=self.last_discharged,
             wall_elapsed=self.wall_elapsed + (_time.perf_counter() - self._t0),
-            rng=self.rng.bit_generator.state, cap_closed=self.sim.wallset.cap_closed,
-            fill_duration=self.fill_duration, last_snapshot=self.last_snapshot, version=__version__,
+            rng=self.rng.bit_generator.state,
+            cap_closed=self.sim.wallset.cap_closed,
+            fill_duration=self.fill_duration,
+            last_snapshot=self.last_snapshot,
+            version=__version__,
         )
         arrays: dict[str, Any] = {k: np.asarray(v) for k, v in st.items()}  # Any: numpy stubs type savez **kwds
         arrays["meta"] = np.asarray(json.dumps(meta))
@@ -111,7 +119,8 @@ class _Run:
             if isinstance(err, OSError) and not isinstance(err, zipfile.BadZipFile) and err.errno is not None:
                 raise
             raise CorruptFileError(
-                f"{path} is damaged ({type(err).__name__}: {err}); rerun with --fresh to start the run over") from None
+                f"{path} is damaged ({type(err).__name__}: {err}); rerun with --fresh to start the run over"
+            ) from None
 
     def _resume(self, path: Path) -> bool:
         with np.load(path, allow_pickle=False) as z:
@@ -120,14 +129,21 @@ class _Run:
                 raise SimulationError(
                     f"{path} belongs to a different scenario; remove it or use another --out directory"
                 )
-            self.sim.load_state({k: z[k] for k in z.files if k in Simulation.STATE_ARRAYS or k in (
-                "time", "steps", "rebuilds", "particle_steps", "inserted_mass", "inserted_count", "nchunk")})
+            self.sim.load_state(
+                {
+                    k: z[k]
+                    for k in z.files
+                    if k in Simulation.STATE_ARRAYS
+                    or k in ("time", "steps", "rebuilds", "particle_steps", "inserted_mass", "inserted_count", "nchunk")
+                }
+            )
             self.fill_ts.load_checkpoint(z, "fill_rows")
             self.ts.load_checkpoint(z, "rows")
             if "bed_positions" in z.files:
-                self.bed = ParticleSet(z["bed_positions"], z["bed_diameters"], z["bed_densities"],
-                                       z["bed_velocities"], z["bed_omegas"])
-                self.bed.extra = {k[len("bedextra_"):]: z[k] for k in z.files if k.startswith("bedextra_")}
+                self.bed = ParticleSet(
+                    z["bed_positions"], z["bed_diameters"], z["bed_densities"], z["bed_velocities"], z["bed_omegas"]
+                )
+                self.bed.extra = {k[len("bedextra_") :]: z[k] for k in z.files if k.startswith("bedextra_")}
         self.phase = meta["phase"]
         self.requested = meta["requested"]
         self.last_wave_time = meta["last_wave_time"]
@@ -217,8 +233,13 @@ class _Run:
 
         parts = sim.particles()
         if self.s.output.lammps_dump:
-            write_lammps_dump(d / f"particles.{sim.steps:09d}.dump", parts, box_bounds(self.s.hopper),
-                              timestep=sim.steps, time=sim.time)
+            write_lammps_dump(
+                d / f"particles.{sim.steps:09d}.dump",
+                parts,
+                box_bounds(self.s.hopper),
+                timestep=sim.steps,
+                time=sim.time,
+            )
         if self.s.output.vtk:  # binary .vtu + particles.pvd (ParaView plays it in simulated time)
             from ...io.vtk import SnapshotSeries
 
@@ -227,8 +248,14 @@ class _Run:
     def _report(self, t: float, t_end: float) -> None:
         el = self.wall_elapsed + (_time.perf_counter() - self._t0)
         rate = self.sim.particle_steps / el if el > 0 else 0.0
-        self.progress.update(phase=self.phase, time=t, end=t_end, particles=int(self.sim.in_hopper().sum()),
-                             rate=rate, discharged=self.sim.discharged_mass())
+        self.progress.update(
+            phase=self.phase,
+            time=t,
+            end=t_end,
+            particles=int(self.sim.in_hopper().sum()),
+            rate=rate,
+            discharged=self.sim.discharged_mass(),
+        )
 
     def run(self) -> EngineOutput:
         s, sim = self.s, self.sim
@@ -261,8 +288,14 @@ class _Run:
                 self._report(sim.time + self.fill_duration, self.fill_duration)
                 # every sphere in (or no room for more) and the bed settled: an explicit
                 # threshold ends the fill at once, the default one ends an extended fill
-                if (fill_may_end(s.protocol.settle_kinetic_energy, sim.time >= t_fill_end - 0.5 * sim.dt,
-                                 self.sim.inserted_count >= self.requested or self.no_room) and self._settled()):
+                if (
+                    fill_may_end(
+                        s.protocol.settle_kinetic_energy,
+                        sim.time >= t_fill_end - 0.5 * sim.dt,
+                        self.sim.inserted_count >= self.requested or self.no_room,
+                    )
+                    and self._settled()
+                ):
                     break
                 if interrupted() or _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
                     self.save_checkpoint()
@@ -313,13 +346,22 @@ class _Run:
         sim = self.sim
         el = self.wall_elapsed + (_time.perf_counter() - self._t0)
         info = dict(
-            engine=sim.engine_name, law=self.s.contact.law, timestep_s=sim.dt,
-            particles_requested=self.requested, particles_inserted=sim.inserted_count,
+            engine=sim.engine_name,
+            law=self.s.contact.law,
+            timestep_s=sim.dt,
+            particles_requested=self.requested,
+            particles_inserted=sim.inserted_count,
             hopper_full=bool(self.no_room and sim.inserted_count < self.requested),
-            simulated_time_s=float(sim.time), fill_time_s=self.fill_duration,
-            fill_time_nominal_s=self.s.protocol.fill_time, fill_cap_s=self.s.protocol.fill_cap, wall_time_s=el,
-            particle_steps=int(sim.particle_steps), steps=int(sim.steps), stop_reason=self.stop_reason,
-            threads=sim.nchunk, neighbor_rebuilds=int(sim.rebuilds),
+            simulated_time_s=float(sim.time),
+            fill_time_s=self.fill_duration,
+            fill_time_nominal_s=self.s.protocol.fill_time,
+            fill_cap_s=self.s.protocol.fill_cap,
+            wall_time_s=el,
+            particle_steps=int(sim.particle_steps),
+            steps=int(sim.steps),
+            stop_reason=self.stop_reason,
+            threads=sim.nchunk,
+            neighbor_rebuilds=int(sim.rebuilds),
             timestep=sim.ts.to_dict(),
         )
         info.update(sim.engine_info())
@@ -327,8 +369,14 @@ class _Run:
         return EngineOutput(self.ts.arrays(), bed, sim.particles(), info, self.fill_ts.arrays())
 
 
-def run(scenario: Scenario, out_dir: str | Path | None, *, bed: ParticleSet | None = None,
-        progress=None, simulation: type = Simulation) -> EngineOutput:
+def run(
+    scenario: Scenario,
+    out_dir: str | Path | None,
+    *,
+    bed: ParticleSet | None = None,
+    progress=None,
+    simulation: type = Simulation,
+) -> EngineOutput:
     """Fill (or start from ``bed``), release and discharge ``scenario`` on the CPU; with
     ``out_dir`` None nothing is written (no checkpoints, no snapshots). ``simulation``: the
     Simulation class to run the protocol with (the GPU engine passes ``GpuSimulation``)."""

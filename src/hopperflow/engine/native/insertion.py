@@ -124,8 +124,7 @@ def _rsa_place(radii, R, z_lo, z_hi, seed, attempts):
     return pos, placed
 
 
-def _polydisperse_wave(s: Scenario, count: int, z_lo: float, z_hi: float,
-                       rng: np.random.Generator) -> ParticleSet:
+def _polydisperse_wave(s: Scenario, count: int, z_lo: float, z_hi: float, rng: np.random.Generator) -> ParticleSet:
     from ...psd import mean_particle_volume
 
     R = s.hopper.cylinder_radius

@@ -39,7 +39,6 @@ from numba import njit, prange
 from ...contact.laws import contact_force
 from ...walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap, wall_reach  # noqa: F401  (also the tests')
 
-
 # --------------------------------------------------------------------------- neighbour lists
 
 
@@ -283,8 +282,7 @@ def kill_escaped(x, alive, box_lo, box_hi):
 
 
 @njit(cache=True, error_model="numpy")
-def rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls, skin, box_lo, box_hi,
-            inv_cell, dims, nchunk, perm):
+def rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls, skin, box_lo, box_hi, inv_cell, dims, nchunk, perm):
     """Full neighbour/wall rebuild with history carried over; returns (off, nbr, hist, chunks, lost)."""
     _, lost = kill_escaped(x, alive, box_lo, box_hi)  # leaving through the bottom is discharge
     noff, nnbr = build_neighbors(x, rad, alive, skin, box_lo, inv_cell, dims)
@@ -299,8 +297,7 @@ def rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls, skin, box_lo
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
-def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, spill_hi, pp, dt,
-                        ovl):
+def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, spill_hi, pp, dt, ovl):
     """f, tq ← all particle–particle contact forces and torques (reactions past a chunk's own
     range go to its spill buffer, see the module docstring); updates the pair histories;
     ovl[c] = largest overlap / min(d_i, d_j) seen by chunk c."""
@@ -362,8 +359,28 @@ def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf,
                 vy = v[i, 1] - v[j, 1] + (nz * wx - nx * wz)
                 vz = v[i, 2] - v[j, 2] + (nx * wy - ny * wx)
                 fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-                    law, pp[1], pp[2], pp[3], pp[4], pp[5], pp[6], pp[7], nx, ny, nz, delta, r_eff, m_eff,
-                    vx, vy, vz, hist[k, 0], hist[k, 1], hist[k, 2], dt)
+                    law,
+                    pp[1],
+                    pp[2],
+                    pp[3],
+                    pp[4],
+                    pp[5],
+                    pp[6],
+                    pp[7],
+                    nx,
+                    ny,
+                    nz,
+                    delta,
+                    r_eff,
+                    m_eff,
+                    vx,
+                    vy,
+                    vz,
+                    hist[k, 0],
+                    hist[k, 1],
+                    hist[k, 2],
+                    dt,
+                )
                 hist[k, 0] = sx
                 hist[k, 1] = sy
                 hist[k, 2] = sz
@@ -447,8 +464,28 @@ def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
         vy = v[i, 1] + (nz * wx - nx * wz)
         vz = v[i, 2] + (nx * wy - ny * wx)
         cfx, cfy, cfz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-            law, pw[1], pw[2], pw[3], pw[4], pw[5], pw[6], pw[7], nx, ny, nz, delta, r_eff, mass[i],
-            vx, vy, vz, whist[i, e, 0], whist[i, e, 1], whist[i, e, 2], dt)
+            law,
+            pw[1],
+            pw[2],
+            pw[3],
+            pw[4],
+            pw[5],
+            pw[6],
+            pw[7],
+            nx,
+            ny,
+            nz,
+            delta,
+            r_eff,
+            mass[i],
+            vx,
+            vy,
+            vz,
+            whist[i, e, 0],
+            whist[i, e, 1],
+            whist[i, e, 2],
+            dt,
+        )
         whist[i, e, 0] = sx
         whist[i, e, 1] = sy
         whist[i, e, 2] = sz
@@ -490,8 +527,31 @@ def _drift(i, x, v, x0, dt, lim2):
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
-def finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, fbuf, tbuf, spill_hi,
-                  chunks, pw, gvec, dt, wovl, then_drift, x0, half_skin):
+def finish_forces(
+    x,
+    v,
+    w,
+    f,
+    tq,
+    rad,
+    mass,
+    inv_inertia,
+    alive,
+    walls,
+    wmask,
+    whist,
+    fbuf,
+    tbuf,
+    spill_hi,
+    chunks,
+    pw,
+    gvec,
+    dt,
+    wovl,
+    then_drift,
+    x0,
+    half_skin,
+):
     """f, tq (pair part, from compute_pair_forces) += the chunks' spilled reactions (then cleared)
     + wall contacts + gravity m·gvec (m/s², normally (0, 0, −g)); then the second half kick of
     velocity Verlet (v, ω by dt/2). With ``then_drift`` the next step's first half (see
@@ -587,24 +647,69 @@ def run_steps(nsteps, dt, gvec, state, nlist, walls, law, grid, scratch):
     moved = initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, 0.5 * skin)
     for step in range(nsteps):
         if moved > 0:
-            off, nbr, hist, chunks, l = rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls,
-                                                skin, box_lo, box_hi, inv_cell, dims,
-                                                fbuf.shape[0], ident)
+            off, nbr, hist, chunks, l = rebuild(
+                x,
+                rad,
+                alive,
+                x0,
+                off,
+                nbr,
+                hist,
+                wmask,
+                whist,
+                walls,
+                skin,
+                box_lo,
+                box_hi,
+                inv_cell,
+                dims,
+                fbuf.shape[0],
+                ident,
+            )
             lost += l
             nreb += 1
-        compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, spill_hi, pp, dt,
-                            ovl)
+        compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, spill_hi, pp, dt, ovl)
         # this step's second half kick, and the next step's first half in the same sweep
-        moved = finish_forces(x, v, w, f, tq, rad, mass, inv_inertia, alive, walls, wmask, whist, fbuf, tbuf,
-                              spill_hi, chunks, pw, gvec, dt, wovl, step + 1 < nsteps, x0, 0.5 * skin)
+        moved = finish_forces(
+            x,
+            v,
+            w,
+            f,
+            tq,
+            rad,
+            mass,
+            inv_inertia,
+            alive,
+            walls,
+            wmask,
+            whist,
+            fbuf,
+            tbuf,
+            spill_hi,
+            chunks,
+            pw,
+            gvec,
+            dt,
+            wovl,
+            step + 1 < nsteps,
+            x0,
+            0.5 * skin,
+        )
     return (off, nbr, hist, chunks), nreb, lost
 
 
 # --------------------------------------------------------------------------- other laws / walls
 
 # the kernels that call contact_force or wall_gap, and those that call them
-SPECIALISED = ("_wall_forces", "compute_pair_forces", "finish_forces", "wall_candidates", "missed_wall_contacts",
-               "rebuild", "run_steps")
+SPECIALISED = (
+    "_wall_forces",
+    "compute_pair_forces",
+    "finish_forces",
+    "wall_candidates",
+    "missed_wall_contacts",
+    "rebuild",
+    "run_steps",
+)
 _SPECIALISED: dict = {}
 
 

@@ -15,8 +15,9 @@ the spatial re-sort, checkpoints and the bed files all follow that table. A GPU 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
@@ -30,7 +31,6 @@ from ...timestep import choose_timestep, particle_extremes
 from ...walls import WallModel, WallSet, hopper_walls
 from ..base import SKIN_FRACTION, SimulationError
 from . import kernels as K
-
 
 # --------------------------------------------------------------------------- the state table
 
@@ -65,17 +65,28 @@ PARTICLE_FIELDS: tuple[ParticleField, ...] = (
     ParticleField("rad", (), float, "m", lambda p, s: 0.5 * p.diameters),
     ParticleField("mass", (), float, "kg", lambda p, s: p.masses),
     ParticleField("density", (), float, "kg/m^3", lambda p, s: p.densities, "densities"),
-    ParticleField("inv_inertia", (), float, "1/(kg m^2)",
-                  lambda p, s: 1.0 / (0.4 * p.masses * (0.5 * p.diameters) * (0.5 * p.diameters))),
+    ParticleField(
+        "inv_inertia",
+        (),
+        float,
+        "1/(kg m^2)",
+        lambda p, s: 1.0 / (0.4 * p.masses * (0.5 * p.diameters) * (0.5 * p.diameters)),
+    ),
     ParticleField("alive", (), np.uint8, "1", lambda p, s: np.ones(len(p), np.uint8)),
     ParticleField("x0", (3,), float, "m", lambda p, s: p.positions, sort=False),
     ParticleField("wmask", (), np.int64, "bits", lambda p, s: _zeros(p, s, (), np.int64)),
-    ParticleField("whist", ("walls", 3), float, "m", lambda p, s: _zeros(p, s, (s.walls.shape[0], 3)),
-                  "extra:wall_hist"),
+    ParticleField(
+        "whist", ("walls", 3), float, "m", lambda p, s: _zeros(p, s, (s.walls.shape[0], 3)), "extra:wall_hist"
+    ),
     ParticleField("wovl", (), float, "1", lambda p, s: _zeros(p, s, ())),
     # 1-based insertion order: a sphere's id in snapshots
-    ParticleField("pid", (), np.int64, "1",
-                  lambda p, s: np.arange(s.inserted_count + 1, s.inserted_count + len(p) + 1, dtype=np.int64)),
+    ParticleField(
+        "pid",
+        (),
+        np.int64,
+        "1",
+        lambda p, s: np.arange(s.inserted_count + 1, s.inserted_count + len(p) + 1, dtype=np.int64),
+    ),
 )
 PARTICLE_FIELD_NAMES = tuple(fd.name for fd in PARTICLE_FIELDS)
 # what a checkpoint keeps besides the particle table (contact lists, walls, overlap maxima)
@@ -96,13 +107,13 @@ class LawSetup:
     pw: np.ndarray
 
     @classmethod
-    def from_scenario(cls, s: Scenario, bed: ParticleSet | None = None) -> "LawSetup":
+    def from_scenario(cls, s: Scenario, bed: ParticleSet | None = None) -> LawSetup:
         """The scenario's law at its reference impacts (``bed``: the starting bed of a run)."""
         pp, pw = law_constants(s, bed)
         return cls(get_law(s.contact.law), pp, pw)
 
     @classmethod
-    def from_material(cls, name: str, material, *, reference: dict | None = None, contact=None) -> "LawSetup":
+    def from_material(cls, name: str, material, *, reference: dict | None = None, contact=None) -> LawSetup:
         """From a :class:`hopperflow.scenario.Material` (particle and wall values); ``reference``:
         {"particle_particle": {m_eff, r_eff, impact_speed}, "particle_wall": {...}} for a law that
         calibrates its damping at a reference impact (hertz_history without contact.gamma_n)."""
@@ -124,10 +135,22 @@ class Simulation:
 
         def __getattr__(self, name: str) -> np.ndarray: ...
 
-    def __init__(self, state=None, walls=None, law: LawSetup | None = None, dt: float | None = None, *,
-                 box: np.ndarray | None = None, skin: float | None = None, gravity=None,
-                 threads: int | None = None, max_diameter: float | None = None,
-                 expected_count: int | None = None, margin: float = 0.1, bed: ParticleSet | None = None):
+    def __init__(
+        self,
+        state=None,
+        walls=None,
+        law: LawSetup | None = None,
+        dt: float | None = None,
+        *,
+        box: np.ndarray | None = None,
+        skin: float | None = None,
+        gravity=None,
+        threads: int | None = None,
+        max_diameter: float | None = None,
+        expected_count: int | None = None,
+        margin: float = 0.1,
+        bed: ParticleSet | None = None,
+    ):
         """``state``: the particles to start from (a :class:`ParticleSet`, may be None = none yet);
         ``walls``: a :class:`WallModel` (or a packed :class:`WallSet` / (n, N_WALL_COLS) array);
         ``law``: a :class:`LawSetup`; ``dt``: time step (s). ``box`` (3, 2) m defaults to the
@@ -153,20 +176,31 @@ class Simulation:
             if model is None:
                 raise ValueError("Simulation: give box (3, 2) m with packed walls")
             box = model.bounds(margin)
-        self._setup(walls=walls, law=law, dt=dt, box=np.asarray(box, float),
-                    skin=SKIN_FRACTION * dmax if skin is None else skin, dmax=dmax,
-                    count=expected_count if expected_count is not None else max(len(p), 1),
-                    gravity=gravity, threads=threads)
+        self._setup(
+            walls=walls,
+            law=law,
+            dt=dt,
+            box=np.asarray(box, float),
+            skin=SKIN_FRACTION * dmax if skin is None else skin,
+            dmax=dmax,
+            count=expected_count if expected_count is not None else max(len(p), 1),
+            gravity=gravity,
+            threads=threads,
+        )
         self.wall_model = model
         # discharge is counted below the lowest point of the walls (else the box's floor + margin)
-        self.z_exit = float(np.min(np.asarray(model.outline)[:, 1])) if model is not None and model.outline \
+        self.z_exit = (
+            float(np.min(np.asarray(model.outline)[:, 1]))
+            if model is not None and model.outline
             else float(self.box_lo[2] + margin)
+        )
         if len(p):
             self.add_particles(p)
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, threads: int | None = None, *, walls=None, gravity=None,
-                      bed: ParticleSet | None = None):
+    def from_scenario(
+        cls, scenario: Scenario, threads: int | None = None, *, walls=None, gravity=None, bed: ParticleSet | None = None
+    ):
         return cls(scenario, threads=threads, walls=walls, gravity=gravity, bed=bed)
 
     def _init_scenario(self, scenario: Scenario, threads=None, walls=None, gravity=None, bed=None) -> None:
@@ -178,16 +212,35 @@ class Simulation:
         wallset = model.pack()
         if walls is not None:  # (then wall_model is None, below)
             wallset = WallSet(np.ascontiguousarray(walls, dtype=float), [], -1)
-        self._setup(walls=wallset, law=LawSetup.from_scenario(scenario, bed), dt=self.ts.dt,
-                    box=box_bounds(scenario.hopper), skin=SKIN_FRACTION * dmax, dmax=dmax,
-                    count=count, gravity=gravity, threads=threads)
+        self._setup(
+            walls=wallset,
+            law=LawSetup.from_scenario(scenario, bed),
+            dt=self.ts.dt,
+            box=box_bounds(scenario.hopper),
+            skin=SKIN_FRACTION * dmax,
+            dmax=dmax,
+            count=count,
+            gravity=gravity,
+            threads=threads,
+        )
         self.wall_model = model if walls is None else None
         self.hopper_model = hopper_walls(scenario.hopper)
         self.z_exit = scenario.hopper.z_exit
         self.max_overlap_ratio = scenario.protocol.max_overlap_ratio
 
-    def _setup(self, *, walls, law: LawSetup, dt: float, box: np.ndarray, skin: float, dmax: float,
-               count: int, gravity, threads) -> None:
+    def _setup(
+        self,
+        *,
+        walls,
+        law: LawSetup,
+        dt: float,
+        box: np.ndarray,
+        skin: float,
+        dmax: float,
+        count: int,
+        gravity,
+        threads,
+    ) -> None:
         if threads:
             numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]  # set at import
         self.nchunk = numba.get_num_threads()
@@ -271,7 +324,7 @@ class Simulation:
         self.hist = s.copy() if len(s) else np.zeros((1, 3))
         for fd in PARTICLE_FIELDS:  # engine state the bed kept (forces, torques, wall histories)
             if fd.bed and fd.bed.startswith("extra:"):
-                a = extra.get(fd.bed[len("extra:"):])
+                a = extra.get(fd.bed[len("extra:") :])
                 if a is not None and a.shape == getattr(self, fd.name).shape:
                     getattr(self, fd.name)[:] = a
                     if fd.name == "whist":
@@ -301,8 +354,9 @@ class Simulation:
         """Neighbour list, carried pair histories, wall candidates and chunks (a hot loop: a GPU
         subclass overrides it)."""
         k = self.kernels
-        self.off, self.nbr = k.build_neighbors(self.x, self.rad, self.alive, self.skin, self.box_lo,
-                                               self.inv_cell, self.dims)
+        self.off, self.nbr = k.build_neighbors(
+            self.x, self.rad, self.alive, self.skin, self.box_lo, self.inv_cell, self.dims
+        )
         self.hist = k.transfer_history(self.off, self.nbr, old_off, old_nbr, old_hist, perm)
         k.wall_candidates(self.x, self.rad, self.alive, self.walls, self.skin, self.wmask, self.whist)
         self.chunks = k.balance_chunks(self.off, self.nchunk)
@@ -321,13 +375,26 @@ class Simulation:
             self.steps += nsteps
             return
         ident = np.arange(self.n, dtype=np.int64)
-        state = (self.x, self.v, self.w, self.f, self.tq, self.rad, self.mass, self.inv_inertia, self.alive,
-                 self.x0, self.wmask, self.whist)
+        state = (
+            self.x,
+            self.v,
+            self.w,
+            self.f,
+            self.tq,
+            self.rad,
+            self.mass,
+            self.inv_inertia,
+            self.alive,
+            self.x0,
+            self.wmask,
+            self.whist,
+        )
         nlist = (self.off, self.nbr, self.hist, self.chunks)
         grid = (self.skin, self.box_lo, self.box_hi, self.inv_cell, self.dims)
         scratch = (self.fbuf, self.tbuf, self.spill_hi, self.ovl, self.wovl, ident)
-        nlist, nreb, lost = self.kernels.run_steps(nsteps, self.dt, self.gvec, state, nlist, self.walls,
-                                                   (self.pp, self.pw), grid, scratch)
+        nlist, nreb, lost = self.kernels.run_steps(
+            nsteps, self.dt, self.gvec, state, nlist, self.walls, (self.pp, self.pw), grid, scratch
+        )
         self.off, self.nbr, self.hist, self.chunks = nlist
         self.rebuilds += int(nreb)
         self.steps += nsteps
@@ -399,8 +466,9 @@ class Simulation:
     def particles(self) -> ParticleSet:
         """The spheres still in the domain box."""
         a = self.alive == 1
-        return ParticleSet(self.x[a].copy(), 2 * self.rad[a], self.density[a].copy(),
-                           self.v[a].copy(), self.w[a].copy())
+        return ParticleSet(
+            self.x[a].copy(), 2 * self.rad[a], self.density[a].copy(), self.v[a].copy(), self.w[a].copy()
+        )
 
     def particle_ids(self) -> np.ndarray:
         """Ids (1-based insertion order) of the spheres :meth:`particles` returns, in its order."""
@@ -421,7 +489,7 @@ class Simulation:
         p.extra = {"pair_i": newidx[ii[keep]], "pair_j": newidx[jj[keep]], "pair_hist": hh[keep]}
         for fd in PARTICLE_FIELDS:  # the engine state a bed keeps, from the state table
             if fd.bed and fd.bed.startswith("extra:"):
-                p.extra[fd.bed[len("extra:"):]] = getattr(self, fd.name)[a].copy()
+                p.extra[fd.bed[len("extra:") :]] = getattr(self, fd.name)[a].copy()
         return p
 
     # ------------------------------------------------------------------ checkpoint state
@@ -429,9 +497,15 @@ class Simulation:
 
     def state(self) -> dict:
         d = {k: getattr(self, k) for k in self.STATE_ARRAYS}
-        d.update(time=self.time, steps=self.steps, rebuilds=self.rebuilds,
-                 particle_steps=self.particle_steps, inserted_mass=self.inserted_mass,
-                 inserted_count=self.inserted_count, nchunk=self.nchunk)
+        d.update(
+            time=self.time,
+            steps=self.steps,
+            rebuilds=self.rebuilds,
+            particle_steps=self.particle_steps,
+            inserted_mass=self.inserted_mass,
+            inserted_count=self.inserted_count,
+            nchunk=self.nchunk,
+        )
         return d
 
     def load_state(self, d: dict) -> None:
