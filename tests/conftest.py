@@ -14,7 +14,20 @@ def tmp_run(tmp_path):
 # The fast tier, ``pytest -m "not slow"``: everything but the real engine runs. Tests that run
 # whole scenarios, studies or LAMMPS are marked slow here (one list, so the test files stay as
 # they are); a test file may also mark its own with @pytest.mark.slow.
-SLOW_FILES = {"test_engine.py", "test_lammps_engine.py", "test_lammps_collision.py"}
+SLOW_FILES = {
+    "test_engine.py",
+    "test_lammps_engine.py",
+    "test_lammps_collision.py",
+    # whole runs, studies, LAMMPS fills, the CUDA simulator and the browser (added with issues 8-13)
+    "test_faults.py",
+    "test_lammps_fill.py",
+    "test_gpu.py",
+    "test_fill.py",
+    "test_wall_candidates.py",
+    "test_snapshots_movie.py",
+    "test_report_browser.py",
+    "test_study.py",
+}
 SLOW_TESTS = {
     "test_real_study_regimes_and_analysis",
     "test_analyze_and_report_cli",
