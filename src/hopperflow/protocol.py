@@ -16,10 +16,16 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class Fill:
+    """Insert in waves and settle with the cap closed: nominally ``duration`` s, at most ``cap``
+    s (``protocol.max_fill_time``, default 3 × fill_time), ending early or late by the settle
+    rule (:func:`hopperflow.measure.fill_may_end`)."""
+
     duration: float  # s (0: start from a given bed)
     insertion_interval: float | str  # s or "auto"
-    insertion_packing: float
-    settle_kinetic_energy: float | None  # J per particle
+    insertion_packing: float  # solid fraction of an insertion wave, 1
+    settle_kinetic_energy: float | None  # J per particle (None: the default threshold)
+    cap: float = 0.0  # the longest fill, s (0: start from a given bed)
+    seed: int = 0  # the insertion's random stream
 
 
 @dataclass(frozen=True)
@@ -63,6 +69,12 @@ class Reporter:
     interval: float | None  # None: off
     clock: str  # "simulated" (s of simulated time) or "wall" (s of wall-clock time)
 
+    def every_steps(self, dt: float) -> int:
+        """A simulated-clock reporter's interval in steps of ``dt`` s (at least 1)."""
+        if self.clock != "simulated" or self.interval is None:
+            raise ValueError(f"reporter {self.name!r} has no interval in simulated time")
+        return max(1, int(round(self.interval / dt)))
+
 
 def phases(s, *, from_bed: bool = False) -> tuple:
     """The scenario's protocol as (Fill, Release, Discharge)."""
@@ -72,8 +84,23 @@ def phases(s, *, from_bed: bool = False) -> tuple:
         rules.append(StopRule("empty"))
     if p.clog_time is not None:
         rules.append(StopRule("no_flow", p.clog_time))
-    fill = Fill(0.0 if from_bed else p.fill_time, p.insertion_interval, p.insertion_packing, p.settle_kinetic_energy)
+    fill = Fill(
+        0.0 if from_bed else p.fill_time,
+        p.insertion_interval,
+        p.insertion_packing,
+        p.settle_kinetic_energy,
+        0.0 if from_bed else p.fill_cap,
+        p.seed,
+    )
     return fill, Release(), Discharge(p.run_time, tuple(rules))
+
+
+def reporter(s, name: str) -> Reporter:
+    """The reporter ``name`` of :func:`reporters`."""
+    for r in reporters(s):
+        if r.name == name:
+            return r
+    raise KeyError(f"no reporter {name!r}")
 
 
 def reporters(s) -> tuple[Reporter, ...]:
