@@ -212,7 +212,7 @@ def paper_case(seconds: float, throughput_guess: float, n: int = 400_000, run_ti
     """The paper's D/d = 10 case through the whole GPU protocol (runner, driver, reporters,
     checkpoints, run directory) from a lattice bed of its 4×10⁵ spheres, for a few simulated
     seconds (as many as fit in about ``seconds`` of wall time at ``throughput_guess``)."""
-    from hopperflow.runner import run_scenario
+    from hopperflow.api import run_scenario
     from hopperflow.timestep import choose_timestep
 
     base = load_scenario("paper", ["protocol.timestep='auto'"])

@@ -24,7 +24,10 @@ import numba
 import numpy as np
 
 from hopperflow.io.particles import load_bed
-from hopperflow.runner import run_scenario
+try:  # the tree under test may predate hopperflow.api (benchmarks/ab_native.py runs old trees)
+    from hopperflow.api import run_scenario
+except ImportError:
+    from hopperflow.runner import run_scenario  # type: ignore[no-redef]
 from hopperflow.scenario import load_scenario
 
 HERE = Path(__file__).resolve().parent

@@ -239,7 +239,8 @@ def discharge(law: str, engine: str, seed: str = "12345") -> dict:
     discharged."""
     import tempfile
 
-    from hopperflow.runner import read_timeseries, run_scenario
+    from hopperflow.api import run_scenario
+    from hopperflow.runner import read_timeseries
 
     s = _tiny(law, [f"engine.name='{engine}'", f"protocol.seed={seed}"])
     with tempfile.TemporaryDirectory() as tmp:

@@ -6,7 +6,8 @@ import pytest
 
 from hopperflow.engine.base import SimulationError
 from hopperflow.io.particles import load_bed, read_lammps_data, write_csv, write_lammps_data
-from hopperflow.runner import read_timeseries, run_scenario
+from hopperflow.api import run_scenario
+from hopperflow.runner import read_timeseries
 from hopperflow.scenario import load_scenario
 
 TINY = [

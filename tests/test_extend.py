@@ -294,6 +294,8 @@ CORE = [
     "jitspec.py",
     "psd.py",
     "protocol.py",
+    "runner.py",
+    "rundir.py",
     "contact",
     "engine",
     "io",
@@ -362,3 +364,27 @@ def test_protocol_phases_and_stop_rules():
     assert dis.stop_reason(1.0, 5, 0.4) == "no_flow"
     assert dis.stop_reason(1.0, 5, 0.6) == ""
     assert {r.name: r.clock for r in reporters(s)}["checkpoint"] == "wall"
+    assert fill.cap == s.protocol.fill_cap and phases(s, from_bed=True)[0].cap == 0.0
+    assert {r.name: r for r in reporters(s)}["timeseries"].every_steps(1e-3) == round(s.output.sample_interval / 1e-3)
+
+
+def test_the_native_driver_runs_the_protocol_phases_it_is_given():
+    """The native driver takes its fill and discharge from the Fill and Discharge phases (not
+    from the scenario's fields): a shorter nominal fill with no extension and a discharge with a
+    shorter run time and no stop rules are what it runs."""
+    from dataclasses import replace
+
+    from hopperflow.engine.native import driver
+    from hopperflow.protocol import Discharge
+
+    s = load_scenario("quick", TINY + ["protocol.run_time=2.0", "protocol.clog_time=0.1"])
+    r = driver._Run(s, None, None, None)
+    r.fill = replace(r.fill, duration=0.2, cap=0.2)
+    r.fill_duration = 0.2
+    r.discharge = Discharge(0.3, ())
+    out = r.run()
+    dt = out.info["timestep_s"]
+    assert out.info["fill_time_s"] == pytest.approx(0.2, abs=dt)  # to the step
+    assert out.info["simulated_time_s"] == pytest.approx(0.3, abs=dt)
+    assert out.info["stop_reason"] == "run_time"
+    assert out.fill_timeseries["time_s"][0] == pytest.approx(-0.2, abs=dt)

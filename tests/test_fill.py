@@ -6,7 +6,7 @@ import pytest
 
 from hopperflow.engine.native.insertion import make_wave
 from hopperflow.psd import diameter_bounds, number_mean_diameter
-from hopperflow.runner import run_scenario
+from hopperflow.api import run_scenario
 from hopperflow.scenario import load_scenario
 
 PSD_20_75 = "particles.psd={kind='sieve', file='psd_20-75um.csv', unit='um', scale='auto'}"

@@ -165,7 +165,7 @@ def test_a_fill_too_short_extends_as_native(tmp_path):
     threshold, up to max_fill_time) and so do the driven LAMMPS fill and the deck's if/jump fill;
     same count, same bed, the fill's real length in the info, its time series shifted to end at
     the opening, and summary.json's fill flags clean for LAMMPS too."""
-    from hopperflow.runner import run_scenario
+    from hopperflow.api import run_scenario
 
     s = load_scenario("quick", EXTENDED)
     nat = driver.run(s, tmp_path / "native")

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from hopperflow.analysis.regime import classify_discharge
 from hopperflow.analysis.runs import analyze, analyze_run
 from hopperflow.engine.base import EngineOutput
 from hopperflow.io.particles import ParticleSet, save_bed
@@ -55,7 +56,7 @@ def _run_dir(tmp_path, ts, clog_time):
         "stop_reason": "run_time",
     }
     out = EngineOutput(ts, bed, bed, info)
-    summary = summarize(s, out)
+    summary = summarize(s, out, classify_discharge)
     tmp_path.mkdir(parents=True, exist_ok=True)
     s.write(tmp_path / "scenario.toml")
     write_timeseries(tmp_path / "timeseries.csv", ts)

@@ -103,7 +103,7 @@ def test_explicit_gamma_n_overrides_and_its_restitution_is_reported():
 def test_summary_json_carries_the_effective_restitution(tmp_path):
     import json
 
-    from hopperflow.runner import run_scenario
+    from hopperflow.api import run_scenario
 
     s = load_scenario(
         "quick",

@@ -108,7 +108,7 @@ def test_no_wall_contact_is_missed_over_a_fill_and_discharge(tmp_path, monkeypat
     those force evaluations no sphere overlaps an active element outside its candidate mask (a
     wall contact lasts tens of steps, so a missed one is seen; on the code before issue 8 §1
     this counted hundreds)."""
-    from hopperflow.runner import run_scenario
+    from hopperflow.api import run_scenario
 
     s = load_scenario(
         "quick",

@@ -30,15 +30,6 @@ class RunResult:
     output: EngineOutput | None = None  # the engine's data (None when a finished run was found)
 
 
-def _layer_above():
-    """The regime classifier and the flow-rate figure of the analysis/plotting layer, used only
-    when a caller passes none (the Python API, the CLI and the studies pass them explicitly)."""
-    from .analysis.regime import classify_discharge
-    from .plotting import plot_flow_rate
-
-    return classify_discharge, plot_flow_rate
-
-
 def _engine_module(name: str):
     """The engine registered as ``name`` (:mod:`hopperflow.engine.registry`)."""
     from .engine.registry import get_engine
@@ -75,13 +66,14 @@ def _versions(engine: str) -> dict:
 _json_safe = json_safe  # the one sanitiser (hopperflow.io.files)
 
 
-def summarize(s: Scenario, out: EngineOutput, classify=None) -> dict:
+def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
     """summary.json content from an engine's output (engine-independent). ``classify`` is the
     regime classifier of the layer above (``classify_discharge(timeseries, *, sample_interval,
-    clog_time)`` → an object with ``regime`` and ``to_dict()``)."""
+    clog_time)`` → an object with ``regime`` and ``to_dict()``; :func:`hopperflow.api.run`
+    passes :func:`hopperflow.analysis.regime.classify_discharge`): the core never imports it."""
     from .contact.calibration import effective_restitution
 
-    classify_discharge = classify if classify is not None else _layer_above()[0]
+    classify_discharge = classify
 
     ts = out.timeseries
     bed = measure_bed(out.bed, s.hopper)
@@ -135,7 +127,8 @@ def summarize(s: Scenario, out: EngineOutput, classify=None) -> dict:
 
 def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict, figure=None) -> None:
     """The run directory's files; ``figure(timeseries, path, summary=, title=)`` draws
-    flow_rate.png (the layer above's ``plot_flow_rate`` by default)."""
+    flow_rate.png (the layer above passes :func:`hopperflow.plotting.plot_flow_rate`; None: no
+    figure)."""
     box = box_bounds(s.hopper)
     write_timeseries(out_dir / "timeseries.csv", out.timeseries)
     if out.fill_timeseries and len(out.fill_timeseries.get("time_s", [])):
@@ -155,8 +148,8 @@ def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict, 
     if s.output.movie:
         _movie(out_dir)
     try:
-        plot_flow_rate = figure if figure is not None else _layer_above()[1]
-        plot_flow_rate(out.timeseries, out_dir / "flow_rate.png", summary=summary, title=s.name)
+        if figure is not None:
+            figure(out.timeseries, out_dir / "flow_rate.png", summary=summary, title=s.name)
     except Exception as err:  # a figure must never lose a finished run
         (out_dir / "flow_rate.png.error.txt").write_text(f"could not draw flow_rate.png: {err}\n")
     _walls(s, out_dir)
@@ -264,12 +257,13 @@ def run_scenario(
     from_bed: str | Path | ParticleSet | None = None,
     progress=None,
     resume: bool = True,
-    classify=None,
+    classify,
     figure=None,
 ) -> RunResult:
     """Run ``s`` into ``out_dir``; resumes from its checkpoint; a finished run returns at once.
     ``classify`` and ``figure``: the regime classifier and flow-rate figure of the layer above
-    (see :func:`summarize`, :func:`write_outputs`).
+    (see :func:`summarize`, :func:`write_outputs`); :func:`hopperflow.api.run_scenario` passes
+    both (what the CLI and the studies call).
 
     The directory is locked for this process (:class:`hopperflow.rundir.DirLock`); a directory
     holding another scenario's run is refused (RunDirError) unless ``resume=False`` (``--fresh``),

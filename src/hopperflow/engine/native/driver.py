@@ -22,7 +22,7 @@ from ...io.files import atomic_write
 from ...io.particles import ParticleSet
 from ...measure import TimeSeries, fill_may_end, settle_threshold
 from ...measurements import sample_native
-from ...protocol import phases
+from ...protocol import Discharge, Fill, phases, reporters
 from ...rundir import CorruptFileError, Interrupted, interrupted, polling
 from ...scenario import Scenario
 from ..base import EngineOutput, SimulationError
@@ -56,7 +56,12 @@ class _Run:
         self.progress = progress or _NullProgress()
         # ``simulation``: the Simulation class (the GPU engine passes its subclass)
         self.sim = simulation(s, threads=s.engine.threads or None, bed=bed)
-        self.rng = np.random.default_rng(s.protocol.seed)
+        # the protocol as phases and reporters (hopperflow.protocol): what this driver runs
+        self.fill: Fill
+        self.discharge: Discharge
+        self.fill, _, self.discharge = phases(s, from_bed=bed is not None)
+        self.every = {r.name: r.interval for r in reporters(s)}  # s (simulated or wall clock)
+        self.rng = np.random.default_rng(self.fill.seed)
         self.fill_ts = TimeSeries()
         self.ts = TimeSeries()
         self.phase = "fill"
@@ -70,7 +75,7 @@ class _Run:
         self.wall_elapsed = 0.0
         self.fingerprint = _fingerprint(s, bed)
         self.given_bed = bed
-        self.fill_duration = s.protocol.fill_time
+        self.fill_duration = self.fill.duration
         self.last_snapshot = -1  # index k of the last snapshot written (times k · snapshot_interval)
 
     # ------------------------------------------------------------------ checkpoints
@@ -154,7 +159,7 @@ class _Run:
         self.fill_duration = meta["fill_duration"]
         # the snapshot grid continues where it was (a checkpoint without the counter: take the
         # snapshot of the current interval as written, rather than writing one off the grid)
-        every = self.s.output.snapshot_interval
+        every = self.every["snapshots"]
         self.last_snapshot = meta.get("last_snapshot", self._snapshot_index(every) if every else -1)
         self.rng.bit_generator.state = meta["rng"]
         self.sim.wallset.set_cap(meta["cap_closed"])
@@ -172,7 +177,7 @@ class _Run:
         remaining = self.requested - self.sim.inserted_count
         if remaining <= 0 or self.no_room:
             return
-        interval = s.protocol.insertion_interval
+        interval = self.fill.insertion_interval
         if interval == "auto":
             interval = 0.5 * np.sqrt(2.0 * s.hopper.cylinder_height / self.sim.g)
         t = self.sim.time
@@ -181,7 +186,7 @@ class _Run:
         z_lo, z_hi = insertion_slab(s, self._top_of_bed())
         from ...psd import diameter_bounds
 
-        sp = lattice_spacing(diameter_bounds(s.particles)[1], s.protocol.insertion_packing)
+        sp = lattice_spacing(diameter_bounds(s.particles)[1], self.fill.insertion_packing)
         if z_hi - z_lo < min_slab_height(s):
             # no room above the bed: if it has settled, what is in is all that fits
             ke = self.sim.kinetic_energy() / max(self.sim.n, 1)
@@ -200,7 +205,7 @@ class _Run:
         if sim.n == 0:
             return False
         a = sim.alive == 1
-        thr = settle_threshold(self.s.protocol.settle_kinetic_energy, sim.mass[a], 2.0 * sim.rad[a], sim.g)
+        thr = settle_threshold(self.fill.settle_kinetic_energy, sim.mass[a], 2.0 * sim.rad[a], sim.g)
         return sim.kinetic_energy() / max(int(a.sum()), 1) < thr
 
     def _sample(self, series: TimeSeries, t: float) -> None:
@@ -218,7 +223,7 @@ class _Run:
         """Particle snapshots every ``output.snapshot_interval`` simulated seconds, as numbered
         LAMMPS dump files (OVITO) and binary .vtu files listed in ``snapshots/particles.pvd``
         with their simulated times (ParaView); see :mod:`hopperflow.io.vtk`."""
-        every = self.s.output.snapshot_interval
+        every = self.every["snapshots"]
         if every is None or self.out_dir is None:
             return
         sim = self.sim
@@ -261,8 +266,11 @@ class _Run:
         s, sim = self.s, self.sim
         self._t0 = _time.perf_counter()
         resumed = self.try_resume()
-        sample = s.output.sample_interval
+        sample = self.every["timeseries"]
+        assert sample is not None, "the time series reporter has an interval"
         n_sample = max(1, steps_for(sample, sim.dt))
+        ckpt_every = self.every["checkpoint"]  # wall-clock s
+        assert ckpt_every is not None, "the checkpoint reporter has an interval"
         last_ckpt = _time.perf_counter()
         if not resumed:
             if self.given_bed is not None:
@@ -273,7 +281,7 @@ class _Run:
         # ---------------- fill
         if self.phase == "fill":
             t_fill_end = 0.0  # the clock runs from −fill_time; the nominal fill ends at 0
-            t_cap = s.protocol.fill_cap - self.fill_duration if self.given_bed is None else 0.0
+            t_cap = self.fill.cap - self.fill_duration  # the longest fill (Fill.cap), on the clock
             if not resumed and self.fill_duration > 0:
                 self._maybe_insert()
                 self._sample(self.fill_ts, sim.time)
@@ -290,14 +298,14 @@ class _Run:
                 # threshold ends the fill at once, the default one ends an extended fill
                 if (
                     fill_may_end(
-                        s.protocol.settle_kinetic_energy,
+                        self.fill.settle_kinetic_energy,
                         sim.time >= t_fill_end - 0.5 * sim.dt,
                         self.sim.inserted_count >= self.requested or self.no_room,
                     )
                     and self._settled()
                 ):
                     break
-                if interrupted() or _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
+                if interrupted() or _time.perf_counter() - last_ckpt > ckpt_every:
                     self.save_checkpoint()
                     last_ckpt = _time.perf_counter()
                     if interrupted():
@@ -318,7 +326,7 @@ class _Run:
             self.save_checkpoint()
             last_ckpt = _time.perf_counter()
         # ---------------- discharge
-        discharge = phases(s)[2]
+        discharge = self.discharge
         t_end = discharge.run_time
         while sim.time < t_end - 0.5 * sim.dt:
             sim.advance(min(n_sample, steps_for(t_end - sim.time, sim.dt) or 1))
@@ -333,7 +341,7 @@ class _Run:
             if reason:  # the protocol's stop rules (hopperflow.protocol)
                 self.stop_reason = reason
                 break
-            if interrupted() or _time.perf_counter() - last_ckpt > s.output.checkpoint_interval:
+            if interrupted() or _time.perf_counter() - last_ckpt > ckpt_every:
                 self.save_checkpoint()
                 last_ckpt = _time.perf_counter()
                 if interrupted():
