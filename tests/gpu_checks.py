@@ -246,6 +246,7 @@ def discharge(law: str, engine: str, seed: str = "12345") -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         res = run_scenario(s, Path(tmp) / "run")
         ts = read_timeseries(Path(tmp) / "run" / "timeseries.csv")
+        versions = json.loads((Path(tmp) / "run" / "versions.json").read_text())
     sm = res.summary
     return dict(
         inserted=sm["particles_inserted"],
@@ -253,6 +254,8 @@ def discharge(law: str, engine: str, seed: str = "12345") -> dict:
         engine=sm["engine"],
         device=sm["engine_info"].get("device"),
         steps=sm["particle_steps"],
+        versions_device=versions.get("gpu_device"),
+        versions_engine=versions.get("engine"),
     )
 
 

@@ -198,3 +198,24 @@ def test_resumed_run_writes_snapshots_on_the_same_grid(tmp_path, after):
     names = sorted(p.name for p in (full / "snapshots").glob("*.dump"))
     assert len(names) >= 10
     assert sorted(p.name for p in (part / "snapshots").glob("*.dump")) == names
+
+
+def test_versions_json_carries_what_the_engine_says_of_itself(tmp_path):
+    """versions.json: the libraries, plus an engine module's own ``versions()`` (LAMMPS's
+    version here; the GPU engine's device name is checked in tests/test_gpu.py)."""
+    import json
+
+    from hopperflow import runner
+    from hopperflow.engine import lammps
+
+    v = runner._versions("lammps", lammps)
+    assert v["engine"] == "lammps" and "lammps" in v and v["numba"]
+
+    class Broken:
+        @staticmethod
+        def versions():
+            raise RuntimeError("no driver")
+
+    v = runner._versions("x", Broken)
+    assert v["engine_versions_error"] == "RuntimeError: no driver"
+    assert json.loads(json.dumps(v)) == v

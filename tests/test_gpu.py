@@ -101,6 +101,7 @@ def test_fill_and_discharge_agrees_with_native():
     within the native engine's run-to-run spread (three seeds)."""
     g = check("discharge", "hertz_history", "gpu", "12345")
     assert g["engine"] == "gpu" and g["device"]
+    assert g["versions_engine"] == "gpu" and g["versions_device"] == g["device"]  # versions.json names the GPU
     natives = [check("discharge", "hertz_history", "native", seed, simulator=False) for seed in ("12345", "1", "2")]
     assert g["inserted"] == natives[0]["inserted"] == 100
     lo = min(n["discharged"] for n in natives)

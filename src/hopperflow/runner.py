@@ -48,11 +48,14 @@ def read_timeseries(path: Path) -> dict[str, np.ndarray]:
     return _read_timeseries(path)
 
 
-def _versions(engine: str) -> dict:
+def _versions(engine: str, module=None) -> dict:
+    """versions.json: the library versions, plus what the engine says of itself (an engine
+    module's optional ``versions()``: the GPU's device name and CUDA versions, LAMMPS's
+    version)."""
     import numba
     import scipy
 
-    return {
+    v = {
         "hopperflow": __version__,
         "python": platform.python_version(),
         "numpy": np.__version__,
@@ -61,6 +64,13 @@ def _versions(engine: str) -> dict:
         "engine": engine,
         "platform": platform.platform(),
     }
+    own = getattr(module, "versions", None)
+    if callable(own):
+        try:
+            v.update({f"{engine}_{k}" if k in v else k: val for k, val in own().items()})
+        except Exception as err:  # noqa: BLE001  (a version string must never stop a run)
+            v["engine_versions_error"] = f"{type(err).__name__}: {err}"
+    return v
 
 
 _json_safe = json_safe  # the one sanitiser (hopperflow.io.files)
@@ -291,13 +301,13 @@ def run_scenario(
         else:
             rundir.clear_run_dir(out_dir)
         ckpt = out_dir / "checkpoint.npz"
+        engine = _engine_module(s.engine.name)
         if not ckpt.exists():
             s.write(out_dir / "scenario.toml")
             rundir.atomic_write_text(out_dir / rundir.FINGERPRINT_FILE, json.dumps(fp, indent=2) + "\n")
-            (out_dir / "versions.json").write_text(json.dumps(_versions(s.engine.name), indent=2) + "\n")
+            (out_dir / "versions.json").write_text(json.dumps(_versions(s.engine.name, engine), indent=2) + "\n")
             (out_dir / "timestep.json").write_text(json.dumps(ts_info.to_dict(), indent=2) + "\n")
         _walls(s, out_dir)
-        engine = _engine_module(s.engine.name)
         t0 = time.time()
         from .progress import track_run  # progress.json for `hopperflow status`
 

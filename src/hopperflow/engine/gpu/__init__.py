@@ -42,4 +42,24 @@ def run(scenario, out_dir, *, bed=None, progress=None):
     return _run(scenario, out_dir, bed=bed, progress=progress)
 
 
-__all__ = ["run", "unavailable_reason"]
+def versions() -> dict:
+    """For versions.json: the device (name, compute capability, memory in bytes) and the
+    numba-cuda and CUDA driver versions."""
+    from importlib.metadata import version
+
+    from .simulation import device_name
+
+    v: dict = {"gpu_device": device_name(), "numba_cuda": version("numba-cuda")}
+    from numba import cuda
+
+    try:
+        dev = cuda.get_current_device()
+        v["gpu_compute_capability"] = ".".join(str(c) for c in dev.compute_capability)
+        v["gpu_memory_bytes"] = int(cuda.current_context().get_memory_info()[1])
+        v["cuda_driver"] = ".".join(str(c) for c in cuda.cudadrv.driver.driver.get_version())
+    except Exception:  # noqa: BLE001  (the CUDA simulator has no driver)
+        pass
+    return v
+
+
+__all__ = ["run", "unavailable_reason", "versions"]

@@ -4,4 +4,17 @@ site's own ``lmp``, and the results read back into hopperflow's EngineOutput (do
 from .engine import read_run_dir, run, write_deck
 from .runner import LammpsError, find_lammps, preload_mpi
 
-__all__ = ["run", "write_deck", "read_run_dir", "LammpsError", "find_lammps", "preload_mpi"]
+
+
+def versions() -> dict:
+    """For versions.json: the installed LAMMPS Python package's version (a site ``lmp`` given
+    with engine.command reports its own in log.lammps)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return {"lammps": version("lammps")}
+    except PackageNotFoundError:
+        return {"lammps": None}
+
+
+__all__ = ["run", "write_deck", "read_run_dir", "LammpsError", "find_lammps", "preload_mpi", "versions"]
