@@ -125,7 +125,7 @@ def analyze_cmd(
 
     try:
         kw = dict(measured=measured, g=g, k=k, a=a, threshold=threshold) if is_study_dir(path) else {}
-        res = analyze(path, **kw)
+        res = analyze(path, **kw).to_dict()  # typed until here; printed as analysis.json holds it
     except _user_errors() as err:
         _fail(err)
     if as_json:

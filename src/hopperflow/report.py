@@ -239,7 +239,7 @@ def study_analysis(path: Path, out_dir: Path, measured=None) -> tuple[dict, str]
     if measured is not None:
         opts["measured"] = measured
     an = StudyAnalysis(path, **opts).run()
-    data = {"kind": "study", "options": an.options, **an.results.to_dict()}
+    data = an.analysis().to_dict()
     own = out_dir / "report_analysis.json"
     own.parent.mkdir(parents=True, exist_ok=True)
     write_json(own, data)
@@ -259,7 +259,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
     fig_dir.mkdir(parents=True, exist_ok=True)
     md_path, html_path = out_dir / "report.md", out_dir / "report.html"
     if is_run_dir(path) and not is_study_dir(path):
-        rec = analyze_run(path)
+        rec = analyze_run(path).to_dict()  # the report reads cases in their analysis.json form
         doc = _Doc(f"hopperflow run {path.name}", fig_dir, out_dir)
         _snapshot(doc, rec, fig_dir)
         ts = read_timeseries(path / "timeseries.csv")

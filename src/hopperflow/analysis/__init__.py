@@ -8,17 +8,45 @@ and uncertainties (docs/analysis.md).
 - :func:`bed_height_criterion` (criterion.py): h, N_layers, Π_h, Π_p, threshold, prediction;
 - :func:`compare_powders`, :func:`read_measured_flow`, :func:`dimensionless_flow_rate`
   (experiment.py): polydisperse mean ± std over seeds vs measured flow, Q*;
-- :func:`analyze`, :class:`StudyAnalysis` (runs.py): the same over run and study directories.
+- :func:`analyze`, :class:`StudyAnalysis` (runs.py): the same over run and study directories,
+  returning typed results — :class:`Analysis` (kind, options, results), :class:`StudyResults`
+  (cases, missing, beverloo, criterion, powders), :class:`CaseRecord` (one run, its
+  :class:`RegimeResult` as ``discharge``), :class:`MissingCase`, :class:`FitFailure` — that become
+  the content of analysis.json only through their ``to_dict()``.
 """
 
-from .beverloo import BeverlooFit, FitError, beverloo_flow_rate, fit_beverloo, fit_beverloo_arrays
-from .criterion import bed_height_criterion
-from .experiment import MeasuredFlowError, compare_powders, convert_flow, dimensionless_flow_rate, read_measured_flow
+from .beverloo import BeverlooFit, FitError, FitFailure, Parameter, beverloo_flow_rate, fit_beverloo, fit_beverloo_arrays
+from .criterion import CriterionResult, CriterionRow, bed_height_criterion
+from .experiment import (
+    MeasuredFlowError,
+    PowderComparison,
+    PowderRow,
+    compare_powders,
+    convert_flow,
+    dimensionless_flow_rate,
+    read_measured_flow,
+)
+from .records import CaseRecord, MissingCase
 from .regime import RegimeResult, classify_run
+from .runs import Analysis, AnalysisError, StudyAnalysis, StudyResults, analyze, analyze_run
 
 __all__ = [
+    "Analysis",
+    "AnalysisError",
+    "StudyAnalysis",
+    "StudyResults",
+    "analyze",
+    "analyze_run",
+    "CaseRecord",
+    "MissingCase",
     "BeverlooFit",
     "FitError",
+    "FitFailure",
+    "Parameter",
+    "CriterionResult",
+    "CriterionRow",
+    "PowderComparison",
+    "PowderRow",
     "beverloo_flow_rate",
     "fit_beverloo",
     "fit_beverloo_arrays",

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .records import case_fields
 from .stats import finite_or_none, t_quantile
 
 FITS = {"C": ("C",), "Ck": ("C", "k"), "Cka": ("C", "k", "a")}
@@ -110,6 +111,25 @@ class BeverlooFit:
         d["excluded"] = [{"label": a, "reason": b} for a, b in self.excluded]
         d["description"] = self.describe()
         return _clean(d)
+
+
+@dataclass
+class FitFailure:
+    """A Beverloo fit that could not be made (the :class:`FitError` message in ``error``), kept
+    in a study's results in place of its :class:`BeverlooFit`. ``fit`` ('C', 'Ck', 'Cka') and
+    ``density`` ('particle', 'bulk') are written into analysis.json only when given."""
+
+    error: str
+    fit: str | None = None
+    density: str | None = None
+
+    def to_dict(self) -> dict:
+        d: dict = {"error": self.error}
+        if self.fit is not None:
+            d["fit"] = self.fit
+        if self.density is not None:
+            d["density"] = self.density
+        return d
 
 
 def _clean(obj):
@@ -240,9 +260,10 @@ def fit_beverloo(
     confidence: float = 0.95,
     include_polydisperse: bool = False,
 ) -> BeverlooFit:
-    """Fit over case records (dicts with label, regime, steady_flow_rate_kg_s,
-    steady_flow_rate_err_kg_s, outlet_diameter_m, particle_diameter_m, density_kg_m3,
-    packing_fraction, polydisperse, fill_problem). Cases whose bed is not the requested, settled
+    """Fit over case records (:class:`~hopperflow.analysis.records.CaseRecord` objects, or dicts
+    as in analysis.json with label, regime, steady_flow_rate_kg_s, steady_flow_rate_err_kg_s,
+    outlet_diameter_m, particle_diameter_m, density_kg_m3, packing_fraction, polydisperse,
+    fill_problem). Cases whose bed is not the requested, settled
     bed (a non-empty ``fill_problem``), non-steady cases, cases without a flow rate, polydisperse
     cases (unless ``include_polydisperse``) and, for ``density='bulk'``, cases without a
     measured packing fraction are excluded with the reason. ``density``: 'particle' (ρ) or
@@ -250,7 +271,7 @@ def fit_beverloo(
     if density not in ("particle", "bulk"):
         raise FitError(f"density = {density!r}; allowed: particle, bulk")
     keep, excluded = [], []
-    for c in cases:
+    for c in map(case_fields, cases):
         label = c.get("label", "?")
         if c.get("fill_problem"):
             excluded.append((label, f"fill incomplete: {c['fill_problem']}"))

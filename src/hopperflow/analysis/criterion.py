@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+from .records import case_fields
 from .stats import finite_or_none
 
 THRESHOLDS = {"pi_h": 2.0, "n_layers": 20.0, "pi_p": 1.2}
@@ -71,14 +72,15 @@ def bed_numbers(bed_height_m, outlet_diameter_m, particle_diameter_m, packing_fr
 
 
 def bed_height_criterion(cases, *, quantity: str = "pi_h", threshold: float | None = None) -> CriterionResult:
-    """Apply the criterion to case records (dicts with label, regime, bed_height_m,
-    outlet_diameter_m, particle_diameter_m, packing_fraction). ``quantity``: 'pi_h' (default,
+    """Apply the criterion to case records (:class:`~hopperflow.analysis.records.CaseRecord`
+    objects, or dicts as in analysis.json with label, regime, bed_height_m, outlet_diameter_m,
+    particle_diameter_m, packing_fraction). ``quantity``: 'pi_h' (default,
     threshold 2), 'n_layers' (20) or 'pi_p' (1.2)."""
     if quantity not in THRESHOLDS:
         raise ValueError(f"criterion quantity {quantity!r}; allowed: {', '.join(THRESHOLDS)}")
     thr = THRESHOLDS[quantity] if threshold is None else float(threshold)
     out = CriterionResult(quantity, thr)
-    for c in cases:
+    for c in map(case_fields, cases):
         D, d = c["outlet_diameter_m"], c["particle_diameter_m"]
         nl, ph, pp = bed_numbers(c.get("bed_height_m"), D, d, c.get("packing_fraction"))
         value = {"pi_h": ph, "n_layers": nl, "pi_p": pp}[quantity]

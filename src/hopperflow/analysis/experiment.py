@@ -18,12 +18,14 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import asdict, dataclass, field
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..io.table import read_table
+from .records import case_fields
 from .stats import finite_or_none
 
 G_DEFAULT = 9.81
@@ -174,13 +176,14 @@ def compare_powders(
     k: float | None = None,
     measured_file: str | None = None,
 ) -> PowderComparison:
-    """Group polydisperse case records (dicts with psd_label, regime, flow_rate_kg_s, density_kg_m3,
+    """Group polydisperse case records (:class:`~hopperflow.analysis.records.CaseRecord` objects,
+    or dicts as in analysis.json with psd_label, regime, flow_rate_kg_s, density_kg_m3,
     packing_fraction, outlet_diameter_m, diameter_ratio) by PSD label; mean ± sample std of Q over
     seeds; Q* with ρ_b = φρ; matched to the measurement of the same label. When the measurement
     gives the device's orifice and bulk density, the simulated Q* is scaled to the device
     (module docstring) and that prediction is what is compared."""
-    groups: dict[str, list[dict]] = {}
-    for c in cases:
+    groups: dict[str, list[Mapping[str, Any]]] = {}
+    for c in map(case_fields, cases):
         if c.get("psd_label"):
             groups.setdefault(c["psd_label"], []).append(c)
     meas = {m.label: m for m in (measured or [])}

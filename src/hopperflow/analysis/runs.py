@@ -1,10 +1,15 @@
 """Analysis of finished run directories and studies (``hopperflow analyze``).
 
 :func:`analyze_run` turns one run directory (``summary.json`` + ``timeseries.csv``, see
-docs/INTERFACES.md) into a case record; :class:`StudyAnalysis` does it for every finished case
-of a study and adds the across-case analyses: Beverloo fits (C, Ck, Cka × particle/bulk
-density), the bed-height criterion, the polydisperse comparison and Q* for every case. As in
-MDAnalysis, ``StudyAnalysis(...).run()`` fills one ``results`` attribute.
+docs/INTERFACES.md) into a :class:`~hopperflow.analysis.records.CaseRecord`;
+:class:`StudyAnalysis` does it for every finished case of a study and adds the across-case
+analyses: Beverloo fits (C, Ck, Cka × particle/bulk density), the bed-height criterion, the
+polydisperse comparison and Q* for every case. As in MDAnalysis, ``StudyAnalysis(...).run()``
+fills one ``results`` attribute (:class:`StudyResults`). Everything stays typed
+(:class:`~hopperflow.analysis.beverloo.BeverlooFit`, ``FitFailure``,
+:class:`~hopperflow.analysis.criterion.CriterionResult`,
+:class:`~hopperflow.analysis.experiment.PowderComparison`) until :func:`analyze` writes
+``analysis.json`` from :meth:`Analysis.to_dict`.
 """
 
 from __future__ import annotations
@@ -19,10 +24,12 @@ import numpy as np
 from ..io.files import json_safe
 from ..io.files import read_timeseries as _read_timeseries
 from ..io.files import write_json as _write_json
-from .beverloo import FITS, G_PAPER, FitError, fit_beverloo
-from .criterion import bed_height_criterion, bed_numbers
-from .experiment import compare_powders, dimensionless_flow_rate, read_measured_flow
+from .beverloo import FITS, G_PAPER, BeverlooFit, FitError, FitFailure, fit_beverloo
+from .criterion import CriterionResult, bed_height_criterion, bed_numbers
+from .experiment import PowderComparison, compare_powders, dimensionless_flow_rate, read_measured_flow
+from .records import CaseRecord, MissingCase
 from .regime import classify_discharge
+from .stats import finite_or_none
 
 TS_COLUMNS = ("time_s", "discharged_mass_kg", "flow_rate_kg_s", "particles_in_hopper")
 
@@ -63,10 +70,11 @@ def fill_problem(summary: dict) -> str:
     return ""
 
 
-def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) -> dict:
-    """One finished run → a case record (dict, SI units): the regime analysis recomputed from
-    ``timeseries.csv``, the bed numbers from ``summary.json``, Q* and the study metadata ``meta``
-    (label, diameter_ratio, psd_label, seed)."""
+def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) -> CaseRecord:
+    """One finished run → its :class:`CaseRecord` (SI units): the regime analysis recomputed from
+    ``timeseries.csv`` (held typed, as ``discharge``), the bed numbers from ``summary.json``, Q*
+    and the study metadata ``meta`` (label, diameter_ratio, psd_label, seed,
+    psd_mean_diameter_raw_m). ``CaseRecord.to_dict()`` is its entry of analysis.json."""
     run_dir = Path(run_dir)
     if not is_run_dir(run_dir):
         raise AnalysisError(f"{run_dir}: not a finished run (needs summary.json and timeseries.csv)")
@@ -98,67 +106,88 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
     h = summary.get("bed_height_m")
     nl, ph, pp = bed_numbers(h, D, d, phi)
     psd = scen.get("particles", {}).get("psd")
-    rec = {
-        "label": meta.get("label", run_dir.name),
-        "run_dir": str(run_dir),
-        "diameter_ratio": meta.get("diameter_ratio", D / d if D and d else None),
-        "psd_label": meta.get("psd_label")
+    rho_b = rho * phi if rho and phi else None
+    q = reg.flow_rate_kg_s
+    rec = CaseRecord(
+        label=meta.get("label", run_dir.name),
+        run_dir=str(run_dir),
+        diameter_ratio=meta.get("diameter_ratio", D / d if D and d else None),
+        psd_label=meta.get("psd_label")
         or ((psd.get("label") or Path(psd.get("file", "psd")).stem) if psd else None),
-        "polydisperse": psd is not None,
-        "seed": summary.get("seed", meta.get("seed")),
-        "engine": summary.get("engine"),
-        "outlet_diameter_m": D,
-        "particle_diameter_m": d,
-        "density_kg_m3": rho,
-        "packing_fraction": phi,
-        "bulk_density_kg_m3": rho * phi if rho and phi else None,
-        "particles_requested": summary.get("particles_requested"),
-        "particles_inserted": summary.get("particles_inserted"),
-        # "" when the bed at the opening is the requested, settled bed; else why it is not
-        # (a case with a fill problem is left out of the Beverloo fits and the powder predictions)
-        "bed_settled": summary.get("bed_settled"),
-        "hopper_full": summary.get("hopper_full"),
-        "fill_problem": fill_problem(summary),
-        "bed_height_m": h,
-        "bed_height_above_outlet_m": summary.get("bed_height_above_outlet_m"),
-        "n_layers": nl,
-        "pi_h": ph,
-        "pi_p": pp,
-        "wall_time_s": summary.get("wall_time_s"),
-        "simulated_time_s": summary.get("simulated_time_s"),
-        "stop_reason": summary.get("stop_reason"),
-        "psd_mean_diameter_raw_m": meta.get("psd_mean_diameter_raw_m"),
-        **reg.to_dict(),
-    }
+        polydisperse=psd is not None,
+        seed=summary.get("seed", meta.get("seed")),
+        engine=summary.get("engine"),
+        outlet_diameter_m=D,
+        particle_diameter_m=d,
+        density_kg_m3=rho,
+        packing_fraction=phi,
+        bulk_density_kg_m3=rho_b,
+        particles_requested=summary.get("particles_requested"),
+        particles_inserted=summary.get("particles_inserted"),
+        bed_settled=summary.get("bed_settled"),
+        hopper_full=summary.get("hopper_full"),
+        fill_problem=fill_problem(summary),
+        bed_height_m=h,
+        bed_height_above_outlet_m=summary.get("bed_height_above_outlet_m"),
+        n_layers=nl,
+        pi_h=ph,
+        pi_p=pp,
+        wall_time_s=summary.get("wall_time_s"),
+        simulated_time_s=summary.get("simulated_time_s"),
+        stop_reason=summary.get("stop_reason"),
+        psd_mean_diameter_raw_m=meta.get("psd_mean_diameter_raw_m"),
+        discharge=reg,
+        q_star=float(dimensionless_flow_rate(q, rho_b, D)) if q is not None and rho_b else None,
+    )
     if summary.get("regime") is not None and summary["regime"] != reg.regime:
         # a summary written by another version or with other parameters: say so, never hide it
-        rec["summary_regime"] = summary["regime"]
-        rec["summary_regime_parameters"] = summary.get("regime_parameters")
-    rec["flow_rate_kg_s"] = reg.flow_rate_kg_s
-    rec["q_star"] = (
-        float(dimensionless_flow_rate(rec["flow_rate_kg_s"], rec["bulk_density_kg_m3"], D))
-        if rec["flow_rate_kg_s"] is not None and rec["bulk_density_kg_m3"]
-        else None
-    )
+        rec.summary_regime = summary["regime"]
+        rec.summary_regime_parameters = summary.get("regime_parameters")
     return rec
 
 
 @dataclass
 class StudyResults:
-    cases: list[dict] = field(default_factory=list)
-    missing: list[dict] = field(default_factory=list)
-    beverloo: dict = field(default_factory=dict)
-    criterion: dict = field(default_factory=dict)
-    powders: dict | None = None
+    """The results of :meth:`StudyAnalysis.run`, typed: the analysed cases, the cases without a
+    usable run, the Beverloo fits by name (``"C_particle"``, ``"Ck_bulk"``, …,
+    ``"C_particle_g9.8"``; a :class:`FitFailure` where a fit could not be made), the bed-height
+    criterion and the powder comparison (None without polydisperse cases or measurements).
+    :meth:`to_dict` is what analysis.json holds."""
+
+    cases: list[CaseRecord] = field(default_factory=list)
+    missing: list[MissingCase] = field(default_factory=list)
+    beverloo: dict[str, BeverlooFit | FitFailure] = field(default_factory=dict)
+    criterion: CriterionResult | None = None
+    powders: PowderComparison | None = None
 
     def to_dict(self) -> dict:
         return {
-            "cases": self.cases,
-            "missing": self.missing,
-            "beverloo": self.beverloo,
-            "criterion": self.criterion,
-            "powders": self.powders,
+            "cases": [c.to_dict() for c in self.cases],
+            "missing": [m.to_dict() for m in self.missing],
+            "beverloo": {key: fit.to_dict() for key, fit in self.beverloo.items()},
+            "criterion": {} if self.criterion is None else self.criterion.to_dict(),
+            "powders": None if self.powders is None else self.powders.to_dict(),
         }
+
+
+@dataclass
+class Analysis:
+    """What :func:`analyze` returns: ``kind`` 'run' (one run directory: ``results.cases`` holds
+    its one case) or 'study' (``options`` as :attr:`StudyAnalysis.options`, all of
+    ``results``). :meth:`to_dict` is the content of analysis.json."""
+
+    kind: str
+    results: StudyResults
+    options: dict | None = None
+
+    @property
+    def cases(self) -> list[CaseRecord]:
+        return self.results.cases
+
+    def to_dict(self) -> dict:
+        if self.kind == "run":
+            return {"kind": "run", "cases": [c.to_dict() for c in self.results.cases]}
+        return {"kind": self.kind, "options": self.options, **self.results.to_dict()}
 
 
 class StudyAnalysis:
@@ -228,35 +257,35 @@ class StudyAnalysis:
                 try:  # one damaged case must not stop the analysis of the others
                     r.cases.append(analyze_run(run_dir, meta))
                 except NoDataError as err:
-                    r.missing.append({"label": case["name"], "status": f"no data: {err}"})
+                    r.missing.append(MissingCase(case["name"], f"no data: {err}"))
                 except AnalysisError as err:
-                    r.missing.append({"label": case["name"], "status": f"unreadable: {err}"})
+                    r.missing.append(MissingCase(case["name"], f"unreadable: {err}"))
             else:
                 status = (
                     "failed"
                     if (run_dir / "error.txt").exists()
                     else ("interrupted" if (run_dir / "checkpoint.npz").exists() else "not started")
                 )
-                r.missing.append({"label": case["name"], "status": status})
-        mono = [c for c in r.cases if not c["polydisperse"]]
+                r.missing.append(MissingCase(case["name"], status))
+        mono = [c for c in r.cases if not c.polydisperse]
         for density in ("particle", "bulk"):
             for fit in FITS:
                 key = f"{fit}_{density}"
                 try:
                     r.beverloo[key] = fit_beverloo(
                         mono, fit=fit, density=density, k=self.k, a=self.a, g=self.g, confidence=self.confidence
-                    ).to_dict()
+                    )
                 except FitError as err:
-                    r.beverloo[key] = {"error": str(err), "fit": fit, "density": density}
+                    r.beverloo[key] = FitFailure(str(err), fit, density)
         if self.g != G_PAPER:  # the paper's own convention, for comparison with its C = 0.56
             try:
                 r.beverloo["C_particle_g9.8"] = fit_beverloo(
                     mono, fit="C", density="particle", k=self.k, a=self.a, g=G_PAPER
-                ).to_dict()
+                )
             except FitError as err:
-                r.beverloo["C_particle_g9.8"] = {"error": str(err)}
-        r.criterion = bed_height_criterion(mono, quantity=self.criterion, threshold=self.threshold).to_dict()
-        poly = [c for c in r.cases if c["polydisperse"]]
+                r.beverloo["C_particle_g9.8"] = FitFailure(str(err))  # written as {"error": ...} only
+        r.criterion = bed_height_criterion(mono, quantity=self.criterion, threshold=self.threshold)
+        poly = [c for c in r.cases if c.polydisperse]
         if poly or self.measured:
             measured = None
             mfile = None
@@ -265,11 +294,16 @@ class StudyAnalysis:
                 if not mpath.is_absolute() and not mpath.exists():
                     mpath = self.study_dir / mpath
                 measured, mfile = read_measured_flow(mpath), str(mpath)
-            kfit = r.beverloo.get("Ck_particle", {}).get("params", {}).get("k", {}).get("value")
+            ck = r.beverloo.get("Ck_particle")
+            kfit = finite_or_none(ck.k) if isinstance(ck, BeverlooFit) else None
             r.powders = compare_powders(
                 poly, measured, g=self.g, k=kfit if kfit is not None else self.k, measured_file=mfile
-            ).to_dict()
+            )
         return self
+
+    def analysis(self) -> Analysis:
+        """The study's :class:`Analysis` (kind 'study', these options, these results)."""
+        return Analysis("study", self.results, self.options)
 
 
 def write_json(path: Path, obj) -> None:
@@ -284,19 +318,20 @@ def finished_cases(study_dir: Path, manifest: dict) -> list[str]:
     return [c["name"] for c in manifest["cases"] if is_run_dir(study_dir / "cases" / c["name"])]
 
 
-def analyze(path: str | Path, **kwargs) -> dict:
-    """Analyse a run or a study directory, write ``analysis.json`` into it, return its content.
-    A study's analysis.json records its ``options`` (measured, g, k, a, criterion, threshold,
-    confidence); ``hopperflow report`` reads it rather than overwrite it (report.py)."""
+def analyze(path: str | Path, **kwargs) -> Analysis:
+    """Analyse a run or a study directory, write ``analysis.json`` into it (from
+    :meth:`Analysis.to_dict`, once everything is analysed) and return the typed
+    :class:`Analysis`. A study's analysis.json records its ``options`` (measured, g, k, a,
+    criterion, threshold, confidence); ``hopperflow report`` reads it rather than overwrite it
+    (report.py)."""
     path = Path(path)
     if is_study_dir(path):
-        an = StudyAnalysis(path, **kwargs).run()
-        out = {"kind": "study", "options": an.options, **an.results.to_dict()}
+        out = StudyAnalysis(path, **kwargs).run().analysis()
     elif is_run_dir(path):
-        out = {"kind": "run", "cases": [analyze_run(path)]}
+        out = Analysis("run", StudyResults(cases=[analyze_run(path)]))
     else:
         raise AnalysisError(
             f"{path}: neither a run directory (summary.json + timeseries.csv) nor a study directory (manifest.json)"
         )
-    write_json(path / "analysis.json", out)
+    write_json(path / "analysis.json", out.to_dict())
     return out
