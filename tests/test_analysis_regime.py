@@ -136,5 +136,5 @@ def test_real_run_regimes(real_runs):
     assert sm2["particles_left"] > 0.05 * sm2["particles_initial"]
     for dd, s in ((d, sm), (d2, sm2)):
         rec = analyze_run(dd)
-        assert rec["regime"] == s["regime"] and rec["regime_parameters"] == s["regime_parameters"]
+        assert rec.regime == s["regime"] and rec.discharge.regime_parameters == s["regime_parameters"]
         assert s["regime_parameters"]["clog_time_s"] == 0.4

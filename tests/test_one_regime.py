@@ -71,16 +71,17 @@ def test_summary_and_analysis_agree_on_the_same_record(tmp_path, tail, expected)
     ts = _record(tail)
     summary = _run_dir(tmp_path, ts, clog_time=2.0)
     rec = analyze_run(tmp_path)
-    assert summary["regime"] == rec["regime"] == expected, (summary["reason"], rec["reason"])
+    assert summary["regime"] == rec.regime == expected, (summary["reason"], rec.discharge.reason)
     # the parameters are written next to the result, identical in both files
-    assert summary["regime_parameters"] == rec["regime_parameters"]
+    assert summary["regime_parameters"] == rec.discharge.regime_parameters
     p = summary["regime_parameters"]
     assert p["clog_time_s"] == 2.0 and p["clog_window_s"] == pytest.approx(2.0 - 2 * DT)
     assert p["sample_interval_s"] == DT
-    assert "summary_regime" not in rec
+    assert rec.summary_regime is None and "summary_regime" not in rec.to_dict()
     # the file written by analyze carries them too
     an = analyze(tmp_path)
-    assert an["cases"][0]["regime_parameters"] == p
+    assert an.cases[0].discharge.regime_parameters == p
+    assert json.loads((tmp_path / "analysis.json").read_text())["cases"][0]["regime_parameters"] == p
 
 
 def test_analysis_flags_a_summary_that_disagrees(tmp_path):
@@ -89,4 +90,5 @@ def test_analysis_flags_a_summary_that_disagrees(tmp_path):
     summary["regime"] = "clogged"  # as an older version wrote it
     (tmp_path / "summary.json").write_text(json.dumps(summary))
     rec = analyze_run(tmp_path)
-    assert rec["regime"] == "steady" and rec["summary_regime"] == "clogged"
+    assert rec.regime == "steady" and rec.summary_regime == "clogged"
+    assert rec.to_dict()["summary_regime"] == "clogged"

@@ -143,22 +143,23 @@ def tiny_study(tmp_path_factory):
 
 def test_real_study_regimes_and_analysis(tiny_study):
     from hopperflow.analysis.runs import analyze
+    from hopperflow.io.files import json_safe
 
     f, out = tiny_study
     res = analyze(out)
-    cases = {c["label"]: c for c in res["cases"]}
+    cases = {c.label: c for c in res.cases}
     assert set(cases) == {"Dd7", "clog", "psd-20-75um-s1", "psd-20-75um-s2"}
-    assert cases["clog"]["regime"] == "clogged"  # D/d = 2.5 arches
-    assert cases["clog"]["particles_left"] > 0
-    assert cases["Dd7"]["regime"] in ("steady", "decaying")
-    assert cases["Dd7"]["discharged_mass_kg"] > 0
+    assert cases["clog"].regime == "clogged"  # D/d = 2.5 arches
+    assert cases["clog"].discharge.particles_left > 0
+    assert cases["Dd7"].regime in ("steady", "decaying")
+    assert cases["Dd7"].discharge.discharged_mass_kg > 0
     # the summary the runner wrote used the same classifier
     sm = json.loads((out / "cases" / "clog" / "summary.json").read_text())
     assert sm["regime"] == "clogged"
     # both powder seeds settled (the fill goes on past fill_time until they do): both compared
-    assert cases["psd-20-75um-s1"]["fill_problem"] == "" and cases["psd-20-75um-s2"]["fill_problem"] == ""
-    assert res["powders"]["rows"][0]["n_seeds"] == 2
-    assert (out / "analysis.json").is_file()
+    assert cases["psd-20-75um-s1"].fill_problem == "" and cases["psd-20-75um-s2"].fill_problem == ""
+    assert res.results.powders is not None and res.results.powders.rows[0].n_seeds == 2
+    assert (out / "analysis.json").read_text() == json.dumps(json_safe(res.to_dict()), indent=2) + "\n"
 
 
 def test_analyze_and_report_cli(tiny_study, tmp_path):

@@ -15,7 +15,15 @@ and uncertainties (docs/analysis.md).
   the content of analysis.json only through their ``to_dict()``.
 """
 
-from .beverloo import BeverlooFit, FitError, FitFailure, Parameter, beverloo_flow_rate, fit_beverloo, fit_beverloo_arrays
+from .beverloo import (
+    BeverlooFit,
+    FitError,
+    FitFailure,
+    Parameter,
+    beverloo_flow_rate,
+    fit_beverloo,
+    fit_beverloo_arrays,
+)
 from .criterion import CriterionResult, CriterionRow, bed_height_criterion
 from .experiment import (
     MeasuredFlowError,

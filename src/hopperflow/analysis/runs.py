@@ -112,8 +112,7 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
         label=meta.get("label", run_dir.name),
         run_dir=str(run_dir),
         diameter_ratio=meta.get("diameter_ratio", D / d if D and d else None),
-        psd_label=meta.get("psd_label")
-        or ((psd.get("label") or Path(psd.get("file", "psd")).stem) if psd else None),
+        psd_label=meta.get("psd_label") or ((psd.get("label") or Path(psd.get("file", "psd")).stem) if psd else None),
         polydisperse=psd is not None,
         seed=summary.get("seed", meta.get("seed")),
         engine=summary.get("engine"),
