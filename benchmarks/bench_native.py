@@ -24,6 +24,7 @@ import numba
 import numpy as np
 
 from hopperflow.io.particles import load_bed
+
 try:  # the tree under test may predate hopperflow.api (benchmarks/ab_native.py runs old trees)
     from hopperflow.api import run_scenario
 except ImportError:

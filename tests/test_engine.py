@@ -4,9 +4,9 @@ from a saved bed, blow-up diagnosis, requested vs inserted counts."""
 import numpy as np
 import pytest
 
+from hopperflow.api import run_scenario
 from hopperflow.engine.base import SimulationError
 from hopperflow.io.particles import load_bed, read_lammps_data, write_csv, write_lammps_data
-from hopperflow.api import run_scenario
 from hopperflow.runner import read_timeseries
 from hopperflow.scenario import load_scenario
 

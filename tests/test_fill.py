@@ -4,9 +4,9 @@ that goes on until every sphere is in and the bed has settled, and the flags in 
 import numpy as np
 import pytest
 
+from hopperflow.api import run_scenario
 from hopperflow.engine.native.insertion import make_wave
 from hopperflow.psd import diameter_bounds, number_mean_diameter
-from hopperflow.api import run_scenario
 from hopperflow.scenario import load_scenario
 
 PSD_20_75 = "particles.psd={kind='sieve', file='psd_20-75um.csv', unit='um', scale='auto'}"

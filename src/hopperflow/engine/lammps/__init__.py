@@ -5,7 +5,6 @@ from .engine import read_run_dir, run, write_deck
 from .runner import LammpsError, find_lammps, preload_mpi
 
 
-
 def versions() -> dict:
     """For versions.json: the installed LAMMPS Python package's version (a site ``lmp`` given
     with engine.command reports its own in log.lammps)."""

@@ -177,9 +177,9 @@ class _Run:
         remaining = self.requested - self.sim.inserted_count
         if remaining <= 0 or self.no_room:
             return
-        interval = self.fill.insertion_interval
-        if interval == "auto":
-            interval = 0.5 * np.sqrt(2.0 * s.hopper.cylinder_height / self.sim.g)
+        given = self.fill.insertion_interval
+        # "auto": half the free-fall time over the cylinder height, s
+        interval = 0.5 * np.sqrt(2.0 * s.hopper.cylinder_height / self.sim.g) if given == "auto" else float(given)
         t = self.sim.time
         if t - self.last_wave_time < interval - 1e-12:
             return
@@ -263,7 +263,7 @@ class _Run:
         )
 
     def run(self) -> EngineOutput:
-        s, sim = self.s, self.sim
+        sim = self.sim
         self._t0 = _time.perf_counter()
         resumed = self.try_resume()
         sample = self.every["timeseries"]
