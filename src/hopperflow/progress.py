@@ -63,7 +63,70 @@ def _now_iso() -> str:
 # --------------------------------------------------------------------------- one run
 
 
-class RunProgress:
+class _Progress:
+    """What the run and the study progress share: the progress.json record (its first fields,
+    its end state and its throttled atomic write) and the context manager's exit."""
+
+    out_dir: Path | None
+    clock: Callable[[], float]
+    json_interval: float
+    _last_json: float
+    _bar: Any
+    state: dict
+
+    @staticmethod
+    def _initial_state(kind: str, label: str) -> dict:
+        return {
+            "kind": kind,
+            "label": label,
+            "state": "running",
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "started": _now_iso(),
+        }
+
+    def finish(self, state: str, message: str = "") -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.finish("finished")
+        elif issubclass(exc_type, KeyboardInterrupt):
+            self.finish("interrupted", "interrupted by the user (Ctrl-C) or a signal")
+        else:
+            self.finish("failed", f"{exc_type.__name__}: {exc}")
+        if self._bar is not None:
+            return self._bar.__exit__(exc_type, exc, tb)
+        return False
+
+    def _end(self, state: str, message: str, started: float) -> bool:
+        """Record the end state once; False when it was recorded already."""
+        if self.state.get("state") != "running":
+            return False
+        self.state["state"] = state
+        if message:
+            self.state["message"] = message
+        self.state["wall_s"] = self.clock() - started
+        return True
+
+    def _json_wanted(self) -> bool:
+        return self.out_dir is not None
+
+    def _write_json(self, force: bool = False) -> None:
+        if self.out_dir is None or not self._json_wanted():
+            return
+        now = self.clock()
+        if not force and now - self._last_json < self.json_interval:
+            return
+        self._last_json = now
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            atomic_write_json(self.out_dir / PROGRESS_FILE, self.state)
+        except OSError:
+            pass  # progress must never stop a run
+
+
+class RunProgress(_Progress):
     """Context manager; engines call ``update(phase=, time=, end=, particles=, rate=[, discharged=])``.
 
     ``time``/``end``: simulated time in the phase and its end (s); ``particles``: spheres in the
@@ -105,14 +168,7 @@ class RunProgress:
         self._t_start = self.clock()
         self._phase_start: tuple[float, float] | None = None  # (wall, simulated) at the phase's start
         self._hist: deque = deque(maxlen=20)  # (simulated t, discharged kg) in the discharge
-        self.state: dict = {
-            "kind": "run",
-            "label": label,
-            "state": "running",
-            "pid": os.getpid(),
-            "host": socket.gethostname(),
-            "started": _now_iso(),
-        }
+        self.state = self._initial_state("run", label)
         if run_time is not None:
             self.state["run_time_s"] = float(run_time)
         if mode == "bar":
@@ -141,25 +197,10 @@ class RunProgress:
         self._write_json(force=True)
         return self
 
-    def __exit__(self, exc_type, exc, tb):
-        if exc_type is None:
-            self.finish("finished")
-        elif issubclass(exc_type, KeyboardInterrupt):
-            self.finish("interrupted", "interrupted by the user (Ctrl-C) or a signal")
-        else:
-            self.finish("failed", f"{exc_type.__name__}: {exc}")
-        if self._bar is not None:
-            return self._bar.__exit__(exc_type, exc, tb)
-        return False
-
     def finish(self, state: str, message: str = "") -> None:
         """Record the end state (finished, failed, interrupted) and print the last line."""
-        if self.state.get("state") != "running":
+        if not self._end(state, message, self._t_start):
             return
-        self.state["state"] = state
-        if message:
-            self.state["message"] = message
-        self.state["wall_s"] = self.clock() - self._t_start
         self.state["eta_s"] = 0.0 if state == "finished" else None
         if self.mode == "plain" and "phase" in self.state:
             self._emit(prefix=f"{state}: ")
@@ -249,18 +290,9 @@ class RunProgress:
 
     _json_off = False
 
-    def _write_json(self, force: bool = False) -> None:
-        if self.out_dir is None or (self._json_off and "phase" not in self.state):
-            return
-        now = self.clock()
-        if not force and now - self._last_json < self.json_interval:
-            return
-        self._last_json = now
-        try:
-            self.out_dir.mkdir(parents=True, exist_ok=True)
-            atomic_write_json(self.out_dir / PROGRESS_FILE, self.state)
-        except OSError:
-            pass  # progress must never stop a run
+    def _json_wanted(self) -> bool:
+        # a finished run's record is kept until this run's first update
+        return not (self._json_off and "phase" not in self.state)
 
 
 # --------------------------------------------------------------------------- a study
@@ -271,7 +303,7 @@ class _Task:
         self.description, self.total, self.completed, self.fields = description, total, completed, fields
 
 
-class StudyProgress:
+class StudyProgress(_Progress):
     """The subset of ``rich.progress.Progress`` that :func:`hopperflow.study.run_study` uses
     (``add_task``, ``update``, ``tasks``, context manager), shown as a rich bar on a terminal
     and as plain lines otherwise, and mirrored into ``OUT/progress.json``.
@@ -313,15 +345,7 @@ class StudyProgress:
         self._last_line = -float("inf")
         self._last_json = -float("inf")
         self._last_desc = None
-        self.state: dict[str, Any] = {
-            "kind": "study",
-            "label": label,
-            "state": "running",
-            "pid": os.getpid(),
-            "host": socket.gethostname(),
-            "started": _now_iso(),
-            "cases_total": n_cases,
-        }
+        self.state = {**self._initial_state("study", label), "cases_total": n_cases}
         self._bar = None
         if mode == "bar":
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -341,17 +365,6 @@ class StudyProgress:
         if self._bar is not None:
             self._bar.__enter__()
         return self
-
-    def __exit__(self, exc_type, exc, tb):
-        if exc_type is None:
-            self.finish("finished")
-        elif issubclass(exc_type, KeyboardInterrupt):
-            self.finish("interrupted", "interrupted by the user (Ctrl-C) or a signal")
-        else:
-            self.finish("failed", f"{exc_type.__name__}: {exc}")
-        if self._bar is not None:
-            return self._bar.__exit__(exc_type, exc, tb)
-        return False
 
     def add_task(self, description: str, total: float, completed: float = 0.0, **fields) -> int:
         self.tasks.append(_Task(description, total, completed, fields))
@@ -387,12 +400,8 @@ class StudyProgress:
         self._refresh(task)
 
     def finish(self, state: str, message: str = "") -> None:
-        if self.state.get("state") != "running":
+        if not self._end(state, message, self._t0):
             return
-        self.state["state"] = state
-        if message:
-            self.state["message"] = message
-        self.state["wall_s"] = self.clock() - self._t0
         if state == "finished":
             self.state["eta_s"] = 0.0
         if self.mode == "plain" and self.tasks:
@@ -442,19 +451,6 @@ class StudyProgress:
             print(self.line(), file=self.stream, flush=True)
             self._last_line = now
         self._write_json(force=force or changed)
-
-    def _write_json(self, force: bool = False) -> None:
-        if self.out_dir is None:
-            return
-        now = self.clock()
-        if not force and now - self._last_json < self.json_interval:
-            return
-        self._last_json = now
-        try:
-            self.out_dir.mkdir(parents=True, exist_ok=True)
-            atomic_write_json(self.out_dir / PROGRESS_FILE, self.state)
-        except OSError:
-            pass
 
 
 # --------------------------------------------------------------------------- status
