@@ -2,16 +2,35 @@
 
 Each :class:`Measurement` has a name (the column of ``timeseries.csv``), a unit, and how each
 backend computes it: ``native(sim)`` on a :class:`hopperflow.engine.native.simulation.Simulation`
-between reports, and ``lammps`` (the LAMMPS expression the deck's ``fix print`` uses, or None
-when the LAMMPS engine does not provide it: that engine then leaves the column out). The
-built-in columns are :data:`hopperflow.engine.base.TIMESERIES_COLUMNS` (the file format); a
-registered measurement adds a column after them. ``flow_rate_kg_s`` is derived from the
-discharged mass by :class:`hopperflow.measure.TimeSeries`; ``max_overlap_ratio`` is supplied by
-the sampler (it is taken, and reset, before the health check).
+between reports, and ``lammps`` for the LAMMPS deck. The built-in columns are
+:data:`hopperflow.engine.base.TIMESERIES_COLUMNS` (the file format); a registered measurement adds
+a column after them. ``flow_rate_kg_s`` is derived from the discharged mass by
+:class:`hopperflow.measure.TimeSeries`; ``max_overlap_ratio`` is supplied by the sampler (it is
+taken, and reset, before the health check).
+
+The LAMMPS side of a registered (non-built-in) ``sampled`` measurement:
+
+* ``lammps``: a LAMMPS **equal-style variable formula** — the right-hand side of
+  ``variable m_NAME equal FORMULA`` — evaluated on every row of the deck's ``fix print``
+  (fill and discharge time series). It may use LAMMPS's thermo keywords and group/region
+  functions (``atoms``, ``mass(all)``, ``count(all,above)``), the deck's own names (region
+  ``above`` = z ≥ z_exit; computes ``ket``, ``ker``; variables ``v_ke``, ``v_nin``, ``v_nall``)
+  and whatever ``lammps_setup`` defines (``c_ID``, ``v_NAME``).
+* ``lammps_setup``: LAMMPS commands written once, after the deck's own measurement definitions
+  and before the fill (``compute …``, atom-style ``variable …``); give their IDs a prefix of
+  the measurement's own to avoid clashes with the deck's.
+
+:func:`lammps_measurements` lists them (in registration order: the columns' order); the deck
+names the variable ``m_NAME`` and appends ``${m_NAME}`` and NAME to ``fix print``'s row and
+title, and :func:`hopperflow.engine.lammps.engine.read_timeseries` reads the column back by the
+name in that title. A measurement with ``lammps = None`` is not computed by LAMMPS: the LAMMPS
+engine leaves its column out. The built-in columns' ``lammps`` strings are documentation only
+(the deck writes them itself, :mod:`hopperflow.engine.lammps.deck`).
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -26,8 +45,9 @@ class Measurement:
     unit: str
     description: str
     native: Callable | None = None  # sim -> float
-    lammps: str | None = None  # the deck's expression (documentation of the LAMMPS side)
+    lammps: str | None = None  # LAMMPS equal-style formula (built-ins: documentation; see above)
     kind: str = "sampled"  # "time" | "sampled" | "derived" | "supplied"
+    lammps_setup: tuple[str, ...] = ()  # LAMMPS commands the formula needs (compute, variable …)
 
 
 MEASUREMENTS: dict[str, Measurement] = {}
@@ -47,6 +67,27 @@ def unregister_measurement(name: str) -> None:
 def timeseries_columns() -> tuple[str, ...]:
     """The built-in columns, then the registered extra ones."""
     return TIMESERIES_COLUMNS + tuple(n for n in MEASUREMENTS if n not in TIMESERIES_COLUMNS)
+
+
+_LAMMPS_NAME = re.compile(r"[A-Za-z0-9_]+")
+
+
+def lammps_measurements() -> tuple[Measurement, ...]:
+    """The registered extra (non-built-in) ``sampled`` measurements that LAMMPS computes (a
+    ``lammps`` formula), in registration order; raises ValueError for a name LAMMPS cannot use
+    as a variable name (letters, digits, underscores)."""
+    out = []
+    for m in MEASUREMENTS.values():
+        if m.name in TIMESERIES_COLUMNS or m.kind != "sampled" or m.lammps is None:
+            continue
+        if not _LAMMPS_NAME.fullmatch(m.name):
+            raise ValueError(
+                f"measurement name {m.name!r}: a LAMMPS column needs letters, digits and underscores only"
+            )
+        if not m.lammps.strip() or "\n" in m.lammps:
+            raise ValueError(f"measurement {m.name!r}: lammps = {m.lammps!r} is not a one-line LAMMPS formula")
+        out.append(m)
+    return tuple(out)
 
 
 def sample_native(sim, **supplied) -> dict[str, float]:

@@ -7,17 +7,23 @@ bottom cap is a separate ``fix wall/gran … zplane z_exit NULL``; ``unfix`` at 
 it without touching the other walls' contact histories (LAMMPS's own funnel example redefines
 the union instead, which resets them).
 
-Protocol, as the native engine: with a ``bed`` (a settled bed, e.g. a native ``bed.npz``) the
+Protocol, as the native engine, from the phases of :func:`hopperflow.protocol.phases`
+(Fill, Release, Discharge): with a ``bed`` (a settled bed, e.g. a native ``bed.npz``) the
 outlet opens at once; without one, hopperflow's own insertion waves (engine/native/insertion.py,
 one ``wave_k.data`` each, added with ``read_data … add append``; see fill.py) fill the upper
-cylinder and the bed settles with the cap closed for ``protocol.fill_time``, or longer (up to
-``protocol.fill_cap``) until every sphere is in and the bed has settled, or shorter with an
-explicit ``protocol.settle_kinetic_energy`` (the native rule, fill.fill_ends). ``fill_state.txt``
-records the fill's end (LAMMPS time, atoms, no room). The clock restarts at 0 at the opening.
-Every ``output.sample_interval`` a ``fix print`` writes one row of ``timeseries.txt``:
-``time discharged_mass particles_in_hopper ke_total max_overlap_ratio atoms``; the discharged mass
-is the mass present at the opening minus ``mass(all, above)``, ``above`` being the region
-z ≥ z_exit (particles that leave the box are deleted: ``thermo_modify lost ignore``).
+cylinder and the bed settles with the cap closed for the Fill's ``duration``, or longer (up to
+its ``cap``) until every sphere is in and the bed has settled, or shorter with an explicit
+``settle_kinetic_energy`` (the native rule, fill.fill_ends). ``fill_state.txt`` records the
+fill's end (LAMMPS time, atoms, no room). Release: ``unfix cap`` and the clock restarts at 0.
+Discharge: ``run_time`` in ``run … upto`` segments, each of its stop rules written by its
+translation in :data:`STOP_RULES` (``empty``: ``fix halt`` on ``count(all,above)`` and a check;
+``no_flow``: segments of the window, stop when a segment discharged nothing).
+Every ``reporter(s, "timeseries").every_steps(dt)`` steps a ``fix print`` writes one row of
+``timeseries.txt``: ``time discharged_mass in_hopper ke ovl atoms`` (title line the same), then one
+column per registered LAMMPS measurement (:func:`hopperflow.measurements.lammps_measurements`,
+named in the title); the discharged mass is the mass present at the opening minus
+``mass(all, above)``, ``above`` being the region z ≥ z_exit (particles that leave the box are
+deleted: ``thermo_modify lost ignore``).
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ from ...geometry import box_bounds
 from ...io.particles import ParticleSet, write_lammps_data
 from ...materials import GRAVITY
 from ...measure import DEFAULT_SETTLE_FRACTION
+from ...measurements import Measurement, lammps_measurements
+from ...protocol import Discharge, Fill, Release, StopRule, phases, reporter
 from ...psd import diameter_bounds
 from ...scenario import Scenario
 from ...timestep import choose_timestep
@@ -98,14 +106,44 @@ def bed_for_lammps(bed: ParticleSet, s: Scenario) -> ParticleSet:
     return bed.select(inside)
 
 
-def _fill_prelude(s: Scenario, dt: float, fill_steps: int, sample: int, ranks: int, every_bal: int) -> list[str]:
+TS_RAW = "time discharged_mass in_hopper ke ovl atoms"  # the raw columns of fix print, in order
+
+
+def _extra_measurements() -> tuple[Measurement, ...]:
+    """The registered measurements LAMMPS computes (:func:`hopperflow.measurements.lammps_measurements`)."""
+    return lammps_measurements()
+
+
+def _measurement_lines(extra: tuple[Measurement, ...]) -> list[str]:
+    """Each registered measurement's setup commands and its ``variable m_NAME equal FORMULA``."""
+    L: list[str] = []
+    for m in extra:
+        L += [f"# measurement {m.name} ({m.unit}): {m.description}", *m.lammps_setup]
+        L.append(f"variable m_{m.name} equal {m.lammps}")
+    return L
+
+
+def _print_row(first: str, variables: str, extra: tuple[Measurement, ...]) -> tuple[str, str]:
+    """A ``fix print`` row (``${first} …``, the built-in variables then ``${m_NAME}`` per extra
+    measurement) and its title (:data:`TS_RAW` then the extra columns' names)."""
+    row = f"${{{first}}} {variables}" + "".join(f" ${{m_{m.name}}}" for m in extra)
+    title = "# " + TS_RAW + "".join(f" {m.name}" for m in extra)
+    return row, title
+
+
+_BUILTIN_VARS = "${md} ${nin} ${ke} ${ovl} ${nall}"
+
+
+def _fill_prelude(
+    s: Scenario, dt: float, fill_steps: int, sample: int, ranks: int, every_bal: int, extra: tuple = ()
+) -> list[str]:
     """The fill's time series (``fill_timeseries.txt``, time counted from −fill_time) and, on
     several ranks, the load balance (both fill modes)."""
+    row, title = _print_row("tf", _BUILTIN_VARS.replace("${md}", "${mdf}"), extra)
     L = [
         f"variable tf equal time-{_g(fill_steps * dt)}",
         "variable mdf equal mass(all)-mass(all,above)",
-        f'fix fts all print {sample} "${{tf}} ${{mdf}} ${{nin}} ${{ke}} ${{ovl}} ${{nall}}" '
-        'file fill_timeseries.txt screen no title "# time discharged_mass in_hopper ke ovl atoms"',
+        f'fix fts all print {sample} "{row}" file fill_timeseries.txt screen no title "{title}"',
     ]
     if ranks > 1:
         L += _balance(ranks, every_bal)
@@ -124,7 +162,7 @@ def write_wave(out: Path, k: int, wave: ParticleSet, s: Scenario) -> str:
 
 
 def _scheduled_fill(
-    s: Scenario, out: Path, dt: float, fill_steps: int, sample: int, cap_steps: int
+    s: Scenario, out: Path, dt: float, fill_steps: int, sample: int, cap_steps: int, fill: Fill
 ) -> tuple[list[str], int]:
     """Deck lines of a scheduled fill (fill.plan_waves) and the wave files beside the deck:
     ``wave_k.data`` (the spheres) and ``wave_k.in`` (when wave k goes in). The end rule is the
@@ -158,7 +196,7 @@ def _scheduled_fill(
             )
             + "\n"
         )
-    thr = s.protocol.settle_kinetic_energy
+    thr = fill.settle_kinetic_energy
     nxt = f"(step+{sample})"
     # segment end: the nominal end fill_steps first, then the cap (as native: end = 0, then t_cap)
     tgt = f"((step<{fill_steps})*{fill_steps}+(step>={fill_steps})*{cap_steps})"
@@ -195,6 +233,91 @@ def _scheduled_fill(
     return L, planned
 
 
+@dataclass
+class StopCommands:
+    """A stop rule's LAMMPS commands: ``setup`` before the discharge's segment loop, ``check``
+    after each segment's ``run`` (``jump SELF finish`` ends the discharge; print the rule's
+    reason to ``stop_reason.txt`` first), and ``segment_steps``, the segment length the rule
+    needs (None: any; the loop then runs ``run_time`` in one segment)."""
+
+    setup: list[str]
+    check: list[str]
+    segment_steps: int | None = None
+
+
+def _stop_empty(rule: StopRule, dt: float, sample: int) -> StopCommands:
+    """``empty``: nothing left above the pipe exit. ``fix halt`` stops the run at the first row
+    with no atom in region ``above``; the check after the run records it and ends the loop."""
+    return StopCommands(
+        [f"fix empty all halt {sample} v_nin < 0.5 error continue"],
+        [f'if "${{nin}} < 0.5" then "print {rule.reason} file stop_reason.txt screen no" "jump SELF finish"'],
+    )
+
+
+def _stop_no_flow(rule: StopRule, dt: float, sample: int) -> StopCommands:
+    """``no_flow``: nothing discharged for ``window`` s. The discharge runs in segments of the
+    window (at least one sample); a segment that ends with no more discharged mass than the
+    previous one (``mlast``, the discharged mass at the last check) stops it."""
+    if rule.window is None or not rule.window > 0:
+        raise ValueError(f"stop rule 'no_flow': window = {rule.window!r} s, expected > 0")
+    return StopCommands(
+        [],
+        [
+            f'if "${{md}} <= ${{mlast}}" then "print {rule.reason} file stop_reason.txt screen no" "jump SELF finish"',
+            "variable mlast delete",
+            "variable mlast equal $(v_md:%.17g)",
+        ],
+        max(sample, int(round(rule.window / dt))),
+    )
+
+
+STOP_RULES: dict = {"empty": _stop_empty, "no_flow": _stop_no_flow}
+"""StopRule.reason → ``f(rule, dt, sample_steps) -> StopCommands`` (its LAMMPS translation)."""
+
+
+def stop_rule_commands(rule: StopRule, dt: float, sample: int) -> StopCommands:
+    """The LAMMPS translation of one stop rule (:data:`STOP_RULES`); ValueError for a rule the
+    deck cannot write."""
+    f = STOP_RULES.get(rule.reason)
+    if f is None:
+        raise ValueError(
+            f"stop rule {rule.reason!r}: the LAMMPS deck has no translation for it (known: {', '.join(STOP_RULES)})"
+        )
+    return f(rule, dt, sample)
+
+
+def _discharge_loop(discharge: Discharge, dt: float, sample: int) -> list[str]:
+    """The discharge: ``run_time`` in segments, each stop rule's setup before the loop and its
+    check after every segment (:func:`stop_rule_commands`); the segment runs are ``run N upto``
+    with absolute targets."""
+    run_steps = max(1, int(round(discharge.run_time / dt)))
+    rules = [stop_rule_commands(r, dt, sample) for r in discharge.stop_rules]
+    segs = {c.segment_steps for c in rules if c.segment_steps is not None}
+    if len(segs) > 1:
+        raise ValueError(f"stop rules {[r.reason for r in discharge.stop_rules]} ask for different segment lengths")
+    seg = segs.pop() if segs else run_steps
+    nseg = int(math.ceil(run_steps / seg))
+    D: list[str] = []
+    for c in rules:
+        D += c.setup
+    D.append("variable mlast equal 0.0")  # the discharged mass at the last check
+    D.append(f"variable seg loop {nseg}")
+    D.append("label segment")
+    if nseg > 1:
+        nxt = f"(step+{seg})"
+        D.append(f"run $({nxt}*({nxt}<{run_steps})+{run_steps}*({nxt}>={run_steps}):%.0f) upto")
+    else:
+        D.append(f"run {run_steps}")
+    for c in rules:
+        D += c.check
+    if nseg > 1:
+        D.append(f'if "$(step) >= {run_steps}" then "jump SELF finish"')
+        D.append("next seg")
+        D.append("jump SELF segment")
+    D.append("label finish")
+    return D
+
+
 def write_deck(
     s: Scenario,
     out_dir: str | Path,
@@ -202,6 +325,7 @@ def write_deck(
     bed: ParticleSet | None = None,
     ranks: int | None = None,
     fill: str = "scheduled",
+    protocol: tuple[Fill, Release, Discharge] | None = None,
 ) -> DeckInfo:
     """Write the LAMMPS input into ``out_dir``: ``bed.data`` when ``bed`` is given; without one,
     the fill per ``fill``:
@@ -210,9 +334,18 @@ def write_deck(
       it; fill.plan_waves) — what ``--deck-only`` writes, runs without Python;
     * ``"driven"``: ``setup.in`` (up to the fill) and ``discharge.in`` (release onwards); the
       fill between them is driven from Python (engine.py, fill.next_wave).
+
+    The protocol is ``protocol`` (Fill, Release, Discharge), by default the scenario's
+    (:func:`hopperflow.protocol.phases`, the Fill of zero duration with a bed): the fill's
+    duration, cap and settle threshold, the discharge's ``run_time`` and its stop rules (each
+    written by :data:`STOP_RULES`). The time series' rows come every
+    ``reporter(s, "timeseries").every_steps(dt)`` steps, with the registered measurements'
+    columns (:func:`hopperflow.measurements.lammps_measurements`) after the built-in ones.
     """
     if fill not in ("scheduled", "driven"):
         raise ValueError(f"fill = {fill!r}: expected 'scheduled' or 'driven'")
+    fill_ph, _, discharge = phases(s, from_bed=bed is not None) if protocol is None else protocol
+    extra = _extra_measurements()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     for old in list(out.glob("wave_*.data")) + list(out.glob("wave_*.in")):
@@ -223,10 +356,10 @@ def write_deck(
     _, dmax = diameter_bounds(s.particles)
     law = law_commands(s)
     box = box_bounds(h)
-    sample = max(1, int(round(s.output.sample_interval / dt)))
-    fill_steps = 0 if bed is not None else max(0, int(round(p.fill_time / dt)))
-    cap_steps = 0 if bed is not None else max(fill_steps, int(round(p.fill_cap / dt)))
-    run_steps = max(1, int(round(p.run_time / dt)))
+    sample = reporter(s, "timeseries").every_steps(dt)
+    fill_steps = 0 if bed is not None else max(0, int(round(fill_ph.duration / dt)))  # a bed: no fill
+    cap_steps = 0 if bed is not None else max(fill_steps, int(round(fill_ph.cap / dt)))
+    run_steps = max(1, int(round(discharge.run_time / dt)))
     monodisperse = s.particles.psd is None
     L: list[str] = []
     add = L.append
@@ -277,6 +410,7 @@ def write_deck(
         add("variable ovl equal 0.0")  # not measured for polydisperse beds (see docs/lammps.md)
     add("variable nin equal count(all,above)")
     add("variable nall equal atoms")
+    L += _measurement_lines(extra)
     add(f"thermo {sample}")
     add("thermo_style custom step time atoms v_nin c_ket c_ker c_ztop c_dmean")
     add("thermo_modify lost ignore norm no flush yes")
@@ -285,9 +419,9 @@ def write_deck(
     planned = 0
     if bed is None:
         add("# ---- fill: hopperflow's insertion waves (read_data wave_k.data add append), settle with the cap closed")
-        L += _fill_prelude(s, dt, fill_steps, sample, ranks, every_bal)
+        L += _fill_prelude(s, dt, fill_steps, sample, ranks, every_bal, extra)
         if fill == "scheduled":
-            lines, planned = _scheduled_fill(s, out, dt, fill_steps, sample, cap_steps)
+            lines, planned = _scheduled_fill(s, out, dt, fill_steps, sample, cap_steps, fill_ph)
             L += lines
     D: list[str] = []
     dadd = D.append
@@ -304,47 +438,20 @@ def write_deck(
     dadd("reset_timestep 0 time 0.0")
     dadd("variable m0 equal $(mass(all):%.17g)")
     dadd("variable md equal v_m0-mass(all,above)")
-    dadd(
-        f'fix ts all print {sample} "${{t}} ${{md}} ${{nin}} ${{ke}} ${{ovl}} ${{nall}}" '
-        'file timeseries.txt screen no title "# time discharged_mass in_hopper ke ovl atoms"'
-    )
+    row, title = _print_row("t", _BUILTIN_VARS, extra)
+    dadd(f'fix ts all print {sample} "{row}" file timeseries.txt screen no title "{title}"')
     dadd("variable t equal time")
+    # the health check (not a stop rule: a hard error)
     dadd(f"fix overlap all halt {sample} v_ovl > {_g(p.max_overlap_ratio)} error hard message yes")
     dadd('print "run_time" file stop_reason.txt screen no')
-    # stopping rules: run in segments; empty → stop; no flow for clog_time → stop
-    seg = run_steps
-    if p.clog_time is not None:
-        seg = max(sample, int(round(p.clog_time / dt)))
-    nseg = int(math.ceil(run_steps / seg))
-    if p.stop_when_empty:
-        dadd(f"fix empty all halt {sample} v_nin < 0.5 error continue")
-    dadd("variable mlast equal 0.0")
-    dadd(f"variable seg loop {nseg}")
-    dadd("label segment")
-    dadd(f"run {seg} upto" if nseg > 1 else f"run {run_steps}")
-    if p.stop_when_empty:
-        dadd('if "${nin} < 0.5" then "print empty file stop_reason.txt screen no" "jump SELF finish"')
-    if p.clog_time is not None:
-        dadd('if "${md} <= ${mlast}" then "print no_flow file stop_reason.txt screen no" "jump SELF finish"')
-        dadd("variable mlast delete")
-        dadd("variable mlast equal $(v_md:%.17g)")
-    if nseg > 1:
-        dadd(f'if "$(step) >= {run_steps}" then "jump SELF finish"')
-        dadd("next seg")
-        dadd("jump SELF segment")
-    dadd("label finish")
+    # the discharge: run_time in segments, with the Discharge phase's stop rules
+    D += _discharge_loop(discharge, dt, sample)
     dadd(
         "write_dump all custom final.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
         "modify sort id format float %.12g"
     )
     dadd('print "simulated_time $(time:%.12g) steps $(step)" file final.txt screen no')
     dtext = "\n".join(D) + "\n"
-    # `run N upto` with N = segment end: rewrite the segment runs as absolute targets
-    if nseg > 1:
-        nxt = f"(step+{seg})"
-        dtext = dtext.replace(
-            f"run {seg} upto", f"run $({nxt}*({nxt}<{run_steps})+{run_steps}*({nxt}>={run_steps}):%.0f) upto"
-        )
     if bed is None and fill == "driven":
         (out / SETUP).write_text("\n".join(L) + "\n")
         (out / DISCHARGE).write_text(dtext)

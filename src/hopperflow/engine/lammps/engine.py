@@ -14,8 +14,9 @@ import numpy as np
 
 from ...io.particles import ParticleSet
 from ...measure import TimeSeries
+from ...protocol import phases, reporter
 from ...scenario import Scenario
-from ..base import EngineOutput
+from ..base import TIMESERIES_COLUMNS, EngineOutput
 from . import deck as D
 from . import fill as F
 from .runner import LammpsError, LammpsSession, check_granular, find_lammps, run_lammps
@@ -58,27 +59,38 @@ def _kinetic_energy(p: ParticleSet) -> float:
 
 
 def read_timeseries(path: str | Path, first: tuple | None = None) -> dict[str, np.ndarray]:
-    """``fix print`` rows (time, discharged mass, in hopper, KE, overlap, atoms) → the standard
-    columns (flow rate = Δ discharged mass / Δt over each row's bin). ``first`` is a row
-    (time, mass, n, ke, ovl) put in front when LAMMPS did not print the initial step."""
+    """``fix print`` rows (time, discharged mass, in hopper, KE, overlap, atoms, then the
+    registered measurements' columns named in the title line) → the standard columns (flow
+    rate = Δ discharged mass / Δt over each row's bin), then those named extra columns (the
+    LAMMPS engine leaves out a registered measurement that has no ``lammps`` formula: its deck
+    prints no such column). ``first`` is a row (time, mass, n, ke, ovl) put in front when LAMMPS
+    did not print the initial step (its extra columns: NaN)."""
     path = Path(path)
     rows = []
+    extra: list[str] = []
+    n_raw = len(D.TS_RAW.split())
     if path.exists():
         for line in path.read_text().splitlines():
             s = line.strip()
-            if not s or s.startswith("#"):
+            if not s:
+                continue
+            if s.startswith("#"):
+                names = s[1:].split()
+                if not rows and names[:n_raw] == D.TS_RAW.split():
+                    extra = [n for n in names[n_raw:] if n not in TIMESERIES_COLUMNS]
                 continue
             try:
                 rows.append([float(v) for v in s.split()])
             except ValueError:
                 continue
-    ts = TimeSeries()
+    ts = TimeSeries(TIMESERIES_COLUMNS + tuple(extra))
     if first is not None and (not rows or rows[0][0] > first[0] + 1e-12):
         ts.add(*first)
     for r in rows:
         if ts.rows and r[0] <= ts.rows[-1][0]:
             continue  # a repeated row (a run boundary)
-        ts.add(r[0], max(r[1], 0.0), int(round(r[2])), r[3], r[4])  # m0 − mass(above): round-off can be −1e-12
+        more = {name: r[n_raw + k] for k, name in enumerate(extra) if n_raw + k < len(r)}
+        ts.add(r[0], max(r[1], 0.0), int(round(r[2])), r[3], r[4], **more)  # m0 − mass(above): round-off −1e-12
     return ts.arrays()
 
 
@@ -147,7 +159,7 @@ class _Progress:
         if self.progress is None:
             return
         for name, phase, end, off in (
-            ("timeseries.txt", "discharge", self.s.protocol.run_time, 0.0),
+            ("timeseries.txt", "discharge", phases(self.s)[2].run_time, 0.0),
             ("fill_timeseries.txt", "fill", self.info.fill_steps * self.info.dt, self.info.fill_steps * self.info.dt),
         ):
             p = self.wd / name
@@ -189,7 +201,7 @@ def read_run_dir(
         from ...timestep import choose_timestep
 
         dt = choose_timestep(scenario).dt
-    sample = info.sample_steps if info else max(1, int(round(scenario.output.sample_interval / dt)))
+    sample = info.sample_steps if info else reporter(scenario, "timeseries").every_steps(dt)
     bed = read_dump(wd / "bed.dump")
     final = read_dump(wd / "final.dump")
     n_bed = int(np.sum(bed.positions[:, 2] >= scenario.hopper.z_exit)) if len(bed) else 0
@@ -197,7 +209,8 @@ def read_run_dir(
     ts = read_timeseries(wd / "timeseries.txt", first)
     fill = read_timeseries(wd / "fill_timeseries.txt")
     # the fill's end (LAMMPS time since the fill began; atoms); no room (the scheduled deck)
-    nominal = (info.fill_steps if info else max(0, round(scenario.protocol.fill_time / dt))) * dt
+    fill_ph = phases(scenario)[0]
+    nominal = (info.fill_steps if info else max(0, round(fill_ph.duration / dt))) * dt
     fill_time, no_room = nominal, False
     if info is None or not info.has_bed:
         try:
@@ -231,8 +244,8 @@ def read_run_dir(
         simulated_time_s=sim_time,
         hopper_full=bool(no_room and len(bed) < requested),
         fill_time_s=fill_time,
-        fill_time_nominal_s=scenario.protocol.fill_time,
-        fill_cap_s=scenario.protocol.fill_cap,
+        fill_time_nominal_s=fill_ph.duration,
+        fill_cap_s=fill_ph.cap,
         wall_time_s=wall_time,
         particle_steps=int(steps),
         stop_reason=stop,
@@ -248,7 +261,7 @@ def _driven_fill(sess: LammpsSession, s: Scenario, wd: Path, info: D.DeckInfo, p
     ``sample_interval`` the state (time, top of the bed, KE, atoms, mass, mean diameter) decides
     the next wave and whether the fill ends; segments run to the nominal ``fill_time`` and then
     on to ``protocol.fill_cap``. Returns the fill's bookkeeping for the summary."""
-    rng = np.random.default_rng(s.protocol.seed)
+    rng = np.random.default_rng(phases(s)[0].seed)
     requested = s.particles.count
     interval = F.insertion_interval(s)
     fill_time = info.fill_steps * info.dt

@@ -38,6 +38,7 @@ from ... import materials as mat
 from ...geometry import volume_below
 from ...io.particles import ParticleSet
 from ...measure import fill_may_end, settle_threshold
+from ...protocol import Fill, phases
 from ...psd import diameter_bounds
 from ...scenario import Scenario
 from ..native.insertion import insertion_slab, lattice_spacing, make_wave, min_slab_height
@@ -47,10 +48,15 @@ PLAN_MARGIN = 2.0  # … plus this many d_max for the rough surface (the top is 
 NO_ROOM_KE = 1e-3  # "settled" for the no-room rule: KE per particle < NO_ROOM_KE m g s (as native)
 
 
+def _fill(s: Scenario) -> Fill:
+    """The scenario's Fill phase (:func:`hopperflow.protocol.phases`)."""
+    return phases(s)[0]
+
+
 def insertion_interval(s: Scenario) -> float:
-    """Seconds between waves: ``protocol.insertion_interval`` or, for ``"auto"``, half the time a
+    """Seconds between waves: the Fill's ``insertion_interval`` or, for ``"auto"``, half the time a
     sphere takes to fall the cylinder height, 0.5 sqrt(2 H / g) (as the native engine)."""
-    iv = s.protocol.insertion_interval
+    iv = _fill(s).insertion_interval
     if iv == "auto":
         return 0.5 * math.sqrt(2.0 * s.hopper.cylinder_height / mat.GRAVITY)
     return float(iv)
@@ -58,7 +64,7 @@ def insertion_interval(s: Scenario) -> float:
 
 def spacing(s: Scenario) -> float:
     """Insertion lattice spacing s (m) for the largest sphere."""
-    return lattice_spacing(diameter_bounds(s.particles)[1], s.protocol.insertion_packing)
+    return lattice_spacing(diameter_bounds(s.particles)[1], _fill(s).insertion_packing)
 
 
 def next_wave(
@@ -93,13 +99,12 @@ def fill_ends(
     room), an explicit threshold or ``past_nominal`` (the fill is past ``fill_time``), and the
     kinetic energy per sphere ``ke_total / n`` (J) below the threshold, from the mean mass
     ``mass_total / n`` (kg) and ``mean_diameter`` (m) of the spheres in."""
-    if not fill_may_end(s.protocol.settle_kinetic_energy, past_nominal, inserted >= requested or no_room):
+    settle = _fill(s).settle_kinetic_energy
+    if not fill_may_end(settle, past_nominal, inserted >= requested or no_room):
         return False
     if n <= 0:
         return False
-    thr = settle_threshold(
-        s.protocol.settle_kinetic_energy, np.array([mass_total / n]), np.array([mean_diameter]), mat.GRAVITY
-    )
+    thr = settle_threshold(settle, np.array([mass_total / n]), np.array([mean_diameter]), mat.GRAVITY)
     return bool(ke_total / n < thr)
 
 
@@ -135,9 +140,10 @@ def plan_waves(s: Scenario) -> list[PlannedWave]:
     wave k ≥ 1 goes into the slab above the top predicted for waves 0..k-1 settled at
     :data:`PLAN_PACKING`, with as many spheres as are still missing. At most one wave per
     insertion interval of the longest fill, ``protocol.fill_cap``."""
-    rng = np.random.default_rng(s.protocol.seed)
+    fill = _fill(s)
+    rng = np.random.default_rng(fill.seed)
     requested = s.particles.count
-    max_waves = int(math.floor(s.protocol.fill_cap / insertion_interval(s) + 1e-9)) + 1
+    max_waves = int(math.floor(fill.cap / insertion_interval(s) + 1e-9)) + 1
     waves: list[PlannedWave] = []
     inserted, vol = 0, 0.0
     top = -math.inf
