@@ -5,6 +5,7 @@ the core never imports the layers above, plotting selects no backend, the Python
 nothing without an output directory."""
 
 import ast
+import importlib.util
 import math
 import subprocess
 import sys
@@ -196,9 +197,30 @@ def _mean_speed(sim) -> float:
     return float(np.mean(np.linalg.norm(sim.v[a], axis=1))) if a.any() else 0.0
 
 
+# the same on the LAMMPS side: an equal-style formula over what its setup lines define
+# (region "above" = z >= z_exit is the deck's own; see hopperflow.measurements)
+MEAN_SPEED = Measurement(
+    "mean_speed_m_s",
+    "m/s",
+    "mean speed of the particles in the hopper",
+    _mean_speed,
+    "c_hf_mspd",
+    lammps_setup=(
+        "variable hf_spd atom sqrt(vx^2+vy^2+vz^2)",
+        "compute hf_mspd all reduce/region above ave v_hf_spd",
+    ),
+)
+HAS_LAMMPS = importlib.util.find_spec("lammps") is not None
+
+
+def _mean_speed_of(p: ParticleSet, z_exit: float) -> float:
+    a = p.positions[:, 2] >= z_exit
+    return float(np.mean(np.linalg.norm(p.velocities[a], axis=1)))
+
+
 @pytest.mark.slow
 def test_add_a_measurement_mean_speed_and_the_python_api(tmp_path, monkeypatch):
-    register_measurement(Measurement("mean_speed_m_s", "m/s", "mean speed of the particles in the hopper", _mean_speed))
+    register_measurement(MEAN_SPEED)
     try:
         monkeypatch.chdir(tmp_path)
         r = hf.run(hf.load_scenario("quick", TINY))  # in memory: writes nothing
@@ -214,8 +236,75 @@ def test_add_a_measurement_mean_speed_and_the_python_api(tmp_path, monkeypatch):
         header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
         assert header[-1] == "mean_speed_m_s" and header[0] == "time_s"
         np.testing.assert_array_equal(r2.timeseries["discharged_mass_kg"], ts["discharged_mass_kg"])
+        if HAS_LAMMPS:  # the LAMMPS engine computes it too (its formula), roughly as native
+            rl = hf.run(hf.load_scenario("quick", TINY + ["engine.name=lammps"]))
+            nat, lam = ts["mean_speed_m_s"], rl.timeseries["mean_speed_m_s"]
+            assert abs(np.mean(lam) - np.mean(nat)) < 0.3 * np.mean(nat), (np.mean(lam), np.mean(nat))
     finally:
         unregister_measurement("mean_speed_m_s")
+
+
+@pytest.mark.lammps
+@pytest.mark.skipif(not HAS_LAMMPS, reason="LAMMPS (lammps[mpi]) not installed")
+def test_a_measurement_gets_its_lammps_column(tmp_path):
+    """The toy measurement's LAMMPS formula becomes a column of the LAMMPS engine's time series
+    (fill and discharge); a measurement without one is left out of them (a few seconds)."""
+    register_measurement(MEAN_SPEED)
+    register_measurement(Measurement("native_only_1", "1", "a native-only toy", lambda sim: 1.0))
+    try:
+        s = hf.load_scenario("quick", TINY + ["engine.name=lammps"])
+        r = hf.run(s, out_dir=tmp_path / "run")
+        ts, fill = r.timeseries, r.fill_timeseries
+        assert "native_only_1" not in ts and "native_only_1" not in fill
+        v = ts["mean_speed_m_s"]
+        assert len(v) == len(ts["time_s"]) > 5 and np.all(np.isfinite(v)) and v.max() > 0.1
+        # the first row is the bed at the opening: the native formula on LAMMPS's bed dump
+        assert v[0] == pytest.approx(_mean_speed_of(r.bed, s.hopper.z_exit), rel=1e-9, abs=1e-12)
+        assert np.all(np.isfinite(fill["mean_speed_m_s"])) and fill["mean_speed_m_s"].max() > 0.1  # the waves fall
+        header = (tmp_path / "run" / "timeseries.csv").read_text().splitlines()[0].split(",")
+        assert header[-1] == "mean_speed_m_s" and "native_only_1" not in header
+    finally:
+        unregister_measurement("mean_speed_m_s")
+        unregister_measurement("native_only_1")
+
+
+def test_measurement_lammps_formula_in_the_deck(tmp_path):
+    """Registered LAMMPS measurements: their setup lines and ``variable m_NAME`` in the deck,
+    ``${m_NAME}`` and NAME appended to both ``fix print`` rows; read back by the title's names."""
+    from hopperflow.engine.lammps.deck import write_deck
+    from hopperflow.engine.lammps.engine import read_timeseries
+
+    s = load_scenario("quick", TINY)
+    plain = write_deck(s, tmp_path / "plain").path.read_text()
+    register_measurement(MEAN_SPEED)
+    register_measurement(Measurement("native_only_1", "1", "a native-only toy", lambda sim: 1.0))
+    try:
+        text = write_deck(s, tmp_path / "deck").path.read_text()
+    finally:
+        unregister_measurement("mean_speed_m_s")
+        unregister_measurement("native_only_1")
+    assert "native_only_1" not in text
+    for line in (*MEAN_SPEED.lammps_setup, "variable m_mean_speed_m_s equal c_hf_mspd"):
+        assert line in text.splitlines()
+    prints = [x for x in text.splitlines() if x.startswith(("fix fts all print", "fix ts all print"))]
+    assert len(prints) == 2
+    for x in prints:
+        assert '${nall} ${m_mean_speed_m_s}" file' in x and 'ovl atoms mean_speed_m_s"' in x
+    # without it the deck is the built-in one
+    assert "m_mean_speed" not in plain and 'ovl atoms"' in plain
+    f = tmp_path / "ts.txt"
+    f.write_text(
+        "# time discharged_mass in_hopper ke ovl atoms mean_speed_m_s\n0 0 10 1 0 10 0.5\n0.1 1 9 2 0 10 0.7\n"
+    )
+    got = read_timeseries(f)
+    np.testing.assert_array_equal(got["mean_speed_m_s"], [0.5, 0.7])
+    assert list(got)[-1] == "mean_speed_m_s" and got["flow_rate_kg_s"][1] == pytest.approx(10.0)
+    with pytest.raises(ValueError, match="letters, digits"):
+        register_measurement(Measurement("bad-name", "1", "x", lammps="atoms"))
+        try:
+            write_deck(s, tmp_path / "bad")
+        finally:
+            unregister_measurement("bad-name")
 
 
 # --------------------------------------------------------------------------- an engine
@@ -362,3 +451,42 @@ def test_protocol_phases_and_stop_rules():
     assert dis.stop_reason(1.0, 5, 0.4) == "no_flow"
     assert dis.stop_reason(1.0, 5, 0.6) == ""
     assert {r.name: r.clock for r in reporters(s)}["checkpoint"] == "wall"
+
+
+def _discharge_lines(text: str) -> list[str]:
+    lines = text.splitlines()
+    return lines[lines.index("unfix cap") :]
+
+
+def test_lammps_deck_stop_rules_come_from_the_discharge_phase(tmp_path):
+    """The deck's discharge loop is the Discharge phase's: its run_time, and each stop rule
+    written by its translation (deck.STOP_RULES), not read from scenario.protocol."""
+    from hopperflow.engine.lammps.deck import write_deck
+    from hopperflow.protocol import Discharge, StopRule, phases
+
+    s = load_scenario("quick", TINY + ["protocol.clog_time=0.2"])  # empty + no_flow in the scenario
+    dt = choose_timestep(s).dt
+    fill, rel, dis = phases(s)
+    assert [r.reason for r in dis.stop_rules] == ["empty", "no_flow"]
+    # a Discharge with no rules: one run of run_time, no stop-rule halt, check or jump
+    none = _discharge_lines(write_deck(s, tmp_path / "a", protocol=(fill, rel, Discharge(0.3, ()))).path.read_text())
+    steps = max(1, round(0.3 / dt))
+    assert f"run {steps}" in none
+    assert not [x for x in none if "jump" in x or "fix empty" in x or "print empty" in x or "print no_flow" in x]
+    assert [x for x in none if " halt " in x] == [x for x in none if x.startswith("fix overlap all halt")]  # health
+    # the scenario's own phases: the no_flow segment loop of clog_time, and the empty halt
+    text = _discharge_lines(write_deck(s, tmp_path / "b").path.read_text())
+    seg = round(0.2 / dt)
+    assert any(x.startswith("fix empty all halt") for x in text)
+    assert (
+        f"run $((step+{seg})*((step+{seg})<{round(0.6 / dt)})+{round(0.6 / dt)}*((step+{seg})>={round(0.6 / dt)}):%.0f) upto"
+        in text
+    )
+    assert any("print no_flow file stop_reason.txt" in x for x in text) and "jump SELF segment" in text
+    # a no_flow rule of another window than protocol.clog_time: the phase's window rules
+    other = Discharge(0.6, (StopRule("no_flow", 0.1),))
+    text = _discharge_lines(write_deck(s, tmp_path / "c", protocol=(fill, rel, other)).path.read_text())
+    assert any(f"(step+{round(0.1 / dt)})" in x for x in text) and not any("fix empty" in x for x in text)
+    # a rule the deck cannot write: a clear error naming it
+    with pytest.raises(ValueError, match="stop rule 'bogus'.*known: empty, no_flow"):
+        write_deck(s, tmp_path / "d", protocol=(fill, rel, Discharge(0.6, (StopRule("bogus"),))))
