@@ -199,17 +199,20 @@ def _mean_speed(sim) -> float:
 
 # the same on the LAMMPS side: an equal-style formula over what its setup lines define
 # (region "above" = z >= z_exit is the deck's own; see hopperflow.measurements)
-MEAN_SPEED = Measurement(
-    "mean_speed_m_s",
-    "m/s",
-    "mean speed of the particles in the hopper",
-    _mean_speed,
-    "c_hf_mspd",
-    lammps_setup=(
-        "variable hf_spd atom sqrt(vx^2+vy^2+vz^2)",
-        "compute hf_mspd all reduce/region above ave v_hf_spd",
-    ),
-)
+def _mean_speed_measurement() -> Measurement:
+    return Measurement(
+        "mean_speed_m_s",
+        "m/s",
+        "mean speed of the particles in the hopper",
+        _mean_speed,
+        "c_hf_mspd",
+        lammps_setup=(
+            "variable hf_spd atom sqrt(vx^2+vy^2+vz^2)",
+            "compute hf_mspd all reduce/region above ave v_hf_spd",
+        ),
+    )
+
+
 HAS_LAMMPS = importlib.util.find_spec("lammps") is not None
 
 
@@ -220,7 +223,7 @@ def _mean_speed_of(p: ParticleSet, z_exit: float) -> float:
 
 @pytest.mark.slow
 def test_add_a_measurement_mean_speed_and_the_python_api(tmp_path, monkeypatch):
-    register_measurement(MEAN_SPEED)
+    register_measurement(_mean_speed_measurement())
     try:
         monkeypatch.chdir(tmp_path)
         r = hf.run(hf.load_scenario("quick", TINY))  # in memory: writes nothing
@@ -249,7 +252,7 @@ def test_add_a_measurement_mean_speed_and_the_python_api(tmp_path, monkeypatch):
 def test_a_measurement_gets_its_lammps_column(tmp_path):
     """The toy measurement's LAMMPS formula becomes a column of the LAMMPS engine's time series
     (fill and discharge); a measurement without one is left out of them (a few seconds)."""
-    register_measurement(MEAN_SPEED)
+    register_measurement(_mean_speed_measurement())
     register_measurement(Measurement("native_only_1", "1", "a native-only toy", lambda sim: 1.0))
     try:
         s = hf.load_scenario("quick", TINY + ["engine.name=lammps"])
@@ -276,7 +279,7 @@ def test_measurement_lammps_formula_in_the_deck(tmp_path):
 
     s = load_scenario("quick", TINY)
     plain = write_deck(s, tmp_path / "plain").path.read_text()
-    register_measurement(MEAN_SPEED)
+    register_measurement(_mean_speed_measurement())
     register_measurement(Measurement("native_only_1", "1", "a native-only toy", lambda sim: 1.0))
     try:
         text = write_deck(s, tmp_path / "deck").path.read_text()
@@ -284,7 +287,7 @@ def test_measurement_lammps_formula_in_the_deck(tmp_path):
         unregister_measurement("mean_speed_m_s")
         unregister_measurement("native_only_1")
     assert "native_only_1" not in text
-    for line in (*MEAN_SPEED.lammps_setup, "variable m_mean_speed_m_s equal c_hf_mspd"):
+    for line in (*_mean_speed_measurement().lammps_setup, "variable m_mean_speed_m_s equal c_hf_mspd"):
         assert line in text.splitlines()
     prints = [x for x in text.splitlines() if x.startswith(("fix fts all print", "fix ts all print"))]
     assert len(prints) == 2
