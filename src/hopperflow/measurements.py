@@ -81,9 +81,7 @@ def lammps_measurements() -> tuple[Measurement, ...]:
         if m.name in TIMESERIES_COLUMNS or m.kind != "sampled" or m.lammps is None:
             continue
         if not _LAMMPS_NAME.fullmatch(m.name):
-            raise ValueError(
-                f"measurement name {m.name!r}: a LAMMPS column needs letters, digits and underscores only"
-            )
+            raise ValueError(f"measurement name {m.name!r}: a LAMMPS column needs letters, digits and underscores only")
         if not m.lammps.strip() or "\n" in m.lammps:
             raise ValueError(f"measurement {m.name!r}: lammps = {m.lammps!r} is not a one-line LAMMPS formula")
         out.append(m)

@@ -29,6 +29,7 @@ deleted: ``thermo_modify lost ignore``).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -271,8 +272,9 @@ def _stop_no_flow(rule: StopRule, dt: float, sample: int) -> StopCommands:
     )
 
 
-STOP_RULES: dict = {"empty": _stop_empty, "no_flow": _stop_no_flow}
-"""StopRule.reason → ``f(rule, dt, sample_steps) -> StopCommands`` (its LAMMPS translation)."""
+STOP_RULES: dict[str, Callable[[StopRule, float, int], StopCommands]] = {"empty": _stop_empty, "no_flow": _stop_no_flow}
+"""StopRule.reason → ``f(rule, dt s, sample_steps) -> StopCommands``, its LAMMPS translation. A new
+rule (a new :class:`hopperflow.protocol.StopRule` reason) is one function and one entry here."""
 
 
 def stop_rule_commands(rule: StopRule, dt: float, sample: int) -> StopCommands:

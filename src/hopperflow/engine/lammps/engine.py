@@ -66,7 +66,7 @@ def read_timeseries(path: str | Path, first: tuple | None = None) -> dict[str, n
     prints no such column). ``first`` is a row (time, mass, n, ke, ovl) put in front when LAMMPS
     did not print the initial step (its extra columns: NaN)."""
     path = Path(path)
-    rows = []
+    rows: list[list[float]] = []
     extra: list[str] = []
     n_raw = len(D.TS_RAW.split())
     if path.exists():
