@@ -1,6 +1,6 @@
 """The protocol as phases, and the reporters with their intervals (as HOOMD's operations on
 triggers): data that each engine runs its own way — the native driver step by step, the LAMMPS
-deck as commands (``fix pour`` / ``run … upto`` segments with the same stop rules).
+deck as commands (insertion waves, ``run … upto`` segments with the same stop rules: engine/lammps/deck.py ``STOP_RULES``).
 
 Phases, in order: :class:`Fill` (insert in waves and settle with the bottom cap closed; may end
 early below a kinetic energy per particle), :class:`Release` (the cap opens, the clock restarts
