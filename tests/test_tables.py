@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from hopperflow.cli import app
@@ -87,5 +88,11 @@ def test_analyze_tables_fit_and_json(tmp_path):
     body = [ln for ln in r.output.splitlines() if not ln.startswith("wrote ")]
     assert max(len(ln) for ln in body) <= 80, max(body, key=len)
     assert "Dd10" in r.output and "Beverloo" in r.output
+    # a summary.json written by hand (or another tool) with a NaN in it
+    sm = tmp_path / "cases" / "Dd8" / "summary.json"
+    sm.write_text(json.dumps({**json.loads(sm.read_text()), "wall_time_s": float("nan")}))
     r = CliRunner().invoke(app, ["analyze", str(tmp_path), "--json"])
-    assert json.loads(r.output)["kind"] == "study"
+    # strict JSON, as analysis.json: no NaN / Infinity tokens (a clogged case has undefined values)
+    data = json.loads(r.output, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c} in --json output"))
+    assert data["kind"] == "study"
+    assert data == json.loads((tmp_path / "analysis.json").read_text())

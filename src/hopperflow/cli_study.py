@@ -131,7 +131,10 @@ def analyze_cmd(
     if as_json:
         import json
 
-        typer.echo(json.dumps(res, indent=2, default=str))
+        from .io.files import json_safe
+
+        # the same sanitised content as analysis.json (NaN/inf → null: valid JSON on stdout too)
+        typer.echo(json.dumps(json_safe(res), indent=2, default=str))
         return
     from .tables import analysis_text, page_width
 
