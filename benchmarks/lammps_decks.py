@@ -6,7 +6,7 @@
 
 Cases: scheduled and driven fill, from a bed (as ``--from``), monodisperse and polydisperse
 (lognormal PSD), clog_time set and unset, stop_when_empty on and off, an explicit settle
-threshold, 1 and 4 ranks, the quick and paper-mini presets. Every file written (in.hopper,
+threshold, 1 and 4 ranks, snapshots (``output.snapshot_interval``), the quick and paper-mini presets. Every file written (in.hopper,
 setup.in, discharge.in, wave_k.in, wave_k.data, bed.data) is kept.
 """
 
@@ -43,6 +43,7 @@ CASES: dict[str, tuple[str, list[str]]] = {
     "quick_ranks12": ("quick", SMALL + ["engine.ranks=12"]),
     "quick_sample": ("quick", SMALL + ["output.sample_interval=0.02", "protocol.clog_time=0.01"]),
     "quick_hertz_history": ("quick", SMALL + ["contact.law=hertz_history"]),
+    "quick_snapshots": ("quick", SMALL + ["output.snapshot_interval=0.25"]),  # dumps: differs from trees before them
     "paper_mini": ("paper-mini", []),
     "paper_mini_noclog": ("paper-mini", [NOCLOG]),
 }

@@ -30,16 +30,12 @@ class MovieError(ValueError):
 
 
 def _read_dump(path: Path) -> tuple[float, dict]:
-    """(time s, arrays) of one LAMMPS dump written by :func:`hopperflow.io.particles.write_lammps_dump`."""
-    lines = path.read_text().splitlines()
-    t = float(lines[lines.index("ITEM: TIME") + 1]) if "ITEM: TIME" in lines else float("nan")
-    k = next(i for i, ln in enumerate(lines) if ln.startswith("ITEM: ATOMS"))
-    cols = lines[k].split()[2:]
-    a = np.loadtxt(lines[k + 1 :], ndmin=2) if len(lines) > k + 1 else np.zeros((0, len(cols)))
-    c = {n: a[:, i] for i, n in enumerate(cols)}
-    pos = np.column_stack([c["x"], c["y"], c["z"]]) if len(a) else np.zeros((0, 3))
-    vel = np.column_stack([c["vx"], c["vy"], c["vz"]]) if len(a) else np.zeros((0, 3))
-    return t, {"positions": pos, "diameter": c.get("diameter", np.zeros(0)), "speed": np.linalg.norm(vel, axis=1)}
+    """(time s, arrays) of one LAMMPS dump (:func:`hopperflow.io.particles.read_lammps_dump`)."""
+    from .io.particles import read_lammps_dump
+
+    d = read_lammps_dump(path)
+    p = d.particles
+    return d.time, {"positions": p.positions, "diameter": p.diameters, "speed": np.linalg.norm(p.velocities, axis=1)}
 
 
 def snapshot_frames(run_dir: str | Path) -> list[tuple[float, Path]]:

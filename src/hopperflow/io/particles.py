@@ -259,6 +259,65 @@ def write_lammps_dump(path: str | Path, p: ParticleSet, box: np.ndarray, timeste
         np.savetxt(fh, a, fmt=["%d", "%d"] + ["%.9g"] * 12)
 
 
+@dataclass
+class LammpsDump:
+    """One frame of a LAMMPS dump text file: the spheres sorted by ``ids`` (1-based), the
+    header's ``timestep`` and simulated ``time`` (s; NaN without an ``ITEM: TIME`` block)."""
+
+    particles: ParticleSet
+    ids: np.ndarray
+    timestep: int
+    time: float
+
+
+_OMEGA_COLUMNS = (("omegax", "omegay", "omegaz"), ("wx", "wy", "wz"))  # LAMMPS's names, then ours
+
+
+def read_lammps_dump(path: str | Path) -> LammpsDump:
+    """A single-frame ``ITEM: ATOMS`` dump: :func:`write_lammps_dump`'s (``… wx wy wz radius
+    diameter mass``) or LAMMPS's own ``dump custom`` / ``write_dump`` (``… omegax omegay omegaz …``).
+    Needs the columns id, x, y, z and diameter (m); velocities (m/s) and angular velocities (rad/s)
+    default to 0, densities (kg/m³) come from ``mass`` (NaN without it). ParticleFileError names
+    the file and what is missing."""
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as err:
+        raise ParticleFileError(f"{path}: LAMMPS dump missing ({err})") from None
+
+    def item(name: str) -> str | None:
+        k = next((i for i, s in enumerate(lines) if s.strip() == f"ITEM: {name}"), None)
+        return lines[k + 1].strip() if k is not None and k + 1 < len(lines) else None
+
+    k = next((i for i, s in enumerate(lines) if s.startswith("ITEM: ATOMS")), None)
+    if k is None:
+        raise ParticleFileError(f"{path}: not a LAMMPS dump (no 'ITEM: ATOMS' line)")
+    cols = lines[k].split()[2:]
+    missing = [c for c in ("id", "x", "y", "z", "diameter") if c not in cols]
+    if missing:
+        raise ParticleFileError(f"{path}, line {k + 1}: missing column(s) {', '.join(missing)}")
+    t, step = item("TIME"), item("TIMESTEP")
+    body = [s for s in lines[k + 1 :] if s.strip()]
+    a = np.loadtxt(body, ndmin=2) if body else np.zeros((0, len(cols)))
+    c = {name: a[:, i] for i, name in enumerate(cols)}
+    order = np.argsort(c["id"], kind="stable")
+    n = len(order)
+
+    def vec(names) -> np.ndarray:
+        return np.column_stack([c[x] for x in names])[order] if all(x in c for x in names) else np.zeros((n, 3))
+
+    om = next((vec(names) for names in _OMEGA_COLUMNS if all(x in c for x in names)), np.zeros((n, 3)))
+    d = c["diameter"][order]
+    rho = c["mass"][order] / (np.pi / 6.0 * d**3) if "mass" in c else np.full(n, np.nan)
+    p = ParticleSet(vec(("x", "y", "z")), d, rho, vec(("vx", "vy", "vz")), om)
+    return LammpsDump(
+        p,
+        c["id"][order].astype(np.int64),
+        int(step) if step is not None else 0,
+        float(t) if t is not None else float("nan"),
+    )
+
+
 def write_vtk(path: str | Path, p: ParticleSet) -> None:
     """Legacy VTK POLYDATA (ASCII) with vertex cells and point data: diameter, radius, velocity,
     angular_velocity, speed. ParaView: apply a Glyph filter (sphere, scale by diameter)."""

@@ -3,6 +3,7 @@ site's own ``lmp``, and the results read back into hopperflow's EngineOutput (do
 
 from .engine import read_run_dir, run, write_deck
 from .runner import LammpsError, find_lammps, preload_mpi
+from .snapshots import collect_snapshots
 
 
 def versions() -> dict:
@@ -16,4 +17,13 @@ def versions() -> dict:
         return {"lammps": None}
 
 
-__all__ = ["run", "write_deck", "read_run_dir", "LammpsError", "find_lammps", "preload_mpi", "versions"]
+__all__ = [
+    "run",
+    "write_deck",
+    "read_run_dir",
+    "collect_snapshots",
+    "LammpsError",
+    "find_lammps",
+    "preload_mpi",
+    "versions",
+]

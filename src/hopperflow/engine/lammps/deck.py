@@ -24,6 +24,11 @@ column per registered LAMMPS measurement (:func:`hopperflow.measurements.lammps_
 named in the title); the discharged mass is the mass present at the opening minus
 ``mass(all, above)``, ``above`` being the region z ≥ z_exit (particles that leave the box are
 deleted: ``thermo_modify lost ignore``).
+The snapshot reporter (``output.snapshot_interval``, ``reporter(s, "snapshots").every_steps(dt)``
+steps): ``dump … custom`` files in ``snapshots/`` with the native snapshot's columns,
+``fill.<step>.dump`` during the fill and ``particles.<step>.dump`` after the opening (the step
+counter restarts there, hence two names); the engine renumbers them into the native series
+(:mod:`hopperflow.engine.lammps.snapshots`).
 """
 
 from __future__ import annotations
@@ -54,6 +59,12 @@ SETUP = "setup.in"  # driven fill: everything before the fill
 DISCHARGE = "discharge.in"  # driven fill: release and discharge
 WAVE_DATA = "wave_{}.data"
 WAVE_IN = "wave_{}.in"
+SNAPSHOT_DIR = "snapshots"  # the snapshot dumps, beside the deck
+FILL_SNAPSHOTS = "fill.*.dump"  # during the fill: * = steps since the fill began (9 digits)
+DISCHARGE_SNAPSHOTS = "particles.*.dump"  # from the opening: * = steps since the opening
+# the columns of hopperflow.io.particles.write_lammps_dump (the native snapshots), same names
+SNAPSHOT_COLUMNS = "id type x y z vx vy vz omegax omegay omegaz radius diameter mass"
+SNAPSHOT_MODIFY = "pad 9 sort id time yes format float %.9g colname omegax wx colname omegay wy colname omegaz wz"
 from ..base import SKIN_FRACTION  # noqa: E402,F401  (neighbour skin / largest diameter, as the native engine)
 
 
@@ -73,6 +84,7 @@ class DeckInfo:
     fill: str = "scheduled"  # "scheduled" (complete in.hopper) or "driven" (setup.in + discharge.in)
     planned: int | None = None  # spheres in the scheduled waves
     cap_steps: int = 0  # the longest fill (protocol.fill_cap), steps
+    snapshot_steps: int | None = None  # snapshot dumps every this many steps (None: no snapshots)
 
 
 def _processors(ranks: int) -> list[str]:
@@ -234,6 +246,40 @@ def _scheduled_fill(
     return L, planned
 
 
+def _snapshot_dump(name: str, pattern: str, every: int) -> list[str]:
+    """``dump NAME all custom EVERY snapshots/PATTERN`` with the native snapshot's columns, header
+    (``ITEM: TIME`` first) and number format, zero-padded step numbers, sorted by id."""
+    return [
+        f"dump {name} all custom {every} {SNAPSHOT_DIR}/{pattern} {SNAPSHOT_COLUMNS}",
+        f"dump_modify {name} {SNAPSHOT_MODIFY}",
+    ]
+
+
+def _fill_snapshots(every: int) -> list[str]:
+    """The snapshot reporter during the fill: a dump every ``every`` steps from the fill's start
+    (step 0, the first wave in), as the native grid k · snapshot_interval from the fill's start."""
+    return [
+        f"# ---- snapshots every {every} steps (output.snapshot_interval), from the fill's start",
+        f"shell mkdir {SNAPSHOT_DIR}",
+        *_snapshot_dump("snapf", FILL_SNAPSHOTS, every),
+    ]
+
+
+def _discharge_snapshots(every: int, after_fill: bool) -> list[str]:
+    """The snapshot reporter from the opening (after ``reset_timestep 0``). After a fill, the
+    dump stays on the fill's grid: ``dump_modify every v_snapnext``, the next step past the
+    current one that lies a multiple of ``every`` steps after the fill's start (``snapoff``: the
+    fill's steps; the opening itself is the fill's last dump when it lies on the grid). From a
+    bed, every ``every`` steps from the opening (step 0 included), as native."""
+    L = [f"# ---- snapshots every {every} steps from the opening (output.snapshot_interval)"]
+    if not after_fill:
+        return L + [f"shell mkdir {SNAPSHOT_DIR}", *_snapshot_dump("snapd", DISCHARGE_SNAPSHOTS, every)]
+    L.append(f"variable snapnext equal (floor((step+v_snapoff)/{every})+1)*{every}-v_snapoff")
+    L += _snapshot_dump("snapd", DISCHARGE_SNAPSHOTS, every)
+    L.append("dump_modify snapd every v_snapnext")
+    return L
+
+
 @dataclass
 class StopCommands:
     """A stop rule's LAMMPS commands: ``setup`` before the discharge's segment loop, ``check``
@@ -343,6 +389,11 @@ def write_deck(
     written by :data:`STOP_RULES`). The time series' rows come every
     ``reporter(s, "timeseries").every_steps(dt)`` steps, with the registered measurements'
     columns (:func:`hopperflow.measurements.lammps_measurements`) after the built-in ones.
+    With ``output.snapshot_interval``, the snapshot reporter
+    (``reporter(s, "snapshots").every_steps(dt)`` steps) is two dumps in ``snapshots/``:
+    ``fill.<step>.dump`` during the fill (steps since its start) and ``particles.<step>.dump``
+    from the opening (steps since the opening, on the fill's grid); the engine turns them into
+    the native run directory's series (snapshots.py). Without it the deck has no dump.
     """
     if fill not in ("scheduled", "driven"):
         raise ValueError(f"fill = {fill!r}: expected 'scheduled' or 'driven'")
@@ -362,6 +413,8 @@ def write_deck(
     fill_steps = 0 if bed is not None else max(0, int(round(fill_ph.duration / dt)))  # a bed: no fill
     cap_steps = 0 if bed is not None else max(fill_steps, int(round(fill_ph.cap / dt)))
     run_steps = max(1, int(round(discharge.run_time / dt)))
+    snap = reporter(s, "snapshots")
+    snap_steps = snap.every_steps(dt) if snap.interval is not None else None
     monodisperse = s.particles.psd is None
     L: list[str] = []
     add = L.append
@@ -422,6 +475,8 @@ def write_deck(
     if bed is None:
         add("# ---- fill: hopperflow's insertion waves (read_data wave_k.data add append), settle with the cap closed")
         L += _fill_prelude(s, dt, fill_steps, sample, ranks, every_bal, extra)
+        if snap_steps is not None:
+            L += _fill_snapshots(snap_steps)
         if fill == "scheduled":
             lines, planned = _scheduled_fill(s, out, dt, fill_steps, sample, cap_steps, fill_ph)
             L += lines
@@ -437,7 +492,12 @@ def write_deck(
     dadd('print "particles_inserted $(atoms) fill_end_time $(time:%.12g)" file inserted.txt screen no')
     dadd("# ---- release: remove the cap, restart the clock")
     dadd("unfix cap")
+    if snap_steps is not None and bed is None:  # the fill's dump ends; the discharge's keeps its grid
+        dadd("undump snapf")
+        dadd("variable snapoff equal $(step)")
     dadd("reset_timestep 0 time 0.0")
+    if snap_steps is not None:
+        D += _discharge_snapshots(snap_steps, after_fill=bed is None)
     dadd("variable m0 equal $(mass(all):%.17g)")
     dadd("variable md equal v_m0-mass(all,above)")
     row, title = _print_row("t", _BUILTIN_VARS, extra)
@@ -472,6 +532,7 @@ def write_deck(
         fill,
         planned if fill == "scheduled" else None,
         cap_steps,
+        snap_steps,
     )
 
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ...io.particles import ParticleSet
+from ...io.particles import ParticleFileError, ParticleSet, read_lammps_dump
 from ...measure import TimeSeries
 from ...protocol import phases, reporter
 from ...scenario import Scenario
@@ -20,35 +20,19 @@ from ..base import TIMESERIES_COLUMNS, EngineOutput
 from . import deck as D
 from . import fill as F
 from .runner import LammpsError, LammpsSession, check_granular, find_lammps, run_lammps
+from .snapshots import collect_snapshots, raw_snapshots
 
 SUBDIR = "lammps"
 
 
 def read_dump(path: str | Path) -> ParticleSet:
     """A single-frame ``write_dump … custom id type x y z vx vy vz omegax omegay omegaz diameter
-    mass`` file → ParticleSet (densities from mass and diameter)."""
-    path = Path(path)
+    mass`` file → ParticleSet sorted by id (densities from mass and diameter), through
+    :func:`hopperflow.io.particles.read_lammps_dump`; a missing or unreadable dump is a LammpsError."""
     try:
-        lines = path.read_text().splitlines()
-    except OSError as err:
-        raise LammpsError(f"{path}: LAMMPS dump missing ({err})") from None
-    k = next((i for i, s in enumerate(lines) if s.startswith("ITEM: ATOMS")), None)
-    if k is None:
-        raise LammpsError(f"{path}: not a LAMMPS dump (no 'ITEM: ATOMS' line)")
-    cols = lines[k].split()[2:]
-    body = lines[k + 1 :]
-    if not body:
-        z = np.zeros((0, 3))
-        return ParticleSet(z, np.zeros(0), np.zeros(0), z, z)
-    a = np.loadtxt(body, ndmin=2)
-    c = {name: a[:, i] for i, name in enumerate(cols)}
-    order = np.argsort(c["id"])
-    pos = np.column_stack([c["x"], c["y"], c["z"]])[order]
-    vel = np.column_stack([c["vx"], c["vy"], c["vz"]])[order]
-    om = np.column_stack([c["omegax"], c["omegay"], c["omegaz"]])[order]
-    d = c["diameter"][order]
-    rho = c["mass"][order] / (np.pi / 6.0 * d**3)
-    return ParticleSet(pos, d, rho, vel, om)
+        return read_lammps_dump(path).particles
+    except ParticleFileError as err:
+        raise LammpsError(str(err)) from None
 
 
 def _kinetic_energy(p: ParticleSet) -> float:
@@ -338,6 +322,8 @@ def run(
         LammpsSession.QUERY,
     ):
         (wd / stale).unlink(missing_ok=True)
+    for stale_snap in raw_snapshots(wd):  # an earlier attempt's snapshot dumps
+        stale_snap[2].unlink()
     inst = find_lammps(scenario.engine.ranks, scenario.engine.lammps_command)
     check_granular(inst, wd)
     mode = "scheduled" if bed is not None else fill
@@ -358,6 +344,10 @@ def run(
         wall = run_lammps(inst, info.path, wd, poll=poll, timeout=timeout)
     result = read_run_dir(scenario, wd, info, wall_time=wall)
     result.info.update(ranks=inst.ranks, lammps_command=inst.describe(), **extra)
+    if info.snapshot_steps is not None:  # the dumps → the native snapshots/ series (snapshots.py)
+        result.info["snapshots"] = collect_snapshots(
+            scenario, wd, out, dt=info.dt, fill_time=0.0 if bed is not None else result.info["fill_time_s"]
+        )
     if bed is None:
         result.info["lammps_fill"] = mode
     return result
