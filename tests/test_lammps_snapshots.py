@@ -199,3 +199,28 @@ def test_deck_only_fill_on_the_grid_keeps_the_opening_once(tmp_path):
     assert np.allclose(np.diff(times), 0.05, atol=1e-9) and times[-1] == pytest.approx(0.2, abs=1e-9)
     assert int(np.sum(np.abs(times) < 1e-9)) == 1
     assert len(times) == int(round((fill_len + 0.2) / 0.05)) + 1
+
+
+def test_one_dump_reader_for_both_column_namings(tmp_path):
+    """io.particles.read_lammps_dump reads the native dump (wx wy wz) and LAMMPS's own
+    (omegax …), sorted by id, with header time and step; a dump without a needed column is a
+    ParticleFileError naming the file and the column."""
+    from hopperflow.geometry import box_bounds
+    from hopperflow.io.particles import ParticleFileError, ParticleSet, read_lammps_dump, write_lammps_dump
+
+    s = load_scenario("quick", TINY)
+    p = ParticleSet(np.array([[0.0, 0.0, 0.5], [0.1, 0.2, 0.3]]), [0.1, 0.12], 2500.0, [[1, 2, 3], [4, 5, 6]])
+    p.omegas[:] = [[7, 8, 9], [10, 11, 12]]
+    write_lammps_dump(tmp_path / "n.dump", p, box_bounds(s.hopper), timestep=42, time=-0.5)
+    d = read_lammps_dump(tmp_path / "n.dump")
+    assert (d.timestep, d.time, list(d.ids)) == (42, -0.5, [1, 2])
+    assert np.allclose(d.particles.omegas, p.omegas) and np.allclose(d.particles.densities, 2500.0)
+    text = (tmp_path / "n.dump").read_text().replace("wx wy wz", "omegax omegay omegaz").splitlines()
+    k = next(i for i, ln in enumerate(text) if ln.startswith("ITEM: ATOMS"))
+    (tmp_path / "l.dump").write_text("\n".join(text[: k + 1] + text[k + 2 :] + text[k + 1 : k + 2]) + "\n")
+    d2 = read_lammps_dump(tmp_path / "l.dump")  # rows out of id order, LAMMPS's column names
+    assert list(d2.ids) == [1, 2] and np.allclose(d2.particles.positions, p.positions)
+    assert np.allclose(d2.particles.omegas, p.omegas)
+    (tmp_path / "bad.dump").write_text("ITEM: ATOMS id x y z\n1 0 0 0\n")
+    with pytest.raises(ParticleFileError, match=r"bad\.dump.*diameter"):
+        read_lammps_dump(tmp_path / "bad.dump")
