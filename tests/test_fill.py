@@ -65,7 +65,12 @@ def test_a_fill_cut_short_is_marked_in_the_summary(tmp_path):
     assert sm["fill_time_s"] == pytest.approx(0.3, abs=1e-3)
 
 
-EXTENDED = ("particles.count=600", "protocol.fill_time=0.4", "protocol.max_fill_time=3.0")
+EXTENDED = (
+    "particles.count=600",
+    "protocol.fill_time=0.4",
+    "protocol.max_fill_time=3.0",
+    "output.snapshot_interval=0.1",
+)
 
 
 @pytest.fixture(scope="module")
@@ -86,6 +91,26 @@ def test_fill_goes_on_past_fill_time_until_settled(extended_run):
     assert t[-1] == pytest.approx(0.0, abs=1e-9) and t[0] == pytest.approx(-sm["fill_time_s"], abs=1e-6)
 
 
+def test_an_extended_fill_s_snapshots_end_at_the_opening(extended_run):
+    """The snapshots of an extended fill are on the fill time series' clock (they end at the
+    opening, t = 0), so particles.pvd plays fill then discharge in step order, and each dump's
+    ITEM: TIME says the same."""
+    from hopperflow.io.particles import read_lammps_dump
+    from hopperflow.io.vtk import read_pvd
+
+    out, sm = extended_run
+    entries = read_pvd(out / "snapshots" / "particles.pvd")  # in time order
+    steps = [int(f.split(".")[1]) for _, f in entries]
+    assert steps == sorted(steps) and len(set(steps)) == len(steps)  # time order = step order
+    times = [t for t, _ in entries]
+    fill = [t for t in times if t < -1e-9]
+    assert len(fill) >= 10 and fill[0] == pytest.approx(-sm["fill_time_s"], abs=1e-6)
+    assert max(fill) < 0.0 < times[-1] and sum(abs(t) < 1e-9 for t in times) <= 1
+    for t, f in entries:
+        dump = read_lammps_dump(out / "snapshots" / f.replace(".vtu", ".dump"))
+        assert dump.time == pytest.approx(t, abs=1e-8), f
+
+
 class _Interrupt:
     def __init__(self, after):
         self.after, self.calls = after, 0
@@ -103,7 +128,7 @@ def test_a_run_interrupted_in_the_extended_fill_resumes_bit_for_bit(extended_run
         run_scenario(s, tmp_path, progress=_Interrupt(12))
     assert (tmp_path / "checkpoint.npz").exists() and not (tmp_path / "summary.json").exists()
     sm2 = run_scenario(s, tmp_path).summary
-    for f in ("fill_timeseries.csv", "timeseries.csv"):
+    for f in ("fill_timeseries.csv", "timeseries.csv", "snapshots/particles.pvd"):
         assert (tmp_path / f).read_text() == (out / f).read_text(), f
     assert sm2["fill_time_s"] == sm["fill_time_s"] and sm2["fill_problem"] == sm["fill_problem"]
 

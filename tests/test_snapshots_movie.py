@@ -1,5 +1,6 @@
 """Binary VTK XML snapshots, the .pvd series, walls.stl, and the movie, from one tiny native run."""
 
+import json
 import re
 
 import meshio
@@ -45,7 +46,10 @@ def test_pvd_lists_every_snapshot_with_its_time(snap_run):
     vtus = sorted(p.name for p in d.glob("*.vtu"))
     assert sorted(f for _, f in entries) == vtus and len(vtus) >= 5
     times = [t for t, _ in entries]
-    assert times == sorted(times) and times[0] == pytest.approx(-0.6) and times[-1] > 0
+    # the first snapshot at the start of the fill: t = −(fill length), which is longer than the
+    # nominal 0.6 s when the fill is extended until the bed settles (its snapshots end at 0)
+    fill_s = json.loads((snap_run / "summary.json").read_text())["fill_time_s"]
+    assert times == sorted(times) and times[0] == pytest.approx(-fill_s, abs=1e-6) and times[-1] > 0
     for t, f in entries:  # the dump of the same step holds the same time and positions
         dump = d / f.replace(".vtu", ".dump")
         td, arr = _read_dump(dump)

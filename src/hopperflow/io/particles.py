@@ -259,6 +259,18 @@ def write_lammps_dump(path: str | Path, p: ParticleSet, box: np.ndarray, timeste
         np.savetxt(fh, a, fmt=["%d", "%d"] + ["%.9g"] * 12)
 
 
+def set_dump_time(path: str | Path, time: float) -> None:
+    """Rewrite the ``ITEM: TIME`` value (s) of a dump written by :func:`write_lammps_dump`."""
+    from .files import atomic_write_text
+
+    path = Path(path)
+    lines = path.read_text().split("\n")
+    if len(lines) < 2 or lines[0] != "ITEM: TIME":
+        raise ParticleFileError(f"{path}: no ITEM: TIME block at the top")
+    lines[1] = f"{time:.10g}"
+    atomic_write_text(path, "\n".join(lines))
+
+
 @dataclass
 class LammpsDump:
     """One frame of a LAMMPS dump text file: the spheres sorted by ``ids`` (1-based), the

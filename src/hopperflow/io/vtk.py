@@ -124,6 +124,19 @@ class SnapshotSeries:
     def entries(self) -> list[tuple[float, Path]]:
         return [(t, self.folder / f) for t, f in read_pvd(self.pvd)]
 
+    def retime(self, time_of_step, up_to_step: int) -> int:
+        """Give every snapshot of step ≤ ``up_to_step`` the time ``time_of_step(step)`` (s) in
+        the .pvd (an extended fill's snapshots, once its length is known); the count changed."""
+        entries, n = [], 0
+        for t, f in read_pvd(self.pvd):
+            m = re.fullmatch(r"particles\.(\d+)\.vtu", f)
+            if m and int(m.group(1)) <= up_to_step:
+                t, n = float(time_of_step(int(m.group(1)))), n + 1
+            entries.append((t, f))
+        if n:
+            write_pvd(self.pvd, entries)
+        return n
+
 
 # --------------------------------------------------------------------------- walls
 

@@ -250,6 +250,27 @@ class _Run:
 
             SnapshotSeries(d).add(sim.steps, sim.time, parts, sim.particle_ids())
 
+    def _retime_fill_snapshots(self) -> None:
+        """An extended fill's snapshots, like its time series, end at the opening t = 0: the
+        snapshot of step k of the fill gets the time k·Δt − (fill length), s, in particles.pvd
+        and in its dump (idempotent: a resume that ends the fill again writes the same)."""
+        d = None if self.out_dir is None else self.out_dir / "snapshots"
+        if d is None or not d.is_dir():
+            return
+        from ...io.particles import set_dump_time
+        from ...io.vtk import SnapshotSeries
+
+        sim, total = self.sim, self.fill_duration
+
+        def time_of(step: int) -> float:
+            return step * sim.dt - total
+
+        SnapshotSeries(d).retime(time_of, sim.steps)
+        for f in d.glob("particles.*.dump"):
+            step = int(f.name.split(".")[1])
+            if step <= sim.steps:
+                set_dump_time(f, time_of(step))
+
     def _report(self, t: float, t_end: float) -> None:
         el = self.wall_elapsed + (_time.perf_counter() - self._t0)
         rate = self.sim.particle_steps / el if el > 0 else 0.0
@@ -315,6 +336,8 @@ class _Run:
             if extra > 0.0:
                 self.fill_ts.rows = [(r[0] - extra,) + tuple(r[1:]) for r in self.fill_ts.rows]
             self.fill_duration += sim.time
+            if extra > 0.0:
+                self._retime_fill_snapshots()
             # release: the clock restarts at the opening
             self.bed = sim.bed_with_history()
             sim.wallset.set_cap(False)
