@@ -7,6 +7,7 @@ nothing without an output directory."""
 import ast
 import importlib.util
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -386,6 +387,7 @@ CORE = [
     "jitspec.py",
     "psd.py",
     "protocol.py",
+    "plugins.py",
     "runner.py",
     "rundir.py",
     "contact",
@@ -519,3 +521,48 @@ def test_lammps_deck_stop_rules_come_from_the_discharge_phase(tmp_path):
     # a rule the deck cannot write: a clear error naming it
     with pytest.raises(ValueError, match="stop rule 'bogus'.*known: empty, no_flow"):
         write_deck(s, tmp_path / "d", protocol=(fill, rel, Discharge(0.6, (StopRule("bogus"),))))
+
+
+# --------------------------------------------------------------------------- plugins
+
+PLUGIN = """
+from dataclasses import replace
+from hopperflow.contact.registry import get_law, register_law
+from hopperflow.measurements import Measurement, register_measurement
+
+register_law(replace(get_law("hertz_mindlin"), name="plugin_law", description="from a plugin"))
+register_measurement(Measurement("plugin_speed_m_s", "m/s", "from a plugin", lambda sim: 0.0))
+"""
+
+
+def _plugin_dist(root: Path, name: str, value: str) -> None:
+    """An installed distribution (its dist-info on sys.path) naming ``value`` in the group."""
+    info = root / f"{name}-0.1.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[hopperflow.plugins]\n{name} = {value}\n")
+
+
+def test_a_plugin_package_adds_a_law_that_the_cli_and_the_scenario_accept(tmp_path):
+    """An installed package naming a module in the ``hopperflow.plugins`` entry points adds its
+    law (a --law choice of the CLI, a valid contact.law) and its measurement (a column), without
+    editing hopperflow; a broken plugin is one warning line and hopperflow goes on."""
+    (tmp_path / "toyplug.py").write_text(PLUGIN)
+    _plugin_dist(tmp_path, "toyplug", "toyplug")
+    _plugin_dist(tmp_path, "brokenplug", "no_such_module_here")
+    env = {"PYTHONPATH": f"{tmp_path}{os.pathsep}{SRC.parent}", "PATH": "/usr/bin:/bin", "COLUMNS": "200"}
+    code = (
+        "from hopperflow.scenario import load_scenario; from hopperflow.measurements import timeseries_columns; "
+        "s = load_scenario('quick', [\"contact.law='plugin_law'\"]); print(s.contact.law); "
+        "print('plugin_speed_m_s' in timeseries_columns())"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["plugin_law", "True"]
+    warn = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(warn) == 1 and "brokenplug" in warn[0] and "skipped" in warn[0], r.stderr
+    r = subprocess.run(
+        [sys.executable, "-m", "hopperflow.cli", "collide", "--help"], capture_output=True, text=True, env=env
+    )
+    assert r.returncode == 0, r.stderr
+    assert "plugin_law" in r.stdout

@@ -178,10 +178,11 @@ class Contact(_Section):
     @field_validator("law")
     @classmethod
     def _registered(cls, v):
-        from .contact.registry import LAWS
+        from .contact.registry import law_names
 
-        if v not in LAWS:
-            raise ValueError(f"expected one of {', '.join(repr(n) for n in LAWS)}")
+        names = law_names()  # the plugins' laws included (hopperflow.plugins)
+        if v not in names:
+            raise ValueError(f"expected one of {', '.join(repr(n) for n in names)}")
         return v
 
     @field_validator("kt")

@@ -66,11 +66,18 @@ def unregister_law(name: str) -> None:
 
 
 def law_names() -> tuple[str, ...]:
+    """The registered laws' names, the plugins' included (:mod:`hopperflow.plugins`)."""
+    from ..plugins import load_plugins
+
+    load_plugins()
     return tuple(LAWS)
 
 
 def get_law(name: str) -> ContactLaw:
     """The registered law ``name``; ValueError naming the allowed ones otherwise."""
+    from ..plugins import load_plugins
+
+    load_plugins()
     try:
         return LAWS[name]
     except KeyError:

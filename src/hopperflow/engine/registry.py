@@ -67,17 +67,26 @@ class _Given(EngineEntry):
         return self.obj if callable(getattr(self.obj, "run", None)) else None
 
 
+def _plugins() -> None:
+    from ..plugins import load_plugins
+
+    load_plugins()
+
+
 def engine_names() -> tuple[str, ...]:
-    """Every registered name (what a scenario's ``engine.name`` may say)."""
+    """Every registered name (what a scenario's ``engine.name`` may say), the plugins' included."""
+    _plugins()
     return tuple(ENGINES)
 
 
 def available_engines() -> tuple[str, ...]:
     """The names of the engines that can run here (offered by the CLI)."""
+    _plugins()
     return tuple(n for n, e in ENGINES.items() if e.load() is not None)
 
 
 def get_engine(name: str) -> Engine:
+    _plugins()
     entry = ENGINES.get(name)
     if entry is None:
         raise SimulationError(f"engine.name = {name!r}: expected one of {', '.join(available_engines())}")

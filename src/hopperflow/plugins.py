@@ -1,0 +1,49 @@
+"""Plugins: another package adds a contact law, a wall shape, a measurement or an engine without
+editing hopperflow, by naming a module (or a callable) in the ``hopperflow.plugins`` entry-point
+group of its ``pyproject.toml``::
+
+    [project.entry-points."hopperflow.plugins"]
+    linear = "mypkg.hopperflow_linear"          # a module: importing it registers
+    silo = "mypkg.walls:register"               # a callable: called once, with no arguments
+
+:func:`load_plugins` loads each once per process, before a registry is first read: the law and
+engine names that a scenario accepts and that the CLI offers (``--law``, ``--engine``) then
+include the plugins' (docs/INTERFACES.md, "How to add"). A plugin that fails to load is named in
+one warning line on stderr and skipped; hopperflow goes on without it.
+"""
+
+from __future__ import annotations
+
+import sys
+from importlib.metadata import entry_points
+
+GROUP = "hopperflow.plugins"
+_state: dict[str, object] = {"loaded": False, "names": (), "failed": {}}
+
+
+def load_plugins() -> tuple[str, ...]:
+    """Load the ``hopperflow.plugins`` entry points (once per process); their names."""
+    if _state["loaded"]:
+        return _state["names"]  # type: ignore[return-value]
+    _state["loaded"] = True  # first: a plugin that reads a registry does not load them again
+    names, failed = [], {}
+    for ep in entry_points(group=GROUP):
+        try:
+            obj = ep.load()
+            if callable(obj):
+                obj()
+            names.append(ep.name)
+        except Exception as err:  # noqa: BLE001  (a broken plugin must not break hopperflow)
+            failed[ep.name] = f"{type(err).__name__}: {err}"
+            print(
+                f"warning: hopperflow plugin {ep.name!r} ({ep.value}) could not be loaded and is skipped: "
+                f"{type(err).__name__}: {err}",
+                file=sys.stderr,
+            )
+    _state["names"], _state["failed"] = tuple(names), failed
+    return tuple(names)
+
+
+def failed_plugins() -> dict[str, str]:
+    """The plugins that could not be loaded: name → the error."""
+    return dict(_state["failed"])  # type: ignore[call-overload]
