@@ -33,13 +33,13 @@ for bit on the same device).
 
 from __future__ import annotations
 
-import math
 import os
 
 import numpy as np
 from numba import cuda
 
 from ...contact.laws import compile_for
+from ...contact.pair import compile_for as compile_pair
 from ...jitspec import retarget
 from ...walls import compile_for as compile_walls
 from ..native import kernels as NK
@@ -49,6 +49,7 @@ TPB = 32 if SIMULATOR else 128  # threads per block (the simulator runs each thr
 SCAN_CHUNK = 32  # elements summed serially per thread in the portable prefix sum
 
 contact_force = compile_for(cuda.jit(device=True))
+pair_contact = compile_pair(cuda.jit(device=True), contact_force)
 wall_gap = compile_walls(cuda.jit(device=True))
 wall_reach = compile_walls(cuda.jit(device=True), "reach")
 
@@ -475,59 +476,22 @@ def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
             hist[1, k, i] = 0.0
             hist[2, k, i] = 0.0
             continue
-        dist = math.sqrt(d2)
-        inv = 1.0 / dist
-        nx = dx * inv
-        ny = dy * inv
-        nz = dz * inv
-        delta = rs - dist
-        r_eff = ra * rb / rs
-        ma = mass[a]
-        mb = mass[b]
-        m_eff = ma * mb / (ma + mb)
-        wx = ra * w[a, 0] + rb * w[b, 0]
-        wy = ra * w[a, 1] + rb * w[b, 1]
-        wz = ra * w[a, 2] + rb * w[b, 2]
-        vx = v[a, 0] - v[b, 0] + (ny * wz - nz * wy)
-        vy = v[a, 1] - v[b, 1] + (nz * wx - nx * wz)
-        vz = v[a, 2] - v[b, 2] + (nx * wy - ny * wx)
-        fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-            law,
-            pp[1],
-            pp[2],
-            pp[3],
-            pp[4],
-            pp[5],
-            pp[6],
-            pp[7],
-            nx,
-            ny,
-            nz,
-            delta,
-            r_eff,
-            m_eff,
-            vx,
-            vy,
-            vz,
-            sg * hist[0, k, i],
-            sg * hist[1, k, i],
-            sg * hist[2, k, i],
-            dt,
+        sx = sg * hist[0, k, i]  # the pair's history as seen from a
+        sy = sg * hist[1, k, i]
+        sz = sg * hist[2, k, i]
+        fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta, o = pair_contact(
+            law, pp, dx, dy, dz, d2, ra, rb, mass[a], mass[b], v, w, a, b, sx, sy, sz, dt
         )
         hist[0, k, i] = sg * sx
         hist[1, k, i] = sg * sy
         hist[2, k, i] = sg * sz
-        # n × F_t; the torque on either body is −r_self (n × F_t)
-        cx = ny * ftz - nz * fty
-        cy = nz * ftx - nx * ftz
-        cz = nx * fty - ny * ftx
+        # the torque on either body is −r_self (n × F_t)
         fix += sg * fx
         fiy += sg * fy
         fiz += sg * fz
         tix -= ri * cx
         tiy -= ri * cy
         tiz -= ri * cz
-        o = delta / (2.0 * min(ra, rb))
         if o > omax:
             omax = o
     f[i, 0] = fix
@@ -583,50 +547,13 @@ def k_pair_forces_half(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
             hist[1, k, i] = 0.0
             hist[2, k, i] = 0.0
             continue
-        dist = math.sqrt(d2)
-        inv = 1.0 / dist
-        nx = dx * inv
-        ny = dy * inv
-        nz = dz * inv
-        delta = rs - dist
-        r_eff = ri * rj / rs
         mj = mass[j]
-        m_eff = mi * mj / (mi + mj)
-        wx = ri * w[i, 0] + rj * w[j, 0]
-        wy = ri * w[i, 1] + rj * w[j, 1]
-        wz = ri * w[i, 2] + rj * w[j, 2]
-        vx = v[i, 0] - v[j, 0] + (ny * wz - nz * wy)
-        vy = v[i, 1] - v[j, 1] + (nz * wx - nx * wz)
-        vz = v[i, 2] - v[j, 2] + (nx * wy - ny * wx)
-        fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-            law,
-            pp[1],
-            pp[2],
-            pp[3],
-            pp[4],
-            pp[5],
-            pp[6],
-            pp[7],
-            nx,
-            ny,
-            nz,
-            delta,
-            r_eff,
-            m_eff,
-            vx,
-            vy,
-            vz,
-            hist[0, k, i],
-            hist[1, k, i],
-            hist[2, k, i],
-            dt,
+        fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta, o = pair_contact(
+            law, pp, dx, dy, dz, d2, ri, rj, mi, mj, v, w, i, j, hist[0, k, i], hist[1, k, i], hist[2, k, i], dt
         )
         hist[0, k, i] = sx
         hist[1, k, i] = sy
         hist[2, k, i] = sz
-        cx = ny * ftz - nz * fty
-        cy = nz * ftx - nx * ftz
-        cz = nx * fty - ny * ftx
         fix += fx
         fiy += fy
         fiz += fz
@@ -639,7 +566,6 @@ def k_pair_forces_half(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
         cuda.atomic.add(tq, (j, 0), -rj * cx)
         cuda.atomic.add(tq, (j, 1), -rj * cy)
         cuda.atomic.add(tq, (j, 2), -rj * cz)
-        o = delta / (2.0 * min(ri, rj))
         if o > omax:
             omax = o
     cuda.atomic.add(f, (i, 0), fix)

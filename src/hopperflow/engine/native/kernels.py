@@ -37,6 +37,9 @@ import numpy as np
 from numba import njit, prange
 
 from ...contact.laws import contact_force
+from ...contact.pair import NJIT_FLAGS as _PAIR_NJIT_FLAGS
+from ...contact.pair import compile_for as pair_compile_for
+from ...contact.pair import pair_contact
 from ...walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap, wall_reach  # noqa: F401  (also the tests')
 
 # --------------------------------------------------------------------------- neighbour lists
@@ -343,51 +346,14 @@ def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf,
                     hist[k, 1] = 0.0
                     hist[k, 2] = 0.0
                     continue
-                dist = math.sqrt(d2)
-                inv = 1.0 / dist
-                nx = dx * inv
-                ny = dy * inv
-                nz = dz * inv
-                delta = rs - dist
-                r_eff = ri * rj / rs
-                m_eff = mi * mass[j] / (mi + mass[j])
-                # contact-point relative velocity: v_i − v_j + n × (r_i ω_i + r_j ω_j)
-                wx = ri * w[i, 0] + rj * w[j, 0]
-                wy = ri * w[i, 1] + rj * w[j, 1]
-                wz = ri * w[i, 2] + rj * w[j, 2]
-                vx = v[i, 0] - v[j, 0] + (ny * wz - nz * wy)
-                vy = v[i, 1] - v[j, 1] + (nz * wx - nx * wz)
-                vz = v[i, 2] - v[j, 2] + (nx * wy - ny * wx)
-                fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
-                    law,
-                    pp[1],
-                    pp[2],
-                    pp[3],
-                    pp[4],
-                    pp[5],
-                    pp[6],
-                    pp[7],
-                    nx,
-                    ny,
-                    nz,
-                    delta,
-                    r_eff,
-                    m_eff,
-                    vx,
-                    vy,
-                    vz,
-                    hist[k, 0],
-                    hist[k, 1],
-                    hist[k, 2],
-                    dt,
+                # the shared pair kinematics and law (contact/pair.py), a = i, b = j
+                fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta, o = pair_contact(
+                    law, pp, dx, dy, dz, d2, ri, rj, mi, mass[j], v, w, i, j, hist[k, 0], hist[k, 1], hist[k, 2], dt
                 )
                 hist[k, 0] = sx
                 hist[k, 1] = sy
                 hist[k, 2] = sz
-                # n × F_t; torques τ_i = −r_i n×F_t, τ_j = −r_j n×F_t
-                cx = ny * ftz - nz * fty
-                cy = nz * ftx - nx * ftz
-                cz = nx * fty - ny * ftx
+                # torques τ_i = −r_i c, τ_j = −r_j c with c = n × F_t
                 fix += fx
                 fiy += fy
                 fiz += fz
@@ -409,7 +375,6 @@ def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf,
                     tbuf[c, j, 1] -= rj * cy
                     tbuf[c, j, 2] -= rj * cz
                     top = max(top, j + np.uint64(1))
-                o = delta / (2.0 * min(ri, rj))
                 if o > omax:
                     omax = o
             f[i, 0] += fix
@@ -711,6 +676,8 @@ SPECIALISED = (
     "run_steps",
 )
 _SPECIALISED: dict = {}
+# a specialised copy is compiled in memory (no disk cache: its source is the shared one's)
+PAIR_FLAGS = {k: v for k, v in _PAIR_NJIT_FLAGS.items() if k != "cache"}
 
 
 def specialise(contact_force_fn=None, wall_gap_fn=None, wall_reach_fn=None):
@@ -727,6 +694,8 @@ def specialise(contact_force_fn=None, wall_gap_fn=None, wall_reach_fn=None):
         rep = {}
         if contact_force_fn is not None:
             rep["contact_force"] = contact_force_fn
+            # the pair loop reaches the law through the shared pair kinematics: a copy around it
+            rep["pair_contact"] = pair_compile_for(njit(**PAIR_FLAGS), contact_force_fn)
         if wall_gap_fn is not None:
             rep["wall_gap"] = wall_gap_fn
         if wall_reach_fn is not None:
