@@ -26,6 +26,8 @@ from numba import njit
 
 from . import materials as mat
 from .contact.laws import contact_force
+from .contact.pair import njit_for as pair_njit_for
+from .contact.pair import pair_contact
 from .contact.registry import LAWS, get_law
 from .jitspec import specialise
 
@@ -108,9 +110,10 @@ class CollisionSpec:
 
 
 @njit(cache=True)
-def _integrate(two, dt, nmax, g, x, v, w, rad, mass, inertia, law, p, mu, rec):
-    """Velocity-Verlet for a sphere on the wall z = 0 (two = False) or spheres 0 and 1 (two = True).
-    rec[k] = (t, overlap, normal force, tangential force magnitude). Returns the recorded steps."""
+def _integrate(two, dt, nmax, g, x, v, w, rad, mass, inertia, law, pp, rec):
+    """Velocity-Verlet for a sphere on the wall z = 0 (two = False) or spheres 0 and 1 (two = True);
+    pp the packed law constants (pp[1…7], as the engine's). rec[k] = (t, overlap, normal force,
+    tangential force magnitude). Returns the recorded steps."""
     nb = 2 if two else 1
     f = np.zeros((nb, 3))
     tq = np.zeros((nb, 3))
@@ -123,66 +126,65 @@ def _integrate(two, dt, nmax, g, x, v, w, rad, mass, inertia, law, p, mu, rec):
                 v[b, d] += 0.5 * dt * f[b, d] / mass[b]
                 x[b, d] += dt * v[b, d]
                 w[b, d] += 0.5 * dt * tq[b, d] / inertia[b]
-        # contact
-        if two:
-            dx = x[1, 0] - x[0, 0]
-            dy = x[1, 1] - x[0, 1]
-            dz = x[1, 2] - x[0, 2]
-            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-            nx, ny, nz = dx / dist, dy / dist, dz / dist  # from body 0 to body 1 (i = 1, j = 0)
-            delta = rad[0] + rad[1] - dist
-            r_eff = rad[0] * rad[1] / (rad[0] + rad[1])
-            m_eff = mass[0] * mass[1] / (mass[0] + mass[1])
-            wx = rad[1] * w[1, 0] + rad[0] * w[0, 0]
-            wy = rad[1] * w[1, 1] + rad[0] * w[0, 1]
-            wz = rad[1] * w[1, 2] + rad[0] * w[0, 2]
-            vx = v[1, 0] - v[0, 0] + (ny * wz - nz * wy)
-            vy = v[1, 1] - v[0, 1] + (nz * wx - nx * wz)
-            vz = v[1, 2] - v[0, 2] + (nx * wy - ny * wx)
-        else:
-            nx, ny, nz = 0.0, 0.0, 1.0
-            delta = rad[0] - x[0, 2]
-            r_eff = rad[0]
-            m_eff = mass[0]
-            wx = rad[0] * w[0, 0]
-            wy = rad[0] * w[0, 1]
-            wz = rad[0] * w[0, 2]
-            vx = v[0, 0] + (ny * wz - nz * wy)
-            vy = v[0, 1] + (nz * wx - nx * wz)
-            vz = v[0, 2] + (nx * wy - ny * wx)
         for b in range(nb):
             for d in range(3):
                 f[b, d] = 0.0
                 tq[b, d] = 0.0
             f[b, 2] -= mass[b] * g
-        if delta > 0.0:
+        # contact: the force on body ib (the other body, or the wall, gets −F)
+        if two:
+            # the engine's pair kinematics (contact/pair.py) with a = 1, b = 0: n from 0 to 1
+            dx = x[1, 0] - x[0, 0]
+            dy = x[1, 1] - x[0, 1]
+            dz = x[1, 2] - x[0, 2]
+            d2 = dx * dx + dy * dy + dz * dz
+            rs = rad[1] + rad[0]
+            touching = d2 < rs * rs
+            if touching:
+                fx, fy, fz, cx, cy, cz, s[0], s[1], s[2], fn, delta = pair_contact(
+                    law, pp, dx, dy, dz, d2, rad[1], rad[0], mass[1], mass[0], v, w, 1, 0, s[0], s[1], s[2], dt
+                )
+                ft = math.sqrt(cx * cx + cy * cy + cz * cz)  # |n × F_t| = |F_t|
+        else:
+            delta = rad[0] - x[0, 2]
+            touching = delta > 0.0
+            if touching:
+                nx, ny, nz = 0.0, 0.0, 1.0
+                wx = rad[0] * w[0, 0]
+                wy = rad[0] * w[0, 1]
+                wz = rad[0] * w[0, 2]
+                vx = v[0, 0] + (ny * wz - nz * wy)
+                vy = v[0, 1] + (nz * wx - nx * wz)
+                vz = v[0, 2] + (nx * wy - ny * wx)
+                fx, fy, fz, ftx, fty, ftz, s[0], s[1], s[2], fn = contact_force(
+                    law,
+                    pp[1],
+                    pp[2],
+                    pp[3],
+                    pp[4],
+                    pp[5],
+                    pp[6],
+                    pp[7],
+                    nx,
+                    ny,
+                    nz,
+                    delta,
+                    rad[0],
+                    mass[0],
+                    vx,
+                    vy,
+                    vz,
+                    s[0],
+                    s[1],
+                    s[2],
+                    dt,
+                )
+                cx = ny * ftz - nz * fty
+                cy = nz * ftx - nx * ftz
+                cz = nx * fty - ny * ftx
+                ft = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
+        if touching:
             touched = True
-            fx, fy, fz, ftx, fty, ftz, s[0], s[1], s[2], fn = contact_force(
-                law,
-                p[0],
-                p[1],
-                p[2],
-                p[3],
-                p[4],
-                p[5],
-                mu,
-                nx,
-                ny,
-                nz,
-                delta,
-                r_eff,
-                m_eff,
-                vx,
-                vy,
-                vz,
-                s[0],
-                s[1],
-                s[2],
-                dt,
-            )
-            cx = ny * ftz - nz * fty
-            cy = nz * ftx - nx * ftz
-            cz = nx * fty - ny * ftx
             ib = 1 if two else 0
             f[ib, 0] += fx
             f[ib, 1] += fy
@@ -201,7 +203,7 @@ def _integrate(two, dt, nmax, g, x, v, w, rad, mass, inertia, law, p, mu, rec):
                 rec[k, 0] = (step + 1) * dt
                 rec[k, 1] = delta
                 rec[k, 2] = fn
-                rec[k, 3] = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
+                rec[k, 3] = ft
                 k += 1
         else:
             s[0] = 0.0
@@ -278,7 +280,9 @@ def simulate_collision(spec: CollisionSpec) -> dict:
     integrate = (
         _integrate
         if law.scalar is None
-        else specialise(globals(), ("_integrate",), contact_force=law.scalar)._integrate
+        else specialise(
+            globals(), ("_integrate",), contact_force=law.scalar, pair_contact=pair_njit_for(law.scalar)
+        )._integrate
     )  # a law's own scalar
     k, steps = integrate(
         two,
@@ -292,8 +296,7 @@ def simulate_collision(spec: CollisionSpec) -> dict:
         mass,
         inert,
         int(packed[0]),
-        packed[1:7].copy(),
-        float(packed[7]),
+        np.ascontiguousarray(packed, dtype=np.float64),
         rec,
     )
     rec = rec[:k]

@@ -15,11 +15,17 @@ first, so that the velocities of a pair out of contact are never loaded):
   (F, F_t, s′, F_n) = contact_force(law, p…, n, δ, R*, m*, v, s, Δt)    the law (laws.py)
   c = n × F_t                                                  torque lever (N):
                                                                τ_a = −r_a c,  τ_b = −r_b c
-  o = δ / (2 min(r_a, r_b))                                    overlap / smaller diameter
 
 The force on b is −F (Newton's third law); s is the pair's tangential history as seen from a
-(from b it is −s). The operations are those of the native pair loop before this function
-existed, in the same order, so the trajectories are bit for bit the same.
+(from b it is −s). The callers keep their own bookkeeping: where the reaction goes (spill
+buffer, atomics, the negation of the full list's second thread), the history store and the
+overlap ratio δ / (2 min(r_a, r_b)) (the native loop computes it after its reaction stores, the
+order measured fastest). The operations are those of the native pair loop before this function
+existed, in the same order, so the trajectories are bit for bit the same
+(``benchmarks/ab_native.py``, both laws).
+
+numba's disk cache of a kernel is keyed on the kernel's own file: after editing this file (or
+laws.py) delete the ``__pycache__`` folders of ``engine/native`` before timing or comparing.
 
 Like the law, it compiles for the CPU (``numba.njit``, inlined) and for the GPU
 (``numba.cuda.jit(device=True)``): :func:`compile_for` builds it around a given compiled law
@@ -45,9 +51,9 @@ def _pair_contact(law, pp, dx, dy, dz, d2, ra, rb, ma, mb, v, w, a, b, sx, sy, s
     touching pairs), the pair's history s as seen from a (m) and Δt (s).
     Precondition: d² < (r_a + r_b)².
 
-    Returns (fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta, ovl): the force on a (N), the
-    torque lever c = n × F_t (N; τ_a = −r_a c, τ_b = −r_b c), the updated history (m), the
-    normal force (N), the overlap δ (m) and δ / (2 min(r_a, r_b)).
+    Returns (fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta): the force on a (N), the torque
+    lever c = n × F_t (N; τ_a = −r_a c, τ_b = −r_b c), the updated history (m), the normal
+    force (N) and the overlap δ (m).
     """
     rs = ra + rb
     dist = math.sqrt(d2)
@@ -92,7 +98,7 @@ def _pair_contact(law, pp, dx, dy, dz, d2, ra, rb, ma, mb, v, w, a, b, sx, sy, s
     cx = ny * ftz - nz * fty
     cy = nz * ftx - nx * ftz
     cz = nx * fty - ny * ftx
-    return fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta, delta / (2.0 * min(ra, rb))
+    return fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta
 
 
 def compile_for(decorator, contact_force_fn=None):
@@ -110,3 +116,12 @@ def compile_for(decorator, contact_force_fn=None):
 NJIT_FLAGS = dict(cache=True, inline="always", error_model="numpy", fastmath=True)
 
 pair_contact = numba.njit(**NJIT_FLAGS)(_pair_contact)
+
+
+def njit_for(contact_force_fn):
+    """The CPU copy of :data:`pair_contact` around another compiled law (a registered law's own
+    ``scalar``), for :func:`hopperflow.jitspec.specialise` to put in place of ``pair_contact``
+    in kernels specialised for that law. Compiled in memory (not cached on disk: its source
+    and qualified name are the shared function's)."""
+    flags = {k: v for k, v in NJIT_FLAGS.items() if k != "cache"}
+    return compile_for(numba.njit(**flags), contact_force_fn)

@@ -479,7 +479,7 @@ def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
         sx = sg * hist[0, k, i]  # the pair's history as seen from a
         sy = sg * hist[1, k, i]
         sz = sg * hist[2, k, i]
-        fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta, o = pair_contact(
+        fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta = pair_contact(
             law, pp, dx, dy, dz, d2, ra, rb, mass[a], mass[b], v, w, a, b, sx, sy, sz, dt
         )
         hist[0, k, i] = sg * sx
@@ -492,6 +492,7 @@ def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
         tix -= ri * cx
         tiy -= ri * cy
         tiz -= ri * cz
+        o = delta / (2.0 * min(ra, rb))
         if o > omax:
             omax = o
     f[i, 0] = fix
@@ -548,7 +549,7 @@ def k_pair_forces_half(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
             hist[2, k, i] = 0.0
             continue
         mj = mass[j]
-        fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta, o = pair_contact(
+        fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta = pair_contact(
             law, pp, dx, dy, dz, d2, ri, rj, mi, mj, v, w, i, j, hist[0, k, i], hist[1, k, i], hist[2, k, i], dt
         )
         hist[0, k, i] = sx
@@ -566,6 +567,7 @@ def k_pair_forces_half(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
         cuda.atomic.add(tq, (j, 0), -rj * cx)
         cuda.atomic.add(tq, (j, 1), -rj * cy)
         cuda.atomic.add(tq, (j, 2), -rj * cz)
+        o = delta / (2.0 * min(ri, rj))
         if o > omax:
             omax = o
     cuda.atomic.add(f, (i, 0), fix)

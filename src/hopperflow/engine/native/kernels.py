@@ -37,8 +37,7 @@ import numpy as np
 from numba import njit, prange
 
 from ...contact.laws import contact_force
-from ...contact.pair import NJIT_FLAGS as _PAIR_NJIT_FLAGS
-from ...contact.pair import compile_for as pair_compile_for
+from ...contact.pair import njit_for as pair_njit_for
 from ...contact.pair import pair_contact
 from ...walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap, wall_reach  # noqa: F401  (also the tests')
 
@@ -347,7 +346,7 @@ def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf,
                     hist[k, 2] = 0.0
                     continue
                 # the shared pair kinematics and law (contact/pair.py), a = i, b = j
-                fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta, o = pair_contact(
+                fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta = pair_contact(
                     law, pp, dx, dy, dz, d2, ri, rj, mi, mass[j], v, w, i, j, hist[k, 0], hist[k, 1], hist[k, 2], dt
                 )
                 hist[k, 0] = sx
@@ -375,6 +374,7 @@ def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf,
                     tbuf[c, j, 1] -= rj * cy
                     tbuf[c, j, 2] -= rj * cz
                     top = max(top, j + np.uint64(1))
+                o = delta / (2.0 * min(ri, rj))
                 if o > omax:
                     omax = o
             f[i, 0] += fix
@@ -676,8 +676,6 @@ SPECIALISED = (
     "run_steps",
 )
 _SPECIALISED: dict = {}
-# a specialised copy is compiled in memory (no disk cache: its source is the shared one's)
-PAIR_FLAGS = {k: v for k, v in _PAIR_NJIT_FLAGS.items() if k != "cache"}
 
 
 def specialise(contact_force_fn=None, wall_gap_fn=None, wall_reach_fn=None):
@@ -695,7 +693,7 @@ def specialise(contact_force_fn=None, wall_gap_fn=None, wall_reach_fn=None):
         if contact_force_fn is not None:
             rep["contact_force"] = contact_force_fn
             # the pair loop reaches the law through the shared pair kinematics: a copy around it
-            rep["pair_contact"] = pair_compile_for(njit(**PAIR_FLAGS), contact_force_fn)
+            rep["pair_contact"] = pair_njit_for(contact_force_fn)
         if wall_gap_fn is not None:
             rep["wall_gap"] = wall_gap_fn
         if wall_reach_fn is not None:
