@@ -121,6 +121,35 @@ def test_add_a_contact_law_linear_spring_dashpot():
         get_law("linear_spring_dashpot")
 
 
+@pytest.mark.slow  # compiles collide's integrator for the new law
+@pytest.mark.parametrize("target", ["sphere", "wall"])
+def test_collide_uses_a_registered_law_in_both_contacts(target):
+    """collide with the toy law: the two-sphere contact goes through the shared pair kinematics
+    (contact/pair.py), which must call the law's own scalar too, not the built-in dispatcher:
+    the head-on rebound is the linear spring-dashpot's exp(−π ζ / sqrt(1 − ζ²))."""
+    from hopperflow.collide import CollisionSpec, simulate_collision
+
+    kn, gamma_n = 2.0e4, 40.0
+    law = register_law(_linear_law(kn, gamma_n))
+    try:
+        r, rho = 0.05, 3000.0
+        m = rho * math.pi / 6 * (2 * r) ** 3
+        m_eff = 0.5 * m if target == "sphere" else m
+        w0 = math.sqrt(kn / m_eff)
+        zeta = gamma_n / (2 * w0)
+        e_exact = math.exp(-math.pi * zeta / math.sqrt(1 - zeta * zeta))
+        res = simulate_collision(
+            CollisionSpec(
+                target=target, law=law.name, radius=r, density=rho, speed=1.0, timestep=2 * math.pi / w0 / 400
+            )
+        )
+        assert res["separated"]
+        assert res["restitution_normal"] == pytest.approx(e_exact, rel=5e-3)
+        assert res["max_tangential_force_N"] == 0.0  # the toy is frictionless
+    finally:
+        unregister_law(law.name)
+
+
 # --------------------------------------------------------------------------- a wall shape
 
 
