@@ -27,6 +27,7 @@ SLOW_FILES = {
     "test_snapshots_movie.py",
     "test_report_browser.py",
     "test_study.py",
+    "test_lammps_snapshots.py",  # LAMMPS runs
 }
 SLOW_TESTS = {
     "test_real_study_regimes_and_analysis",
@@ -35,6 +36,10 @@ SLOW_TESTS = {
     "test_sphere_slides_then_rolls_on_incline",
     "test_energy_is_conserved_without_dissipation",
     "test_hertz_mindlin_restitution_equals_input",
+    "test_real_run_regimes",  # two whole discharges
+    "test_a_measurement_gets_its_lammps_column",  # a LAMMPS run
+    "test_add_a_wall_shape_flat_bottomed_silo",  # compiles and runs the native engine in a silo
+    "test_the_native_driver_runs_the_protocol_phases_it_is_given",  # a fill and a discharge
 }
 
 
