@@ -1,6 +1,7 @@
 """Tables that read at 80 columns, piped or not: the study dry run and analyze; --wide, --json."""
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -96,3 +97,25 @@ def test_analyze_tables_fit_and_json(tmp_path):
     data = json.loads(r.output, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c} in --json output"))
     assert data["kind"] == "study"
     assert data == json.loads((tmp_path / "analysis.json").read_text())
+
+
+def test_dry_run_says_what_an_unsettled_fill_may_add():
+    """The fill goes on past fill_time up to protocol.max_fill_time (default 3 × fill_time) while
+    the bed has not settled: the dry run gives that extension's particle-steps, N_est × (cap −
+    fill_time) / Δt per case, and says it."""
+    from hopperflow.scenario import load_scenario
+    from hopperflow.study import estimate_cost
+
+    r = CliRunner().invoke(app, ["study", "paper-mini", "--dry-run", "--json"])
+    d = json.loads(r.output)
+    case = d["cases"][0]
+    s = load_scenario("paper-mini")
+    cost = estimate_cost(s.to_dict(), "x")
+    cap_steps = math.ceil((s.protocol.fill_cap - s.protocol.fill_time) / cost.timestep_s)
+    assert cost.fill_extension_particle_steps == cost.particles_estimate * cap_steps > 0
+    assert case["fill_extension_particle_steps"] > 0
+    assert d["total"]["fill_extension_particle_steps"] == pytest.approx(
+        sum(c["fill_extension_particle_steps"] for c in d["cases"])
+    )
+    r = CliRunner().invoke(app, ["study", "paper-mini", "--dry-run"])
+    assert "max_fill_time" in r.output and "more particle-steps" in r.output

@@ -395,6 +395,8 @@ class CaseCost:
     steps: int
     particle_steps: float
     wall_time_s: dict[str, float]
+    # the most an unsettled fill adds: N_est × (fill_cap − fill_time) / Δt (protocol.max_fill_time)
+    fill_extension_particle_steps: float = 0.0
 
 
 def estimate_cost(scenario_dict: dict, name: str = "case", diameter_ratio: float | None = None) -> CaseCost:
@@ -402,7 +404,9 @@ def estimate_cost(scenario_dict: dict, name: str = "case", diameter_ratio: float
     N_est = min(N, ⌊0.6 V_hopper / v̄⌋) (v̄ the number-mean sphere volume) and Δt from
     :func:`hopperflow.timestep.choose_timestep`; wall time = particle-steps / throughput of each
     engine (:data:`THROUGHPUT_PARTICLE_STEPS_PER_S`, × ranks for lammps). Runs that stop early
-    (empty hopper, clog) cost less; the estimate ignores it."""
+    (empty hopper, clog) cost less; a fill that has not settled by ``fill_time`` goes on up to
+    ``protocol.max_fill_time`` (default 3 × fill_time), at most ``fill_extension_particle_steps``
+    more."""
     from .geometry import total_volume
     from .psd import mean_particle_volume
     from .timestep import choose_timestep
@@ -416,7 +420,10 @@ def estimate_cost(scenario_dict: dict, name: str = "case", diameter_ratio: float
     wall = {}
     for eng, thr in THROUGHPUT_PARTICLE_STEPS_PER_S.items():
         wall[eng] = ps / (thr * (s.engine.ranks if eng == "lammps" else 1))
-    return CaseCost(name, diameter_ratio, s.particles.diameter, s.particles.count, n_est, dt, steps, ps, wall)
+    extension = float(n_est) * max(0, int(math.ceil((s.protocol.fill_cap - s.protocol.fill_time) / dt)))
+    return CaseCost(
+        name, diameter_ratio, s.particles.diameter, s.particles.count, n_est, dt, steps, ps, wall, extension
+    )
 
 
 def format_duration(seconds: float) -> str:

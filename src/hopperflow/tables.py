@@ -128,11 +128,12 @@ def dry_run_data(st, jobs: int = 1) -> dict:
 
     from . import study as S
 
-    rows, tot_ps, auto_ps = [], 0.0, 0.0
+    rows, tot_ps, auto_ps, ext_ps = [], 0.0, 0.0, 0.0
     tot_wall = {e: 0.0 for e in S.ENGINES}
     for c in st.cases:
         cost = S.estimate_cost(c.scenario, c.name, c.diameter_ratio)
         tot_ps += cost.particle_steps
+        ext_ps += cost.fill_extension_particle_steps
         for e in S.ENGINES:
             tot_wall[e] += cost.wall_time_s[e]
         if c.scenario["protocol"].get("timestep") != "auto":
@@ -152,13 +153,14 @@ def dry_run_data(st, jobs: int = 1) -> dict:
                 "steps": cost.steps,
                 "particle_steps": cost.particle_steps,
                 "wall_time_s": dict(cost.wall_time_s),
+                "fill_extension_particle_steps": cost.fill_extension_particle_steps,
             }
         )
     return {
         "study": st.name,
         "jobs": jobs,
         "cases": rows,
-        "total": {"particle_steps": tot_ps, "wall_time_s": tot_wall},
+        "total": {"particle_steps": tot_ps, "wall_time_s": tot_wall, "fill_extension_particle_steps": ext_ps},
         "engine": st.cases[0].scenario.get("engine", {}).get("name", "native") if st.cases else None,
         "lammps_ranks": st.cases[0].scenario.get("engine", {}).get("ranks", 1) if st.cases else 1,
         "throughput_particle_steps_per_s": dict(S.THROUGHPUT_PARTICLE_STEPS_PER_S),
@@ -193,12 +195,19 @@ def dry_run_text(data: dict, width: int = PAGE, wide: bool = False) -> str:
     ps, auto = tot["particle_steps"], data["particle_steps_with_auto_timestep"]
     t.notes = [
         "N = spheres requested; N fit = min(N, spheres that fit at phi = 0.6 in the hopper); "
-        "p-steps = N x (fill_time + run_time) / dt, an upper bound (runs that empty or clog stop early).",
+        "p-steps = N x (fill_time + run_time) / dt (runs that empty or clog stop early).",
         f"engine chosen: {data['engine']}; with --jobs {data['jobs']} the cases share the machine's cores, "
         "so parallel jobs do not shorten the total for a CPU-bound engine on one machine.",
         f"lammps wall time is for engine.ranks = {data['lammps_ranks']}; it scales ~1/ranks (256 ranks: "
         f"{duration(tot['wall_time_s']['lammps'] * data['lammps_ranks'] / 256)} if scaling were perfect).",
     ]
+    ext = tot.get("fill_extension_particle_steps", 0.0)
+    if ext > 0 and ps > 0:
+        t.notes.append(
+            f"a fill that has not settled by fill_time goes on up to protocol.max_fill_time: at most "
+            f"{sig(ext)} more particle-steps (+{100 * ext / ps:.0f} %; native "
+            f"+{duration(ext / data['throughput_particle_steps_per_s']['native'])})."
+        )
     for e in ENGINES:
         t.notes.append(
             f"throughput {e}: {sig(data['throughput_particle_steps_per_s'][e])} particle-steps/s "
