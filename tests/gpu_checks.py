@@ -130,7 +130,7 @@ def static(law: str, n: str = "300", lists: str = "full") -> dict:
         nat.x0,
         0.5 * nat.skin,
     )
-    GK.pair_forces_once(gpu)
+    GK.pair_forces(gpu)
     GK.finish_once(gpu, False)
     gpu._touch()
     res = {}

@@ -18,15 +18,17 @@ import sys
 from importlib.metadata import entry_points
 
 GROUP = "hopperflow.plugins"
-_state: dict[str, object] = {"loaded": False, "names": (), "failed": {}}
+_loaded: tuple[str, ...] | None = None  # the names loaded (None: not yet)
+_failed: dict[str, str] = {}  # name → the error
 
 
 def load_plugins() -> tuple[str, ...]:
     """Load the ``hopperflow.plugins`` entry points (once per process); their names."""
-    if _state["loaded"]:
-        return _state["names"]  # type: ignore[return-value]
-    _state["loaded"] = True  # first: a plugin that reads a registry does not load them again
-    names, failed = [], {}
+    global _loaded
+    if _loaded is not None:
+        return _loaded
+    _loaded = ()  # first: a plugin that reads a registry while loading does not load them again
+    names = []
     for ep in entry_points(group=GROUP):
         try:
             obj = ep.load()
@@ -34,16 +36,16 @@ def load_plugins() -> tuple[str, ...]:
                 obj()
             names.append(ep.name)
         except Exception as err:  # noqa: BLE001  (a broken plugin must not break hopperflow)
-            failed[ep.name] = f"{type(err).__name__}: {err}"
+            _failed[ep.name] = f"{type(err).__name__}: {err}"
             print(
                 f"warning: hopperflow plugin {ep.name!r} ({ep.value}) could not be loaded and is skipped: "
-                f"{type(err).__name__}: {err}",
+                f"{_failed[ep.name]}",
                 file=sys.stderr,
             )
-    _state["names"], _state["failed"] = tuple(names), failed
-    return tuple(names)
+    _loaded = tuple(names)
+    return _loaded
 
 
 def failed_plugins() -> dict[str, str]:
     """The plugins that could not be loaded: name → the error."""
-    return dict(_state["failed"])  # type: ignore[call-overload]
+    return dict(_failed)

@@ -73,9 +73,6 @@ def _versions(engine: str, module=None) -> dict:
     return v
 
 
-_json_safe = json_safe  # the one sanitiser (hopperflow.io.files)
-
-
 def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
     """summary.json content from an engine's output (engine-independent). ``classify`` is the
     regime classifier of the layer above (``classify_discharge(timeseries, *, sample_interval,
@@ -132,7 +129,7 @@ def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
         "effective_restitution": effective_restitution(s),
         "engine_info": info,
     }
-    return _json_safe(summary)
+    return json_safe(summary)
 
 
 def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict, figure=None) -> None:

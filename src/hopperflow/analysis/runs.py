@@ -21,9 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.files import json_safe
 from ..io.files import read_timeseries as _read_timeseries
-from ..io.files import write_json as _write_json
+from ..io.files import write_json  # re-exported for report.py
 from .beverloo import FITS, G_PAPER, BeverlooFit, FitError, FitFailure, fit_beverloo
 from .criterion import CriterionResult, bed_height_criterion, bed_numbers
 from .experiment import PowderComparison, compare_powders, dimensionless_flow_rate, read_measured_flow
@@ -303,13 +302,6 @@ class StudyAnalysis:
     def analysis(self) -> Analysis:
         """The study's :class:`Analysis` (kind 'study', these options, these results)."""
         return Analysis("study", self.results, self.options)
-
-
-def write_json(path: Path, obj) -> None:
-    _write_json(path, obj)
-
-
-_json_safe = json_safe  # the one sanitiser (hopperflow.io.files)
 
 
 def finished_cases(study_dir: Path, manifest: dict) -> list[str]:

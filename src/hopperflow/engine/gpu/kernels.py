@@ -774,46 +774,22 @@ def run_steps(g, nsteps: int) -> tuple[int, int]:
             rebuild_lists(g)
             nreb += 1
         pair_forces(g)
-        k_finish[nb, TPB](
-            d["x"],
-            d["v"],
-            d["w"],
-            d["f"],
-            d["tq"],
-            d["rad"],
-            d["mass"],
-            d["inv_inertia"],
-            d["alive"],
-            g.d_walls,
-            d["wmask"],
-            d["whist"],
-            g.d_pw,
-            g.d_gvec,
-            g.dt,
-            d["wovl"],
-            step + 1 < nsteps,
-            d["x0"],
-            hs,
-            flag,
-        )
+        finish(g, step + 1 < nsteps, flag)
     return nreb, lost
 
 
 def resort(g):
     """Drop the particles that left the box and sort the rest by cell (native full_rebuild's
     order: a stable sort by cell id); returns (perm new → old (device), n_new)."""
-    start, items, n_alive = bin_particles(g, g.d["x"], fresh_items=True)
+    _, items, n_alive = bin_particles(g, g.d["x"], fresh_items=True)
     return items, n_alive
 
 
-def pair_forces_once(g) -> None:
-    """One pair-force evaluation (the tests' static comparison with the native engine)."""
-    pair_forces(g)
-
-
-def finish_once(g, then_drift: bool) -> int:
+def finish(g, then_drift: bool, flag) -> None:
+    """k_finish on g's state: wall forces and gravity added to the pair forces, the second half
+    kick and, with ``then_drift``, the next step's first half (flag[0] = 1 when a particle has
+    moved half the skin since the last build)."""
     d = g.d
-    flag = cuda.to_device(np.zeros(1, np.int32))
     k_finish[blocks(g.n), TPB](
         d["x"],
         d["v"],
@@ -836,4 +812,10 @@ def finish_once(g, then_drift: bool) -> int:
         0.5 * g.skin,
         flag,
     )
+
+
+def finish_once(g, then_drift: bool) -> int:
+    """One k_finish (the tests' static comparison); the moved flag."""
+    flag = cuda.to_device(np.zeros(1, np.int32))
+    finish(g, then_drift, flag)
     return int(flag.copy_to_host()[0])
