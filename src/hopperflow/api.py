@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from .engine.base import EngineOutput
-from .io.particles import ParticleSet, load_bed, read_particles
+from .io.particles import ParticleSet, load_bed
 from .scenario import Scenario, load_scenario  # noqa: F401  (re-exported: hf.load_scenario)
 
 
@@ -72,11 +72,11 @@ def run(
     run directory is written (and resumed / returned at once if finished, as
     :func:`hopperflow.runner.run_scenario`)."""
     from . import runner
+    from .checks import check_scenario_type, check_start
 
     s = load_scenario(scenario) if isinstance(scenario, (str, Path)) else scenario
+    check_scenario_type(s)
     classify, figure = _hooks()
-    if bed is not None and not isinstance(bed, ParticleSet):
-        bed = read_particles(bed, s.particles.density)
     if out_dir is not None:
         res = runner.run_scenario(
             s, out_dir, from_bed=bed, progress=progress, resume=resume, classify=classify, figure=figure
@@ -94,8 +94,10 @@ def run(
                 d,
             )
         return RunOutput(done.timeseries, done.bed, done.final, res.summary, done.fill_timeseries, Path(out_dir))
-    runner.choose_timestep(s)  # refuse an unstable step before anything else
+    # the same checks as with a directory (and as the CLI and a study's cases): hopperflow.checks
+    bed = check_start(s, bed).bed
     engine = runner._engine_module(s.engine.name)
+    runner._engine_ready(s, engine)
     if s.engine.name == "native":
         out: EngineOutput = engine.run(s, None, bed=bed, progress=progress)
     else:

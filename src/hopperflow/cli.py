@@ -74,11 +74,9 @@ def run(
         overrides.append(f"engine.threads={threads}")
     try:
         s = load_scenario(scenario, overrides)
-        from .runner import load_start_bed
-        from .timestep import choose_timestep
+        from .checks import check_start
 
-        bed = load_start_bed(s, from_bed) if from_bed is not None else None
-        choose_timestep(s, bed=bed)
+        bed = check_start(s, from_bed).bed  # the checks every entry point shares (hopperflow.checks)
     except (ScenarioError, ValueError) as err:
         _fail(str(err))
     if s.engine.name == "gpu" and not deck_only:
@@ -112,6 +110,8 @@ def run(
     except (ScenarioError, ValueError) as err:
         _fail(str(err))
     except OSError as err:
+        if err.filename is None:  # a failed write() names no file: at least the directory
+            err.filename = str(out_dir)
         _fail(os_error_line(err), code=1)
     except KeyboardInterrupt:
         _fail(f"interrupted; rerun the same command to resume (from {out_dir / 'checkpoint.npz'})", code=130)

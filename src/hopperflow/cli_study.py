@@ -121,9 +121,10 @@ def analyze_cmd(
     as_json: bool = typer.Option(False, "--json", help="print the analysis as JSON (as in analysis.json)"),
 ) -> None:
     """Analyse a run or a study; writes analysis.json and prints the tables."""
-    from .analysis.runs import analyze, is_study_dir
+    from .analysis.runs import analyze, check_options, is_study_dir
 
     try:
+        check_options(g, k, a, threshold)  # refused for a run directory too (where they are unused)
         kw = dict(measured=measured, g=g, k=k, a=a, threshold=threshold) if is_study_dir(path) else {}
         res = analyze(path, **kw).to_dict()  # typed until here; printed as analysis.json holds it
     except _user_errors() as err:

@@ -26,11 +26,18 @@ def status_cmd(
 
     Exit status: 0 finished or running, 1 failed or interrupted, 3 not started."""
     from .progress import run_status, study_status
+    from .rundir import RunDirError, dir_kind
     from .tables import page_width, status_text
 
+    if path.exists() and not path.is_dir():
+        _fail(f"{path} is a file, not a directory (expected a run or a study directory)")
     if not path.is_dir():
         _fail(f"{path}: no such directory (expected a run or a study directory)")
-    st = study_status(path) if (path / "manifest.json").is_file() else run_status(path)
+    try:
+        kind = dir_kind(path)
+    except RunDirError as err:
+        _fail(str(err))
+    st = study_status(path) if kind == "study" else run_status(path)
     if "cases" not in st and st["state"] == "not started" and not (path / "scenario.toml").is_file():
         _fail(f"{path}: neither a run directory (scenario.toml) nor a study directory (manifest.json)")
     if as_json:
@@ -83,6 +90,12 @@ def init_cmd(
         p = write_scenario(file, preset, force=force)
     except (FileExistsError, ScenarioError) as err:
         _fail(str(err))
+    except OSError as err:
+        from .rundir import os_error_line
+
+        if isinstance(err, FileNotFoundError) and not Path(file).parent.is_dir():
+            _fail(f"{file}: the directory {Path(file).parent} does not exist; create it first")
+        _fail(os_error_line(err), code=1)
     typer.echo(f"wrote {p} (preset {preset}); run it with: hopperflow run {p}")
 
 

@@ -107,6 +107,30 @@ class CollisionSpec:
             if not ok:
                 value = {"angle": self.angle_deg}.get(name, getattr(self, name.replace("-", "_"), None))
                 raise ValueError(f"--{name} = {value!r} is out of range: allowed {allowed}")
+        # physical ranges (the scenario's, hopperflow.checks.PHYSICAL_RANGES; docs/ranges.md): beyond
+        # them the contact time, the step or the rebound overflow a double
+        for name, lo, hi, unit in COLLIDE_RANGES:
+            v = getattr(self, name.replace("-", "_"))
+            if v is not None and not (lo <= abs(v) <= hi) and not (v == 0 and lo == 0):
+                raise ValueError(
+                    f"--{name} = {v!r} is outside the physical range {lo:g} to {hi:g} {unit} (docs/ranges.md)"
+                )
+
+
+# (option, lowest, highest |value|, unit): the physical range of each collide option
+COLLIDE_RANGES = (
+    ("radius", 5e-7, 5.0, "m"),
+    ("density", 1.0, 1e5, "kg/m^3"),
+    ("youngs-modulus", 1e3, 1e13, "Pa"),
+    ("wall-youngs-modulus", 1e3, 1e13, "Pa"),
+    ("friction", 0.0, 100.0, ""),
+    ("speed", 1e-6, 1e4, "m/s"),
+    ("spin", 0.0, 1e7, "rad/s"),
+    ("kn", 1.0, 1e16, "Pa"),
+    ("kt", 1.0, 1e16, "Pa"),
+    ("gamma-n", 0.0, 1e16, "1/(m s)"),
+    ("gamma-t", 0.0, 1e16, "1/(m s)"),
+)
 
 
 @njit(cache=True)
@@ -312,7 +336,7 @@ def simulate_collision(spec: CollisionSpec) -> dict:
         w_after = w[0, 1]
         e_n = vn_after / vn
     duration = float(rec[-1, 0] - rec[0, 0] + dt) if k else 0.0
-    return {
+    res = {
         "target": spec.target,
         "law": spec.law,
         "timestep_s": dt,
@@ -337,3 +361,10 @@ def simulate_collision(spec: CollisionSpec) -> dict:
             "tangential_force_N": rec[:, 3],
         },
     }
+    bad = [key for key, val in res.items() if isinstance(val, float) and not math.isfinite(val)]
+    if bad or not np.isfinite(rec).all():
+        raise ValueError(
+            f"this impact gave non-finite values ({', '.join(bad) or 'the force history'}): the input is beyond "
+            "what the contact law resolves at this step; use a lower --speed or a stiffer material"
+        )
+    return res

@@ -128,12 +128,27 @@ def make_movie(
         if len(frames) > max_frames:
             idx = np.unique(np.round(np.linspace(0, len(frames) - 1, max_frames)).astype(int))
             frames = [frames[i] for i in idx]
-    s = from_dict(tomllib.loads((run_dir / "scenario.toml").read_text()), str(run_dir / "scenario.toml"))
+    try:
+        s = from_dict(tomllib.loads((run_dir / "scenario.toml").read_text()), str(run_dir / "scenario.toml"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError) as err:
+        raise MovieError(f"{run_dir / 'scenario.toml'} is unreadable ({err})") from None
     h = s.hopper
     if color_by == "auto":
         color_by = "diameter" if s.particles.psd is not None else "speed"
     q_of = _flow_rate(run_dir, q_window)
-    data = [(t, _load(p)) for t, p in frames]
+    data, skipped = [], []
+    for t, p in frames:
+        try:
+            data.append((t, _load(p)))
+        except Exception as err:  # noqa: BLE001  (one damaged snapshot must not lose the movie)
+            skipped.append(f"{p.name} ({type(err).__name__}: {err})")
+    if skipped:
+        import sys
+
+        shown = "; ".join(skipped[:3]) + (f" and {len(skipped) - 3} more" if len(skipped) > 3 else "")
+        print(f"warning: {len(skipped)} unreadable snapshot(s) left out of the movie: {shown}", file=sys.stderr)
+    if not data:
+        raise MovieError(f"{run_dir}: no snapshot could be read ({len(skipped)} damaged)")
     allc = np.concatenate([d["speed"] if color_by == "speed" else d["diameter"] for _, d in data] or [np.zeros(1)])
     vmin, vmax = (
         (0.0, float(np.percentile(allc, 99)) if allc.size else 1.0)

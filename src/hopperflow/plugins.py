@@ -35,7 +35,9 @@ def load_plugins() -> tuple[str, ...]:
             if callable(obj):
                 obj()
             names.append(ep.name)
-        except Exception as err:  # noqa: BLE001  (a broken plugin must not break hopperflow)
+        except KeyboardInterrupt:  # the user's Ctrl-C, not the plugin's failure
+            raise
+        except BaseException as err:  # noqa: BLE001  (SystemExit too: a broken plugin must not break hopperflow)
             _failed[ep.name] = f"{type(err).__name__}: {err}"
             print(
                 f"warning: hopperflow plugin {ep.name!r} ({ep.value}) could not be loaded and is skipped: "

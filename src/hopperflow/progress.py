@@ -52,8 +52,17 @@ def _g3(x: float | None) -> str:
 def atomic_write_json(path: Path, data: dict) -> None:
     """Write ``data`` to ``path`` atomically: a reader sees the old file or the new one."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w") as fh:
+            fh.write(json.dumps(data, indent=2) + "\n")
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)  # never a stale temporary (a full disk, say)
+        if err.filename is None:
+            err.filename = str(tmp)
+        raise
+    for old in path.parent.glob(f".{path.name}.*.tmp"):  # left by a writer that died or hit a full disk
+        old.unlink(missing_ok=True)
 
 
 def _now_iso() -> str:
@@ -469,11 +478,7 @@ def holder_pid(run_dir: str | Path) -> int | None:
     held = lock_holder(Path(run_dir))
     if held is not None:
         return held
-    p = Path(run_dir) / PROGRESS_FILE
-    try:
-        st = json.loads(p.read_text())
-    except (OSError, ValueError):
-        return None
+    st = _read_progress(Path(run_dir))
     pid = st.get("pid")
     if st.get("state") != "running" or not isinstance(pid, int):
         return None
@@ -502,17 +507,22 @@ def _alive(pid: int) -> bool:
 def run_status(run_dir: str | Path) -> dict:
     """State of a run directory: running, finished, failed, interrupted or not started, with
     the fields of its progress.json (if any) and of summary.json when finished."""
+    from .rundir import summary_problem
+
     d = Path(run_dir)
-    try:
-        prog = json.loads((d / PROGRESS_FILE).read_text())
-    except (OSError, ValueError):
-        prog = {}
+    prog = _read_progress(d)
     out = {k: v for k, v in prog.items() if k != "kind"}
     out["dir"] = str(d)
     pid = holder_pid(d)
+    problem = summary_problem(d) if pid is None and (d / "summary.json").is_file() else None
     if pid is not None:
         out["state"] = "running"
         out["pid"] = pid
+    elif problem is not None:
+        # the same reader as analyze (and the runner's "finished"): a summary or time series that
+        # does not read back whole is not a finished run
+        out["state"] = "damaged"
+        out["message"] = f"{problem}; rerun the same command to redo the run"
     elif (d / "summary.json").is_file():
         out["state"] = "finished"
         try:
@@ -545,22 +555,47 @@ def run_status(run_dir: str | Path) -> dict:
     return out
 
 
-def study_status(study_dir: str | Path) -> dict:
-    """State of a study directory: its own progress.json and each case's :func:`run_status`."""
-    d = Path(study_dir)
-    try:
-        manifest = json.loads((d / "manifest.json").read_text())
-    except (OSError, ValueError):
-        manifest = {"cases": []}
-    cases = []
-    for c in manifest.get("cases", []):
-        st = run_status(d / "cases" / c["name"])
-        st["name"] = c["name"]
-        cases.append(st)
+def _read_progress(d: Path) -> dict:
+    """progress.json as a dict ({} when absent or not a JSON object)."""
     try:
         prog = json.loads((d / PROGRESS_FILE).read_text())
     except (OSError, ValueError):
-        prog = {}
+        return {}
+    return prog if isinstance(prog, dict) else {}
+
+
+def _manifest_cases(d: Path) -> tuple[list[str], str | None]:
+    """The case names of a study's manifest.json and, when it does not read back, what is wrong
+    (the names are then those of the directories under cases/)."""
+    path = d / "manifest.json"
+    try:
+        manifest = json.loads(path.read_text())
+        cases = manifest.get("cases") if isinstance(manifest, dict) else None
+        if not isinstance(cases, list) or not all(
+            isinstance(c, dict) and isinstance(c.get("name"), str) for c in cases
+        ):
+            raise ValueError("no list of named cases")
+        return [c["name"] for c in cases], None
+    except FileNotFoundError:
+        problem = f"{path}: no such file"
+    except (OSError, ValueError) as err:
+        problem = f"{path} is unreadable ({getattr(err, 'strerror', None) or err})"
+    names = sorted(p.name for p in (d / "cases").iterdir() if p.is_dir()) if (d / "cases").is_dir() else []
+    return names, problem
+
+
+def study_status(study_dir: str | Path) -> dict:
+    """State of a study directory: its own progress.json and each case's :func:`run_status`. A
+    study whose manifest.json does not read back is "damaged" (its message names the file), with
+    the cases found under ``cases/``."""
+    d = Path(study_dir)
+    names, manifest_problem = _manifest_cases(d)
+    cases = []
+    for name in names:
+        st = run_status(d / "cases" / name)
+        st["name"] = name
+        cases.append(st)
+    prog = _read_progress(d)
     out = {k: v for k, v in prog.items() if k != "kind"}
     out["dir"] = str(d)
     counts: dict[str, int] = {}
@@ -578,6 +613,11 @@ def study_status(study_dir: str | Path) -> dict:
         out["state"] = "interrupted"
     else:
         out["state"] = "not started"
+    if manifest_problem is not None and out["state"] != "running":
+        out["state"] = "damaged"
+        out["message"] = (
+            f"{manifest_problem}; remove it and rerun the same study command to rewrite it (finished cases are kept)"
+        )
     out["cases"] = cases
     return out
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 import base64
 import html
 import json
-import tomllib
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -35,10 +34,10 @@ from .analysis.runs import (
 
 
 def _hopper_of(run_dir: Path):
+    from .analysis.runs import read_scenario_toml
     from .scenario import from_dict
 
-    data = tomllib.loads((run_dir / "scenario.toml").read_text())
-    return from_dict(data, str(run_dir / "scenario.toml"))
+    return from_dict(read_scenario_toml(run_dir), str(run_dir / "scenario.toml"))
 
 
 def _fmt(x, f=".4g"):
@@ -278,6 +277,10 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         doc.h2("Case")
         _case_table(doc, [rec])
         doc.write(md_path, html_path, path.name)
+        if out_dir == path:
+            from .rundir import note_files
+
+            note_files(path, ["report_files", "report.md", "report.html"])
         return ReportPaths(html_path, md_path, "Analysis of the run recomputed by the report (not written).")
     if not is_study_dir(path):
         raise AnalysisError(f"{path}: neither a study directory (manifest.json) nor a run directory")

@@ -62,10 +62,15 @@ def check_name(name: str, what: str, *, segments: bool = False) -> str:
     for p in parts:
         if not SAFE_NAME.match(p):
             raise ValueError(
-                f"{what} = {name!r} is not a safe name: use letters, digits and _ . + = - "
+                f"{what} = {_short(name)} is not a safe name: use letters, digits and _ . + = - "
                 "(no path separators, not starting with '.' or '-', 1 to 128 characters)"
             )
     return name
+
+
+def _short(value, limit: int = 80) -> str:
+    r = repr(value)
+    return r if len(r) <= limit else f"{r[: limit - 20]}... ({len(r)} characters)"
 
 
 # --------------------------------------------------------------------------- writes
@@ -215,7 +220,11 @@ def stored_fingerprint(out_dir: Path) -> dict | None:
                 raise ValueError("no 'scenario' entry")
             return fp
         except (ValueError, UnicodeDecodeError) as err:
-            raise CorruptFileError(f"{fpath} is unreadable ({err}); rerun with --fresh to start the run over") from None
+            raise CorruptFileError(
+                f"{fpath} is unreadable ({err}), so the run in {out_dir} cannot be checked against this "
+                f"scenario; if it is a run of this scenario, remove {fpath.name} and rerun (the run's "
+                "scenario.toml is then compared instead); otherwise use another --out"
+            ) from None
     spath = out_dir / "scenario.toml"
     if spath.exists() and any((out_dir / f).exists() for f in ("summary.json", "checkpoint.npz")):
         import tomllib
@@ -223,7 +232,10 @@ def stored_fingerprint(out_dir: Path) -> dict | None:
         try:
             return fingerprint(tomllib.loads(spath.read_text()), "unknown")
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-            raise CorruptFileError(f"{spath} is unreadable ({err}); rerun with --fresh") from None
+            raise CorruptFileError(
+                f"{spath} is unreadable ({err}), so the run in {out_dir} cannot be checked against this "
+                "scenario; use another --out, or --fresh to replace that run"
+            ) from None
     return None
 
 
@@ -250,23 +262,171 @@ def check_fingerprint(out_dir: Path, new: dict) -> None:
     )
 
 
-def clear_run_dir(out_dir: Path) -> None:
-    """``--fresh``: remove every file of a previous run in ``out_dir`` (not the lock). Refuses a
-    non-empty directory that holds no run, so that ``--fresh`` never empties a stranger's
-    directory."""
-    entries = [p for p in out_dir.iterdir() if p.name != LOCK_FILE]
-    if not entries:
+# --------------------------------------------------------------------------- the directory's record
+
+RECORD_FILE = ".hopperflow.json"
+# what a run writes, in its directory, before and while its engine runs: listed in the record
+# before they are written, so that a run killed at any moment (kill -9 included) has them listed
+RUN_WRITES = (
+    "scenario.toml",
+    FINGERPRINT_FILE,
+    "versions.json",
+    "timestep.json",
+    "walls.stl",
+    "walls.stl.error.txt",
+    "progress.json",
+    "checkpoint.npz",
+    "checkpoint.npz.tmp.npz",
+    "snapshots",
+    "lammps",
+    "error.txt",
+)
+# every file a run of an older version (one without a record) can have written: what --fresh may
+# remove from such a directory (anything else is named and the --fresh refused)
+LEGACY_RUN_FILES = RUN_WRITES + (
+    "summary.json",
+    "summary_failed.json",
+    "timeseries.csv",
+    "fill_timeseries.csv",
+    "bed.npz",
+    "bed.dump",
+    "bed.vtu",
+    "particles_final.dump",
+    "particles_final.vtu",
+    "movie.gif",
+    "movie.gif.error.txt",
+    "flow_rate.png",
+    "flow_rate.png.error.txt",
+    "analysis.json",
+    "report.html",
+    "report.md",
+    "report_analysis.json",
+    "report_files",
+    "deck",
+)
+KINDS = ("run", "study")
+_TMP = re.compile(r"^\.?(?P<name>.+?)(\.\d+)?\.tmp(\.npz)?$")
+
+
+def _our_temporary(name: str, ours: set[str]) -> bool:
+    """A temporary left by an atomic write of one of ``ours`` (``summary.json.tmp``,
+    ``.progress.json.<pid>.tmp``, ``checkpoint.npz.tmp.npz``)."""
+    m = _TMP.match(name)
+    return bool(m) and m.group("name") in ours
+
+
+def read_record(directory: Path) -> dict | None:
+    """The directory's record ``.hopperflow.json``: {"kind": "run" | "study", "files": [names the
+    run or study wrote]}; None when there is none (a new directory, or one of an older version).
+    A damaged record raises :class:`CorruptFileError`."""
+    path = Path(directory) / RECORD_FILE
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        return None
+    except OSError as err:
+        raise CorruptFileError(f"{path}: {err.strerror}") from None
+    try:
+        rec = json.loads(text)
+        if not isinstance(rec, dict) or rec.get("kind") not in KINDS or not isinstance(rec.get("files"), list):
+            raise ValueError("expected {'kind': 'run' or 'study', 'files': [...]}")
+    except (ValueError, UnicodeDecodeError) as err:
+        raise CorruptFileError(
+            f"{path} is unreadable ({err}); it records whether the directory holds a run or a study and "
+            "which files it wrote: restore it, or use another --out"
+        ) from None
+    return rec
+
+
+def _legacy_kind(directory: Path) -> str | None:
+    """The kind of a directory written before records existed, from its marker files."""
+    d = Path(directory)
+    if (d / "manifest.json").exists() or (d / "study.toml").exists():
+        return "study"
+    if any((d / m).exists() for m in RUN_MARKERS):
+        return "run"
+    return None
+
+
+def dir_kind(directory: Path) -> str | None:
+    """ "run", "study" or None (neither): the kind recorded when the directory was made, or for a
+    directory of an older version the kind its files show. Raises CorruptFileError for a damaged
+    record."""
+    rec = read_record(directory)
+    return rec["kind"] if rec is not None else _legacy_kind(directory)
+
+
+def _write_record(directory: Path, rec: dict) -> None:
+    atomic_write_text(Path(directory) / RECORD_FILE, json.dumps(rec, indent=2) + "\n")
+
+
+def claim_dir(directory: Path, kind: str) -> None:
+    """Make ``directory`` a ``kind`` ("run" or "study") directory, or check it is one: a directory
+    of the other kind is refused (RunDirError, exit 2) before anything is written. The kind is
+    recorded in ``.hopperflow.json`` when the directory is first used."""
+    directory = Path(directory)
+    have = dir_kind(directory)
+    if have is not None and have != kind:
+        other = "hopperflow run" if have == "run" else "hopperflow study"
+        raise RunDirError(
+            f"{directory} is a {have} directory (written by {other}); a {kind} cannot be written into it: "
+            f"use another --out"
+        )
+    if read_record(directory) is None:
+        files = [] if have is None else [p.name for p in directory.iterdir() if p.name in LEGACY_RUN_FILES]
+        _write_record(directory, {"kind": kind, "files": sorted(files)})
+
+
+def note_files(directory: Path, names) -> None:
+    """Add ``names`` (entries of ``directory``, files or folders) to the record's list of what the
+    run wrote (the list ``--fresh`` removes). A directory without a record is left alone."""
+    rec = read_record(directory)
+    if rec is None:
         return
-    if not any((out_dir / m).exists() for m in RUN_MARKERS):
+    new = sorted(set(rec["files"]) | {str(n) for n in names})
+    if new != rec["files"]:
+        _write_record(directory, {**rec, "files": new})
+
+
+def entries(directory: Path) -> set[str]:
+    """The names in ``directory`` (not the lock nor the record)."""
+    return {p.name for p in Path(directory).iterdir() if p.name not in (LOCK_FILE, RECORD_FILE)}
+
+
+def clear_run_dir(out_dir: Path) -> None:
+    """``--fresh``: remove exactly the files the previous run wrote, as its record
+    (``.hopperflow.json``) lists them (for a directory of an older version, without a record: the
+    files a run writes, :data:`LEGACY_RUN_FILES`). Anything else in the directory (a user's
+    notes, a study, another tool's folder) is named and the ``--fresh`` refused (RunDirError, exit
+    2) before anything is removed. A study directory is refused too."""
+    out_dir = Path(out_dir)
+    here = entries(out_dir)
+    if not here:
+        return
+    rec = read_record(out_dir)
+    kind = rec["kind"] if rec is not None else _legacy_kind(out_dir)
+    if kind == "study":
+        raise RunDirError(f"{out_dir} is a study directory; --fresh removes only a previous run: use another --out")
+    if kind is None:
         raise RunDirError(
             f"{out_dir} is not a run directory (it has no scenario.toml, summary.json or "
             "checkpoint.npz); --fresh removes only a previous run; use another --out"
         )
-    for p in entries:
+    ours = set(rec["files"]) if rec is not None else set(LEGACY_RUN_FILES)
+    foreign = sorted(n for n in here if n not in ours and not _our_temporary(n, ours | set(LEGACY_RUN_FILES)))
+    if foreign:
+        shown = ", ".join(foreign[:8]) + (f" and {len(foreign) - 8} more" if len(foreign) > 8 else "")
+        raise RunDirError(
+            f"{out_dir} holds files the run did not write: {shown}; --fresh removes only the run's own files "
+            "and removed nothing: move those elsewhere, or use another --out"
+        )
+    for n in sorted(here):
+        p = out_dir / n
         if p.is_dir() and not p.is_symlink():
             shutil.rmtree(p)
         else:
-            p.unlink()
+            p.unlink(missing_ok=True)
+    _write_record(out_dir, {"kind": "run", "files": []})
 
 
 # --------------------------------------------------------------------------- finished runs

@@ -20,7 +20,7 @@ from .io.files import write_timeseries as _write_timeseries
 from .io.particles import ParticleFileError, ParticleSet, read_particles, save_bed, write_lammps_dump
 from .measure import fill_state, measure_bed
 from .scenario import Scenario, ScenarioError
-from .timestep import choose_timestep
+from .timestep import choose_timestep  # noqa: F401  (re-exported)
 
 
 @dataclass
@@ -223,12 +223,15 @@ def check_bed(bed: ParticleSet, s: Scenario, source: str = "the bed") -> None:
 
 
 def load_start_bed(s: Scenario, from_bed: str | Path | ParticleSet) -> ParticleSet:
-    """The starting bed of ``--from``, read and checked by :func:`check_bed`."""
+    """The starting bed of ``--from``, read and checked by :func:`hopperflow.checks.check_bed`
+    (inside the hopper, narrower than the outlet, no deep overlaps)."""
+    from .checks import check_bed as check_start_bed
+
     if isinstance(from_bed, ParticleSet):
         bed, src = from_bed, "the bed"
     else:
         bed, src = read_particles(from_bed, s.particles.density), str(from_bed)
-    check_bed(bed, s, src)
+    check_start_bed(bed, s, src)
     return bed
 
 
@@ -277,59 +280,99 @@ def run_scenario(
     which first removes every file of the old run. Every refusal happens before anything is
     written. A run that inserts or simulates nothing raises SimulationError."""
     from . import rundir
+    from .checks import check_start
 
     out_dir = Path(out_dir)
-    ts_info = choose_timestep(s)  # refuse an unstable step before anything else
-    bed = None
-    if from_bed is not None:
-        bed = load_start_bed(s, from_bed)
-        ts_info = choose_timestep(s, bed=bed)
-    else:
-        check_fills(s)
+    start = check_start(s, from_bed)  # every check of the scenario, the bed and the step, first
+    bed, ts_info = start.bed, start.timestep
+    engine = _engine_module(s.engine.name)
+    _engine_ready(s, engine)
     fp = rundir.fingerprint(s.to_dict(), rundir.bed_digest(bed))
     out_dir.mkdir(parents=True, exist_ok=True)
     with rundir.DirLock(out_dir):
+        rundir.claim_dir(out_dir, "run")  # a study directory is refused
         if resume:
             rundir.check_fingerprint(out_dir, fp)
             if (out_dir / "summary.json").exists():
                 if rundir.finished(out_dir):
+                    _repair_scenario_file(s, out_dir)
                     return RunResult(out_dir, json.loads((out_dir / "summary.json").read_text()))
                 (out_dir / "summary.json").unlink()  # damaged: the run is redone
         else:
             rundir.clear_run_dir(out_dir)
-        ckpt = out_dir / "checkpoint.npz"
-        engine = _engine_module(s.engine.name)
-        if not ckpt.exists():
-            s.write(out_dir / "scenario.toml")
-            rundir.atomic_write_text(out_dir / rundir.FINGERPRINT_FILE, json.dumps(fp, indent=2) + "\n")
-            (out_dir / "versions.json").write_text(json.dumps(_versions(s.engine.name, engine), indent=2) + "\n")
-            (out_dir / "timestep.json").write_text(json.dumps(ts_info.to_dict(), indent=2) + "\n")
-        _walls(s, out_dir)
-        t0 = time.time()
-        from .progress import track_run  # progress.json for `hopperflow status`
-
+        before = rundir.entries(out_dir)
+        rundir.note_files(out_dir, rundir.RUN_WRITES)  # listed before written (a kill -9 leaves them listed)
         try:
-            with track_run(progress, out_dir, s) as prog:
-                out = engine.run(s, out_dir, bed=bed, progress=prog)
-                _check_happened(out)
-        except SimulationError as err:
-            partial = getattr(err, "partial", None)
-            if partial is not None and (
-                len(partial.timeseries.get("time_s", [])) or len(partial.fill_timeseries.get("time_s", []))
-            ):
-                summary = summarize(s, partial, classify)
-                summary["stop_reason"] = f"error: {err}"
-                write_outputs(s, out_dir, partial, summary, figure)
-                (out_dir / "summary.json").replace(out_dir / "summary_failed.json")
-            (out_dir / "error.txt").write_text(str(err) + "\n")
-            raise
-        summary = summarize(s, out, classify)
-        summary["elapsed_s"] = time.time() - t0
-        for f in STALE:
-            (out_dir / f).unlink(missing_ok=True)
-        write_outputs(s, out_dir, out, summary, figure)
-        ckpt.unlink(missing_ok=True)
-        return RunResult(out_dir, summary, out)
+            return _run_locked(s, out_dir, bed, ts_info, fp, engine, progress, classify, figure)
+        finally:
+            rundir.note_files(out_dir, rundir.entries(out_dir) - before)
+
+
+def _engine_ready(s: Scenario, engine) -> None:
+    """An engine module's optional ``unavailable(scenario)`` (a reason string, or None): refused
+    (ScenarioError) before the run directory is written, e.g. no LAMMPS executable."""
+    check = getattr(engine, "unavailable", None)
+    why = check(s) if callable(check) else None
+    if why:
+        raise ScenarioError(f"engine.name = {s.engine.name!r}: {why}")
+
+
+def _repair_scenario_file(s: Scenario, out_dir: Path) -> None:
+    """A finished run whose scenario.toml no longer reads back (its fingerprint matched, so ``s``
+    is its scenario): rewrite it, so that the directory reproduces itself again."""
+    import sys
+    import tomllib
+
+    from . import rundir
+
+    path = out_dir / "scenario.toml"
+    try:
+        tomllib.loads(path.read_text())
+        return
+    except FileNotFoundError:
+        pass
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError):
+        pass
+    rundir.atomic_write_text(path, s.to_toml())
+    print(f"warning: {path} was unreadable; rewritten from this run's scenario", file=sys.stderr)
+
+
+def _run_locked(s, out_dir, bed, ts_info, fp, engine, progress, classify, figure) -> RunResult:
+    """The body of :func:`run_scenario` once the directory is locked and checked."""
+    from . import rundir
+
+    ckpt = out_dir / "checkpoint.npz"
+    if not ckpt.exists():
+        s.write(out_dir / "scenario.toml")
+        rundir.atomic_write_text(out_dir / rundir.FINGERPRINT_FILE, json.dumps(fp, indent=2) + "\n")
+        (out_dir / "versions.json").write_text(json.dumps(_versions(s.engine.name, engine), indent=2) + "\n")
+        (out_dir / "timestep.json").write_text(json.dumps(ts_info.to_dict(), indent=2) + "\n")
+    _walls(s, out_dir)
+    t0 = time.time()
+    from .progress import track_run  # progress.json for `hopperflow status`
+
+    try:
+        with track_run(progress, out_dir, s) as prog:
+            out = engine.run(s, out_dir, bed=bed, progress=prog)
+            _check_happened(out)
+    except SimulationError as err:
+        partial = getattr(err, "partial", None)
+        if partial is not None and (
+            len(partial.timeseries.get("time_s", [])) or len(partial.fill_timeseries.get("time_s", []))
+        ):
+            summary = summarize(s, partial, classify)
+            summary["stop_reason"] = f"error: {err}"
+            write_outputs(s, out_dir, partial, summary, figure)
+            (out_dir / "summary.json").replace(out_dir / "summary_failed.json")
+        (out_dir / "error.txt").write_text(str(err) + "\n")
+        raise
+    summary = summarize(s, out, classify)
+    summary["elapsed_s"] = time.time() - t0
+    for f in STALE:
+        (out_dir / f).unlink(missing_ok=True)
+    write_outputs(s, out_dir, out, summary, figure)
+    ckpt.unlink(missing_ok=True)
+    return RunResult(out_dir, summary, out)
 
 
 def _check_happened(out: EngineOutput) -> None:

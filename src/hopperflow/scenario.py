@@ -302,6 +302,15 @@ class Scenario(_Section):
             )
         return self
 
+    @model_validator(mode="after")
+    def _physical(self) -> Scenario:
+        # every physical field within a range a real simulation can have (checks.PHYSICAL_RANGES)
+        from .checks import range_problems
+
+        if problems := range_problems(self):
+            raise ValueError("; ".join(problems))
+        return self
+
     # ------------------------------------------------------------------ I/O
     def to_dict(self) -> dict[str, Any]:
         return _drop_none(self.model_dump(mode="json"))
@@ -322,6 +331,12 @@ def _drop_none(obj):
     return obj
 
 
+def short(value: Any, limit: int = 80) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a 100 000-character value is not echoed)."""
+    r = repr(value)
+    return r if len(r) <= limit else f"{r[: limit - 20]}... ({len(r)} characters)"
+
+
 def _format_validation_error(err: ValidationError, source: str) -> str:
     lines = []
     for e in err.errors():
@@ -330,15 +345,15 @@ def _format_validation_error(err: ValidationError, source: str) -> str:
         value = e.get("input")
         if e["type"] == "finite_number":
             lines.append(
-                f"{source}: {loc} = {value!r}: must be a finite number (inf, nan and numbers "
+                f"{source}: {loc} = {short(value)}: must be a finite number (inf, nan and numbers "
                 "beyond ±1.8e308 are refused)"
             )
         elif e["type"] == "extra_forbidden":
-            lines.append(f"{source}: unknown field '{loc}' (value {value!r}); check the spelling")
+            lines.append(f"{source}: unknown field '{loc}' (value {short(value)}); check the spelling")
         elif isinstance(value, dict):
             lines.append(f"{source}: {msg}" if not loc else f"{source}: {loc}: {msg}")
         else:
-            lines.append(f"{source}: {loc} = {value!r}: {msg}")
+            lines.append(f"{source}: {loc} = {short(value)}: {msg}")
     return "\n".join(lines)
 
 
@@ -359,11 +374,11 @@ def preset_dict(name: str) -> dict[str, Any]:
 def parse_override(item: str) -> tuple[list[str], Any]:
     """``section.field=value`` → (path, value); the value is read as a TOML literal when it is one."""
     if "=" not in item:
-        raise ScenarioError(f"--set {item!r}: expected section.field=value")
+        raise ScenarioError(f"--set {short(item)}: expected section.field=value")
     key, raw = item.split("=", 1)
     path = [p for p in key.strip().split(".") if p]
     if not path:
-        raise ScenarioError(f"--set {item!r}: empty field name")
+        raise ScenarioError(f"--set {short(item)}: empty field name")
     raw = raw.strip()
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
@@ -386,18 +401,25 @@ def set_dotted(data: dict[str, Any], path: list[str], value: Any) -> None:
     node[path[-1]] = value
 
 
-def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...]) -> dict[str, Any]:
+def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...] | str) -> dict[str, Any]:
+    if isinstance(overrides, str):  # one override, not a sequence of one-character ones
+        overrides = [overrides]
     for item in overrides:
+        if not isinstance(item, str):
+            raise ScenarioError(f"override {short(item)}: expected a string section.field=value")
         path, value = parse_override(item)
         try:
             set_dotted(data, path, value)
         except ValueError as err:
-            raise ScenarioError(f"--set {item!r}: {err}") from None
+            raise ScenarioError(f"--set {short(item)}: {err}") from None
     return data
 
 
-def load_scenario(spec: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Scenario:
-    """A preset name or a TOML path, with ``section.field=value`` overrides applied."""
+def load_scenario(spec: str | Path, overrides: list[str] | tuple[str, ...] | str = ()) -> Scenario:
+    """A preset name or a TOML path, with ``section.field=value`` overrides applied (a list of
+    them, or one string)."""
+    if not isinstance(spec, (str, Path)):
+        raise ScenarioError(f"scenario: expected a preset name or a TOML path, got {type(spec).__name__}")
     spec = str(spec)
     if spec in PRESETS:
         data, source = preset_dict(spec), f"preset '{spec}'"
@@ -409,6 +431,10 @@ def load_scenario(spec: str | Path, overrides: list[str] | tuple[str, ...] = ())
             data = tomllib.loads(path.read_text())
         except tomllib.TOMLDecodeError as err:
             raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+        except UnicodeDecodeError as err:
+            raise ScenarioError(f"{path}: not a UTF-8 text file ({err.reason} at byte {err.start})") from None
+        except OSError as err:
+            raise ScenarioError(f"{path}: cannot be read ({err.strerror})") from None
         source = str(path)
         # a sieve file named relative to the scenario file
         psd = data.get("particles", {}).get("psd")

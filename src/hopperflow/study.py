@@ -168,7 +168,11 @@ def load_study_text(spec: str | Path) -> tuple[dict, str, str, Path | None]:
         path = Path(spec)
         if not path.is_file():
             raise StudyError(f"study '{spec}' is neither a preset ({', '.join(STUDY_PRESETS)}) nor a TOML file")
-        text, source, base_dir = path.read_text(), str(path), path.resolve().parent
+        try:
+            text = path.read_text()
+        except UnicodeDecodeError as err:
+            raise StudyError(f"{path}: not a UTF-8 text file ({err.reason} at byte {err.start})") from None
+        source, base_dir = str(path), path.resolve().parent
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -219,7 +223,12 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
                     f"{_where(source, text, 'base')}: field 'base' = {base!r} is neither a "
                     f"preset ({', '.join(PRESETS)}) nor a file"
                 )
-            base_data = tomllib.loads(bp.read_text())
+            try:
+                base_data = tomllib.loads(bp.read_text())
+            except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+                raise StudyError(
+                    f"{_where(source, text, 'base')}: the base scenario {bp} is unreadable ({err})"
+                ) from None
     elif isinstance(base, dict):
         base = copy.deepcopy(base)
         preset = base.pop("preset", None)
@@ -601,12 +610,13 @@ def run_study(
     directory is locked for this process (a second writer is refused with the holder's PID)."""
     from rich.console import Console
 
-    from .rundir import DirLock
+    from .rundir import DirLock, claim_dir
 
     out = Path(out)
     console = console or Console(stderr=True)
     out.mkdir(parents=True, exist_ok=True)
     with DirLock(out, "study directory"):
+        claim_dir(out, "study")  # a run directory is refused (the kind is recorded when made)
         return _run_study(study, out, jobs, console, show_progress)
 
 

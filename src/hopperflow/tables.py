@@ -350,6 +350,8 @@ def status_text(st: dict, width: int = PAGE, wide: bool = False) -> str:
         return "\n".join(run_lines(st))
     counts = ", ".join(f"{n} {k}" for k, n in sorted(st["counts"].items()))
     head = [wrap(f"{st['dir']}: study {st['state']} ({counts}; {st['cases_total']} cases)", width)]
+    if st.get("message"):
+        head.append(wrap(f"  {st['message']}", width))
     if st.get("state") == "running" and st.get("running"):
         head.append(f"  running {st['running']}; wall {fmt_hms(st.get('wall_s'))}, ETA {fmt_hms(st.get('eta_s'))}")
     t = Table(

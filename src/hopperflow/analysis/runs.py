@@ -50,11 +50,55 @@ def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def is_run_dir(path: Path) -> bool:
-    return (path / "summary.json").is_file() and (path / "timeseries.csv").is_file()
+    from ..rundir import RunDirError, dir_kind
+
+    if not ((path / "summary.json").is_file() and (path / "timeseries.csv").is_file()):
+        return False
+    try:
+        return dir_kind(path) != "study"
+    except RunDirError:  # a damaged record: the run's own files decide
+        return True
 
 
 def is_study_dir(path: Path) -> bool:
-    return (path / "manifest.json").is_file()
+    """A study directory: recorded so when made (``.hopperflow.json``), or for a directory of an
+    older version, one with a manifest.json (:func:`hopperflow.rundir.dir_kind`)."""
+    from ..rundir import dir_kind
+
+    return dir_kind(Path(path)) == "study" and (Path(path) / "manifest.json").is_file()
+
+
+def read_scenario_toml(run_dir: Path) -> dict:
+    """A run's scenario.toml as a dict ({} when it has none); AnalysisError naming the file when it
+    does not parse."""
+    path = Path(run_dir) / "scenario.toml"
+    if not path.is_file():
+        return {}
+    try:
+        return tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise AnalysisError(
+            f"{path} is unreadable ({err}); rerun the same run command to rewrite it (a finished run's "
+            "scenario.toml is restored from its fingerprint)"
+        ) from None
+
+
+def check_options(g: float = 9.81, k: float = 1.5, a: float = 2.5, threshold: float | None = None) -> None:
+    """The analysis options within their ranges (AnalysisError naming the option): g finite in
+    (0, 1000] m/s^2, k finite in [0, 100], a finite in (0, 10), threshold finite > 0."""
+    import math
+
+    def bad(name, v, allowed):
+        raise AnalysisError(f"--{name} = {v!r}: allowed {allowed}")
+
+    if not (isinstance(g, (int, float)) and math.isfinite(g) and 0 < g <= 1000):
+        bad("g", g, "a finite number in (0, 1000] m/s^2 (9.81 on Earth)")
+    if not (isinstance(k, (int, float)) and math.isfinite(k) and 0 <= k <= 100):
+        bad("k", k, "a finite number in [0, 100]")
+    if not (isinstance(a, (int, float)) and math.isfinite(a) and 0 < a < 10):
+        bad("a", a, "a finite number in (0, 10) (2.5: Beverloo)")
+    if threshold is not None and not (math.isfinite(threshold) and threshold > 0):
+        bad("threshold", threshold, "a finite number > 0")
 
 
 def fill_problem(summary: dict) -> str:
@@ -86,9 +130,7 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
     ts = read_timeseries(run_dir / "timeseries.csv")
     if not len(ts["time_s"]):
         raise NoDataError(f"{run_dir / 'timeseries.csv'}: no data (a header and no rows); {REDO}")
-    scen = {}
-    if (run_dir / "scenario.toml").is_file():
-        scen = tomllib.loads((run_dir / "scenario.toml").read_text())
+    scen = read_scenario_toml(run_dir)
     dt = scen.get("output", {}).get("sample_interval")
     if dt is None:
         t = ts["time_s"]
@@ -209,6 +251,7 @@ class StudyAnalysis:
         confidence: float = 0.95,
     ):
         self.study_dir = Path(study_dir)
+        check_options(g, k, a, threshold)
         if not is_study_dir(self.study_dir):
             raise AnalysisError(f"{self.study_dir}: not a study directory (no manifest.json)")
         mpath = self.study_dir / "manifest.json"
@@ -221,6 +264,9 @@ class StudyAnalysis:
                 f"{mpath} is unreadable ({err}); remove it and rerun the study command to "
                 "rewrite it (finished cases are kept)"
             ) from None
+        if measured is not None and not Path(measured).is_file():
+            raise AnalysisError(f"--measured {measured}: no such file")
+        self._measured_given = measured is not None  # a path of the caller's, not the study's
         self.measured = measured if measured is not None else self.manifest.get("measured")
         self.g, self.k, self.a = g, k, a
         self.criterion, self.threshold, self.confidence = criterion, threshold, confidence
@@ -289,7 +335,7 @@ class StudyAnalysis:
             mfile = None
             if self.measured:
                 mpath = Path(self.measured)
-                if not mpath.is_absolute() and not mpath.exists():
+                if not self._measured_given and not mpath.is_absolute() and not mpath.exists():
                     mpath = self.study_dir / mpath
                 measured, mfile = read_measured_flow(mpath), str(mpath)
             ck = r.beverloo.get("Ck_particle")
@@ -325,4 +371,8 @@ def analyze(path: str | Path, **kwargs) -> Analysis:
             f"{path}: neither a run directory (summary.json + timeseries.csv) nor a study directory (manifest.json)"
         )
     write_json(path / "analysis.json", out.to_dict())
+    if out.kind == "run":
+        from ..rundir import note_files
+
+        note_files(path, ["analysis.json"])  # the run's own file (--fresh removes it with the run)
     return out

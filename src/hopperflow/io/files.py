@@ -18,8 +18,14 @@ def atomic_write(path: str | Path, write: Callable[[Path], None], *, suffix: str
     ``suffix`` is appended to the name for the temporary (``.tmp.npz`` keeps numpy's extension)."""
     path = Path(path)
     tmp = path.with_name(path.name + suffix)
-    write(tmp)
-    tmp.replace(path)
+    try:
+        write(tmp)
+        tmp.replace(path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)  # no stale temporary (a full disk, say)
+        if err.filename is None:  # a failed write() names no file: name the one being written
+            err.filename = str(path)
+        raise
 
 
 def atomic_write_text(path: str | Path, text: str, *, fsync: bool = False) -> None:

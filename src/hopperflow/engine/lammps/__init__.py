@@ -6,6 +6,16 @@ from .runner import LammpsError, find_lammps, preload_mpi
 from .snapshots import collect_snapshots
 
 
+def unavailable(scenario) -> str | None:
+    """Why this scenario cannot run here (no LAMMPS executable, no mpiexec for engine.ranks),
+    or None: asked by the runner before the run directory is written."""
+    try:
+        find_lammps(scenario.engine.ranks, scenario.engine.lammps_command)
+    except LammpsError as err:
+        return str(err)
+    return None
+
+
 def versions() -> dict:
     """For versions.json: the installed LAMMPS Python package's version (a site ``lmp`` given
     with engine.command reports its own in log.lammps)."""
@@ -26,4 +36,5 @@ __all__ = [
     "find_lammps",
     "preload_mpi",
     "versions",
+    "unavailable",
 ]
