@@ -377,13 +377,18 @@ def claim_dir(directory: Path, kind: str) -> None:
         _write_record(directory, {"kind": kind, "files": sorted(files)})
 
 
-def note_files(directory: Path, names) -> None:
+def note_files(directory: Path, names, *, prune: bool = False) -> None:
     """Add ``names`` (entries of ``directory``, files or folders) to the record's list of what the
-    run wrote (the list ``--fresh`` removes). A directory without a record is left alone."""
+    run wrote (the list ``--fresh`` removes); ``prune``: and drop the listed names that are not
+    there (at the end of a run: what was listed in advance and not written). A directory without
+    a record is left alone."""
     rec = read_record(directory)
     if rec is None:
         return
     new = sorted(set(rec["files"]) | {str(n) for n in names})
+    if prune:
+        here = entries(directory)
+        new = [n for n in new if n in here]
     if new != rec["files"]:
         _write_record(directory, {**rec, "files": new})
 

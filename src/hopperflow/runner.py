@@ -305,7 +305,7 @@ def run_scenario(
         try:
             return _run_locked(s, out_dir, bed, ts_info, fp, engine, progress, classify, figure)
         finally:
-            rundir.note_files(out_dir, rundir.entries(out_dir) - before)
+            rundir.note_files(out_dir, rundir.entries(out_dir) - before, prune=True)
 
 
 def _engine_ready(s: Scenario, engine) -> None:
