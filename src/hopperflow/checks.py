@@ -64,7 +64,7 @@ PHYSICAL_RANGES: dict[str, tuple[float, float, str, bool]] = {
     "protocol.clog_time": (1e-6, 1e6, "s", False),
     "output.sample_interval": (1e-9, 1e6, "s", False),
     "output.snapshot_interval": (1e-9, 1e6, "s", False),
-    "output.checkpoint_interval": (1e-3, 1e7, "wall s", False),
+    "output.checkpoint_interval": (1e-9, 1e7, "wall s", False),
     "engine.threads": (0, 4096, "", True),
     "engine.ranks": (1, 1e6, "", False),
 }
