@@ -469,6 +469,7 @@ def test_class11_messages(finished, tmp_path):
     assert load_scenario("quick", "particles.count=5").particles.count == 5
     r = hf("status", tmp_path / "latin1.toml")
     assert r.returncode == 2 and "is a file" in one_line(r.stderr)
+
     # a failed write names its file and leaves no temporary; a stale temporary goes
     def full(tmp):
         Path(tmp).write_text("x")
@@ -477,7 +478,7 @@ def test_class11_messages(finished, tmp_path):
     from hopperflow.io.files import atomic_write
 
     with pytest.raises(OSError) as e:
-        atomic_write(tmp_path / "w" / "summary.json" if False else tmp_path / "summary.json", full)
+        atomic_write(tmp_path / "summary.json", full)
     assert e.value.filename == str(tmp_path / "summary.json")
     assert not (tmp_path / "summary.json.tmp").exists()
     atomic_write_text(tmp_path / "ok.txt", "1")

@@ -312,7 +312,7 @@ def _our_temporary(name: str, ours: set[str]) -> bool:
     """A temporary left by an atomic write of one of ``ours`` (``summary.json.tmp``,
     ``.progress.json.<pid>.tmp``, ``checkpoint.npz.tmp.npz``)."""
     m = _TMP.match(name)
-    return bool(m) and m.group("name") in ours
+    return m is not None and m.group("name") in ours
 
 
 def read_record(directory: Path) -> dict | None:
