@@ -373,7 +373,8 @@ def claim_dir(directory: Path, kind: str) -> None:
             f"use another --out"
         )
     if read_record(directory) is None:
-        files = [] if have is None else [p.name for p in directory.iterdir() if p.name in LEGACY_RUN_FILES]
+        # a run of an older version: the names a run writes are its files (a study lists none)
+        files = [p.name for p in directory.iterdir() if p.name in LEGACY_RUN_FILES] if have == "run" else []
         _write_record(directory, {"kind": kind, "files": sorted(files)})
 
 
