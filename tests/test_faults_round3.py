@@ -250,6 +250,14 @@ def test_class04_from_beds_checked_for_size_and_overlaps(tmp_path):
     line = one_line(r.stderr)
     assert r.returncode == 2 and "rows 2 and 3" in line and "timestep" not in line
     assert not (tmp_path / "r").exists()
+    # a blow-up under the automatic step no longer advises the 'auto' it already has
+    from types import SimpleNamespace
+
+    from hopperflow.engine.native.simulation import Simulation
+
+    assert "already 'auto'" in Simulation.step_advice(SimpleNamespace(scenario=s, dt=1e-4))
+    fixed = tiny(**{"protocol.timestep": 1e-5})
+    assert "use protocol.timestep = 'auto'" in Simulation.step_advice(SimpleNamespace(scenario=fixed, dt=1e-5))
     # a lattice of 20 000 touching spheres passes quickly (no all-pairs search)
     g = np.arange(20) * 0.04 - 0.38
     pos = np.array([(x, y, z) for x in g for y in g for z in np.arange(50) * 0.035 + 0.05])

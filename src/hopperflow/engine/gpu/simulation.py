@@ -296,7 +296,7 @@ class GpuSimulation(Simulation):
             raise SimulationError(
                 f"{lost} particle(s) left the domain box through its sides or top at t = "
                 f"{self.time:.4g} s: the walls did not hold them (time step too large or overlaps "
-                f"too deep); try protocol.timestep = 'auto' or a smaller protocol.steps_per_contact"
+                f"too deep); {self.step_advice()}"
             )
 
     def take_max_overlap(self) -> float:

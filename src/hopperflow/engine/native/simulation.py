@@ -404,8 +404,18 @@ class Simulation:
             raise SimulationError(
                 f"{lost} particle(s) left the domain box through its sides or top at t = "
                 f"{self.time:.4g} s: the walls did not hold them (time step too large or overlaps "
-                f"too deep); try protocol.timestep = 'auto' or a larger protocol.steps_per_contact (a smaller step)"
+                f"too deep); {self.step_advice()}"
             )
+
+    def step_advice(self) -> str:
+        """What to change after a blow-up: a fixed step → 'auto'; the automatic one → more steps
+        per contact (a smaller step), or a starting bed whose overlaps are too deep."""
+        if getattr(self.scenario.protocol, "timestep", "auto") != "auto":
+            return f"use protocol.timestep = 'auto' (now {self.dt:.3g} s)"
+        return (
+            f"the step is already 'auto' ({self.dt:.3g} s): raise protocol.steps_per_contact (a smaller step), "
+            "or check the starting bed for spheres that overlap deeply"
+        )
 
     def engine_info(self) -> dict:
         """Backend-specific entries of a run's info (the GPU engine: its device)."""
@@ -439,7 +449,7 @@ class Simulation:
             bad = int(np.sum(~np.isfinite(self.x).all(axis=1) | ~np.isfinite(self.v).all(axis=1)))
             raise SimulationError(
                 f"non-finite positions or velocities for {bad} particle(s) at t = {self.time:.4g} s: "
-                f"the integration blew up; use protocol.timestep = 'auto' (now {self.dt:.3g} s)"
+                f"the integration blew up; {self.step_advice()}"
             )
         if limit is None:
             limit = self.max_overlap_ratio
