@@ -99,9 +99,6 @@ def test_class01_fresh_removes_exactly_the_runs_files(finished, tmp_path):
     """Before: --fresh removed every entry of a directory holding a run (my_notes.txt, mydata/,
     a study's cases/ and manifest.json). Now: a refusal naming them, and nothing removed."""
     d = copy_run(finished, tmp_path / "A")
-    rec = rundir.read_record(d)
-    assert rec["kind"] == "run" and {"summary.json", "timeseries.csv", "scenario.toml"} <= set(rec["files"])
-    assert set(rec["files"]) <= {p.name for p in d.iterdir()}  # what the run wrote, nothing it did not
     (d / "my_notes.txt").write_text("mine\n")
     (d / "mydata").mkdir()
     (d / "mydata" / "x.csv").write_text("1\n")
@@ -111,6 +108,9 @@ def test_class01_fresh_removes_exactly_the_runs_files(finished, tmp_path):
     msg = str(e.value)
     assert "my_notes.txt" in msg and "mydata" in msg and "removed nothing" in msg
     assert names(d) == before
+    rec = rundir.read_record(d)  # the list the run keeps: what it wrote, nothing it did not
+    assert rec["kind"] == "run" and {"summary.json", "timeseries.csv", "scenario.toml"} <= set(rec["files"])
+    assert set(rec["files"]) <= set(names(d)) - {"my_notes.txt", "mydata"}
     # a directory of an older version (no record) that also holds a study: refused, nothing removed
     legacy = copy_run(finished, tmp_path / "L")
     (legacy / rundir.RECORD_FILE).unlink()
@@ -162,7 +162,6 @@ def test_class02_every_entry_point_runs_the_same_checks(tmp_path, monkeypatch):
     (counted as discharged at t = 0). Now the API with and without a directory, the CLI and a
     study's case all go through hopperflow.checks.check_start and refuse it alike."""
     import hopperflow as hf_api
-    from hopperflow import checks
     from hopperflow.study import run_case
 
     s = tiny()
@@ -175,6 +174,8 @@ def test_class02_every_entry_point_runs_the_same_checks(tmp_path, monkeypatch):
     assert msgs[0] == msgs[1] and "row 1" in msgs[0] and "outside the hopper" in msgs[0]
     assert not (tmp_path / "api").exists() or not any((tmp_path / "api").iterdir())
     # the one place: every entry point calls check_start (recorded here), before anything is written
+    from hopperflow import checks
+
     calls = []
     real = checks.check_start
     monkeypatch.setattr(checks, "check_start", lambda *a, **k: (calls.append(a[0].name), real(*a, **k))[1])
@@ -205,7 +206,13 @@ def test_class03_run_and_study_directories_kept_apart(finished, tmp_path):
 
     d = copy_run(finished, tmp_path / "A")
     prog = (d / "progress.json").read_bytes()
-    st = S.load_study("paper-mini")
+    sf = tmp_path / "tiny-study.toml"
+    sf.write_text(
+        'name = "tiny"\nbase = "quick"\nset = ['
+        + ", ".join(f'"{o}"' for o in overrides())
+        + ']\n[[case]]\nname = "one"\nset = {}\n'
+    )
+    st = S.load_study(sf)
     with pytest.raises(RunDirError, match="is a run directory"):
         S.run_study(st, d, show_progress=False)
     assert (d / "progress.json").read_bytes() == prog and not (d / "manifest.json").exists()
@@ -234,18 +241,18 @@ def test_class04_from_beds_checked_for_size_and_overlaps(tmp_path):
     """Before: a 1 m sphere (outlet 0.7 m) and two coincident spheres were accepted (and blew up
     later). Now both are refused before the first step, naming the rows; the overlap search is a
     neighbour search (cKDTree), so a bed of 20 000 spheres is checked at once."""
-    from hopperflow.checks import check_start
+    from hopperflow.runner import load_start_bed
 
     s = tiny()
     csv = tmp_path / "big.csv"
     csv.write_text("x,y,z,diameter\n0,0,0.5,0.1\n0.3,0,0.5,0.1\n0,0.3,0.5,1\n")
     with pytest.raises(ParticleFileError, match=r"row 3: diameter 1 m") as e:
-        check_start(s, csv)
+        load_start_bed(s, csv)
     assert "outlet" in str(e.value)
     csv2 = tmp_path / "same.csv"
     csv2.write_text("x,y,z,diameter\n0.3,0,0.5,0.1\n0,0,0.5,0.1\n0,0,0.5,0.1\n")
     with pytest.raises(ParticleFileError, match=r"rows 2 and 3"):
-        check_start(s, csv2)
+        load_start_bed(s, csv2)
     r = hf("run", "quick", "--out", tmp_path / "r", "-q", "--from", csv2, *sets(TINY))
     line = one_line(r.stderr)
     assert r.returncode == 2 and "rows 2 and 3" in line and "timestep" not in line
@@ -263,6 +270,8 @@ def test_class04_from_beds_checked_for_size_and_overlaps(tmp_path):
     pos = np.array([(x, y, z) for x in g for y in g for z in np.arange(50) * 0.035 + 0.05])
     ok = ParticleSet(pos, np.full(len(pos), 0.035), np.full(len(pos), 3000.0))
     assert len(ok) == 20_000
+    from hopperflow.checks import check_start
+
     check_start(s, ok)
 
 
@@ -445,7 +454,7 @@ def test_class11_messages(finished, tmp_path):
     movie lost to one snapshot, no path for a failed write and a stale temporary, g < 0 and
     a = inf accepted, the --measured file joined to the study directory."""
     import hopperflow as hf_api
-    from hopperflow.analysis.runs import AnalysisError, StudyAnalysis, check_options
+    from hopperflow.analysis.runs import AnalysisError, StudyAnalysis
     from hopperflow.io.files import atomic_write_text
     from hopperflow.progress import atomic_write_json
 
@@ -493,6 +502,8 @@ def test_class11_messages(finished, tmp_path):
     (tmp_path / ".progress.json.999999.tmp").write_text("{")
     atomic_write_json(tmp_path / "progress.json", {"a": 1})
     assert not list(tmp_path.glob(".progress.json.*.tmp"))
+    from hopperflow.analysis.runs import check_options
+
     for bad in ({"g": -9.81}, {"a": float("inf")}, {"k": float("nan")}, {"threshold": 0.0}):
         with pytest.raises(AnalysisError, match=f"--{next(iter(bad))} ="):
             check_options(**bad)
