@@ -413,7 +413,7 @@ class Simulation:
         if getattr(self.scenario.protocol, "timestep", "auto") != "auto":
             return f"use protocol.timestep = 'auto' (now {self.dt:.3g} s)"
         return (
-            f"the step is already 'auto' ({self.dt:.3g} s): raise protocol.steps_per_contact (a smaller step), "
+            f"the step is already 'auto' ({self.dt:.3g} s): use a larger protocol.steps_per_contact (a smaller step), "
             "or check the starting bed for spheres that overlap deeply"
         )
 
