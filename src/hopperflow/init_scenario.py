@@ -104,6 +104,14 @@ def _range(finfo) -> str:
     return ", ".join(x for x in (lo, hi) if x)
 
 
+def _physical(path: list[str]) -> str:
+    """The field's physical range (hopperflow.checks.PHYSICAL_RANGES; docs/ranges.md), or ""."""
+    from .checks import PHYSICAL_RANGES, _describe_range
+
+    r = PHYSICAL_RANGES.get(".".join(path))
+    return _describe_range(*r) if r else ""
+
+
 def _doc(model: type[BaseModel]) -> list[str]:
     doc = inspect.cleandoc(model.__doc__ or "")
     if not doc or doc.startswith(("A base class", "!!!")) or model.__doc__ is BaseModel.__doc__:
@@ -134,6 +142,8 @@ def _section(path: list[str], model: type[BaseModel], values: dict, lines: list[
         rng = _range(finfo)
         if rng:
             bits.append(f"allowed: {rng}")
+        if phys := _physical(path + [name]):
+            bits.append(f"physical range: {phys}")
         default = finfo.get_default()
         bits.append("default: " + ("unset" if default is None else _toml_value(default)))
         lines.append("# " + "; ".join(bits))
