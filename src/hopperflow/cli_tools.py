@@ -24,7 +24,10 @@ def status_cmd(
 ) -> None:
     """Is a run (or study) running, finished, failed or interrupted? Where is it, how fast, ETA.
 
-    Exit status: 0 finished or running, 1 failed or interrupted, 3 not started."""
+    A run whose summary.json or timeseries.csv does not read back whole (what ``analyze`` reads),
+    or a study whose manifest.json does not, is "damaged", naming the file.
+
+    Exit status: 0 finished or running, 1 failed, interrupted or damaged, 3 not started."""
     from .progress import run_status, study_status
     from .rundir import RunDirError, dir_kind
     from .tables import page_width, status_text
