@@ -75,6 +75,7 @@ CASE_KEYS = [
     "particles_initial",
     "particles_left",
     "reason",
+    "counting",
     "regime_parameters",
     "flow_rate_kg_s",
     "q_star",

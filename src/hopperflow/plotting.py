@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from .analysis.counting import complete_bins, complete_rate_rows
+
 
 class _NoPyplot:
     """``plt.subplots`` / ``plt.close`` without pyplot's global state or backend."""
@@ -30,12 +32,14 @@ plt = _NoPyplot()
 
 
 def plot_flow_rate(timeseries: dict, path: str | Path, *, summary: dict | None = None, title: str = "") -> Path:
-    """Q(t) (kg/s) and the discharged mass M(t) (kg) of one run; the steady Q as a line."""
+    """Q(t) (kg/s) and the discharged mass M(t) (kg) of one run; the steady Q as a line. A partial
+    last bin (the run ended between two samples) is not drawn in Q(t) (analysis/counting.py)."""
     t = np.asarray(timeseries["time_s"])
     q = np.asarray(timeseries["flow_rate_kg_s"])
     m = np.asarray(timeseries["discharged_mass_kg"])
     fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
-    ax.plot(t, q, color="k", lw=1.2, label="Q(t), binned")
+    full = np.concatenate([[True], complete_bins(t)]) if len(t) > 1 else np.ones(len(t), bool)
+    ax.plot(t[full], q[full], color="k", lw=1.2, label="Q(t), binned")
     if summary and summary.get("steady_flow_rate_kg_s"):
         qs = summary["steady_flow_rate_kg_s"]
         err = summary.get("steady_flow_rate_err_kg_s") or 0.0
@@ -139,12 +143,8 @@ def plot_flow_rate_cases(panels: list[dict], path) -> Path:
     n = max(1, len(panels))
     fig, axes = plt.subplots(1, n, figsize=(5.5 * n, 4.2), constrained_layout=True, squeeze=False)
     for ax, p in zip(axes[0], panels):
-        t = np.asarray(p["time_s"], float)
-        m = np.asarray(p["discharged_mass_kg"], float)
-        t0 = np.concatenate([[0.0], t]) if len(t) and t[0] > 0 else t
-        m0 = np.concatenate([[0.0], m]) if len(t) and t[0] > 0 else m
-        q = np.diff(m0) / np.diff(t0)
-        tm = 0.5 * (t0[1:] + t0[:-1])
+        # complete bins only: a partial last bin is no sample (analysis/counting.py)
+        tm, q = complete_rate_rows(p["time_s"], p["discharged_mass_kg"], p.get("sample_interval_s"))
         rec = p["rec"]
         ax.plot(tm, q, color="k", lw=0.8, label="DEM, binned Q(t)")
         if rec.get("steady_flow_rate_kg_s"):

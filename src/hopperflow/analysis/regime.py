@@ -15,16 +15,25 @@ Definitions (all thresholds are keyword arguments with the defaults below):
   discharge), max(Δt_s, clog_time − 2 Δt_s) with Δt_s the sample interval: the record shows at
   least that much of the engine's no-flow interval (one row spacing, plus the LAMMPS engine's
   check granularity); otherwise max(5 Δt_s, 1 % of the record).
-- **steady**: Q, smoothed by a centred moving average over 5 % of the flow phase, stays inside a
-  band ±``steady_tolerance`` (default 15 %) of its mean for at least ``min_plateau_fraction``
-  (default 30 %) of the flow phase. The plateau is the longest such interval starting in the
-  first half of the flow phase. An exponential decay Q ∝ e^(−t/τ) stays in a ±15 % band for only
-  ≈ 0.3 τ of its ≈ 3.9 τ flow phase (8 %), so it is never taken for a plateau.
-- **decaying**: neither; the time constant τ is fitted to Q_i = Q_0 exp(−(t − t_peak)/τ) over the
-  flow phase after the peak (scipy ``curve_fit``, error from its covariance).
+- **samples** (counting statistics, :mod:`hopperflow.analysis.counting`): the complete bins of
+  the flow phase; a partial last bin (shorter than 0.999 Δt_s) is not a sample. Each bin holds
+  k_i = ΔM_i / m̄ spheres (m̄ = discharged mass / discharged spheres, kg) with variance φ k_i
+  (Poisson counting, φ ≥ 1 the measured over-dispersion). Bins holding fewer than
+  ``min_spheres_per_bin`` (default 10) spheres on average are merged, and the reason says so.
+- **steady**: M(t) is linear within its counting errors (a Kolmogorov–Smirnov test of M(t)
+  against the straight line and a score test of a log-quadratic rate, both at p ≥
+  ``significance``, default 0.01) over a window that starts in the first half of the flow phase
+  and carries at least ``min_plateau_fraction`` (default 50 %) of the discharged mass. The
+  window is the one with the most mass.
+- **decaying**: otherwise. The Poisson maximum-likelihood fit Q = Q_0 exp(−(t − t_peak)/τ) over
+  the flow phase after the peak gives τ ± σ_τ; it is reported (``counting["decay_test"]``) with
+  the F-test of the likelihood ratio against a constant rate, and τ is given only when the
+  exponential is significantly better (p < ``significance``); otherwise the reason says the
+  flow is unsteady and not resolved as a decay.
 
-Steady Q is the plateau's discharged mass over its duration, (M(t_e) − M(t_s)) / (t_e − t_s);
-its uncertainty is the blocking standard error of the bin flow rates on the plateau
+Steady Q is the window's discharged mass over its duration, (M(t_e) − M(t_s)) / (t_e − t_s);
+its uncertainty is the counting error √(φ N_w) m̄ / (t_e − t_s) (N_w spheres in the window), or
+the blocking standard error of the bin flow rates when larger
 (:func:`hopperflow.analysis.stats.block_average`). The transient peak is the maximum of Q
 smoothed over 1 % of the flow phase (at least 3 samples), reported with its time.
 
@@ -41,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from . import counting
 from .stats import block_average, finite_or_none, moving_average
 
 REGIMES = ("steady", "decaying", "clogged")
@@ -68,6 +78,7 @@ class RegimeResult:
     particles_initial: int | None = None
     particles_left: int | None = None
     reason: str = ""
+    counting: dict | None = None  # counting statistics of the record (analysis/counting.py)
     regime_parameters: dict | None = None  # every threshold the classification used (SI units)
 
     def to_dict(self) -> dict:
@@ -89,24 +100,6 @@ def _time_at_mass(t, m, target) -> float:
     m0, m1 = m[i - 1], m[i]
     f = 0.0 if m1 == m0 else (target - m0) / (m1 - m0)
     return float(t[i - 1] + f * (t[i] - t[i - 1]))
-
-
-def _longest_plateau(qs: np.ndarray, tol: float, max_start: int) -> tuple[int, int]:
-    """Longest [s, e) with (max − min) ≤ 2 tol · mean over qs[s:e], s < max_start."""
-    n = len(qs)
-    best = (0, 0)
-    step = max(1, n // 200)
-    for s in range(0, max(1, max_start), step):
-        x = qs[s:]
-        run_mean = np.cumsum(x) / np.arange(1, len(x) + 1)
-        band = np.maximum.accumulate(x) - np.minimum.accumulate(x)
-        bad = np.nonzero((band > 2.0 * tol * run_mean) | (run_mean <= 0))[0]
-        length = int(bad[0]) if len(bad) else len(x)
-        if length > best[1] - best[0]:
-            best = (s, s + length)
-        if s + (best[1] - best[0]) >= n:
-            break
-    return best
 
 
 def clog_window_for(sample_interval: float, clog_time: float | None, duration: float) -> float:
@@ -150,8 +143,9 @@ def classify_run(
     particles_in_hopper,
     *,
     sample_interval: float,
-    steady_tolerance: float = 0.15,
-    min_plateau_fraction: float = 0.3,
+    min_plateau_fraction: float = 0.5,
+    min_spheres_per_bin: float = 10.0,
+    significance: float = 0.01,
     clog_window: float | None = None,
     clog_min_remaining: float = 0.05,
 ) -> RegimeResult:
@@ -169,8 +163,9 @@ def classify_run(
         discharged_mass_kg,
         particles_in_hopper,
         sample_interval=sample_interval,
-        steady_tolerance=steady_tolerance,
         min_plateau_fraction=min_plateau_fraction,
+        min_spheres_per_bin=min_spheres_per_bin,
+        significance=significance,
         clog_window=clog_window,
         clog_min_remaining=clog_min_remaining,
     )
@@ -178,8 +173,9 @@ def classify_run(
         "sample_interval_s": float(sample_interval),
         "clog_window_s": float(clog_window),
         "clog_min_remaining": float(clog_min_remaining),
-        "steady_tolerance": float(steady_tolerance),
         "min_plateau_fraction": float(min_plateau_fraction),
+        "min_spheres_per_bin": float(min_spheres_per_bin),
+        "significance": float(significance),
     }
     return res
 
@@ -190,8 +186,9 @@ def _classify(
     particles_in_hopper,
     *,
     sample_interval,
-    steady_tolerance,
     min_plateau_fraction,
+    min_spheres_per_bin,
+    significance,
     clog_window,
     clog_min_remaining,
 ) -> RegimeResult:
@@ -239,93 +236,127 @@ def _classify(
     t_start = float(t[int(np.nonzero(dm > 0)[0][0])])
     t_end = _time_at_mass(t, m, 0.98 * mfin) if stopped else float(t[-1])
     t_end = max(t_end, t_start + 3 * sample_interval)
-
-    # bin rates (kg/s) at bin mid-times, restricted to the flow phase
-    q = dm / np.diff(t)
-    tm = 0.5 * (t[1:] + t[:-1])
-    sel = (tm >= t_start) & (tm <= t_end + 0.5 * sample_interval)
-    qf, tf = q[sel], tm[sel]
-    nf = len(qf)
     t10, t90 = _time_at_mass(t, m, 0.1 * mfin), _time_at_mass(t, m, 0.9 * mfin)
     mean_rate = 0.8 * mfin / (t90 - t10) if t90 > t10 else None
 
-    qp = moving_average(qf, max(3, round(0.01 * nf)))
-    ip = int(np.argmax(qp))
-    peak, t_peak = float(qp[ip]), float(tf[ip])
-
+    # ---- samples: complete bins of the flow phase, in spheres (counting.py)
+    spheres_out = (n0 - nend) if n0 is not None and nend is not None else 0
+    if spheres_out > 0:
+        sphere_mass, mass_from = mfin / spheres_out, "discharged mass / discharged spheres"
+    else:  # no usable count column: a bin holds at least one sphere (an upper bound on m̄)
+        sphere_mass, mass_from = float(np.min(dm[dm > 0])), "smallest positive mass step (no sphere count)"
+    notes: list[str] = []
+    keep = counting.complete_bins(t, sample_interval)
+    if not keep[-1]:
+        notes.append(f"the last bin ({t[-1] - t[-2]:.3g} s < Δt_s = {sample_interval:.3g} s) is partial: not a sample")
+    tm_all = 0.5 * (t[1:] + t[:-1])
+    sel = keep & (tm_all >= t_start) & (tm_all <= t_end + 0.5 * sample_interval)
+    idx = np.nonzero(sel)[0]
+    if len(idx):  # one contiguous run of bins (the flow phase)
+        idx = np.arange(idx[0], idx[-1] + 1)
+    k_raw = dm[idx] / sphere_mass
+    per_bin = float(k_raw.mean()) if len(k_raw) else 0.0
+    f = counting.merge_factor(per_bin, min_spheres_per_bin, len(k_raw))
+    nb = len(k_raw) // f
+    if f > 1:
+        notes.append(
+            f"the {sample_interval:.3g} s bins held {per_bin:.3g} spheres on average (fewer than "
+            f"{min_spheres_per_bin:g}): merged {f} at a time into {f * sample_interval:.3g} s bins"
+        )
+        if per_bin * f < min_spheres_per_bin:
+            notes.append(f"only {nb} bins of {per_bin * f:.3g} spheres: fewer spheres per bin than asked")
+    edges = t[idx[0] : idx[0] + nb * f + 1 : f] if nb else np.zeros(0)
+    k = k_raw[: nb * f].reshape(nb, f).sum(axis=1) if nb else np.zeros(0)
+    width = f * sample_interval
+    tf = 0.5 * (edges[1:] + edges[:-1]) if nb else np.zeros(0)
+    qf = k * sphere_mass / np.diff(edges) if nb else np.zeros(0)
+    phi = counting.dispersion(k)
+    stats: dict[str, Any] = {
+        "sphere_mass_kg": sphere_mass,
+        "sphere_mass_from": mass_from,
+        "spheres_discharged": mfin / sphere_mass,
+        "spheres_per_sample": per_bin,
+        "bins_merged": f,
+        "bin_width_s": width,
+        "samples": int(nb),
+        "dispersion": phi,
+        "notes": notes,
+    }
     res = RegimeResult(
         "decaying",
         None,
         None,
-        peak,
-        t_peak,
+        None,
+        None,
         None,
         mean_flow_rate_kg_s=mean_rate,
         discharged_mass_kg=mfin,
         flow_end_s=t_end,
         flow_stopped=bool(stopped),
+        counting=stats,
         **base,
     )
+    note = f" ({'; '.join(notes)})" if notes else ""
+    if nb:
+        qp = moving_average(qf, max(3, round(0.01 * nb)))
+        ip = int(np.argmax(qp))
+        res.peak_flow_rate_kg_s, res.peak_time_s = float(qp[ip]), float(tf[ip])
 
-    # plateau
-    w = max(3, round(0.05 * nf))
-    qs = moving_average(qf, w)
-    s, e = _longest_plateau(qs, steady_tolerance, max(1, nf // 2)) if nf >= 6 else (0, 0)
-    flow_duration = max(t_end - t_start, sample_interval)
-    plateau_duration = (e - s) * sample_interval
-    frac = plateau_duration / flow_duration
+    # ---- steady: the window with the most mass on which M(t) is linear within its errors
+    p_ks = p_sl = 1.0
+    s, e = counting.longest_linear_window(tf, k, phi, significance, max(1, nb // 2)) if nb >= 6 else (0, 0)
+    frac = float(k[s:e].sum() * sphere_mass / mfin) if e > s else 0.0
     res.plateau_fraction = frac
-    if frac >= min_plateau_fraction and e - s >= 6:
-        trim = min(w // 2, (e - s) // 4)
-        s2, e2 = s + trim, e - trim
-        ts, te = tf[s2] - 0.5 * sample_interval, tf[e2 - 1] + 0.5 * sample_interval
-        ms, me = np.interp(ts, t, m), np.interp(te, t, m)
-        qsteady = float((me - ms) / (te - ts))
-        _, err, _ = block_average(qf[s2:e2])
-        res.steady_flow_rate_kg_s, res.steady_flow_rate_err_kg_s = qsteady, float(err)
-        res.plateau_start_s, res.plateau_end_s = float(ts), float(te)
+    if e > s:
+        p_ks, p_sl = counting.linearity_tests(tf, k, s, e, phi)
+        stats["linear_window"] = {"start_s": float(edges[s]), "end_s": float(edges[e]), "mass_fraction": frac}
+        stats["linear_window"].update({"ks_p_value": p_ks, "trend_p_value": p_sl})
     if stopped and remaining_enough:
         res.regime = "clogged"
         assert nend is not None and n0  # remaining_enough
         res.reason = (
             f"no discharge for the last {t[-1] - t_last:.3g} s with {nend} of {n0} "
             f"particles ({100 * nend / n0:.1f} %) left"
-        )
+        ) + note
         return res
-    if res.steady_flow_rate_kg_s is not None:
+    if frac >= min_plateau_fraction:
+        ts_, te_ = float(edges[s]), float(edges[e])
+        n_w = float(k[s:e].sum())
+        q = n_w * sphere_mass / (te_ - ts_)
+        err = math.sqrt(phi * n_w) * sphere_mass / (te_ - ts_)
+        if e - s >= 16:  # correlated fluctuations beyond counting noise (Flyvbjerg & Petersen)
+            err = max(err, float(block_average(qf[s:e])[1]))
+        res.steady_flow_rate_kg_s, res.steady_flow_rate_err_kg_s = q, err
+        res.plateau_start_s, res.plateau_end_s = ts_, te_
         res.regime = "steady"
         res.reason = (
-            f"plateau within ±{100 * steady_tolerance:.0f} % for {plateau_duration:.3g} s "
-            f"= {100 * frac:.0f} % of the flow phase"
-        )
+            f"M(t) linear within its counting errors from {ts_:.3g} to {te_:.3g} s, "
+            f"{100 * frac:.0f} % of the discharged mass (needs {100 * min_plateau_fraction:.0f} %; "
+            f"KS p = {p_ks:.2g}, trend p = {p_sl:.2g}, α = {significance:g})"
+        ) + note
         return res
+
+    # ---- decaying: an exponential significantly better than a constant rate after the peak
     res.regime = "decaying"
-    res.reason = (
-        f"longest ±{100 * steady_tolerance:.0f} % plateau covers only {100 * frac:.0f} % of the "
-        f"flow phase (needs {100 * min_plateau_fraction:.0f} %)"
+    after = tf >= (res.peak_time_s if res.peak_time_s is not None else t_start)
+    fit = counting.fit_poisson_exponential(tf[after] - float(res.peak_time_s or 0.0), k[after])
+    head = (
+        f"M(t) is linear within its errors over at most {100 * frac:.0f} % of the discharged mass "
+        f"(needs {100 * min_plateau_fraction:.0f} %)"
     )
-    tau, tau_err, q0 = _fit_decay(tf, qf, t_peak, peak, t_end, t_start, mfin, m, t)
-    res.decay_time_s, res.decay_time_err_s, res.decay_initial_rate_kg_s = tau, tau_err, q0
+    if fit is None:
+        res.reason = head + "; too few samples after the peak for an exponential fit" + note
+        return res
+    stats["decay_test"] = fit.to_dict()
+    test = f"F = {fit.f_statistic:.3g} on (1, {fit.dof}) dof, p = {fit.p_value:.2g}"
+    if fit.b < 0 and fit.p_value < significance:
+        tau = -1.0 / fit.b
+        res.decay_time_s, res.decay_time_err_s = tau, fit.b_err / fit.b**2
+        res.decay_initial_rate_kg_s = math.exp(fit.a) * sphere_mass / width
+        res.reason = head + f"; an exponential decay fits significantly better than a constant rate ({test})" + note
+    else:
+        res.reason = (
+            head + f"; an exponential decay is not significantly better than a constant rate ({test}): "
+            "unsteady, not resolved as a decay" + note
+        )
     return res
-
-
-def _fit_decay(tf, qf, t_peak, peak, t_end, t_start, mfin, m, t):
-    """Q = Q0 exp(−(t − t_peak)/τ) on the bins after the peak; (τ, σ_τ, Q0)."""
-    from scipy.optimize import curve_fit
-
-    sel = tf >= t_peak
-    x, y = tf[sel] - t_peak, qf[sel]
-    if len(x) < 4 or peak <= 0:
-        return None, None, None
-    m_after = mfin - float(np.interp(t_peak, t, m))
-    tau0 = max(m_after / peak, 1e-6)
-
-    def model(x, q0, tau):
-        return q0 * np.exp(-x / tau)
-
-    try:
-        p, cov = curve_fit(model, x, y, p0=(peak, tau0), bounds=([0, 1e-9], [np.inf, np.inf]), maxfev=5000)
-    except (RuntimeError, ValueError):
-        return None, None, None
-    err = float(math.sqrt(cov[1, 1])) if np.all(np.isfinite(cov)) else None
-    return float(p[1]), err, float(p[0])
