@@ -119,7 +119,13 @@ def run(
     q = sm.get("steady_flow_rate_kg_s")
     typer.echo(
         f"{out_dir}: {sm['particles_inserted']} of {sm['particles_requested']} particles inserted; "
-        f"bed height h = {sm['bed_height_m']:.3g} m above z = 0 (Pi_h = {sm['pi_h']:.3g}); "
+        f"bed height h = {sm['bed_height_m']:.3g} m above z = 0 ("
+        + (
+            f"Pi_h = {sm['pi_h']:.3g}"
+            if sm.get("pi_h") is not None
+            else "Pi_h not applicable: the bed ends in the cone"
+        )
+        + "); "
         f"regime {sm['regime']}; steady Q = "
         + (f"{q:.4g} kg/s" if q else "none")
         + f"; {sm['particle_steps_per_s']:.3g} particle-steps/s"

@@ -215,9 +215,21 @@ def plot_beverloo(cases: list[dict], fit: dict | None, path, *, fit_label: str =
         from .analysis.beverloo import beverloo_flow_rate
 
         qq = beverloo_flow_rate(D, dd, rho, pr["C"]["value"], pr["k"]["value"], pr["a"]["value"], fit["g"])
-        txt = "\n".join(
-            f"{n} = {p['value']:.3g}" + (" (fixed)" if p["fixed"] else (f" ± {p['stderr']:.2g}" if p["stderr"] else ""))
-            for n, p in pr.items()
+        conf = 100 * fit.get("confidence", 0.95)
+
+        def par(n, p):  # the confidence interval, as in the tables (analysis/beverloo.py)
+            if p["fixed"]:
+                return f"{n} = {p['value']:.3g} (fixed)"
+            if p.get("ci_low") is None:
+                return f"{n} = {p['value']:.3g} (no interval)"
+            return f"{n} = {p['value']:.3g}, {conf:.0f} % CI [{p['ci_low']:.3g}, {p['ci_high']:.3g}]"
+
+        txt = "\n".join(par(n, p) for n, p in pr.items())
+        chi = fit.get("chi2_reduced")
+        txt += f"\nχ²_red = {chi:.3g}, {fit.get('dof', 0)} dof" if chi is not None else ""
+        txt += "\n" + ("holds within errors" if (fit.get("verdict") or "").startswith("Beverloo holds") else "")
+        txt = txt.rstrip("\n") + (
+            "\ndoes not hold within errors" if "does not hold" in (fit.get("verdict") or "") else ""
         )
         ax.plot(dd, qq, color="tab:red", lw=1.5, label=f"Beverloo Q = C ρ √g (D − k d)^a {fit_label}")
         ax.text(

@@ -323,7 +323,12 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
     if "params" in fitC:
         lines.append(
             f"Beverloo fit over {fitC['n_cases']} steady case(s), particle density, g = {fitC['g']:g}: "
-            f"{fitC['description']}."
+            f"{fitC['description']}; {fitC.get('verdict') or 'not judged'}."
+            + (
+                " Left out: " + "; ".join(f"{e['label']}: {e['reason']}" for e in fitC["excluded"]) + "."
+                if fitC.get("excluded")
+                else ""
+            )
         )
     elif fitC:
         lines.append(f"Beverloo fit: {fitC.get('error')}")
@@ -334,10 +339,11 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
             "(paper: 0.56)."
         )
     cr = res.criterion
-    if cr.get("rows"):
+    if cr.get("rows") or cr.get("excluded"):
         lines.append(
-            f"Bed-height criterion {cr['quantity']} > {cr['threshold']:g}: predicts the observed regime in "
-            f"{cr['n_agree']} of {cr['n_tested']} steady/decaying cases."
+            f"Bed-height criterion {cr['quantity']} > {cr['threshold']:g}: "
+            + (cr.get("summary") or f"{cr['n_agree']} of {cr['n_tested']} judged cases agree")
+            + "."
         )
     for ln in lines:
         doc.p(ln)
@@ -422,12 +428,13 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
                     fit["description"],
                     str(fit["n_cases"]),
                     _fmt(fit.get("chi2_reduced"), ".3g"),
+                    fit.get("verdict") or "–",
                     "; ".join(f"{e['label']}: {e['reason']}" for e in fit["excluded"]) or "–",
                 ]
             )
         else:
-            rows.append([key, fit.get("density", ""), "", fit.get("error", ""), "0", "–", "–"])
-    doc.table(["fit", "density", "g (m/s²)", "parameters (95 % CI)", "cases", "χ²_red", "excluded"], rows)
+            rows.append([key, fit.get("density", ""), "", fit.get("error", ""), "0", "–", "–", "–"])
+    doc.table(["fit", "density", "g (m/s²)", "parameters (95 % CI)", "cases", "χ²_red", "verdict", "excluded"], rows)
     if "residuals" in fitC:
         doc.table(
             ["case", "Q (kg/s)", "Beverloo (kg/s)", "residual (kg/s)", "relative"],
@@ -444,7 +451,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         )
     doc.h2("Bed-height criterion")
     doc.table(
-        ["case", "D/d", "h (m)", "N_layers", "Π_h", "Π_p", "predicted", "observed", "agrees"],
+        ["case", "D/d", "h (m)", "N_layers", "Π_h", "Π_p", "predicted", "observed", "agrees", "note"],
         [
             [
                 r["label"],
@@ -456,10 +463,13 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
                 _fmt(r["predicted"]),
                 _fmt(r["observed"]),
                 _fmt(r["agrees"]),
+                r.get("note") or "–",
             ]
             for r in cr.get("rows", [])
         ],
     )
+    if cr.get("summary"):
+        doc.p(f"Criterion: {cr['summary']}.")
     if pw and pw.get("rows"):
         doc.h2("Powders")
         g = lambda x: None if x is None else 1e3 * x  # noqa: E731

@@ -121,9 +121,11 @@ def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
         "outlet_diameter_m": D,
         "particle_diameter_m": d_mean,
         "density_kg_m3": s.particles.density,
-        "n_layers": bed.bed_height_m / d_mean,
-        "pi_h": bed.bed_height_m / D,
-        "pi_p": phi * bed.bed_height_m / D if phi == phi else None,
+        # the paper's numbers from h above the cone–cylinder junction; None (not applicable) when the
+        # bed ends in the cone, never negative (analysis/criterion.py)
+        "n_layers": bed.bed_height_m / d_mean if bed.bed_height_m >= 0 else None,
+        "pi_h": bed.bed_height_m / D if bed.bed_height_m >= 0 else None,
+        "pi_p": phi * bed.bed_height_m / D if phi == phi and bed.bed_height_m >= 0 else None,
         # the normal restitution both contact kinds have at the reference impact speed (hertz_history:
         # from the calibrated or explicit γ_n; contact/calibration.py)
         "effective_restitution": effective_restitution(s),

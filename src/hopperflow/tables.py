@@ -257,11 +257,12 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
         if "error" in fit:
             lines.append(wrap(f"- {key} ({fit.get('density', '')}): {fit['error']}", width))
             continue
+        out = "; ".join(f"{e['label']}: {e['reason']}" for e in fit["excluded"]) or "none"
         lines.append(
             wrap(
                 f"- {key} ({fit['density']} density, g = {fit['g']:g}): {fit['description']}; "
-                f"{fit['n_cases']} cases, chi2_red = {sig(fit.get('chi2_reduced'))}, "
-                f"{len(fit['excluded'])} excluded",
+                f"{fit['n_cases']} cases, {fit.get('dof', 0)} dof, chi2_red = {sig(fit.get('chi2_reduced'))}: "
+                f"{fit.get('verdict') or '-'}; excluded: {out}",
                 width,
             )
         )
@@ -285,6 +286,8 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
             str(r["observed"]),
             {True: "yes", False: "NO", None: "-"}[r["agrees"]],
         )
+    if cr.get("summary"):
+        ct.notes = [cr["summary"]]
     parts.append(ct.render(width, wide))
     pw = res.get("powders")
     if pw:

@@ -13,8 +13,14 @@ g = 9.8 and reports only C = 0.56 without stating k; our default fixed k is :dat
 Parameters come from weighted non-linear least squares (``scipy.optimize.curve_fit``; weights
 1/σ_Q² when the cases carry uncertainties, the covariance scaled by the reduced χ² —
 ``absolute_sigma=False`` — because block-average errors do not include case-to-case scatter).
-Confidence intervals are value ± t_{(1+c)/2, n−p} · σ (Student t with n − p degrees of freedom);
-with n = p the intervals are infinite and said so.
+Confidence intervals are value ± t_{(1+c)/2, n−p} · σ (Student t with n − p degrees of freedom),
+95 % by default; a fit needs at least one degree of freedom (n ≥ p + 1 cases), else it is refused
+("not enough cases"): with n = p the curve passes through every point and says nothing.
+
+Verdict (:attr:`BeverlooFit.verdict`): with per-case errors σ_Q, χ²_red = Σ (r_i/σ_i)² / (n − p)
+and p_χ² = P(χ²_{n−p} > (n − p) χ²_red); "Beverloo holds within errors" when p_χ² ≥ 0.01, else
+"Beverloo does not hold within errors: χ²_red = …, largest residual at <case> (…σ)". Without
+per-case errors χ² has no scale and the verdict says so.
 """
 
 from __future__ import annotations
@@ -75,6 +81,8 @@ class BeverlooFit:
     chi2_reduced: float | None = None
     dof: int = 0
     n_cases: int = 0
+    chi2_p_value: float | None = None  # P(χ²_dof > observed χ²), None without per-case errors
+    verdict: str = ""
 
     @property
     def C(self) -> float:
@@ -93,16 +101,18 @@ class BeverlooFit:
         return beverloo_flow_rate(outlet_diameter, particle_diameter, density, self.C, self.k, self.a, self.g)
 
     def describe(self) -> str:
+        """The parameters with their confidence intervals (the interval first: a ± σ would read as
+        the interval and is ~2× narrower), e.g. ``C = 0.48 [95 % CI 0.23, 0.73] (σ = 0.02)``."""
         parts = []
         for p in self.params.values():
             if p.fixed:
                 parts.append(f"{p.name} = {p.value:.4g} (fixed)")
             elif p.stderr is None or p.ci_low is None:
-                parts.append(f"{p.name} = {p.value:.4g}")
+                parts.append(f"{p.name} = {p.value:.4g} (no interval)")
             else:
                 parts.append(
-                    f"{p.name} = {p.value:.4g} ± {p.stderr:.2g} "
-                    f"[{100 * self.confidence:.0f}% CI {p.ci_low:.4g}, {p.ci_high:.4g}]"
+                    f"{p.name} = {p.value:.4g} [{100 * self.confidence:.0f} % CI {p.ci_low:.4g}, "
+                    f"{p.ci_high:.4g}] (σ = {p.stderr:.2g})"
                 )
         return ", ".join(parts)
 
@@ -177,8 +187,11 @@ def fit_beverloo_arrays(
     rho = np.asarray(density, float) * np.ones_like(Q)
     n = len(Q)
     names = FITS[fit]
-    if n < len(names):
-        raise FitError(f"Beverloo fit '{fit}' needs at least {len(names)} case(s) with a steady flow rate, got {n}")
+    if n < len(names) + 1:
+        raise FitError(
+            f"not enough cases: Beverloo fit '{fit}' has {len(names)} free parameter(s) and needs at "
+            f"least {len(names) + 1} cases with a steady flow rate (one degree of freedom), got {n}"
+        )
     labels = list(labels) if labels is not None else [f"case{i}" for i in range(n)]
     sigma = None
     if flow_rate_err is not None:
@@ -232,6 +245,7 @@ def fit_beverloo_arrays(
     res = Q - fitted
     w = 1.0 / sigma**2 if sigma is not None else np.ones(n)
     chi2 = float(np.sum(w * res**2) / dof) if dof > 0 else None
+    chi2_p, verdict = _verdict(chi2, dof, res, fitted, sigma, labels)
     residuals = [
         CaseResidual(
             labels[i],
@@ -246,7 +260,28 @@ def fit_beverloo_arrays(
         )
         for i in range(n)
     ]
-    return BeverlooFit(fit, density_convention, g, confidence, params, residuals, [], chi2, dof, n)
+    return BeverlooFit(fit, density_convention, g, confidence, params, residuals, [], chi2, dof, n, chi2_p, verdict)
+
+
+def _pct(r: float, f: float) -> str:
+    return f"{100 * r / f:+.0f} % of the fitted Q" if f else "fitted Q = 0"
+
+
+def _verdict(chi2_red, dof, res, fitted, sigma, labels) -> tuple[float | None, str]:
+    """(p_χ², plain verdict) of a fit; see the module docstring."""
+    from scipy.stats import chi2 as chi2_dist
+
+    if sigma is None or chi2_red is None:
+        return None, "no per-case errors: χ² has no scale, the fit cannot be judged"
+    pull = res / sigma
+    i = int(np.argmax(np.abs(pull)))
+    p = float(chi2_dist.sf(chi2_red * dof, dof))
+    if p >= 0.01:
+        return p, f"Beverloo holds within errors (χ²_red = {chi2_red:.3g}, p = {p:.2g})"
+    return p, (
+        f"Beverloo does not hold within errors: χ²_red = {chi2_red:.3g} (p = {p:.2g}), largest residual "
+        f"at {labels[i]} ({pull[i]:+.1f}σ, {_pct(res[i], fitted[i])})"
+    )
 
 
 def fit_beverloo(
@@ -280,14 +315,19 @@ def fit_beverloo(
         elif c.get("steady_flow_rate_kg_s") is None:
             excluded.append((label, "no steady flow rate"))
         elif c.get("polydisperse") and not include_polydisperse:
-            excluded.append((label, "polydisperse (not part of the D/d series)"))
+            excluded.append((label, "polydisperse cases are left out of the fit (not part of the D/d series)"))
         elif density == "bulk" and not c.get("packing_fraction"):
             excluded.append((label, "no measured packing fraction for the bulk density"))
         else:
             keep.append(c)
+    why = "; ".join(f"{a}: {b}" for a, b in excluded) or "no cases given"
     if not keep:
+        raise FitError(f"not enough cases: Beverloo fit '{fit}': no steady cases to fit (excluded: {why})")
+    if len(keep) < len(FITS.get(fit, ())) + 1:
         raise FitError(
-            "Beverloo fit: no steady cases to fit (excluded: " + "; ".join(f"{a}: {b}" for a, b in excluded) + ")"
+            f"not enough cases: Beverloo fit '{fit}' has {len(FITS.get(fit, ()))} free parameter(s) and needs at "
+            f"least {len(FITS.get(fit, ())) + 1} steady cases (one degree of freedom), got {len(keep)} "
+            f"({', '.join(c.get('label', '?') for c in keep)}; excluded: {why})"
         )
     rho = [c["density_kg_m3"] * (c["packing_fraction"] if density == "bulk" else 1.0) for c in keep]
     out = fit_beverloo_arrays(

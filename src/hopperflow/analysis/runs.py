@@ -265,7 +265,9 @@ class StudyAnalysis:
                     else ("interrupted" if (run_dir / "checkpoint.npz").exists() else "not started")
                 )
                 r.missing.append(MissingCase(case["name"], status))
-        mono = [c for c in r.cases if not c.polydisperse]
+        # every case goes to the fits and the criterion, which name the ones they leave out and why
+        # (polydisperse cases included: "polydisperse cases are left out of the fit")
+        mono = list(r.cases)
         for density in ("particle", "bulk"):
             for fit in FITS:
                 key = f"{fit}_{density}"
