@@ -220,6 +220,7 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
                     f"preset ({', '.join(PRESETS)}) nor a file"
                 )
             base_data = tomllib.loads(bp.read_text())
+            base = {"__file__": str(bp), **copy.deepcopy(base_data)}
     elif isinstance(base, dict):
         base = copy.deepcopy(base)
         preset = base.pop("preset", None)
@@ -227,6 +228,7 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
         _deep_merge(base_data, base)
     else:
         raise StudyError(f"{_where(source, text, 'base')}: field 'base' must be a string or a table")
+    user_fields = _user_fields(base, base_data, data.get("set"))  # the fields the user set, by key
     base_data = _apply(copy.deepcopy(base_data), data.get("set"), source)
     if engine is not None:
         if engine not in ENGINES:
@@ -244,6 +246,11 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
 
     cases: list[Case] = []
     ratios = data.get("diameter_ratios", [])
+    if ratios:  # the series' own rule: d = D / (D/d), monodisperse
+        for key in ("particles.diameter", "particles.psd"):
+            _refuse_user_field(
+                user_fields, key, f"'diameter_ratios' = {ratios} (the D/d series sets d = D/(D/d) and no PSD)"
+            )
     if not isinstance(ratios, list):
         raise StudyError(f"{_where(source, text, 'diameter_ratios')}: field 'diameter_ratios' must be a list")
     for r in ratios:
@@ -275,7 +282,36 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
             raise StudyError(f"{where}: [[psd]] '{label}': field 'diameter_ratio' (D/d_mean > 1) is required")
         if p.get("file"):
             p["file"] = _resolve_file(p["file"], base_dir)
-        p.setdefault("scale", "auto")
+        rule = (
+            f"[[psd]] '{label}': diameter_ratio = {ratio:g} (sets d_mean = D/{ratio:g}, particles.psd.scale = 'auto')"
+        )
+        _refuse_user_field(user_fields, "particles.diameter", rule)
+        # the user's own particles.psd fields stay; one the [[psd]] table sets differently is an error
+        table = {"kind": "sieve", **p, "label": label}  # what the [[psd]] table sets
+        for key, (val, where_set) in user_fields.items():
+            sub = key.removeprefix("particles.psd.")
+            mine = _resolve_file(val, base_dir) if sub == "file" and isinstance(val, str) else val
+            if sub != key and sub in table and table[sub] != mine:
+                raise StudyError(
+                    f"{where}: [[psd]] '{label}' sets {sub} = {table[sub]!r}, but particles.psd.{sub} = {val!r} "
+                    f"is set in {where_set}; remove one"
+                )
+        p = {
+            **{
+                k.removeprefix("particles.psd."): v
+                for k, (v, _) in user_fields.items()
+                if k.startswith("particles.psd.")
+            },
+            **p,
+        }
+        scale = p.get("scale", "auto")
+        if scale != "auto":  # the diameter ratio needs the PSD scaled to d_mean = D / ratio
+            origin = user_fields.get("particles.psd.scale", (None, f"the [[psd]] table '{label}'"))[1]
+            raise StudyError(
+                f"{where}: {rule} conflicts with particles.psd.scale = {scale!r} set in {origin}; "
+                "remove one (a study never changes a field you set)"
+            )
+        p["scale"] = "auto"
         p["label"] = label
         raw_mean = None
         for seed in pseeds:
@@ -370,6 +406,67 @@ def _example_dirs():
     from .psd import EXAMPLE_DIRS
 
     return EXAMPLE_DIRS
+
+
+def _user_fields(base, base_data: dict, overrides) -> dict[str, tuple[Any, str]]:
+    """The fields the user set, dotted key → (value, where): every field of a [base] table or of a
+    base scenario file, and every key of ``set`` (a preset's own values are not the user's). A
+    ``particles.psd`` table counts as its fields ``particles.psd.<name>`` and as ``particles.psd``."""
+    out: dict[str, tuple[Any, str]] = {}
+
+    def walk(d: dict, prefix: str, where: str) -> None:
+        for k, v in d.items():
+            key = f"{prefix}{k}"
+            if isinstance(v, dict):
+                if key == "particles.psd":
+                    out[key] = (v, where)
+                walk(v, key + ".", where)
+            else:
+                out[key] = (v, where)
+
+    if isinstance(base, dict):
+        where = f"the base scenario file {base['__file__']}" if "__file__" in base else "the [base] table"
+        walk({k: v for k, v in base.items() if k not in ("preset", "__file__")}, "", where)
+    if isinstance(overrides, dict):
+        flat = {}
+        for k, v in overrides.items():
+            flat[k] = v
+        walk(_nest(flat), "", "the study's 'set'")
+    elif isinstance(overrides, list):
+        flat = {}
+        for item in overrides:
+            k, _, v = str(item).partition("=")
+            flat[k.strip()] = v.strip()
+        walk(_nest(flat), "", "the study's 'set'")
+    return out
+
+
+def _nest(flat: dict) -> dict:
+    """{"a.b": 1, "c": {"d": 2}} → {"a": {"b": 1}, "c": {"d": 2}}."""
+    out: dict = {}
+    for k, v in flat.items():
+        node = out
+        parts = str(k).split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                break
+        else:
+            if isinstance(v, dict) and isinstance(node.get(parts[-1]), dict):
+                _deep_merge(node[parts[-1]], v)
+            else:
+                node[parts[-1]] = v
+    return out
+
+
+def _refuse_user_field(user_fields: dict, key: str, rule: str) -> None:
+    """A study never changes a field the user set: StudyError naming the rule and the field."""
+    if key in user_fields:
+        val, where = user_fields[key]
+        shown = "a table" if isinstance(val, dict) else repr(val)
+        raise StudyError(
+            f"{rule} conflicts with {key} = {shown} set in {where}; remove one (a study never changes a field you set)"
+        )
 
 
 def _deep_merge(a: dict, b: dict) -> dict:
