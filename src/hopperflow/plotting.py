@@ -278,11 +278,13 @@ def plot_bed_height(rows: list[dict], outlet_diameter: float, threshold: float, 
     return _save(fig, path)
 
 
-def plot_powders(rows: list[dict], path, *, device: bool) -> Path:
+def plot_powders(rows: list[dict], path, *, device: bool, shipped_example: bool = False) -> Path:
     """Simulated (black squares, mean ± std over seeds) vs measured (red circles, ± std) flow
-    rates per PSD, in g/s: device predictions via Q* when ``device``, else simulated kg/s."""
+    rates per PSD (and measuring device), in g/s: device predictions via Q* when ``device``, else
+    simulated kg/s. ``shipped_example``: the measurements are the shipped illustrative file, said
+    on the figure itself."""
     fig, ax = plt.subplots(figsize=(6, 4.2), constrained_layout=True)
-    labels = [r["label"] for r in rows]
+    labels = [r["label"] + (f"\n{r['device']}" if r.get("device") else "") for r in rows]
     x = np.arange(len(rows))
     scale = 1e3
     sim = [r["predicted_device_kg_s"] if device else r["flow_rate_kg_s"] for r in rows]
@@ -314,5 +316,18 @@ def plot_powders(rows: list[dict], path, *, device: bool) -> Path:
     ax.set_xlabel("particle size distribution")
     ax.set_ylabel("mass flow rate Q (g/s)")
     ax.set_title("simulated vs measured flow rate" + (" (device)" if device else ""))
+    if shipped_example and mo:
+        ax.text(
+            0.5,
+            0.5,
+            "SHIPPED EXAMPLE DATA\n(illustrative, not measurements)",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            fontsize=14,
+            color="tab:red",
+            alpha=0.35,
+            rotation=20,
+        )
     ax.legend(fontsize=8)
     return _save(fig, path)

@@ -404,13 +404,22 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
     pw = res.powders
     if pw and pw.get("rows"):
         device = pw.get("compared_in", "").startswith("device")
-        f = P.plot_powders(pw["rows"], fig_dir / "powders.png", device=device)
+        shipped = bool(pw.get("shipped_example"))
+        f = P.plot_powders(pw["rows"], fig_dir / "powders.png", device=device, shipped_example=shipped)
+        mfile = pw.get("measured_file")
+        corr = sorted({r["size_correction"] for r in pw["rows"] if r.get("size_correction")})
         doc.figure(
             f,
             "Simulated (black squares, mean ± std over seeds) vs measured (red circles, ± std) flow "
             "rates"
             + (", simulations scaled to the device by Q* = Q/(ρ_b √g D^{5/2})" if device else "")
-            + ". The shipped measurements are illustrative.",
+            + (f"; {'; '.join(corr)}" if corr else "")
+            + (
+                f". Measurements from {mfile}"
+                + (": hopperflow's shipped example, illustrative numbers, not measurements." if shipped else ".")
+                if mfile
+                else ". No measured-flow file."
+            ),
         )
 
     # tables
@@ -476,6 +485,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         doc.table(
             [
                 "PSD",
+                "device",
                 "seeds",
                 "Q sim (kg/s)",
                 "std",
@@ -488,6 +498,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
             [
                 [
                     r["label"],
+                    r.get("device") or "–",
                     str(r["n_seeds"]),
                     _fmt(r["flow_rate_kg_s"]),
                     _fmt(r["flow_rate_std_kg_s"], ".2g"),
@@ -495,7 +506,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
                     _fmt(g(r["predicted_device_kg_s"]), ".3g"),
                     _fmt(g(r["measured_kg_s"]), ".3g"),
                     _fmt(g(r["measured_std_kg_s"]), ".2g"),
-                    r.get("note", ""),
+                    "; ".join(x for x in (r.get("note", ""), r.get("size_correction", "")) if x),
                 ]
                 for r in pw["rows"]
             ],

@@ -298,7 +298,7 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
         g = lambda x: None if x is None else 1e3 * x  # noqa: E731
         for r in pw["rows"]:
             pt.add(
-                r["label"],
+                r["label"] + (f" ({r['device']})" if r.get("device") else ""),
                 str(r["n_seeds"]),
                 sig(r["flow_rate_kg_s"]),
                 sig(r["flow_rate_std_kg_s"]),
@@ -306,6 +306,17 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
                 sig(g(r["predicted_device_kg_s"])),
                 sig(g(r["measured_kg_s"])),
                 sig(g(r["measured_std_kg_s"])),
+            )
+        src = pw.get("measured_file")
+        pt.notes = [r["size_correction"] for r in pw["rows"] if r.get("size_correction")]
+        if src:
+            pt.notes.append(
+                f"measured: {src}"
+                + (
+                    " (hopperflow's shipped example: illustrative, not measurements)"
+                    if pw.get("shipped_example")
+                    else ""
+                )
             )
         parts.append(pt.render(width, wide))
     return "\n".join(parts)

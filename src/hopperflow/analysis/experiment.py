@@ -1,7 +1,9 @@
 """Measured flow rates, polydisperse aggregation and similarity scaling (SPEC §6).
 
 Measured-flow CSV (``#`` comments allowed): columns ``label, mean, std, unit`` and optionally
-``orifice_diameter_m`` and ``bulk_density_kg_m3`` of the measuring device. Units: ``kg/s``,
+``device`` (the measuring device's name: Hall, Carney, any name; one PSD label may carry several
+devices, one row each), ``orifice_diameter_m`` and ``bulk_density_kg_m3`` of that device. Two rows
+with the same label and device are refused (the file and both lines named). Units: ``kg/s``,
 ``g/s``, ``g/min``, ``kg/min``, ``kg/h``, or a flow time ``s/<mass>g`` / ``s/<mass>kg`` such as
 ``s/50g`` (the Hall flowmeter, ASTM B213: the time for 50 g to pass a 2.54 mm orifice). A flow
 time t for mass m is the rate Q = m/t with σ_Q = Q σ_t / t (first-order propagation).
@@ -10,11 +12,17 @@ Dimensionless flow rate (similarity, SPEC §6): Q* = Q / (ρ_b √g D^{5/2}) wit
 ρ_b = φ ρ (kg/m³). From Beverloo, Q* = C (ρ/ρ_b)(1 − k d/D)^{5/2}, a function of D/d only (and of
 the material through C and k), so a scaled simulation at the device's D/d predicts the device:
 Q_device = Q* ρ_b,device √g D_device^{5/2}. When the simulated D/d differs from the device's, the
-Beverloo ratio [(1 − k/(D/d)_dev) / (1 − k/(D/d)_sim)]^{5/2} corrects it (given k).
+Beverloo ratio [(1 − k/(D/d)_dev) / (1 − k/(D/d)_sim)]^{5/2} corrects it (given k); each
+comparison row says which k it used and whether it was fitted (``size_correction``).
+
+:func:`is_shipped_example` tells the file shipped with hopperflow (illustrative numbers, not
+measurements) from a user's own: the report's caption names the file used and the figure marks
+shipped example data on the figure itself.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import re
 from collections.abc import Mapping
@@ -48,6 +56,18 @@ class MeasuredFlow:
     std_raw: float
     orifice_diameter_m: float | None = None
     bulk_density_kg_m3: float | None = None
+    device: str = ""
+
+
+def is_shipped_example(path: str | Path | None) -> bool:
+    """True when ``path`` is one of the example files shipped in ``hopperflow/examples``."""
+    if not path:
+        return False
+    try:
+        here = (Path(__file__).resolve().parent.parent / "examples").resolve()
+        return Path(path).resolve().parent == here
+    except OSError:
+        return False
 
 
 def convert_flow(mean: float, std: float, unit: str) -> tuple[float, float]:
@@ -77,6 +97,7 @@ def read_measured_flow(path: str | Path) -> list[MeasuredFlow]:
         path, ("label", "mean", "std", "unit"), MeasuredFlowError, "a header label,mean,std,unit"
     )
     out = []
+    seen: dict[tuple[str, str], int] = {}
     for lineno, rec in rows:
         for col in ("label", "mean", "std", "unit"):
             if not rec.get(col):
@@ -93,6 +114,15 @@ def read_measured_flow(path: str | Path) -> list[MeasuredFlow]:
                 raise MeasuredFlowError(f"{path}, line {lineno}: field '{col}' = {raw!r} is not a number") from None
             if not math.isfinite(nums[col]) or nums[col] < 0 or (col != "std" and nums[col] == 0):
                 raise MeasuredFlowError(f"{path}, line {lineno}: field '{col}' = {raw!r} must be positive")
+        device = (rec.get("device") or "").strip()
+        key = (rec["label"], device)
+        if key in seen:
+            dev = f" and device '{device}'" if device else " (no device column value)"
+            raise MeasuredFlowError(
+                f"{path}, line {lineno}: label '{rec['label']}'{dev} already given on line {seen[key]}; "
+                "one row per label and device (add a 'device' column to tell devices apart)"
+            )
+        seen[key] = lineno
         try:
             q, s = convert_flow(nums["mean"], nums["std"], rec["unit"])
         except ValueError as err:
@@ -107,6 +137,7 @@ def read_measured_flow(path: str | Path) -> list[MeasuredFlow]:
                 nums["std"],
                 nums["orifice_diameter_m"],
                 nums["bulk_density_kg_m3"],
+                device,
             )
         )
     if not out:
@@ -151,6 +182,8 @@ class PowderRow:
     device_diameter_ratio: float | None = None
     note: str = ""
     excluded: list[str] = field(default_factory=list)  # "case: reason" of seeds left out
+    device: str = ""  # the measuring device of the measurement compared (the CSV's device column)
+    size_correction: str = ""  # the Beverloo D/d correction to the device: its k, fitted or not, factor
 
 
 @dataclass
@@ -158,6 +191,7 @@ class PowderComparison:
     rows: list[PowderRow] = field(default_factory=list)
     measured_file: str | None = None
     compared_in: str = "kg/s"
+    shipped_example: bool = False  # the measurements are hopperflow's shipped illustrative file
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -175,19 +209,24 @@ def compare_powders(
     g: float = G_DEFAULT,
     k: float | None = None,
     measured_file: str | None = None,
+    k_fitted: bool = False,
 ) -> PowderComparison:
     """Group polydisperse case records (:class:`~hopperflow.analysis.records.CaseRecord` objects,
     or dicts as in analysis.json with psd_label, regime, flow_rate_kg_s, density_kg_m3,
     packing_fraction, outlet_diameter_m, diameter_ratio) by PSD label; mean ± sample std of Q over
     seeds; Q* with ρ_b = φρ; matched to the measurement of the same label. When the measurement
     gives the device's orifice and bulk density, the simulated Q* is scaled to the device
-    (module docstring) and that prediction is what is compared."""
+    (module docstring) and that prediction is what is compared, with the Beverloo size correction
+    of shape factor ``k`` (``k_fitted``: it comes from a Ck fit, else it is a fixed value); one
+    row per PSD label and measuring device."""
     groups: dict[str, list[Mapping[str, Any]]] = {}
     for c in map(case_fields, cases):
         if c.get("psd_label"):
             groups.setdefault(c["psd_label"], []).append(c)
-    meas = {m.label: m for m in (measured or [])}
-    out = PowderComparison(measured_file=measured_file)
+    meas: dict[str, list[MeasuredFlow]] = {}
+    for mf in measured or []:
+        meas.setdefault(mf.label, []).append(mf)
+    out = PowderComparison(measured_file=measured_file, shipped_example=is_shipped_example(measured_file))
     for label, all_cs in groups.items():
         # a seed whose bed is not the requested, settled bed says nothing about this powder
         excluded = [
@@ -236,35 +275,53 @@ def compare_powders(
             row.note = "non-steady seeds use the mean discharge rate between 10 % and 90 % of the mass"
         if excluded:
             row.note = (row.note + "; " if row.note else "") + f"{len(excluded)} seed(s) left out (fill incomplete)"
-        m = meas.get(label)
-        if m is not None:
-            row.measured_kg_s, row.measured_std_kg_s = m.mean_kg_s, m.std_kg_s
-            if m.orifice_diameter_m and m.bulk_density_kg_m3 and row.q_star is not None:
-                dmean = cs[0].get("psd_mean_diameter_raw_m")
-                row.device_diameter_ratio = m.orifice_diameter_m / dmean if dmean else None
-                f = scale_to_device(
-                    1.0, m.bulk_density_kg_m3, m.orifice_diameter_m, g, row.diameter_ratio, row.device_diameter_ratio, k
-                )
-                row.predicted_device_kg_s = row.q_star * f
-                row.predicted_device_std_kg_s = row.q_star_std * f if row.q_star_std is not None else None
-                out.compared_in = "device (scaled by Q*)"
-        out.rows.append(row)
+        for j, m in enumerate(meas.get(label) or [None]):
+            r = row if j == 0 else copy.deepcopy(row)
+            if m is not None:
+                _compare_to(r, m, cs, g, k, k_fitted, out)
+            out.rows.append(r)
     extra = sorted(set(meas) - set(groups))
     for label in extra:
-        m = meas[label]
-        out.rows.append(
-            PowderRow(
-                label,
-                0,
-                [],
-                None,
-                None,
-                None,
-                None,
-                None,
-                m.mean_kg_s,
-                m.std_kg_s,
-                note="measured only: no simulated PSD with this label",
+        for m in meas[label]:
+            out.rows.append(
+                PowderRow(
+                    label,
+                    0,
+                    [],
+                    None,
+                    None,
+                    None,
+                    None,
+                    None,
+                    m.mean_kg_s,
+                    m.std_kg_s,
+                    note="measured only: no simulated PSD with this label",
+                    device=m.device,
+                )
             )
-        )
     return out
+
+
+def _compare_to(row: PowderRow, m: MeasuredFlow, cs, g: float, k, k_fitted: bool, out: PowderComparison) -> None:
+    """Fill ``row`` with measurement ``m`` and, with the device's orifice and bulk density, the
+    simulation scaled to the device (Q*, and the Beverloo size correction with k, said)."""
+    row.device = m.device
+    row.measured_kg_s, row.measured_std_kg_s = m.mean_kg_s, m.std_kg_s
+    if m.orifice_diameter_m and m.bulk_density_kg_m3 and row.q_star is not None:
+        dmean = cs[0].get("psd_mean_diameter_raw_m")
+        row.device_diameter_ratio = m.orifice_diameter_m / dmean if dmean else None
+        f = scale_to_device(
+            1.0, m.bulk_density_kg_m3, m.orifice_diameter_m, g, row.diameter_ratio, row.device_diameter_ratio, k
+        )
+        row.predicted_device_kg_s = row.q_star * f
+        row.predicted_device_std_kg_s = row.q_star_std * f if row.q_star_std is not None else None
+        out.compared_in = "device (scaled by Q*)"
+        if k is not None and row.diameter_ratio and row.device_diameter_ratio:
+            corr = f / scale_to_device(1.0, m.bulk_density_kg_m3, m.orifice_diameter_m, g)
+            row.size_correction = (
+                f"Beverloo size correction from D/d = {row.diameter_ratio:.3g} to the device's "
+                f"D/d = {row.device_diameter_ratio:.3g} with k = {k:.3g} "
+                f"({'fitted (Ck fit)' if k_fitted else 'fixed, not fitted'}): factor {corr:.3g}"
+            )
+        else:
+            row.size_correction = "no size correction (no k or no device D/d)"

@@ -297,7 +297,12 @@ class StudyAnalysis:
             ck = r.beverloo.get("Ck_particle")
             kfit = finite_or_none(ck.k) if isinstance(ck, BeverlooFit) else None
             r.powders = compare_powders(
-                poly, measured, g=self.g, k=kfit if kfit is not None else self.k, measured_file=mfile
+                poly,
+                measured,
+                g=self.g,
+                k=kfit if kfit is not None else self.k,
+                measured_file=mfile,
+                k_fitted=kfit is not None,
             )
         return self
 
