@@ -10,6 +10,7 @@ An extended fill's time series is shifted to end at t = 0, the opening, like any
 from __future__ import annotations
 
 import json
+import math
 import time as _time
 import zipfile
 from pathlib import Path
@@ -30,6 +31,11 @@ from .insertion import insertion_slab, lattice_spacing, make_wave, min_slab_heig
 from .simulation import Simulation, steps_for
 
 CHECKPOINT = "checkpoint.npz"
+# wall seconds between two signal checks inside one sample interval (issue 21 §4): a sample of a
+# tiny Δt can be millions of steps; the step loop yields every ~CHUNK_WALL_S so that SIGINT/SIGTERM
+# stop a run within 2 s, with a checkpoint at that step (resumed bit for bit)
+CHUNK_WALL_S = 0.25
+FIRST_CHUNK_STEPS = 20  # before a step's wall time is measured
 
 
 class _NullProgress:
@@ -77,6 +83,12 @@ class _Run:
         self.given_bed = bed
         self.fill_duration = self.fill.duration
         self.last_snapshot = -1  # index k of the last snapshot written (times k · snapshot_interval)
+        # a sample interval in progress (a checkpoint inside it): its start time (s), steps done
+        self.sample_start = 0.0
+        self.sample_done = 0
+        self.step_wall = 0.0  # measured wall seconds per step (0: not yet)
+        self.last_ckpt = 0.0
+        self._report_end = 0.0  # the end (s) of the phase's clock, for progress inside a sample
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
@@ -96,6 +108,8 @@ class _Run:
             cap_closed=self.sim.wallset.cap_closed,
             fill_duration=self.fill_duration,
             last_snapshot=self.last_snapshot,
+            sample_start=self.sample_start,
+            sample_done=self.sample_done,
             version=__version__,
         )
         arrays: dict[str, Any] = {k: np.asarray(v) for k, v in st.items()}  # Any: numpy stubs type savez **kwds
@@ -163,7 +177,45 @@ class _Run:
         self.last_snapshot = meta.get("last_snapshot", self._snapshot_index(every) if every else -1)
         self.rng.bit_generator.state = meta["rng"]
         self.sim.wallset.set_cap(meta["cap_closed"])
+        self.sample_start = float(meta.get("sample_start", 0.0))
+        self.sample_done = int(meta.get("sample_done", 0))
         return True
+
+    # ------------------------------------------------------------------ the step loop
+    def _sample_time(self) -> float:
+        """The time (s) the current sample interval started at: the clock, or, resumed inside an
+        interval, the start of that interval."""
+        return self.sample_start if self.sample_done else self.sim.time
+
+    def _advance(self, nsteps: int, t_start: float) -> None:
+        """Advance the sample interval of ``nsteps`` steps that starts at ``t_start`` (s), in
+        chunks of about :data:`CHUNK_WALL_S` wall seconds, each followed by a signal check and the
+        wall-clock checkpoint check. Interrupted inside the interval: a checkpoint at that step
+        (with the interval's start and the steps done), then :class:`Interrupted`. The clock ends
+        at t_start + nsteps Δt, as one ``advance(nsteps)`` leaves it."""
+        sim = self.sim
+        done = self.sample_done
+        while done < nsteps:
+            left = nsteps - done
+            if self.step_wall > 0:
+                q = CHUNK_WALL_S / self.step_wall
+                k = left if q >= left else max(1, int(q))
+            else:
+                k = min(left, FIRST_CHUNK_STEPS)
+            t0 = _time.perf_counter()
+            sim.advance(k)
+            self.step_wall = (_time.perf_counter() - t0) / k
+            done += k
+            if done < nsteps:
+                self._report(sim.time + (self.fill_duration if self.phase == "fill" else 0.0), self._report_end)
+                if interrupted() or _time.perf_counter() - self.last_ckpt > (self.every["checkpoint"] or math.inf):
+                    self.sample_start, self.sample_done = t_start, done
+                    self.save_checkpoint()
+                    self.last_ckpt = _time.perf_counter()
+                    if interrupted():
+                        raise Interrupted()
+        self.sample_done = 0
+        sim.time = t_start + nsteps * sim.dt
 
     # ------------------------------------------------------------------ phases
     def _top_of_bed(self) -> float:
@@ -292,7 +344,7 @@ class _Run:
         n_sample = max(1, steps_for(sample, sim.dt))
         ckpt_every = self.every["checkpoint"]  # wall-clock s
         assert ckpt_every is not None, "the checkpoint reporter has an interval"
-        last_ckpt = _time.perf_counter()
+        self.last_ckpt = _time.perf_counter()
         if not resumed:
             if self.given_bed is not None:
                 sim.add_particles(self.given_bed)
@@ -306,11 +358,13 @@ class _Run:
             if not resumed and self.fill_duration > 0:
                 self._maybe_insert()
                 self._sample(self.fill_ts, sim.time)
+            self._report_end = self.fill_duration
             while True:
-                end = t_fill_end if sim.time < t_fill_end - 0.5 * sim.dt else t_cap
-                if sim.time >= end - 0.5 * sim.dt:
+                t_ref = self._sample_time()
+                end = t_fill_end if t_ref < t_fill_end - 0.5 * sim.dt else t_cap
+                if t_ref >= end - 0.5 * sim.dt:
                     break
-                sim.advance(min(n_sample, steps_for(end - sim.time, sim.dt) or 1))
+                self._advance(min(n_sample, steps_for(end - t_ref, sim.dt) or 1), t_ref)
                 sim.full_rebuild()
                 self._sample(self.fill_ts, sim.time)
                 self._maybe_insert()
@@ -326,9 +380,9 @@ class _Run:
                     and self._settled()
                 ):
                     break
-                if interrupted() or _time.perf_counter() - last_ckpt > ckpt_every:
+                if interrupted() or _time.perf_counter() - self.last_ckpt > ckpt_every:
                     self.save_checkpoint()
-                    last_ckpt = _time.perf_counter()
+                    self.last_ckpt = _time.perf_counter()
                     if interrupted():
                         raise Interrupted()
             # an extended fill: its time series ends at the opening t = 0 like a nominal one
@@ -347,12 +401,14 @@ class _Run:
             self.last_discharged = sim.discharged_mass()
             self._sample(self.ts, 0.0)
             self.save_checkpoint()
-            last_ckpt = _time.perf_counter()
+            self.last_ckpt = _time.perf_counter()
         # ---------------- discharge
         discharge = self.discharge
         t_end = discharge.run_time
-        while sim.time < t_end - 0.5 * sim.dt:
-            sim.advance(min(n_sample, steps_for(t_end - sim.time, sim.dt) or 1))
+        self._report_end = t_end
+        while self._sample_time() < t_end - 0.5 * sim.dt:
+            t_ref = self._sample_time()
+            self._advance(min(n_sample, steps_for(t_end - t_ref, sim.dt) or 1), t_ref)
             sim.full_rebuild()
             self._sample(self.ts, sim.time)
             self._report(sim.time, t_end)
@@ -364,9 +420,9 @@ class _Run:
             if reason:  # the protocol's stop rules (hopperflow.protocol)
                 self.stop_reason = reason
                 break
-            if interrupted() or _time.perf_counter() - last_ckpt > ckpt_every:
+            if interrupted() or _time.perf_counter() - self.last_ckpt > ckpt_every:
                 self.save_checkpoint()
-                last_ckpt = _time.perf_counter()
+                self.last_ckpt = _time.perf_counter()
                 if interrupted():
                     raise Interrupted()
         if not self.stop_reason:
