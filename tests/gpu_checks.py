@@ -327,6 +327,30 @@ def bed(law: str, n: str = "80") -> dict:
     return dict(pairs=len(hn), native_vs_gpu_dx=err)
 
 
+def chunks(law: str, n: str = "80") -> dict:
+    """advance(12) and advance(5) + advance(7) leave the same GPU state bit for bit (the driver
+    steps a sample interval in wall-time sized chunks, issue 21 §4), skin rebuilds included."""
+    from hopperflow.engine.gpu.simulation import GpuSimulation
+
+    s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
+    bed = _static_bed(s, int(n), 8)
+    sims = []
+    for parts in ((12,), (5, 7), (1, 1, 10)):
+        g = GpuSimulation(s)
+        g.add_particles(bed)
+        g.wallset.set_cap(False)
+        g.full_rebuild()
+        for k in parts:
+            g.advance(k)
+        sims.append(g)
+    a = sims[0]
+    for b in sims[1:]:
+        for name in ("x", "v", "w", "f", "tq", "whist", "off", "nbr", "hist"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+        assert a.rebuilds == b.rebuilds and a.steps == b.steps
+    return dict(rebuilds=a.rebuilds, steps=a.steps)
+
+
 if __name__ == "__main__":
     name, *args = sys.argv[1:]
     print(json.dumps({name: globals()[name](*args)}))

@@ -123,3 +123,14 @@ def test_interrupted_inside_samples_resumes_bit_for_bit(tmp_path, monkeypatch):
 
     a, b = load_bed(tmp_path / "ref" / "bed.npz"), load_bed(run / "bed.npz")
     np.testing.assert_array_equal(a.positions, b.positions)
+
+
+@pytest.mark.gpu
+def test_gpu_steps_in_chunks_are_bit_identical():
+    """The GPU engine runs the same driver: advance(12) = advance(5) + advance(7) on the device
+    (numba's CUDA simulator here; benchmarks/gpu_check.sh-style on a GPU with HOPPERFLOW_GPU_DEVICE=1)."""
+    pytest.importorskip("numba_cuda")
+    from test_gpu import check
+
+    r = check("chunks", "hertz_history", "24")
+    assert r["steps"] == 12

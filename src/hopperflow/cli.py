@@ -61,8 +61,12 @@ def run(
         "--out (its checkpoint, or a finished run of another scenario)",
     ),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
+    dry_run: bool = typer.Option(
+        False, "--dry-run", help="print the cost (Δt, particle-steps, wall time on this machine) and exit"
+    ),
 ) -> None:
-    """Fill the hopper, open the outlet and measure the discharge; writes a run directory."""
+    """Fill the hopper, open the outlet and measure the discharge; writes a run directory. The
+    cost (Δt, particle-steps, the wall time at this machine's measured speed) is printed first."""
     overrides = list(set_)
     if engine is not None:
         overrides.append(f"engine.name={json.dumps(engine.value)}")
@@ -81,6 +85,12 @@ def run(
         choose_timestep(s, bed=bed)
     except (ScenarioError, ValueError) as err:
         _fail(str(err))
+    from .cost import cost_text, record_speed, run_cost
+
+    cost = run_cost(s, bed=bed)
+    typer.echo(cost_text(cost))
+    if dry_run:
+        return
     if s.engine.name == "gpu" and not deck_only:
         from .engine.gpu import unavailable_reason
 
@@ -103,7 +113,10 @@ def run(
     try:
         # progress.json is written by run_scenario (track_run) once the directory is locked and checked,
         # so a refused run leaves the directory as it was
-        with interrupt_guard(), RunProgress(s.name, disable=quiet, run_time=s.protocol.run_time) as prog:
+        prog = RunProgress(s.name, disable=quiet, run_time=s.protocol.run_time)
+        # the ETA from the start: the estimate above until the run has measured its own pace
+        prog.state["eta_s"] = prog.state["estimated_wall_s"] = cost.wall_time_s
+        with interrupt_guard(), prog:
             res = run_scenario(s, out_dir, from_bed=bed, progress=prog, resume=not fresh)
     except SimulationError as err:
         _fail(f"the run stopped: {err}\n(what was measured before is kept in {out_dir})", code=1)
@@ -116,6 +129,9 @@ def run(
     except KeyboardInterrupt:
         _fail(f"interrupted; rerun the same command to resume (from {out_dir / 'checkpoint.npz'})", code=130)
     sm = res.summary
+    record_speed(
+        s.engine.name, s.engine.threads, sm.get("particles_inserted") or 0, sm.get("particle_steps_per_s") or 0
+    )
     q = sm.get("steady_flow_rate_kg_s")
     typer.echo(
         f"{out_dir}: {sm['particles_inserted']} of {sm['particles_requested']} particles inserted; "

@@ -238,6 +238,11 @@ class RunProgress(_Progress):
             eta = max(end - time, 0.0) / sim_per_wall
             if phase == "fill" and self.state.get("run_time_s"):
                 eta += self.state["run_time_s"] / sim_per_wall  # discharge at the fill's pace (upper bound)
+        if eta is None:  # not measured yet: keep the estimate made before the run (cli run: cost.py)
+            eta = self.state.get("eta_s")
+        for key, kw_name in (("stage", "stage"), ("total_time_s", "total_time"), ("total_end_s", "total_end")):
+            if _ignored.get(kw_name) is not None:  # compiling / filling / settling / discharging; s
+                self.state[key] = _ignored[kw_name]
         self.state.update(
             phase=phase,
             time_s=time,

@@ -338,7 +338,14 @@ def status_text(st: dict, width: int = PAGE, wide: bool = False) -> str:
             )
         ]
         if s.get("phase"):
-            out.append(f"  phase {s['phase']}: t = {sig(s.get('time_s'))} / {sig(s.get('end_s'))} s")
+            total = (
+                f" (run: {sig(s['total_time_s'])} of {sig(s['total_end_s'])} s simulated)"
+                if s.get("total_end_s") is not None
+                else ""
+            )
+            out.append(
+                f"  phase {s.get('stage') or s['phase']}: t = {sig(s.get('time_s'))} / {sig(s.get('end_s'))} s{total}"
+            )
         for label, key, unit in (
             ("particles left", "particles_left", ""),
             ("discharged", "discharged_mass_kg", " kg"),
@@ -349,9 +356,9 @@ def status_text(st: dict, width: int = PAGE, wide: bool = False) -> str:
         ):
             if s.get(key) is not None:
                 out.append(f"  {label}: {sig(s[key])}{unit}")
-        if s.get("wall_s") is not None:
+        if s.get("wall_s") is not None or (s["state"] == "running" and s.get("eta_s") is not None):
             out.append(
-                f"  wall time: {fmt_hms(s['wall_s'])}"
+                f"  wall time: {fmt_hms(s.get('wall_s'))}"
                 + (f", ETA {fmt_hms(s.get('eta_s'))}" if s["state"] == "running" else "")
             )
         if s.get("updated"):

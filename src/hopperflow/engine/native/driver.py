@@ -323,9 +323,13 @@ class _Run:
             if step <= sim.steps:
                 set_dump_time(f, time_of(step))
 
-    def _report(self, t: float, t_end: float) -> None:
+    def _report(self, t: float, t_end: float, stage: str | None = None) -> None:
         el = self.wall_elapsed + (_time.perf_counter() - self._t0)
         rate = self.sim.particle_steps / el if el > 0 else 0.0
+        fill = self.phase == "fill"
+        if stage is None:  # the nominal fill, its extension until the bed settles, the discharge
+            stage = ("filling" if self.sim.time < -0.5 * self.sim.dt else "settling") if fill else "discharging"
+        done = t if fill else self.fill_duration + t
         self.progress.update(
             phase=self.phase,
             time=t,
@@ -333,6 +337,9 @@ class _Run:
             particles=int(self.sim.in_hopper().sum()),
             rate=rate,
             discharged=self.sim.discharged_mass(),
+            stage=stage,
+            total_time=done,
+            total_end=self.fill_duration + self.discharge.run_time,
         )
 
     def run(self) -> EngineOutput:
@@ -351,6 +358,11 @@ class _Run:
                 self.requested = len(self.given_bed)
                 self.fill_duration = 0.0
             sim.time = -self.fill_duration
+        # the first steps compile the kernels (numba, cached on disk): say so in progress.json
+        self._report_end = self.fill_duration if self.phase == "fill" else self.discharge.run_time
+        self._report(
+            (sim.time + self.fill_duration) if self.phase == "fill" else sim.time, self._report_end, stage="compiling"
+        )
         # ---------------- fill
         if self.phase == "fill":
             t_fill_end = 0.0  # the clock runs from −fill_time; the nominal fill ends at 0
