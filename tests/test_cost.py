@@ -1,0 +1,110 @@
+"""Cost up front (issue 21 §3): `run --dry-run` prints Δt, particle-steps and the wall time and
+exits; the speed comes from this machine's cache once a run has finished here (and says where it
+comes from); above 1 h a warning names the biggest cost driver; `status` shows the stage, the
+simulated time of total and the ETA from the start."""
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from hopperflow import cost
+from hopperflow.cli import app
+from hopperflow.scenario import load_scenario
+from hopperflow.study import THROUGHPUT_PARTICLE_STEPS_PER_S
+
+
+@pytest.fixture(autouse=True)
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("HOPPERFLOW_CACHE_DIR", str(tmp_path / "cache"))
+    return tmp_path / "cache" / "speeds.json"
+
+
+def test_dry_run_prints_the_cost_and_exits(tmp_path):
+    out = tmp_path / "run"
+    r = CliRunner().invoke(app, ["run", "quick", "--out", str(out), "--dry-run", "--threads", "1"])
+    assert r.exit_code == 0, r.output
+    c = cost.run_cost(load_scenario("quick", ["engine.threads=1"]))
+    assert f"Δt = {c.timestep_s:.3g} s (auto)" in r.output
+    assert f"{c.particle_steps:.3g} particle-steps" in r.output and "NOT measured on this machine" in r.output
+    assert not out.exists()  # nothing run, nothing written
+    assert c.particle_steps == c.particles_estimate * c.steps
+    assert c.wall_time_s == pytest.approx(c.particle_steps / THROUGHPUT_PARTICLE_STEPS_PER_S["native"])
+
+
+def test_measured_speed_is_cached_per_machine_engine_and_threads(cache):
+    s = load_scenario("quick", ["engine.threads=1"])
+    cost.record_speed("native", 1, 3000, 1.2e6)
+    cost.record_speed("native", 1, 2800, 1.6e6)
+    cost.record_speed("native", 1, 400_000, 9.0e6)  # far from 3000 spheres: not used
+    cost.record_speed("native", 4, 3000, 5.0e6)  # other thread count: not used
+    c = cost.run_cost(s)
+    assert c.speed_measured_here and c.speed_particle_steps_per_s == pytest.approx(1.4e6)
+    assert "measured on this machine" in c.speed_source and "2 finished native run(s)" in c.speed_source
+    assert c.wall_time_s == pytest.approx(c.particle_steps / 1.4e6)
+    assert json.loads(cache.read_text())  # a plain JSON file
+    # far from every cached count: the nearest one
+    assert cost.measured_speed("native", 1, 10**6)[0] == pytest.approx(9.0e6)
+    assert cost.measured_speed("lammps", 1, 3000) is None
+
+
+def test_warning_above_an_hour_names_the_time_step():
+    """A real-size funnel: 50 µm spheres of a stiff material, Δt ~ 1e-8 s."""
+    s = load_scenario(
+        "quick",
+        [
+            "particles.diameter=5e-5",
+            "particles.count=2000",
+            "material.youngs_modulus=7e10",
+            "hopper.cylinder_radius=0.002",
+            "hopper.cylinder_height=0.004",
+            "hopper.cone_height=0.002",
+            "hopper.outlet_diameter=0.001",
+            "hopper.outlet_length=0.0005",
+            "hopper.box_margin=0.0005",
+        ],
+    )
+    c = cost.run_cost(s)
+    assert c.timestep_s < 1e-7 and c.wall_time_s > 3600
+    assert c.warning.startswith("WARNING: this run needs about")
+    assert "biggest cost driver is the time step" in c.warning and "d = 5e-05 m" in c.warning
+    assert "E = 7e+10 Pa" in c.warning
+    assert c.warning in cost.cost_text(c)
+
+
+def test_warning_above_an_hour_names_the_count():
+    s = load_scenario("quick", ["particles.count=3000000", "hopper.cylinder_radius=20", "hopper.cylinder_height=20"])
+    c = cost.run_cost(s)
+    assert c.particles_estimate > c.steps and c.wall_time_s > 3600
+    assert "biggest cost driver is the sphere count" in c.warning
+
+
+def test_no_warning_below_an_hour():
+    assert cost.run_cost(load_scenario("quick")).warning == ""
+
+
+def test_status_shows_stage_total_and_eta(tmp_path):
+    from hopperflow.progress import run_status
+    from hopperflow.tables import status_text
+
+    d = tmp_path / "r"
+    d.mkdir()
+    st = {
+        "kind": "run",
+        "state": "running",
+        "phase": "fill",
+        "stage": "settling",
+        "time_s": 2.5,
+        "end_s": 2.0,
+        "total_time_s": 2.5,
+        "total_end_s": 10.0,
+        "particles_left": 3000,
+        "wall_s": 60.0,
+        "eta_s": 240.0,
+    }
+    (d / "progress.json").write_text(json.dumps(st))
+    rs = run_status(d)
+    rs.update(state="running", pid=1, message="")  # as while the run holds its lock
+    text = status_text(rs)
+    assert "phase settling: t = 2.50 / 2.00 s (run: 2.50 of 10.0 s simulated)" in text
+    assert "ETA 0:04:00" in text and "particles left: 3000" in text
