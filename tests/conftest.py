@@ -1,9 +1,12 @@
 import os
+import tempfile
 
 import pytest
 
 # keep numba's thread count fixed so that tests are deterministic on any machine
 os.environ.setdefault("NUMBA_NUM_THREADS", "2")
+# runs of the tests record their speed in a cache of their own, not the user's (hopperflow/cost.py)
+os.environ.setdefault("HOPPERFLOW_CACHE_DIR", tempfile.mkdtemp(prefix="hopperflow-test-cache-"))
 
 
 @pytest.fixture

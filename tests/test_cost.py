@@ -108,3 +108,23 @@ def test_status_shows_stage_total_and_eta(tmp_path):
     text = status_text(rs)
     assert "phase settling: t = 2.50 / 2.00 s (run: 2.50 of 10.0 s simulated)" in text
     assert "ETA 0:04:00" in text and "particles left: 3000" in text
+
+
+def test_study_dry_run_uses_this_machines_speed(tmp_path):
+    """study --dry-run assumed the table's 9.5e6 particle-steps/s whatever the run; once a run
+    has finished here it uses the measured speed, and says so."""
+    from hopperflow.study import load_study
+    from hopperflow.tables import dry_run_data, dry_run_text
+
+    f = tmp_path / "s.toml"
+    f.write_text('name = "s"\nbase = "quick"\nset = { "engine.threads" = 1 }\ndiameter_ratios = [5, 7]\n')
+    before = dry_run_data(load_study(f))
+    assert before["cases"][0]["wall_time_s"]["native"] == pytest.approx(
+        before["cases"][0]["particle_steps"] / THROUGHPUT_PARTICLE_STEPS_PER_S["native"]
+    )
+    cost.record_speed("native", 1, before["cases"][0]["particles_estimate"], 1.0e6)
+    after = dry_run_data(load_study(f))
+    row = after["cases"][0]
+    assert row["wall_time_s"]["native"] == pytest.approx(row["particle_steps"] / 1.0e6)
+    assert after["throughput_particle_steps_per_s"]["native"] == pytest.approx(1.0e6)
+    assert "measured on this machine" in dry_run_text(after, 200)

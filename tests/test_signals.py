@@ -17,6 +17,8 @@ from hopperflow.engine.native import driver
 from hopperflow.rundir import Interrupted, interrupt_guard
 from hopperflow.scenario import load_scenario
 
+pytestmark = pytest.mark.slow  # whole (tiny) runs of the engine
+
 TINY = [
     "particles.count=200",
     "hopper.cylinder_radius=0.6",

@@ -494,13 +494,17 @@ class CaseCost:
     wall_time_s: dict[str, float]
     # the most an unsettled fill adds: N_est × (fill_cap − fill_time) / Δt (protocol.max_fill_time)
     fill_extension_particle_steps: float = 0.0
+    # particle-steps/s per engine and where each comes from (this machine's cache, or the table)
+    speed_particle_steps_per_s: dict[str, float] = field(default_factory=dict)
+    speed_source: dict[str, str] = field(default_factory=dict)
 
 
 def estimate_cost(scenario_dict: dict, name: str = "case", diameter_ratio: float | None = None) -> CaseCost:
     """Upper-bound cost of one case: particle-steps = N_est × (fill_time + run_time) / Δt, with
     N_est = min(N, ⌊0.6 V_hopper / v̄⌋) (v̄ the number-mean sphere volume) and Δt from
     :func:`hopperflow.timestep.choose_timestep`; wall time = particle-steps / throughput of each
-    engine (:data:`THROUGHPUT_PARTICLE_STEPS_PER_S`, × ranks for lammps). Runs that stop early
+    engine: this machine's measured speed when a run has finished here (:mod:`hopperflow.cost`),
+    else the table :data:`THROUGHPUT_PARTICLE_STEPS_PER_S` (× ranks for lammps). Runs that stop early
     (empty hopper, clog) cost less; a fill that has not settled by ``fill_time`` goes on up to
     ``protocol.max_fill_time`` (default 3 × fill_time), at most ``fill_extension_particle_steps``
     more."""
@@ -514,12 +518,28 @@ def estimate_cost(scenario_dict: dict, name: str = "case", diameter_ratio: float
     n_est = min(s.particles.count, fits)
     steps = int(math.ceil((s.protocol.fill_time + s.protocol.run_time) / dt))
     ps = float(n_est) * steps
-    wall = {}
-    for eng, thr in THROUGHPUT_PARTICLE_STEPS_PER_S.items():
-        wall[eng] = ps / (thr * (s.engine.ranks if eng == "lammps" else 1))
+    from .cost import speed_for
+
+    wall, speed, source = {}, {}, {}
+    for eng in THROUGHPUT_PARTICLE_STEPS_PER_S:
+        # this machine's measured speed when a run of that engine has finished here (cost.py)
+        thr, source[eng], here = speed_for(eng, s.engine.threads, n_est)
+        speed[eng] = thr * (s.engine.ranks if eng == "lammps" and not here else 1)
+        wall[eng] = ps / speed[eng]
     extension = float(n_est) * max(0, int(math.ceil((s.protocol.fill_cap - s.protocol.fill_time) / dt)))
     return CaseCost(
-        name, diameter_ratio, s.particles.diameter, s.particles.count, n_est, dt, steps, ps, wall, extension
+        name,
+        diameter_ratio,
+        s.particles.diameter,
+        s.particles.count,
+        n_est,
+        dt,
+        steps,
+        ps,
+        wall,
+        extension,
+        speed,
+        source,
     )
 
 

@@ -1,0 +1,74 @@
+"""The run-cost estimate (hopperflow/cost.py) against the measured wall time (issue 21 §3).
+
+With a fresh speed cache: (1) a calibration run (300 spheres of the quick preset, 1.5 s simulated)
+records this machine's speed; (2) the estimate of the target run is taken from that cache, as
+`hopperflow run --dry-run` prints it; (3) the target run is run and its wall time measured.
+Prints one JSON line: estimate, upper bound (longest fill), measured, ratio measured/estimate.
+
+    python benchmarks/bench_cost_estimate.py --threads 1                 # the quick preset
+    python benchmarks/bench_cost_estimate.py --threads 1 --set particles.count=50000 ...
+
+Run it once per machine; the result goes to docs/benchmarks.md by hand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+from hopperflow.api import run_scenario
+from hopperflow.cost import record_speed, run_cost
+from hopperflow.scenario import load_scenario
+
+CALIBRATION = ["particles.count=300", "protocol.fill_time=0.5", "protocol.run_time=1.0"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--set", action="append", default=[], help="overrides of the target run")
+    ap.add_argument("--threads", type=int, default=0)
+    a = ap.parse_args()
+    common = [f"engine.threads={a.threads}", "output.vtk=false", "output.lammps_dump=false"]
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["HOPPERFLOW_CACHE_DIR"] = str(Path(tmp) / "cache")
+        cal = load_scenario("quick", CALIBRATION + common)
+        t0 = time.perf_counter()
+        sm = run_scenario(cal, Path(tmp) / "cal").summary
+        cal_wall = time.perf_counter() - t0
+        record_speed("native", a.threads, sm["particles_inserted"], sm["particle_steps_per_s"])
+        s = load_scenario(a.preset, a.set + common)
+        c = run_cost(s)
+        t0 = time.perf_counter()
+        sm = run_scenario(s, Path(tmp) / "target").summary
+        wall = time.perf_counter() - t0
+    print(
+        json.dumps(
+            {
+                "host": platform.node(),
+                "cpus": os.cpu_count(),
+                "threads": a.threads,
+                "preset": a.preset,
+                "set": a.set,
+                "calibration_wall_s": round(cal_wall, 2),
+                "calibration_speed": c.speed_particle_steps_per_s,
+                "estimate_s": round(c.wall_time_s, 2),
+                "estimate_max_s": round(c.wall_time_max_s, 2),
+                "estimated_particle_steps": c.particle_steps,
+                "measured_s": round(wall, 2),
+                "measured_particle_steps": sm["particle_steps"],
+                "measured_speed": sm["particle_steps_per_s"],
+                "stop_reason": sm["stop_reason"],
+                "ratio_measured_over_estimate": round(wall / c.wall_time_s, 3),
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
