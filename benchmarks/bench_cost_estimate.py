@@ -1,7 +1,7 @@
 """The run-cost estimate (hopperflow/cost.py) against the measured wall time (issue 21 §3).
 
-With a fresh speed cache: (1) a calibration run (300 spheres of the quick preset, 1.5 s simulated)
-records this machine's speed; (2) the estimate of the target run is taken from that cache, as
+With a fresh speed cache: (1) two calibration runs (300 and 1000 spheres of the quick preset,
+1.5 s simulated) record this machine's speed (cost.py fits wall per step = t0 + N c to them); (2) the estimate of the target run is taken from that cache, as
 `hopperflow run --dry-run` prints it; (3) the target run is run and its wall time measured.
 Prints one JSON line: estimate, upper bound (longest fill), measured, ratio measured/estimate.
 
@@ -25,7 +25,8 @@ from hopperflow.api import run_scenario
 from hopperflow.cost import record_speed, run_cost
 from hopperflow.scenario import load_scenario
 
-CALIBRATION = ["particles.count=300", "protocol.fill_time=0.5", "protocol.run_time=1.0"]
+CALIBRATION = ["protocol.fill_time=0.5", "protocol.run_time=1.0"]
+CALIBRATION_COUNTS = (300, 1000)
 
 
 def main() -> None:
@@ -37,11 +38,12 @@ def main() -> None:
     common = [f"engine.threads={a.threads}", "output.vtk=false", "output.lammps_dump=false"]
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["HOPPERFLOW_CACHE_DIR"] = str(Path(tmp) / "cache")
-        cal = load_scenario("quick", CALIBRATION + common)
         t0 = time.perf_counter()
-        sm = run_scenario(cal, Path(tmp) / "cal").summary
+        for n in CALIBRATION_COUNTS:
+            cal = load_scenario("quick", CALIBRATION + common + [f"particles.count={n}"])
+            sm = run_scenario(cal, Path(tmp) / f"cal{n}").summary
+            record_speed("native", a.threads, sm["particles_inserted"], sm["particle_steps_per_s"])
         cal_wall = time.perf_counter() - t0
-        record_speed("native", a.threads, sm["particles_inserted"], sm["particle_steps_per_s"])
         s = load_scenario(a.preset, a.set + common)
         c = run_cost(s)
         t0 = time.perf_counter()
@@ -56,7 +58,8 @@ def main() -> None:
                 "preset": a.preset,
                 "set": a.set,
                 "calibration_wall_s": round(cal_wall, 2),
-                "calibration_speed": c.speed_particle_steps_per_s,
+                "estimate_speed": c.speed_particle_steps_per_s,
+                "speed_source": c.speed_source,
                 "estimate_s": round(c.wall_time_s, 2),
                 "estimate_max_s": round(c.wall_time_max_s, 2),
                 "estimated_particle_steps": c.particle_steps,

@@ -28,7 +28,13 @@ def test_dry_run_prints_the_cost_and_exits(tmp_path):
     assert f"Δt = {c.timestep_s:.3g} s (auto)" in r.output
     assert f"{c.particle_steps:.3g} particle-steps" in r.output and "NOT measured on this machine" in r.output
     assert not out.exists()  # nothing run, nothing written
-    assert c.particle_steps == c.particles_estimate * c.steps
+    # 3000 spheres of 1.57 kg through D = 0.7 m: Beverloo empties them in T_e = M/Q; the count falls
+    # linearly from N to 0 over T_e and the run stops there (stop_when_empty)
+    from hopperflow.analysis.beverloo import beverloo_flow_rate
+
+    t_e = 3000 * 3000.0 * 3.14159265 / 6 * 0.1**3 / float(beverloo_flow_rate(0.7, 0.1, 1800.0, 0.58, 1.5))
+    assert t_e < 8.0 and c.simulated_time_s == pytest.approx(2.0 + t_e)
+    assert c.particle_steps == pytest.approx(3000 * (2.0 + t_e / 2) / c.timestep_s)
     assert c.wall_time_s == pytest.approx(c.particle_steps / THROUGHPUT_PARTICLE_STEPS_PER_S["native"])
 
 
@@ -128,3 +134,14 @@ def test_study_dry_run_uses_this_machines_speed(tmp_path):
     assert row["wall_time_s"]["native"] == pytest.approx(row["particle_steps"] / 1.0e6)
     assert after["throughput_particle_steps_per_s"]["native"] == pytest.approx(1.0e6)
     assert "measured on this machine" in dry_run_text(after, 200)
+
+
+def test_speed_between_cached_counts_from_the_per_step_fit():
+    """Small runs are slower per particle-step (a fixed cost per step): with runs of 300 and 1000
+    spheres cached, a 3000-sphere run gets wall/step = t0 + N c from them, not 300's speed."""
+    t0, c = 2e-4, 2e-7  # s per step, s per sphere-step
+    for n in (300, 1000):
+        cost.record_speed("native", 1, n, n / (t0 + n * c))
+    v, src = cost.measured_speed("native", 1, 10_000)
+    assert v == pytest.approx(10_000 / (t0 + 10_000 * c), rel=1e-6)
+    assert "t0 + N c fitted to 2 finished native run(s) of 300–1000 spheres" in src

@@ -1,11 +1,13 @@
 """The cost of a run up front (issue 21 §3): Δt, particle-steps and the wall time this machine
 needs, from a speed measured on this machine for this engine.
 
-particle-steps = N_est × (fill_time + run_time) / Δt, with N_est and Δt as
-:func:`hopperflow.study.estimate_cost` (N_est = min(N, what fits in the hopper at packing 0.6);
-Δt from :func:`hopperflow.timestep.choose_timestep`); an unsettled fill adds at most
-N_est × (fill_cap − fill_time) / Δt (``protocol.max_fill_time``). Runs that empty or clog early
-cost less, so the figure is an upper bound of the stepping.
+particle-steps = N_est × (fill_time + ∫ N(t)/N_est dt over the discharge) / Δt, with N_est and Δt
+as :func:`hopperflow.study.estimate_cost` (N_est = min(N, what fits in the hopper at packing 0.6);
+Δt from :func:`hopperflow.timestep.choose_timestep`). The discharge empties the hopper in
+T_e = M / Q_Beverloo (:func:`emptying_time`; C = 0.58, k = 1.5, ρ_b = 0.6 ρ), the count falling
+linearly, and the run stops there when ``protocol.stop_when_empty``; with D ≤ k d (a clog is
+likely) the count stays N_est up to run_time. An unsettled fill adds at most
+N_est × (fill_cap − fill_time) / Δt (``protocol.max_fill_time``).
 
 **Speed.** Every finished ``hopperflow run`` records its measured speed (particle-steps per wall
 second, compile included) in a cache file per machine (host name), engine and thread count
@@ -82,16 +84,42 @@ def measured_speed(engine: str, threads: int | None, particles: int) -> tuple[fl
     if not recs:
         return None
     near = [r for r in recs if 1 / 3 <= r["particles"] / max(particles, 1) <= 3]
+    where = f"{threads or 'all'} thread(s), compile included ({cache_path()})"
     if not near:
-        best = min(recs, key=lambda r: abs(math.log(r["particles"] / max(particles, 1))))
-        near = [best]
+        fit = _per_step_fit(recs)
+        if fit is not None:  # wall per step = t0 + N c over the cached counts (fixed cost per step)
+            t0, c = fit
+            counts = sorted({int(r["particles"]) for r in recs})
+            return particles / (t0 + particles * c), (
+                f"measured on this machine ({platform.node() or 'host'}): wall per step = t0 + N c fitted to "
+                f"{len(recs)} finished {engine} run(s) of {counts[0]}–{counts[-1]} spheres (t0 = {t0:.3g} s, "
+                f"c = {c:.3g} s per sphere-step), {where}"
+            )
+        near = [min(recs, key=lambda r: abs(math.log(r["particles"] / max(particles, 1))))]
     speed = float(statistics.median(r["speed"] for r in near))
     counts = sorted({int(r["particles"]) for r in near})
     shown = ", ".join(str(c) for c in counts[:4]) + (" …" if len(counts) > 4 else "")
     return speed, (
         f"measured on this machine ({platform.node() or 'host'}): median of {len(near)} finished "
-        f"{engine} run(s) of {shown} spheres, {threads or 'all'} thread(s), compile included ({cache_path()})"
+        f"{engine} run(s) of {shown} spheres, {where}"
     )
+
+
+def _per_step_fit(recs: list[dict]) -> tuple[float, float] | None:
+    """(t0 s, c s) of wall per step = t0 + N c (least squares over the records, t0 ≥ 0, c > 0);
+    None with fewer than two distinct counts."""
+    import numpy as np
+
+    n = np.array([float(r["particles"]) for r in recs])
+    w = n / np.array([float(r["speed"]) for r in recs])  # wall s per step
+    if len(set(n.tolist())) < 2:
+        return None
+    c, t0 = np.polyfit(n, w, 1)
+    if c <= 0:
+        return None
+    if t0 < 0:
+        t0, c = 0.0, float(np.sum(w * n) / np.sum(n * n))
+    return float(t0), float(c)
 
 
 def speed_for(engine: str, threads: int | None, particles: int) -> tuple[float, str, bool]:
@@ -112,6 +140,24 @@ def speed_for(engine: str, threads: int | None, particles: int) -> tuple[float, 
     )
 
 
+def emptying_time(s, n_spheres: int) -> float | None:
+    """Beverloo estimate of the time (s) to discharge ``n_spheres``: their mass over
+    Q = C ρ_b √g (D − k d)^{5/2} (C = 0.58, k = 1.5, ρ_b = 0.6 ρ, d the number-mean diameter;
+    :func:`hopperflow.analysis.beverloo.beverloo_flow_rate`); None where D ≤ k d (no Beverloo flow:
+    a clog is likely and the run may go on to run_time)."""
+    from .analysis.beverloo import beverloo_flow_rate
+    from .psd import mean_particle_volume, number_mean_diameter
+
+    d = number_mean_diameter(s.particles)
+    D = s.hopper.outlet_diameter
+    if D <= 1.5 * d:
+        return None
+    rho = s.particles.density
+    q = float(beverloo_flow_rate(D, d, 0.6 * rho, 0.58, 1.5))
+    mass = n_spheres * rho * mean_particle_volume(s.particles)
+    return mass / q if q > 0 else None
+
+
 @dataclass
 class RunCost:
     """The cost of one run (SI units; wall times in s)."""
@@ -123,7 +169,7 @@ class RunCost:
     youngs_modulus_pa: float
     particles_requested: int
     particles_estimate: int
-    simulated_time_s: float  # fill_time + run_time
+    simulated_time_s: float  # fill_time + run_time (or the Beverloo emptying time when shorter)
     steps: int
     particle_steps: float
     fill_extension_particle_steps: float
@@ -153,9 +199,14 @@ def run_cost(s, bed=None) -> RunCost:
     else:
         fits = int(INSERT_PACKING * total_volume(s.hopper) / mean_particle_volume(s.particles))
         n_est, fill_t = min(s.particles.count, fits), s.protocol.fill_time
-    t_sim = fill_t + s.protocol.run_time
+    t_run, t_empty = s.protocol.run_time, emptying_time(s, n_est)
+    if s.protocol.stop_when_empty and t_empty is not None:
+        t_run = min(t_run, t_empty)
+    t_sim = fill_t + t_run
     steps = int(math.ceil(t_sim / dt))
-    ps = float(n_est) * steps
+    # the spheres present: N_est through the fill, then falling linearly to 0 at t_empty (Beverloo)
+    inside = t_run if t_empty is None else t_run - t_run * t_run / (2.0 * t_empty)
+    ps = float(n_est) * (fill_t + max(inside, 0.0)) / dt
     ext = 0.0 if bed is not None else float(n_est) * max(0, math.ceil((s.protocol.fill_cap - fill_t) / dt))
     threads = getattr(s.engine, "threads", None)
     speed, source, here = speed_for(s.engine.name, threads, n_est)
