@@ -77,7 +77,7 @@ def test_size_correction_names_its_k_and_whether_fitted(tmp_path):
     assert f"factor {factor:.3g}" in row.size_correction
     assert "k = 1.5 (fixed, not fitted)" in row.size_correction and "D/d = 63.5" in row.size_correction
     fitted = compare_powders(sim_cases(), meas, k=1.2, k_fitted=True)
-    assert "k = 1.2 (fitted (Ck fit))" in [x for x in fitted.rows if x.label == "20-75um"][0].size_correction
+    assert "k = 1.2 (fitted by the Ck fit)" in [x for x in fitted.rows if x.label == "20-75um"][0].size_correction
     assert is_shipped_example(SHIPPED) and not is_shipped_example(tmp_path / "measured_flow.csv")
 
 
@@ -110,7 +110,7 @@ def test_captions_name_the_file_used_and_the_figure_marks_shipped_data(tmp_path,
     cap = [ln for ln in text.splitlines() if "vs measured (red circles" in ln][0]
     assert str(SHIPPED) in cap and "shipped example, illustrative numbers, not measurements" in cap
     assert seen["shipped_example"] is True
-    assert re.search(r"k = 1\.5 \(fixed, not fitted\)|fitted \(Ck fit\)", cap)
+    assert re.search(r"k = 1\.\d+ \((fixed, not fitted|fitted by the Ck fit)\)", cap)
 
 
 def test_figure_carries_the_shipped_mark(tmp_path, monkeypatch):

@@ -321,7 +321,7 @@ def _compare_to(row: PowderRow, m: MeasuredFlow, cs, g: float, k, k_fitted: bool
             row.size_correction = (
                 f"Beverloo size correction from D/d = {row.diameter_ratio:.3g} to the device's "
                 f"D/d = {row.device_diameter_ratio:.3g} with k = {k:.3g} "
-                f"({'fitted (Ck fit)' if k_fitted else 'fixed, not fitted'}): factor {corr:.3g}"
+                f"({'fitted by the Ck fit' if k_fitted else 'fixed, not fitted'}): factor {corr:.3g}"
             )
         else:
             row.size_correction = "no size correction (no k or no device D/d)"
