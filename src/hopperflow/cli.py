@@ -87,8 +87,15 @@ def run(
         _fail(str(err))
     from .cost import cost_text, record_speed, run_cost
 
-    cost = run_cost(s, bed=bed)
-    typer.echo(cost_text(cost))
+    try:
+        cost = run_cost(s, bed=bed)
+    except (ArithmeticError, ValueError) as err:  # the run itself says what is wrong, with the field
+        if dry_run:
+            _fail(f"the cost cannot be estimated: {err}")
+        cost = None
+        typer.echo(f"cost: not estimated ({type(err).__name__}: {err})")
+    if cost is not None:
+        typer.echo(cost_text(cost))
     if dry_run:
         return
     if s.engine.name == "gpu" and not deck_only:
@@ -115,7 +122,8 @@ def run(
         # so a refused run leaves the directory as it was
         prog = RunProgress(s.name, disable=quiet, run_time=s.protocol.run_time)
         # the ETA from the start: the estimate above until the run has measured its own pace
-        prog.state["eta_s"] = prog.state["estimated_wall_s"] = cost.wall_time_s
+        if cost is not None:
+            prog.state["eta_s"] = prog.state["estimated_wall_s"] = cost.wall_time_s
         with interrupt_guard(), prog:
             res = run_scenario(s, out_dir, from_bed=bed, progress=prog, resume=not fresh)
     except SimulationError as err:

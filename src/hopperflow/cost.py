@@ -155,7 +155,8 @@ def emptying_time(s, n_spheres: int) -> float | None:
     rho = s.particles.density
     q = float(beverloo_flow_rate(D, d, 0.6 * rho, 0.58, 1.5))
     mass = n_spheres * rho * mean_particle_volume(s.particles)
-    return mass / q if q > 0 else None
+    t = mass / q if q > 0 else math.nan
+    return t if math.isfinite(t) and t > 0 else None
 
 
 @dataclass
