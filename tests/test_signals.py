@@ -110,7 +110,17 @@ def test_interrupted_inside_samples_resumes_bit_for_bit(tmp_path, monkeypatch):
     monkeypatch.setattr(driver, "CHUNK_WALL_S", 0.02)  # chunks of a few hundred steps
     s = scen("protocol.timestep=2e-5", "protocol.fill_time=0.1", "protocol.run_time=0.1", "protocol.max_fill_time=0.1")
     s.output.sample_interval = 0.1  # one sample (5000 steps) per phase: every interrupt lands inside one
-    ref = run_scenario(s, tmp_path / "ref")
+    seen = []
+
+    class Stages:
+        def update(self, **kw):
+            seen.append((kw["stage"], kw["total_time"], kw["total_end"]))
+
+    ref = run_scenario(s, tmp_path / "ref", progress=Stages())
+    # status' stage (compiling, filling, settling, discharging) and the run's simulated time of total
+    stages = [st for st, _, _ in seen]
+    assert stages[0] == "compiling" and "filling" in stages and stages[-1] == "discharging"
+    assert seen[-1][1] == pytest.approx(seen[-1][2], abs=1e-3)  # the whole run done: 0.2 of 0.2 s
     run = tmp_path / "run"
     for phase in ("fill", "discharge"):
         with interrupt_guard():
