@@ -124,16 +124,18 @@ def test_study_dry_run_uses_this_machines_speed(tmp_path):
 
     f = tmp_path / "s.toml"
     f.write_text('name = "s"\nbase = "quick"\nset = { "engine.threads" = 1 }\ndiameter_ratios = [5, 7]\n')
-    before = dry_run_data(load_study(f))
+    before = dry_run_data(load_study(f), speed=cost.speed_for)
     assert before["cases"][0]["wall_time_s"]["native"] == pytest.approx(
         before["cases"][0]["particle_steps"] / THROUGHPUT_PARTICLE_STEPS_PER_S["native"]
     )
     cost.record_speed("native", 1, before["cases"][0]["particles_estimate"], 1.0e6)
-    after = dry_run_data(load_study(f))
+    after = dry_run_data(load_study(f), speed=cost.speed_for)
     row = after["cases"][0]
     assert row["wall_time_s"]["native"] == pytest.approx(row["particle_steps"] / 1.0e6)
     assert after["throughput_particle_steps_per_s"]["native"] == pytest.approx(1.0e6)
     assert "measured on this machine" in dry_run_text(after, 200)
+    r = CliRunner().invoke(app, ["study", str(f), "--dry-run"])  # the command passes it
+    assert r.exit_code == 0 and "measured on this machine" in r.output, r.output
 
 
 def test_speed_between_cached_counts_from_the_per_step_fit():

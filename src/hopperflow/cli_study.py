@@ -73,9 +73,10 @@ def study_cmd(
     try:
         st = S.load_study(study, engine=engine)
         if dry_run:
+            from .cost import speed_for
             from .tables import dry_run_data, dry_run_text, page_width
 
-            data = dry_run_data(st, jobs)
+            data = dry_run_data(st, jobs, speed=speed_for)  # this machine's measured speed, when known
             if as_json:
                 import json
 

@@ -499,12 +499,14 @@ class CaseCost:
     speed_source: dict[str, str] = field(default_factory=dict)
 
 
-def estimate_cost(scenario_dict: dict, name: str = "case", diameter_ratio: float | None = None) -> CaseCost:
+def estimate_cost(scenario_dict: dict, name: str = "case", diameter_ratio: float | None = None, speed=None) -> CaseCost:
     """Upper-bound cost of one case: particle-steps = N_est × (fill_time + run_time) / Δt, with
     N_est = min(N, ⌊0.6 V_hopper / v̄⌋) (v̄ the number-mean sphere volume) and Δt from
     :func:`hopperflow.timestep.choose_timestep`; wall time = particle-steps / throughput of each
-    engine: this machine's measured speed when a run has finished here (:mod:`hopperflow.cost`),
-    else the table :data:`THROUGHPUT_PARTICLE_STEPS_PER_S` (× ranks for lammps). Runs that stop early
+    engine: ``speed(engine, threads, particles)`` → (particle-steps/s, source, measured here?)
+    when given (``study --dry-run`` passes :func:`hopperflow.cost.speed_for`: this machine's
+    measured speed once a run has finished here), else the table
+    :data:`THROUGHPUT_PARTICLE_STEPS_PER_S` (× ranks for lammps). Runs that stop early
     (empty hopper, clog) cost less; a fill that has not settled by ``fill_time`` goes on up to
     ``protocol.max_fill_time`` (default 3 × fill_time), at most ``fill_extension_particle_steps``
     more."""
@@ -518,14 +520,14 @@ def estimate_cost(scenario_dict: dict, name: str = "case", diameter_ratio: float
     n_est = min(s.particles.count, fits)
     steps = int(math.ceil((s.protocol.fill_time + s.protocol.run_time) / dt))
     ps = float(n_est) * steps
-    from .cost import speed_for
-
-    wall, speed, source = {}, {}, {}
-    for eng in THROUGHPUT_PARTICLE_STEPS_PER_S:
-        # this machine's measured speed when a run of that engine has finished here (cost.py)
-        thr, source[eng], here = speed_for(eng, s.engine.threads, n_est)
-        speed[eng] = thr * (s.engine.ranks if eng == "lammps" and not here else 1)
-        wall[eng] = ps / speed[eng]
+    wall, rates, source = {}, {}, {}
+    for eng, table in THROUGHPUT_PARTICLE_STEPS_PER_S.items():
+        # this machine's measured speed when the caller knows one (cost.speed_for), else the table
+        thr, source[eng], here = (
+            speed(eng, s.engine.threads, n_est) if speed else (table, THROUGHPUT_SOURCE[eng], False)
+        )
+        rates[eng] = thr * (s.engine.ranks if eng == "lammps" and not here else 1)
+        wall[eng] = ps / rates[eng]
     extension = float(n_est) * max(0, int(math.ceil((s.protocol.fill_cap - s.protocol.fill_time) / dt)))
     return CaseCost(
         name,
@@ -538,7 +540,7 @@ def estimate_cost(scenario_dict: dict, name: str = "case", diameter_ratio: float
         ps,
         wall,
         extension,
-        speed,
+        rates,
         source,
     )
 

@@ -122,19 +122,20 @@ def wrap(text: str, width: int = PAGE) -> str:
 # --------------------------------------------------------------------------- study --dry-run
 
 
-def dry_run_data(st, jobs: int = 1) -> dict:
-    """The cost of every case of a study (for the table and ``--json``); units in the keys."""
+def dry_run_data(st, jobs: int = 1, speed=None) -> dict:
+    """The cost of every case of a study (for the table and ``--json``); units in the keys.
+    ``speed``: see :func:`hopperflow.study.estimate_cost` (the CLI passes this machine's)."""
     import copy
 
     from . import study as S
 
     rows, tot_ps, auto_ps, ext_ps = [], 0.0, 0.0, 0.0
     tot_wall = {e: 0.0 for e in S.ENGINES}
-    speed, source = dict(S.THROUGHPUT_PARTICLE_STEPS_PER_S), dict(S.THROUGHPUT_SOURCE)
+    rates, source = dict(S.THROUGHPUT_PARTICLE_STEPS_PER_S), dict(S.THROUGHPUT_SOURCE)
     for c in st.cases:
-        cost = S.estimate_cost(c.scenario, c.name, c.diameter_ratio)
+        cost = S.estimate_cost(c.scenario, c.name, c.diameter_ratio, speed=speed)
         if c is st.cases[0] and cost.speed_source:  # the speeds used (this machine's when measured)
-            speed, source = dict(cost.speed_particle_steps_per_s), dict(cost.speed_source)
+            rates, source = dict(cost.speed_particle_steps_per_s), dict(cost.speed_source)
         tot_ps += cost.particle_steps
         ext_ps += cost.fill_extension_particle_steps
         for e in S.ENGINES:
@@ -166,7 +167,7 @@ def dry_run_data(st, jobs: int = 1) -> dict:
         "total": {"particle_steps": tot_ps, "wall_time_s": tot_wall, "fill_extension_particle_steps": ext_ps},
         "engine": st.cases[0].scenario.get("engine", {}).get("name", "native") if st.cases else None,
         "lammps_ranks": st.cases[0].scenario.get("engine", {}).get("ranks", 1) if st.cases else 1,
-        "throughput_particle_steps_per_s": speed,
+        "throughput_particle_steps_per_s": rates,
         "throughput_source": source,
         "particle_steps_with_auto_timestep": auto_ps,
     }
