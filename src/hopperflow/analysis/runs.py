@@ -267,24 +267,24 @@ class StudyAnalysis:
                 r.missing.append(MissingCase(case["name"], status))
         # every case goes to the fits and the criterion, which name the ones they leave out and why
         # (polydisperse cases included: "polydisperse cases are left out of the fit")
-        mono = list(r.cases)
+        every = list(r.cases)
         for density in ("particle", "bulk"):
             for fit in FITS:
                 key = f"{fit}_{density}"
                 try:
                     r.beverloo[key] = fit_beverloo(
-                        mono, fit=fit, density=density, k=self.k, a=self.a, g=self.g, confidence=self.confidence
+                        every, fit=fit, density=density, k=self.k, a=self.a, g=self.g, confidence=self.confidence
                     )
                 except FitError as err:
                     r.beverloo[key] = FitFailure(str(err), fit, density)
         if self.g != G_PAPER:  # the paper's own convention, for comparison with its C = 0.56
             try:
                 r.beverloo["C_particle_g9.8"] = fit_beverloo(
-                    mono, fit="C", density="particle", k=self.k, a=self.a, g=G_PAPER
+                    every, fit="C", density="particle", k=self.k, a=self.a, g=G_PAPER
                 )
             except FitError as err:
                 r.beverloo["C_particle_g9.8"] = FitFailure(str(err))  # written as {"error": ...} only
-        r.criterion = bed_height_criterion(mono, quantity=self.criterion, threshold=self.threshold)
+        r.criterion = bed_height_criterion(every, quantity=self.criterion, threshold=self.threshold)
         poly = [c for c in r.cases if c.polydisperse]
         if poly or self.measured:
             measured = None
