@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from .analysis.counting import complete_bins, complete_rate_rows
+
 
 class _NoPyplot:
     """``plt.subplots`` / ``plt.close`` without pyplot's global state or backend."""
@@ -30,12 +32,14 @@ plt = _NoPyplot()
 
 
 def plot_flow_rate(timeseries: dict, path: str | Path, *, summary: dict | None = None, title: str = "") -> Path:
-    """Q(t) (kg/s) and the discharged mass M(t) (kg) of one run; the steady Q as a line."""
+    """Q(t) (kg/s) and the discharged mass M(t) (kg) of one run; the steady Q as a line. A partial
+    last bin (the run ended between two samples) is not drawn in Q(t) (analysis/counting.py)."""
     t = np.asarray(timeseries["time_s"])
     q = np.asarray(timeseries["flow_rate_kg_s"])
     m = np.asarray(timeseries["discharged_mass_kg"])
     fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
-    ax.plot(t, q, color="k", lw=1.2, label="Q(t), binned")
+    full = np.concatenate([[True], complete_bins(t)]) if len(t) > 1 else np.ones(len(t), bool)
+    ax.plot(t[full], q[full], color="k", lw=1.2, label="Q(t), binned")
     if summary and summary.get("steady_flow_rate_kg_s"):
         qs = summary["steady_flow_rate_kg_s"]
         err = summary.get("steady_flow_rate_err_kg_s") or 0.0
@@ -139,12 +143,8 @@ def plot_flow_rate_cases(panels: list[dict], path) -> Path:
     n = max(1, len(panels))
     fig, axes = plt.subplots(1, n, figsize=(5.5 * n, 4.2), constrained_layout=True, squeeze=False)
     for ax, p in zip(axes[0], panels):
-        t = np.asarray(p["time_s"], float)
-        m = np.asarray(p["discharged_mass_kg"], float)
-        t0 = np.concatenate([[0.0], t]) if len(t) and t[0] > 0 else t
-        m0 = np.concatenate([[0.0], m]) if len(t) and t[0] > 0 else m
-        q = np.diff(m0) / np.diff(t0)
-        tm = 0.5 * (t0[1:] + t0[:-1])
+        # complete bins only: a partial last bin is no sample (analysis/counting.py)
+        tm, q = complete_rate_rows(p["time_s"], p["discharged_mass_kg"], p.get("sample_interval_s"))
         rec = p["rec"]
         ax.plot(tm, q, color="k", lw=0.8, label="DEM, binned Q(t)")
         if rec.get("steady_flow_rate_kg_s"):
@@ -215,9 +215,21 @@ def plot_beverloo(cases: list[dict], fit: dict | None, path, *, fit_label: str =
         from .analysis.beverloo import beverloo_flow_rate
 
         qq = beverloo_flow_rate(D, dd, rho, pr["C"]["value"], pr["k"]["value"], pr["a"]["value"], fit["g"])
-        txt = "\n".join(
-            f"{n} = {p['value']:.3g}" + (" (fixed)" if p["fixed"] else (f" ± {p['stderr']:.2g}" if p["stderr"] else ""))
-            for n, p in pr.items()
+        conf = 100 * fit.get("confidence", 0.95)
+
+        def par(n, p):  # the confidence interval, as in the tables (analysis/beverloo.py)
+            if p["fixed"]:
+                return f"{n} = {p['value']:.3g} (fixed)"
+            if p.get("ci_low") is None:
+                return f"{n} = {p['value']:.3g} (no interval)"
+            return f"{n} = {p['value']:.3g}, {conf:.0f} % CI [{p['ci_low']:.3g}, {p['ci_high']:.3g}]"
+
+        txt = "\n".join(par(n, p) for n, p in pr.items())
+        chi = fit.get("chi2_reduced")
+        txt += f"\nχ²_red = {chi:.3g}, {fit.get('dof', 0)} dof" if chi is not None else ""
+        txt += "\n" + ("holds within errors" if (fit.get("verdict") or "").startswith("Beverloo holds") else "")
+        txt = txt.rstrip("\n") + (
+            "\ndoes not hold within errors" if "does not hold" in (fit.get("verdict") or "") else ""
         )
         ax.plot(dd, qq, color="tab:red", lw=1.5, label=f"Beverloo Q = C ρ √g (D − k d)^a {fit_label}")
         ax.text(
@@ -266,11 +278,13 @@ def plot_bed_height(rows: list[dict], outlet_diameter: float, threshold: float, 
     return _save(fig, path)
 
 
-def plot_powders(rows: list[dict], path, *, device: bool) -> Path:
+def plot_powders(rows: list[dict], path, *, device: bool, shipped_example: bool = False) -> Path:
     """Simulated (black squares, mean ± std over seeds) vs measured (red circles, ± std) flow
-    rates per PSD, in g/s: device predictions via Q* when ``device``, else simulated kg/s."""
+    rates per PSD (and measuring device), in g/s: device predictions via Q* when ``device``, else
+    simulated kg/s. ``shipped_example``: the measurements are the shipped illustrative file, said
+    on the figure itself."""
     fig, ax = plt.subplots(figsize=(6, 4.2), constrained_layout=True)
-    labels = [r["label"] for r in rows]
+    labels = [r["label"] + (f"\n{r['device']}" if r.get("device") else "") for r in rows]
     x = np.arange(len(rows))
     scale = 1e3
     sim = [r["predicted_device_kg_s"] if device else r["flow_rate_kg_s"] for r in rows]
@@ -302,5 +316,18 @@ def plot_powders(rows: list[dict], path, *, device: bool) -> Path:
     ax.set_xlabel("particle size distribution")
     ax.set_ylabel("mass flow rate Q (g/s)")
     ax.set_title("simulated vs measured flow rate" + (" (device)" if device else ""))
+    if shipped_example and mo:
+        ax.text(
+            0.5,
+            0.5,
+            "SHIPPED EXAMPLE DATA\n(illustrative, not measurements)",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            fontsize=14,
+            color="tab:red",
+            alpha=0.35,
+            rotation=20,
+        )
     ax.legend(fontsize=8)
     return _save(fig, path)

@@ -326,7 +326,12 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
     if "params" in fitC:
         lines.append(
             f"Beverloo fit over {fitC['n_cases']} steady case(s), particle density, g = {fitC['g']:g}: "
-            f"{fitC['description']}."
+            f"{fitC['description']}; {fitC.get('verdict') or 'not judged'}."
+            + (
+                " Left out: " + "; ".join(f"{e['label']}: {e['reason']}" for e in fitC["excluded"]) + "."
+                if fitC.get("excluded")
+                else ""
+            )
         )
     elif fitC:
         lines.append(f"Beverloo fit: {fitC.get('error')}")
@@ -337,10 +342,11 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
             "(paper: 0.56)."
         )
     cr = res.criterion
-    if cr.get("rows"):
+    if cr.get("rows") or cr.get("excluded"):
         lines.append(
-            f"Bed-height criterion {cr['quantity']} > {cr['threshold']:g}: predicts the observed regime in "
-            f"{cr['n_agree']} of {cr['n_tested']} steady/decaying cases."
+            f"Bed-height criterion {cr['quantity']} > {cr['threshold']:g}: "
+            + (cr.get("summary") or f"{cr['n_agree']} of {cr['n_tested']} judged cases agree")
+            + "."
         )
     for ln in lines:
         doc.p(ln)
@@ -401,13 +407,22 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
     pw = res.powders
     if pw and pw.get("rows"):
         device = pw.get("compared_in", "").startswith("device")
-        f = P.plot_powders(pw["rows"], fig_dir / "powders.png", device=device)
+        shipped = bool(pw.get("shipped_example"))
+        f = P.plot_powders(pw["rows"], fig_dir / "powders.png", device=device, shipped_example=shipped)
+        mfile = pw.get("measured_file")
+        corr = sorted({r["size_correction"] for r in pw["rows"] if r.get("size_correction")})
         doc.figure(
             f,
             "Simulated (black squares, mean ± std over seeds) vs measured (red circles, ± std) flow "
             "rates"
             + (", simulations scaled to the device by Q* = Q/(ρ_b √g D^{5/2})" if device else "")
-            + ". The shipped measurements are illustrative.",
+            + (f"; {'; '.join(corr)}" if corr else "")
+            + (
+                f". Measurements from {mfile}"
+                + (": hopperflow's shipped example, illustrative numbers, not measurements." if shipped else ".")
+                if mfile
+                else ". No measured-flow file."
+            ),
         )
 
     # tables
@@ -425,12 +440,13 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
                     fit["description"],
                     str(fit["n_cases"]),
                     _fmt(fit.get("chi2_reduced"), ".3g"),
+                    fit.get("verdict") or "–",
                     "; ".join(f"{e['label']}: {e['reason']}" for e in fit["excluded"]) or "–",
                 ]
             )
         else:
-            rows.append([key, fit.get("density", ""), "", fit.get("error", ""), "0", "–", "–"])
-    doc.table(["fit", "density", "g (m/s²)", "parameters (95 % CI)", "cases", "χ²_red", "excluded"], rows)
+            rows.append([key, fit.get("density", ""), "", fit.get("error", ""), "0", "–", "–", "–"])
+    doc.table(["fit", "density", "g (m/s²)", "parameters (95 % CI)", "cases", "χ²_red", "verdict", "excluded"], rows)
     if "residuals" in fitC:
         doc.table(
             ["case", "Q (kg/s)", "Beverloo (kg/s)", "residual (kg/s)", "relative"],
@@ -447,7 +463,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         )
     doc.h2("Bed-height criterion")
     doc.table(
-        ["case", "D/d", "h (m)", "N_layers", "Π_h", "Π_p", "predicted", "observed", "agrees"],
+        ["case", "D/d", "h (m)", "N_layers", "Π_h", "Π_p", "predicted", "observed", "agrees", "note"],
         [
             [
                 r["label"],
@@ -459,16 +475,20 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
                 _fmt(r["predicted"]),
                 _fmt(r["observed"]),
                 _fmt(r["agrees"]),
+                r.get("note") or "–",
             ]
             for r in cr.get("rows", [])
         ],
     )
+    if cr.get("summary"):
+        doc.p(f"Criterion: {cr['summary']}.")
     if pw and pw.get("rows"):
         doc.h2("Powders")
         g = lambda x: None if x is None else 1e3 * x  # noqa: E731
         doc.table(
             [
                 "PSD",
+                "device",
                 "seeds",
                 "Q sim (kg/s)",
                 "std",
@@ -481,6 +501,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
             [
                 [
                     r["label"],
+                    r.get("device") or "–",
                     str(r["n_seeds"]),
                     _fmt(r["flow_rate_kg_s"]),
                     _fmt(r["flow_rate_std_kg_s"], ".2g"),
@@ -488,7 +509,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
                     _fmt(g(r["predicted_device_kg_s"]), ".3g"),
                     _fmt(g(r["measured_kg_s"]), ".3g"),
                     _fmt(g(r["measured_std_kg_s"]), ".2g"),
-                    r.get("note", ""),
+                    "; ".join(x for x in (r.get("note", ""), r.get("size_correction", "")) if x),
                 ]
                 for r in pw["rows"]
             ],

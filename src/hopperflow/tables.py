@@ -122,16 +122,20 @@ def wrap(text: str, width: int = PAGE) -> str:
 # --------------------------------------------------------------------------- study --dry-run
 
 
-def dry_run_data(st, jobs: int = 1) -> dict:
-    """The cost of every case of a study (for the table and ``--json``); units in the keys."""
+def dry_run_data(st, jobs: int = 1, speed=None) -> dict:
+    """The cost of every case of a study (for the table and ``--json``); units in the keys.
+    ``speed``: see :func:`hopperflow.study.estimate_cost` (the CLI passes this machine's)."""
     import copy
 
     from . import study as S
 
     rows, tot_ps, auto_ps, ext_ps = [], 0.0, 0.0, 0.0
     tot_wall = {e: 0.0 for e in S.ENGINES}
+    rates, source = dict(S.THROUGHPUT_PARTICLE_STEPS_PER_S), dict(S.THROUGHPUT_SOURCE)
     for c in st.cases:
-        cost = S.estimate_cost(c.scenario, c.name, c.diameter_ratio)
+        cost = S.estimate_cost(c.scenario, c.name, c.diameter_ratio, speed=speed)
+        if c is st.cases[0] and cost.speed_source:  # the speeds used (this machine's when measured)
+            rates, source = dict(cost.speed_particle_steps_per_s), dict(cost.speed_source)
         tot_ps += cost.particle_steps
         ext_ps += cost.fill_extension_particle_steps
         for e in S.ENGINES:
@@ -163,8 +167,8 @@ def dry_run_data(st, jobs: int = 1) -> dict:
         "total": {"particle_steps": tot_ps, "wall_time_s": tot_wall, "fill_extension_particle_steps": ext_ps},
         "engine": st.cases[0].scenario.get("engine", {}).get("name", "native") if st.cases else None,
         "lammps_ranks": st.cases[0].scenario.get("engine", {}).get("ranks", 1) if st.cases else 1,
-        "throughput_particle_steps_per_s": dict(S.THROUGHPUT_PARTICLE_STEPS_PER_S),
-        "throughput_source": dict(S.THROUGHPUT_SOURCE),
+        "throughput_particle_steps_per_s": rates,
+        "throughput_source": source,
         "particle_steps_with_auto_timestep": auto_ps,
     }
 
@@ -257,11 +261,12 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
         if "error" in fit:
             lines.append(wrap(f"- {key} ({fit.get('density', '')}): {fit['error']}", width))
             continue
+        out = "; ".join(f"{e['label']}: {e['reason']}" for e in fit["excluded"]) or "none"
         lines.append(
             wrap(
                 f"- {key} ({fit['density']} density, g = {fit['g']:g}): {fit['description']}; "
-                f"{fit['n_cases']} cases, chi2_red = {sig(fit.get('chi2_reduced'))}, "
-                f"{len(fit['excluded'])} excluded",
+                f"{fit['n_cases']} cases, {fit.get('dof', 0)} dof, chi2_red = {sig(fit.get('chi2_reduced'))}: "
+                f"{fit.get('verdict') or '-'}; excluded: {out}",
                 width,
             )
         )
@@ -285,6 +290,8 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
             str(r["observed"]),
             {True: "yes", False: "NO", None: "-"}[r["agrees"]],
         )
+    if cr.get("summary"):
+        ct.notes = [cr["summary"]]
     parts.append(ct.render(width, wide))
     pw = res.get("powders")
     if pw:
@@ -295,7 +302,7 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
         g = lambda x: None if x is None else 1e3 * x  # noqa: E731
         for r in pw["rows"]:
             pt.add(
-                r["label"],
+                r["label"] + (f" ({r['device']})" if r.get("device") else ""),
                 str(r["n_seeds"]),
                 sig(r["flow_rate_kg_s"]),
                 sig(r["flow_rate_std_kg_s"]),
@@ -303,6 +310,17 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
                 sig(g(r["predicted_device_kg_s"])),
                 sig(g(r["measured_kg_s"])),
                 sig(g(r["measured_std_kg_s"])),
+            )
+        src = pw.get("measured_file")
+        pt.notes = [r["size_correction"] for r in pw["rows"] if r.get("size_correction")]
+        if src:
+            pt.notes.append(
+                f"measured: {src}"
+                + (
+                    " (hopperflow's shipped example: illustrative, not measurements)"
+                    if pw.get("shipped_example")
+                    else ""
+                )
             )
         parts.append(pt.render(width, wide))
     return "\n".join(parts)
@@ -324,7 +342,14 @@ def status_text(st: dict, width: int = PAGE, wide: bool = False) -> str:
             )
         ]
         if s.get("phase"):
-            out.append(f"  phase {s['phase']}: t = {sig(s.get('time_s'))} / {sig(s.get('end_s'))} s")
+            total = (
+                f" (run: {sig(s['total_time_s'])} of {sig(s['total_end_s'])} s simulated)"
+                if s.get("total_end_s") is not None
+                else ""
+            )
+            out.append(
+                f"  phase {s.get('stage') or s['phase']}: t = {sig(s.get('time_s'))} / {sig(s.get('end_s'))} s{total}"
+            )
         for label, key, unit in (
             ("particles left", "particles_left", ""),
             ("discharged", "discharged_mass_kg", " kg"),
@@ -335,9 +360,9 @@ def status_text(st: dict, width: int = PAGE, wide: bool = False) -> str:
         ):
             if s.get(key) is not None:
                 out.append(f"  {label}: {sig(s[key])}{unit}")
-        if s.get("wall_s") is not None:
+        if s.get("wall_s") is not None or (s["state"] == "running" and s.get("eta_s") is not None):
             out.append(
-                f"  wall time: {fmt_hms(s['wall_s'])}"
+                f"  wall time: {fmt_hms(s.get('wall_s'))}"
                 + (f", ETA {fmt_hms(s.get('eta_s'))}" if s["state"] == "running" else "")
             )
         if s.get("updated"):
