@@ -30,13 +30,14 @@ def settled_column(
     *,
     settle: float = 3.0,
     lower_floor: float = 0.0,
+    restitution: float = 0.5,
     seed: int = 0,
 ):
     """(sim, model): spheres of 0.1 m on a jittered lattice up to ``fill_height`` (m) in
     :func:`column_walls`, settled for ``settle`` s; then, with ``lower_floor`` (m), the floor is
     lowered by that much over 0.5 s and the bed left 0.5 s more, so that the bed slides down
     along the wall and its friction is mobilised (the Janssen set-up)."""
-    s = load_scenario("quick", [f"material.wall_friction={wall_friction}"])
+    s = load_scenario("quick", [f"material.wall_friction={wall_friction}", f"material.restitution={restitution}"])
     setup = LawSetup.from_scenario(s)
     dt = choose_timestep(s).dt
     model = column_walls(radius, fill_height + 1.0)
