@@ -251,6 +251,13 @@ class Output(_Section):
     movie: bool = Field(
         False, description="make movie.gif of the discharge from the snapshots at the end (needs snapshot_interval)"
     )
+    # coarse-grained fields (issue 19, hopperflow.fields_run); None = off / the default
+    fields: bool | None = Field(None, description="record CG fields, wall stress, p_outlet (default off)")
+    fields_interval: float | None = Field(None, gt=0, description="s between field samples (10 x sample_interval)")
+    fields_width: float | None = Field(None, gt=0, description="CG kernel width, m (mean diameter)")
+    fields_kernel: Literal["gauss", "lucy"] | None = Field(None, description="CG kernel (gauss)")
+    fields_window: float | None = Field(None, gt=0, description="length of the discharge windows, s (1.0)")
+    fields_windows: list[tuple[float, float]] | None = Field(None, description="explicit windows [[t0, t1], ...], s")
 
 
 class Engine(_Section):
@@ -300,6 +307,9 @@ class Scenario(_Section):
                 f"hopper.cylinder_radius = {self.hopper.cylinder_radius:g} m is too small for "
                 f"particles.diameter = {d:g} m"
             )
+        from .fields_run import check_fields
+
+        check_fields(self)
         return self
 
     # ------------------------------------------------------------------ I/O

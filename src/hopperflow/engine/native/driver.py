@@ -77,6 +77,13 @@ class _Run:
         self.given_bed = bed
         self.fill_duration = self.fill.duration
         self.last_snapshot = -1  # index k of the last snapshot written (times k · snapshot_interval)
+        self.fields = None  # CG fields at sample times (output.fields, hopperflow.fields_run)
+        if s.output.fields:
+            from ...fields_run import FIELD_COLUMNS, FieldRecorder
+
+            self.fields = FieldRecorder(s, out_dir)
+            self.fill_ts = TimeSeries(self.fill_ts.columns + FIELD_COLUMNS)
+            self.ts = TimeSeries(self.ts.columns + FIELD_COLUMNS)
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
@@ -212,7 +219,8 @@ class _Run:
         sim = self.sim
         overlap = sim.take_max_overlap()
         sim.check_health(overlap)
-        series.add_values(t, sample_native(sim, max_overlap_ratio=overlap))
+        extra = self.fields.row_values(sim) if self.fields is not None else {}
+        series.add_values(t, sample_native(sim, max_overlap_ratio=overlap, **extra))
         self._maybe_snapshot()
 
     def _snapshot_index(self, every: float) -> int:
@@ -339,6 +347,8 @@ class _Run:
             if extra > 0.0:
                 self._retime_fill_snapshots()
             # release: the clock restarts at the opening
+            if self.fields is not None:
+                self.fields.fill_end(sim)
             self.bed = sim.bed_with_history()
             sim.wallset.set_cap(False)
             sim.full_rebuild()
@@ -355,6 +365,8 @@ class _Run:
             sim.advance(min(n_sample, steps_for(t_end - sim.time, sim.dt) or 1))
             sim.full_rebuild()
             self._sample(self.ts, sim.time)
+            if self.fields is not None:
+                self.fields.sample(sim)
             self._report(sim.time, t_end)
             m = sim.discharged_mass()
             if m > self.last_discharged:
@@ -371,6 +383,8 @@ class _Run:
                     raise Interrupted()
         if not self.stop_reason:
             self.stop_reason = "run_time"
+        if self.fields is not None:
+            self.fields.finish(sim)
         return self.output()
 
     def output(self) -> EngineOutput:
@@ -396,6 +410,8 @@ class _Run:
             timestep=sim.ts.to_dict(),
         )
         info.update(sim.engine_info())
+        if self.fields is not None:
+            info.update(self.fields.info)
         bed = self.bed if self.bed is not None else sim.particles()
         return EngineOutput(self.ts.arrays(), bed, sim.particles(), info, self.fill_ts.arrays())
 

@@ -1,0 +1,93 @@
+"""Fields in a run (issue 19, part 3): the [output] fields settings, their validation and the
+files of a small native run."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from hopperflow.scenario import ScenarioError, load_scenario
+
+SMALL = [
+    "particles.count=400",
+    "protocol.fill_time=1.0",
+    "protocol.run_time=1.0",
+    "hopper.cylinder_radius=0.5",
+    "hopper.cylinder_height=1.5",
+    "hopper.outlet_diameter=0.5",
+    "output.fields=true",
+    "output.fields_window=0.5",
+]
+
+
+@pytest.mark.parametrize(
+    "override, match",
+    [
+        ("output.fields_width=0.005", r"output.fields_width = 0.005 m: must be in \[0.01, 2\] m"),
+        ("output.fields_width=2.5", r"output.fields_width = 2.5 m: must be in \[0.01, 2\] m"),
+        ("output.fields_windows=[[0.5, 9.0]]", r"output.fields_windows\[0\] = \[0.5, 9\] s: .*run_time = 8 s"),
+        ("output.fields_windows=[[0.6, 0.5]]", r"output.fields_windows\[0\]"),
+    ],
+)
+def test_bad_field_settings_are_refused(override, match):
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario("quick", ["output.fields=true", override])
+
+
+def test_a_grid_of_more_than_ten_million_cells_is_refused():
+    with pytest.raises(ScenarioError, match=r"output.fields_width = 0.011 m gives a grid of \d+ cells.*10000000"):
+        load_scenario("paper", ["output.fields=true", "output.fields_kernel=lucy", "output.fields_width=0.011"])
+
+
+def test_default_scenarios_are_unchanged():
+    s = load_scenario("quick")
+    assert "fields" not in s.to_dict()["output"]  # fingerprints of existing runs stay the same
+
+
+def test_a_run_writes_fields_wall_stress_and_the_static_bed(tmp_path):
+    from hopperflow.api import run_scenario
+
+    s = load_scenario("quick", SMALL)
+    r = run_scenario(s, tmp_path / "run", resume=False)
+    out = tmp_path / "run"
+    summary = json.loads((out / "summary.json").read_text())
+    bal = summary["static_force_balance"]
+    assert set(bal) >= {"weight_N", "walls_z_N", "bottom_z_N"} and bal["bottom_in_walls"] is False
+    assert bal["walls_z_N"] + bal["bottom_z_N"] == pytest.approx(bal["weight_N"], rel=0.01)
+    assert bal["walls_z_N"] > 0 and bal["bottom_z_N"] > 0
+    assert "janssen" in summary  # here the bed does not reach the cylinder: the reason is given
+    assert "error" in summary["janssen"] or "lambda_m" in summary["janssen"]
+    for name in ("fill_end", "discharge_0_0.5", "discharge_0.5_1"):
+        z = np.load(out / "fields" / f"{name}.npz")
+        for k in ("r", "z", "phi", "vr", "vz", "sigma_rr", "sigma_zz", "sigma_rz", "sigma_tt", "temperature"):
+            assert k in z.files
+        assert z["phi"].shape == (len(z["r"]), len(z["z"]))
+        assert (out / "fields" / f"{name}.vtu").stat().st_size > 0
+        with open(out / f"wall_stress_{name}.csv") as fh:
+            rows = list(csv.DictReader(fh))
+        assert list(rows[0]) == ["s_m", "r_m", "z_m", "sigma_n_Pa", "tau_Pa"]
+    # the static bed's CG mass is the bed's mass
+    z = np.load(out / "fields" / "fill_end.npz")
+    g = z["r"][1] - z["r"][0]
+    area = 2 * np.pi * z["r"] * g
+    area[0] = np.pi * (g / 2) ** 2
+    cg_mass = float(np.sum(z["rho"] * area[:, None] * g))
+    assert cg_mass == pytest.approx(bal["weight_N"] / 9.81, rel=0.01)
+    assert float(z["sigma_zz"].min()) < 0  # compressed
+    import meshio
+
+    assert "phi" in meshio.read(out / "fields" / "fill_end.vtu").point_data
+    # the discharge: grains fall through the outlet
+    zd = np.load(out / "fields" / "discharge_0_0.5.npz")
+    assert float(zd["vz"].min()) < -0.1
+    ts = r.summary  # the time series gets the two columns
+    assert ts["regime"]
+    with open(out / "timeseries.csv") as fh:
+        head = fh.readline().strip().split(",")
+    assert head[-2:] == ["wall_force_z_N", "p_outlet_Pa"]
+    data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    assert np.all(data["wall_force_z_N"] <= 0.0) and np.all(np.isfinite(data["p_outlet_Pa"]))
+    assert data["p_outlet_Pa"][0] > 0
