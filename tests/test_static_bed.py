@@ -7,8 +7,8 @@ import math
 
 import numpy as np
 import pytest
-from fields_beds import D, settled_column
 
+from fields_beds import D, settled_column
 from hopperflow.contact_sample import sample_contacts
 from hopperflow.fields import FieldAccumulator, make_grid
 from hopperflow.janssen import bulk_density, janssen_fit, mean_vertical_stress, static_force_balance
