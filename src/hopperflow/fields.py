@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -491,7 +492,8 @@ class Fields:
         return out
 
     def save_npz(self, path) -> None:
-        np.savez_compressed(path, kernel=np.array(self.kernel), **self.arrays())
+        arrays: dict[str, Any] = dict(self.arrays(), kernel=np.array(self.kernel))  # Any: numpy stubs type **kwds
+        np.savez_compressed(path, **arrays)
 
 
 def fields_of(
