@@ -229,6 +229,7 @@ class FieldRecorder:
         self.window: tuple[float, float] | None = None
         self.next_t = 0.0
         self.done: set = set()
+        self.orifice: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, float]] = []
 
     # -- helpers
     def _write(self, name: str, f: Fields, contacts, sim) -> None:
@@ -297,7 +298,7 @@ class FieldRecorder:
 
     def sample(self, sim) -> None:
         t = sim.time
-        if t + 1e-12 < self.next_t:
+        if t + 0.5 * self.s.output.sample_interval < self.next_t:  # rows come at about sample_interval
             return
         self.next_t = t + self.st["interval"]
         for w in self._windows(self.s.protocol.run_time):
@@ -311,6 +312,7 @@ class FieldRecorder:
                 c = sample_contacts(sim)
                 self.acc.add(sim.x, sim.v, 2 * sim.rad, np.where(sim.alive == 1, sim.mass, 0.0), c, t)
                 self._last_contacts = c
+                self._orifice_sample(sim, t)
                 if t >= w[1] - 0.5 * self.st["interval"]:
                     self._close(sim)
                 break
@@ -324,6 +326,98 @@ class FieldRecorder:
         self.done.add(self.window)
         self.acc, self.window = None, None
 
+    def _orifice_sample(self, sim, t: float) -> None:
+        """The profiles across the outlet plane z_o = −cone_height of this one sample (no
+        contacts needed): ρ(r), φ(r), v_z(r) and the CG mass flux ∫ ρ V_z dA (kg/s)."""
+        z_o = -self.s.hopper.cone_height
+        g = self.grid
+        c = cutoff(self.st["kernel"], self.st["width"])
+        a = sim.alive == 1
+        near = a & (np.abs(sim.x[:, 2] - z_o) < c)
+        one = make_grid(g.r[-1], z_o, z_o + g.dz, g.dr)  # two rows: z_o and one spacing above
+        acc = FieldAccumulator(one, self.st["width"], self.st["kernel"])
+        acc.add(sim.x[near], sim.v[near], 2 * sim.rad[near], sim.mass[near], None, t)
+        f = acc.result()
+        flux = float(np.sum(f.rho[:, 0] * f.vz[:, 0] * one.ring_area()))
+        self.orifice.append((t, f.rho[:, 0].copy(), f.phi[:, 0].copy(), f.vz[:, 0].copy(), flux))
+
     def finish(self, sim) -> None:
         self._close(sim)
         self.info["fields_windows"] = list(self.written)
+        if self.out_dir is not None and self.orifice:
+            d = self.out_dir / "fields"
+            d.mkdir(exist_ok=True)
+            np.savez_compressed(
+                d / ORIFICE_SAMPLES,
+                r=self.grid.r,
+                time=np.array([o[0] for o in self.orifice]),
+                rho=np.array([o[1] for o in self.orifice]),
+                phi=np.array([o[2] for o in self.orifice]),
+                vz=np.array([o[3] for o in self.orifice]),
+                flux=np.array([o[4] for o in self.orifice]),
+            )
+
+
+# --------------------------------------------------------------------------- the orifice
+
+ORIFICE_SAMPLES = "orifice_samples.npz"
+
+
+def fit_orifice_profile(r, vz, radius: float, fraction: float = 0.8) -> tuple[float, float]:
+    """v₀ (m/s, downward positive) and the rms (m/s) of the fit −v_z(r) = v₀ (1 − r²/R²)^{1/2}
+    (Janda, Zuriguel & Maza 2012) over r ≤ ``fraction`` R (the kernel smears the profile's
+    edge over its width): linear least squares in v₀."""
+    r = np.asarray(r, float)
+    sel = r <= fraction * radius
+    shape = np.sqrt(np.clip(1.0 - (r[sel] / radius) ** 2, 0.0, None))
+    y = -np.asarray(vz, float)[sel]
+    v0 = float(np.dot(shape, y) / np.dot(shape, shape))
+    return v0, float(np.sqrt(np.mean((v0 * shape - y) ** 2)))
+
+
+def orifice_report(out_dir: Path, s, timeseries: dict, t0: float | None, t1: float | None) -> dict | None:
+    """From ``fields/orifice_samples.npz``: the mean profiles over the samples with
+    t0 <= t <= t1 (the steady plateau; None: every sample), written to ``orifice.csv``
+    (r_m, vz_m_s, phi), the fit v₀ and v₀/√(gD), and the identity check of the CG mass flux
+    ⟨∫ ρ V_z dA⟩ across the outlet plane against the measured Q = ΔM/Δt over the same times
+    (kg/s). None without samples."""
+    path = Path(out_dir) / "fields" / ORIFICE_SAMPLES
+    if not path.exists():
+        return None
+    z = np.load(path)
+    t = z["time"]
+    lo = -np.inf if t0 is None else t0
+    hi = np.inf if t1 is None else t1
+    sel = (t >= lo - 1e-9) & (t <= hi + 1e-9)
+    if sel.sum() < 2:
+        return {"error": f"fewer than 2 field samples in [{lo:g}, {hi:g}] s"}
+    r = z["r"]
+    rho = z["rho"][sel].mean(axis=0)
+    phi = z["phi"][sel].mean(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vz = np.where(rho > 0, (z["rho"][sel] * z["vz"][sel]).mean(axis=0) / np.where(rho > 0, rho, 1.0), 0.0)
+    h = s.hopper
+    radius = h.outlet_radius
+    keep = r <= radius + 1e-12
+    with open(Path(out_dir) / "orifice.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["r_m", "vz_m_s", "phi"])
+        for a, b, c in zip(r[keep], vz[keep], phi[keep], strict=True):
+            w.writerow([f"{a:.10g}", f"{b:.10g}", f"{c:.10g}"])
+    v0, rms = fit_orifice_profile(r, vz, radius)
+    ts_t = np.asarray(timeseries["time_s"], float)
+    ts_m = np.asarray(timeseries["discharged_mass_kg"], float)
+    ta, tb = float(t[sel].min()), float(t[sel].max())
+    q = float((np.interp(tb, ts_t, ts_m) - np.interp(ta, ts_t, ts_m)) / (tb - ta)) if tb > ta else float("nan")
+    flux = float(np.mean(z["flux"][sel]))
+    g = 9.81
+    return {
+        "samples": int(sel.sum()),
+        "t_range_s": [ta, tb],
+        "v0_m_s": v0,
+        "v0_over_sqrt_gD": v0 / np.sqrt(g * h.outlet_diameter),
+        "fit_rms_m_s": rms,
+        "cg_mass_flux_kg_s": -flux,  # downward positive, like Q
+        "measured_flow_rate_kg_s": q,
+        "flux_over_Q": -flux / q if q > 0 else None,
+    }

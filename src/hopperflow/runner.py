@@ -328,6 +328,12 @@ def run_scenario(
             raise
         summary = summarize(s, out, classify)
         summary["elapsed_s"] = time.time() - t0
+        if s.output.fields:  # the orifice profiles over the steady plateau (hopperflow.fields_run)
+            from .fields_run import orifice_report
+
+            summary["orifice"] = orifice_report(
+                out_dir, s, out.timeseries, summary.get("plateau_start_s"), summary.get("plateau_end_s")
+            )
         for f in STALE:
             (out_dir / f).unlink(missing_ok=True)
         write_outputs(s, out_dir, out, summary, figure)
