@@ -91,3 +91,72 @@ def test_a_run_writes_fields_wall_stress_and_the_static_bed(tmp_path):
     data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
     assert np.all(data["wall_force_z_N"] <= 0.0) and np.all(np.isfinite(data["p_outlet_Pa"]))
     assert data["p_outlet_Pa"][0] > 0
+
+
+def test_fields_do_not_change_the_trajectory(tmp_path):
+    """Sampling reads the state only: the time series with fields on is the one without, bit
+    for bit, in every column both have."""
+    from hopperflow.api import run_scenario
+
+    base = [o for o in SMALL if not o.startswith("output.fields")]
+    a = run_scenario(load_scenario("quick", base), tmp_path / "off", resume=False)
+    b = run_scenario(load_scenario("quick", SMALL), tmp_path / "on", resume=False)
+    ta, tb = a.output.timeseries, b.output.timeseries
+    for k in ta:
+        np.testing.assert_array_equal(np.asarray(ta[k]), np.asarray(tb[k]), err_msg=k)
+    np.testing.assert_array_equal(a.output.final.positions, b.output.final.positions)
+
+
+def test_orifice_fit_recovers_v0():
+    from hopperflow.fields_run import fit_orifice_profile
+
+    r = np.linspace(0.0, 0.3, 31)
+    v0, rms = fit_orifice_profile(r, -1.7 * np.sqrt(1 - (r / 0.3) ** 2), 0.3)
+    assert v0 == pytest.approx(1.7, rel=1e-12) and rms < 1e-12
+    v0, rms = fit_orifice_profile(r, -1.7 * np.ones_like(r), 0.3)  # a plug is not that profile
+    assert v0 > 1.7 and rms > 0.05
+
+
+def test_cg_mass_flux_of_a_plug_flow_is_rho_v_a():
+    """A cubic lattice (spacing a) falling at speed u through the outlet plane: the CG mass
+    flux ∫ ρ V_z dA across the plane is −(m/a³) u (N_columns a²), exactly up to the kernel
+    quadrature."""
+    from types import SimpleNamespace
+
+    from hopperflow.fields_run import FieldRecorder
+
+    s = load_scenario("quick", SMALL)
+    a, u = 0.1, 1.3
+    ii, jj, kk = np.mgrid[-3:4, -3:4, -12:4]
+    x = np.column_stack([ii.ravel(), jj.ravel(), kk.ravel()]) * a + [0.0, 0.0, -s.hopper.cone_height]
+    cols = len(np.unique(ii.ravel() * 100 + jj.ravel()))
+    n = len(x)
+    m = 3000 * np.pi / 6 * (0.09) ** 3
+    sim = SimpleNamespace(
+        x=x, v=np.tile([0.0, 0.0, -u], (n, 1)), rad=np.full(n, 0.045), mass=np.full(n, m), alive=np.ones(n, np.uint8)
+    )
+    rec = FieldRecorder(s, None)
+    rec._orifice_sample(sim, 0.0)
+    flux = rec.orifice[0][4]
+    assert flux == pytest.approx(-(m / a**3) * u * cols * a * a, rel=0.01)
+
+
+@pytest.mark.slow
+def test_orifice_identity_cg_flux_is_the_measured_flow_rate(tmp_path):
+    """∫ ρ φ v_z dA across the outlet plane over the steady plateau = the measured Q within
+    3 % (a steady discharge of 1200 spheres, fields at every row)."""
+    from hopperflow.api import run_scenario
+
+    s = load_scenario(
+        "quick",
+        [o for o in SMALL if o.split("=")[0] not in ("particles.count", "protocol.run_time")]
+        + ["particles.count=1200", "protocol.run_time=2.0", "output.fields_interval=0.05"],
+    )
+    r = run_scenario(s, tmp_path / "run", resume=False)
+    assert r.summary["regime"] == "steady"
+    o = r.summary["orifice"]
+    assert o["samples"] >= 20
+    assert o["cg_mass_flux_kg_s"] == pytest.approx(o["measured_flow_rate_kg_s"], rel=0.03)
+    assert 0.3 < o["v0_over_sqrt_gD"] < 3.0
+    rows = (tmp_path / "run" / "orifice.csv").read_text().splitlines()
+    assert rows[0] == "r_m,vz_m_s,phi" and len(rows) > 3
