@@ -59,9 +59,12 @@ def test_cg_mass_integral_equals_the_particle_mass(kernel):
 
 
 def test_kernel_is_normalised():
-    r = np.linspace(0.0, 0.5, 20001)
+    rho = np.linspace(0.0, 0.5, 2001)
+    z = np.linspace(-0.5, 0.5, 2001)
     for kernel in ("gauss", "lucy"):
-        assert np.trapezoid(4 * math.pi * r**2 * kernel_value(kernel, 0.1, r), r) == pytest.approx(1.0, abs=1e-4)
+        psi = kernel_value(kernel, 0.1, rho[:, None], z[None, :])
+        total = np.trapezoid(np.trapezoid(psi, z, axis=1) * 2 * math.pi * rho, rho)
+        assert total == pytest.approx(1.0, abs=2e-3)
 
 
 def test_solid_fraction_converges_with_kernel_width():

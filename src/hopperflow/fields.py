@@ -34,9 +34,11 @@ point). σ is in the continuum (tension positive) convention: a compressed bed h
 pressure p = −tr σ / 3 > 0. The reported σ_rz is the symmetric part ½(T_rz + T_zr). Over a time
 window the sums are averaged sample by sample and V = ⟨Σ m v ψ⟩/⟨ρ⟩ (mass-weighted).
 
-Kernels (``kernel``): ``"gauss"``, ψ = exp(−r²/2w²) / ((2π)^{3/2} w³ A) cut at r = 3w, with A =
-erf(3/√2) − 3√(2/π) e^{−9/2} so that the cut kernel integrates to 1 (w is the standard
-deviation); ``"lucy"``, ψ = 105/(16π c³) (1 + 3r/c)(1 − r/c)³ for r < c, with the cut-off c = w
+Kernels (``kernel``): ``"gauss"``, ψ = (e^{−Δz²/2w²} − E)(e^{−|Δx_⊥|²/2w²} − E) / (Z₁ Z₂ w³) for
+|Δz| < 3w and an in-plane distance |Δx_⊥| < 3w, E = e^{−9/2}: a Gaussian of standard deviation w
+shifted to vanish continuously at its cylindrical support, with Z₁ = √(2π) erf(3/√2) − 6E and
+Z₂ = π (2(1 − E) − 9E) so that it integrates to 1; it factorises into a z factor and an in-plane
+factor, so a source costs one φ quadrature per grid column instead of one per node; ``"lucy"``, ψ = 105/(16π c³) (1 + 3r/c)(1 − r/c)³ for r < c, with the cut-off c = w
 (Lucy 1977; MercuryDPM's Lucy takes its width as the cut-off). The default width is one mean
 particle diameter.
 """
@@ -52,9 +54,12 @@ from numba import njit
 
 KERNELS = {"gauss": 0, "lucy": 1}
 _GAUSS_CUT = 3.0
-_GAUSS_NORM = math.erf(_GAUSS_CUT / math.sqrt(2.0)) - _GAUSS_CUT * math.sqrt(2.0 / math.pi) * math.exp(
-    -0.5 * _GAUSS_CUT * _GAUSS_CUT
-)
+# the Gaussian factorises into a z factor and an in-plane factor, each shifted to vanish at 3w
+# (a continuous kernel on a cylindrical support): g(u) = exp(−u²/2w²) − E, E = exp(−9/2)
+_GAUSS_E = math.exp(-0.5 * _GAUSS_CUT * _GAUSS_CUT)
+# ∫ g(ζ) dζ = w Z1, ∫ g(ρ) 2πρ dρ = w² Z2 over |ζ|, ρ < 3w
+_GAUSS_Z1 = math.sqrt(2.0 * math.pi) * math.erf(_GAUSS_CUT / math.sqrt(2.0)) - 2.0 * _GAUSS_CUT * _GAUSS_E
+_GAUSS_Z2 = math.pi * (2.0 * (1.0 - _GAUSS_E) - _GAUSS_CUT * _GAUSS_CUT * _GAUSS_E)
 MAX_CELLS = 10_000_000  # a grid of more cells is refused (issue 19, bad input)
 FIELD_NAMES = ("phi", "vr", "vz", "sigma_rr", "sigma_zz", "sigma_rz", "sigma_tt", "temperature")
 
@@ -64,17 +69,21 @@ def cutoff(kernel: str, width: float) -> float:
     return _GAUSS_CUT * width if kernel == "gauss" else width
 
 
-def kernel_value(kernel: str, width: float, dist) -> np.ndarray:
-    """ψ(dist) (m⁻³) of the 3D kernel (module docstring), NumPy, for tests and plots."""
-    d = np.asarray(dist, float)
-    return _psi_np(KERNELS[check_kernel(kernel)], width, d)
+def kernel_value(kernel: str, width: float, d_plane, dz=0.0) -> np.ndarray:
+    """ψ (m⁻³) of the 3D kernel (module docstring) at an in-plane distance ``d_plane`` and a
+    vertical offset ``dz`` (m), NumPy, for tests and plots."""
+    d_plane = np.asarray(d_plane, float)
+    dz = np.asarray(dz, float)
+    if check_kernel(kernel) == "gauss":
+        c = _GAUSS_CUT * width
+        gz = np.exp(-0.5 * dz**2 / width**2) - _GAUSS_E
+        gp = np.exp(-0.5 * d_plane**2 / width**2) - _GAUSS_E
+        val = gz * gp / (_GAUSS_Z1 * _GAUSS_Z2 * width**3)
+        return np.where((d_plane < c) & (np.abs(dz) < c), val, 0.0)
+    return _psi_np(1, width, np.sqrt(d_plane**2 + dz**2))
 
 
 def _psi_np(kid: int, w: float, d):
-    if kid == 0:
-        c = _GAUSS_CUT * w
-        val = np.exp(-0.5 * (d / w) ** 2) / ((2.0 * math.pi) ** 1.5 * w**3 * _GAUSS_NORM)
-        return np.where(d < c, val, 0.0)
     q = d / w
     return np.where(q < 1.0, 105.0 / (16.0 * math.pi * w**3) * (1.0 + 3.0 * q) * (1.0 - q) ** 3, 0.0)
 
@@ -229,6 +238,123 @@ def _accumulate(pos, sc, vec, ten, r_nodes, z0, dz, nz, kid, w, norm, gl_t, gl_w
                     out_ten[t, 4, j, k] += tloc[t, 4] * m1
 
 
+@njit(cache=True, error_model="numpy", fastmath=True)
+def _accumulate_gauss(pos, sc, vec, ten, r_nodes, z0, dz, nz, w, norm, gl_t, gl_w, out_sc, out_vec, out_ten, ecut):
+    """:func:`_accumulate` for the factorised Gaussian: ψ̄_n(r, z) = N g(z − z_s) m_n(r), with
+    g(ζ) = exp(−ζ²/2w²) − E (|ζ| < 3w) and m_n(r) = (1/2π) ∫ (exp(−ρ²(φ)/2w²) − E) cos(nφ) dφ
+    over the part of the circle where the in-plane distance ρ(φ) < 3w; E = ``ecut``."""
+    c = 3.0 * w
+    c2 = c * c
+    inv2w2 = 0.5 / (w * w)
+    nr = r_nodes.shape[0]
+    na = sc.shape[1]
+    nb = vec.shape[1]
+    nt = ten.shape[1]
+    nq = gl_t.shape[0]
+    dr_grid = r_nodes[1] - r_nodes[0] if nr > 1 else 1.0
+    gz = np.empty(nz)
+    mr = np.empty((nr, 3))
+    for s in range(pos.shape[0]):
+        xs = pos[s, 0]
+        ys = pos[s, 1]
+        zs = pos[s, 2]
+        rs = math.sqrt(xs * xs + ys * ys)
+        if rs > 1e-300:
+            ex = xs / rs
+            ey = ys / rs
+        else:
+            ex = 1.0
+            ey = 0.0
+        k0 = max(int(math.ceil((zs - c - z0) / dz)), 0)
+        k1 = min(int(math.floor((zs + c - z0) / dz)), nz - 1)
+        j0 = max(int(math.ceil((rs - c - r_nodes[0]) / dr_grid)), 0)
+        j1 = min(int(math.floor((rs + c - r_nodes[0]) / dr_grid)), nr - 1)
+        if k0 > k1 or j0 > j1:
+            continue
+        for k in range(k0, k1 + 1):
+            zz = z0 + k * dz - zs
+            gz[k] = math.exp(-zz * zz * inv2w2) - ecut if zz * zz < c2 else 0.0
+        for j in range(j0, j1 + 1):
+            r = r_nodes[j]
+            a = 2.0 * r * rs
+            b2 = r * r + rs * rs
+            mr[j, 0] = 0.0
+            mr[j, 1] = 0.0
+            mr[j, 2] = 0.0
+            if b2 - a >= c2:
+                continue
+            if a <= 0.0 or b2 + a < c2:
+                phimax = math.pi
+            else:
+                cm = (b2 - c2) / a
+                phimax = math.pi if cm <= -1.0 else math.acos(min(cm, 1.0))
+            m0 = 0.0
+            m1 = 0.0
+            m2 = 0.0
+            for q in range(nq):
+                cph = math.cos(phimax * gl_t[q])
+                val = (math.exp(-(b2 - a * cph) * inv2w2) - ecut) * gl_w[q]
+                m0 += val
+                m1 += val * cph
+                m2 += val * (2.0 * cph * cph - 1.0)
+            f = norm * phimax / math.pi
+            mr[j, 0] = m0 * f
+            mr[j, 1] = m1 * f
+            mr[j, 2] = m2 * f
+        vloc = np.empty((nb, 3))
+        for b in range(nb):
+            vx = vec[s, b, 0]
+            vy = vec[s, b, 1]
+            vloc[b, 0] = ex * vx + ey * vy
+            vloc[b, 1] = -ey * vx + ex * vy
+            vloc[b, 2] = vec[s, b, 2]
+        tloc = np.empty((nt, 5))
+        for t in range(nt):
+            txx = ten[s, t, 0, 0]
+            txy = ten[s, t, 0, 1]
+            tyx = ten[s, t, 1, 0]
+            tyy = ten[s, t, 1, 1]
+            trr = ex * ex * txx + ex * ey * (txy + tyx) + ey * ey * tyy
+            ttt = ey * ey * txx - ex * ey * (txy + tyx) + ex * ex * tyy
+            tloc[t, 0] = 0.5 * (trr + ttt)
+            tloc[t, 1] = 0.5 * (trr - ttt)
+            tloc[t, 2] = ten[s, t, 2, 2]
+            tloc[t, 3] = ex * ten[s, t, 0, 2] + ey * ten[s, t, 1, 2]
+            tloc[t, 4] = ex * ten[s, t, 2, 0] + ey * ten[s, t, 2, 1]
+        for j in range(j0, j1 + 1):
+            m0 = mr[j, 0]
+            if m0 == 0.0:
+                continue
+            m1 = mr[j, 1]
+            m2 = mr[j, 2]
+            for aa in range(na):
+                q0 = sc[s, aa] * m0
+                for k in range(k0, k1 + 1):
+                    out_sc[aa, j, k] += q0 * gz[k]
+            for b in range(nb):
+                q0 = vloc[b, 0] * m1
+                q1 = vloc[b, 1] * m1
+                q2 = vloc[b, 2] * m0
+                for k in range(k0, k1 + 1):
+                    g = gz[k]
+                    out_vec[b, 0, j, k] += q0 * g
+                    out_vec[b, 1, j, k] += q1 * g
+                    out_vec[b, 2, j, k] += q2 * g
+            for t in range(nt):
+                q0 = tloc[t, 0] * m0 + tloc[t, 1] * m2
+                q1 = tloc[t, 0] * m0 - tloc[t, 1] * m2
+                q2 = tloc[t, 2] * m0
+                q3 = tloc[t, 3] * m1
+                q4 = tloc[t, 4] * m1
+                for k in range(k0, k1 + 1):
+                    g = gz[k]
+                    out_ten[t, 0, j, k] += q0 * g
+                    out_ten[t, 1, j, k] += q1 * g
+                    out_ten[t, 2, j, k] += q2 * g
+                    out_ten[t, 3, j, k] += q3 * g
+                    out_ten[t, 4, j, k] += q4 * g
+
+
 # --------------------------------------------------------------------------- grid
 
 
@@ -325,7 +451,7 @@ class FieldAccumulator:
     def _norm(self) -> float:
         w = self.width
         if self.kernel == "gauss":
-            return 1.0 / ((2.0 * math.pi) ** 1.5 * w**3 * _GAUSS_NORM)
+            return 1.0 / (_GAUSS_Z1 * _GAUSS_Z2 * w**3)
         return 105.0 / (16.0 * math.pi * w**3)
 
     def _acc(self, pos, sc, vec, ten, which_ten: int):
@@ -333,7 +459,7 @@ class FieldAccumulator:
         out_sc = np.zeros((sc.shape[1], g.nr, g.nz))
         out_vec = np.zeros((vec.shape[1], 3, g.nr, g.nz))
         out_ten = np.zeros((ten.shape[1], 5, g.nr, g.nz))
-        _accumulate(
+        args = (
             np.ascontiguousarray(pos, float),
             np.ascontiguousarray(sc, float),
             np.ascontiguousarray(vec, float),
@@ -342,15 +468,11 @@ class FieldAccumulator:
             g.z0,
             g.dz,
             g.nz,
-            KERNELS[self.kernel],
-            self.width,
-            self._norm,
-            GL_T,
-            GL_W,
-            out_sc,
-            out_vec,
-            out_ten,
         )
+        if self.kernel == "gauss":
+            _accumulate_gauss(*args, self.width, self._norm, GL_T, GL_W, out_sc, out_vec, out_ten, _GAUSS_E)
+        else:
+            _accumulate(*args, KERNELS[self.kernel], self.width, self._norm, GL_T, GL_W, out_sc, out_vec, out_ten)
         return out_sc, out_vec, out_ten
 
     def add(self, x, v, diameters, masses, contacts=None, time: float | None = None) -> None:
