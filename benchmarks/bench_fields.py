@@ -4,7 +4,11 @@ the machine's drift affects both alike. Compile time is paid by a warm-up run fi
 
     python benchmarks/bench_fields.py [--count 1500] [--run-time 3.0] [--repeats 2]
 
-Prints one line per run and the overhead ON/OFF − 1 of the medians. Figures: docs/benchmarks.md.
+Prints one line per run and the overhead ON/OFF − 1 of the medians, and — less sensitive to
+the shared machine's drift — the time spent inside the field recorder's methods
+(``hopperflow.fields_run``: the time-series columns, the fill-end bed, the discharge samples,
+the files, the orifice report) as a share of the rest of the same run's wall time.
+Figures: docs/benchmarks.md.
 """
 
 from __future__ import annotations
@@ -15,8 +19,27 @@ import tempfile
 import time
 from pathlib import Path
 
+from hopperflow import fields_run
 from hopperflow.api import run_scenario
 from hopperflow.scenario import load_scenario
+
+SPENT = {"s": 0.0}
+
+
+def _timed(fn):
+    def wrapper(*a, **k):
+        t = time.perf_counter()
+        try:
+            return fn(*a, **k)
+        finally:
+            SPENT["s"] += time.perf_counter() - t
+
+    return wrapper
+
+
+for _name in ("row_values", "fill_end", "sample", "finish"):
+    setattr(fields_run.FieldRecorder, _name, _timed(getattr(fields_run.FieldRecorder, _name)))
+fields_run.orifice_report = _timed(fields_run.orifice_report)
 
 
 def one(over: list[str], out: Path) -> float:
@@ -39,14 +62,21 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         one(base + ["output.fields=true"], Path(tmp) / "warm")  # compile everything once
         times: dict[str, list[float]] = {"off": [], "on": []}
+        shares = []
         for k in range(a.repeats):
             for mode in ("off", "on"):
                 over = base + (["output.fields=true"] if mode == "on" else [])
+                SPENT["s"] = 0.0
                 t = one(over, Path(tmp) / f"{mode}{k}")
                 times[mode].append(t)
-                print(f"{mode:3s} run {k}: {t:.2f} s wall")
+                extra = ""
+                if mode == "on":
+                    shares.append(SPENT["s"] / (t - SPENT["s"]))
+                    extra = f", {SPENT['s']:.2f} s in the field recorder = {100 * shares[-1]:.1f} % of the rest"
+                print(f"{mode:3s} run {k}: {t:.2f} s wall{extra}")
     off, on = statistics.median(times["off"]), statistics.median(times["on"])
-    print(f"median off {off:.2f} s, on {on:.2f} s: fields add {100 * (on / off - 1):.1f} %")
+    print(f"median off {off:.2f} s, on {on:.2f} s: fields add {100 * (on / off - 1):.1f} % (wall, noisy)")
+    print(f"field recorder: {100 * statistics.median(shares):.1f} % of the run's other wall time (median)")
 
 
 if __name__ == "__main__":
