@@ -160,3 +160,31 @@ def test_orifice_identity_cg_flux_is_the_measured_flow_rate(tmp_path):
     assert 0.3 < o["v0_over_sqrt_gD"] < 3.0
     rows = (tmp_path / "run" / "orifice.csv").read_text().splitlines()
     assert rows[0] == "r_m,vz_m_s,phi" and len(rows) > 3
+
+
+def _plug_fields(core_only: bool):
+    """A lattice filling a silo of radius 1 m falling at 1 m/s (mass flow), or only its core
+    r < 0.4 m falling while the rest rests (funnel flow)."""
+    from hopperflow.fields import fields_of
+
+    a = 0.1
+    ii, jj, kk = np.mgrid[-10:11, -10:11, 0:8]
+    x = np.column_stack([ii.ravel(), jj.ravel(), kk.ravel()]) * a + [0.0, 0.0, 0.05]
+    r = np.hypot(x[:, 0], x[:, 1])
+    x = x[r < 0.95]
+    r = r[r < 0.95]
+    v = np.zeros_like(x)
+    v[:, 2] = np.where(r < 0.4, -1.0, 0.0) if core_only else -1.0
+    n = len(x)
+    return fields_of(x, v, np.full(n, a), np.full(n, 3000 * np.pi / 6 * a**3), width=a, r_max=1.3, z_range=(-0.3, 1.1))
+
+
+def test_flow_pattern_mass_and_funnel():
+    from hopperflow.fields_run import flow_pattern
+    from hopperflow.walls import silo_walls
+
+    outline = silo_walls(1.0, 1.0, 0.2).outline
+    m = flow_pattern(_plug_fields(False), outline, band=0.3, z_min=0.0)
+    f = flow_pattern(_plug_fields(True), outline, band=0.3, z_min=0.0)
+    assert m["pattern"] == "mass_flow" and m["stagnant_fraction"] < 0.05
+    assert f["pattern"] == "funnel_flow" and f["stagnant_fraction"] > 0.6

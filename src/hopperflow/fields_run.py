@@ -22,6 +22,10 @@ top of the wall profile, bin width w; a discharge window's from its last sample)
 separate: ``bottom_z_N``) and ``janssen`` (:func:`hopperflow.janssen.janssen_fit` over the bed in
 the upper cylinder, or {"error": why} when the bed there is too short to fit).
 
+Flow pattern (summary ``flow_pattern``): per discharge window the stagnant share of the bed near
+the walls (:func:`flow_pattern`), its median over the windows and "mass_flow" / "funnel_flow".
+The orifice (summary ``orifice``, ``orifice.csv``): :func:`orifice_report`.
+
 Time-series columns (with ``fields = true``): ``wall_force_z_N``, the z component of the total
 force of the particles on all walls, the bottom cap included while it is closed (N; a bed
 resting on the walls pushes them down: negative), and ``p_outlet_Pa``, the
@@ -322,7 +326,13 @@ class FieldRecorder:
             return
         if self.acc.samples:
             t0, t1 = self.window
-            self._write(f"discharge_{t0:g}_{t1:g}", self.acc.result(), getattr(self, "_last_contacts", None), sim)
+            name = f"discharge_{t0:g}_{t1:g}"
+            f = self.acc.result()
+            self._write(name, f, getattr(self, "_last_contacts", None), sim)
+            model = getattr(sim, "wall_model", None)
+            if model is not None:
+                fp = flow_pattern(f, model.outline, 2.0 * self.st["width"], -self.s.hopper.cone_height)
+                self.info.setdefault("flow_pattern", {"windows": []})["windows"].append(dict(window=name, **fp))
         self.done.add(self.window)
         self.acc, self.window = None, None
 
@@ -344,6 +354,13 @@ class FieldRecorder:
     def finish(self, sim) -> None:
         self._close(sim)
         self.info["fields_windows"] = list(self.written)
+        fp = self.info.get("flow_pattern")
+        if fp:
+            vals = [w["stagnant_fraction"] for w in fp["windows"] if w["stagnant_fraction"] is not None]
+            fp["stagnant_fraction"] = float(np.median(vals)) if vals else None
+            fp["pattern"] = (
+                None if not vals else ("funnel_flow" if fp["stagnant_fraction"] > FUNNEL_ABOVE else "mass_flow")
+            )
         if self.out_dir is not None and self.orifice:
             d = self.out_dir / "fields"
             d.mkdir(exist_ok=True)
@@ -356,6 +373,58 @@ class FieldRecorder:
                 vz=np.array([o[3] for o in self.orifice]),
                 flux=np.array([o[4] for o in self.orifice]),
             )
+
+
+# --------------------------------------------------------------------------- the flow pattern
+
+STAGNANT_FRACTION = 0.1  # a node is stagnant below this fraction of its height's mean speed
+FUNNEL_ABOVE = 0.25  # funnel flow when more than this share of the near-wall bed is stagnant
+
+
+def wall_distance(outline, r, z) -> np.ndarray:
+    """Distance (m) from points (r, z) of the meridian plane to the wall profile polyline."""
+    prof = np.asarray(outline, float)
+    r = np.asarray(r, float)
+    z = np.asarray(z, float)
+    best = np.full(np.broadcast(r, z).shape, np.inf)
+    for k in range(len(prof) - 1):
+        (r0, z0), (r1, z1) = prof[k], prof[k + 1]
+        L2 = (r1 - r0) ** 2 + (z1 - z0) ** 2
+        if L2 <= 0:
+            continue
+        u = np.clip(((r - r0) * (r1 - r0) + (z - z0) * (z1 - z0)) / L2, 0.0, 1.0)
+        best = np.minimum(best, np.hypot(r - r0 - u * (r1 - r0), z - z0 - u * (z1 - z0)))
+    return best
+
+
+def flow_pattern(f: Fields, outline, band: float, z_min: float, phi_min: float = 0.3) -> dict:
+    """Mass flow vs funnel flow in one window: among the grid nodes inside the vessel, above
+    ``z_min`` (the orifice plane), in the bed (φ > ``phi_min``) and within ``band`` (m) of the
+    wall, the mass-weighted share that is stagnant — speed |V| below :data:`STAGNANT_FRACTION`
+    of the mass-weighted mean downward speed of its own height,
+    v̄(z) = |∫ ρ V_z dA| / ∫ ρ dA. {stagnant_fraction, pattern ("mass_flow" below
+    :data:`FUNNEL_ABOVE`, else "funnel_flow"), band_m, threshold_fraction}."""
+    g = f.grid
+    prof = np.asarray(outline, float)
+    rr, zz = np.meshgrid(g.r, g.z, indexing="ij")
+    inside = (rr < np.interp(zz, prof[:, 1], prof[:, 0])) & (zz >= z_min) & (zz <= prof[:, 1].max())
+    near = inside & (wall_distance(outline, rr, zz) < band) & (f.phi > phi_min)
+    area = g.ring_area()[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vbar = np.abs(np.sum(area * f.rho * f.vz, axis=0)) / np.sum(area * f.rho, axis=0)
+    vbar = np.nan_to_num(vbar)
+    stagnant = f.speed < STAGNANT_FRACTION * vbar[None, :]
+    w = area * f.rho * near
+    total = float(w.sum())
+    if total <= 0:
+        return {"stagnant_fraction": None, "pattern": None, "band_m": band, "threshold_fraction": STAGNANT_FRACTION}
+    frac = float((w * stagnant).sum() / total)
+    return {
+        "stagnant_fraction": frac,
+        "pattern": "funnel_flow" if frac > FUNNEL_ABOVE else "mass_flow",
+        "band_m": band,
+        "threshold_fraction": STAGNANT_FRACTION,
+    }
 
 
 # --------------------------------------------------------------------------- the orifice

@@ -129,7 +129,7 @@ def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
         "effective_restitution": effective_restitution(s),
         "engine_info": info,
     }
-    for key in ("static_force_balance", "janssen"):  # with output.fields (hopperflow.fields_run)
+    for key in ("static_force_balance", "janssen", "flow_pattern"):  # with output.fields (hopperflow.fields_run)
         if key in info:
             summary[key] = info[key]
     return json_safe(summary)
