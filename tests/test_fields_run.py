@@ -91,6 +91,13 @@ def test_a_run_writes_fields_wall_stress_and_the_static_bed(tmp_path):
     data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
     assert np.all(data["wall_force_z_N"] <= 0.0) and np.all(np.isfinite(data["p_outlet_Pa"]))
     assert data["p_outlet_Pa"][0] > 0
+    # analyze: the case gets p_out/p_sat, and so does the criterion row
+    from hopperflow.analysis import analyze
+
+    an = analyze(out)
+    case = an.results.cases[0]
+    assert case.outlet_pressure_fraction is not None and case.outlet_pressure_fraction >= 0
+    assert "outlet_pressure_fraction" in case.to_dict()
 
 
 def test_fields_do_not_change_the_trajectory(tmp_path):
@@ -188,3 +195,26 @@ def test_flow_pattern_mass_and_funnel():
     f = flow_pattern(_plug_fields(True), outline, band=0.3, z_min=0.0)
     assert m["pattern"] == "mass_flow" and m["stagnant_fraction"] < 0.05
     assert f["pattern"] == "funnel_flow" and f["stagnant_fraction"] > 0.6
+
+
+def test_outlet_saturation_fraction_closed_form():
+    """p̄_outlet / p_sat with p_sat = ρ_b g D / (4 μ_w K): a constant p_outlet = p_sat over the
+    plateau gives 1 (with the fit's μ_w K), and Jaky's K without a fit."""
+    from types import SimpleNamespace
+
+    from hopperflow.analysis.saturation import outlet_saturation
+
+    reg = SimpleNamespace(regime="steady", plateau_start_s=1.0, plateau_end_s=3.0, flow_end_s=4.0)
+    summary = {"outlet_diameter_m": 0.5, "density_kg_m3": 3000.0, "packing_fraction": 0.6}
+    summary["janssen"] = {"mu_wall": 0.3, "K": 0.8}
+    p_sat = 1800.0 * 9.81 * 0.5 / (4 * 0.3 * 0.8)
+    t = np.linspace(0.0, 5.0, 51)
+    p = np.where((t >= 1.0) & (t <= 3.0), p_sat, 10 * p_sat)  # outside the plateau: ignored
+    out = outlet_saturation({"time_s": t, "p_outlet_Pa": p}, summary, {}, reg)
+    assert out["fraction"] == pytest.approx(1.0) and out["outlet_saturated"]
+    del summary["janssen"]
+    mat = {"material": {"friction": 0.5, "wall_friction": 0.4}}
+    out = outlet_saturation({"time_s": t, "p_outlet_Pa": p}, summary, mat, reg)
+    k = 1 - np.sin(np.arctan(0.5))
+    assert out["p_sat_Pa"] == pytest.approx(1800.0 * 9.81 * 0.5 / (4 * 0.4 * k))
+    assert outlet_saturation({"time_s": t}, summary, mat, reg) is None  # a run without fields

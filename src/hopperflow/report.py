@@ -443,8 +443,12 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
             ],
         )
     doc.h2("Bed-height criterion")
+    # p_out/p_sat: the outlet pressure over the discharge / its Janssen saturation value
+    # (analysis/saturation.py), for runs recorded with [output] fields
+    sat = any(r.get("outlet_pressure_fraction") is not None for r in cr.get("rows", []))
     doc.table(
-        ["case", "D/d", "h (m)", "N_layers", "Π_h", "Π_p", "predicted", "observed", "agrees"],
+        ["case", "D/d", "h (m)", "N_layers", "Π_h", "Π_p", "predicted", "observed", "agrees"]
+        + (["p_out/p_sat"] if sat else []),
         [
             [
                 r["label"],
@@ -456,6 +460,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
                 _fmt(r["predicted"]),
                 _fmt(r["observed"]),
                 _fmt(r["agrees"]),
+                *([_fmt(r.get("outlet_pressure_fraction"), ".3g")] if sat else []),
             ]
             for r in cr.get("rows", [])
         ],

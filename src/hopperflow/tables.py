@@ -267,11 +267,14 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
         )
     parts.append("\n".join(lines) + "\n")
     cr = res["criterion"]
+    # p_out/p_sat: the outlet pressure over its Janssen saturation (runs recorded with fields)
+    sat = any(r.get("outlet_pressure_fraction") is not None for r in cr["rows"])
     ct = Table(
         f"bed-height criterion: {cr['quantity']} > {cr['threshold']:g} -> steady "
         f"({cr['n_agree']}/{cr['n_tested']} agree)",
-        ["case", "D/d", "h [m]", "layers", "Pi_h", "Pi_p", "predicted", "observed", "agrees"],
-        align=["l"] + ["r"] * 5 + ["l"] * 3,
+        ["case", "D/d", "h [m]", "layers", "Pi_h", "Pi_p", "predicted", "observed", "agrees"]
+        + (["p_out/p_sat"] if sat else []),
+        align=["l"] + ["r"] * 5 + ["l"] * 3 + (["r"] if sat else []),
     )
     for r in cr["rows"]:
         ct.add(
@@ -284,6 +287,7 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
             str(r["predicted"]),
             str(r["observed"]),
             {True: "yes", False: "NO", None: "-"}[r["agrees"]],
+            *([sig(r.get("outlet_pressure_fraction"))] if sat else []),
         )
     parts.append(ct.render(width, wide))
     pw = res.get("powders")

@@ -34,6 +34,8 @@ class CriterionRow:
     predicted: str | None
     observed: str | None
     agrees: bool | None
+    # the outlet pressure over the discharge / its Janssen saturation value (analysis/saturation.py)
+    outlet_pressure_fraction: float | None = None
 
 
 @dataclass
@@ -88,6 +90,17 @@ def bed_height_criterion(cases, *, quantity: str = "pi_h", threshold: float | No
         obs = c.get("regime")
         agrees = None if predicted is None or obs not in ("steady", "decaying") else predicted == obs
         out.rows.append(
-            CriterionRow(c.get("label", "?"), D / d, c.get("bed_height_m"), nl, ph, pp, predicted, obs, agrees)
+            CriterionRow(
+                c.get("label", "?"),
+                D / d,
+                c.get("bed_height_m"),
+                nl,
+                ph,
+                pp,
+                predicted,
+                obs,
+                agrees,
+                c.get("outlet_pressure_fraction"),
+            )
         )
     return out

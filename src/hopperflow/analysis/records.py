@@ -64,6 +64,9 @@ class CaseRecord:
     # parameters wrote it): kept, never hidden
     summary_regime: str | None = None
     summary_regime_parameters: dict | None = None
+    # p̄_outlet / its Janssen saturation value (runs with [output] fields; analysis/saturation.py)
+    outlet_pressure_fraction: float | None = None
+    outlet_saturation: dict | None = None
 
     @property
     def regime(self) -> str:
@@ -92,10 +95,20 @@ class CaseRecord:
             d["summary_regime_parameters"] = self.summary_regime_parameters
         d["flow_rate_kg_s"] = self.flow_rate_kg_s
         d["q_star"] = self.q_star
+        if self.outlet_saturation is not None:  # only runs recorded with [output] fields
+            d["outlet_pressure_fraction"] = self.outlet_pressure_fraction
+            d["outlet_saturation"] = self.outlet_saturation
         return d
 
 
-_TAIL = ("discharge", "q_star", "summary_regime", "summary_regime_parameters")
+_TAIL = (
+    "discharge",
+    "q_star",
+    "summary_regime",
+    "summary_regime_parameters",
+    "outlet_pressure_fraction",
+    "outlet_saturation",
+)
 
 
 @dataclass

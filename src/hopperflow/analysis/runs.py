@@ -137,6 +137,12 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
         discharge=reg,
         q_star=float(dimensionless_flow_rate(q, rho_b, D)) if q is not None and rho_b else None,
     )
+    from .saturation import outlet_saturation
+
+    sat = outlet_saturation(ts, summary, scen, reg)
+    if sat is not None:
+        rec.outlet_saturation = sat
+        rec.outlet_pressure_fraction = sat["fraction"]
     if summary.get("regime") is not None and summary["regime"] != reg.regime:
         # a summary written by another version or with other parameters: say so, never hide it
         rec.summary_regime = summary["regime"]
