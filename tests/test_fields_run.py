@@ -91,6 +91,9 @@ def test_a_run_writes_fields_wall_stress_and_the_static_bed(tmp_path):
     data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
     assert np.all(data["wall_force_z_N"] <= 0.0) and np.all(np.isfinite(data["p_outlet_Pa"]))
     assert data["p_outlet_Pa"][0] > 0
+    # the figures (drawn by the API's figure hook), every one with its file
+    for png in ("map_fill_end", "map_discharge_0_0.5", "wall_stress", "outlet_pressure", "janssen"):
+        assert (out / "fields" / f"{png}.png").stat().st_size > 1000, png
     # analyze: the case gets p_out/p_sat, and so does the criterion row
     from hopperflow.analysis import analyze
 

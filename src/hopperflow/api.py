@@ -45,7 +45,16 @@ def _hooks():
     from .analysis.regime import classify_discharge
     from .plotting import plot_flow_rate
 
-    return classify_discharge, plot_flow_rate
+    def figure(timeseries, path, *, summary=None, title=""):
+        """The flow-rate figure, and with ``[output] fields`` the field figures in fields/."""
+        out = plot_flow_rate(timeseries, path, summary=summary, title=title)
+        if summary and "static_force_balance" in summary:
+            from .plot_fields import plot_run_fields
+
+            plot_run_fields(Path(path).parent, summary)
+        return out
+
+    return classify_discharge, figure
 
 
 def run_scenario(s: Scenario, out_dir: str | Path, **kw):
