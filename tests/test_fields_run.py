@@ -221,3 +221,29 @@ def test_outlet_saturation_fraction_closed_form():
     k = 1 - np.sin(np.arctan(0.5))
     assert out["p_sat_Pa"] == pytest.approx(1800.0 * 9.81 * 0.5 / (4 * 0.4 * k))
     assert outlet_saturation({"time_s": t}, summary, mat, reg) is None  # a run without fields
+
+
+def test_a_resumed_run_keeps_the_static_bed_results(tmp_path):
+    """Interrupted in the discharge (a checkpoint), then resumed: the summary still has the
+    static bed's force balance measured before the interruption, and the fields."""
+    from hopperflow import rundir
+    from hopperflow.api import run_scenario
+
+    s = load_scenario("quick", SMALL)
+
+    class StopInDischarge:
+        def update(self, **kw):
+            if kw.get("phase") == "discharge" and kw.get("time", 0.0) > 0.3:
+                rundir._state["flag"] = True
+
+    try:
+        with pytest.raises(rundir.Interrupted):
+            run_scenario(s, tmp_path / "run", resume=False, progress=StopInDischarge())
+    finally:
+        rundir._state["flag"] = False
+    assert (tmp_path / "run" / "checkpoint.npz").exists()
+    r = run_scenario(s, tmp_path / "run")
+    bal = r.summary["static_force_balance"]
+    assert bal["walls_z_N"] + bal["bottom_z_N"] == pytest.approx(bal["weight_N"], rel=0.01)
+    assert (tmp_path / "run" / "fields" / "fill_end.npz").exists()
+    assert (tmp_path / "run" / "fields" / "discharge_0.5_1.npz").exists()

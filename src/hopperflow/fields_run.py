@@ -26,6 +26,10 @@ Flow pattern (summary ``flow_pattern``): per discharge window the stagnant share
 the walls (:func:`flow_pattern`), its median over the windows and "mass_flow" / "funnel_flow".
 The orifice (summary ``orifice``, ``orifice.csv``): :func:`orifice_report`.
 
+A checkpoint keeps what the recorder has measured (the static bed's results, the windows
+written); after a resume the window in progress starts again and the orifice samples taken
+before the interruption are not in ``orifice.csv``.
+
 Time-series columns (with ``fields = true``): ``wall_force_z_N``, the z component of the total
 force of the particles on all walls, the bottom cap included while it is closed (N; a bed
 resting on the walls pushes them down: negative), and ``p_outlet_Pa``, the
@@ -335,6 +339,15 @@ class FieldRecorder:
                 self.info.setdefault("flow_pattern", {"windows": []})["windows"].append(dict(window=name, **fp))
         self.done.add(self.window)
         self.acc, self.window = None, None
+
+    # -- checkpoints: the results so far (a window in progress restarts after a resume)
+    def checkpoint(self) -> dict:
+        return {"info": self.info, "written": self.written, "done": [list(w) for w in self.done]}
+
+    def restore(self, d: dict) -> None:
+        self.info = dict(d.get("info", {}))
+        self.written = list(d.get("written", []))
+        self.done = {tuple(w) for w in d.get("done", [])}
 
     def _orifice_sample(self, sim, t: float) -> None:
         """The profiles across the outlet plane z_o = −cone_height of this one sample (no

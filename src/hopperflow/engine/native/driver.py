@@ -105,6 +105,8 @@ class _Run:
             last_snapshot=self.last_snapshot,
             version=__version__,
         )
+        if self.fields is not None:  # what the field recorder measured so far (fields_run.py)
+            meta["fields"] = self.fields.checkpoint()
         arrays: dict[str, Any] = {k: np.asarray(v) for k, v in st.items()}  # Any: numpy stubs type savez **kwds
         arrays["meta"] = np.asarray(json.dumps(meta))
         arrays.update(self.fill_ts.to_checkpoint("fill_rows"))
@@ -170,6 +172,8 @@ class _Run:
         self.last_snapshot = meta.get("last_snapshot", self._snapshot_index(every) if every else -1)
         self.rng.bit_generator.state = meta["rng"]
         self.sim.wallset.set_cap(meta["cap_closed"])
+        if self.fields is not None and meta.get("fields"):
+            self.fields.restore(meta["fields"])
         return True
 
     # ------------------------------------------------------------------ phases
