@@ -47,12 +47,16 @@ def test_default_scenarios_are_unchanged():
     assert "fields" not in s.to_dict()["output"]  # fingerprints of existing runs stay the same
 
 
-def test_a_run_writes_fields_wall_stress_and_the_static_bed(tmp_path):
+@pytest.fixture(scope="module")
+def fields_run(tmp_path_factory):
     from hopperflow.api import run_scenario
 
-    s = load_scenario("quick", SMALL)
-    r = run_scenario(s, tmp_path / "run", resume=False)
-    out = tmp_path / "run"
+    out = tmp_path_factory.mktemp("fields") / "run"
+    return out, run_scenario(load_scenario("quick", SMALL), out, resume=False)
+
+
+def test_a_run_writes_fields_wall_stress_and_the_static_bed(fields_run):
+    out, r = fields_run
     summary = json.loads((out / "summary.json").read_text())
     bal = summary["static_force_balance"]
     assert set(bal) >= {"weight_N", "walls_z_N", "bottom_z_N"} and bal["bottom_in_walls"] is False
@@ -101,6 +105,19 @@ def test_a_run_writes_fields_wall_stress_and_the_static_bed(tmp_path):
     case = an.results.cases[0]
     assert case.outlet_pressure_fraction is not None and case.outlet_pressure_fraction >= 0
     assert "outlet_pressure_fraction" in case.to_dict()
+    from hopperflow.analysis.criterion import bed_height_criterion
+
+    row = bed_height_criterion([case]).rows[0]
+    assert row.outlet_pressure_fraction == case.outlet_pressure_fraction
+
+
+def test_the_report_of_a_run_shows_the_fields(fields_run, tmp_path):
+    """The report: an "Inside the flow" section with the field figures."""
+    from hopperflow.report import write_report
+
+    rp = write_report(fields_run[0], out_dir=tmp_path / "report")
+    md = rp[1].read_text()
+    assert "## Inside the flow" in md and "map_fill_end.png" in md and "janssen.png" in md
 
 
 def test_fields_do_not_change_the_trajectory(tmp_path):

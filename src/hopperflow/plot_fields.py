@@ -161,12 +161,32 @@ def plot_orifice(run_dir: Path, summary: dict, radius: float, path: Path) -> Pat
     return path
 
 
-def plot_run_fields(run_dir, summary: dict | None = None, scenario=None) -> list[Path]:
-    """Every figure of the module docstring that the run's files allow; returns their paths."""
+CAPTIONS = {
+    "map": "Coarse-grained fields of window {w}: solid fraction φ, speed |v| (m/s), pressure p = −tr σ/3 (Pa); white: the wall profile.",
+    "wall_stress": "Wall normal stress σ_n and shear stress τ (Pa) along the wall profile (arc length s from the top, m).",
+    "outlet_pressure": "Outlet pressure p_outlet (Pa, red) over the flow rate Q(t) (kg/s, black).",
+    "janssen": "Static bed: mean vertical stress P(z) (Pa) in the cylinder, Janssen fit and hydrostatic line.",
+    "orifice": "Across the outlet (steady plateau): v_z(r) (m/s) with the fit v₀ (1 − r²/R²)^½, and φ(r).",
+}
+
+
+def caption(path: Path) -> str:
+    """The caption of a figure :func:`plot_run_fields` drew."""
+    stem = Path(path).stem
+    if stem.startswith("map_"):
+        return CAPTIONS["map"].format(w=stem[len("map_") :])
+    return CAPTIONS.get(stem, stem)
+
+
+def plot_run_fields(run_dir, summary: dict | None = None, scenario=None, out: Path | None = None) -> list[Path]:
+    """Every figure of the module docstring that the run's files allow, into ``out`` (default
+    the run's ``fields/``); returns their paths."""
     run_dir = Path(run_dir)
     fdir = run_dir / "fields"
     if not fdir.is_dir():
         return []
+    dest = Path(out) if out is not None else fdir
+    dest.mkdir(parents=True, exist_ok=True)
     if summary is None:
         import json
 
@@ -176,13 +196,13 @@ def plot_run_fields(run_dir, summary: dict | None = None, scenario=None) -> list
 
         scenario = load_scenario(run_dir / "scenario.toml")
     outline = _outline(scenario)
-    out: list[Path | None] = []
+    figs: list[Path | None] = []
     names = _windows(fdir)
     for name in names:
-        out.append(plot_field_map(fdir / f"{name}.npz", fdir / f"map_{name}.png", outline, name))
-    out.append(plot_wall_stress(run_dir, names, fdir / "wall_stress.png"))
-    out.append(plot_outlet_pressure(run_dir, fdir / "outlet_pressure.png"))
+        figs.append(plot_field_map(fdir / f"{name}.npz", dest / f"map_{name}.png", outline, name))
+    figs.append(plot_wall_stress(run_dir, names, dest / "wall_stress.png"))
+    figs.append(plot_outlet_pressure(run_dir, dest / "outlet_pressure.png"))
     if scenario is not None:
-        out.append(plot_janssen(run_dir, summary, scenario.hopper.cylinder_radius, fdir / "janssen.png"))
-        out.append(plot_orifice(run_dir, summary, scenario.hopper.outlet_radius, fdir / "orifice.png"))
-    return [p for p in out if p is not None]
+        figs.append(plot_janssen(run_dir, summary, scenario.hopper.cylinder_radius, dest / "janssen.png"))
+        figs.append(plot_orifice(run_dir, summary, scenario.hopper.outlet_radius, dest / "orifice.png"))
+    return [p for p in figs if p is not None]

@@ -132,6 +132,24 @@ def _bed_flag(problem, hopper_full=False) -> str:
     return "ok (hopper full)" if hopper_full else "ok"
 
 
+def _fields_section(doc, run_dir: Path, fig_dir: Path, label: str | None = None) -> None:
+    """Inside the flow (issue 19): the field figures of a run recorded with ``[output] fields``
+    (:func:`hopperflow.plot_fields.plot_run_fields`), drawn into ``fig_dir``; nothing without."""
+    if not (Path(run_dir) / "fields").is_dir():
+        return
+    from .plot_fields import caption, plot_run_fields
+
+    try:
+        figs = plot_run_fields(run_dir, out=fig_dir)
+    except (OSError, ValueError, KeyError) as err:  # a figure must never stop the report
+        doc.p(f"Inside the flow{f' ({label})' if label else ''}: no figures ({err}).")
+        return
+    if figs:
+        doc.h2(f"Inside the flow{f': {label}' if label else ''}")
+        for f in figs:
+            doc.figure(f, caption(f))
+
+
 def _case_table(doc: _Doc, cases: list[dict]):
     def cell(rec, key, f):
         if f == "bed":
@@ -277,6 +295,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         doc.figure(f, f"Flow rate Q(t) of {rec['label']}: {rec['regime']} ({rec['reason']}).")
         doc.h2("Case")
         _case_table(doc, [rec])
+        _fields_section(doc, path, fig_dir / "fields")
         doc.write(md_path, html_path, path.name)
         return ReportPaths(html_path, md_path, "Analysis of the run recomputed by the report (not written).")
     if not is_study_dir(path):
@@ -406,6 +425,9 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
             + (", simulations scaled to the device by Q* = Q/(ρ_b √g D^{5/2})" if device else "")
             + ". The shipped measurements are illustrative.",
         )
+
+    for c in cases:  # runs recorded with [output] fields (issue 19)
+        _fields_section(doc, Path(c["run_dir"]), fig_dir / "fields" / str(c["label"]), c["label"])
 
     # tables
     doc.h2("Cases")
