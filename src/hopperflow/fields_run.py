@@ -240,7 +240,7 @@ class FieldRecorder:
         self.orifice: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, float]] = []
 
     # -- helpers
-    def _write(self, name: str, f: Fields, contacts, sim) -> None:
+    def _write(self, name: str, f: Fields, contacts, sim=None, *, model=None, cap_index: int = -1) -> None:
         self.written.append(name)
         if self.out_dir is None:
             return
@@ -248,9 +248,10 @@ class FieldRecorder:
         d.mkdir(exist_ok=True)
         f.save_npz(d / f"{name}.npz")
         write_vtu(d / f"{name}.vtu", f)
-        model = getattr(sim, "wall_model", None)
+        if sim is not None:
+            model, cap_index = getattr(sim, "wall_model", None), sim.wallset.cap_index
         if model is not None and contacts is not None:
-            rows = wall_profile_stress(contacts, model.outline, self.st["width"], sim.wallset.cap_index)
+            rows = wall_profile_stress(contacts, model.outline, self.st["width"], cap_index)
             write_wall_stress(self.out_dir / f"wall_stress_{name}.csv", rows)
 
     def _acc(self) -> FieldAccumulator:
@@ -267,18 +268,34 @@ class FieldRecorder:
 
     # -- the static bed
     def fill_end(self, sim) -> None:
-        c = sample_contacts(sim)
-        inside = sim.in_hopper()
-        self.info["static_force_balance"] = static_force_balance(sim.mass[inside], c, sim.wallset.cap_index, sim.g)
-        # the contact rows index all rows of sim: gone spheres get zero mass
+        """The static bed of a native or GPU simulation just before the cap opens."""
+        a = sim.alive == 1
+        self.fill_end_from(
+            sample_contacts(sim),
+            sim.x,
+            sim.v,
+            2 * sim.rad,
+            np.where(a, sim.mass, 0.0),  # the contact rows index all rows: gone spheres weigh 0
+            sim.in_hopper(),
+            names=list(sim.wallset.names),
+            cap_index=sim.wallset.cap_index,
+            model=getattr(sim, "wall_model", None),
+            gravity=sim.g,
+            time=sim.time,
+        )
+
+    def fill_end_from(self, c, x, v, d, m, inside, *, names, cap_index, model, gravity=9.81, time=0.0) -> None:
+        """The static bed from its state and contacts (any engine: the LAMMPS engine passes what
+        its dumps hold): ``static_force_balance``, ``fields/fill_end.*``, the wall stress and
+        ``janssen`` (module docstring). ``c``: a ContactSample whose rows index ``x``."""
+        self.info["static_force_balance"] = static_force_balance(m[inside], c, cap_index, gravity)
         acc = self._acc()
-        acc.add(sim.x, sim.v, 2 * sim.rad, np.where(sim.alive == 1, sim.mass, 0.0), c, sim.time)
+        acc.add(x, v, d, m, c, time)
         f = acc.result()
-        self._write("fill_end", f, c, sim)
+        self._write("fill_end", f, c, model=model, cap_index=cap_index)
         h = self.s.hopper
-        top = float(np.max(sim.x[inside, 2])) if inside.any() else 0.0
+        top = float(np.max(x[inside, 2])) if inside.any() else 0.0
         cw = cutoff(self.st["kernel"], self.st["width"])
-        names = list(sim.wallset.names)
         cyl = [k for k, n in enumerate(names) if n == "cylinder"]
         try:
             if not cyl:
@@ -291,7 +308,7 @@ class FieldRecorder:
                 z_lo=cw,
                 z_hi=top - cw,
                 cylinder_elements=cyl,
-                gravity=sim.g,
+                gravity=gravity,
                 wall_friction=mu_w,
             )
         except ValueError as err:
