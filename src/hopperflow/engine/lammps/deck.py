@@ -446,8 +446,11 @@ def write_deck(
     add("fix grav all gravity 9.81 vector 0 0 -1")
     add("fix integ all nve/sphere")
     L += _wall_regions(s)
-    add(f"fix walls all wall/gran/region {law.wall_args} region hopper")
-    add(f"fix cap all wall/gran {law.wall_args} zplane {_g(h.z_exit)} NULL")
+    # with output.fields the walls keep their per-atom contacts (force, contact point) for the dump
+    # of the bed at the opening (engine/lammps/fields.py)
+    wall_contacts = " contacts" if s.output.fields else ""
+    add(f"fix walls all wall/gran/region {law.wall_args} region hopper{wall_contacts}")
+    add(f"fix cap all wall/gran {law.wall_args} zplane {_g(h.z_exit)} NULL{wall_contacts}")
     # measurements
     add(f"region above block INF INF INF INF {_g(h.z_exit)} INF units box")
     add("compute ket all ke")
@@ -490,6 +493,10 @@ def write_deck(
         "modify sort id format float %.12g"
     )
     dadd('print "particles_inserted $(atoms) fill_end_time $(time:%.12g)" file inserted.txt screen no')
+    if s.output.fields:  # the bed's contacts for the fields (engine/lammps/fields.py)
+        from .fields import contact_dump_commands
+
+        D += contact_dump_commands()
     dadd("# ---- release: remove the cap, restart the clock")
     dadd("unfix cap")
     if snap_steps is not None and bed is None:  # the fill's dump ends; the discharge's keeps its grid

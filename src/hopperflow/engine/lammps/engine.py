@@ -236,6 +236,10 @@ def read_run_dir(
         lammps_loop_time_s=_loop_time(wd / "log.lammps"),
         lammps_dir=str(wd),
     )
+    if scenario.output.fields:  # the static bed's fields from the deck's dumps (fields.py)
+        from .fields import static_bed_fields
+
+        info_d.update(static_bed_fields(scenario, wd, wd.parent))
     return EngineOutput(ts, bed, final, info_d, fill)
 
 
@@ -319,6 +323,8 @@ def run(
         "stop_reason.txt",
         "inserted.txt",
         "fill_noroom.txt",
+        "bed_contacts.dump",
+        "bed_walls.dump",
         LammpsSession.QUERY,
     ):
         (wd / stale).unlink(missing_ok=True)
