@@ -307,9 +307,11 @@ class Scenario(_Section):
                 f"hopper.cylinder_radius = {self.hopper.cylinder_radius:g} m is too small for "
                 f"particles.diameter = {d:g} m"
             )
-        from .fields_run import check_fields
+        o = self.output
+        if o.fields or o.fields_width is not None or o.fields_windows:  # (issue 19)
+            from .fields_run import check_fields
 
-        check_fields(self)
+            check_fields(self)
         return self
 
     # ------------------------------------------------------------------ I/O
