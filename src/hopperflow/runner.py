@@ -131,6 +131,9 @@ def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
         "effective_restitution": effective_restitution(s),
         "engine_info": info,
     }
+    for key in ("static_force_balance", "janssen", "flow_pattern"):  # with output.fields (hopperflow.fields_run)
+        if key in info:
+            summary[key] = info[key]
     return json_safe(summary)
 
 
@@ -370,6 +373,12 @@ def _run_locked(s, out_dir, bed, ts_info, fp, engine, progress, classify, figure
         raise
     summary = summarize(s, out, classify)
     summary["elapsed_s"] = time.time() - t0
+    if s.output.fields:  # the orifice profiles over the steady plateau (hopperflow.fields_run)
+        from .fields_run import orifice_report
+
+        summary["orifice"] = orifice_report(
+            out_dir, s, out.timeseries, summary.get("plateau_start_s"), summary.get("plateau_end_s")
+        )
     for f in STALE:
         (out_dir / f).unlink(missing_ok=True)
     write_outputs(s, out_dir, out, summary, figure)

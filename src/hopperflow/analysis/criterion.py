@@ -44,6 +44,8 @@ class CriterionRow:
     observed: str | None
     agrees: bool | None
     note: str = ""  # why the row is not judged (not applicable, a clog), "" when it is
+    # the outlet pressure over the discharge / its Janssen saturation value (analysis/saturation.py)
+    outlet_pressure_fraction: float | None = None
 
 
 @dataclass
@@ -133,5 +135,7 @@ def bed_height_criterion(cases, *, quantity: str = "pi_h", threshold: float | No
             note = f"not applicable: no {quantity} (packing fraction missing)"
         elif obs not in ("steady", "decaying"):
             note = f"regime is {obs}: the criterion is silent on clogging"
-        out.rows.append(CriterionRow(label, D / d, h, nl, ph, pp, predicted, obs, agrees, note))
+        out.rows.append(
+            CriterionRow(label, D / d, h, nl, ph, pp, predicted, obs, agrees, note, c.get("outlet_pressure_fraction"))
+        )
     return out

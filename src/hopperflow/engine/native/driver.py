@@ -89,6 +89,13 @@ class _Run:
         self.step_wall = 0.0  # measured wall seconds per step (0: not yet)
         self.last_ckpt = 0.0
         self._report_end = 0.0  # the end (s) of the phase's clock, for progress inside a sample
+        self.fields = None  # CG fields at sample times (output.fields, hopperflow.fields_run)
+        if s.output.fields:
+            from ...fields_run import FIELD_COLUMNS, FieldRecorder
+
+            self.fields = FieldRecorder(s, out_dir)
+            self.fill_ts = TimeSeries(self.fill_ts.columns + FIELD_COLUMNS)
+            self.ts = TimeSeries(self.ts.columns + FIELD_COLUMNS)
 
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self) -> None:
@@ -112,6 +119,8 @@ class _Run:
             sample_done=self.sample_done,
             version=__version__,
         )
+        if self.fields is not None:  # what the field recorder measured so far (fields_run.py)
+            meta["fields"] = self.fields.checkpoint()
         arrays: dict[str, Any] = {k: np.asarray(v) for k, v in st.items()}  # Any: numpy stubs type savez **kwds
         arrays["meta"] = np.asarray(json.dumps(meta))
         arrays.update(self.fill_ts.to_checkpoint("fill_rows"))
@@ -179,6 +188,8 @@ class _Run:
         self.sim.wallset.set_cap(meta["cap_closed"])
         self.sample_start = float(meta.get("sample_start", 0.0))
         self.sample_done = int(meta.get("sample_done", 0))
+        if self.fields is not None and meta.get("fields"):
+            self.fields.restore(meta["fields"])
         return True
 
     # ------------------------------------------------------------------ the step loop
@@ -264,7 +275,8 @@ class _Run:
         sim = self.sim
         overlap = sim.take_max_overlap()
         sim.check_health(overlap)
-        series.add_values(t, sample_native(sim, max_overlap_ratio=overlap))
+        extra = self.fields.row_values(sim) if self.fields is not None else {}
+        series.add_values(t, sample_native(sim, max_overlap_ratio=overlap, **extra))
         self._maybe_snapshot()
 
     def _snapshot_index(self, every: float) -> int:
@@ -405,6 +417,8 @@ class _Run:
             if extra > 0.0:
                 self._retime_fill_snapshots()
             # release: the clock restarts at the opening
+            if self.fields is not None:
+                self.fields.fill_end(sim)
             self.bed = sim.bed_with_history()
             sim.wallset.set_cap(False)
             sim.full_rebuild()
@@ -423,6 +437,8 @@ class _Run:
             self._advance(min(n_sample, steps_for(t_end - t_ref, sim.dt) or 1), t_ref)
             sim.full_rebuild()
             self._sample(self.ts, sim.time)
+            if self.fields is not None:
+                self.fields.sample(sim)
             self._report(sim.time, t_end)
             m = sim.discharged_mass()
             if m > self.last_discharged:
@@ -439,6 +455,8 @@ class _Run:
                     raise Interrupted()
         if not self.stop_reason:
             self.stop_reason = "run_time"
+        if self.fields is not None:
+            self.fields.finish(sim)
         return self.output()
 
     def output(self) -> EngineOutput:
@@ -464,6 +482,8 @@ class _Run:
             timestep=sim.ts.to_dict(),
         )
         info.update(sim.engine_info())
+        if self.fields is not None:
+            info.update(self.fields.info)
         bed = self.bed if self.bed is not None else sim.particles()
         return EngineOutput(self.ts.arrays(), bed, sim.particles(), info, self.fill_ts.arrays())
 
