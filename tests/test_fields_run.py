@@ -170,8 +170,9 @@ def test_cg_mass_flux_of_a_plug_flow_is_rho_v_a():
 
 @pytest.mark.slow
 def test_orifice_identity_cg_flux_is_the_measured_flow_rate(tmp_path):
-    """∫ ρ φ v_z dA across the outlet plane over the steady plateau = the measured Q within
-    3 % (a steady discharge of 1200 spheres, fields at every row)."""
+    """∫ ρ φ v_z dA across the outlet plane over the steady plateau, plus the pipe's change of
+    stored mass, = the measured Q within 3 % (a steady discharge of 1200 spheres, fields at
+    every row; measured 1.006 on the merged tree, whose plateau starts at the opening)."""
     from hopperflow.api import run_scenario
 
     s = load_scenario(
@@ -183,7 +184,9 @@ def test_orifice_identity_cg_flux_is_the_measured_flow_rate(tmp_path):
     assert r.summary["regime"] == "steady"
     o = r.summary["orifice"]
     assert o["samples"] >= 20
-    assert o["cg_mass_flux_kg_s"] == pytest.approx(o["measured_flow_rate_kg_s"], rel=0.03)
+    # mass conservation between the outlet plane and the pipe exit, where Q is counted: the plane's
+    # CG flux plus what the pipe gave up over the window (the full pipe drains first at the opening)
+    assert o["cg_mass_flux_kg_s"] + o["pipe_storage_kg_s"] == pytest.approx(o["measured_flow_rate_kg_s"], rel=0.03)
     assert 0.3 < o["v0_over_sqrt_gD"] < 3.0
     rows = (tmp_path / "run" / "orifice.csv").read_text().splitlines()
     assert rows[0] == "r_m,vz_m_s,phi" and len(rows) > 3

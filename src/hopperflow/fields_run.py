@@ -238,6 +238,7 @@ class FieldRecorder:
         self.next_t = 0.0
         self.done: set = set()
         self.orifice: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, float]] = []
+        self.pipe_mass: list[float] = []  # kg between the outlet plane and the pipe exit, per orifice sample
 
     # -- helpers
     def _write(self, name: str, f: Fields, contacts, sim=None, *, model=None, cap_index: int = -1) -> None:
@@ -380,6 +381,11 @@ class FieldRecorder:
         f = acc.result()
         flux = float(np.sum(f.rho[:, 0] * f.vz[:, 0] * one.ring_area()))
         self.orifice.append((t, f.rho[:, 0].copy(), f.phi[:, 0].copy(), f.vz[:, 0].copy(), flux))
+        # the mass held in the pipe below the plane: the exit counts what the plane passed plus
+        # what the pipe gave up (mass conservation between the two planes)
+        z = sim.x[:, 2]
+        in_pipe = a & (z < z_o) & (z > self.s.hopper.z_exit)
+        self.pipe_mass.append(float(np.sum(sim.mass[in_pipe])))
 
     def finish(self, sim) -> None:
         self._close(sim)
@@ -402,6 +408,7 @@ class FieldRecorder:
                 phi=np.array([o[2] for o in self.orifice]),
                 vz=np.array([o[3] for o in self.orifice]),
                 flux=np.array([o[4] for o in self.orifice]),
+                pipe_mass=np.array(self.pipe_mass),
             )
 
 
@@ -509,6 +516,12 @@ def orifice_report(out_dir: Path, s, timeseries: dict, t0: float | None, t1: flo
     ta, tb = float(t[sel].min()), float(t[sel].max())
     q = float((np.interp(tb, ts_t, ts_m) - np.interp(ta, ts_t, ts_m)) / (tb - ta)) if tb > ta else float("nan")
     flux = float(np.mean(z["flux"][sel]))
+    # what the pipe between the plane and the exit gave up over the window (kg/s): the exit's Q
+    # equals the plane's flux plus it (at the opening the full pipe drains first)
+    storage = 0.0
+    if "pipe_mass" in z.files and len(z["pipe_mass"]) == len(t) and tb > ta:
+        pm = z["pipe_mass"][sel]
+        storage = float((pm[0] - pm[-1]) / (tb - ta))
     g = 9.81
     return {
         "samples": int(sel.sum()),
@@ -518,5 +531,6 @@ def orifice_report(out_dir: Path, s, timeseries: dict, t0: float | None, t1: flo
         "fit_rms_m_s": rms,
         "cg_mass_flux_kg_s": -flux,  # downward positive, like Q
         "measured_flow_rate_kg_s": q,
-        "flux_over_Q": -flux / q if q > 0 else None,
+        "pipe_storage_kg_s": storage,
+        "flux_over_Q": (-flux + storage) / q if q > 0 else None,
     }
