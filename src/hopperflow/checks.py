@@ -67,6 +67,10 @@ PHYSICAL_RANGES: dict[str, tuple[float, float, str, bool]] = {
     "output.checkpoint_interval": (1e-9, 1e7, "wall s", False),
     "engine.threads": (0, 4096, "", True),
     "engine.ranks": (1, 1e6, "", False),
+    "output.fields_interval": (1e-09, 1000000.0, "s", False),
+    "output.fields_width": (1e-08, 1000.0, "m", False),
+    "output.fields_window": (1e-06, 1000000.0, "s", False),
+    "output.fields_windows": (0.0, 1000000.0, "s (each end)", True),
 }
 MAX_STEPS = 1e10  # (fill cap + run time) / Δt: beyond this a run would not end on any machine
 MAX_BED_OVERLAP = 0.1  # overlap / smaller diameter of two spheres of a starting bed
