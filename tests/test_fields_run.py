@@ -20,6 +20,10 @@ SMALL = [
     "hopper.outlet_diameter=0.5",
     "output.fields=true",
     "output.fields_window=0.5",
+    # the force balance is that of a static bed: the fill goes on until it has settled (after the
+    # nominal 1 s the bed still moves, and walls + bottom read 1.5 % over the weight with two
+    # threads, whose summation order gives another trajectory than one thread's)
+    "protocol.settle_kinetic_energy=1e-5",
 ]
 
 
