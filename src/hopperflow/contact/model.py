@@ -1,0 +1,263 @@
+"""A contact model composed of sub-models (issue 18; :mod:`.submodels`): the choice, its
+validation, the per-interaction coefficients, one portable scalar function compiled from the
+chosen sub-models only (no branch for the others), and its NumPy twin.
+
+Coefficient vector ``cm`` (float64, :data:`N_COEF`): [0:2] normal, [2] damping, [3:6]
+tangential (k_t, x_γ, μ), [6:9] rolling, [9:12] twisting, [12] cohesion.
+History row ``h`` (float64, :data:`N_HIST` per contact): [0:4] tangential (mindlin_rescale uses
+the 4th for a_prev), [4:7] rolling, [7] twisting, [8] the touch flag (jkr's beyond-contact).
+
+The composed force, for a contact of body i with body j (a wall: j fixed), n from j to i:
+
+  F_ne, a, k_nf, F_po = normal(δ, R*)          η = damping(m*, a, k_nf)
+  F_coh = cohesion(δ, R*)                      F_n = F_ne − η v_n − F_coh
+  F_crit = |F_ne + 2 F_po| (adhesive normal, LAMMPS) else |F_n + 2 F_coh|
+  F_t = tangential(…, F_crit, v_t, h)          τ_r = rolling(R*, k_nf, F_crit, ω_i − ω_j, h)
+  τ_tw = twisting(a, k_t, γ_t, μ, F_crit, (ω_i − ω_j)·n, h)
+  force on i: F_n n + F_t; torque on i: −r_i n × F_t + τ_r + τ_tw n; on j: −F,
+  −r_j n × F_t − τ_r − τ_tw n.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .submodels import KINDS, Context, get_submodel
+
+N_COEF = 16
+N_HIST = 9
+H_TANGENTIAL, H_ROLLING, H_TWISTING, H_TOUCH = 0, 4, 7, 8
+_SLOTS = {"normal": (0, 2), "damping": (2, 1), "tangential": (3, 3), "rolling": (6, 3), "twisting": (9, 3), "cohesion": (12, 1)}
+
+# the parameters a [contact] section / collide may give, with the sub-model kinds that use them
+DEFAULTS = {"rolling": "none", "twisting": "none", "cohesion": "none"}
+
+
+@dataclass(frozen=True)
+class ModelChoice:
+    """The chosen sub-model per kind (LAMMPS names) and the sub-model parameters' values
+    (particle–particle; ``wall`` the wall's where they differ: "wall value, else particle
+    value")."""
+
+    normal: str = "hertz/material"
+    damping: str = "coeff_restitution"
+    tangential: str = "mindlin"
+    rolling: str = "none"
+    twisting: str = "none"
+    cohesion: str = "none"
+    values: dict = field(default_factory=dict)
+    wall: dict = field(default_factory=dict)
+
+    @property
+    def chosen(self) -> dict:
+        return {k: getattr(self, k) for k in KINDS}
+
+    def key(self) -> tuple:
+        return tuple(getattr(self, k) for k in KINDS)
+
+    def submodels(self):
+        return {k: get_submodel(k, getattr(self, k)) for k in KINDS}
+
+    def history_length(self) -> int:
+        """Floats of history per contact the chosen sub-models need (tangential 3 or 4,
+        rolling 3, twisting 1)."""
+        return sum(sm.history for sm in self.submodels().values())
+
+    def validate(self, where: str = "contact") -> ModelChoice:
+        """Unknown names (listing the allowed), incompatible combinations, parameters without
+        their sub-model, missing or out-of-range values: ValueError naming the field."""
+        sms = self.submodels()  # unknown names raise here
+        if sms["normal"].adhesive and self.cohesion != "none":
+            raise ValueError(
+                f"{where}.cohesion = {self.cohesion!r} with {where}.normal = {self.normal!r}: the normal model "
+                "is adhesive already (its pull-off force includes the cohesion); use cohesion = 'none', or "
+                "an elastic normal model (hooke, hertz, hertz/material) with sjkr"
+            )
+        if sms["normal"].adhesive and self.damping == "tsuji":
+            raise ValueError(
+                f"{where}.damping = 'tsuji' with {where}.normal = {self.normal!r}: tsuji damping assumes a "
+                "non-adhesive contact (LAMMPS refuses it too); use coeff_restitution, velocity, mass_velocity "
+                "or viscoelastic"
+            )
+        used = {p.name for sm in sms.values() for p in sm.parameters}
+        for label, vals in (("", self.values), ("wall_", self.wall)):
+            for name, v in vals.items():
+                if v is None:
+                    continue
+                if name not in used:
+                    users = _users_of(name)
+                    raise ValueError(
+                        f"{where}.{label}{name} = {v!r} is set but no chosen sub-model uses it"
+                        + (f" (it belongs to {', '.join(users)})" if users else "")
+                    )
+        for sm in sms.values():
+            for p in sm.parameters:
+                for label, vals in (("", self.values), ("wall_", self.wall)):
+                    v = vals.get(p.name)
+                    if v is not None:
+                        p.check(v, f"{where}.{label}{p.name}" if not label else f"material.wall_{p.name}")
+                if self.values.get(p.name) is None and p.default is None:
+                    raise ValueError(
+                        f"{where}.{p.name} is required by {sm.kind} = {sm.name!r} ({p.description}, {p.unit})"
+                    )
+        return self
+
+    def resolved(self, wall: bool = False) -> dict:
+        """{parameter: value} of the chosen sub-models, defaults filled in; ``wall``: the wall's
+        value where given, else the particle's."""
+        out = {}
+        for sm in self.submodels().values():
+            for p in sm.parameters:
+                v = self.values.get(p.name)
+                if wall and self.wall.get(p.name) is not None:
+                    v = self.wall[p.name]
+                out[p.name] = float(p.default if v is None else v)
+        return out
+
+    def coefficients(self, e_star: float, g_star: float, restitution: float, friction: float, wall: bool = False):
+        """The coefficient vector ``cm`` (see the module docstring) of one interaction."""
+        ctx = Context(e_star, g_star, restitution, friction, self.chosen)
+        vals = self.resolved(wall)
+        cm = np.zeros(N_COEF)
+        for kind, sm in self.submodels().items():
+            c = tuple(float(x) for x in sm.coefficients(vals, ctx))
+            start, size = _SLOTS[kind]
+            if len(c) != size:
+                raise ValueError(f"{kind} = {sm.name!r}: coefficients() gave {len(c)} floats, expected {size}")
+            cm[start : start + size] = c
+        return cm
+
+    def separation(self, cm: np.ndarray, r_eff: float) -> float:
+        """δ_sep (m, ≤ 0): a touching contact lasts while δ > δ_sep."""
+        sep = self.submodels()["normal"].separation
+        return 0.0 if sep is None else float(sep(cm[0], cm[1], r_eff))
+
+
+def _users_of(name: str) -> list[str]:
+    from .submodels import SUBMODELS, _load
+
+    _load()
+    return [f"{k} = {n!r}" for k, d in SUBMODELS.items() for n, sm in d.items() if any(p.name == name for p in sm.parameters)]
+
+
+# --------------------------------------------------------------------------- compiled
+
+
+def _composed(cm, nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz, wx, wy, wz, h, dt):
+    """One contact (see the module docstring). v: contact-point velocity of i relative to j
+    (m/s), w = ω_i − ω_j (rad/s), h: the contact's history row (updated in place).
+    Returns (F on i (3) N, F_t (3) N, τ_r + τ_tw n on i (3) N·m, F_n N)."""
+    fne, a, knf, fpull = normal_fn(cm[0], cm[1], delta, r_eff)  # noqa: F821  (bound at compile time)
+    eta = damping_fn(cm[2], m_eff, a, knf)  # noqa: F821
+    vn = vx * nx + vy * ny + vz * nz
+    vtx = vx - vn * nx
+    vty = vy - vn * ny
+    vtz = vz - vn * nz
+    fcoh = cohesion_fn(cm[12], delta, r_eff)  # noqa: F821
+    fn = fne - eta * vn - fcoh
+    if fpull > 0.0:
+        fncrit = abs(fne + 2.0 * fpull)
+    else:
+        fncrit = abs(fn + 2.0 * fcoh)
+    ftx, fty, ftz, h[0], h[1], h[2], h[3], kt, gt = tangential_fn(  # noqa: F821
+        cm[3], cm[4], cm[5], a, m_eff, eta, fncrit, nx, ny, nz, vtx, vty, vtz, h[0], h[1], h[2], h[3], dt
+    )
+    trx, tr_y, trz, h[4], h[5], h[6] = rolling_fn(  # noqa: F821
+        cm[6], cm[7], cm[8], r_eff, knf, fncrit, nx, ny, nz, wx, wy, wz, h[4], h[5], h[6], dt
+    )
+    wn = wx * nx + wy * ny + wz * nz
+    mt, h[7] = twisting_fn(cm[9], cm[10], cm[11], a, kt, gt, cm[5], fncrit, wn, h[7], dt)  # noqa: F821
+    return (
+        fn * nx + ftx,
+        fn * ny + fty,
+        fn * nz + ftz,
+        ftx,
+        fty,
+        ftz,
+        trx + mt * nx,
+        tr_y + mt * ny,
+        trz + mt * nz,
+        fn,
+    )
+
+
+_COMPILED: dict = {}
+
+
+def compile_model(choice: ModelChoice, target: str = "cpu"):
+    """:func:`_composed` compiled with the chosen sub-models' scalar functions only, for the
+    CPU (``numba.njit``, inlined) or ``"cuda"`` (``numba.cuda.jit(device=True)``); memoised."""
+    key = (choice.key(), target)
+    if key not in _COMPILED:
+        from ..jitspec import retarget
+
+        if target == "cuda":
+            from numba import cuda
+
+            def deco(f):
+                return cuda.jit(device=True)(f)
+        else:
+            import numba
+
+            def deco(f):
+                return numba.njit(inline="always", error_model="numpy", fastmath=True)(f)
+
+        sms = choice.submodels()
+        fns = {f"{k}_fn": deco(sms[k].scalar) for k in KINDS}
+        _COMPILED[key] = retarget(_composed, deco, **fns)
+    return _COMPILED[key]
+
+
+# --------------------------------------------------------------------------- NumPy twin
+
+
+def reference_model(choice: ModelChoice, cm, n, delta, r_eff, m_eff, v, w, h, dt):
+    """The composed model from the sub-models' NumPy twins, vectorised over M contacts:
+    n, v, w (M, 3), delta (M,), r_eff, m_eff (M,) or scalars, h (M, N_HIST). Returns (F (M, 3),
+    F_t (M, 3), τ (M, 3), F_n (M,), new h)."""
+    sms = choice.submodels()
+    n = np.asarray(n, float)
+    delta = np.asarray(delta, float)
+    r_eff = np.broadcast_to(np.asarray(r_eff, float), delta.shape)
+    m_eff = np.broadcast_to(np.asarray(m_eff, float), delta.shape)
+    v = np.asarray(v, float)
+    w = np.asarray(w, float)
+    h = np.array(h, float)
+    fne, a, knf, fpull = sms["normal"].reference(cm[0], cm[1], delta, r_eff)
+    eta = sms["damping"].reference(cm[2], m_eff, a, knf)
+    vn = np.sum(v * n, axis=1)
+    vt = v - vn[:, None] * n
+    fcoh = sms["cohesion"].reference(cm[12], delta, r_eff)
+    fn = fne - eta * vn - fcoh
+    fncrit = np.where(fpull > 0, np.abs(fne + 2 * fpull), np.abs(fn + 2 * fcoh))
+    ft, ht = sms["tangential"].reference(cm[3], cm[4], cm[5], a, m_eff, eta, fncrit, n, vt, h[:, 0:4], dt)
+    h[:, 0:4] = ht
+    tr, hr = sms["rolling"].reference(cm[6], cm[7], cm[8], r_eff, knf, fncrit, n, w, h[:, 4:7], dt)
+    h[:, 4:7] = hr
+    kt, gt = _tangential_constants(choice.tangential, cm, a, eta)
+    mt, htw = sms["twisting"].reference(cm[9], cm[10], cm[11], a, kt, gt, cm[5], fncrit, np.sum(w * n, axis=1), h[:, 7], dt)
+    h[:, 7] = htw
+    return fn[:, None] * n + ft, ft, tr + mt[:, None] * n, fn, h
+
+
+def _tangential_constants(name, cm, a, eta):
+    """k_t,eff (N/m) and γ_t (kg/s) of the built-in tangential models (for marshall's twin)."""
+    gt = cm[4] * np.asarray(eta, float)
+    if name in ("mindlin", "mindlin_rescale"):
+        return cm[3] * np.asarray(a, float), gt
+    if name == "linear_nohistory":
+        return np.zeros_like(gt), gt
+    return np.full_like(gt, cm[3]), gt
+
+
+def pulloff_force(choice: ModelChoice, cm: np.ndarray, r_eff: float) -> float:
+    """The closed-form pull-off force (N) of an adhesive normal model: jkr 3πγR*, dmt 4πγR*;
+    sjkr has none in closed form (0 returned)."""
+    if choice.normal == "jkr":
+        return 3.0 * math.pi * cm[1] * r_eff
+    if choice.normal == "dmt":
+        return 4.0 * math.pi * cm[1] * r_eff
+    return 0.0
