@@ -54,6 +54,47 @@ class CollisionSpec:
     gamma_n: float | None = None
     gamma_t: float | None = None
     gravity: float = 0.0  # m/s² along −z (normally off for a calibration impact)
+    # issue 18: a model composed of sub-models (any of these set; None = not composed) and
+    # the sub-models' parameters (collide_model.py, contact/submodels/)
+    normal: str | None = None
+    damping: str | None = None
+    tangential: str | None = None
+    rolling: str | None = None
+    twisting: str | None = None
+    cohesion: str | None = None
+    surface_energy: float | None = None  # J/m²
+    cohesion_energy_density: float | None = None  # J/m³
+    rolling_friction: float | None = None
+    rolling_stiffness: float | None = None  # N/m
+    rolling_damping: float | None = None
+    twisting_stiffness: float | None = None
+    twisting_damping: float | None = None
+    twisting_friction: float | None = None  # m
+    normal_stiffness: float | None = None
+    normal_damping: float | None = None
+    tangential_stiffness: float | None = None
+    tangential_damping_ratio: float | None = None
+    roll: bool = False  # roll on the wall from v = V, ω = V/R under gravity
+    incline_deg: float = 0.0  # rest on the wall with gravity tilted by this angle
+    twist: bool = False  # rest on the wall spinning about the normal at `spin`
+    duration: float | None = None  # s, of a roll / incline / twist run
+
+    def composed(self) -> bool:
+        """Whether a sub-model (or a sub-model parameter) is given: the composed path."""
+        from .contact.model import DEFAULTS  # noqa: F401
+
+        return any(getattr(self, k) is not None for k in SUBMODEL_FIELDS + SUBMODEL_PARAMETERS) or (
+            self.roll or self.twist or self.incline_deg > 0
+        )
+
+    def model_choice(self):
+        """The :class:`hopperflow.contact.model.ModelChoice` of the sub-model fields (validated;
+        unset kinds: hertz/material, coeff_restitution, mindlin, none, none, none)."""
+        from .contact.model import ModelChoice
+
+        kinds = {k: getattr(self, k) for k in SUBMODEL_FIELDS if getattr(self, k) is not None}
+        values = {k: getattr(self, k) for k in SUBMODEL_PARAMETERS if getattr(self, k) is not None}
+        return ModelChoice(**kinds, values=values).validate(where="--")
 
     def validate(self) -> None:
         checks = [
@@ -101,12 +142,40 @@ class CollisionSpec:
             v = getattr(self, name.replace("-", "_"))
             if v is not None and not math.isfinite(v):
                 raise ValueError(f"--{name} = {v!r} is not a finite number")
+        if self.composed():
+            for name, ok, allowed in (
+                ("incline", math.isfinite(self.incline_deg) and 0.0 <= self.incline_deg < 90.0, "in [0, 90) degrees"),
+                ("duration", self.duration is None or (math.isfinite(self.duration) and self.duration > 0), "> 0 s"),
+            ):
+                if not ok:
+                    value = self.incline_deg if name == "incline" else self.duration
+                    raise ValueError(f"--{name} = {value!r} is out of range: allowed {allowed}")
+            if self.target == "sphere" and (self.roll or self.twist or self.incline_deg > 0):
+                raise ValueError("--roll, --incline and --twist need --target wall")
+            self.model_choice()  # sub-model names, combinations and parameters
         if not math.isfinite(self.angle_deg):
             raise ValueError(f"--angle = {self.angle_deg!r} is not a finite number")
         for name, ok, allowed in checks:
             if not ok:
                 value = {"angle": self.angle_deg}.get(name, getattr(self, name.replace("-", "_"), None))
                 raise ValueError(f"--{name} = {value!r} is out of range: allowed {allowed}")
+
+
+SUBMODEL_FIELDS = ("normal", "damping", "tangential", "rolling", "twisting", "cohesion")
+SUBMODEL_PARAMETERS = (
+    "surface_energy",
+    "cohesion_energy_density",
+    "rolling_friction",
+    "rolling_stiffness",
+    "rolling_damping",
+    "twisting_stiffness",
+    "twisting_damping",
+    "twisting_friction",
+    "normal_stiffness",
+    "normal_damping",
+    "tangential_stiffness",
+    "tangential_damping_ratio",
+)
 
 
 @njit(cache=True)
@@ -225,6 +294,10 @@ def _integrate(two, dt, nmax, g, x, v, w, rad, mass, inertia, law, pp, rec):
 def simulate_collision(spec: CollisionSpec) -> dict:
     """Run one impact; returns the rebound values and the force–time history (SI units)."""
     spec.validate()
+    if spec.composed():
+        from .collide_model import simulate_model_collision
+
+        return simulate_model_collision(spec)
     R, rho = spec.radius, spec.density
     m = mat.sphere_mass(2 * R, rho)
     inertia = 0.4 * m * R * R
@@ -319,6 +392,7 @@ def simulate_collision(spec: CollisionSpec) -> dict:
         "contact_duration_s": duration,
         "hertz_contact_time_s": tc,
         "max_normal_force_N": float(rec[:, 2].max()) if k else 0.0,
+        "min_normal_force_N": float(rec[:, 2].min()) if k else 0.0,
         "max_overlap_m": float(rec[:, 1].max()) if k else 0.0,
         "max_tangential_force_N": float(rec[:, 3].max()) if k else 0.0,
         "restitution_normal": float(e_n),
@@ -329,6 +403,7 @@ def simulate_collision(spec: CollisionSpec) -> dict:
         "incident_normal_velocity_m_s": vn,
         "incident_tangential_velocity_m_s": vt,
         "separated": bool(steps < nmax),
+        "stuck": bool(k > 0 and steps >= nmax),
         "gamma_n": lp.gamma_n if spec.law == "hertz_history" else None,
         "history": {
             "time_s": rec[:, 0],

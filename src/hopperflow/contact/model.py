@@ -68,40 +68,52 @@ class ModelChoice:
 
     def validate(self, where: str = "contact") -> ModelChoice:
         """Unknown names (listing the allowed), incompatible combinations, parameters without
-        their sub-model, missing or out-of-range values: ValueError naming the field."""
-        sms = self.submodels()  # unknown names raise here
+        their sub-model, missing or out-of-range values: ValueError naming the field
+        (``where`` = "contact": ``contact.surface_energy``; "--": ``--surface-energy``)."""
+
+        def fld(name: str, wall: bool = False) -> str:
+            if where == "--":
+                return f"--{'wall-' if wall else ''}{name.replace('_', '-')}"
+            return f"material.wall_{name}" if wall else f"{where}.{name}"
+
+        for kind in KINDS:
+            try:
+                get_submodel(kind, getattr(self, kind))
+            except ValueError as err:
+                raise ValueError(str(err).replace(f"contact.{kind}", fld(kind), 1)) from None
+        sms = self.submodels()
         if sms["normal"].adhesive and self.cohesion != "none":
             raise ValueError(
-                f"{where}.cohesion = {self.cohesion!r} with {where}.normal = {self.normal!r}: the normal model "
+                f"{fld('cohesion')} = {self.cohesion!r} with {fld('normal')} = {self.normal!r}: the normal model "
                 "is adhesive already (its pull-off force includes the cohesion); use cohesion = 'none', or "
                 "an elastic normal model (hooke, hertz, hertz/material) with sjkr"
             )
         if sms["normal"].adhesive and self.damping == "tsuji":
             raise ValueError(
-                f"{where}.damping = 'tsuji' with {where}.normal = {self.normal!r}: tsuji damping assumes a "
+                f"{fld('damping')} = 'tsuji' with {fld('normal')} = {self.normal!r}: tsuji damping assumes a "
                 "non-adhesive contact (LAMMPS refuses it too); use coeff_restitution, velocity, mass_velocity "
                 "or viscoelastic"
             )
         used = {p.name for sm in sms.values() for p in sm.parameters}
-        for label, vals in (("", self.values), ("wall_", self.wall)):
+        for wall, vals in ((False, self.values), (True, self.wall)):
             for name, v in vals.items():
                 if v is None:
                     continue
                 if name not in used:
                     users = _users_of(name)
                     raise ValueError(
-                        f"{where}.{label}{name} = {v!r} is set but no chosen sub-model uses it"
+                        f"{fld(name, wall)} = {v!r} is set but no chosen sub-model uses it"
                         + (f" (it belongs to {', '.join(users)})" if users else "")
                     )
         for sm in sms.values():
             for p in sm.parameters:
-                for label, vals in (("", self.values), ("wall_", self.wall)):
+                for wall, vals in ((False, self.values), (True, self.wall)):
                     v = vals.get(p.name)
                     if v is not None:
-                        p.check(v, f"{where}.{label}{p.name}" if not label else f"material.wall_{p.name}")
+                        p.check(v, fld(p.name, wall))
                 if self.values.get(p.name) is None and p.default is None:
                     raise ValueError(
-                        f"{where}.{p.name} is required by {sm.kind} = {sm.name!r} ({p.description}, {p.unit})"
+                        f"{fld(p.name)} is required by {fld(sm.kind)} = {sm.name!r} ({p.description}, {p.unit})"
                     )
         return self
 
