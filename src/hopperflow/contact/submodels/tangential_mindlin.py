@@ -1,8 +1,8 @@
 """tangential = "mindlin": Mindlin no-slip stiffness k_t a (k_t = contact.tangential_stiffness
-in Pa, default 8 G*), incremental: the history is the elastic tangential force F_e (N),
-F_e ← F_e − k_t a v_t dt (rotated onto the tangent plane), F_t = F_e − x_γ η v_t,
-|F_t| ≤ μ F_crit (Mindlin 1949; LAMMPS ``tangential mindlin k_t x_γ μ``, k_t = −1 there for
-8G*)."""
+in Pa, default 8 G*) on the contact's slip s (history, m): s rotated onto the tangent plane
+keeping its length, s ← s + v_t dt, F_t = −k_t a s − x_γ η v_t, |F_t| ≤ μ F_crit with s
+rescaled at the limit (Mindlin 1949; LAMMPS ``tangential mindlin k_t x_γ μ``, k_t = NULL
+there for 8G*; LAMMPS's incremental-force variant is ``mindlin/force``)."""
 
 from __future__ import annotations
 
@@ -30,12 +30,12 @@ def tangential_mindlin(k, xg, mu, a, m_eff, eta, fncrit, nx, ny, nz, vtx, vty, v
         h0 *= f
         h1 *= f
         h2 *= f
-    h0 -= ka * vtx * dt
-    h1 -= ka * vty * dt
-    h2 -= ka * vtz * dt
-    ftx = h0 - gt * vtx
-    fty = h1 - gt * vty
-    ftz = h2 - gt * vtz
+    h0 += vtx * dt
+    h1 += vty * dt
+    h2 += vtz * dt
+    ftx = -(ka * h0 + gt * vtx)
+    fty = -(ka * h1 + gt * vty)
+    ftz = -(ka * h2 + gt * vtz)
     ft2 = ftx * ftx + fty * fty + ftz * ftz
     lim = mu * fncrit
     if ft2 > lim * lim:
@@ -43,16 +43,17 @@ def tangential_mindlin(k, xg, mu, a, m_eff, eta, fncrit, nx, ny, nz, vtx, vty, v
         ftx *= r
         fty *= r
         ftz *= r
-        h0 = ftx + gt * vtx
-        h1 = fty + gt * vty
-        h2 = ftz + gt * vtz
+        if ka > 0.0:
+            h0 = -(ftx + gt * vtx) / ka
+            h1 = -(fty + gt * vty) / ka
+            h2 = -(ftz + gt * vtz) / ka
     return ftx, fty, ftz, h0, h1, h2, h3, ka, gt
 
 
 def reference(k, xg, mu, a, m_eff, eta, fncrit, n, vt, h, dt):
     import numpy as np
 
-    return spring_reference(k * np.asarray(a, float), xg * np.asarray(eta, float), mu, fncrit, n, vt, h, dt, True)
+    return spring_reference(k * np.asarray(a, float), xg * np.asarray(eta, float), mu, fncrit, n, vt, h, dt)
 
 
 def mindlin_coefficients(v, ctx):
@@ -64,8 +65,8 @@ SUBMODEL = register_submodel(
     SubModel(
         "tangential",
         "mindlin",
-        "Mindlin no-slip stiffness, incremental force history",
-        "dF_e = −k_t a v_t dt,  F_t = F_e − x_γ η v_t,  |F_t| ≤ μ F_crit",
+        "Mindlin no-slip stiffness on the slip history",
+        "F_t = −k_t a s − x_γ η v_t,  |F_t| ≤ μ F_crit",
         (MINDLIN_STIFFNESS, TANGENTIAL_DAMPING_RATIO),
         mindlin_coefficients,
         tangential_mindlin,

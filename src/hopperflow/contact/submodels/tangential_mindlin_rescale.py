@@ -1,6 +1,6 @@
 """tangential = "mindlin_rescale": as mindlin, and when the contact shrinks (a < a_prev) the
-stored elastic force is scaled by a / a_prev first (unloading, Mindlin & Deresiewicz 1953;
-LAMMPS ``tangential mindlin_rescale``). History: F_e (3) and a_prev (1), 4 floats."""
+stored slip is scaled by a / a_prev first (unloading, Mindlin & Deresiewicz 1953; LAMMPS
+``tangential mindlin_rescale``). History: s (3) and a_prev (1), 4 floats."""
 
 from __future__ import annotations
 
@@ -33,12 +33,12 @@ def tangential_mindlin_rescale(k, xg, mu, a, m_eff, eta, fncrit, nx, ny, nz, vtx
         h0 *= f
         h1 *= f
         h2 *= f
-    h0 -= ka * vtx * dt
-    h1 -= ka * vty * dt
-    h2 -= ka * vtz * dt
-    ftx = h0 - gt * vtx
-    fty = h1 - gt * vty
-    ftz = h2 - gt * vtz
+    h0 += vtx * dt
+    h1 += vty * dt
+    h2 += vtz * dt
+    ftx = -(ka * h0 + gt * vtx)
+    fty = -(ka * h1 + gt * vty)
+    ftz = -(ka * h2 + gt * vtz)
     ft2 = ftx * ftx + fty * fty + ftz * ftz
     lim = mu * fncrit
     if ft2 > lim * lim:
@@ -46,9 +46,10 @@ def tangential_mindlin_rescale(k, xg, mu, a, m_eff, eta, fncrit, nx, ny, nz, vtx
         ftx *= r
         fty *= r
         ftz *= r
-        h0 = ftx + gt * vtx
-        h1 = fty + gt * vty
-        h2 = ftz + gt * vtz
+        if ka > 0.0:
+            h0 = -(ftx + gt * vtx) / ka
+            h1 = -(fty + gt * vty) / ka
+            h2 = -(ftz + gt * vtz) / ka
     return ftx, fty, ftz, h0, h1, h2, h3, ka, gt
 
 
@@ -58,7 +59,7 @@ def reference(k, xg, mu, a, m_eff, eta, fncrit, n, vt, h, dt):
     shrink = (a < h[:, 3]) & (h[:, 3] > 0)
     h[:, :3] *= np.where(shrink, a / np.where(h[:, 3] > 0, h[:, 3], 1.0), 1.0)[:, None]
     h[:, 3] = a
-    ft, h = spring_reference(k * a, xg * np.asarray(eta, float), mu, fncrit, n, vt, h, dt, True)
+    ft, h = spring_reference(k * a, xg * np.asarray(eta, float), mu, fncrit, n, vt, h, dt)
     return ft, h
 
 
@@ -67,7 +68,7 @@ SUBMODEL = register_submodel(
         "tangential",
         "mindlin_rescale",
         "mindlin with the stored force rescaled on unloading",
-        "as mindlin; F_e ← F_e a/a_prev when a < a_prev",
+        "as mindlin; s ← s a/a_prev when a < a_prev",
         (MINDLIN_STIFFNESS, TANGENTIAL_DAMPING_RATIO),
         mindlin_coefficients,
         tangential_mindlin_rescale,
