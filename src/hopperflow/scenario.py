@@ -126,6 +126,15 @@ class Material(_Section):
     wall_poisson_ratio: float | None = Field(None, gt=-1.0, lt=0.5)
     wall_friction: float | None = Field(None, ge=0.0, le=1.0e4)
     wall_restitution: float | None = Field(None, gt=0.0, le=1.0)
+    # the sub-models' wall values (issue 18; ranges checked with the sub-models, contact/model.py)
+    wall_surface_energy: float | None = Field(None, description="J/m^2; None = contact.surface_energy")
+    wall_cohesion_energy_density: float | None = Field(None, description="J/m^3; None = the particles'")
+    wall_rolling_friction: float | None = Field(None, description="mu_r at walls; None = the particles'")
+    wall_rolling_stiffness: float | None = Field(None, description="N/m; None = the particles'")
+    wall_rolling_damping: float | None = Field(None, description="None = the particles'")
+    wall_twisting_stiffness: float | None = Field(None, description="N m/rad; None = the particles'")
+    wall_twisting_damping: float | None = Field(None, description="None = the particles'")
+    wall_twisting_friction: float | None = Field(None, description="m; None = the particles'")
 
     def wall_values(self) -> tuple[float, float, float, float]:
         """(E_wall Pa, ν_wall, e_wall, μ_wall): the wall's value where set, else the particle's —
@@ -152,6 +161,8 @@ class Material(_Section):
         return MaterialPair(self.youngs_modulus, self.poisson_ratio, ew, muw, Ew, nuw)
 
 
+SUBMODEL_KINDS = ("normal", "damping", "tangential", "rolling", "twisting", "cohesion")
+
 KT_RANGE = (
     "allowed range: kt > 0 Pa (omit it for the derived 4G/(2 - nu)); kt = 0 is refused because "
     "gran/hertz/history divides by kt in its Coulomb rescale, so a sliding contact would have no "
@@ -174,6 +185,49 @@ class Contact(_Section):
     gamma_n: float | None = Field(None, ge=0, description="hertz_history normal damping, 1/(m s)")
     gamma_t: float | None = Field(None, ge=0, description="hertz_history tangential damping, 1/(m s)")
     tangential_damping: bool = Field(True, description="LAMMPS dampflag")
+    # issue 18: a model composed of sub-models (LAMMPS pair_style granular's names); setting any
+    # of these makes law = "composed" (contact/model.py, contact/submodels/)
+    normal: str | None = Field(None, description="hooke, hertz, hertz/material, dmt, jkr")
+    damping: str | None = Field(None, description="velocity, mass_velocity, viscoelastic, tsuji, coeff_restitution")
+    tangential: str | None = Field(None, description="linear_nohistory, linear_history, mindlin, mindlin_rescale")
+    rolling: str | None = Field(None, description="none, sds, epsd")
+    twisting: str | None = Field(None, description="none, marshall, sds")
+    cohesion: str | None = Field(None, description="none, sjkr")
+    surface_energy: float | None = Field(None, description="gamma, J/m^2 (JKR pull-off 3 pi gamma R*, DMT 4 pi gamma R*)")
+    cohesion_energy_density: float | None = Field(None, description="sjkr k_coh, J/m^3")
+    rolling_friction: float | None = Field(None, description="mu_r (rolling torque <= mu_r R* F_n)")
+    rolling_stiffness: float | None = Field(None, description="sds k_r, N/m")
+    rolling_damping: float | None = Field(None, description="sds gamma_r kg/s; epsd N m s")
+    twisting_stiffness: float | None = Field(None, description="sds k_tw, N m/rad")
+    twisting_damping: float | None = Field(None, description="sds gamma_tw, N m s/rad")
+    twisting_friction: float | None = Field(None, description="sds mu_tw, m")
+    normal_stiffness: float | None = Field(None, description="hooke k_n N/m, hertz k_n Pa")
+    normal_damping: float | None = Field(None, description="velocity kg/s, mass_velocity 1/s, viscoelastic 1/(m s)")
+    tangential_stiffness: float | None = Field(None, description="linear_history N/m, mindlin Pa (unset: 8 G*)")
+    tangential_damping_ratio: float | None = Field(None, description="x_gamma_t: gamma_t = x gamma_n (default 0.5)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _composed(cls, data):
+        # a sub-model (or a sub-model parameter) given without a law, or over the default
+        # hertz_mindlin (whose decomposition is the composed defaults: hertz/material,
+        # coeff_restitution, mindlin), composes a model
+        from .contact.model import PARAMETER_FIELDS
+
+        if (
+            isinstance(data, dict)
+            and data.get("law", "hertz_mindlin") == "hertz_mindlin"
+            and any(data.get(k) is not None for k in SUBMODEL_KINDS + PARAMETER_FIELDS)
+        ):
+            data = dict(data, law="composed")
+        return data
+
+    @model_validator(mode="after")
+    def _submodels(self) -> Contact:
+        from .contact.model import check_contact_section
+
+        check_contact_section(self)
+        return self
 
     @field_validator("law")
     @classmethod
@@ -295,6 +349,9 @@ class Scenario(_Section):
                 f"hopper.outlet_diameter = {D:g} m cannot pass a particle of particles.diameter = "
                 f"{d:g} m: the outlet must be wider than one particle (D/d > 1)"
             )
+        from .contact.model import check_wall_values
+
+        check_wall_values(self)
         if 2 * self.hopper.cylinder_radius <= 2 * d:
             raise ValueError(
                 f"hopper.cylinder_radius = {self.hopper.cylinder_radius:g} m is too small for "

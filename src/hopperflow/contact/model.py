@@ -155,6 +155,92 @@ def _users_of(name: str) -> list[str]:
     return [f"{k} = {n!r}" for k, d in SUBMODELS.items() for n, sm in d.items() if any(p.name == name for p in sm.parameters)]
 
 
+# --------------------------------------------------------------------------- from a scenario
+
+# the [contact] fields of the sub-model parameters, and those with a material.wall_* value
+PARAMETER_FIELDS = (
+    "surface_energy",
+    "cohesion_energy_density",
+    "rolling_friction",
+    "rolling_stiffness",
+    "rolling_damping",
+    "twisting_stiffness",
+    "twisting_damping",
+    "twisting_friction",
+    "normal_stiffness",
+    "normal_damping",
+    "tangential_stiffness",
+    "tangential_damping_ratio",
+)
+WALL_FIELDS = PARAMETER_FIELDS[:8]
+_PRESET_ONLY = ("kn", "kt", "gamma_n", "gamma_t")
+
+
+def choice_of(contact, material=None) -> ModelChoice | None:
+    """The :class:`ModelChoice` of a scenario's ``contact`` section (and ``material``'s wall
+    values), or None for a preset law."""
+    if contact.law != "composed":
+        return None
+    kinds = {k: getattr(contact, k) for k in KINDS if getattr(contact, k) is not None}
+    values = {k: getattr(contact, k) for k in PARAMETER_FIELDS if getattr(contact, k) is not None}
+    wall = {}
+    if material is not None:
+        wall = {k: getattr(material, f"wall_{k}") for k in WALL_FIELDS if getattr(material, f"wall_{k}") is not None}
+    return ModelChoice(**kinds, values=values, wall=wall)
+
+
+def check_contact_section(contact) -> None:
+    """The [contact] rules of issue 18 (called by the scenario's validation)."""
+    chosen = [k for k in KINDS if getattr(contact, k) is not None]
+    given = [k for k in PARAMETER_FIELDS if getattr(contact, k) is not None]
+    if contact.law != "composed":
+        if chosen or given:
+            name = (chosen or given)[0]
+            raise ValueError(
+                f"contact.{name} = {getattr(contact, name)!r} with contact.law = {contact.law!r}: a preset law has "
+                "fixed sub-models; leave contact.law out (or set it to 'composed') to compose a model"
+            )
+        return
+    for k in _PRESET_ONLY:
+        if getattr(contact, k) is not None:
+            raise ValueError(
+                f"contact.{k} is a hertz_history constant; a composed model takes normal_stiffness, "
+                "normal_damping, tangential_stiffness, tangential_damping_ratio"
+            )
+    choice_of(contact).validate("contact")
+
+
+def check_wall_values(s) -> None:
+    """material.wall_<sub-model parameter> only with a composed model that uses it."""
+    walls = [k for k in WALL_FIELDS if getattr(s.material, f"wall_{k}") is not None]
+    if not walls:
+        return
+    choice = choice_of(s.contact, s.material)
+    if choice is None:
+        raise ValueError(
+            f"material.wall_{walls[0]} is set but contact.law = {s.contact.law!r} has no such sub-model "
+            "parameter; compose a model (contact.normal, contact.rolling, ...) that uses it"
+        )
+    choice.validate("contact")
+
+
+def scenario_coefficients(s) -> tuple[np.ndarray, np.ndarray]:
+    """(particle–particle, particle–wall) coefficient vectors of a composed scenario: the one
+    derivation every engine uses (wall: the wall's E, ν, restitution, friction and sub-model
+    values where given, else the particles')."""
+    from .. import materials as mat
+
+    choice = choice_of(s.contact, s.material)
+    if choice is None:
+        raise ValueError(f"contact.law = {s.contact.law!r} is not a composed model")
+    out = []
+    for wall, pair in ((False, s.material.particle_pair()), (True, s.material.wall_pair())):
+        e_star = mat.effective_modulus(pair.E, pair.nu, pair.E2, pair.nu2)
+        g_star = mat.effective_shear_modulus(pair.E, pair.nu, pair.E2, pair.nu2)
+        out.append(choice.coefficients(e_star, g_star, pair.restitution, pair.friction, wall=wall))
+    return out[0], out[1]
+
+
 # --------------------------------------------------------------------------- compiled
 
 

@@ -167,6 +167,45 @@ register_law(
     )
 )
 
+
+# --------------------------------------------------------------------------- composed (issue 18)
+
+LAW_COMPOSED = 100  # not a kernel id of contact_force: composed models have their own kernels
+
+
+def _composed_modulus(pair: mat.MaterialPair, contact=None) -> float:
+    """E* (Pa) of the Hertzian normal models for the time step: the material's, or 0.75 k_n for
+    ``hertz`` (F = k_n √R* δ^{3/2}); ``hooke`` (no E*) is given the material's too, the time
+    step's Rayleigh-time bound applying as for every model."""
+    if contact is not None and getattr(contact, "normal", None) == "hertz" and contact.normal_stiffness:
+        return 0.75 * float(contact.normal_stiffness)
+    return mat.effective_modulus(pair.E, pair.nu, pair.E2, pair.nu2)
+
+
+def _composed_parameters(pair, reference=None, contact=None):
+    raise ValueError(
+        "contact.law = 'composed': its constants come from contact.model.scenario_coefficients(s) "
+        "(the wall's sub-model values need the whole material section)"
+    )
+
+
+def _composed_reference(params, n, delta, r_eff, m_eff, vrel, hist, dt):
+    raise ValueError("contact.law = 'composed': use contact.model.reference_model(choice, ...)")
+
+
+register_law(
+    ContactLaw(
+        "composed",
+        LAW_COMPOSED,
+        "a model composed of sub-models: contact.normal, damping, tangential, rolling, twisting, cohesion",
+        _composed_parameters,
+        lambda cm: np.asarray(cm, dtype=np.float64),
+        _composed_reference,
+        _composed_modulus,
+        _lammps_commands,
+    )
+)
+
 # --------------------------------------------------------------------------- from a scenario
 
 
@@ -186,6 +225,10 @@ def reference_impacts(s: Scenario, bed=None) -> dict[str, dict]:
 def scenario_law_parameters(s: Scenario, bed=None):
     """(particle–particle, particle–wall) constants of the scenario's law: the one derivation
     every engine uses (``bed``: the starting bed of a ``--from`` run)."""
+    if s.contact.law == "composed":
+        from .model import scenario_coefficients
+
+        return scenario_coefficients(s)
     law = get_law(s.contact.law)
     ref = reference_impacts(s, bed)
     m = s.material

@@ -62,7 +62,7 @@ class Parameter:
         if not ok:
             lo = f"> {self.minimum:g}" if self.strict else f">= {self.minimum:g}"
             hi = f" and <= {self.maximum:g}" if self.maximum is not None else ""
-            raise ValueError(f"{where} = {value!r} is out of range: allowed {lo}{hi} {self.unit} (finite)")
+            raise ValueError(f"{where} = {value!r} is out of range: allowed {lo}{hi} (finite; unit {self.unit})")
         return v
 
 
