@@ -91,6 +91,12 @@ class GpuSimulation(Simulation):
                 f"contact.law = {law.law.name!r}: the GPU engine's kernels are compiled for the "
                 f"built-in laws only (a registered law's own scalar needs --engine native)"
             )
+        if getattr(law, "model", None) is not None:
+            raise SimulationError(
+                "contact.law = 'composed': the GPU engine's kernels are compiled for the built-in laws only; "
+                "a model composed of sub-models (contact.normal, rolling, ...) runs on --engine native "
+                "(its sub-models compile for CUDA: contact.model.compile_model(choice, 'cuda'))"
+            )
         super()._setup(**kw)
         self.nchunk = 1
         self.ncell = int(np.prod(self.dims))

@@ -75,8 +75,14 @@ PARTICLE_FIELDS: tuple[ParticleField, ...] = (
     ParticleField("alive", (), np.uint8, "1", lambda p, s: np.ones(len(p), np.uint8)),
     ParticleField("x0", (3,), float, "m", lambda p, s: p.positions, sort=False),
     ParticleField("wmask", (), np.int64, "bits", lambda p, s: _zeros(p, s, (), np.int64)),
+    # "hist": 3 floats per contact for the preset laws, contact.model.N_HIST for a composed model
     ParticleField(
-        "whist", ("walls", 3), float, "m", lambda p, s: _zeros(p, s, (s.walls.shape[0], 3)), "extra:wall_hist"
+        "whist",
+        ("walls", "hist"),
+        float,
+        "m",
+        lambda p, s: _zeros(p, s, (s.walls.shape[0], s.hist_width)),
+        "extra:wall_hist",
     ),
     ParticleField("wovl", (), float, "1", lambda p, s: _zeros(p, s, ())),
     # 1-based insertion order: a sphere's id in snapshots
@@ -93,8 +99,8 @@ PARTICLE_FIELD_NAMES = tuple(fd.name for fd in PARTICLE_FIELDS)
 LIST_ARRAYS = ("off", "nbr", "hist", "chunks", "walls", "ovl")
 
 
-def _tail(fd: ParticleField, nw: int) -> tuple:
-    return tuple(nw if d == "walls" else d for d in fd.tail)
+def _tail(fd: ParticleField, nw: int, hw: int = 3) -> tuple:
+    return tuple(nw if d == "walls" else hw if d == "hist" else d for d in fd.tail)
 
 
 @dataclass(frozen=True)
@@ -105,12 +111,15 @@ class LawSetup:
     law: ContactLaw
     pp: np.ndarray
     pw: np.ndarray
+    model: object = None  # a composed model's contact.model.ModelChoice (issue 18)
 
     @classmethod
     def from_scenario(cls, s: Scenario, bed: ParticleSet | None = None) -> LawSetup:
         """The scenario's law at its reference impacts (``bed``: the starting bed of a run)."""
         pp, pw = law_constants(s, bed)
-        return cls(get_law(s.contact.law), pp, pw)
+        from ...contact.model import choice_of
+
+        return cls(get_law(s.contact.law), pp, pw, choice_of(s.contact, s.material))
 
     @classmethod
     def from_material(cls, name: str, material, *, reference: dict | None = None, contact=None) -> LawSetup:
@@ -249,8 +258,17 @@ class Simulation:
         self.gvec = np.array([0.0, 0.0, -self.g]) if gravity is None else np.asarray(gravity, float)
         self.law = law
         self.pp, self.pw = law.pp, law.pw
-        # a law with its own scalar force function gets kernels compiled for it
-        self.kernels = K if law.law.scalar is None else K.specialise(law.law.scalar)
+        # a law with its own scalar force function gets kernels compiled for it; a composed
+        # model (issue 18) its own force kernels, with history rows of N_HIST floats
+        self.hist_width = 3
+        if law.model is not None:
+            from ...contact.model import N_HIST
+            from . import kernels_model
+
+            self.kernels = kernels_model.specialise(law.model)
+            self.hist_width = N_HIST
+        else:
+            self.kernels = K if law.law.scalar is None else K.specialise(law.law.scalar)
         if isinstance(walls, WallModel):
             walls = walls.pack()
         elif not isinstance(walls, WallSet):
@@ -280,10 +298,10 @@ class Simulation:
     def _alloc(self, n: int) -> None:
         nw = self.walls.shape[0]
         for fd in PARTICLE_FIELDS:
-            setattr(self, fd.name, np.zeros((n,) + _tail(fd, nw), fd.dtype))
+            setattr(self, fd.name, np.zeros((n,) + _tail(fd, nw, self.hist_width), fd.dtype))
         self.off = np.zeros(n + 1, np.int64)
         self.nbr = np.zeros(1, np.int64)
-        self.hist = np.zeros((1, 3))
+        self.hist = np.zeros((1, self.hist_width))
         self.chunks = np.zeros(self.nchunk + 1, np.int64)
         self.fbuf = np.zeros((self.nchunk, n, 3))
         self.tbuf = np.zeros((self.nchunk, n, 3))
@@ -302,7 +320,7 @@ class Simulation:
         n0 = self.n
         nw = self.walls.shape[0]
         for fd in PARTICLE_FIELDS:
-            new: np.ndarray = np.asarray(fd.new(p, self), fd.dtype).reshape((k,) + _tail(fd, nw))
+            new: np.ndarray = np.asarray(fd.new(p, self), fd.dtype).reshape((k,) + _tail(fd, nw, self.hist_width))
             setattr(self, fd.name, np.concatenate([getattr(self, fd.name), new]))
         self.off = np.concatenate([self.off, np.full(k, self.off[-1])])
         self.inserted_mass += float(p.masses.sum())
@@ -315,13 +333,13 @@ class Simulation:
         """Contact history saved with a bed: pairs (i, j, s) and wall histories."""
         i = extra["pair_i"].astype(np.int64)
         j = extra["pair_j"].astype(np.int64)
-        s = extra["pair_hist"].reshape(-1, 3)
+        s = extra["pair_hist"].reshape(-1, self.hist_width)
         order = np.lexsort((j, i))
         i, j, s = i[order], j[order], s[order]
         counts = np.bincount(i, minlength=self.n)
         self.off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         self.nbr = j.copy() if len(j) else np.zeros(1, np.int64)
-        self.hist = s.copy() if len(s) else np.zeros((1, 3))
+        self.hist = s.copy() if len(s) else np.zeros((1, self.hist_width))
         for fd in PARTICLE_FIELDS:  # engine state the bed kept (forces, torques, wall histories)
             if fd.bed and fd.bed.startswith("extra:"):
                 a = extra.get(fd.bed[len("extra:") :])
