@@ -167,6 +167,44 @@ def collide(
     gamma_n: float | None = typer.Option(None, "--gamma-n", help="hertz_history normal damping (1/(m s))"),
     gamma_t: float | None = typer.Option(None, "--gamma-t", help="hertz_history tangential damping"),
     history: Path | None = typer.Option(None, "--history", help="write the force-time history CSV here"),
+    # issue 18: a model composed of sub-models (LAMMPS pair_style granular's names)
+    normal: str | None = typer.Option(None, "--normal", help="hooke, hertz, hertz/material, dmt, jkr"),
+    damping: str | None = typer.Option(
+        None, "--damping", help="velocity, mass_velocity, viscoelastic, tsuji, coeff_restitution"
+    ),
+    tangential: str | None = typer.Option(
+        None, "--tangential", help="linear_nohistory, linear_history, mindlin, mindlin_rescale"
+    ),
+    rolling: str | None = typer.Option(None, "--rolling", help="none, sds, epsd"),
+    twisting: str | None = typer.Option(None, "--twisting", help="none, marshall, sds"),
+    cohesion: str | None = typer.Option(None, "--cohesion", help="none, sjkr"),
+    surface_energy: float | None = typer.Option(None, "--surface-energy", help="gamma (J/m^2), dmt / jkr"),
+    cohesion_energy_density: float | None = typer.Option(
+        None, "--cohesion-energy-density", help="sjkr k_coh (J/m^3)"
+    ),
+    rolling_friction: float | None = typer.Option(None, "--rolling-friction", help="mu_r, sds / epsd"),
+    rolling_stiffness: float | None = typer.Option(None, "--rolling-stiffness", help="sds k_r (N/m)"),
+    rolling_damping: float | None = typer.Option(None, "--rolling-damping", help="sds kg/s, epsd N m s"),
+    twisting_stiffness: float | None = typer.Option(None, "--twisting-stiffness", help="sds k_tw (N m/rad)"),
+    twisting_damping: float | None = typer.Option(None, "--twisting-damping", help="sds (N m s/rad)"),
+    twisting_friction: float | None = typer.Option(None, "--twisting-friction", help="sds mu_tw (m)"),
+    normal_stiffness: float | None = typer.Option(None, "--normal-stiffness", help="hooke N/m, hertz Pa"),
+    normal_damping: float | None = typer.Option(
+        None, "--normal-damping", help="velocity kg/s, mass_velocity 1/s, viscoelastic 1/(m s)"
+    ),
+    tangential_stiffness: float | None = typer.Option(
+        None, "--tangential-stiffness", help="linear_history N/m, mindlin Pa (default 8 G*)"
+    ),
+    tangential_damping_ratio: float | None = typer.Option(
+        None, "--tangential-damping-ratio", help="x_gamma_t (default 0.5)"
+    ),
+    roll: bool = typer.Option(
+        False, "--roll", help="roll on the wall from v = V, omega = V/R under gravity; reports the deceleration"
+    ),
+    incline: float = typer.Option(0.0, "--incline", help="rest on the wall tilted by this angle (degrees)"),
+    twist: bool = typer.Option(False, "--twist", help="rest on the wall spinning about the normal at --spin"),
+    duration: float | None = typer.Option(None, "--duration", help="s, of a --roll / --incline / --twist run"),
+    gravity: float = typer.Option(0.0, "--gravity", help="m/s^2 along -z (--roll/--incline/--twist: 9.81)"),
 ) -> None:
     """A binary collision with the engine's contact law, printed as JSON.
 
@@ -206,13 +244,36 @@ def collide(
         kt,
         gamma_n,
         gamma_t,
+        gravity,
+        normal,
+        damping,
+        tangential,
+        rolling,
+        twisting,
+        cohesion,
+        surface_energy,
+        cohesion_energy_density,
+        rolling_friction,
+        rolling_stiffness,
+        rolling_damping,
+        twisting_stiffness,
+        twisting_damping,
+        twisting_friction,
+        normal_stiffness,
+        normal_damping,
+        tangential_stiffness,
+        tangential_damping_ratio,
+        roll,
+        incline,
+        twist,
+        duration,
     )
     try:
         res = simulate_collision(spec)
     except ValueError as err:
         _fail(str(err))
-    hist = res.pop("history")
-    if history is not None:
+    hist = res.pop("history", None)
+    if history is not None and hist is not None:
         import numpy as np
 
         try:

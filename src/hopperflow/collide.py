@@ -81,10 +81,8 @@ class CollisionSpec:
 
     def composed(self) -> bool:
         """Whether a sub-model (or a sub-model parameter) is given: the composed path."""
-        from .contact.model import DEFAULTS  # noqa: F401
-
         return any(getattr(self, k) is not None for k in SUBMODEL_FIELDS + SUBMODEL_PARAMETERS) or (
-            self.roll or self.twist or self.incline_deg > 0
+            self.roll or self.twist or self.incline_deg > 0 or self.law == "composed"
         )
 
     def model_choice(self):
