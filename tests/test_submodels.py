@@ -237,3 +237,54 @@ def test_nan_inf_and_negative_values_are_refused_naming_the_field(bad, field, ch
 def test_a_missing_required_parameter_is_named():
     with pytest.raises(ValueError, match=r"contact.surface_energy is required by contact.normal = 'jkr'"):
         ModelChoice("jkr").validate()
+
+
+# --------------------------------------------------------------------------- collide CLI
+
+
+def _cli(*args):
+    from typer.testing import CliRunner
+
+    from hopperflow.cli import app
+
+    return CliRunner().invoke(app, ["collide", *args])
+
+
+def test_collide_roll_reports_the_deceleration_and_stop_distance():
+    import json
+
+    V, mur = 0.2, 0.05
+    r = _cli("--target", "wall", "--roll", "--speed", str(V), "--rolling", "sds", "--rolling-friction", str(mur),
+             "--rolling-stiffness", "1000", "--radius", "0.005", "--youngs-modulus", "1e7")
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.output)
+    assert out["rolling_deceleration_m_s2"] == pytest.approx(5 / 7 * mur * G, rel=0.02)
+    assert out["stop_distance_m"] == pytest.approx(7 * V * V / (10 * mur * G), rel=0.03)
+
+
+def test_collide_impact_reports_min_force_and_stuck():
+    import json
+
+    r = _cli("--target", "wall", "--radius", "0.005", "--youngs-modulus", "1e7", "--speed", "0.5")
+    out = json.loads(r.output)
+    assert r.exit_code == 0 and out["min_normal_force_N"] <= 0.0 < out["max_normal_force_N"] and out["stuck"] is False
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--rolling", "spring"], "--rolling = 'spring': expected one of 'none', 'sds', 'epsd'"),
+        (["--normal", "jkr", "--surface-energy", "-1"], "--surface-energy = -1.0 is out of range"),
+        (["--rolling", "epsd", "--rolling-friction", "inf"], "--rolling-friction = inf is out of range"),
+        (["--normal", "jkr", "--cohesion", "sjkr", "--surface-energy", "0.1", "--cohesion-energy-density", "10"],
+         "--cohesion = 'sjkr' with --normal = 'jkr'"),
+        (["--rolling-friction", "0.1"], "--rolling-friction = 0.1 is set but no chosen sub-model uses it"),
+        (["--engine", "lammps", "--rolling", "epsd", "--rolling-friction", "0.1"],
+         "contact.rolling = 'epsd': LAMMPS has no such sub-model"),
+        (["--engine", "lammps", "--cohesion", "sjkr", "--cohesion-energy-density", "10"],
+         "contact.cohesion = 'sjkr': LAMMPS has no such sub-model"),
+    ],
+)
+def test_collide_refuses_bad_submodel_input_with_exit_2(args, message):
+    r = _cli(*args)
+    assert r.exit_code == 2 and message in r.output, r.output

@@ -205,6 +205,12 @@ def collide(
     twist: bool = typer.Option(False, "--twist", help="rest on the wall spinning about the normal at --spin"),
     duration: float | None = typer.Option(None, "--duration", help="s, of a --roll / --incline / --twist run"),
     gravity: float = typer.Option(0.0, "--gravity", help="m/s^2 along -z (--roll/--incline/--twist: 9.81)"),
+    engine: str = typer.Option(
+        "native",
+        "--engine",
+        help="native, or lammps: the same impact through LAMMPS pair_style granular (sub-model options; "
+        "prints both engines' restitution and extreme forces)",
+    ),
 ) -> None:
     """A binary collision with the engine's contact law, printed as JSON.
 
@@ -268,8 +274,29 @@ def collide(
         twist,
         duration,
     )
+    if engine not in ("native", "lammps"):
+        _fail(f"--engine = {engine!r}: expected 'native' or 'lammps'")
+    if engine == "lammps" and not spec.composed():
+        _fail("--engine lammps: give the model as sub-models (--normal, --damping, --tangential, ...)")
     try:
+        if engine == "lammps":  # refuse what LAMMPS lacks before running anything
+            from .engine.lammps.submodels import unsupported
+
+            spec.validate()
+            bad = unsupported(spec.model_choice())
+            if bad:
+                _fail("--engine lammps: " + "; ".join(bad))
         res = simulate_collision(spec)
+        if engine == "lammps":
+            from .engine.lammps.runner import LammpsError
+            from .engine.lammps.submodels import lammps_model_collision
+
+            try:
+                lmp = lammps_model_collision(spec, res)
+            except LammpsError as err:
+                _fail(f"--engine lammps: {err}", code=1)
+            res.pop("history", None)
+            res = {"lammps": lmp, "native": res}
     except ValueError as err:
         _fail(str(err))
     hist = res.pop("history", None)

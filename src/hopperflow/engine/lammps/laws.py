@@ -76,6 +76,10 @@ def mindlin_xt(p: mat.LawParameters) -> float:
 
 
 def law_commands(s: Scenario) -> LawCommands:
+    if s.contact.law == "composed":  # issue 18: sub-models (engine/lammps/submodels.py)
+        from .submodels import composed_commands
+
+        return composed_commands(s)
     pp, pw = scenario_law_parameters(s)
     if s.contact.law == "hertz_history":
         damp = 1 if s.contact.tangential_damping else 0
