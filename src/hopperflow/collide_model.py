@@ -28,17 +28,17 @@ from . import materials as mat
 from .contact.model import H_TOUCH, N_HIST, ModelChoice, compile_model
 
 
-def _integrate_model(two, dt, nmax, gvec, x, v, w, rad, mass, inertia, cm, sep, mode, rec, traj, every):
+def _integrate_model(two, dt, nmax, gvec, x, v, w, rad, mass, inertia, cm, sep, mode, rec, traj, every, f, tq, h):
     """Velocity Verlet for a sphere on the wall z = 0 (``two`` False) or spheres 0 and 1.
     ``contact_model`` is the composed model (bound at compile time), cm its coefficients,
     sep its separation overlap δ_sep (m, ≤ 0). mode 0: stop after the bodies separate;
     1: stop when v_x of body 0 reaches 0 (roll); 2: run nmax steps. rec[k] = (t, δ, F_n, |F_t|)
-    while touching; traj[k // every] = (t, x, z, v_x, v_z, ω_y, ω_z) of body 0.
-    Returns (recorded contact steps, steps run, whether the bodies ever separated)."""
+    while touching; traj[k // every] = (t, x, z, v_x, v_z, ω_y, ω_z) of body 0. f, tq (nb, 3)
+    and h (N_HIST,) are zeroed work arrays (no allocation here: the same source compiles as a
+    CUDA device function, :func:`gpu_integrator`).
+    Returns (recorded contact steps, steps run, whether the bodies ever separated, trajectory
+    rows)."""
     nb = 2 if two else 1
-    f = np.zeros((nb, 3))
-    tq = np.zeros((nb, 3))
-    h = np.zeros(N_HIST)
     touched = False
     separated = False
     k = 0
@@ -155,6 +155,51 @@ def integrator(choice: ModelChoice):
     return _INTEGRATORS[key]
 
 
+_GPU: dict = {}
+
+
+def gpu_integrator(choice: ModelChoice):
+    """A one-thread CUDA kernel around :func:`_integrate_model` compiled with
+    ``numba.cuda.jit(device=True)``, the chosen sub-models compiled for CUDA (memoised)."""
+    key = choice.key()
+    if key not in _GPU:
+        from numba import cuda
+
+        from .jitspec import retarget
+
+        dev = retarget(_integrate_model, cuda.jit(device=True), contact_model=compile_model(choice, "cuda"))
+
+        @cuda.jit
+        def kernel(two, dt, nmax, gvec, x, v, w, rad, mass, inertia, cm, sep, mode, rec, traj, every, f, tq, h, out):
+            # launched with one thread ([1, 1])
+            k, steps, separated, kt = dev(
+                two, dt, nmax, gvec, x, v, w, rad, mass, inertia, cm, sep, mode, rec, traj, every, f, tq, h
+            )
+            out[0] = k
+            out[1] = steps
+            out[2] = 1 if separated else 0
+            out[3] = kt
+
+        _GPU[key] = kernel
+    return _GPU[key]
+
+
+def run_on_gpu(choice: ModelChoice, args: tuple):
+    """Run :func:`gpu_integrator` on ``args`` (host arrays copied to the device and back)."""
+    from numba import cuda
+
+    kernel = gpu_integrator(choice)
+    host = list(args)
+    dev = [cuda.to_device(a) if isinstance(a, np.ndarray) else a for a in host]
+    out = cuda.to_device(np.zeros(4, np.int64))
+    kernel[1, 1](*dev, out)
+    for a, d in zip(host, dev):
+        if isinstance(a, np.ndarray):
+            a[...] = d.copy_to_host()
+    o = out.copy_to_host()
+    return int(o[0]), int(o[1]), bool(o[2]), int(o[3])
+
+
 def contact_time(choice: ModelChoice, cm: np.ndarray, m_eff: float, r_eff: float, speed: float) -> float:
     """The elastic contact duration (s) the default time step is a fraction of: Hertz's
     2.94 δ_max / v for the Hertzian normal models (E* from their stiffness), π sqrt(m*/k_n) for
@@ -180,8 +225,10 @@ def default_timestep(choice: ModelChoice, cm: np.ndarray, tc: float, r_eff: floa
     return dt
 
 
-def simulate_model_collision(spec) -> dict:
-    """Run :class:`hopperflow.collide.CollisionSpec` ``spec`` with its sub-models (SI units)."""
+def simulate_model_collision(spec, device: str = "cpu") -> dict:
+    """Run :class:`hopperflow.collide.CollisionSpec` ``spec`` with its sub-models (SI units);
+    ``device = "cuda"``: the same integrator and sub-models compiled as CUDA device functions
+    (one thread; numba's CUDA simulator where there is no GPU)."""
     choice = spec.model_choice()
     R, rho = spec.radius, spec.density
     m = mat.sphere_mass(2 * R, rho)
@@ -259,9 +306,12 @@ def simulate_model_collision(spec) -> dict:
     rec = np.zeros((min(nmax, 2_000_000) if mode == 0 else 1, 4))
     every = max(1, nmax // 20000)
     traj = np.zeros((nmax // every + 2, 7))
-    k, steps, separated, kt = integrator(choice)(
-        two, dt, nmax, gvec, x, v, w, rad, mass, inert, cm, sep, mode, rec, traj, every
-    )
+    work = (np.zeros((len(rad), 3)), np.zeros((len(rad), 3)), np.zeros(N_HIST))
+    args = (two, dt, nmax, gvec, x, v, w, rad, mass, inert, cm, sep, mode, rec, traj, every) + work
+    if device == "cuda":
+        k, steps, separated, kt = run_on_gpu(choice, args)
+    else:
+        k, steps, separated, kt = integrator(choice)(*args)
     rec = rec[:k]
     traj = traj[:kt]
     out: dict = {
@@ -270,6 +320,7 @@ def simulate_model_collision(spec) -> dict:
         "timestep_s": dt,
         "contact_time_s": tc,
         "steps": int(steps),
+        "device": device,
     }
     if rolling_run:
         out.update(_rolling_results(spec, traj, x, v, w, R, dt))
