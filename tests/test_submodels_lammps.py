@@ -11,7 +11,7 @@ from hopperflow.collide import CollisionSpec, simulate_collision
 from hopperflow.engine.lammps.runner import find_lammps
 from hopperflow.engine.lammps.submodels import lammps_model_collision
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.lammps]
 
 BASE = dict(radius=0.005, youngs_modulus=1e7, poisson_ratio=0.33, speed=0.5, restitution=0.7, friction=0.3)
 CASES = {

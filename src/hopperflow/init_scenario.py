@@ -117,6 +117,33 @@ _EXAMPLES = {  # shown for fields left unset (None), so a user sees the shape of
     ("protocol", "clog_time"): 2.0,
     ("output", "snapshot_interval"): 0.5,
     ("engine", "lammps_command"): "srun lmp",
+    # issue 18: the sub-models (a [contact] with any of them composes a model, law = "composed")
+    ("contact", "normal"): "jkr",
+    ("contact", "damping"): "coeff_restitution",
+    ("contact", "tangential"): "mindlin",
+    ("contact", "rolling"): "sds",
+    ("contact", "twisting"): "marshall",
+    ("contact", "cohesion"): "sjkr",
+    ("contact", "surface_energy"): 0.05,
+    ("contact", "cohesion_energy_density"): 1.0e4,
+    ("contact", "rolling_friction"): 0.1,
+    ("contact", "rolling_stiffness"): 1.0e3,
+    ("contact", "rolling_damping"): 0.0,
+    ("contact", "twisting_stiffness"): 1.0e-5,
+    ("contact", "twisting_damping"): 0.0,
+    ("contact", "twisting_friction"): 1.0e-4,
+    ("contact", "normal_stiffness"): 1.0e5,
+    ("contact", "normal_damping"): 0.0,
+    ("contact", "tangential_stiffness"): 1.0e4,
+    ("contact", "tangential_damping_ratio"): 0.5,
+    ("material", "wall_surface_energy"): 0.05,
+    ("material", "wall_cohesion_energy_density"): 1.0e4,
+    ("material", "wall_rolling_friction"): 0.1,
+    ("material", "wall_rolling_stiffness"): 1.0e3,
+    ("material", "wall_rolling_damping"): 0.0,
+    ("material", "wall_twisting_stiffness"): 1.0e-5,
+    ("material", "wall_twisting_damping"): 0.0,
+    ("material", "wall_twisting_friction"): 1.0e-4,
 }
 
 
@@ -166,6 +193,14 @@ def scenario_toml(preset: str = "quick") -> str:
     values = s.to_dict()
     lines = _HEADER.format(preset=preset, version=__version__, name="FILE.toml").splitlines()
     lines += _doc(Scenario)
+    from .contact.bond import bond_numbers
+
+    bo = bond_numbers(s)
+    if bo:  # a cohesive scenario: how strong its cohesion is against gravity
+        lines += [
+            f"# granular Bond number Bo = F_pull-off / (m g): {bo['bond_number_smallest']:.3g} for the smallest "
+            f"sphere, {bo['bond_number_median']:.3g} for the median one (Bo > 1: cohesion matters; docs/physics.md)"
+        ]
     top = [(n, f) for n, f in Scenario.model_fields.items() if _model_of(f.annotation) is None]
     for name, finfo in top:
         lines.append(f"# {describe('', name, finfo)}; default: {_toml_value(finfo.get_default())}")

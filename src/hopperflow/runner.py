@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .contact.bond import bond_numbers
 from .engine.base import TIMESERIES_COLUMNS, EngineOutput, SimulationError
 from .geometry import box_bounds
 from .io.files import json_safe, write_json
@@ -127,6 +128,8 @@ def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
         # the normal restitution both contact kinds have at the reference impact speed (hertz_history:
         # from the calibrated or explicit γ_n; contact/calibration.py)
         "effective_restitution": effective_restitution(s),
+        # the granular Bond number F_pull-off / (m g) when cohesion is on (contact/bond.py)
+        **bond_numbers(s),
         "engine_info": info,
     }
     return json_safe(summary)
