@@ -78,11 +78,12 @@ class CollisionSpec:
     incline_deg: float = 0.0  # rest on the wall with gravity tilted by this angle
     twist: bool = False  # rest on the wall spinning about the normal at `spin`
     duration: float | None = None  # s, of a roll / incline / twist run
+    parameters: dict | None = None  # a plugin sub-model's own parameters, by name
 
     def composed(self) -> bool:
         """Whether a sub-model (or a sub-model parameter) is given: the composed path."""
         return any(getattr(self, k) is not None for k in SUBMODEL_FIELDS + SUBMODEL_PARAMETERS) or (
-            self.roll or self.twist or self.incline_deg > 0 or self.law == "composed"
+            self.roll or self.twist or self.incline_deg > 0 or self.law == "composed" or bool(self.parameters)
         )
 
     def model_choice(self):
@@ -92,6 +93,7 @@ class CollisionSpec:
 
         kinds = {k: getattr(self, k) for k in SUBMODEL_FIELDS if getattr(self, k) is not None}
         values = {k: getattr(self, k) for k in SUBMODEL_PARAMETERS if getattr(self, k) is not None}
+        values.update(self.parameters or {})
         return ModelChoice(**kinds, values=values).validate(where="--")
 
     def validate(self) -> None:

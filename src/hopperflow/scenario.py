@@ -205,6 +205,7 @@ class Contact(_Section):
     normal_damping: float | None = Field(None, description="velocity kg/s, mass_velocity 1/s, viscoelastic 1/(m s)")
     tangential_stiffness: float | None = Field(None, description="linear_history N/m, mindlin Pa (unset: 8 G*)")
     tangential_damping_ratio: float | None = Field(None, description="x_gamma_t: gamma_t = x gamma_n (default 0.5)")
+    parameters: dict[str, float] = Field({}, description="a plugin sub-model's own parameters, by name")
 
     @model_validator(mode="before")
     @classmethod
@@ -217,7 +218,7 @@ class Contact(_Section):
         if (
             isinstance(data, dict)
             and data.get("law", "hertz_mindlin") == "hertz_mindlin"
-            and any(data.get(k) is not None for k in SUBMODEL_KINDS + PARAMETER_FIELDS)
+            and (any(data.get(k) is not None for k in SUBMODEL_KINDS + PARAMETER_FIELDS) or data.get("parameters"))
         ):
             data = dict(data, law="composed")
         return data

@@ -183,6 +183,10 @@ def choice_of(contact, material=None) -> ModelChoice | None:
         return None
     kinds = {k: getattr(contact, k) for k in KINDS if getattr(contact, k) is not None}
     values = {k: getattr(contact, k) for k in PARAMETER_FIELDS if getattr(contact, k) is not None}
+    for k, v in (getattr(contact, "parameters", None) or {}).items():  # a plugin sub-model's own
+        if k in PARAMETER_FIELDS:
+            raise ValueError(f"contact.parameters.{k}: give it as contact.{k}")
+        values[k] = v
     wall = {}
     if material is not None:
         wall = {k: getattr(material, f"wall_{k}") for k in WALL_FIELDS if getattr(material, f"wall_{k}") is not None}
@@ -192,12 +196,13 @@ def choice_of(contact, material=None) -> ModelChoice | None:
 def check_contact_section(contact) -> None:
     """The [contact] rules of issue 18 (called by the scenario's validation)."""
     chosen = [k for k in KINDS if getattr(contact, k) is not None]
-    given = [k for k in PARAMETER_FIELDS if getattr(contact, k) is not None]
+    given = [k for k in PARAMETER_FIELDS if getattr(contact, k) is not None] + list(getattr(contact, "parameters", {}))
     if contact.law != "composed":
         if chosen or given:
             name = (chosen or given)[0]
+            value = getattr(contact, name, None) if name in KINDS + PARAMETER_FIELDS else contact.parameters[name]
             raise ValueError(
-                f"contact.{name} = {getattr(contact, name)!r} with contact.law = {contact.law!r}: a preset law has "
+                f"contact.{name} = {value!r} with contact.law = {contact.law!r}: a preset law has "
                 "fixed sub-models; leave contact.law out (or set it to 'composed') to compose a model"
             )
         return

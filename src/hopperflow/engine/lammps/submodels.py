@@ -108,6 +108,8 @@ def scenario_for_collision(spec) -> Scenario:
     d = preset_dict("quick")
     contact = {k: getattr(spec, k) for k in SUBMODEL_FIELDS + SUBMODEL_PARAMETERS if getattr(spec, k) is not None}
     contact["law"] = "composed"
+    if spec.parameters:
+        contact["parameters"] = dict(spec.parameters)
     d["contact"] = contact
     mat_d = d.setdefault("material", {})
     mat_d.update(
