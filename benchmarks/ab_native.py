@@ -28,14 +28,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_native  # noqa: E402  (the same bed)
 
 
-def load_copy(tree: Path, name: str, root: Path, law: str):
+def load_copy(tree: Path, name: str, root: Path, law: str, bed: Path | None = None, overrides=None):
     shutil.copytree(tree / "src" / "hopperflow", root / name, ignore=shutil.ignore_patterns("__pycache__"))
     scenario = importlib.import_module(f"{name}.scenario")
     simulation = importlib.import_module(f"{name}.engine.native.simulation")
     particles = importlib.import_module(f"{name}.io.particles")
-    s = scenario.load_scenario("paper-mini", bench_native.BED_OVERRIDES + [f"contact.law='{law}'"])
+    if overrides is None:
+        preset, overrides = "paper-mini", bench_native.BED_OVERRIDES
+    else:
+        preset, overrides = overrides
+    s = scenario.load_scenario(preset, list(overrides) + [f"contact.law='{law}'"])
     sim = simulation.Simulation(s)
-    sim.add_particles(particles.load_bed(bench_native.make_bed()))
+    sim.add_particles(particles.load_bed(bed if bed is not None else bench_native.make_bed()))
     sim.wallset.set_cap(False)
     sim.full_rebuild()
     sim.advance(5)  # compile / warm up
@@ -49,13 +53,23 @@ def main() -> None:
     ap.add_argument("--law", default="hertz_history")
     ap.add_argument("--steps", type=int, default=100, help="steps per slice")
     ap.add_argument("--slices", type=int, default=16, help="slices per version")
+    ap.add_argument(
+        "--small-bed",
+        action="store_true",
+        help="bench_submodels.py's 3000-sphere bed of the quick hopper (made once) instead of the 24k one",
+    )
     a = ap.parse_args()
+    bed = overrides = None
+    if a.small_bed:
+        import bench_submodels
+
+        bed, overrides = bench_submodels.make_bed(), ("quick", bench_submodels.BED_OVERRIDES)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         sys.path.insert(0, str(root))
         sims = {
-            "A": load_copy(a.before.resolve(), "hf_before", root, a.law),
-            "B": load_copy(a.after.resolve(), "hf_after", root, a.law),
+            "A": load_copy(a.before.resolve(), "hf_before", root, a.law, bed, overrides),
+            "B": load_copy(a.after.resolve(), "hf_after", root, a.law, bed, overrides),
         }
         wall = {"A": 0.0, "B": 0.0}
         work = {"A": 0, "B": 0}

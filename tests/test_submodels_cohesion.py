@@ -51,7 +51,7 @@ TINY = [
     "protocol.run_time=1.5",
     "output.sample_interval=0.05",
     "contact.normal=jkr",
-    "contact.damping=velocity",
+    "contact.damping=coeff_restitution",  # material.restitution = 0.5
 ]
 
 
