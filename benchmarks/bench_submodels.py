@@ -91,8 +91,12 @@ def main() -> None:
         n = sims[name].n
         rate = n * a.steps * a.slices / wall[name]
         base = base or rate
-        out[name] = {"particles": n, "particle_steps_per_s": rate, "relative_to_preset": rate / base,
-                     "first_call_s": compile_s[name]}
+        out[name] = {
+            "particles": n,
+            "particle_steps_per_s": rate,
+            "relative_to_preset": rate / base,
+            "first_call_s": compile_s[name],
+        }
         print(f"{name:60s} {rate:10.4g} particle-steps/s  {rate / base:6.3f}  (first call {compile_s[name]:.1f} s)")
     print(json.dumps({"threads": a.threads, "steps": a.steps, "slices": a.slices, "results": out}))
 

@@ -11,21 +11,52 @@ import numpy as np
 from hopperflow.collide import CollisionSpec
 from hopperflow.collide_model import simulate_model_collision
 
-BASE = dict(radius=0.005, youngs_modulus=1e7, poisson_ratio=0.33, speed=0.5, restitution=0.7, friction=0.3,
-            angle_deg=30.0, spin=20.0)
+BASE = dict(
+    radius=0.005,
+    youngs_modulus=1e7,
+    poisson_ratio=0.33,
+    speed=0.5,
+    restitution=0.7,
+    friction=0.3,
+    angle_deg=30.0,
+    spin=20.0,
+)
 CASES = {
-    "hertz/material+mindlin+sds+marshall": dict(rolling="sds", rolling_stiffness=50.0, rolling_friction=0.1,
-                                                twisting="marshall"),
-    "hooke+velocity+linear_history+epsd+sds+sjkr": dict(
-        normal="hooke", normal_stiffness=2e3, damping="velocity", normal_damping=0.01, tangential="linear_history",
-        tangential_stiffness=1e3, rolling="epsd", rolling_friction=0.2, twisting="sds", twisting_stiffness=1e-5,
-        twisting_friction=1e-4, cohesion="sjkr", cohesion_energy_density=1e3,
+    "hertz/material+mindlin+sds+marshall": dict(
+        rolling="sds", rolling_stiffness=50.0, rolling_friction=0.1, twisting="marshall"
     ),
-    "dmt+viscoelastic+mindlin_rescale": dict(normal="dmt", surface_energy=0.02, damping="viscoelastic",
-                                             normal_damping=1e4, tangential="mindlin_rescale", timestep=2e-6),
+    "hooke+velocity+linear_history+epsd+sds+sjkr": dict(
+        normal="hooke",
+        normal_stiffness=2e3,
+        damping="velocity",
+        normal_damping=0.01,
+        tangential="linear_history",
+        tangential_stiffness=1e3,
+        rolling="epsd",
+        rolling_friction=0.2,
+        twisting="sds",
+        twisting_stiffness=1e-5,
+        twisting_friction=1e-4,
+        cohesion="sjkr",
+        cohesion_energy_density=1e3,
+    ),
+    "dmt+viscoelastic+mindlin_rescale": dict(
+        normal="dmt",
+        surface_energy=0.02,
+        damping="viscoelastic",
+        normal_damping=1e4,
+        tangential="mindlin_rescale",
+        timestep=2e-6,
+    ),
 }
-KEYS = ("restitution_normal", "max_normal_force_N", "min_normal_force_N", "rebound_tangential_velocity_m_s",
-        "rebound_angular_velocity_rad_s", "steps")
+KEYS = (
+    "restitution_normal",
+    "max_normal_force_N",
+    "min_normal_force_N",
+    "rebound_tangential_velocity_m_s",
+    "rebound_angular_velocity_rad_s",
+    "steps",
+)
 
 
 def main() -> None:

@@ -16,8 +16,19 @@ from hopperflow.collide import CollisionSpec
 from hopperflow.collide_model import simulate_model_collision
 
 SIGMA, R = 0.07, 0.005
-SPEC = dict(target="wall", radius=R, youngs_modulus=1e7, poisson_ratio=0.33, restitution=1.0, friction=0.3,
-            speed=0.3, angle_deg=20.0, spin=10.0, cohesion="bridge", parameters={"bridge_tension": SIGMA})
+SPEC = dict(
+    target="wall",
+    radius=R,
+    youngs_modulus=1e7,
+    poisson_ratio=0.33,
+    restitution=1.0,
+    friction=0.3,
+    speed=0.3,
+    angle_deg=20.0,
+    spin=10.0,
+    cohesion="bridge",
+    parameters={"bridge_tension": SIGMA},
+)
 
 
 def cpu() -> dict:
@@ -47,18 +58,27 @@ def cpu() -> dict:
     cm = choice.coefficients(e_star, g_star, 1.0, 0.3)
     law = LawSetup(get_law("composed"), cm, cm, choice)
     th = math.radians(SPEC["angle_deg"])
-    p = ParticleSet(np.array([[0.0, 0.0, R]]), np.array([2 * R]), 3000.0,
-                    np.array([[0.3 * math.sin(th), 0.0, -0.3 * math.cos(th)]]), np.array([[0.0, 10.0, 0.0]]))
+    p = ParticleSet(
+        np.array([[0.0, 0.0, R]]),
+        np.array([2 * R]),
+        3000.0,
+        np.array([[0.3 * math.sin(th), 0.0, -0.3 * math.cos(th)]]),
+        np.array([[0.0, 10.0, 0.0]]),
+    )
     box = np.array([[-0.5, 0.5], [-0.5, 0.5], [-0.1, 0.5]])
-    sim = Simulation(p, Disc("floor", 0.0, 1.0).pack()[None, :], law, r["timestep_s"], box=box,
-                     gravity=(0.0, 0.0, 0.0), threads=1)
+    sim = Simulation(
+        p, Disc("floor", 0.0, 1.0).pack()[None, :], law, r["timestep_s"], box=box, gravity=(0.0, 0.0, 0.0), threads=1
+    )
     sim.step(r["steps"])
     _ = scenario_coefficients(s)
     return {
         "min_normal_force_N": r["min_normal_force_N"],
         "pull_off_N": -2 * math.pi * SIGMA * R,
-        "collide": [r["rebound_normal_velocity_m_s"], r["rebound_tangential_velocity_m_s"],
-                    r["rebound_angular_velocity_rad_s"]],
+        "collide": [
+            r["rebound_normal_velocity_m_s"],
+            r["rebound_tangential_velocity_m_s"],
+            r["rebound_angular_velocity_rad_s"],
+        ],
         "engine": [float(sim.v[0, 2]), float(sim.v[0, 0]), float(sim.w[0, 1])],
         "lammps": lammps,
         "choice": list(choice.key()),

@@ -46,7 +46,9 @@ def run_preset(law: str) -> dict[str, np.ndarray]:
     touching = []
     for _ in range(4):
         sim.step(STEPS // 4)
-        touching.append([int(np.count_nonzero(np.abs(sim.hist).sum(1))), int(np.count_nonzero(np.abs(sim.whist).sum(2)))])
+        touching.append(
+            [int(np.count_nonzero(np.abs(sim.hist).sum(1))), int(np.count_nonzero(np.abs(sim.whist).sum(2)))]
+        )
     out = {k: np.array(getattr(sim, k)) for k in ("x", "v", "w", "f", "tq", "whist")}
     out["hist"] = np.array(sim.hist)
     out["nbr"] = np.array(sim.nbr)

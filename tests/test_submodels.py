@@ -64,17 +64,51 @@ def test_jkr_contact_radius_solves_its_overlap_relation():
     "choice",
     [
         ModelChoice(),
-        ModelChoice("hooke", "velocity", "linear_history", "sds", "sds", "sjkr",
-                    values=dict(normal_stiffness=2e3, normal_damping=0.01, tangential_stiffness=1e3,
-                                rolling_stiffness=500.0, rolling_friction=0.1, twisting_stiffness=1e-6,
-                                twisting_friction=1e-4, cohesion_energy_density=1e4)),
-        ModelChoice("hertz", "mass_velocity", "linear_nohistory", "epsd", "marshall",
-                    values=dict(normal_stiffness=5e6, normal_damping=30.0, rolling_friction=0.2)),
-        ModelChoice("dmt", "viscoelastic", "mindlin_rescale", "none", "marshall",
-                    values=dict(surface_energy=0.05, normal_damping=1e4)),
-        ModelChoice("jkr", "coeff_restitution", "mindlin", "sds", "none",
-                    values=dict(surface_energy=0.02, rolling_stiffness=100.0, rolling_friction=0.05)),
-        ModelChoice("hertz/material", "tsuji", "mindlin", "none", "none", "sjkr", values=dict(cohesion_energy_density=2e4)),
+        ModelChoice(
+            "hooke",
+            "velocity",
+            "linear_history",
+            "sds",
+            "sds",
+            "sjkr",
+            values=dict(
+                normal_stiffness=2e3,
+                normal_damping=0.01,
+                tangential_stiffness=1e3,
+                rolling_stiffness=500.0,
+                rolling_friction=0.1,
+                twisting_stiffness=1e-6,
+                twisting_friction=1e-4,
+                cohesion_energy_density=1e4,
+            ),
+        ),
+        ModelChoice(
+            "hertz",
+            "mass_velocity",
+            "linear_nohistory",
+            "epsd",
+            "marshall",
+            values=dict(normal_stiffness=5e6, normal_damping=30.0, rolling_friction=0.2),
+        ),
+        ModelChoice(
+            "dmt",
+            "viscoelastic",
+            "mindlin_rescale",
+            "none",
+            "marshall",
+            values=dict(surface_energy=0.05, normal_damping=1e4),
+        ),
+        ModelChoice(
+            "jkr",
+            "coeff_restitution",
+            "mindlin",
+            "sds",
+            "none",
+            values=dict(surface_energy=0.02, rolling_stiffness=100.0, rolling_friction=0.05),
+        ),
+        ModelChoice(
+            "hertz/material", "tsuji", "mindlin", "none", "none", "sjkr", values=dict(cohesion_energy_density=2e4)
+        ),
     ],
     ids=lambda c: "+".join(c.key()),
 )
@@ -87,8 +121,23 @@ def test_composed_model_matches_the_composition_of_the_twins(choice):
     def run(cm, n, delta, r, m, v, w, h, dt):
         out = np.zeros((len(delta), 10))
         for k in range(len(delta)):
-            res = f(cm, n[k, 0], n[k, 1], n[k, 2], delta[k], r[k], m[k], v[k, 0], v[k, 1], v[k, 2],
-                    w[k, 0], w[k, 1], w[k, 2], h[k], dt)
+            res = f(
+                cm,
+                n[k, 0],
+                n[k, 1],
+                n[k, 2],
+                delta[k],
+                r[k],
+                m[k],
+                v[k, 0],
+                v[k, 1],
+                v[k, 2],
+                w[k, 0],
+                w[k, 1],
+                w[k, 2],
+                h[k],
+                dt,
+            )
             for q in range(10):
                 out[k, q] = res[q]
         return out
@@ -112,8 +161,17 @@ def test_composed_model_matches_the_composition_of_the_twins(choice):
 
 
 def _impact(target, normal, gamma=0.05):
-    s = CollisionSpec(target=target, normal=normal, damping="coeff_restitution", restitution=1.0,
-                      surface_energy=gamma, radius=0.005, youngs_modulus=E, poisson_ratio=NU, speed=0.5)
+    s = CollisionSpec(
+        target=target,
+        normal=normal,
+        damping="coeff_restitution",
+        restitution=1.0,
+        surface_energy=gamma,
+        radius=0.005,
+        youngs_modulus=E,
+        poisson_ratio=NU,
+        speed=0.5,
+    )
     return s, simulate_collision(s)
 
 
@@ -134,33 +192,64 @@ def test_dmt_most_tensile_force_is_the_pull_off_force(target):
 
 
 def test_a_slow_jkr_impact_sticks():
-    s = CollisionSpec(target="wall", normal="jkr", damping="coeff_restitution", restitution=0.3,
-                      surface_energy=0.5, radius=0.005, youngs_modulus=E, speed=0.005, duration=None)
+    s = CollisionSpec(
+        target="wall",
+        normal="jkr",
+        damping="coeff_restitution",
+        restitution=0.3,
+        surface_energy=0.5,
+        radius=0.005,
+        youngs_modulus=E,
+        speed=0.005,
+        duration=None,
+    )
     r = simulate_collision(s)
     assert r["stuck"] and not r["separated"]
+
+
+def _normal_force(f, cm, delta, r_eff):
+    """F_n of the compiled model ``f`` at rest at overlap δ against a wall (n = +z)."""
+
+    @numba.njit
+    def call(cm, h):
+        return f(cm, 0.0, 0.0, 1.0, delta, r_eff, 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, h, 1e-6)[9]
+
+    return call(cm, np.zeros(N_HIST))
 
 
 def test_sjkr_force_is_k_coh_times_the_overlap_area():
     k_coh, R, delta = 3.0e4, 2e-3, 4e-6
     for normal, values in (("hooke", dict(normal_stiffness=1e3)), ("hertz/material", {})):
-        wet = ModelChoice(normal, "coeff_restitution", "mindlin", cohesion="sjkr",
-                          values=dict(values, cohesion_energy_density=k_coh)).validate()
+        wet = ModelChoice(
+            normal, "coeff_restitution", "mindlin", cohesion="sjkr", values=dict(values, cohesion_energy_density=k_coh)
+        ).validate()
         dry = ModelChoice(normal, "coeff_restitution", "mindlin", values=dict(values)).validate()
         n, z = np.array([[0.0, 0.0, 1.0]]), np.zeros((1, 3))
         fn = []
         for ch in (wet, dry):
             cm = ch.coefficients(5e6, 2e6, 0.5, 0.5)
-            f = compile_model(ch)
-            fn.append(numba.njit(lambda cm, h: f(cm, 0.0, 0.0, 1.0, delta, R, 1e-4, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, h, 1e-6)[9])(cm, np.zeros(N_HIST)))
-            assert reference_model(ch, cm, n, np.array([delta]), R, 1e-4, z, z, np.zeros((1, N_HIST)), 1e-6)[3][0] == pytest.approx(fn[-1], rel=1e-12)
+            fn.append(_normal_force(compile_model(ch), cm, delta, R))
+            assert reference_model(ch, cm, n, np.array([delta]), R, 1e-4, z, z, np.zeros((1, N_HIST)), 1e-6)[3][
+                0
+            ] == pytest.approx(fn[-1], rel=1e-12)
         area = math.pi * 2.0 * R * delta  # the overlap circle, π a_o², a_o² = 2R*δ
         assert fn[1] - fn[0] == pytest.approx(k_coh * area, rel=1e-9)
 
 
 def test_sds_rolling_decelerates_at_five_sevenths_mu_r_g_and_stops_at_the_closed_form_distance():
     V, mur = 0.2, 0.05
-    s = CollisionSpec(target="wall", rolling="sds", rolling_friction=mur, rolling_stiffness=1e3, roll=True,
-                      speed=V, radius=0.005, youngs_modulus=E, restitution=0.5, friction=0.5)
+    s = CollisionSpec(
+        target="wall",
+        rolling="sds",
+        rolling_friction=mur,
+        rolling_stiffness=1e3,
+        roll=True,
+        speed=V,
+        radius=0.005,
+        youngs_modulus=E,
+        restitution=0.5,
+        friction=0.5,
+    )
     r = simulate_collision(s)
     assert r["stopped"]
     assert r["rolling_deceleration_m_s2"] == pytest.approx(5.0 / 7.0 * mur * G, rel=0.02)
@@ -178,9 +267,18 @@ def test_epsd_on_an_incline_stays_below_mu_r_and_rolls_above(ratio):
     mur, T = 0.05, 0.2
     theta = math.atan(ratio * mur)
     # γ_r about half the critical damping of the rolling spring (k_r ≈ 3.6e-4 N m/rad here)
-    s = CollisionSpec(target="wall", rolling="epsd", rolling_friction=mur, rolling_damping=5e-6,
-                      incline_deg=math.degrees(theta), radius=0.005, youngs_modulus=E, restitution=0.5,
-                      friction=0.5, duration=T)
+    s = CollisionSpec(
+        target="wall",
+        rolling="epsd",
+        rolling_friction=mur,
+        rolling_damping=5e-6,
+        incline_deg=math.degrees(theta),
+        radius=0.005,
+        youngs_modulus=E,
+        restitution=0.5,
+        friction=0.5,
+        duration=T,
+    )
     r = simulate_collision(s)
     vx = r["final_velocity_m_s"][0]
     free = 5.0 / 7.0 * G * math.sin(theta) * T  # rolling with no resistance: speed after T
@@ -191,8 +289,16 @@ def test_epsd_on_an_incline_stays_below_mu_r_and_rolls_above(ratio):
 
 
 def test_marshall_twisting_stops_a_spinning_sphere():
-    base = dict(target="wall", twist=True, spin=10.0, radius=0.005, youngs_modulus=E, restitution=0.5,
-                friction=0.5, duration=0.6)
+    base = dict(
+        target="wall",
+        twist=True,
+        spin=10.0,
+        radius=0.005,
+        youngs_modulus=E,
+        restitution=0.5,
+        friction=0.5,
+        duration=0.6,
+    )
     spun = simulate_collision(CollisionSpec(**base, twisting="marshall"))
     free = simulate_collision(CollisionSpec(**base))
     # at the slip limit the twisting torque is μ_tw m g with μ_tw = (2/3) a μ, a the Hertz radius
@@ -226,7 +332,9 @@ def test_a_parameter_without_its_submodel_is_refused():
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -0.1])
-@pytest.mark.parametrize("field,choice", [("surface_energy", dict(normal="dmt")), ("rolling_friction", dict(rolling="epsd"))])
+@pytest.mark.parametrize(
+    "field,choice", [("surface_energy", dict(normal="dmt")), ("rolling_friction", dict(rolling="epsd"))]
+)
 def test_nan_inf_and_negative_values_are_refused_naming_the_field(bad, field, choice):
     with pytest.raises(ValueError, match=rf"contact.{field} = .* out of range"):
         ModelChoice(**choice, values={field: bad}).validate()
@@ -254,8 +362,23 @@ def test_collide_roll_reports_the_deceleration_and_stop_distance():
     import json
 
     V, mur = 0.2, 0.05
-    r = _cli("--target", "wall", "--roll", "--speed", str(V), "--rolling", "sds", "--rolling-friction", str(mur),
-             "--rolling-stiffness", "1000", "--radius", "0.005", "--youngs-modulus", "1e7")
+    r = _cli(
+        "--target",
+        "wall",
+        "--roll",
+        "--speed",
+        str(V),
+        "--rolling",
+        "sds",
+        "--rolling-friction",
+        str(mur),
+        "--rolling-stiffness",
+        "1000",
+        "--radius",
+        "0.005",
+        "--youngs-modulus",
+        "1e7",
+    )
     assert r.exit_code == 0, r.output
     out = json.loads(r.output)
     assert out["rolling_deceleration_m_s2"] == pytest.approx(5 / 7 * mur * G, rel=0.02)
@@ -276,13 +399,19 @@ def test_collide_impact_reports_min_force_and_stuck():
         (["--rolling", "spring"], "--rolling = 'spring': expected one of 'none', 'sds', 'epsd'"),
         (["--normal", "jkr", "--surface-energy", "-1"], "--surface-energy = -1.0 is out of range"),
         (["--rolling", "epsd", "--rolling-friction", "inf"], "--rolling-friction = inf is out of range"),
-        (["--normal", "jkr", "--cohesion", "sjkr", "--surface-energy", "0.1", "--cohesion-energy-density", "10"],
-         "--cohesion = 'sjkr' with --normal = 'jkr'"),
+        (
+            ["--normal", "jkr", "--cohesion", "sjkr", "--surface-energy", "0.1", "--cohesion-energy-density", "10"],
+            "--cohesion = 'sjkr' with --normal = 'jkr'",
+        ),
         (["--rolling-friction", "0.1"], "--rolling-friction = 0.1 is set but no chosen sub-model uses it"),
-        (["--engine", "lammps", "--rolling", "epsd", "--rolling-friction", "0.1"],
-         "contact.rolling = 'epsd': LAMMPS has no such sub-model"),
-        (["--engine", "lammps", "--cohesion", "sjkr", "--cohesion-energy-density", "10"],
-         "contact.cohesion = 'sjkr': LAMMPS has no such sub-model"),
+        (
+            ["--engine", "lammps", "--rolling", "epsd", "--rolling-friction", "0.1"],
+            "contact.rolling = 'epsd': LAMMPS has no such sub-model",
+        ),
+        (
+            ["--engine", "lammps", "--cohesion", "sjkr", "--cohesion-energy-density", "10"],
+            "contact.cohesion = 'sjkr': LAMMPS has no such sub-model",
+        ),
     ],
 )
 def test_collide_refuses_bad_submodel_input_with_exit_2(args, message):

@@ -15,7 +15,9 @@ def test_bond_numbers_in_closed_form():
     d, rho, g = 0.1, 3000.0, 9.81
     m = rho * math.pi * d**3 / 6
     for normal, factor in (("jkr", 3.0), ("dmt", 4.0)):
-        s = load_scenario("quick", [f"contact.normal={normal}", "contact.surface_energy=2.0", "contact.damping=velocity"])
+        s = load_scenario(
+            "quick", [f"contact.normal={normal}", "contact.surface_energy=2.0", "contact.damping=velocity"]
+        )
         bo = bond_numbers(s)
         assert bo["bond_number_median"] == pytest.approx(factor * math.pi * 2.0 * d / 4 / (m * g), rel=1e-12)
         assert bo["bond_number_smallest"] == pytest.approx(bo["bond_number_median"], rel=1e-12)  # monodisperse
@@ -25,8 +27,12 @@ def test_bond_numbers_in_closed_form():
 def test_bond_number_of_a_polydisperse_powder_is_largest_for_the_smallest_sphere():
     s = load_scenario(
         "quick",
-        ["particles.psd={kind='lognormal', median=1e-4, gsd=1.4, min_diameter=5e-5, max_diameter=3e-4, scale=1.0}",
-         "contact.normal=jkr", "contact.surface_energy=0.05", "contact.damping=velocity"],
+        [
+            "particles.psd={kind='lognormal', median=1e-4, gsd=1.4, min_diameter=5e-5, max_diameter=3e-4, scale=1.0}",
+            "contact.normal=jkr",
+            "contact.surface_energy=0.05",
+            "contact.damping=velocity",
+        ],
     )
     bo = bond_numbers(s)
     assert bo["bond_number_smallest"] > bo["bond_number_median"] > 1.0  # Bo ∝ 1/d²
@@ -63,13 +69,19 @@ def test_strong_cohesion_flows_slower_than_dry_or_clogs(tmp_path):
     m = rho * math.pi * d**3 / 6
     gamma_bo3 = 3.0 * m * g / (3.0 * math.pi * d / 4)  # Bo = 3πγR*/(m g) = 3
     # dry: the same compiled model with a negligible γ (Bo = 1e-6)
-    dry = run_scenario(load_scenario("quick", TINY + [f"contact.surface_energy={gamma_bo3 * 1e-6}", "name='dry'"]), tmp_path / "dry").summary
-    wet = run_scenario(load_scenario("quick", TINY + [f"contact.surface_energy={gamma_bo3}", "name='wet'"]), tmp_path / "wet").summary
+    dry = run_scenario(
+        load_scenario("quick", TINY + [f"contact.surface_energy={gamma_bo3 * 1e-6}", "name='dry'"]), tmp_path / "dry"
+    ).summary
+    wet = run_scenario(
+        load_scenario("quick", TINY + [f"contact.surface_energy={gamma_bo3}", "name='wet'"]), tmp_path / "wet"
+    ).summary
     assert wet["bond_number_median"] == pytest.approx(3.0, rel=1e-9)
     assert dry["regime"] != "clogged"
     if wet["regime"] == "clogged":
         assert wet["discharged_mass_kg"] < dry["discharged_mass_kg"]
     else:
         assert wet["discharged_mass_kg"] < 0.9 * dry["discharged_mass_kg"], (wet["regime"], dry["regime"])
-    print(f"dry: {dry['regime']}, {dry['discharged_mass_kg']:.3g} kg; Bo = 3: {wet['regime']}, "
-          f"{wet['discharged_mass_kg']:.3g} kg")
+    print(
+        f"dry: {dry['regime']}, {dry['discharged_mass_kg']:.3g} kg; Bo = 3: {wet['regime']}, "
+        f"{wet['discharged_mass_kg']:.3g} kg"
+    )

@@ -18,8 +18,16 @@ from hopperflow.walls import Disc
 pytestmark = pytest.mark.slow  # compiles the parallel force kernels for each choice (~40 s)
 
 E, NU, R, RHO = 1.0e7, 0.33, 0.005, 3000.0
-MODEL = dict(normal="jkr", damping="coeff_restitution", tangential="mindlin_rescale", rolling="sds",
-             twisting="marshall", surface_energy=0.05, rolling_stiffness=50.0, rolling_friction=0.1)
+MODEL = dict(
+    normal="jkr",
+    damping="coeff_restitution",
+    tangential="mindlin_rescale",
+    rolling="sds",
+    twisting="marshall",
+    surface_energy=0.05,
+    rolling_stiffness=50.0,
+    rolling_friction=0.1,
+)
 
 
 def _engine_run(spec, result):
@@ -49,8 +57,19 @@ def _engine_run(spec, result):
 
 @pytest.mark.parametrize("target", ["wall", "sphere"])
 def test_native_engine_matches_collide_with_every_torque(target):
-    spec = CollisionSpec(target=target, radius=R, density=RHO, youngs_modulus=E, poisson_ratio=NU,
-                         restitution=0.7, friction=0.3, speed=0.4, angle_deg=35.0, spin=-60.0, **MODEL)
+    spec = CollisionSpec(
+        target=target,
+        radius=R,
+        density=RHO,
+        youngs_modulus=E,
+        poisson_ratio=NU,
+        restitution=0.7,
+        friction=0.3,
+        speed=0.4,
+        angle_deg=35.0,
+        spin=-60.0,
+        **MODEL,
+    )
     r = simulate_collision(spec)
     assert r["separated"]
     sim = _engine_run(spec, r)
@@ -64,8 +83,19 @@ def test_native_engine_matches_collide_with_every_torque(target):
 
 
 def test_a_resting_composed_bed_keeps_its_history_rows_in_the_bed_file():
-    spec = CollisionSpec(target="wall", radius=R, density=RHO, youngs_modulus=E, poisson_ratio=NU,
-                         restitution=0.7, friction=0.3, speed=0.4, angle_deg=35.0, spin=-60.0, **MODEL)
+    spec = CollisionSpec(
+        target="wall",
+        radius=R,
+        density=RHO,
+        youngs_modulus=E,
+        poisson_ratio=NU,
+        restitution=0.7,
+        friction=0.3,
+        speed=0.4,
+        angle_deg=35.0,
+        spin=-60.0,
+        **MODEL,
+    )
     r = simulate_collision(spec)
     half = dict(r, steps=r["steps"] // 2)  # mid-contact
     sim = _engine_run(spec, half)

@@ -27,7 +27,10 @@ def test_cuda_compiled_submodels_collide_as_the_cpu_ones():
     env["PYTHONPATH"] = str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", "")
     r = subprocess.run(
         [sys.executable, str(ROOT / "tests" / "submodel_gpu_check.py"), "wall", "sphere"],
-        env=env, capture_output=True, text=True, timeout=600,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert r.returncode == 0, r.stderr[-3000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])

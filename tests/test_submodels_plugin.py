@@ -48,8 +48,13 @@ def _run(tmp_path, mode, simulator=False):
     env.pop("NUMBA_ENABLE_CUDASIM", None)
     if simulator:
         env["NUMBA_ENABLE_CUDASIM"] = "1"
-    r = subprocess.run([sys.executable, str(ROOT / "tests" / "submodel_plugin_check.py"), mode],
-                       capture_output=True, text=True, env=env, timeout=600)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "tests" / "submodel_plugin_check.py"), mode],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
 

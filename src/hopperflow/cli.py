@@ -179,9 +179,7 @@ def collide(
     twisting: str | None = typer.Option(None, "--twisting", help="none, marshall, sds"),
     cohesion: str | None = typer.Option(None, "--cohesion", help="none, sjkr"),
     surface_energy: float | None = typer.Option(None, "--surface-energy", help="gamma (J/m^2), dmt / jkr"),
-    cohesion_energy_density: float | None = typer.Option(
-        None, "--cohesion-energy-density", help="sjkr k_coh (J/m^3)"
-    ),
+    cohesion_energy_density: float | None = typer.Option(None, "--cohesion-energy-density", help="sjkr k_coh (J/m^3)"),
     rolling_friction: float | None = typer.Option(None, "--rolling-friction", help="mu_r, sds / epsd"),
     rolling_stiffness: float | None = typer.Option(None, "--rolling-stiffness", help="sds k_r (N/m)"),
     rolling_damping: float | None = typer.Option(None, "--rolling-damping", help="sds kg/s, epsd N m s"),

@@ -20,12 +20,15 @@ The sign conventions are those of :mod:`hopperflow.collide`.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 from . import materials as mat
 from .contact.model import H_TOUCH, N_HIST, ModelChoice, compile_model
+
+contact_model: Any = None  # the composed model, bound per choice by integrator() (retarget)
 
 
 def _integrate_model(two, dt, nmax, gvec, x, v, w, rad, mass, inertia, cm, sep, mode, rec, traj, every, f, tq, h):
@@ -92,7 +95,7 @@ def _integrate_model(two, dt, nmax, gvec, x, v, w, rad, mass, inertia, cm, sep, 
         if touching:
             touched = True
             h[H_TOUCH] = 1.0
-            fx, fy, fz, ftx, fty, ftz, rx, ry, rz, fn = contact_model(  # noqa: F821  (bound at compile time)
+            fx, fy, fz, ftx, fty, ftz, rx, ry, rz, fn = contact_model(
                 cm, nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz, wx, wy, wz, h, dt
             )
             cx = ny * ftz - nz * fty
@@ -359,7 +362,7 @@ def simulate_model_collision(spec, device: str = "cpu") -> dict:
 
 
 def _rolling_results(spec, traj, x, v, w, R, dt) -> dict:
-    t, px, vx = traj[:, 0], traj[:, 1], traj[:, 3]
+    t, vx = traj[:, 0], traj[:, 3]
     out: dict = {
         "final_velocity_m_s": [float(c) for c in v[0]],
         "final_angular_velocity_rad_s": [float(c) for c in w[0]],

@@ -193,7 +193,9 @@ class Contact(_Section):
     rolling: str | None = Field(None, description="none, sds, epsd")
     twisting: str | None = Field(None, description="none, marshall, sds")
     cohesion: str | None = Field(None, description="none, sjkr")
-    surface_energy: float | None = Field(None, description="gamma, J/m^2 (JKR pull-off 3 pi gamma R*, DMT 4 pi gamma R*)")
+    surface_energy: float | None = Field(
+        None, description="gamma, J/m^2 (JKR pull-off 3 pi gamma R*, DMT 4 pi gamma R*)"
+    )
     cohesion_energy_density: float | None = Field(None, description="sjkr k_coh, J/m^3")
     rolling_friction: float | None = Field(None, description="mu_r (rolling torque <= mu_r R* F_n)")
     rolling_stiffness: float | None = Field(None, description="sds k_r, N/m")

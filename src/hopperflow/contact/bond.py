@@ -37,8 +37,10 @@ def pull_off_force(s, d: float) -> float | None:
         if choice.normal == "hooke":
             delta = w / v["normal_stiffness"]
         else:
-            k = v["normal_stiffness"] if choice.normal == "hertz" else 4.0 / 3.0 * mat.effective_modulus(
-                s.material.youngs_modulus, s.material.poisson_ratio
+            k = (
+                v["normal_stiffness"]
+                if choice.normal == "hertz"
+                else 4.0 / 3.0 * mat.effective_modulus(s.material.youngs_modulus, s.material.poisson_ratio)
             )
             delta = (w / (k * math.sqrt(r_eff))) ** (2.0 / 3.0)
         return v["cohesion_energy_density"] * math.pi * 2.0 * r_eff * delta

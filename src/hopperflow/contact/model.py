@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -30,7 +31,14 @@ from .submodels import KINDS, Context, get_submodel
 N_COEF = 16
 N_HIST = 9
 H_TANGENTIAL, H_ROLLING, H_TWISTING, H_TOUCH = 0, 4, 7, 8
-_SLOTS = {"normal": (0, 2), "damping": (2, 1), "tangential": (3, 3), "rolling": (6, 3), "twisting": (9, 3), "cohesion": (12, 1)}
+_SLOTS = {
+    "normal": (0, 2),
+    "damping": (2, 1),
+    "tangential": (3, 3),
+    "rolling": (6, 3),
+    "twisting": (9, 3),
+    "cohesion": (12, 1),
+}
 
 # the parameters a [contact] section / collide may give, with the sub-model kinds that use them
 DEFAULTS = {"rolling": "none", "twisting": "none", "cohesion": "none"}
@@ -152,7 +160,12 @@ def _users_of(name: str) -> list[str]:
     from .submodels import SUBMODELS, _load
 
     _load()
-    return [f"{k} = {n!r}" for k, d in SUBMODELS.items() for n, sm in d.items() if any(p.name == name for p in sm.parameters)]
+    return [
+        f"{k} = {n!r}"
+        for k, d in SUBMODELS.items()
+        for n, sm in d.items()
+        if any(p.name == name for p in sm.parameters)
+    ]
 
 
 # --------------------------------------------------------------------------- from a scenario
@@ -212,7 +225,9 @@ def check_contact_section(contact) -> None:
                 f"contact.{k} is a hertz_history constant; a composed model takes normal_stiffness, "
                 "normal_damping, tangential_stiffness, tangential_damping_ratio"
             )
-    choice_of(contact).validate("contact")
+    choice = choice_of(contact)
+    assert choice is not None  # law == "composed"
+    choice.validate("contact")
 
 
 def check_wall_values(s) -> None:
@@ -248,31 +263,39 @@ def scenario_coefficients(s) -> tuple[np.ndarray, np.ndarray]:
 
 # --------------------------------------------------------------------------- compiled
 
+# the chosen sub-models' compiled scalar functions, bound by compile_model (retarget)
+normal_fn: Any = None
+damping_fn: Any = None
+tangential_fn: Any = None
+rolling_fn: Any = None
+twisting_fn: Any = None
+cohesion_fn: Any = None
+
 
 def _composed(cm, nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz, wx, wy, wz, h, dt):
     """One contact (see the module docstring). v: contact-point velocity of i relative to j
     (m/s), w = ω_i − ω_j (rad/s), h: the contact's history row (updated in place).
     Returns (F on i (3) N, F_t (3) N, τ_r + τ_tw n on i (3) N·m, F_n N)."""
-    fne, a, knf, fpull = normal_fn(cm[0], cm[1], delta, r_eff)  # noqa: F821  (bound at compile time)
-    eta = damping_fn(cm[2], m_eff, a, knf)  # noqa: F821
+    fne, a, knf, fpull = normal_fn(cm[0], cm[1], delta, r_eff)  # bound at compile time
+    eta = damping_fn(cm[2], m_eff, a, knf)
     vn = vx * nx + vy * ny + vz * nz
     vtx = vx - vn * nx
     vty = vy - vn * ny
     vtz = vz - vn * nz
-    fcoh = cohesion_fn(cm[12], delta, r_eff)  # noqa: F821
+    fcoh = cohesion_fn(cm[12], delta, r_eff)
     fn = fne - eta * vn - fcoh
     if fpull > 0.0:
         fncrit = abs(fne + 2.0 * fpull)
     else:
         fncrit = abs(fn + 2.0 * fcoh)
-    ftx, fty, ftz, h[0], h[1], h[2], h[3], kt, gt = tangential_fn(  # noqa: F821
+    ftx, fty, ftz, h[0], h[1], h[2], h[3], kt, gt = tangential_fn(
         cm[3], cm[4], cm[5], a, m_eff, eta, fncrit, nx, ny, nz, vtx, vty, vtz, h[0], h[1], h[2], h[3], dt
     )
-    trx, tr_y, trz, h[4], h[5], h[6] = rolling_fn(  # noqa: F821
+    trx, tr_y, trz, h[4], h[5], h[6] = rolling_fn(
         cm[6], cm[7], cm[8], r_eff, knf, fncrit, nx, ny, nz, wx, wy, wz, h[4], h[5], h[6], dt
     )
     wn = wx * nx + wy * ny + wz * nz
-    mt, h[7] = twisting_fn(cm[9], cm[10], cm[11], a, kt, gt, cm[5], fncrit, wn, h[7], dt)  # noqa: F821
+    mt, h[7] = twisting_fn(cm[9], cm[10], cm[11], a, kt, gt, cm[5], fncrit, wn, h[7], dt)
     return (
         fn * nx + ftx,
         fn * ny + fty,
@@ -341,7 +364,9 @@ def reference_model(choice: ModelChoice, cm, n, delta, r_eff, m_eff, v, w, h, dt
     tr, hr = sms["rolling"].reference(cm[6], cm[7], cm[8], r_eff, knf, fncrit, n, w, h[:, 4:7], dt)
     h[:, 4:7] = hr
     kt, gt = _tangential_constants(choice.tangential, cm, a, eta)
-    mt, htw = sms["twisting"].reference(cm[9], cm[10], cm[11], a, kt, gt, cm[5], fncrit, np.sum(w * n, axis=1), h[:, 7], dt)
+    mt, htw = sms["twisting"].reference(
+        cm[9], cm[10], cm[11], a, kt, gt, cm[5], fncrit, np.sum(w * n, axis=1), h[:, 7], dt
+    )
     h[:, 7] = htw
     return fn[:, None] * n + ft, ft, tr + mt[:, None] * n, fn, h
 

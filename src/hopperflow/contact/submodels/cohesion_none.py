@@ -16,6 +16,15 @@ def reference(c, delta, r_eff):
 
 
 SUBMODEL = register_submodel(
-    SubModel("cohesion", "none", "no additive cohesion", "F_coh = 0", (), lambda v, ctx: (0.0,),
-             cohesion_none, reference, lammps="")
+    SubModel(
+        "cohesion",
+        "none",
+        "no additive cohesion",
+        "F_coh = 0",
+        (),
+        lambda v, ctx: (0.0,),
+        cohesion_none,
+        reference,
+        lammps="",
+    )
 )

@@ -16,6 +16,15 @@ def reference(c0, c1, c2, r_eff, knf, fncrit, n, w, h, dt):
 
 
 SUBMODEL = register_submodel(
-    SubModel("rolling", "none", "no rolling resistance", "τ_r = 0", (), lambda v, ctx: (0.0, 0.0, 0.0),
-             rolling_none, reference, lammps="")
+    SubModel(
+        "rolling",
+        "none",
+        "no rolling resistance",
+        "τ_r = 0",
+        (),
+        lambda v, ctx: (0.0, 0.0, 0.0),
+        rolling_none,
+        reference,
+        lammps="",
+    )
 )

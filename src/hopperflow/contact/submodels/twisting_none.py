@@ -16,6 +16,15 @@ def reference(c0, c1, c2, a, kt, gt, mu, fncrit, wn, h, dt):
 
 
 SUBMODEL = register_submodel(
-    SubModel("twisting", "none", "no twisting resistance", "τ_tw = 0", (), lambda v, ctx: (0.0, 0.0, 0.0),
-             twisting_none, reference, lammps="")
+    SubModel(
+        "twisting",
+        "none",
+        "no twisting resistance",
+        "τ_tw = 0",
+        (),
+        lambda v, ctx: (0.0, 0.0, 0.0),
+        twisting_none,
+        reference,
+        lammps="",
+    )
 )

@@ -77,6 +77,8 @@ def composed_commands(s: Scenario):
     from .laws import LawCommands
 
     choice = choice_of(s.contact, s.material)
+    if choice is None:
+        raise ValueError(f"contact.law = {s.contact.law!r} is not a composed model")
     m = s.material
     pp = choice.resolved(wall=False)
     pw = choice.resolved(wall=True)
@@ -122,7 +124,9 @@ def scenario_for_collision(spec) -> Scenario:
         if getattr(spec, k) is not None:
             mat_d[k] = getattr(spec, k)
     d.setdefault("particles", {}).update(diameter=2 * spec.radius, density=spec.density)
-    d["hopper"] = dict(d.get("hopper", {}), outlet_diameter=max(20 * spec.radius, 0.01), cylinder_radius=max(100 * spec.radius, 0.1))
+    d["hopper"] = dict(
+        d.get("hopper", {}), outlet_diameter=max(20 * spec.radius, 0.01), cylinder_radius=max(100 * spec.radius, 0.1)
+    )
     return from_dict(d, "collide")
 
 

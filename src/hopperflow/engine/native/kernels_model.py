@@ -19,6 +19,7 @@ displacement R*(ω_i − ω_j) × n, the twist (ω_i − ω_j)·n and the touch 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit, prange
@@ -29,8 +30,8 @@ from . import kernels as K
 
 # bound per choice by specialise(): the composed contact function and the normal model's
 # separation overlap δ_sep(c0, c1, R*) (≤ 0, jkr's beyond-contact range; 0 otherwise)
-contact_model = None
-separation = None
+contact_model: Any = None
+separation: Any = None
 
 # the neighbour-list helpers are the preset kernels'
 build_neighbors = K.build_neighbors
@@ -166,8 +167,21 @@ def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf,
                 vz = v[i, 2] - v[j, 2] + (nx * oy - ny * ox)
                 hist[k, last] = 1.0
                 fx, fy, fz, ftx, fty, ftz, rx, ry, rz, fn = contact_model(
-                    pp, nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz,
-                    w[i, 0] - w[j, 0], w[i, 1] - w[j, 1], w[i, 2] - w[j, 2], hist[k], dt,
+                    pp,
+                    nx,
+                    ny,
+                    nz,
+                    delta,
+                    r_eff,
+                    m_eff,
+                    vx,
+                    vy,
+                    vz,
+                    w[i, 0] - w[j, 0],
+                    w[i, 1] - w[j, 1],
+                    w[i, 2] - w[j, 2],
+                    hist[k],
+                    dt,
                 )
                 cx = ny * ftz - nz * fty
                 cy = nz * ftx - nx * ftz
