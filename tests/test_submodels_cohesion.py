@@ -85,3 +85,13 @@ def test_strong_cohesion_flows_slower_than_dry_or_clogs(tmp_path):
         f"dry: {dry['regime']}, {dry['discharged_mass_kg']:.3g} kg; Bo = 3: {wet['regime']}, "
         f"{wet['discharged_mass_kg']:.3g} kg"
     )
+
+
+def test_the_analysis_cases_table_shows_the_bond_number_of_cohesive_cases_only():
+    from hopperflow.tables import analysis_text
+
+    case = dict(label="c1", diameter_ratio=5.0, regime="steady", flow_rate_kg_s=1.0, pi_h=2.0)
+    assert " Bo" not in analysis_text({"kind": "run", "cases": [case]})
+    text = analysis_text({"kind": "run", "cases": [dict(case, bond_number_median=3.0)]}, wide=True)
+    header = next(ln for ln in text.splitlines() if "regime" in ln)
+    assert header.split()[-1] == "Bo" and text.splitlines()[-1].split()[-1] == "3.00"

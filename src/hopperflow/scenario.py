@@ -207,7 +207,7 @@ class Contact(_Section):
     normal_damping: float | None = Field(None, description="velocity kg/s, mass_velocity 1/s, viscoelastic 1/(m s)")
     tangential_stiffness: float | None = Field(None, description="linear_history N/m, mindlin Pa (unset: 8 G*)")
     tangential_damping_ratio: float | None = Field(None, description="x_gamma_t: gamma_t = x gamma_n (default 0.5)")
-    parameters: dict[str, float] = Field({}, description="a plugin sub-model's own parameters, by name")
+    parameters: dict[str, float] | None = Field(None, description="a plugin sub-model's own parameters, by name")
 
     @model_validator(mode="before")
     @classmethod

@@ -233,6 +233,12 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
         ["case", "D/d", "regime", "Q [kg/s]", "+-", "peak", "tau [s]", "h [m]", "Pi_h", "layers", "phi", "Q*"],
         align=["l", "r", "l"] + ["r"] * 9,
     )
+    # cohesive cases (issue 18): the granular Bond number of the median sphere, F_pull-off / (m g)
+    bond = any(c.get("bond_number_median") is not None for c in res["cases"])
+    if bond:
+        t.headers.append("Bo")
+        if t.align is not None:
+            t.align.append("r")
     for c in res["cases"]:
         t.add(
             c["label"],
@@ -247,6 +253,7 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
             sig(c.get("n_layers")),
             sig(c.get("packing_fraction")),
             sig(c.get("q_star")),
+            *([sig(c.get("bond_number_median"))] if bond else []),
         )
     t.notes = [f"{m['label']}: {m['status']}" for m in res.get("missing", [])]
     parts.append(t.render(width, wide))

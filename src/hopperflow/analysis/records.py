@@ -64,6 +64,9 @@ class CaseRecord:
     # parameters wrote it): kept, never hidden
     summary_regime: str | None = None
     summary_regime_parameters: dict | None = None
+    # the granular Bond numbers F_pull-off / (m g) of a cohesive run (issue 18; summary.json)
+    bond_number_smallest: float | None = None
+    bond_number_median: float | None = None
 
     @property
     def regime(self) -> str:
@@ -92,10 +95,20 @@ class CaseRecord:
             d["summary_regime_parameters"] = self.summary_regime_parameters
         d["flow_rate_kg_s"] = self.flow_rate_kg_s
         d["q_star"] = self.q_star
+        if self.bond_number_median is not None:  # cohesive runs only
+            d["bond_number_smallest"] = self.bond_number_smallest
+            d["bond_number_median"] = self.bond_number_median
         return d
 
 
-_TAIL = ("discharge", "q_star", "summary_regime", "summary_regime_parameters")
+_TAIL = (
+    "discharge",
+    "q_star",
+    "summary_regime",
+    "summary_regime_parameters",
+    "bond_number_smallest",
+    "bond_number_median",
+)
 
 
 @dataclass

@@ -136,6 +136,8 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
         psd_mean_diameter_raw_m=meta.get("psd_mean_diameter_raw_m"),
         discharge=reg,
         q_star=float(dimensionless_flow_rate(q, rho_b, D)) if q is not None and rho_b else None,
+        bond_number_smallest=summary.get("bond_number_smallest"),
+        bond_number_median=summary.get("bond_number_median"),
     )
     if summary.get("regime") is not None and summary["regime"] != reg.regime:
         # a summary written by another version or with other parameters: say so, never hide it
