@@ -209,7 +209,9 @@ def choice_of(contact, material=None) -> ModelChoice | None:
 def check_contact_section(contact) -> None:
     """The [contact] rules of issue 18 (called by the scenario's validation)."""
     chosen = [k for k in KINDS if getattr(contact, k) is not None]
-    given = [k for k in PARAMETER_FIELDS if getattr(contact, k) is not None] + list(getattr(contact, "parameters", None) or {})
+    given = [k for k in PARAMETER_FIELDS if getattr(contact, k) is not None] + list(
+        getattr(contact, "parameters", None) or {}
+    )
     if contact.law != "composed":
         if chosen or given:
             name = (chosen or given)[0]
