@@ -417,3 +417,14 @@ def test_collide_impact_reports_min_force_and_stuck():
 def test_collide_refuses_bad_submodel_input_with_exit_2(args, message):
     r = _cli(*args)
     assert r.exit_code == 2 and message in r.output, r.output
+
+
+def test_a_preset_bed_history_loads_into_a_composed_model_and_back():
+    from hopperflow.engine.native.simulation import history_rows
+
+    h3 = np.array([[1e-6, -2e-6, 0.0], [0.0, 0.0, 0.0]])
+    h9 = history_rows(h3, N_HIST)
+    assert h9.shape == (2, N_HIST) and np.array_equal(h9[:, :3], h3) and list(h9[:, 8]) == [1.0, 0.0]
+    assert np.array_equal(history_rows(h9, 3), h3)
+    w3 = np.zeros((4, 7, 3))
+    assert history_rows(w3, N_HIST).shape == (4, 7, N_HIST)

@@ -68,12 +68,16 @@ def test_strong_cohesion_flows_slower_than_dry_or_clogs(tmp_path):
     d, rho, g = 0.1, 3000.0, 9.81
     m = rho * math.pi * d**3 / 6
     gamma_bo3 = 3.0 * m * g / (3.0 * math.pi * d / 4)  # Bo = 3πγR*/(m g) = 3
-    # dry: the same compiled model with a negligible γ (Bo = 1e-6)
+    # dry: the same compiled model with a negligible γ (Bo = 1e-6). The walls are kept nearly
+    # dry in both: spheres of Bo = 3 against the wall (R* = R, pull-off twice the pair's) stick
+    # to the cylinder where the next insertion wave is placed (insertion checks only the wave)
+    walls = f"material.wall_surface_energy={gamma_bo3 * 1e-6}"
     dry = run_scenario(
-        load_scenario("quick", TINY + [f"contact.surface_energy={gamma_bo3 * 1e-6}", "name='dry'"]), tmp_path / "dry"
+        load_scenario("quick", TINY + [f"contact.surface_energy={gamma_bo3 * 1e-6}", walls, "name='dry'"]),
+        tmp_path / "dry",
     ).summary
     wet = run_scenario(
-        load_scenario("quick", TINY + [f"contact.surface_energy={gamma_bo3}", "name='wet'"]), tmp_path / "wet"
+        load_scenario("quick", TINY + [f"contact.surface_energy={gamma_bo3}", walls, "name='wet'"]), tmp_path / "wet"
     ).summary
     assert wet["bond_number_median"] == pytest.approx(3.0, rel=1e-9)
     assert dry["regime"] != "clogged"

@@ -99,6 +99,24 @@ PARTICLE_FIELD_NAMES = tuple(fd.name for fd in PARTICLE_FIELDS)
 LIST_ARRAYS = ("off", "nbr", "hist", "chunks", "walls", "ovl")
 
 
+def history_rows(h: np.ndarray, width: int) -> np.ndarray:
+    """Contact history rows (..., w) as rows of ``width`` floats: a bed saved by a preset law
+    (3 floats, the tangential slip) loaded by a composed model (contact.model.N_HIST: the slip
+    in the first 3, the touch flag set for the contacts that hold one) or the other way round
+    (the slip kept)."""
+    w = h.shape[-1]
+    if w == width:
+        return h
+    out = np.zeros(h.shape[:-1] + (width,))
+    k = min(3, w, width)
+    out[..., :k] = h[..., :k]
+    if width > 3 and w == 3:
+        from ...contact.model import H_TOUCH
+
+        out[..., H_TOUCH] = np.any(h != 0.0, axis=-1)
+    return out
+
+
 def _tail(fd: ParticleField, nw: int, hw: int = 3) -> tuple:
     return tuple(nw if d == "walls" else hw if d == "hist" else d for d in fd.tail)
 
@@ -333,7 +351,7 @@ class Simulation:
         """Contact history saved with a bed: pairs (i, j, s) and wall histories."""
         i = extra["pair_i"].astype(np.int64)
         j = extra["pair_j"].astype(np.int64)
-        s = extra["pair_hist"].reshape(-1, self.hist_width)
+        s = history_rows(np.asarray(extra["pair_hist"], float).reshape(len(i), -1), self.hist_width)
         order = np.lexsort((j, i))
         i, j, s = i[order], j[order], s[order]
         counts = np.bincount(i, minlength=self.n)
@@ -343,6 +361,8 @@ class Simulation:
         for fd in PARTICLE_FIELDS:  # engine state the bed kept (forces, torques, wall histories)
             if fd.bed and fd.bed.startswith("extra:"):
                 a = extra.get(fd.bed[len("extra:") :])
+                if a is not None and fd.name == "whist" and a.ndim == 3:
+                    a = history_rows(a, self.hist_width)  # a bed of another law's history width
                 if a is not None and a.shape == getattr(self, fd.name).shape:
                     getattr(self, fd.name)[:] = a
                     if fd.name == "whist":
