@@ -71,8 +71,13 @@ def cpu() -> dict:
     )
     sim.step(r["steps"])
     _ = scenario_coefficients(s)
+    # the most tensile step: Hertz at its overlap (undamped, e = 1) minus the bridge, 2πσR*
+    k = int(np.argmin(r["history"]["normal_force_N"]))
+    delta = float(r["history"]["overlap_m"][k])
+    expected = 4.0 / 3.0 * e_star * math.sqrt(R) * delta**1.5 - 2 * math.pi * SIGMA * R
     return {
         "min_normal_force_N": r["min_normal_force_N"],
+        "expected_min_N": expected,
         "pull_off_N": -2 * math.pi * SIGMA * R,
         "collide": [
             r["rebound_normal_velocity_m_s"],

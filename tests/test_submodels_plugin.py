@@ -62,8 +62,9 @@ def _run(tmp_path, mode, simulator=False):
 def test_a_plugin_submodel_runs_in_collide_and_on_the_native_engine_and_is_refused_by_lammps(tmp_path):
     out = _run(tmp_path, "cpu")
     assert out["choice"][-1] == "bridge"
-    # undamped: the most tensile force is the bridge's, at the last touching step (≈ δ = 0)
-    assert out["min_normal_force_N"] == pytest.approx(out["pull_off_N"], rel=0.01)
+    # undamped: the most tensile force is the bridge's 2πσR* less the Hertz force of that step
+    assert out["min_normal_force_N"] == pytest.approx(out["expected_min_N"], rel=1e-9)
+    assert out["pull_off_N"] <= out["min_normal_force_N"] < 0.8 * out["pull_off_N"]
     for a, b in zip(out["engine"], out["collide"]):
         assert a == pytest.approx(b, rel=1e-9)
     assert "contact.cohesion = 'bridge': LAMMPS has no such sub-model" in out["lammps"]
