@@ -428,3 +428,30 @@ def test_a_preset_bed_history_loads_into_a_composed_model_and_back():
     assert np.array_equal(history_rows(h9, 3), h3)
     w3 = np.zeros((4, 7, 3))
     assert history_rows(w3, N_HIST).shape == (4, 7, N_HIST)
+
+
+def test_the_lammps_deck_writes_the_composed_model_for_pairs_and_walls(tmp_path):
+    from hopperflow.engine.lammps.deck import write_deck
+    from hopperflow.scenario import load_scenario
+
+    s = load_scenario(
+        "quick",
+        [
+            "contact.normal=dmt",
+            "contact.surface_energy=0.1",
+            "contact.damping=velocity",
+            "contact.rolling=sds",
+            "contact.rolling_stiffness=100",
+            "contact.rolling_friction=0.1",
+            "material.wall_rolling_friction=0.3",
+        ],
+    )
+    write_deck(s, tmp_path)
+    deck = (tmp_path / "in.hopper").read_text().splitlines()
+    pair = next(ln for ln in deck if ln.startswith("pair_coeff"))
+    walls = next(ln for ln in deck if ln.startswith("fix walls"))
+    assert pair.startswith("pair_coeff * * dmt ") and "damping velocity" in pair and "rolling sds 100.0 0.0 0.1" in pair
+    assert "wall/gran/region granular dmt " in walls and "rolling sds 100.0 0.0 0.3" in walls  # the wall's mu_r
+    s = load_scenario("quick", ["contact.rolling=epsd", "contact.rolling_friction=0.1"])
+    with pytest.raises(ValueError, match="contact.rolling = 'epsd': LAMMPS has no such sub-model"):
+        write_deck(s, tmp_path / "x")

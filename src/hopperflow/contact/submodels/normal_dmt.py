@@ -41,7 +41,7 @@ SUBMODEL = register_submodel(
         lambda v, ctx: (4.0 / 3.0 * ctx.e_star, v["surface_energy"]),
         normal_dmt,
         reference,
-        lammps="dmt {E:.17g} {damp:.17g} {nu:.17g} {surface_energy:.17g}",
+        lammps="dmt {E} {damp} {nu} {surface_energy}",
         adhesive=True,
     )
 )

@@ -32,6 +32,6 @@ SUBMODEL = register_submodel(
         lambda v, ctx: (v["normal_stiffness"], 0.0),
         normal_hertz,
         reference,
-        lammps="hertz {normal_stiffness:.17g} {damp:.17g}",
+        lammps="hertz {normal_stiffness} {damp}",
     )
 )

@@ -34,6 +34,6 @@ SUBMODEL = register_submodel(
         lambda v, ctx: (4.0 / 3.0 * ctx.e_star, 0.0),
         normal_hertz_material,
         reference,
-        lammps="hertz/material {E:.17g} {damp:.17g} {nu:.17g}",
+        lammps="hertz/material {E} {damp} {nu}",
     )
 )

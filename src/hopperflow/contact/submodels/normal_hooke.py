@@ -29,6 +29,6 @@ SUBMODEL = register_submodel(
         lambda v, ctx: (v["normal_stiffness"], 0.0),
         normal_hooke,
         reference,
-        lammps="hooke {normal_stiffness:.17g} {damp:.17g}",
+        lammps="hooke {normal_stiffness} {damp}",
     )
 )

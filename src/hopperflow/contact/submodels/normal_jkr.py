@@ -68,7 +68,7 @@ SUBMODEL = register_submodel(
         lambda v, ctx: (ctx.e_star, v["surface_energy"]),
         normal_jkr,
         reference,
-        lammps="jkr {E:.17g} {damp:.17g} {nu:.17g} {surface_energy:.17g}",
+        lammps="jkr {E} {damp} {nu} {surface_energy}",
         separation=jkr_separation,
         adhesive=True,
     )

@@ -87,6 +87,6 @@ SUBMODEL = register_submodel(
         rolling_sds,
         reference,
         history=3,
-        lammps="rolling sds {rolling_stiffness:.17g} {rolling_damping:.17g} {rolling_friction:.17g}",
+        lammps="rolling sds {rolling_stiffness} {rolling_damping} {rolling_friction}",
     )
 )

@@ -99,6 +99,6 @@ SUBMODEL = register_submodel(
         tangential_linear_history,
         reference,
         history=3,
-        lammps="tangential linear_history {tangential_stiffness:.17g} {tangential_damping_ratio:.17g} {friction:.17g}",
+        lammps="tangential linear_history {tangential_stiffness} {tangential_damping_ratio} {friction}",
     )
 )

@@ -46,6 +46,6 @@ SUBMODEL = register_submodel(
         lambda v, ctx: (0.0, v["tangential_damping_ratio"], ctx.friction),
         tangential_linear_nohistory,
         reference,
-        lammps="tangential linear_nohistory {tangential_damping_ratio:.17g} {friction:.17g}",
+        lammps="tangential linear_nohistory {tangential_damping_ratio} {friction}",
     )
 )

@@ -72,6 +72,6 @@ SUBMODEL = register_submodel(
         tangential_mindlin,
         reference,
         history=3,
-        lammps="tangential mindlin {tangential_stiffness_lammps} {tangential_damping_ratio:.17g} {friction:.17g}",
+        lammps="tangential mindlin {tangential_stiffness_lammps} {tangential_damping_ratio} {friction}",
     )
 )

@@ -74,6 +74,6 @@ SUBMODEL = register_submodel(
         tangential_mindlin_rescale,
         reference,
         history=4,
-        lammps="tangential mindlin_rescale {tangential_stiffness_lammps} {tangential_damping_ratio:.17g} {friction:.17g}",
+        lammps="tangential mindlin_rescale {tangential_stiffness_lammps} {tangential_damping_ratio} {friction}",
     )
 )

@@ -51,6 +51,6 @@ SUBMODEL = register_submodel(
         twisting_sds,
         reference,
         history=1,
-        lammps="twisting sds {twisting_stiffness:.17g} {twisting_damping:.17g} {twisting_friction:.17g}",
+        lammps="twisting sds {twisting_stiffness} {twisting_damping} {twisting_friction}",
     )
 )
