@@ -102,3 +102,9 @@ def test_a_resting_composed_bed_keeps_its_history_rows_in_the_bed_file():
     bed = sim.bed_with_history()
     wh = bed.extra["wall_hist"]
     assert wh.shape == (1, 1, 9) and wh[0, 0, 8] == 1.0 and np.any(wh[0, 0, 4:7] != 0.0)
+    # a checkpoint mid-contact: a copy restored from state() continues bit for bit
+    copy = _engine_run(spec, dict(r, steps=0))
+    copy.load_state({k: np.array(v) if isinstance(v, np.ndarray) else v for k, v in sim.state().items()})
+    sim.step(200)
+    copy.step(200)
+    assert np.array_equal(copy.v, sim.v) and np.array_equal(copy.w, sim.w) and np.array_equal(copy.whist, sim.whist)
