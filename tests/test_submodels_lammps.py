@@ -8,8 +8,8 @@ sub-model is in at least one case."""
 import pytest
 
 from hopperflow.collide import CollisionSpec, simulate_collision
+from hopperflow.engine.lammps.collide_model import lammps_model_collision
 from hopperflow.engine.lammps.runner import find_lammps
-from hopperflow.engine.lammps.submodels import lammps_model_collision
 
 pytestmark = [pytest.mark.slow, pytest.mark.lammps]
 

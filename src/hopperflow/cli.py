@@ -286,8 +286,8 @@ def collide(
                 _fail("--engine lammps: " + "; ".join(bad))
         res = simulate_collision(spec)
         if engine == "lammps":
+            from .engine.lammps.collide_model import lammps_model_collision
             from .engine.lammps.runner import LammpsError
-            from .engine.lammps.submodels import lammps_model_collision
 
             try:
                 lmp = lammps_model_collision(spec, res)

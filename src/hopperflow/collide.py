@@ -26,6 +26,7 @@ from numba import njit
 
 from . import materials as mat
 from .contact.laws import contact_force
+from .contact.model import KINDS, PARAMETER_FIELDS
 from .contact.pair import njit_for as pair_njit_for
 from .contact.pair import pair_contact
 from .contact.registry import LAWS, get_law
@@ -161,21 +162,9 @@ class CollisionSpec:
                 raise ValueError(f"--{name} = {value!r} is out of range: allowed {allowed}")
 
 
-SUBMODEL_FIELDS = ("normal", "damping", "tangential", "rolling", "twisting", "cohesion")
-SUBMODEL_PARAMETERS = (
-    "surface_energy",
-    "cohesion_energy_density",
-    "rolling_friction",
-    "rolling_stiffness",
-    "rolling_damping",
-    "twisting_stiffness",
-    "twisting_damping",
-    "twisting_friction",
-    "normal_stiffness",
-    "normal_damping",
-    "tangential_stiffness",
-    "tangential_damping_ratio",
-)
+# the sub-model kinds and their parameters: CollisionSpec's fields of the same names
+SUBMODEL_FIELDS = KINDS
+SUBMODEL_PARAMETERS = PARAMETER_FIELDS
 
 
 @njit(cache=True)

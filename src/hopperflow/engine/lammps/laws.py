@@ -79,7 +79,8 @@ def law_commands(s: Scenario) -> LawCommands:
     if s.contact.law == "composed":  # issue 18: sub-models (engine/lammps/submodels.py)
         from .submodels import composed_commands
 
-        return composed_commands(s)
+        style, coeff, wall = composed_commands(s)
+        return LawCommands(style, coeff, wall, None, None)  # type: ignore[arg-type]
     pp, pw = scenario_law_parameters(s)
     if s.contact.law == "hertz_history":
         damp = 1 if s.contact.tangential_damping else 0

@@ -17,11 +17,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ... import materials as mat
 from ...contact.model import choice_of
-from ...scenario import Scenario
 
 
 def _g(x: float) -> str:
@@ -72,10 +69,10 @@ def model_words(choice, values: dict, E: float, nu: float, restitution: float, f
     return " ".join(words)
 
 
-def composed_commands(s: Scenario):
-    """:class:`hopperflow.engine.lammps.laws.LawCommands` of a composed scenario."""
-    from .laws import LawCommands
-
+def composed_commands(s) -> tuple[str, str, str]:
+    """(pair_style line, pair_coeff line, wall fix arguments) of a composed scenario ``s`` (a
+    :class:`hopperflow.scenario.Scenario`, not imported here: the LAMMPS law module imports this)
+    (:func:`hopperflow.engine.lammps.laws.law_commands` wraps them in its ``LawCommands``)."""
     choice = choice_of(s.contact, s.material)
     if choice is None:
         raise ValueError(f"contact.law = {s.contact.law!r} is not a composed model")
@@ -98,78 +95,4 @@ def composed_commands(s: Scenario):
     wall = "granular " + model_words(choice, pw, 2.0 * (1.0 - nu * nu) * e_star_w, nu, ew, muw, kt_wall)
     if not math.isfinite(e_star_w):
         raise ValueError("--engine lammps: a rigid wall cannot be written for LAMMPS's wall mixing")
-    return LawCommands("pair_style granular", f"pair_coeff * * {coeff}", wall, None, None)  # type: ignore[arg-type]
-
-
-def scenario_for_collision(spec) -> Scenario:
-    """The scenario whose material and [contact] section are those of a ``collide``
-    :class:`~hopperflow.collide.CollisionSpec` with sub-models (for the LAMMPS cross-check)."""
-    from ...collide import SUBMODEL_FIELDS, SUBMODEL_PARAMETERS
-    from ...scenario import from_dict, preset_dict
-
-    d = preset_dict("quick")
-    contact = {k: getattr(spec, k) for k in SUBMODEL_FIELDS + SUBMODEL_PARAMETERS if getattr(spec, k) is not None}
-    contact["law"] = "composed"
-    if spec.parameters:
-        contact["parameters"] = dict(spec.parameters)
-    d["contact"] = contact
-    mat_d = d.setdefault("material", {})
-    mat_d.update(
-        youngs_modulus=spec.youngs_modulus,
-        poisson_ratio=spec.poisson_ratio,
-        restitution=spec.restitution,
-        friction=spec.friction,
-    )
-    for k in ("wall_youngs_modulus", "wall_poisson_ratio"):
-        if getattr(spec, k) is not None:
-            mat_d[k] = getattr(spec, k)
-    d.setdefault("particles", {}).update(diameter=2 * spec.radius, density=spec.density)
-    d["hopper"] = dict(
-        d.get("hopper", {}), outlet_diameter=max(20 * spec.radius, 0.01), cylinder_radius=max(100 * spec.radius, 0.1)
-    )
-    return from_dict(d, "collide")
-
-
-def lammps_model_collision(spec, native: dict | None = None) -> dict:
-    """``collide`` through LAMMPS (``pair_style granular`` / ``fix wall/gran granular``) with
-    the native run's time step and step count (``native``: its result; run here when None):
-    restitution, most compressive and most tensile normal force (N)."""
-    from .collide import lammps_collision
-
-    if spec.roll or spec.twist or spec.incline_deg > 0:
-        raise ValueError("--engine lammps: only impacts (not --roll / --incline / --twist)")
-    if spec.rigid_wall:
-        raise ValueError("--engine lammps: --rigid-wall cannot be written for LAMMPS's wall mixing")
-    if native is None:
-        from ...collide_model import simulate_model_collision
-
-        native = simulate_model_collision(spec)
-    two = spec.target == "sphere"
-    if two and spec.spin != 0.0:
-        raise ValueError(
-            "--engine lammps --target sphere: --spin must be 0 (the LAMMPS collision spins sphere 1 only, "
-            "ours both; their relative rotation would differ)"
-        )
-    s = scenario_for_collision(spec)
-    dt = native["timestep_s"]
-    steps = int(native["steps"]) + 20
-    res = lammps_collision(
-        s,
-        diameter=2 * spec.radius,
-        # LAMMPS's sphere 2 is at rest: the same relative velocity is twice ours per sphere
-        speed=2.0 * spec.speed if two else spec.speed,
-        angle_deg=spec.angle_deg,
-        spin=spec.spin,
-        wall=spec.target == "wall",
-        dt=dt,
-        steps=steps,
-    )
-    fn = np.asarray(res["normal_force"])
-    return {
-        "engine": "lammps",
-        "timestep_s": dt,
-        "steps": steps,
-        "restitution_normal": float(res["restitution"]),
-        "max_normal_force_N": float(fn.max()),
-        "min_normal_force_N": float(min(fn.min(), 0.0)),
-    }
+    return "pair_style granular", f"pair_coeff * * {coeff}", wall
