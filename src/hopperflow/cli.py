@@ -197,6 +197,48 @@ def collide(
     gamma_n: float | None = typer.Option(None, "--gamma-n", help="hertz_history normal damping (1/(m s))"),
     gamma_t: float | None = typer.Option(None, "--gamma-t", help="hertz_history tangential damping"),
     history: Path | None = typer.Option(None, "--history", help="write the force-time history CSV here"),
+    # issue 18: a model composed of sub-models (LAMMPS pair_style granular's names)
+    normal: str | None = typer.Option(None, "--normal", help="hooke, hertz, hertz/material, dmt, jkr"),
+    damping: str | None = typer.Option(
+        None, "--damping", help="velocity, mass_velocity, viscoelastic, tsuji, coeff_restitution"
+    ),
+    tangential: str | None = typer.Option(
+        None, "--tangential", help="linear_nohistory, linear_history, mindlin, mindlin_rescale"
+    ),
+    rolling: str | None = typer.Option(None, "--rolling", help="none, sds, epsd"),
+    twisting: str | None = typer.Option(None, "--twisting", help="none, marshall, sds"),
+    cohesion: str | None = typer.Option(None, "--cohesion", help="none, sjkr"),
+    surface_energy: float | None = typer.Option(None, "--surface-energy", help="gamma (J/m^2), dmt / jkr"),
+    cohesion_energy_density: float | None = typer.Option(None, "--cohesion-energy-density", help="sjkr k_coh (J/m^3)"),
+    rolling_friction: float | None = typer.Option(None, "--rolling-friction", help="mu_r, sds / epsd"),
+    rolling_stiffness: float | None = typer.Option(None, "--rolling-stiffness", help="sds k_r (N/m)"),
+    rolling_damping: float | None = typer.Option(None, "--rolling-damping", help="sds kg/s, epsd N m s"),
+    twisting_stiffness: float | None = typer.Option(None, "--twisting-stiffness", help="sds k_tw (N m/rad)"),
+    twisting_damping: float | None = typer.Option(None, "--twisting-damping", help="sds (N m s/rad)"),
+    twisting_friction: float | None = typer.Option(None, "--twisting-friction", help="sds mu_tw (m)"),
+    normal_stiffness: float | None = typer.Option(None, "--normal-stiffness", help="hooke N/m, hertz Pa"),
+    normal_damping: float | None = typer.Option(
+        None, "--normal-damping", help="velocity kg/s, mass_velocity 1/s, viscoelastic 1/(m s)"
+    ),
+    tangential_stiffness: float | None = typer.Option(
+        None, "--tangential-stiffness", help="linear_history N/m, mindlin Pa (default 8 G*)"
+    ),
+    tangential_damping_ratio: float | None = typer.Option(
+        None, "--tangential-damping-ratio", help="x_gamma_t (default 0.5)"
+    ),
+    roll: bool = typer.Option(
+        False, "--roll", help="roll on the wall from v = V, omega = V/R under gravity; reports the deceleration"
+    ),
+    incline: float = typer.Option(0.0, "--incline", help="rest on the wall tilted by this angle (degrees)"),
+    twist: bool = typer.Option(False, "--twist", help="rest on the wall spinning about the normal at --spin"),
+    duration: float | None = typer.Option(None, "--duration", help="s, of a --roll / --incline / --twist run"),
+    gravity: float = typer.Option(0.0, "--gravity", help="m/s^2 along -z (--roll/--incline/--twist: 9.81)"),
+    engine: str = typer.Option(
+        "native",
+        "--engine",
+        help="native, or lammps: the same impact through LAMMPS pair_style granular (sub-model options; "
+        "prints both engines' restitution and extreme forces)",
+    ),
 ) -> None:
     """A binary collision with the engine's contact law, printed as JSON.
 
@@ -236,13 +278,57 @@ def collide(
         kt,
         gamma_n,
         gamma_t,
+        gravity,
+        normal,
+        damping,
+        tangential,
+        rolling,
+        twisting,
+        cohesion,
+        surface_energy,
+        cohesion_energy_density,
+        rolling_friction,
+        rolling_stiffness,
+        rolling_damping,
+        twisting_stiffness,
+        twisting_damping,
+        twisting_friction,
+        normal_stiffness,
+        normal_damping,
+        tangential_stiffness,
+        tangential_damping_ratio,
+        roll,
+        incline,
+        twist,
+        duration,
     )
+    if engine not in ("native", "lammps"):
+        _fail(f"--engine = {engine!r}: expected 'native' or 'lammps'")
+    if engine == "lammps" and not spec.composed():
+        _fail("--engine lammps: give the model as sub-models (--normal, --damping, --tangential, ...)")
     try:
+        if engine == "lammps":  # refuse what LAMMPS lacks before running anything
+            from .engine.lammps.submodels import unsupported
+
+            spec.validate()
+            bad = unsupported(spec.model_choice())
+            if bad:
+                _fail("--engine lammps: " + "; ".join(bad))
         res = simulate_collision(spec)
+        if engine == "lammps":
+            from .engine.lammps.collide_model import lammps_model_collision
+            from .engine.lammps.runner import LammpsError
+
+            try:
+                lmp = lammps_model_collision(spec, res)
+            except LammpsError as err:
+                _fail(f"--engine lammps: {err}", code=1)
+            res.pop("history", None)
+            res = {"lammps": lmp, "native": res}
     except ValueError as err:
         _fail(str(err))
-    hist = res.pop("history")
-    if history is not None:
+    hist = res.pop("history", None)
+    if history is not None and hist is not None:
         import numpy as np
 
         try:

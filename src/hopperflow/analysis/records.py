@@ -67,6 +67,9 @@ class CaseRecord:
     # p̄_outlet / its Janssen saturation value (runs with [output] fields; analysis/saturation.py)
     outlet_pressure_fraction: float | None = None
     outlet_saturation: dict | None = None
+    # the granular Bond numbers F_pull-off / (m g) of a cohesive run (issue 18; summary.json)
+    bond_number_smallest: float | None = None
+    bond_number_median: float | None = None
 
     @property
     def regime(self) -> str:
@@ -98,6 +101,9 @@ class CaseRecord:
         if self.outlet_saturation is not None:  # only runs recorded with [output] fields
             d["outlet_pressure_fraction"] = self.outlet_pressure_fraction
             d["outlet_saturation"] = self.outlet_saturation
+        if self.bond_number_median is not None:  # cohesive runs only
+            d["bond_number_smallest"] = self.bond_number_smallest
+            d["bond_number_median"] = self.bond_number_median
         return d
 
 
@@ -108,6 +114,8 @@ _TAIL = (
     "summary_regime_parameters",
     "outlet_pressure_fraction",
     "outlet_saturation",
+    "bond_number_smallest",
+    "bond_number_median",
 )
 
 
