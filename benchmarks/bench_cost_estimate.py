@@ -21,9 +21,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from hopperflow.api import run_scenario
-from hopperflow.cost import record_speed, run_cost
-from hopperflow.scenario import load_scenario
+from hopperflow.model.scenario import load_scenario
+from hopperflow.workflows.api import run_scenario
+from hopperflow.workflows.cost import record_speed, run_cost
 
 CALIBRATION = ["protocol.fill_time=0.5", "protocol.run_time=1.0"]
 CALIBRATION_COUNTS = (300, 1000)

@@ -6,7 +6,7 @@ the machine's drift affects both alike. Compile time is paid by a warm-up run fi
 
 Prints one line per run and the overhead ON/OFF − 1 of the medians, and — less sensitive to
 the shared machine's drift — the time spent inside the field recorder's methods
-(``hopperflow.fields_run``: the time-series columns, the fill-end bed, the discharge samples,
+(``hopperflow.measure.fields_run``: the time-series columns, the fill-end bed, the discharge samples,
 the files, the orifice report) as a share of the rest of the same run's wall time.
 Figures: docs/benchmarks.md.
 """
@@ -19,9 +19,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from hopperflow import fields_run
-from hopperflow.api import run_scenario
-from hopperflow.scenario import load_scenario
+from hopperflow.measure import fields_run
+from hopperflow.model.scenario import load_scenario
+from hopperflow.workflows.api import run_scenario
 
 SPENT = {"s": 0.0}
 

@@ -30,9 +30,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from hopperflow.geometry import profile_points  # noqa: E402
 from hopperflow.io.particles import ParticleSet  # noqa: E402
-from hopperflow.scenario import load_scenario  # noqa: E402
+from hopperflow.model.geometry import profile_points  # noqa: E402
+from hopperflow.model.scenario import load_scenario  # noqa: E402
 
 D_PARTICLE = 0.1
 PACKING = 0.6
@@ -140,7 +140,7 @@ def _step_for(sim, seconds: float, rebuild_every: int = 500) -> dict:
 def measure_gpu(n: int, law: str, seconds: float, half_list: bool = False) -> dict:
     from numba import cuda
 
-    from hopperflow.engine.gpu.simulation import GpuSimulation, device_name
+    from hopperflow.engines.gpu.simulation import GpuSimulation, device_name
 
     s = load_scenario("paper", bed_overrides(n, law))
     t = time.perf_counter()
@@ -172,7 +172,7 @@ def measure_gpu(n: int, law: str, seconds: float, half_list: bool = False) -> di
 
 
 def measure_native(n: int, law: str, seconds: float, threads: int) -> dict:
-    from hopperflow.engine.native.simulation import Simulation
+    from hopperflow.engines.native.simulation import Simulation
 
     s = load_scenario("paper", bed_overrides(n, law))
     sim = Simulation(s, threads=threads)
@@ -197,7 +197,7 @@ def measure_native(n: int, law: str, seconds: float, threads: int) -> dict:
 
 
 def study_paper_auto_particle_steps() -> float:
-    from hopperflow import study as S
+    from hopperflow.workflows import study as S
 
     st = S.load_study("paper", engine="gpu")
     total = 0.0
@@ -212,8 +212,8 @@ def paper_case(seconds: float, throughput_guess: float, n: int = 400_000, run_ti
     """The paper's D/d = 10 case through the whole GPU protocol (runner, driver, reporters,
     checkpoints, run directory) from a lattice bed of its 4×10⁵ spheres, for a few simulated
     seconds (as many as fit in about ``seconds`` of wall time at ``throughput_guess``)."""
-    from hopperflow.api import run_scenario
-    from hopperflow.timestep import choose_timestep
+    from hopperflow.model.timestep import choose_timestep
+    from hopperflow.workflows.api import run_scenario
 
     base = load_scenario("paper", ["protocol.timestep='auto'"])
     dt = choose_timestep(base).dt

@@ -28,12 +28,12 @@ sys.path.insert(0, str(HERE))
 
 import bench_native  # noqa: E402  (same bed, same native measurement)
 
-from hopperflow.engine.lammps import deck as D  # noqa: E402
-from hopperflow.engine.lammps.engine import loop_stats  # noqa: E402
-from hopperflow.engine.lammps.runner import check_granular, find_lammps, run_lammps  # noqa: E402
+from hopperflow.engines.lammps import deck as D  # noqa: E402
+from hopperflow.engines.lammps.engine import loop_stats  # noqa: E402
+from hopperflow.engines.lammps.runner import check_granular, find_lammps, run_lammps  # noqa: E402
 from hopperflow.io.particles import load_bed  # noqa: E402
-from hopperflow.scenario import load_scenario  # noqa: E402
-from hopperflow.timestep import choose_timestep  # noqa: E402
+from hopperflow.model.scenario import load_scenario  # noqa: E402
+from hopperflow.model.timestep import choose_timestep  # noqa: E402
 
 
 def measure_lammps(law: str, steps: int, ranks: int) -> dict:

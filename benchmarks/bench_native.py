@@ -25,11 +25,11 @@ import numpy as np
 
 from hopperflow.io.particles import load_bed
 
-try:  # the tree under test may predate hopperflow.api (benchmarks/ab_native.py runs old trees)
-    from hopperflow.api import run_scenario
+try:  # the tree under test may predate hopperflow.workflows.api (benchmarks/ab_native.py runs old trees)
+    from hopperflow.workflows.api import run_scenario
 except ImportError:
-    from hopperflow.runner import run_scenario  # type: ignore[no-redef]
-from hopperflow.scenario import load_scenario
+    from hopperflow.workflows.runner import run_scenario  # type: ignore[no-redef]
+from hopperflow.model.scenario import load_scenario
 
 HERE = Path(__file__).resolve().parent
 CACHE = HERE / ".cache"
@@ -56,7 +56,7 @@ def make_bed() -> Path:
 
 
 def measure(law: str, steps: int, threads: int | None) -> dict:
-    from hopperflow.engine.native.simulation import Simulation
+    from hopperflow.engines.native.simulation import Simulation
 
     s = load_scenario("paper-mini", BED_OVERRIDES + [f"contact.law='{law}'"])
     sim = Simulation(s, threads=threads)

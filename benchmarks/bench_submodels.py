@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from hopperflow.io.particles import load_bed
-from hopperflow.scenario import load_scenario
+from hopperflow.model.scenario import load_scenario
 
 HERE = Path(__file__).resolve().parent
 CACHE = HERE / ".cache"
@@ -47,7 +47,7 @@ def make_bed() -> Path:
     bed = CACHE / "bed3k.npz"
     if bed.exists():
         return bed
-    from hopperflow.api import run_scenario
+    from hopperflow.workflows.api import run_scenario
 
     CACHE.mkdir(exist_ok=True)
     s = load_scenario("quick", BED_OVERRIDES + ["protocol.run_time=0.02"])
@@ -58,7 +58,7 @@ def make_bed() -> Path:
 
 
 def simulation(overrides: list[str], threads: int):
-    from hopperflow.engine.native.simulation import Simulation
+    from hopperflow.engines.native.simulation import Simulation
 
     s = load_scenario("quick", BED_OVERRIDES + overrides)
     sim = Simulation(s, threads=threads)

@@ -2,7 +2,7 @@
 
 numba-cuda's type inference and lowering to NVVM IR run on the host; only the last step (NVVM IR
 → PTX) needs the CUDA libraries. This script runs the first two for every kernel of
-``hopperflow.engine.gpu.kernels`` with the argument types the engine launches them with, so a
+``hopperflow.engines.gpu.kernels`` with the argument types the engine launches them with, so a
 typing error shows here, not in the device check. ``python benchmarks/gpu_typecheck.py``
 prints one line per kernel and exits 1 if any fails.
 """
@@ -32,7 +32,7 @@ except (AttributeError, AssertionError, ImportError) as _err:
     print(f"this numba-cuda has not the internals the type check uses ({_err!r}); nothing checked")
     sys.exit(3)
 
-from hopperflow.engine.gpu import kernels as GK  # noqa: E402
+from hopperflow.engines.gpu import kernels as GK  # noqa: E402
 
 f1, f2, f3 = T.float64[::1], T.float64[:, ::1], T.float64[:, :, ::1]
 i1, i32, i32_2, u8 = T.int64[::1], T.int32[::1], T.int32[:, ::1], T.uint8[::1]

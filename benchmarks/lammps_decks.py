@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hopperflow.engine.lammps import deck as D
+from hopperflow.engines.lammps import deck as D
 from hopperflow.io.particles import ParticleSet
-from hopperflow.scenario import load_scenario
+from hopperflow.model.scenario import load_scenario
 
 POLY = ["particles.psd.kind=lognormal", "particles.psd.median=0.1", "particles.psd.gsd=1.15"]
 SMALL = ["particles.count=700", "protocol.fill_time=1.5", "protocol.run_time=4.0"]

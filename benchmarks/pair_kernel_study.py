@@ -38,11 +38,11 @@ from numba import njit, prange
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_native  # noqa: E402  (the same bed)
 
-from hopperflow.contact.laws import LAW_HERTZ_HISTORY, LAW_HERTZ_MINDLIN, contact_force  # noqa: E402
-from hopperflow.engine.native import kernels as K  # noqa: E402
-from hopperflow.engine.native.simulation import Simulation  # noqa: E402
+from hopperflow.engines.native import kernels as K  # noqa: E402
+from hopperflow.engines.native.simulation import Simulation  # noqa: E402
 from hopperflow.io.particles import load_bed  # noqa: E402
-from hopperflow.scenario import load_scenario  # noqa: E402
+from hopperflow.model.contact.laws import LAW_HERTZ_HISTORY, LAW_HERTZ_MINDLIN, contact_force  # noqa: E402
+from hopperflow.model.scenario import load_scenario  # noqa: E402
 
 # ---------------------------------------------------------------- the blocked prototype
 BLOCK = 128  # contacts per block: 26 fields × 128 × 8 B = 26 KiB, inside L1 (48 KiB)

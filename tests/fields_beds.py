@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from hopperflow.engine.native.simulation import LawSetup, Simulation
+from hopperflow.engines.native.simulation import LawSetup, Simulation
 from hopperflow.io.particles import ParticleSet
-from hopperflow.scenario import load_scenario
-from hopperflow.timestep import choose_timestep
-from hopperflow.walls import W_Z0, Disc, Segment, WallModel
+from hopperflow.model.scenario import load_scenario
+from hopperflow.model.timestep import choose_timestep
+from hopperflow.model.walls import W_Z0, Disc, Segment, WallModel
 
 D = 0.1
 

@@ -17,11 +17,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from hopperflow.engine.native import kernels as K  # noqa: E402
-from hopperflow.engine.native.simulation import Simulation  # noqa: E402
-from hopperflow.geometry import wall_radius_at  # noqa: E402
+from hopperflow.engines.native import kernels as K  # noqa: E402
+from hopperflow.engines.native.simulation import Simulation  # noqa: E402
 from hopperflow.io.particles import ParticleSet  # noqa: E402
-from hopperflow.scenario import load_scenario  # noqa: E402
+from hopperflow.model.geometry import wall_radius_at  # noqa: E402
+from hopperflow.model.scenario import load_scenario  # noqa: E402
 
 SMALL = [
     "hopper.cylinder_radius=0.3",
@@ -72,8 +72,8 @@ def static(law: str, n: str = "300", lists: str = "full") -> dict:
     """One force evaluation (pairs, walls, gravity, half kick) on a static configuration:
     forces, torques, velocities, pair and wall histories of the GPU engine equal the native
     engine's to 1e-12 relative (of the largest value)."""
-    from hopperflow.engine.gpu import kernels as GK
-    from hopperflow.engine.gpu.simulation import GpuSimulation
+    from hopperflow.engines.gpu import kernels as GK
+    from hopperflow.engines.gpu.simulation import GpuSimulation
 
     s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
     bed = _static_bed(s, int(n), 5)
@@ -160,9 +160,9 @@ def candidates(law: str = "hertz_history", n: str = "300") -> dict:
     state table's pid); and the old face-region rule (wall_gap < skin) gives other masks on
     this bed, so the check tells the two rules apart. Built with the generic constructor
     ``GpuSimulation(state, walls, law, dt)`` (no scenario)."""
-    from hopperflow.engine.gpu.simulation import GpuSimulation
-    from hopperflow.engine.native.simulation import LawSetup
-    from hopperflow.walls import hopper_walls, wall_gap
+    from hopperflow.engines.gpu.simulation import GpuSimulation
+    from hopperflow.engines.native.simulation import LawSetup
+    from hopperflow.model.walls import hopper_walls, wall_gap
 
     s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
     bed = _static_bed(s, int(n), 11)
@@ -195,12 +195,12 @@ def own_scalar_law() -> dict:
     line (its device kernels are compiled for the built-in laws), before any device work."""
     import dataclasses
 
-    from hopperflow.contact import laws
-    from hopperflow.contact.registry import get_law
-    from hopperflow.engine.base import SimulationError
-    from hopperflow.engine.gpu.simulation import GpuSimulation
-    from hopperflow.engine.native.simulation import LawSetup
-    from hopperflow.walls import hopper_walls
+    from hopperflow.engines.base import SimulationError
+    from hopperflow.engines.gpu.simulation import GpuSimulation
+    from hopperflow.engines.native.simulation import LawSetup
+    from hopperflow.model.contact import laws
+    from hopperflow.model.contact.registry import get_law
+    from hopperflow.model.walls import hopper_walls
 
     s = load_scenario("quick", SMALL)
     base = LawSetup.from_scenario(s)
@@ -239,8 +239,8 @@ def discharge(law: str, engine: str, seed: str = "12345") -> dict:
     discharged."""
     import tempfile
 
-    from hopperflow.api import run_scenario
-    from hopperflow.runner import read_timeseries
+    from hopperflow.workflows.api import run_scenario
+    from hopperflow.workflows.runner import read_timeseries
 
     s = _tiny(law, [f"engine.name='{engine}'", f"protocol.seed={seed}"])
     with tempfile.TemporaryDirectory() as tmp:
@@ -263,7 +263,7 @@ def resume(law: str, n: str = "80") -> dict:
     """Advance, take the checkpoint state, advance more (skin rebuilds and a re-sort); a new GPU
     simulation loaded from that state follows the same trajectory bit for bit, and the native
     engine loaded from it follows the same physics."""
-    from hopperflow.engine.gpu.simulation import GpuSimulation
+    from hopperflow.engines.gpu.simulation import GpuSimulation
 
     def copy(st):
         return {k: np.array(v) if isinstance(v, np.ndarray) else v for k, v in st.items()}
@@ -302,7 +302,7 @@ def resume(law: str, n: str = "80") -> dict:
 def bed(law: str, n: str = "80") -> dict:
     """A bed with its contact history saved by the GPU engine (bed_with_history, what bed.npz
     holds) starts the native engine and the GPU engine alike (histories restored, not zero)."""
-    from hopperflow.engine.gpu.simulation import GpuSimulation
+    from hopperflow.engines.gpu.simulation import GpuSimulation
 
     s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
     a = GpuSimulation(s)
@@ -330,7 +330,7 @@ def bed(law: str, n: str = "80") -> dict:
 def chunks(law: str, n: str = "80") -> dict:
     """advance(12) and advance(5) + advance(7) leave the same GPU state bit for bit (the driver
     steps a sample interval in wall-time sized chunks, issue 21 §4), skin rebuilds included."""
-    from hopperflow.engine.gpu.simulation import GpuSimulation
+    from hopperflow.engines.gpu.simulation import GpuSimulation
 
     s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
     bed = _static_bed(s, int(n), 8)

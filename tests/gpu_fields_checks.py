@@ -15,9 +15,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 from gpu_checks import SMALL, _random_history, _static_bed  # noqa: E402
-from hopperflow.contact_sample import sample_contacts  # noqa: E402
-from hopperflow.engine.native.simulation import Simulation  # noqa: E402
-from hopperflow.scenario import load_scenario  # noqa: E402
+from hopperflow.engines.native.simulation import Simulation  # noqa: E402
+from hopperflow.measure.contacts import sample_contacts  # noqa: E402
+from hopperflow.model.scenario import load_scenario  # noqa: E402
 
 
 def _by_key(keys, values) -> dict:
@@ -27,7 +27,7 @@ def _by_key(keys, values) -> dict:
 def contacts(law: str = "hertz_mindlin", n: str = "120") -> dict:
     """The per-contact forces sampled from a GPU simulation's state equal those sampled from
     the native one on the same state (pairs by (i, j), wall contacts by (i, element))."""
-    from hopperflow.engine.gpu.simulation import GpuSimulation
+    from hopperflow.engines.gpu.simulation import GpuSimulation
 
     s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
     nat = Simulation(s, threads=1)

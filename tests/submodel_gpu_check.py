@@ -8,8 +8,8 @@ import sys
 
 import numpy as np
 
-from hopperflow.collide import CollisionSpec
-from hopperflow.collide_model import simulate_model_collision
+from hopperflow.engines.collide import CollisionSpec
+from hopperflow.engines.collide_model import simulate_model_collision
 
 BASE = dict(
     radius=0.005,

@@ -12,8 +12,8 @@ import sys
 
 import numpy as np
 
-from hopperflow.collide import CollisionSpec
-from hopperflow.collide_model import simulate_model_collision
+from hopperflow.engines.collide import CollisionSpec
+from hopperflow.engines.collide_model import simulate_model_collision
 
 SIGMA, R = 0.07, 0.005
 SPEC = dict(
@@ -32,17 +32,17 @@ SPEC = dict(
 
 
 def cpu() -> dict:
-    from hopperflow.contact.registry import get_law
-    from hopperflow.engine.lammps.laws import law_commands
-    from hopperflow.engine.native.simulation import LawSetup, Simulation
+    from hopperflow.engines.lammps.laws import law_commands
+    from hopperflow.engines.native.simulation import LawSetup, Simulation
     from hopperflow.io.particles import ParticleSet
-    from hopperflow.scenario import load_scenario
-    from hopperflow.walls import Disc
+    from hopperflow.model.contact.registry import get_law
+    from hopperflow.model.scenario import load_scenario
+    from hopperflow.model.walls import Disc
 
     spec = CollisionSpec(**SPEC)
     r = simulate_model_collision(spec)
     s = load_scenario("quick", ["contact.cohesion='bridge'", f"contact.parameters={{bridge_tension={SIGMA}}}"])
-    from hopperflow.contact.model import choice_of, scenario_coefficients
+    from hopperflow.model.contact.model import choice_of, scenario_coefficients
 
     choice = choice_of(s.contact, s.material)
     try:
@@ -51,7 +51,7 @@ def cpu() -> dict:
     except ValueError as err:
         lammps = str(err)
     # the engine: the same impact (collide's material and coefficients)
-    import hopperflow.materials as mat
+    import hopperflow.model.materials as mat
 
     e_star = mat.effective_modulus(1e7, 0.33, 1e7, 0.33)
     g_star = mat.effective_shear_modulus(1e7, 0.33, 1e7, 0.33)

@@ -21,9 +21,9 @@ def run_preset(law: str) -> dict[str, np.ndarray]:
     """60 polydisperse spheres dropped with random velocities and spins into the quick hopper,
     8000 steps (1.3 s); returns the final state arrays (positions, velocities, spins, forces, torques,
     pair and wall histories)."""
-    from hopperflow.engine.native.simulation import Simulation
+    from hopperflow.engines.native.simulation import Simulation
     from hopperflow.io.particles import ParticleSet
-    from hopperflow.scenario import load_scenario
+    from hopperflow.model.scenario import load_scenario
 
     s = load_scenario(
         "quick",

@@ -107,8 +107,8 @@ REAL = [
 def real_runs(tmp_path_factory):
     """Two short native discharges of the same tiny hopper: D/d = 5 (flows out) and D/d = 2.2
     (spheres of 0.227 m arch over the 0.5 m outlet)."""
-    from hopperflow.api import run_scenario
-    from hopperflow.scenario import load_scenario
+    from hopperflow.model.scenario import load_scenario
+    from hopperflow.workflows.api import run_scenario
 
     out = {}
     for name, extra in (

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from hopperflow import materials as mat
-from hopperflow.collide import CollisionSpec, simulate_collision
-from hopperflow.contact.laws import contact_force
-from hopperflow.contact.reference import reference_contact_force
+from hopperflow.engines.collide import CollisionSpec, simulate_collision
+from hopperflow.model import materials as mat
+from hopperflow.model.contact.laws import contact_force
+from hopperflow.model.contact.reference import reference_contact_force
 
 E, NU, RHO, R = 7.1e7, 0.33, 3000.0, 0.05
 
@@ -86,7 +86,7 @@ def test_hertz_history_kt_zero_is_refused_with_the_range():
     """kt = 0: gran/hertz/history's Coulomb rescale divides by kt (LAMMPS: 0/0 in the stored
     displacement; ab06e25's kernel zeroed the tangential force instead of capping it at μ|F_n|),
     so it is refused with the allowed range, in a scenario, in collide and in the library."""
-    from hopperflow.scenario import ScenarioError, load_scenario
+    from hopperflow.model.scenario import ScenarioError, load_scenario
 
     with pytest.raises(ScenarioError, match=r"contact\.kt = 0.*kt > 0 Pa"):
         load_scenario("quick", ["contact.law=hertz_history", "contact.kt=0"])
@@ -166,13 +166,13 @@ def test_paper_gamma_formula_is_reported_not_used(tmp_path):
     """The paper's printed γ_n formula (units kg^½ Pa^½, SPEC §3.1) is kept for reference, but the
     γ_n that the engines get for the paper preset — native kernels and LAMMPS deck — is the
     calibrated one, not the paper's value."""
-    from hopperflow.contact.calibration import (
+    from hopperflow.engines.lammps import write_deck
+    from hopperflow.engines.native.simulation import law_constants
+    from hopperflow.model.contact.calibration import (
         reference_impacts,
         scenario_law_parameters,
     )
-    from hopperflow.engine.lammps import write_deck
-    from hopperflow.engine.native.simulation import law_constants
-    from hopperflow.scenario import load_scenario
+    from hopperflow.model.scenario import load_scenario
 
     s = load_scenario("paper", ["engine.name=lammps"])
     assert s.contact.law == "hertz_history" and s.contact.gamma_n is None

@@ -8,10 +8,10 @@ import json
 import pytest
 from typer.testing import CliRunner
 
-from hopperflow import cost
 from hopperflow.cli import app
-from hopperflow.scenario import load_scenario
-from hopperflow.study import THROUGHPUT_PARTICLE_STEPS_PER_S
+from hopperflow.model.scenario import load_scenario
+from hopperflow.workflows import cost
+from hopperflow.workflows.study import THROUGHPUT_PARTICLE_STEPS_PER_S
 
 
 @pytest.fixture(autouse=True)
@@ -90,8 +90,8 @@ def test_no_warning_below_an_hour():
 
 
 def test_status_shows_stage_total_and_eta(tmp_path):
-    from hopperflow.progress import run_status
-    from hopperflow.tables import status_text
+    from hopperflow.present.progress import run_status
+    from hopperflow.present.tables import status_text
 
     d = tmp_path / "r"
     d.mkdir()
@@ -119,8 +119,8 @@ def test_status_shows_stage_total_and_eta(tmp_path):
 def test_study_dry_run_uses_this_machines_speed(tmp_path):
     """study --dry-run assumed the table's 9.5e6 particle-steps/s whatever the run; once a run
     has finished here it uses the measured speed, and says so."""
-    from hopperflow.study import load_study
-    from hopperflow.tables import dry_run_data, dry_run_text
+    from hopperflow.present.tables import dry_run_data, dry_run_text
+    from hopperflow.workflows.study import load_study
 
     f = tmp_path / "s.toml"
     f.write_text('name = "s"\nbase = "quick"\nset = { "engine.threads" = 1 }\ndiameter_ratios = [5, 7]\n')

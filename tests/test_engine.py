@@ -4,11 +4,11 @@ from a saved bed, blow-up diagnosis, requested vs inserted counts."""
 import numpy as np
 import pytest
 
-from hopperflow.api import run_scenario
-from hopperflow.engine.base import SimulationError
+from hopperflow.engines.base import SimulationError
 from hopperflow.io.particles import load_bed, read_lammps_data, write_csv, write_lammps_data
-from hopperflow.runner import read_timeseries
-from hopperflow.scenario import load_scenario
+from hopperflow.model.scenario import load_scenario
+from hopperflow.workflows.api import run_scenario
+from hopperflow.workflows.runner import read_timeseries
 
 TINY = [
     "particles.count=400",
@@ -97,7 +97,7 @@ def test_bed_height_and_packing_are_physical(tiny_run):
     _, sm = tiny_run
     assert 0.3 < sm["packing_fraction"] < 0.68
     # the settled bed volume must match the measured surface within a layer
-    from hopperflow.geometry import volume_below
+    from hopperflow.model.geometry import volume_below
 
     s = tiny()
     solid = 400 * np.pi / 6 * 0.1**3
@@ -205,8 +205,8 @@ def test_versions_json_carries_what_the_engine_says_of_itself(tmp_path):
     version here; the GPU engine's device name is checked in tests/test_gpu.py)."""
     import json
 
-    from hopperflow import runner
-    from hopperflow.engine import lammps
+    from hopperflow.engines import lammps
+    from hopperflow.workflows import runner
 
     v = runner._versions("lammps", lammps)
     assert v["engine"] == "lammps" and "lammps" in v and v["numba"]

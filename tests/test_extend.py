@@ -17,17 +17,17 @@ import numpy as np
 import pytest
 
 import hopperflow as hf
-from hopperflow.contact.registry import ContactLaw, get_law, register_law, unregister_law
-from hopperflow.engine.base import EngineOutput
-from hopperflow.engine.lammps.walls import wall_regions
-from hopperflow.engine.native import kernels as K
-from hopperflow.engine.native.simulation import LawSetup, Simulation
-from hopperflow.engine.registry import available_engines, register_engine, unregister_engine
+from hopperflow.engines.base import EngineOutput
+from hopperflow.engines.lammps.walls import wall_regions
+from hopperflow.engines.native import kernels as K
+from hopperflow.engines.native.simulation import LawSetup, Simulation
+from hopperflow.engines.registry import available_engines, register_engine, unregister_engine
 from hopperflow.io.particles import ParticleSet
-from hopperflow.measurements import Measurement, register_measurement, unregister_measurement
-from hopperflow.scenario import Material, ScenarioError, load_scenario
-from hopperflow.timestep import choose_timestep
-from hopperflow.walls import Disc, Rim, Segment, WallModel, hopper_walls, silo_walls
+from hopperflow.measure.registry import Measurement, register_measurement, unregister_measurement
+from hopperflow.model.contact.registry import ContactLaw, get_law, register_law, unregister_law
+from hopperflow.model.scenario import Material, ScenarioError, load_scenario
+from hopperflow.model.timestep import choose_timestep
+from hopperflow.model.walls import Disc, Rim, Segment, WallModel, hopper_walls, silo_walls
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "hopperflow"
 TINY = [
@@ -126,9 +126,9 @@ def test_add_a_contact_law_linear_spring_dashpot():
 @pytest.mark.parametrize("target", ["sphere", "wall"])
 def test_collide_uses_a_registered_law_in_both_contacts(target):
     """collide with the toy law: the two-sphere contact goes through the shared pair kinematics
-    (contact/pair.py), which must call the law's own scalar too, not the built-in dispatcher:
+    (model/contact/pair.py), which must call the law's own scalar too, not the built-in dispatcher:
     the head-on rebound is the linear spring-dashpot's exp(−π ζ / sqrt(1 − ζ²))."""
-    from hopperflow.collide import CollisionSpec, simulate_collision
+    from hopperflow.engines.collide import CollisionSpec, simulate_collision
 
     kn, gamma_n = 2.0e4, 40.0
     law = register_law(_linear_law(kn, gamma_n))
@@ -228,7 +228,7 @@ def _mean_speed(sim) -> float:
 
 
 # the same on the LAMMPS side: an equal-style formula over what its setup lines define
-# (region "above" = z >= z_exit is the deck's own; see hopperflow.measurements)
+# (region "above" = z >= z_exit is the deck's own; see hopperflow.measure.registry)
 def _mean_speed_measurement() -> Measurement:
     return Measurement(
         "mean_speed_m_s",
@@ -304,8 +304,8 @@ def test_a_measurement_gets_its_lammps_column(tmp_path):
 def test_measurement_lammps_formula_in_the_deck(tmp_path):
     """Registered LAMMPS measurements: their setup lines and ``variable m_NAME`` in the deck,
     ``${m_NAME}`` and NAME appended to both ``fix print`` rows; read back by the title's names."""
-    from hopperflow.engine.lammps.deck import write_deck
-    from hopperflow.engine.lammps.engine import read_timeseries
+    from hopperflow.engines.lammps.deck import write_deck
+    from hopperflow.engines.lammps.engine import read_timeseries
 
     s = load_scenario("quick", TINY)
     plain = write_deck(s, tmp_path / "plain").path.read_text()
@@ -397,7 +397,7 @@ def test_add_an_engine(tmp_path):
 
 
 def test_gpu_is_not_offered_until_it_exists():
-    from hopperflow.engine import gpu
+    from hopperflow.engines import gpu
 
     assert ("gpu" in available_engines()) == callable(getattr(gpu, "run", None))
 
@@ -462,7 +462,7 @@ def test_cli_imports_the_study_commands_plainly():
 
 def test_plotting_selects_no_backend():
     code = (
-        "import sys, hopperflow.plotting as p; assert 'matplotlib.pyplot' not in sys.modules; "
+        "import sys, hopperflow.present.plots as p; assert 'matplotlib.pyplot' not in sys.modules; "
         "import matplotlib; print(matplotlib.rcParams._get_backend_or_none())"
     )
     out = subprocess.run(
@@ -476,7 +476,7 @@ def test_plotting_selects_no_backend():
 
 
 def test_protocol_phases_and_stop_rules():
-    from hopperflow.protocol import Discharge, Fill, Release, phases, reporters
+    from hopperflow.model.protocol import Discharge, Fill, Release, phases, reporters
 
     s = load_scenario("quick", ["protocol.clog_time=0.5", "protocol.run_time=3.0"])
     fill, rel, dis = phases(s)
@@ -497,8 +497,8 @@ def test_the_native_driver_runs_the_protocol_phases_it_is_given():
     shorter run time and no stop rules are what it runs."""
     from dataclasses import replace
 
-    from hopperflow.engine.native import driver
-    from hopperflow.protocol import Discharge
+    from hopperflow.engines.native import driver
+    from hopperflow.model.protocol import Discharge
 
     s = load_scenario("quick", TINY + ["protocol.run_time=2.0", "protocol.clog_time=0.1"])
     r = driver._Run(s, None, None, None)
@@ -521,8 +521,8 @@ def _discharge_lines(text: str) -> list[str]:
 def test_lammps_deck_stop_rules_come_from_the_discharge_phase(tmp_path):
     """The deck's discharge loop is the Discharge phase's: its run_time, and each stop rule
     written by its translation (deck.STOP_RULES), not read from scenario.protocol."""
-    from hopperflow.engine.lammps.deck import write_deck
-    from hopperflow.protocol import Discharge, StopRule, phases
+    from hopperflow.engines.lammps.deck import write_deck
+    from hopperflow.model.protocol import Discharge, StopRule, phases
 
     s = load_scenario("quick", TINY + ["protocol.clog_time=0.2"])  # empty + no_flow in the scenario
     dt = choose_timestep(s).dt
@@ -556,8 +556,8 @@ def test_lammps_deck_stop_rules_come_from_the_discharge_phase(tmp_path):
 
 PLUGIN = """
 from dataclasses import replace
-from hopperflow.contact.registry import get_law, register_law
-from hopperflow.measurements import Measurement, register_measurement
+from hopperflow.model.contact.registry import get_law, register_law
+from hopperflow.measure.registry import Measurement, register_measurement
 
 register_law(replace(get_law("hertz_mindlin"), name="plugin_law", description="from a plugin"))
 register_measurement(Measurement("plugin_speed_m_s", "m/s", "from a plugin", lambda sim: 0.0))
@@ -581,7 +581,7 @@ def test_a_plugin_package_adds_a_law_that_the_cli_and_the_scenario_accept(tmp_pa
     _plugin_dist(tmp_path, "brokenplug", "no_such_module_here")
     env = {"PYTHONPATH": f"{tmp_path}{os.pathsep}{SRC.parent}", "PATH": "/usr/bin:/bin", "COLUMNS": "200"}
     code = (
-        "from hopperflow.scenario import load_scenario; from hopperflow.measurements import timeseries_columns; "
+        "from hopperflow.model.scenario import load_scenario; from hopperflow.measure.registry import timeseries_columns; "
         "s = load_scenario('quick', [\"contact.law='plugin_law'\"]); print(s.contact.law); "
         "print('plugin_speed_m_s' in timeseries_columns())"
     )

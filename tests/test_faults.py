@@ -130,7 +130,7 @@ def test_item01_different_scenario_refused_and_fresh_replaces(finished, tmp_path
     assert "particles.diameter" in line and "--fresh" in line
     assert snapshot(d) == before
     (d / "stale-extra.dump").write_text("x")  # a file the old run left
-    from hopperflow.rundir import note_files  # (issue 22: --fresh removes what the run's record lists)
+    from hopperflow.io.rundir import note_files  # (issue 22: --fresh removes what the run's record lists)
 
     note_files(d, ["stale-extra.dump"])
     r = run_tiny(d, "--fresh", **{"particles.diameter": 0.08})
@@ -176,10 +176,10 @@ def test_item02_second_writer_refused_with_holder_pid(tmp_path):
         )
     )
     out = tmp_path / "st"
-    p = hf_bg("study", study, "--out", out, "--no-progress", module="hopperflow.cli_study")
+    p = hf_bg("study", study, "--out", out, "--no-progress", module="hopperflow.cli.study")
     try:
         wait_for(out / "cases" / "Dd5" / "checkpoint.npz", p)
-        r = hf("study", study, "--out", out, "--no-progress", module="hopperflow.cli_study", timeout=60)
+        r = hf("study", study, "--out", out, "--no-progress", module="hopperflow.cli.study", timeout=60)
         assert r.returncode == 2 and f"process {p.pid}" in r.stderr, r.stderr
     finally:
         p.kill()
@@ -228,11 +228,11 @@ def test_item05_unsafe_names_refused(tmp_path):
     for bad in ("../../escape", ".", "a/b", ""):
         f = tmp_path / "s.toml"
         f.write_text(STUDY.format(name="s", ratios="[]", extra=f'[[case]]\nname = "{bad}"\nset = {{}}\n'))
-        r = hf("study", f, "--dry-run", module="hopperflow.cli_study")
+        r = hf("study", f, "--dry-run", module="hopperflow.cli.study")
         assert r.returncode == 2, (bad, r.stdout, r.stderr)
         assert ("case name" in r.stderr and "safe name" in r.stderr) or (bad == "" and "name" in r.stderr)
     f.write_text(STUDY.format(name="../up", ratios="[5]", extra=""))
-    assert hf("study", f, "--dry-run", module="hopperflow.cli_study").returncode == 2
+    assert hf("study", f, "--dry-run", module="hopperflow.cli.study").returncode == 2
     cwd = tmp_path / "a" / "b"
     cwd.mkdir(parents=True)
     for bad in ('""', '"../.."', '"x/../../y"', '"."'):
@@ -267,10 +267,10 @@ def test_item06_non_finite_refused_and_empty_runs_fail(tmp_path):
     f.write_text(
         STUDY.format(name="s", ratios="[]", extra='[[case]]\nname = "nofill"\nset = { "protocol.fill_time" = 0.0 }\n')
     )
-    r = hf("study", f, "--out", tmp_path / "s", "--no-progress", module="hopperflow.cli_study")
+    r = hf("study", f, "--out", tmp_path / "s", "--no-progress", module="hopperflow.cli.study")
     assert r.returncode == 1, r.stdout + r.stderr
     assert "nofill" in r.stdout and "fill_time" in r.stdout
-    from hopperflow.study import case_status
+    from hopperflow.workflows.study import case_status
 
     assert case_status(tmp_path / "s", "nofill") != "done"
 
@@ -278,8 +278,8 @@ def test_item06_non_finite_refused_and_empty_runs_fail(tmp_path):
 def test_item07_from_bed_sizes_step_and_refuses_beds_outside(tmp_path):
     import numpy as np
 
-    from hopperflow.scenario import load_scenario
-    from hopperflow.timestep import choose_timestep
+    from hopperflow.model.scenario import load_scenario
+    from hopperflow.model.timestep import choose_timestep
 
     g = np.arange(-2, 3) * 0.15
     X, Y, Z = np.meshgrid(g, g, 0.3 + np.arange(3) * 0.15, indexing="ij")
@@ -359,7 +359,7 @@ def test_item09_study_workers_die_with_parent(tmp_path):
         )
     )
     out = tmp_path / "w"
-    p = hf_bg("study", f, "--out", out, "--jobs", "2", "--no-progress", module="hopperflow.cli_study", pipes=False)
+    p = hf_bg("study", f, "--out", out, "--jobs", "2", "--no-progress", module="hopperflow.cli.study", pipes=False)
     workers = []
     try:
         for c in ("Dd5", "Dd7"):
@@ -385,7 +385,7 @@ def study_done(tmp_path_factory):
     base = tmp_path_factory.mktemp("study")
     f = base / "s.toml"
     f.write_text(STUDY.format(name="s", ratios="[5, 7]", extra=""))
-    r = hf("study", f, "--out", base / "s", "--no-progress", module="hopperflow.cli_study")
+    r = hf("study", f, "--out", base / "s", "--no-progress", module="hopperflow.cli.study")
     assert r.returncode == 0, r.stdout + r.stderr
     return f, base / "s"
 
@@ -394,29 +394,29 @@ def test_item10_corrupt_files_one_line_and_redone(study_done, interrupted, tmp_p
     f, src = study_done
     s = copy_run(src, tmp_path / "s")
     (s / "cases" / "Dd5" / "summary.json").write_text('{"regime": "stea')
-    r = hf("analyze", s, module="hopperflow.cli_study")
+    r = hf("analyze", s, module="hopperflow.cli.study")
     assert r.returncode == 0, r.stdout + r.stderr
     res = json.loads((s / "analysis.json").read_text())
     assert [c["label"] for c in res["cases"]] == ["Dd7"]
     assert res["missing"][0]["label"] == "Dd5" and "summary.json" in res["missing"][0]["status"]
-    r = hf("study", f, "--out", s, "--no-progress", module="hopperflow.cli_study")
+    r = hf("study", f, "--out", s, "--no-progress", module="hopperflow.cli.study")
     assert r.returncode == 0 and "1 already done, 1 run now" in r.stdout, r.stdout + r.stderr
     assert json.loads((s / "cases" / "Dd5" / "summary.json").read_text())["regime"]
     # a time series cut mid-line, a header-only one, a damaged manifest
     run = s / "cases" / "Dd7"
     ts = (run / "timeseries.csv").read_text()
     (run / "timeseries.csv").write_text(ts[: len(ts) // 2 + 3])
-    r = hf("analyze", run, module="hopperflow.cli_study")
+    r = hf("analyze", run, module="hopperflow.cli.study")
     assert r.returncode == 2 and "timeseries.csv" in one_line(r.stderr), r.stderr
     (run / "timeseries.csv").write_text(ts.splitlines()[0] + "\n")
-    r = hf("analyze", run, module="hopperflow.cli_study")
+    r = hf("analyze", run, module="hopperflow.cli.study")
     assert r.returncode == 2 and "no data" in one_line(r.stderr) and "clogged" not in r.stderr + r.stdout
     (s / "manifest.json").write_text((s / "manifest.json").read_text()[:100])
     for cmd in ("analyze", "study"):
         r = (
-            hf(cmd, s, module="hopperflow.cli_study")
+            hf(cmd, s, module="hopperflow.cli.study")
             if cmd == "analyze"
-            else hf("study", f, "--out", s, "--no-progress", module="hopperflow.cli_study")
+            else hf("study", f, "--out", s, "--no-progress", module="hopperflow.cli.study")
         )
         assert r.returncode == 2 and "manifest.json" in one_line(r.stderr), r.stderr
     # a damaged checkpoint: exit 2, the file and --fresh named
@@ -444,7 +444,7 @@ def test_item11_filesystem_faults_one_line_exit_1(tmp_path):
         assert str(f) in line and ("File exists" in line or "Not a directory" in line), line
     st = tmp_path / "s.toml"
     st.write_text(STUDY.format(name="s", ratios="[5]", extra=""))
-    r = hf("study", st, "--out", f, "--no-progress", module="hopperflow.cli_study")
+    r = hf("study", st, "--out", f, "--no-progress", module="hopperflow.cli.study")
     assert r.returncode == 1 and str(f) in one_line(r.stderr), r.stderr
     if os.geteuid() != 0:  # root writes through a read-only mode
         ro = tmp_path / "ro"
@@ -480,17 +480,17 @@ def test_item12_collide_validates(tmp_path):
 
 def test_item13_messages(tmp_path):
     from hopperflow.analysis.experiment import MeasuredFlowError, read_measured_flow
-    from hopperflow.engine.base import SimulationError
-    from hopperflow.engine.native.simulation import Simulation
+    from hopperflow.engines.base import SimulationError
+    from hopperflow.engines.native.simulation import Simulation
     from hopperflow.io.particles import ParticleSet
-    from hopperflow.scenario import load_scenario
+    from hopperflow.model.scenario import load_scenario
 
     f = tmp_path / "s.toml"
     f.write_text(STUDY.format(name="s", ratios="[]", extra='[[psd]]\nfile = "psd_20-75um.csv"\n'))
-    r = hf("study", f, "--dry-run", module="hopperflow.cli_study")
+    r = hf("study", f, "--dry-run", module="hopperflow.cli.study")
     assert r.returncode == 2 and "[[psd]]" in r.stderr, r.stderr
     f.write_text(STUDY.format(name="s", ratios="[]", extra="[[case]]\nset = {}\n"))
-    r = hf("study", f, "--dry-run", module="hopperflow.cli_study")
+    r = hf("study", f, "--dry-run", module="hopperflow.cli.study")
     assert r.returncode == 2 and "[[case]]" in r.stderr, r.stderr
     # the blow-up advice points the right way
     sim = Simulation(load_scenario("quick", ["engine.threads=1"]))

@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hopperflow import rundir
+from hopperflow.io import rundir
 from hopperflow.io.particles import ParticleFileError, ParticleSet
-from hopperflow.rundir import RunDirError
-from hopperflow.scenario import ScenarioError, load_scenario
+from hopperflow.io.rundir import RunDirError
+from hopperflow.model.scenario import ScenarioError, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {
@@ -87,7 +87,7 @@ def tiny(**more):
 
 
 def api_run_scenario(s, d, **kw):
-    from hopperflow.api import run_scenario
+    from hopperflow.workflows.api import run_scenario
 
     return run_scenario(s, d, **kw)
 
@@ -160,9 +160,9 @@ def _outside_bed(s) -> ParticleSet:
 def test_class02_every_entry_point_runs_the_same_checks(tmp_path, monkeypatch):
     """Before: hf.run(s, bed=...) without out_dir ran a bed with spheres outside the hopper
     (counted as discharged at t = 0). Now the API with and without a directory, the CLI and a
-    study's case all go through hopperflow.checks.check_start and refuse it alike."""
+    study's case all go through hopperflow.workflows.checks.check_start and refuse it alike."""
     import hopperflow as hf_api
-    from hopperflow.study import run_case
+    from hopperflow.workflows.study import run_case
 
     s = tiny()
     bed = _outside_bed(s)
@@ -174,7 +174,7 @@ def test_class02_every_entry_point_runs_the_same_checks(tmp_path, monkeypatch):
     assert msgs[0] == msgs[1] and "row 1" in msgs[0] and "outside the hopper" in msgs[0]
     assert not (tmp_path / "api").exists() or not any((tmp_path / "api").iterdir())
     # the one place: every entry point calls check_start (recorded here), before anything is written
-    from hopperflow import checks
+    from hopperflow.workflows import checks
 
     calls = []
     real = checks.check_start
@@ -201,8 +201,8 @@ def test_class02_every_entry_point_runs_the_same_checks(tmp_path, monkeypatch):
 def test_class03_run_and_study_directories_kept_apart(finished, tmp_path):
     """Before: a run into a study directory and a study into a run directory were accepted (one
     overwrote the other's progress.json). Now the kind is recorded when made; the other refused."""
-    from hopperflow import study as S
     from hopperflow.analysis.runs import is_run_dir, is_study_dir
+    from hopperflow.workflows import study as S
 
     d = copy_run(finished, tmp_path / "A")
     prog = (d / "progress.json").read_bytes()
@@ -229,7 +229,7 @@ def test_class03_run_and_study_directories_kept_apart(finished, tmp_path):
     # a stray manifest.json does not make a run directory a study for status / analyze
     (d / "manifest.json").write_text('{"name": "x", "cases": []}\n')
     assert is_run_dir(d) and not is_study_dir(d)
-    from hopperflow.progress import run_status
+    from hopperflow.present.progress import run_status
 
     assert run_status(d)["state"] == "finished"
 
@@ -241,7 +241,7 @@ def test_class04_from_beds_checked_for_size_and_overlaps(tmp_path):
     """Before: a 1 m sphere (outlet 0.7 m) and two coincident spheres were accepted (and blew up
     later). Now both are refused before the first step, naming the rows; the overlap search is a
     neighbour search (cKDTree), so a bed of 20 000 spheres is checked at once."""
-    from hopperflow.runner import load_start_bed
+    from hopperflow.workflows.runner import load_start_bed
 
     s = tiny()
     csv = tmp_path / "big.csv"
@@ -260,7 +260,7 @@ def test_class04_from_beds_checked_for_size_and_overlaps(tmp_path):
     # a blow-up under the automatic step no longer advises the 'auto' it already has
     from types import SimpleNamespace
 
-    from hopperflow.engine.native.simulation import Simulation
+    from hopperflow.engines.native.simulation import Simulation
 
     assert "already 'auto'" in Simulation.step_advice(SimpleNamespace(scenario=s, dt=1e-4))
     fixed = tiny(**{"protocol.timestep": 1e-5})
@@ -270,7 +270,7 @@ def test_class04_from_beds_checked_for_size_and_overlaps(tmp_path):
     pos = np.array([(x, y, z) for x in g for y in g for z in np.arange(50) * 0.035 + 0.05])
     ok = ParticleSet(pos, np.full(len(pos), 0.035), np.full(len(pos), 3000.0))
     assert len(ok) == 20_000
-    from hopperflow.checks import check_start
+    from hopperflow.workflows.checks import check_start
 
     check_start(s, ok)
 
@@ -304,8 +304,8 @@ def test_class05_every_physical_field_has_a_documented_range(tmp_path):
     checked before anything is written."""
     from pydantic import BaseModel
 
-    from hopperflow import scenario as sc
-    from hopperflow.checks import MAX_STEPS, PHYSICAL_RANGES, check_start
+    from hopperflow.model import scenario as sc
+    from hopperflow.workflows.checks import MAX_STEPS, PHYSICAL_RANGES, check_start
 
     def fields(model, prefix):
         for name, f in model.model_fields.items():
@@ -338,7 +338,7 @@ def test_class06_status_reads_through_the_validating_readers(finished, tmp_path)
     """Before: 'finished' for a truncated summary.json / timeseries.csv, an AttributeError for
     summary.json = null or [], and a study with a damaged manifest shown as 'not started
     (0 cases)'. Now 'damaged' naming the file, and the study's cases found under cases/."""
-    from hopperflow.progress import run_status, study_status
+    from hopperflow.present.progress import run_status, study_status
 
     for name, damage in (
         ("trunc", lambda d: (d / "summary.json").write_text((d / "summary.json").read_text()[:40])),
@@ -415,7 +415,7 @@ def test_class08_a_plugin_raising_systemexit_is_one_warning(tmp_path):
 def test_class09_collide_extreme_finite_input(field, value):
     """Before: NaN/Infinity printed (not JSON), 'cannot convert float NaN to integer', a
     ZeroDivisionError. Now a ValueError naming the option and its physical range."""
-    from hopperflow.collide import CollisionSpec, simulate_collision
+    from hopperflow.engines.collide import CollisionSpec, simulate_collision
 
     with pytest.raises(ValueError, match=f"--{field} = .*physical range"):
         simulate_collision(CollisionSpec(**{field: value}))
@@ -432,7 +432,7 @@ def test_class09_collide_cli_prints_valid_json_or_one_error():
 def test_class10_no_raw_tracebacks(tmp_path):
     """Before: UnicodeDecodeError for a non-UTF-8 study file, FileNotFoundError for
     `init quick nodir/x.toml`. Now one line each, naming the file."""
-    from hopperflow.study import StudyError, load_study
+    from hopperflow.workflows.study import StudyError, load_study
 
     bad = tmp_path / "study.toml"
     bad.write_bytes(b'name = "\xff\xfe"\n')
@@ -456,7 +456,7 @@ def test_class11_messages(finished, tmp_path):
     import hopperflow as hf_api
     from hopperflow.analysis.runs import AnalysisError, StudyAnalysis
     from hopperflow.io.files import atomic_write_text
-    from hopperflow.progress import atomic_write_json
+    from hopperflow.present.progress import atomic_write_json
 
     with pytest.raises(ScenarioError) as e:
         load_scenario("quick", ["name=" + "a" * 100_000])
@@ -519,9 +519,9 @@ def test_class11_messages(finished, tmp_path):
 
 def test_class11_one_damaged_snapshot_does_not_lose_the_movie(finished, tmp_path, capsys):
     """Before: one truncated snapshot failed the whole movie. Now it is left out, with a warning."""
-    from hopperflow.geometry import box_bounds
     from hopperflow.io.particles import load_bed, write_lammps_dump
-    from hopperflow.movie import make_movie
+    from hopperflow.model.geometry import box_bounds
+    from hopperflow.present.movie import make_movie
 
     d = copy_run(finished, tmp_path / "A")
     bed = load_bed(d / "bed.npz")

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from hopperflow.contact_sample import ContactSample
-from hopperflow.fields import FieldAccumulator, fields_of, kernel_value, make_grid
+from hopperflow.measure.contacts import ContactSample
+from hopperflow.measure.fields import FieldAccumulator, fields_of, kernel_value, make_grid
 
 D = 0.1  # sphere diameter (m)
 RHO_P = 3000.0

@@ -1,5 +1,5 @@
 """Fields from the LAMMPS engine (issue 19, part 7): its deck dumps the bed's contacts at the
-opening (engine/lammps/fields.py) and hopperflow computes the fields from them; the fields of
+opening (engines/lammps/fields.py) and hopperflow computes the fields from them; the fields of
 the same bed from the two engines agree."""
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ pytestmark = [
     pytest.mark.skipif(importlib.util.find_spec("lammps") is None, reason="LAMMPS (lammps[mpi]) not installed"),
 ]
 
-from hopperflow.api import run_scenario  # noqa: E402
 from hopperflow.io.particles import ParticleSet, load_bed  # noqa: E402
-from hopperflow.scenario import load_scenario  # noqa: E402
+from hopperflow.model.scenario import load_scenario  # noqa: E402
+from hopperflow.workflows.api import run_scenario  # noqa: E402
 
 BASE = [
     "particles.count=400",
@@ -29,7 +29,7 @@ BASE = [
 
 
 def test_deck_dumps_the_contacts_only_with_fields(tmp_path):
-    from hopperflow.engine.lammps.deck import write_deck
+    from hopperflow.engines.lammps.deck import write_deck
 
     on = write_deck(load_scenario("quick", BASE), tmp_path / "on").path.read_text()
     off = write_deck(load_scenario("quick", BASE[:-1]), tmp_path / "off").path.read_text()

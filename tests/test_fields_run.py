@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from hopperflow.scenario import ScenarioError, load_scenario
+from hopperflow.model.scenario import ScenarioError, load_scenario
 
 SMALL = [
     "particles.count=400",
@@ -53,7 +53,7 @@ def test_default_scenarios_are_unchanged():
 
 @pytest.fixture(scope="module")
 def fields_run(tmp_path_factory):
-    from hopperflow.api import run_scenario
+    from hopperflow.workflows.api import run_scenario
 
     out = tmp_path_factory.mktemp("fields") / "run"
     return out, run_scenario(load_scenario("quick", SMALL), out, resume=False)
@@ -117,7 +117,7 @@ def test_a_run_writes_fields_wall_stress_and_the_static_bed(fields_run):
 
 def test_the_report_of_a_run_shows_the_fields(fields_run, tmp_path):
     """The report: an "Inside the flow" section with the field figures."""
-    from hopperflow.report import write_report
+    from hopperflow.present.report import write_report
 
     rp = write_report(fields_run[0], out_dir=tmp_path / "report")
     md = rp[1].read_text()
@@ -127,7 +127,7 @@ def test_the_report_of_a_run_shows_the_fields(fields_run, tmp_path):
 def test_fields_do_not_change_the_trajectory(tmp_path):
     """Sampling reads the state only: the time series with fields on is the one without, bit
     for bit, in every column both have."""
-    from hopperflow.api import run_scenario
+    from hopperflow.workflows.api import run_scenario
 
     base = [o for o in SMALL if not o.startswith("output.fields")]
     a = run_scenario(load_scenario("quick", base), tmp_path / "off", resume=False)
@@ -139,7 +139,7 @@ def test_fields_do_not_change_the_trajectory(tmp_path):
 
 
 def test_orifice_fit_recovers_v0():
-    from hopperflow.fields_run import fit_orifice_profile
+    from hopperflow.measure.fields_run import fit_orifice_profile
 
     r = np.linspace(0.0, 0.3, 31)
     v0, rms = fit_orifice_profile(r, -1.7 * np.sqrt(1 - (r / 0.3) ** 2), 0.3)
@@ -154,7 +154,7 @@ def test_cg_mass_flux_of_a_plug_flow_is_rho_v_a():
     quadrature."""
     from types import SimpleNamespace
 
-    from hopperflow.fields_run import FieldRecorder
+    from hopperflow.measure.fields_run import FieldRecorder
 
     s = load_scenario("quick", SMALL)
     a, u = 0.1, 1.3
@@ -177,7 +177,7 @@ def test_orifice_identity_cg_flux_is_the_measured_flow_rate(tmp_path):
     """∫ ρ φ v_z dA across the outlet plane over the steady plateau, plus the pipe's change of
     stored mass, = the measured Q within 3 % (a steady discharge of 1200 spheres, fields at
     every row; measured 1.006 on the merged tree, whose plateau starts at the opening)."""
-    from hopperflow.api import run_scenario
+    from hopperflow.workflows.api import run_scenario
 
     s = load_scenario(
         "quick",
@@ -199,7 +199,7 @@ def test_orifice_identity_cg_flux_is_the_measured_flow_rate(tmp_path):
 def _plug_fields(core_only: bool):
     """A lattice filling a silo of radius 1 m falling at 1 m/s (mass flow), or only its core
     r < 0.4 m falling while the rest rests (funnel flow)."""
-    from hopperflow.fields import fields_of
+    from hopperflow.measure.fields import fields_of
 
     a = 0.1
     ii, jj, kk = np.mgrid[-10:11, -10:11, 0:8]
@@ -214,8 +214,8 @@ def _plug_fields(core_only: bool):
 
 
 def test_flow_pattern_mass_and_funnel():
-    from hopperflow.fields_run import flow_pattern
-    from hopperflow.walls import silo_walls
+    from hopperflow.measure.fields_run import flow_pattern
+    from hopperflow.model.walls import silo_walls
 
     outline = silo_walls(1.0, 1.0, 0.2).outline
     m = flow_pattern(_plug_fields(False), outline, band=0.3, z_min=0.0)
@@ -250,8 +250,8 @@ def test_outlet_saturation_fraction_closed_form():
 def test_a_resumed_run_keeps_the_static_bed_results(tmp_path):
     """Interrupted in the discharge (a checkpoint), then resumed: the summary still has the
     static bed's force balance measured before the interruption, and the fields."""
-    from hopperflow import rundir
-    from hopperflow.api import run_scenario
+    from hopperflow.io import rundir
+    from hopperflow.workflows.api import run_scenario
 
     s = load_scenario("quick", SMALL)
 

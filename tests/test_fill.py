@@ -4,10 +4,10 @@ that goes on until every sphere is in and the bed has settled, and the flags in 
 import numpy as np
 import pytest
 
-from hopperflow.api import run_scenario
-from hopperflow.engine.native.insertion import make_wave
-from hopperflow.psd import diameter_bounds, number_mean_diameter
-from hopperflow.scenario import load_scenario
+from hopperflow.engines.native.insertion import make_wave
+from hopperflow.model.psd import diameter_bounds, number_mean_diameter
+from hopperflow.model.scenario import load_scenario
+from hopperflow.workflows.api import run_scenario
 
 PSD_20_75 = "particles.psd={kind='sieve', file='psd_20-75um.csv', unit='um', scale='auto'}"
 
@@ -82,7 +82,7 @@ def extended_run(tmp_path_factory):
 def test_fill_goes_on_past_fill_time_until_settled(extended_run):
     """fill_time too short to insert and settle: the fill goes on (up to max_fill_time) and the
     fill time series is shifted to end at the opening, t = 0."""
-    from hopperflow.runner import read_timeseries
+    from hopperflow.workflows.runner import read_timeseries
 
     out, sm = extended_run
     assert sm["fill_complete"] is True, sm["fill_problem"]
@@ -134,7 +134,7 @@ def test_a_run_interrupted_in_the_extended_fill_resumes_bit_for_bit(extended_run
 
 
 def test_max_fill_time_below_fill_time_is_refused():
-    from hopperflow.scenario import ScenarioError
+    from hopperflow.model.scenario import ScenarioError
 
     with pytest.raises(ScenarioError, match="max_fill_time = 1 s must be >= protocol.fill_time = 2 s"):
         load_scenario("quick", ["protocol.max_fill_time=1.0"])

@@ -96,7 +96,7 @@ def test_study_of_polydisperse_steady_cases_names_them(tmp_path):
     cr = an.results.criterion
     assert cr.rows == [] and {a for a, _ in cr.excluded} == {"psd-20-75um-s1", "psd-20-75um-s2"}
     assert cr.summary().startswith("0 of 0 judged cases agree (no case could be judged); not judged: psd-20-75um-s1")
-    from hopperflow.tables import analysis_text
+    from hopperflow.present.tables import analysis_text
 
     text = analysis_text(json.loads((tmp_path / "analysis.json").read_text()), 200)
     assert "no case could be judged" in text and "polydisperse cases are left out of the fit" in text
@@ -123,10 +123,10 @@ def test_funnel_bed_in_the_cone_has_no_negative_pi_h(tmp_path):
     """A funnel filled into its cone: the surface is below the cone–cylinder junction, h < 0. The
     summary, the case record and the criterion say "not applicable" instead of Π_h < 0."""
     from hopperflow.analysis.regime import classify_discharge
-    from hopperflow.engine.base import EngineOutput
+    from hopperflow.engines.base import EngineOutput
     from hopperflow.io.particles import ParticleSet
-    from hopperflow.runner import summarize
-    from hopperflow.scenario import load_scenario
+    from hopperflow.model.scenario import load_scenario
+    from hopperflow.workflows.runner import summarize
 
     s = load_scenario("quick", ["protocol.run_time=1.0"])
     hp = s.hopper

@@ -6,8 +6,8 @@ import pytest
 from typer.testing import CliRunner
 
 from hopperflow.cli import app
-from hopperflow.init_scenario import describe
-from hopperflow.scenario import PRESETS, Scenario, load_scenario
+from hopperflow.model.scenario import PRESETS, Scenario, load_scenario
+from hopperflow.present.init_scenario import describe
 
 
 @pytest.mark.parametrize("preset", PRESETS)

@@ -1,6 +1,6 @@
 """LAMMPS against our contact law, one binary collision at a time (SPEC §3).
 
-The reference is hopperflow's own law (:func:`hopperflow.contact.laws.contact_force`) driven by
+The reference is hopperflow's own law (:func:`hopperflow.model.contact.laws.contact_force`) driven by
 an integrator that repeats LAMMPS's ``fix nve/sphere`` step exactly (half kick, drift, forces at
 the new positions with the half-step velocities, half kick; I = 2/5 m r²). Both sides then solve
 the same discrete equations, so the force–time histories must agree to round-off: we require
@@ -27,11 +27,11 @@ pytestmark = [
     pytest.mark.skipif(importlib.util.find_spec("lammps") is None, reason="LAMMPS (lammps[mpi]) not installed"),
 ]
 
-from hopperflow.contact.laws import contact_force  # noqa: E402
-from hopperflow.engine.lammps.collide import lammps_collision  # noqa: E402
-from hopperflow.engine.lammps.laws import scenario_law_parameters  # noqa: E402
-from hopperflow.materials import sphere_mass  # noqa: E402
-from hopperflow.scenario import Scenario  # noqa: E402
+from hopperflow.engines.lammps.collide import lammps_collision  # noqa: E402
+from hopperflow.engines.lammps.laws import scenario_law_parameters  # noqa: E402
+from hopperflow.model.contact.laws import contact_force  # noqa: E402
+from hopperflow.model.materials import sphere_mass  # noqa: E402
+from hopperflow.model.scenario import Scenario  # noqa: E402
 
 TOL = 1e-9
 

@@ -23,10 +23,10 @@ pytestmark = [
 ]
 
 from hopperflow.analysis.regime import classify_run  # noqa: E402
-from hopperflow.engine import lammps  # noqa: E402
-from hopperflow.engine.lammps.runner import LammpsError, find_lammps, last_error, run_lammps  # noqa: E402
+from hopperflow.engines import lammps  # noqa: E402
+from hopperflow.engines.lammps.runner import LammpsError, find_lammps, last_error, run_lammps  # noqa: E402
 from hopperflow.io.particles import ParticleSet  # noqa: E402
-from hopperflow.scenario import load_scenario  # noqa: E402
+from hopperflow.model.scenario import load_scenario  # noqa: E402
 
 SMALL = ["particles.count=700", "protocol.fill_time=1.5", "protocol.run_time=4.0", "protocol.clog_time=1.0"]
 
@@ -90,8 +90,8 @@ def _steady(o, s):
 
 @pytest.mark.parametrize("law", ["hertz_mindlin", "hertz_history"])
 def test_discharge_parity_with_native(tmp_path, law):
-    from hopperflow.engine.native import driver
-    from hopperflow.measure import measure_bed
+    from hopperflow.engines.native import driver
+    from hopperflow.measure.bed import measure_bed
 
     s = load_scenario("quick", SMALL + [f"contact.law={law}"])
     filled = driver.run(

@@ -1,5 +1,5 @@
 """The LAMMPS engine fills the hopper as the native engine does (issue 13): the same insertion
-waves (engine/native/insertion.py, one ``read_data … add append`` per wave), the same wave and
+waves (engines/native/insertion.py, one ``read_data … add append`` per wave), the same wave and
 settle rules, the same requested/inserted counts, for mono- and polydisperse scenarios, and a
 ``--deck-only`` deck that carries its wave files.
 
@@ -26,12 +26,12 @@ pytestmark = [
 ]
 
 from hopperflow.analysis.regime import classify_run  # noqa: E402
-from hopperflow.engine import lammps  # noqa: E402
-from hopperflow.engine.lammps.runner import find_lammps, run_lammps  # noqa: E402
-from hopperflow.engine.native import driver  # noqa: E402
-from hopperflow.measure import measure_bed  # noqa: E402
-from hopperflow.psd import number_mean_diameter  # noqa: E402
-from hopperflow.scenario import load_scenario  # noqa: E402
+from hopperflow.engines import lammps  # noqa: E402
+from hopperflow.engines.lammps.runner import find_lammps, run_lammps  # noqa: E402
+from hopperflow.engines.native import driver  # noqa: E402
+from hopperflow.measure.bed import measure_bed  # noqa: E402
+from hopperflow.model.psd import number_mean_diameter  # noqa: E402
+from hopperflow.model.scenario import load_scenario  # noqa: E402
 
 # the quick scenario scaled for CI: 1000 spheres in a narrower cylinder (R = 0.6 m; the preset's
 # fill time, one wave as in the preset). fix pour left a denser bed here (phi 0.595 vs 0.567).
@@ -113,7 +113,7 @@ def test_polydisperse_multiwave_fill_matches_native(tmp_path, poly_native):
     assert nat.info["particles_inserted"] == 700
     _assert_beds_agree(nat, lam, s)
     # wave 0 = the native engine's first wave: same spheres (diameters and positions)
-    from hopperflow.engine.native.insertion import insertion_slab, make_wave
+    from hopperflow.engines.native.insertion import insertion_slab, make_wave
     from hopperflow.io.particles import read_lammps_data
 
     w0 = make_wave(s, s.particles.count, *insertion_slab(s, -np.inf), np.random.default_rng(s.protocol.seed))
@@ -165,7 +165,7 @@ def test_a_fill_too_short_extends_as_native(tmp_path):
     threshold, up to max_fill_time) and so do the driven LAMMPS fill and the deck's if/jump fill;
     same count, same bed, the fill's real length in the info, its time series shifted to end at
     the opening, and summary.json's fill flags clean for LAMMPS too."""
-    from hopperflow.api import run_scenario
+    from hopperflow.workflows.api import run_scenario
 
     s = load_scenario("quick", EXTENDED)
     nat = driver.run(s, tmp_path / "native")
@@ -190,7 +190,7 @@ def test_a_full_hopper_is_reported_by_the_lammps_engine(tmp_path):
     """More spheres requested than the hopper holds (tests/test_fill.py's full hopper): the driven
     LAMMPS fill finds no room above the settled bed, as native, and says so through the engine
     info (``hopper_full``), so summary.json's fill_state does not flag the bed."""
-    from hopperflow.measure import fill_state
+    from hopperflow.measure.bed import fill_state
 
     full = [
         "particles.count=2000",
@@ -214,7 +214,7 @@ def test_the_end_rule_is_the_native_one():
     """fill.fill_ends is measure.fill_may_end + measure.settle_threshold (the native rule): an
     explicit threshold ends the fill before fill_time, the default one only past it, and never
     while spheres remain to insert (with room)."""
-    from hopperflow.engine.lammps.fill import fill_ends
+    from hopperflow.engines.lammps.fill import fill_ends
 
     s = load_scenario("quick", ["particles.count=10"])
     m, d = 3000 * math.pi / 6 * 0.1**3, 0.1
@@ -252,7 +252,7 @@ def test_cli_quick_lammps_inserts_all_3000(tmp_path):
 def test_session_queries_and_reports_lammps_errors(tmp_path):
     """The pipe the driven fill talks through: values come back; a LAMMPS error ends the session
     with LAMMPS's own message and the log's path."""
-    from hopperflow.engine.lammps.runner import LammpsError, LammpsSession
+    from hopperflow.engines.lammps.runner import LammpsError, LammpsSession
 
     sess = LammpsSession(find_lammps(1), tmp_path, transcript=tmp_path / "in.replay")
     sess.send("units si", "variable a equal 3.5")

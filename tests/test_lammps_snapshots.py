@@ -15,9 +15,9 @@ import importlib.util
 import numpy as np
 import pytest
 
-from hopperflow.engine.lammps import deck as D
-from hopperflow.protocol import reporter
-from hopperflow.scenario import load_scenario
+from hopperflow.engines.lammps import deck as D
+from hopperflow.model.protocol import reporter
+from hopperflow.model.scenario import load_scenario
 
 HAS_LAMMPS = importlib.util.find_spec("lammps") is not None
 needs_lammps = [
@@ -89,7 +89,7 @@ def test_deck_writes_the_snapshot_reporter_as_dumps(tmp_path):
 
 @pytest.fixture(scope="module")
 def lammps_snap_run(tmp_path_factory):
-    from hopperflow.api import run_scenario
+    from hopperflow.workflows.api import run_scenario
 
     out = tmp_path_factory.mktemp("lsnap")
     r = run_scenario(load_scenario("quick", TINY + ["output.movie=true"]), out)
@@ -105,8 +105,8 @@ def test_lammps_run_writes_the_native_snapshot_series(lammps_snap_run):
     each snapshot's time is a row of the time series (or the fill's) with the same count of
     spheres above the pipe exit; the dumps carry the same time and positions as the .vtu."""
     from hopperflow.io.vtk import read_particles_vtu, read_pvd
-    from hopperflow.movie import _read_dump
-    from hopperflow.runner import read_timeseries
+    from hopperflow.present.movie import _read_dump
+    from hopperflow.workflows.runner import read_timeseries
 
     out, summary = lammps_snap_run
     d = out / "snapshots"
@@ -158,7 +158,7 @@ def test_lammps_run_makes_the_movie(lammps_snap_run):
 def test_lammps_snapshots_from_a_bed_without_dumps(tmp_path):
     """From a bed (the outlet opens at once): snapshots from t = 0 every interval; with
     output.lammps_dump = false only the .vtu series stays (no dump in snapshots/ or lammps/)."""
-    from hopperflow.engine import lammps
+    from hopperflow.engines import lammps
     from hopperflow.io.vtk import read_particles_vtu, read_pvd
 
     s = load_scenario(
@@ -182,7 +182,7 @@ def test_deck_only_fill_on_the_grid_keeps_the_opening_once(tmp_path):
     time-series row: the fill ends on the grid, so its last dump is the opening (t = 0) and the
     discharge's dump, kept on the fill's grid, does not write it again; the series is evenly spaced
     from −(fill length) through 0."""
-    from hopperflow.engine import lammps
+    from hopperflow.engines import lammps
 
     ov = ["protocol.fill_time=0.2", "protocol.max_fill_time=0.4", "protocol.run_time=0.2"]
     s = load_scenario("quick", TINY + ov + ["output.snapshot_interval=0.05", "output.vtk=false"])
@@ -191,7 +191,7 @@ def test_deck_only_fill_on_the_grid_keeps_the_opening_once(tmp_path):
     d = tmp_path / "snapshots"
     dumps = sorted(d.glob("particles.*.dump"))
     assert not list(d.glob("*.vtu")) and not (d / "particles.pvd").exists()
-    from hopperflow.movie import snapshot_frames
+    from hopperflow.present.movie import snapshot_frames
 
     times = np.array([t for t, _ in snapshot_frames(tmp_path)])
     assert [p.name for _, p in snapshot_frames(tmp_path)] == [p.name for p in dumps]
@@ -205,8 +205,8 @@ def test_one_dump_reader_for_both_column_namings(tmp_path):
     """io.particles.read_lammps_dump reads the native dump (wx wy wz) and LAMMPS's own
     (omegax …), sorted by id, with header time and step; a dump without a needed column is a
     ParticleFileError naming the file and the column."""
-    from hopperflow.geometry import box_bounds
     from hopperflow.io.particles import ParticleFileError, ParticleSet, read_lammps_dump, write_lammps_dump
+    from hopperflow.model.geometry import box_bounds
 
     s = load_scenario("quick", TINY)
     p = ParticleSet(np.array([[0.0, 0.0, 0.5], [0.1, 0.2, 0.3]]), [0.1, 0.12], 2500.0, [[1, 2, 3], [4, 5, 6]])

@@ -82,8 +82,8 @@ def test_size_correction_names_its_k_and_whether_fitted(tmp_path):
 
 
 def _report_texts(tmp_path, measured, monkeypatch):
-    import hopperflow.plotting as plotting
-    from hopperflow.report import write_report
+    import hopperflow.present.plots as plotting
+    from hopperflow.present.report import write_report
     from test_report import synthetic_study
 
     synthetic_study(tmp_path)
@@ -115,7 +115,7 @@ def test_captions_name_the_file_used_and_the_figure_marks_shipped_data(tmp_path,
 
 def test_figure_carries_the_shipped_mark(tmp_path, monkeypatch):
     pytest.importorskip("matplotlib")
-    import hopperflow.plotting as plotting
+    import hopperflow.present.plots as plotting
 
     rows = json.loads(json.dumps(compare_powders(sim_cases(), read_measured_flow(SHIPPED), k=1.5).to_dict()))["rows"]
     found = {}

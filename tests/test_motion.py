@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from hopperflow import materials as mat
-from hopperflow.engine.native import kernels as K
-from hopperflow.engine.native.simulation import Simulation
-from hopperflow.geometry import DISC, N_WALL_COLS, W_ACTIVE, W_NZ, W_R0, W_TYPE, W_Z0
+from hopperflow.engines.native import kernels as K
+from hopperflow.engines.native.simulation import Simulation
 from hopperflow.io.particles import ParticleSet
-from hopperflow.scenario import load_scenario
+from hopperflow.model import materials as mat
+from hopperflow.model.geometry import DISC, N_WALL_COLS, W_ACTIVE, W_NZ, W_R0, W_TYPE, W_Z0
+from hopperflow.model.scenario import load_scenario
 
 G = 9.81
 
@@ -104,7 +104,7 @@ def test_energy_is_conserved_without_dissipation():
     s = load_scenario("quick", ["material.restitution=1.0", "material.friction=0.0", "particles.count=60"])
     sim = Simulation(s)
     rng = np.random.default_rng(0)
-    from hopperflow.engine.native.insertion import make_wave
+    from hopperflow.engines.native.insertion import make_wave
 
     sim.add_particles(make_wave(s, 60, 0.2, 1.9, rng))
     sim.v[:] = rng.normal(scale=1.0, size=sim.v.shape)

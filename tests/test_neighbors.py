@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from hopperflow.engine.native import kernels as K
-from hopperflow.engine.native.simulation import Simulation
-from hopperflow.geometry import build_walls, wall_radius_at
+from hopperflow.engines.native import kernels as K
+from hopperflow.engines.native.simulation import Simulation
 from hopperflow.io.particles import ParticleSet
-from hopperflow.scenario import load_scenario
+from hopperflow.model.geometry import build_walls, wall_radius_at
+from hopperflow.model.scenario import load_scenario
 
 
 def _random_gas(n=1500, seed=1, poly=False):

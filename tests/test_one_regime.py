@@ -9,10 +9,10 @@ import pytest
 
 from hopperflow.analysis.regime import classify_discharge
 from hopperflow.analysis.runs import analyze, analyze_run
-from hopperflow.engine.base import EngineOutput
+from hopperflow.engines.base import EngineOutput
 from hopperflow.io.particles import ParticleSet, save_bed
-from hopperflow.runner import summarize, write_timeseries
-from hopperflow.scenario import load_scenario
+from hopperflow.model.scenario import load_scenario
+from hopperflow.workflows.runner import summarize, write_timeseries
 
 DT = 0.05
 

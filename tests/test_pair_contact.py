@@ -1,4 +1,4 @@
-"""The shared pair kinematics (contact/pair.py) against NumPy — n, δ, R*, m*, the contact-point
+"""The shared pair kinematics (model/contact/pair.py) against NumPy — n, δ, R*, m*, the contact-point
 velocity and n × F_t around the NumPy reference law — and the kernels that call it instead of
 writing it out again (issue 9: parts a second backend reuses)."""
 
@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hopperflow import materials as mat
-from hopperflow.contact.pair import pair_contact
-from hopperflow.contact.reference import reference_contact_force
+from hopperflow.model import materials as mat
+from hopperflow.model.contact.pair import pair_contact
+from hopperflow.model.contact.reference import reference_contact_force
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "hopperflow"
 E, NU, DT = 7.1e7, 0.33, 1e-4
@@ -94,9 +94,9 @@ def _calls(fn: ast.FunctionDef) -> set[str]:
 @pytest.mark.parametrize(
     "path,name",
     [
-        ("engine/native/kernels.py", "compute_pair_forces"),
-        ("engine/gpu/kernels.py", "k_pair_forces"),
-        ("engine/gpu/kernels.py", "k_pair_forces_half"),
+        ("engines/native/kernels.py", "compute_pair_forces"),
+        ("engines/gpu/kernels.py", "k_pair_forces"),
+        ("engines/gpu/kernels.py", "k_pair_forces_half"),
         ("collide.py", "_integrate"),
     ],
 )

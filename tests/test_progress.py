@@ -12,7 +12,7 @@ from pathlib import Path
 from typer.testing import CliRunner
 
 from hopperflow.cli import app
-from hopperflow.progress import RunProgress, StudyProgress, run_status, study_status
+from hopperflow.present.progress import RunProgress, StudyProgress, run_status, study_status
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -86,7 +86,7 @@ def test_study_plain_lines(tmp_path):
 
 _HOLDER = """
 import sys, time
-from hopperflow.progress import RunProgress
+from hopperflow.present.progress import RunProgress
 with RunProgress("held", out_dir=sys.argv[1], mode="off") as p:
     p.update(phase="discharge", time=0.5, end=2.0, particles=10, rate=1e5, discharged=1.0)
     print("ready", flush=True)
@@ -145,7 +145,7 @@ def test_status_of_a_missing_dir_is_a_clear_error(tmp_path):
 
 def test_runner_writes_progress_json_without_a_display(tmp_path):
     """run_scenario records progress.json even when the caller passes no progress (study cases)."""
-    from hopperflow.progress import track_run
+    from hopperflow.present.progress import track_run
 
     rec = []
 

@@ -1,4 +1,4 @@
-"""PSD reading, validation and sampling (hopperflow.psd)."""
+"""PSD reading, validation and sampling (hopperflow.model.psd)."""
 
 import math
 from pathlib import Path
@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from hopperflow import psd as P
-from hopperflow.scenario import PSD, Particles
+from hopperflow.model import psd as P
+from hopperflow.model.scenario import PSD, Particles
 
 EX = Path(__import__("hopperflow").__file__).resolve().parent / "examples"
 

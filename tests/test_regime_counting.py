@@ -138,7 +138,7 @@ def test_partial_last_bin_is_not_a_sample_and_not_drawn(tmp_path, monkeypatch):
     tm, qq = complete_rate_rows(t, m, dt)
     assert len(tm) == len(t) - 1 and tm[-1] < 0.98 and qq.min() > 0
 
-    import hopperflow.plotting as plotting
+    import hopperflow.present.plots as plotting
 
     pytest.importorskip("matplotlib")
     drawn = []

@@ -9,8 +9,8 @@ import numpy as np
 
 from hopperflow.analysis.beverloo import beverloo_flow_rate
 from hopperflow.io.particles import ParticleSet, save_bed
-from hopperflow.report import write_report
-from hopperflow.scenario import load_scenario
+from hopperflow.model.scenario import load_scenario
+from hopperflow.present.report import write_report
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -27,7 +27,7 @@ def fake_case(d: Path, ratio: float, steady: bool, rng, psd=None, seed=1):
         ],
     )
     if psd:
-        from hopperflow.scenario import PSD
+        from hopperflow.model.scenario import PSD
 
         s.particles.psd = PSD(
             kind="sieve",

@@ -15,7 +15,7 @@ import pytest
 
 from hopperflow.io.particles import ParticleSet
 from hopperflow.io.vtk import SnapshotSeries
-from hopperflow.report import write_report
+from hopperflow.present.report import write_report
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 pytestmark = pytest.mark.skipif(

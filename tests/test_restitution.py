@@ -10,14 +10,14 @@ import math
 
 import pytest
 
-from hopperflow import materials as mat
-from hopperflow.collide import CollisionSpec, simulate_collision
-from hopperflow.contact.calibration import (
+from hopperflow.engines.collide import CollisionSpec, simulate_collision
+from hopperflow.model import materials as mat
+from hopperflow.model.contact.calibration import (
     effective_restitution,
     reference_impacts,
     scenario_law_parameters,
 )
-from hopperflow.scenario import load_scenario
+from hopperflow.model.scenario import load_scenario
 
 E, NU, RHO, R = 7.1e7, 0.33, 3000.0, 0.05
 
@@ -103,7 +103,7 @@ def test_explicit_gamma_n_overrides_and_its_restitution_is_reported():
 def test_summary_json_carries_the_effective_restitution(tmp_path):
     import json
 
-    from hopperflow.api import run_scenario
+    from hopperflow.workflows.api import run_scenario
 
     s = load_scenario(
         "quick",
@@ -128,8 +128,8 @@ def test_summary_json_carries_the_effective_restitution(tmp_path):
 
 
 def test_native_and_lammps_deck_use_the_calibrated_gamma_n(tmp_path):
-    from hopperflow.engine.lammps import write_deck
-    from hopperflow.engine.native.simulation import law_constants
+    from hopperflow.engines.lammps import write_deck
+    from hopperflow.engines.native.simulation import law_constants
 
     s = load_scenario("quick", ["contact.law=hertz_history", "engine.name=lammps", "material.wall_restitution=0.7"])
     ref = reference_impacts(s)
@@ -150,8 +150,8 @@ def test_native_and_lammps_deck_use_the_calibrated_gamma_n(tmp_path):
 
 
 def test_polydisperse_reference_is_the_mean_sphere_and_the_range_is_reported():
-    from hopperflow.psd import diameter_bounds, number_mean_diameter
-    from hopperflow.scenario import PSD
+    from hopperflow.model.psd import diameter_bounds, number_mean_diameter
+    from hopperflow.model.scenario import PSD
 
     s = load_scenario("quick", ["contact.law=hertz_history"])
     s.particles.psd = PSD(kind="lognormal", median=0.1, gsd=1.3, min_diameter=0.06, max_diameter=0.16)

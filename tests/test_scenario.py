@@ -4,8 +4,8 @@ import pytest
 from typer.testing import CliRunner
 
 from hopperflow.cli import app
-from hopperflow.scenario import PRESETS, ScenarioError, from_dict, load_scenario
-from hopperflow.timestep import choose_timestep
+from hopperflow.model.scenario import PRESETS, ScenarioError, from_dict, load_scenario
+from hopperflow.model.timestep import choose_timestep
 
 runner = CliRunner()
 

@@ -12,10 +12,10 @@ import time
 import numpy as np
 import pytest
 
-from hopperflow.api import run_scenario
-from hopperflow.engine.native import driver
-from hopperflow.rundir import Interrupted, interrupt_guard
-from hopperflow.scenario import load_scenario
+from hopperflow.engines.native import driver
+from hopperflow.io.rundir import Interrupted, interrupt_guard
+from hopperflow.model.scenario import load_scenario
+from hopperflow.workflows.api import run_scenario
 
 pytestmark = pytest.mark.slow  # whole (tiny) runs of the engine
 

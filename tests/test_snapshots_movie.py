@@ -9,12 +9,12 @@ import pytest
 from PIL import Image
 from typer.testing import CliRunner
 
-from hopperflow.api import run_scenario
 from hopperflow.cli import app
 from hopperflow.io.particles import ParticleSet
 from hopperflow.io.vtk import SnapshotSeries, read_particles_vtu, read_pvd, wall_surface
-from hopperflow.movie import _read_dump, snapshot_frames
-from hopperflow.scenario import load_scenario
+from hopperflow.model.scenario import load_scenario
+from hopperflow.present.movie import _read_dump, snapshot_frames
+from hopperflow.workflows.api import run_scenario
 
 TINY = [
     "particles.count=300",

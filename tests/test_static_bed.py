@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from fields_beds import D, settled_column
-from hopperflow.contact_sample import sample_contacts
-from hopperflow.fields import FieldAccumulator, make_grid
-from hopperflow.janssen import bulk_density, janssen_fit, mean_vertical_stress, static_force_balance
+from hopperflow.measure.contacts import sample_contacts
+from hopperflow.measure.fields import FieldAccumulator, make_grid
+from hopperflow.measure.janssen import bulk_density, janssen_fit, mean_vertical_stress, static_force_balance
 
 R = 0.3  # column radius (m): D_c = 6 d
 G = 9.81

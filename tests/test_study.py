@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from hopperflow.study import StudyError, estimate_cost, load_study, prepare_study_dir
+from hopperflow.workflows.study import StudyError, estimate_cost, load_study, prepare_study_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""), "COLUMNS": "200"}
@@ -18,7 +18,7 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT / "src") + os.pathsep + os.environ.g
 
 def cli(*args, cwd=None, timeout=300):
     return subprocess.run(
-        [sys.executable, "-m", "hopperflow.cli_study", *map(str, args)],
+        [sys.executable, "-m", "hopperflow.cli.study", *map(str, args)],
         cwd=cwd,
         env=ENV,
         capture_output=True,
@@ -186,7 +186,7 @@ def test_kill_and_resume_gives_the_same_study(tmp_path):
     assert r.returncode == 0, r.stderr
     out = tmp_path / "killed"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hopperflow.cli_study", "study", str(f), "--out", str(out), "--no-progress"],
+        [sys.executable, "-m", "hopperflow.cli.study", "study", str(f), "--out", str(out), "--no-progress"],
         env=ENV,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

@@ -4,7 +4,7 @@ error naming both."""
 
 import pytest
 
-from hopperflow.study import StudyError, load_study
+from hopperflow.workflows.study import StudyError, load_study
 
 HEAD = 'name = "s"\nbase = "quick"\n'
 PSD = '[[psd]]\nlabel = "20-75um"\nfile = "psd_20-75um.csv"\ndiameter_ratio = 10\nseeds = [1]\n'

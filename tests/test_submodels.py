@@ -9,9 +9,9 @@ import numba
 import numpy as np
 import pytest
 
-from hopperflow.collide import CollisionSpec, simulate_collision
-from hopperflow.contact import submodels as S
-from hopperflow.contact.model import N_HIST, ModelChoice, compile_model, reference_model
+from hopperflow.engines.collide import CollisionSpec, simulate_collision
+from hopperflow.model.contact import submodels as S
+from hopperflow.model.contact.model import N_HIST, ModelChoice, compile_model, reference_model
 
 G = 9.81
 E, NU = 1.0e7, 0.33
@@ -420,7 +420,7 @@ def test_collide_refuses_bad_submodel_input_with_exit_2(args, message):
 
 
 def test_a_preset_bed_history_loads_into_a_composed_model_and_back():
-    from hopperflow.engine.native.simulation import history_rows
+    from hopperflow.engines.native.simulation import history_rows
 
     h3 = np.array([[1e-6, -2e-6, 0.0], [0.0, 0.0, 0.0]])
     h9 = history_rows(h3, N_HIST)
@@ -431,8 +431,8 @@ def test_a_preset_bed_history_loads_into_a_composed_model_and_back():
 
 
 def test_the_lammps_deck_writes_the_composed_model_for_pairs_and_walls(tmp_path):
-    from hopperflow.engine.lammps.deck import write_deck
-    from hopperflow.scenario import load_scenario
+    from hopperflow.engines.lammps.deck import write_deck
+    from hopperflow.model.scenario import load_scenario
 
     s = load_scenario(
         "quick",

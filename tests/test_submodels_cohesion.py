@@ -1,4 +1,4 @@
-"""Issue 18, fine powders: the granular Bond number Bo = F_pull-off / (m g) (contact/bond.py)
+"""Issue 18, fine powders: the granular Bond number Bo = F_pull-off / (m g) (model/contact/bond.py)
 in closed form, in init's text and a run's summary, and a hopper run with strong cohesion
 (Bo ≈ 3) that flows slower than the same run dry, or clogs — and says which."""
 
@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from hopperflow.contact.bond import bond_numbers
-from hopperflow.init_scenario import scenario_toml
-from hopperflow.scenario import load_scenario
+from hopperflow.model.contact.bond import bond_numbers
+from hopperflow.model.scenario import load_scenario
+from hopperflow.present.init_scenario import scenario_toml
 
 
 def test_bond_numbers_in_closed_form():
@@ -63,7 +63,7 @@ TINY = [
 
 @pytest.mark.slow
 def test_strong_cohesion_flows_slower_than_dry_or_clogs(tmp_path):
-    from hopperflow.api import run_scenario
+    from hopperflow.workflows.api import run_scenario
 
     d, rho, g = 0.1, 3000.0, 9.81
     m = rho * math.pi * d**3 / 6
@@ -92,7 +92,7 @@ def test_strong_cohesion_flows_slower_than_dry_or_clogs(tmp_path):
 
 
 def test_the_analysis_cases_table_shows_the_bond_number_of_cohesive_cases_only():
-    from hopperflow.tables import analysis_text
+    from hopperflow.present.tables import analysis_text
 
     case = dict(label="c1", diameter_ratio=5.0, regime="steady", flow_rate_kg_s=1.0, pi_h=2.0)
     assert " Bo" not in analysis_text({"kind": "run", "cases": [case]})

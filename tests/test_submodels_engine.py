@@ -1,5 +1,5 @@
-"""Issue 18: the native engine runs composed contact models (engine/native/kernels_model.py)
-— the same impacts as ``collide`` (contact/model.py's function, collide_model.py's integrator)
+"""Issue 18: the native engine runs composed contact models (engines/native/kernels_model.py)
+— the same impacts as ``collide`` (model/contact/model.py's function, collide_model.py's integrator)
 agree to round-off, rolling and twisting torques, jkr's beyond-contact range and the wide
 history rows included — and its state (pair and wall history rows) survives a bed file."""
 
@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from hopperflow import materials as mat
-from hopperflow.collide import CollisionSpec, simulate_collision
-from hopperflow.contact.registry import get_law
-from hopperflow.engine.native.simulation import LawSetup, Simulation
+from hopperflow.engines.collide import CollisionSpec, simulate_collision
+from hopperflow.engines.native.simulation import LawSetup, Simulation
 from hopperflow.io.particles import ParticleSet
-from hopperflow.walls import Disc
+from hopperflow.model import materials as mat
+from hopperflow.model.contact.registry import get_law
+from hopperflow.model.walls import Disc
 
 pytestmark = pytest.mark.slow  # compiles the parallel force kernels for each choice (~40 s)
 

@@ -1,4 +1,4 @@
-"""Issue 18: composed models through LAMMPS (engine/lammps/submodels.py) — the native ``collide``
+"""Issue 18: composed models through LAMMPS (engines/lammps/submodels.py) — the native ``collide``
 and LAMMPS's ``pair_style granular`` / ``fix wall/gran granular`` agree on the restitution and
 the most compressive force within 1 %, and on the most tensile force of the adhesive models
 (jkr, dmt) within 1 %. (The most tensile force of a non-adhesive contact is the damping force of
@@ -7,9 +7,9 @@ sub-model is in at least one case."""
 
 import pytest
 
-from hopperflow.collide import CollisionSpec, simulate_collision
-from hopperflow.engine.lammps.collide_model import lammps_model_collision
-from hopperflow.engine.lammps.runner import find_lammps
+from hopperflow.engines.collide import CollisionSpec, simulate_collision
+from hopperflow.engines.lammps.collide_model import lammps_model_collision
+from hopperflow.engines.lammps.runner import find_lammps
 
 pytestmark = [pytest.mark.slow, pytest.mark.lammps]
 

@@ -18,7 +18,7 @@ pytestmark = pytest.mark.slow  # the engine compiles its kernels for the plugin'
 PLUGIN = '''
 import math
 import numpy as np
-from hopperflow.contact.submodels import Parameter, SubModel, register_submodel
+from hopperflow.model.contact.submodels import Parameter, SubModel, register_submodel
 
 
 def cohesion_bridge(c, delta, r_eff):

@@ -11,7 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from hopperflow.cli import app
-from hopperflow.tables import Table, duration, sig
+from hopperflow.present.tables import Table, duration, sig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -103,8 +103,8 @@ def test_dry_run_says_what_an_unsettled_fill_may_add():
     """The fill goes on past fill_time up to protocol.max_fill_time (default 3 × fill_time) while
     the bed has not settled: the dry run gives that extension's particle-steps, N_est × (cap −
     fill_time) / Δt per case, and says it."""
-    from hopperflow.scenario import load_scenario
-    from hopperflow.study import estimate_cost
+    from hopperflow.model.scenario import load_scenario
+    from hopperflow.workflows.study import estimate_cost
 
     r = CliRunner().invoke(app, ["study", "paper-mini", "--dry-run", "--json"])
     d = json.loads(r.output)

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from hopperflow.engine.native import kernels as K
-from hopperflow.engine.native.simulation import SKIN_FRACTION, Simulation, law_constants
-from hopperflow.geometry import W_ACTIVE, build_walls
-from hopperflow.scenario import load_scenario
+from hopperflow.engines.native import kernels as K
+from hopperflow.engines.native.simulation import SKIN_FRACTION, Simulation, law_constants
+from hopperflow.model.geometry import W_ACTIVE, build_walls
+from hopperflow.model.scenario import load_scenario
 
 
 def _profile_path(h, d, ds):
@@ -108,7 +108,7 @@ def test_no_wall_contact_is_missed_over_a_fill_and_discharge(tmp_path, monkeypat
     those force evaluations no sphere overlaps an active element outside its candidate mask (a
     wall contact lasts tens of steps, so a missed one is seen; on the code before issue 8 §1
     this counted hundreds)."""
-    from hopperflow.api import run_scenario
+    from hopperflow.workflows.api import run_scenario
 
     s = load_scenario(
         "quick",

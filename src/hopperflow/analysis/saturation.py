@@ -2,7 +2,7 @@
 
 For a run recorded with ``[output] fields = true`` the time series holds ``p_outlet_Pa``, the
 mean vertical compressive stress across the outlet plane z = −cone_height
-(:func:`hopperflow.fields_run.outlet_pressure`). Its mean over the discharge — the steady
+(:func:`hopperflow.measure.fields_run.outlet_pressure`). Its mean over the discharge — the steady
 plateau of a steady run, else the rows until the flow ended — is compared with the Janssen
 saturation value of a column of the outlet's diameter D (the Beverloo picture: far enough above
 the orifice the stress there no longer depends on the bed height):

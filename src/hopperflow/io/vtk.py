@@ -16,7 +16,7 @@ snapshot: docs/benchmarks.md ("Particle snapshots"), ``benchmarks/bench_snapshot
   collection listing every snapshot with its simulated time (s), rewritten atomically after
   each one, so ParaView plays the discharge in simulated time.
 - :func:`write_walls`: the hopper's wall surface (outlet pipe, cone, cylinder, from
-  :func:`hopperflow.geometry.profile_points`) as a triangulated surface of revolution,
+  :func:`hopperflow.model.geometry.profile_points`) as a triangulated surface of revolution,
   ``walls.stl`` (binary STL) — ParaView, OVITO and any mesh viewer open it.
 """
 
@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .particles import ParticleSet
+from hopperflow.io.particles import ParticleSet
 
 PVD_NAME = "particles.pvd"
 
@@ -143,7 +143,7 @@ class SnapshotSeries:
 
 def wall_surface(hopper, n_theta: int = 72) -> tuple[np.ndarray, np.ndarray]:
     """(points (P,3) m, triangles (T,3)) of the wall profile revolved about the z axis."""
-    from ..geometry import profile_points
+    from hopperflow.model.geometry import profile_points
 
     prof = np.array(profile_points(hopper), float)  # (r, z) from the pipe exit up
     th = np.linspace(0.0, 2 * np.pi, n_theta, endpoint=False)

@@ -1,0 +1,19 @@
+"""The GPU engine's protocol: the native driver (fill, release, discharge, checkpoints, time
+series, snapshots) run with :class:`~.simulation.GpuSimulation` in place of the native
+Simulation; no protocol code of its own (info["engine"] = "gpu", info["device"])."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hopperflow.engines.base import EngineOutput
+from hopperflow.engines.gpu.simulation import GpuSimulation
+from hopperflow.engines.native import driver as native_driver
+from hopperflow.io.particles import ParticleSet
+from hopperflow.model.scenario import Scenario
+
+
+def run(
+    scenario: Scenario, out_dir: str | Path | None, *, bed: ParticleSet | None = None, progress=None
+) -> EngineOutput:
+    return native_driver.run(scenario, out_dir, bed=bed, progress=progress, simulation=GpuSimulation)

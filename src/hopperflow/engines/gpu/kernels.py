@@ -1,0 +1,821 @@
+"""CUDA kernels of the GPU engine (numba-cuda), and the host loops that launch them.
+
+Every hot loop of the GPU engine is in this module; :mod:`.simulation` only holds the state and
+calls :func:`run_steps`, :func:`rebuild_lists` and :func:`resort`. The contact law, the wall
+gap and the wall reach are the shared scalar functions (:func:`hopperflow.model.contact.laws.compile_for`,
+:func:`hopperflow.model.walls.compile_for`), and the per-particle wall forces and the Verlet half kick
+and drift are the native kernels' own helpers (:func:`hopperflow.model.jitspec.retarget`), all
+compiled here as device functions from the one source.
+
+Data layout (float64 throughout, SI units; the per-particle arrays are the native engine's,
+see :mod:`hopperflow.engines.native.kernels`):
+
+  x, v, w, f, tq, x0   (N, 3);  rad, mass, inv_inertia, wovl, povl (N,);  alive (N,) uint8
+  wmask (N,) int64, whist (N, n_walls, 3)            wall candidates and histories (as native)
+  nbr (cap, N) int32, cnt (N,) int32                 FULL neighbour list in ELL form, column-major
+                                                     (entry k of particle i is nbr[k, i]: a warp
+                                                     reads consecutive addresses)
+  hist (3, cap, N)                                   the tangential history of entry (i, nbr[k, i])
+                                                     as seen from i (the other entry holds −hist)
+
+Full list, one thread per particle, no atomics: each pair is evaluated by both of its threads.
+Both evaluate the same expression on the same inputs -- the pair taken from its lower index, as
+the native engine does -- and the higher-index thread negates the result, so Newton's third law
+and the antisymmetry of the two history copies are exact (IEEE negation is exact; evaluating
+"from each side" instead would not be once the compiler contracts a*b + c*d into an FMA).
+
+Cell binning: cell ids, counts (atomics), an exclusive prefix sum (CuPy's cumsum when CuPy is
+there and the simulator is not; else the chunked scan below), placement (atomics), then an
+insertion sort of each cell's items by index, so the binning equals the native stable counting
+sort and every list is a deterministic function of the positions (runs and resumes repeat bit
+for bit on the same device).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from numba import cuda
+
+from hopperflow.engines.native import kernels as NK
+from hopperflow.model.contact.laws import compile_for
+from hopperflow.model.contact.pair import compile_for as compile_pair
+from hopperflow.model.jitspec import retarget
+from hopperflow.model.walls import compile_for as compile_walls
+
+SIMULATOR = os.environ.get("NUMBA_ENABLE_CUDASIM", "0") == "1"
+TPB = 32 if SIMULATOR else 128  # threads per block (the simulator runs each thread in Python)
+SCAN_CHUNK = 32  # elements summed serially per thread in the portable prefix sum
+
+contact_force = compile_for(cuda.jit(device=True))
+pair_contact = compile_pair(cuda.jit(device=True), contact_force)
+wall_gap = compile_walls(cuda.jit(device=True))
+wall_reach = compile_walls(cuda.jit(device=True), "reach")
+
+try:  # CuPy is optional: the prefix sum of the binning uses it when present
+    if SIMULATOR:
+        raise ImportError
+    import cupy as _cp
+except Exception:  # noqa: BLE001 - any import problem means: not there
+    _cp = None
+
+
+def blocks(n: int) -> int:
+    return max(1, (n + TPB - 1) // TPB)
+
+
+def strided_blocks(n: int) -> int:
+    """Blocks for a grid-stride kernel over n items: all of them on a device, one in the
+    simulator (where every thread is a Python thread: the cell-sized loops dominate there)."""
+    return 1 if SIMULATOR else blocks(n)
+
+
+# --------------------------------------------------------------------------- scratch buffers
+
+
+@cuda.jit(cache=True)
+def k_zero1(a):
+    for i in range(cuda.grid(1), a.shape[0], cuda.gridsize(1)):
+        a[i] = 0
+
+
+def scratch(g, name: str, n: int, dtype, zero: bool = False):
+    """A device buffer of g reused across rebuilds (allocated again only when it must grow)."""
+    buf = g.scratch.get(name)
+    if buf is None or buf.shape[0] < n or buf.dtype != np.dtype(dtype):
+        buf = cuda.device_array(max(n, 1), dtype)
+        g.scratch[name] = buf
+    buf = buf[:n] if buf.shape[0] != n else buf
+    if zero and n:
+        k_zero1[strided_blocks(n), TPB](buf)
+    return buf
+
+
+# --------------------------------------------------------------------------- binning
+
+
+@cuda.jit(device=True)
+def _cell_of(px, py, pz, box_lo, inv_cell, dims):
+    ix = int((px - box_lo[0]) * inv_cell)
+    iy = int((py - box_lo[1]) * inv_cell)
+    iz = int((pz - box_lo[2]) * inv_cell)
+    ix = min(max(ix, 0), dims[0] - 1)
+    iy = min(max(iy, 0), dims[1] - 1)
+    iz = min(max(iz, 0), dims[2] - 1)
+    return ix, iy, iz
+
+
+@cuda.jit(cache=True)
+def k_cell_ids(x, alive, box_lo, inv_cell, dims, cid, counts):
+    i = cuda.grid(1)
+    if i < x.shape[0]:
+        if alive[i]:
+            ix, iy, iz = _cell_of(x[i, 0], x[i, 1], x[i, 2], box_lo, inv_cell, dims)
+            c = (iz * dims[1] + iy) * dims[0] + ix
+            cid[i] = c
+            cuda.atomic.add(counts, c, 1)
+        else:
+            cid[i] = -1
+
+
+@cuda.jit(cache=True)
+def k_scan_chunks(a, tot, chunk):
+    """tot[t] = sum of a[t*chunk : (t+1)*chunk]."""
+    n = a.shape[0]
+    for t in range(cuda.grid(1), tot.shape[0], cuda.gridsize(1)):
+        s = 0
+        for q in range(t * chunk, min((t + 1) * chunk, n)):
+            s += a[q]
+        tot[t] = s
+
+
+@cuda.jit(cache=True)
+def k_scan_apply(a, base, out, chunk):
+    """out[q + 1] = base[t] + inclusive sum of a within chunk t (out[0] = 0 by thread 0)."""
+    n = a.shape[0]
+    if cuda.grid(1) == 0:
+        out[0] = 0
+    for t in range(cuda.grid(1), base.shape[0] - 1, cuda.gridsize(1)):
+        s = base[t]
+        for q in range(t * chunk, min((t + 1) * chunk, n)):
+            s += a[q]
+            out[q + 1] = s
+
+
+@cuda.jit(cache=True)
+def k_scan_serial(a, out):
+    """Exclusive scan by one thread (short arrays): out[0] = 0, out[q + 1] = out[q] + a[q]."""
+    if cuda.grid(1) == 0:
+        s = 0
+        out[0] = 0
+        for q in range(a.shape[0]):
+            s += a[q]
+            out[q + 1] = s
+
+
+def exclusive_scan(a, out) -> None:
+    """out (len(a) + 1,) ← [0, a0, a0 + a1, ...] on the device (int64)."""
+    global _cp
+    n = a.shape[0]
+    if _cp is not None:
+        try:
+            ca = _cp.asarray(a)
+            co = _cp.asarray(out)
+            co[0] = 0
+            _cp.cumsum(ca, out=co[1:])
+            _cp.cuda.get_current_stream().synchronize()
+            return
+        except Exception:  # noqa: BLE001 - CuPy unusable here: the portable scan below
+            _cp = None
+    if n <= 4 * SCAN_CHUNK:
+        k_scan_serial[1, 1](a, out)
+        return
+    m = (n + SCAN_CHUNK - 1) // SCAN_CHUNK
+    tot = cuda.device_array(m, np.int64)
+    k_scan_chunks[strided_blocks(m), TPB](a, tot, SCAN_CHUNK)
+    base = cuda.device_array(m + 1, np.int64)
+    exclusive_scan(tot, base)  # recursion on the chunk totals
+    k_scan_apply[strided_blocks(m), TPB](a, base, out, SCAN_CHUNK)
+
+
+@cuda.jit(cache=True)
+def k_place(cid, start, fill, items):
+    i = cuda.grid(1)
+    if i < cid.shape[0]:
+        c = cid[i]
+        if c >= 0:
+            p = cuda.atomic.add(fill, c, 1)
+            items[start[c] + p] = i
+
+
+@cuda.jit(cache=True)
+def k_sort_cells(start, items):
+    """Each cell's items in increasing index (they were placed in atomic order)."""
+    for c in range(cuda.grid(1), start.shape[0] - 1, cuda.gridsize(1)):
+        a = start[c]
+        b = start[c + 1]
+        for p in range(a + 1, b):
+            v = items[p]
+            q = p - 1
+            while q >= a and items[q] > v:
+                items[q + 1] = items[q]
+                q -= 1
+            items[q + 1] = v
+
+
+def bin_particles(g, d_x, fresh_items: bool = False):
+    """Stable counting sort of g's alive particles (at positions d_x) by cell: (start
+    (ncell+1,), items, n_alive). ``fresh_items``: items in a new buffer (the caller keeps it)."""
+    n = d_x.shape[0]
+    ncell = g.ncell
+    cid = scratch(g, "cid", n, np.int64)
+    counts = scratch(g, "counts", ncell, np.int64, zero=True)
+    k_cell_ids[blocks(n), TPB](d_x, g.d["alive"], g.d_box_lo, g.inv_cell, g.d_dims, cid, counts)
+    start = scratch(g, "start", ncell + 1, np.int64)
+    exclusive_scan(counts, start)
+    n_alive = int(start[ncell : ncell + 1].copy_to_host()[0])
+    if fresh_items:
+        items = cuda.device_array(max(n_alive, 1), np.int64)
+    else:
+        items = scratch(g, "items", max(n_alive, 1), np.int64)
+    fill = scratch(g, "fill", ncell, np.int64, zero=True)
+    k_place[blocks(n), TPB](cid, start, fill, items)
+    k_sort_cells[strided_blocks(ncell), TPB](start, items)
+    return start, items, n_alive
+
+
+# --------------------------------------------------------------------------- neighbour list
+
+
+@cuda.jit(cache=True)
+def k_build_full(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, nbr, cnt, maxcnt, half):
+    """Row i of the full list: every j ≠ i closer than r_i + r_j + skin (with ``half``: only
+    j > i, the native half list), in the native sweep order (z, y rows of three x-adjacent
+    cells, items by index); cnt[i] may exceed the capacity nbr.shape[0] (then maxcnt tells the
+    host to grow it and build again)."""
+    i = cuda.grid(1)
+    n = x.shape[0]
+    if i >= n:
+        return
+    cap = nbr.shape[0]
+    if not alive[i]:
+        cnt[i] = 0
+        return
+    ix, iy, iz = _cell_of(x[i, 0], x[i, 1], x[i, 2], box_lo, inv_cell, dims)
+    xi = x[i, 0]
+    yi = x[i, 1]
+    zi = x[i, 2]
+    ri = rad[i] + skin
+    c = 0
+    for cz in range(max(iz - 1, 0), min(iz + 2, dims[2])):
+        for cy in range(max(iy - 1, 0), min(iy + 2, dims[1])):
+            row = (cz * dims[1] + cy) * dims[0]
+            q0 = start[row + max(ix - 1, 0)]
+            q1 = start[row + min(ix + 2, dims[0])]
+            for q in range(q0, q1):
+                j = items[q]
+                if j == i or (half and j < i):
+                    continue
+                dx = xi - x[j, 0]
+                dy = yi - x[j, 1]
+                dz = zi - x[j, 2]
+                cut = ri + rad[j]
+                if dx * dx + dy * dy + dz * dz < cut * cut:
+                    if c < cap:
+                        nbr[c, i] = j
+                    c += 1
+    cnt[i] = c
+    cuda.atomic.max(maxcnt, 0, c)
+
+
+@cuda.jit(device=True)
+def _find_row(nbr, cnt, i, j):
+    """k with nbr[k, i] == j, or −1."""
+    for k in range(cnt[i]):
+        if nbr[k, i] == j:
+            return k
+    return -1
+
+
+@cuda.jit(cache=True)
+def k_transfer_full(nbr, cnt, onbr, ocnt, ohist, perm, n_old, hist, half):
+    """hist of the new list from the old one: entry (i, j) takes old entry (perm[i], perm[j])
+    (perm: new → old index; ≥ n_old or < 0 = new particle, no history). With ``half`` (both
+    lists half lists) a pair whose order flipped is found in the other row, negated."""
+    i = cuda.grid(1)
+    if i >= cnt.shape[0]:
+        return
+    oi = perm[i]
+    for k in range(cnt[i]):
+        hist[0, k, i] = 0.0
+        hist[1, k, i] = 0.0
+        hist[2, k, i] = 0.0
+        if oi < 0 or oi >= n_old:
+            continue
+        oj = perm[nbr[k, i]]
+        if oj < 0 or oj >= n_old:
+            continue
+        a = oi
+        b = oj
+        sg = 1.0
+        if half and oj < oi:
+            a = oj
+            b = oi
+            sg = -1.0
+        q = _find_row(onbr, ocnt, a, b)
+        if q >= 0:
+            hist[0, k, i] = sg * ohist[0, q, a]
+            hist[1, k, i] = sg * ohist[1, q, a]
+            hist[2, k, i] = sg * ohist[2, q, a]
+
+
+@cuda.jit(cache=True)
+def k_transfer_half(nbr, cnt, hoff, hnbr, hhist, perm, n_old, hist):
+    """hist of the new full list from a native half list (CSR off/nbr/hist, pairs stored under
+    their lower index, see the native kernels): entry (i, j) takes the pair (perm[i], perm[j]),
+    negated when it was stored from the other side."""
+    i = cuda.grid(1)
+    if i >= cnt.shape[0]:
+        return
+    oi = perm[i]
+    for k in range(cnt[i]):
+        hist[0, k, i] = 0.0
+        hist[1, k, i] = 0.0
+        hist[2, k, i] = 0.0
+        if oi < 0 or oi >= n_old:
+            continue
+        oj = perm[nbr[k, i]]
+        if oj < 0 or oj >= n_old:
+            continue
+        if oi < oj:
+            a = oi
+            b = oj
+            sg = 1.0
+        else:
+            a = oj
+            b = oi
+            sg = -1.0
+        for q in range(hoff[a], hoff[a + 1]):
+            if hnbr[q] == b:
+                hist[0, k, i] = sg * hhist[q, 0]
+                hist[1, k, i] = sg * hhist[q, 1]
+                hist[2, k, i] = sg * hhist[q, 2]
+                break
+
+
+@cuda.jit(cache=True)
+def k_wall_candidates(x, rad, alive, walls, skin, wmask, whist):
+    """As native kernels.wall_candidates: bit mask of the elements whose closed extent is
+    within the skin (wall_reach < r + skin, issue 8 §1), histories of the elements that left it
+    cleared."""
+    i = cuda.grid(1)
+    if i >= x.shape[0]:
+        return
+    nw = walls.shape[0]
+    m = 0
+    if alive[i]:
+        reach = rad[i] + skin
+        for e in range(nw):
+            if wall_reach(walls, e, x[i, 0], x[i, 1], x[i, 2]) < reach:
+                m |= 1 << e
+    gone = wmask[i] & ~m
+    wmask[i] = m
+    if gone:
+        for e in range(nw):
+            if (gone >> e) & 1:
+                whist[i, e, 0] = 0.0
+                whist[i, e, 1] = 0.0
+                whist[i, e, 2] = 0.0
+
+
+@cuda.jit(cache=True)
+def k_kill_escaped(x, alive, box_lo, box_hi, counts):
+    """Particles outside the box are gone; counts[0] += through the bottom, counts[1] += other."""
+    i = cuda.grid(1)
+    if i < x.shape[0] and alive[i]:
+        out = False
+        for d in range(3):
+            if x[i, d] < box_lo[d] or x[i, d] > box_hi[d]:
+                out = True
+        if out:
+            alive[i] = 0
+            if x[i, 2] < box_lo[2]:
+                cuda.atomic.add(counts, 0, 1)
+            else:
+                cuda.atomic.add(counts, 1, 1)
+
+
+@cuda.jit(cache=True)
+def k_copy_rows(src, dst):
+    i = cuda.grid(1)
+    if i < src.shape[0]:
+        for d in range(src.shape[1]):
+            dst[i, d] = src[i, d]
+
+
+# --------------------------------------------------------------------------- gathers (re-sort)
+
+
+@cuda.jit(cache=True)
+def k_gather1(src, perm, dst):
+    i = cuda.grid(1)
+    if i < dst.shape[0]:
+        dst[i] = src[perm[i]]
+
+
+@cuda.jit(cache=True)
+def k_gather2(src, perm, dst):
+    i = cuda.grid(1)
+    if i < dst.shape[0]:
+        p = perm[i]
+        for d in range(src.shape[1]):
+            dst[i, d] = src[p, d]
+
+
+@cuda.jit(cache=True)
+def k_gather3(src, perm, dst):
+    i = cuda.grid(1)
+    if i < dst.shape[0]:
+        p = perm[i]
+        for e in range(src.shape[1]):
+            for d in range(src.shape[2]):
+                dst[i, e, d] = src[p, e, d]
+
+
+def gather(d_src, d_perm, n: int):
+    dst = cuda.device_array((n,) + tuple(d_src.shape[1:]), d_src.dtype)
+    if n == 0:
+        return dst
+    k = {1: k_gather1, 2: k_gather2, 3: k_gather3}[len(d_src.shape)]
+    k[blocks(n), TPB](d_src, d_perm, dst)
+    return dst
+
+
+# --------------------------------------------------------------------------- forces
+
+
+@cuda.jit(cache=True)
+def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
+    """f, tq ← the particle–particle contact forces and torques on particle i (one thread per
+    particle, full list); histories of i's entries updated; povl[i] = max(povl[i], largest
+    overlap / min(d_i, d_j)). Each pair is evaluated from its lower index a (as the native
+    half list does): n = (x_a − x_b)/|x_a − x_b|, v = v_a − v_b + n × (r_a ω_a + r_b ω_b), and the
+    higher-index thread negates the force and its stored history (see the module docstring)."""
+    i = cuda.grid(1)
+    if i >= x.shape[0]:
+        return
+    law = int(pp[0])
+    ri = rad[i]
+    fix = 0.0
+    fiy = 0.0
+    fiz = 0.0
+    tix = 0.0
+    tiy = 0.0
+    tiz = 0.0
+    omax = povl[i]
+    for k in range(cnt[i]):
+        j = nbr[k, i]
+        if i < j:
+            a = i
+            b = j
+            sg = 1.0
+        else:
+            a = j
+            b = i
+            sg = -1.0
+        dx = x[a, 0] - x[b, 0]
+        dy = x[a, 1] - x[b, 1]
+        dz = x[a, 2] - x[b, 2]
+        ra = rad[a]
+        rb = rad[b]
+        rs = ra + rb
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 >= rs * rs:
+            hist[0, k, i] = 0.0  # not touching: the contact's history ends
+            hist[1, k, i] = 0.0
+            hist[2, k, i] = 0.0
+            continue
+        sx = sg * hist[0, k, i]  # the pair's history as seen from a
+        sy = sg * hist[1, k, i]
+        sz = sg * hist[2, k, i]
+        fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta = pair_contact(
+            law, pp, dx, dy, dz, d2, ra, rb, mass[a], mass[b], v, w, a, b, sx, sy, sz, dt
+        )
+        hist[0, k, i] = sg * sx
+        hist[1, k, i] = sg * sy
+        hist[2, k, i] = sg * sz
+        # the torque on either body is −r_self (n × F_t)
+        fix += sg * fx
+        fiy += sg * fy
+        fiz += sg * fz
+        tix -= ri * cx
+        tiy -= ri * cy
+        tiz -= ri * cz
+        o = delta / (2.0 * min(ra, rb))
+        if o > omax:
+            omax = o
+    f[i, 0] = fix
+    f[i, 1] = fiy
+    f[i, 2] = fiz
+    tq[i, 0] = tix
+    tq[i, 1] = tiy
+    tq[i, 2] = tiz
+    povl[i] = omax
+
+
+@cuda.jit(cache=True)
+def k_zero_forces(f, tq):
+    i = cuda.grid(1)
+    if i < f.shape[0]:
+        for d in range(3):
+            f[i, d] = 0.0
+            tq[i, d] = 0.0
+
+
+@cuda.jit(cache=True)
+def k_pair_forces_half(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
+    """The alternative to k_pair_forces: a half list (j > i only), each pair evaluated once by
+    thread i, the reaction on j added with atomics (f, tq zeroed before by k_zero_forces).
+    Half the arithmetic and history memory, but the order of the atomic sums varies from run to
+    run: not bit-reproducible on a device (the simulator tests compare it to 1e-12)."""
+    i = cuda.grid(1)
+    if i >= x.shape[0]:
+        return
+    law = int(pp[0])
+    ri = rad[i]
+    mi = mass[i]
+    xi = x[i, 0]
+    yi = x[i, 1]
+    zi = x[i, 2]
+    fix = 0.0
+    fiy = 0.0
+    fiz = 0.0
+    tix = 0.0
+    tiy = 0.0
+    tiz = 0.0
+    omax = povl[i]
+    for k in range(cnt[i]):
+        j = nbr[k, i]
+        dx = xi - x[j, 0]
+        dy = yi - x[j, 1]
+        dz = zi - x[j, 2]
+        rj = rad[j]
+        rs = ri + rj
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 >= rs * rs:
+            hist[0, k, i] = 0.0
+            hist[1, k, i] = 0.0
+            hist[2, k, i] = 0.0
+            continue
+        mj = mass[j]
+        fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta = pair_contact(
+            law, pp, dx, dy, dz, d2, ri, rj, mi, mj, v, w, i, j, hist[0, k, i], hist[1, k, i], hist[2, k, i], dt
+        )
+        hist[0, k, i] = sx
+        hist[1, k, i] = sy
+        hist[2, k, i] = sz
+        fix += fx
+        fiy += fy
+        fiz += fz
+        tix -= ri * cx
+        tiy -= ri * cy
+        tiz -= ri * cz
+        cuda.atomic.add(f, (j, 0), -fx)
+        cuda.atomic.add(f, (j, 1), -fy)
+        cuda.atomic.add(f, (j, 2), -fz)
+        cuda.atomic.add(tq, (j, 0), -rj * cx)
+        cuda.atomic.add(tq, (j, 1), -rj * cy)
+        cuda.atomic.add(tq, (j, 2), -rj * cz)
+        o = delta / (2.0 * min(ri, rj))
+        if o > omax:
+            omax = o
+    cuda.atomic.add(f, (i, 0), fix)
+    cuda.atomic.add(f, (i, 1), fiy)
+    cuda.atomic.add(f, (i, 2), fiz)
+    cuda.atomic.add(tq, (i, 0), tix)
+    cuda.atomic.add(tq, (i, 1), tiy)
+    cuda.atomic.add(tq, (i, 2), tiz)
+    povl[i] = omax
+
+
+def pair_forces(g) -> None:
+    """This step's pair forces and torques into f, tq (full or half list, see g.half_list)."""
+    d = g.d
+    L = g.lists
+    nb = blocks(g.n)
+    if g.half_list:
+        k_zero_forces[nb, TPB](d["f"], d["tq"])
+        k = k_pair_forces_half
+    else:
+        k = k_pair_forces
+    k[nb, TPB](
+        d["x"], d["v"], d["w"], d["rad"], d["mass"], L.nbr, L.cnt, L.hist, g.d_pp, g.dt, d["f"], d["tq"], d["povl"]
+    )
+
+
+# the native kernels' own helpers, compiled from their source as device functions (one source:
+# jitspec.retarget), with the device wall gap and contact law in place of the CPU ones
+_wall_forces = retarget(NK._wall_forces, cuda.jit(device=True), wall_gap=wall_gap, contact_force=contact_force)
+_half_kick = retarget(NK._half_kick, cuda.jit(device=True))
+_drift = retarget(NK._drift, cuda.jit(device=True))
+
+
+@cuda.jit(cache=True)
+def k_finish(
+    x,
+    v,
+    w,
+    f,
+    tq,
+    rad,
+    mass,
+    inv_inertia,
+    alive,
+    walls,
+    wmask,
+    whist,
+    pw,
+    gvec,
+    dt,
+    wovl,
+    then_drift,
+    x0,
+    half_skin,
+    moved,
+):
+    """f, tq (pair part) += wall contacts + gravity m·gvec; the second half kick of velocity
+    Verlet; with then_drift the next step's first half kick and drift too (as the native
+    finish_forces). moved[0] ← 1 when a particle moved more than half_skin since the last build."""
+    i = cuda.grid(1)
+    if i >= x.shape[0]:
+        return
+    if not alive[i]:
+        return
+    wfx, wfy, wfz, wtx, wty, wtz, o = _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt)
+    f[i, 0] = f[i, 0] + (wfx + mass[i] * gvec[0])
+    f[i, 1] = f[i, 1] + (wfy + mass[i] * gvec[1])
+    f[i, 2] = f[i, 2] + (wfz + mass[i] * gvec[2])
+    tq[i, 0] = tq[i, 0] + wtx
+    tq[i, 1] = tq[i, 1] + wty
+    tq[i, 2] = tq[i, 2] + wtz
+    if o > wovl[i]:
+        wovl[i] = o
+    _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
+    if then_drift:  # two half kicks, not one full one: the rounding of separate steps
+        _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
+        if _drift(i, x, v, x0, dt, half_skin * half_skin):
+            moved[0] = 1
+
+
+@cuda.jit(cache=True)
+def k_initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_skin, moved):
+    """Velocity Verlet, first half (nve/sphere): v, ω by half a step, x by a full step."""
+    i = cuda.grid(1)
+    if i < x.shape[0] and alive[i]:
+        _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
+        if _drift(i, x, v, x0, dt, half_skin * half_skin):
+            moved[0] = 1
+
+
+# --------------------------------------------------------------------------- host loops
+
+
+class Lists:
+    """The full neighbour list on the device (ELL, column-major) and its history; the entries
+    k < cnt[i] of every row are written by the build and the history transfer, the rest are
+    never read (uninitialised memory)."""
+
+    def __init__(self, n: int, cap: int):
+        self.cap = max(1, cap)
+        self.n = n
+        self.nbr = cuda.device_array((self.cap, max(n, 1)), np.int32)
+        self.cnt = cuda.device_array(max(n, 1), np.int32)
+        self.hist = cuda.device_array((3, self.cap, max(n, 1)), np.float64)
+
+    def nbytes(self) -> int:
+        return int(self.nbr.nbytes + self.cnt.nbytes + self.hist.nbytes)
+
+
+INITIAL_CAP = 32
+
+
+def build_full_list(g, n: int, cap_hint: int, xs=None) -> Lists:
+    """A new full list for the positions ``xs`` (default: the current ones) of ``g`` (a
+    GpuSimulation's device arrays); reuses g's spare list buffers when they are large enough."""
+    if xs is None:
+        xs = g.d["x"]
+    start, items, _ = bin_particles(g, xs)
+    cap = max(cap_hint, 1)
+    while True:
+        spare = g.spare_lists
+        if spare is not None and spare.n == n and spare.cap >= cap:
+            L = spare
+            g.spare_lists = None
+        else:
+            L = Lists(n, cap)
+        mx = cuda.to_device(np.zeros(1, np.int64))
+        k_build_full[blocks(n), TPB](
+            xs,
+            g.d["rad"],
+            g.d["alive"],
+            g.skin,
+            g.d_box_lo,
+            g.inv_cell,
+            g.d_dims,
+            start,
+            items,
+            L.nbr,
+            L.cnt,
+            mx,
+            g.half_list,
+        )
+        m = int(mx.copy_to_host()[0])
+        if m <= L.cap:
+            return L
+        cap = m + 8  # overflow: grow and sweep again
+
+
+def kill_escaped(g) -> tuple[int, int]:
+    n = g.n
+    if n == 0:
+        return 0, 0
+    c = cuda.to_device(np.zeros(2, np.int64))
+    k_kill_escaped[blocks(n), TPB](g.d["x"], g.d["alive"], g.d_box_lo, g.d_box_hi, c)
+    h = c.copy_to_host()
+    return int(h[0]), int(h[1])
+
+
+def rebuild_lists(g, perm=None, n_old: int | None = None, half=None) -> None:
+    """New full list at the current positions; histories carried over from g.lists (or from the
+    native half list ``half`` = (off, nbr, hist) device arrays), keyed by the particle pair
+    through ``perm`` (new → old index; None = identity); wall candidates; x0 ← x."""
+    n = g.n
+    old = g.lists
+    L = build_full_list(g, n, old.cap if old is not None else INITIAL_CAP)
+    if perm is None:
+        perm = g.d_ident
+    if n_old is None:
+        n_old = old.n if old is not None else 0
+    if half is not None:
+        k_transfer_half[blocks(n), TPB](L.nbr, L.cnt, half[0], half[1], half[2], perm, n_old, L.hist)
+    elif old is not None and old.n > 0:
+        k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, old.nbr, old.cnt, old.hist, perm, n_old, L.hist, g.half_list)
+    else:  # no history anywhere: the transfer with n_old = 0 only zeroes the entries
+        k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, L.nbr, L.cnt, L.hist, perm, 0, L.hist, g.half_list)
+    g.lists = L
+    if old is not None and old.n == n:
+        g.spare_lists = old  # double buffering: the next build reuses its memory
+    k_wall_candidates[blocks(n), TPB](g.d["x"], g.d["rad"], g.d["alive"], g.d_walls, g.skin, g.d["wmask"], g.d["whist"])
+    k_copy_rows[blocks(n), TPB](g.d["x"], g.d["x0"])
+
+
+def run_steps(g, nsteps: int) -> tuple[int, int]:
+    """Advance ``nsteps`` velocity-Verlet steps on the device (the native run_steps' order:
+    first half, then per step: rebuild if a particle moved half the skin, pair forces, walls +
+    gravity + second half kick fused with the next first half). Returns (rebuilds, lost)."""
+    d = g.d
+    n = g.n
+    nb = blocks(n)
+    hs = 0.5 * g.skin
+    nreb = 0
+    lost = 0
+    flag = cuda.to_device(np.zeros(1, np.int32))
+    zero = np.zeros(1, np.int32)
+    k_initial_integrate[nb, TPB](
+        d["x"], d["v"], d["w"], d["f"], d["tq"], d["mass"], d["inv_inertia"], d["alive"], d["x0"], g.dt, hs, flag
+    )
+    for step in range(nsteps):
+        moved = int(flag.copy_to_host()[0])
+        if moved:
+            flag.copy_to_device(zero)
+            _, other = kill_escaped(g)
+            lost += other
+            rebuild_lists(g)
+            nreb += 1
+        pair_forces(g)
+        finish(g, step + 1 < nsteps, flag)
+    return nreb, lost
+
+
+def resort(g):
+    """Drop the particles that left the box and sort the rest by cell (native full_rebuild's
+    order: a stable sort by cell id); returns (perm new → old (device), n_new)."""
+    _, items, n_alive = bin_particles(g, g.d["x"], fresh_items=True)
+    return items, n_alive
+
+
+def finish(g, then_drift: bool, flag) -> None:
+    """k_finish on g's state: wall forces and gravity added to the pair forces, the second half
+    kick and, with ``then_drift``, the next step's first half (flag[0] = 1 when a particle has
+    moved half the skin since the last build)."""
+    d = g.d
+    k_finish[blocks(g.n), TPB](
+        d["x"],
+        d["v"],
+        d["w"],
+        d["f"],
+        d["tq"],
+        d["rad"],
+        d["mass"],
+        d["inv_inertia"],
+        d["alive"],
+        g.d_walls,
+        d["wmask"],
+        d["whist"],
+        g.d_pw,
+        g.d_gvec,
+        g.dt,
+        d["wovl"],
+        then_drift,
+        d["x0"],
+        0.5 * g.skin,
+        flag,
+    )
+
+
+def finish_once(g, then_drift: bool) -> int:
+    """One k_finish (the tests' static comparison); the moved flag."""
+    flag = cuda.to_device(np.zeros(1, np.int32))
+    finish(g, then_drift, flag)
+    return int(flag.copy_to_host()[0])

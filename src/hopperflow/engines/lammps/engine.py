@@ -1,0 +1,359 @@
+"""``run(scenario, out_dir, *, bed, progress) -> EngineOutput`` through LAMMPS, and ``write_deck``.
+
+LAMMPS's own files go to ``out_dir/lammps/`` (deck, data, log, dumps, raw time series); this
+module reads them back into the :class:`~hopperflow.engines.base.EngineOutput` every engine
+returns, so the runner writes the standard run directory.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hopperflow.engines.base import TIMESERIES_COLUMNS, EngineOutput
+from hopperflow.engines.lammps import deck as D
+from hopperflow.engines.lammps import fill as F
+from hopperflow.engines.lammps.runner import LammpsError, LammpsSession, check_granular, find_lammps, run_lammps
+from hopperflow.engines.lammps.snapshots import collect_snapshots, raw_snapshots
+from hopperflow.io.particles import ParticleFileError, ParticleSet, read_lammps_dump
+from hopperflow.measure.bed import TimeSeries
+from hopperflow.model.protocol import phases, reporter
+from hopperflow.model.scenario import Scenario
+
+SUBDIR = "lammps"
+
+
+def read_dump(path: str | Path) -> ParticleSet:
+    """A single-frame ``write_dump … custom id type x y z vx vy vz omegax omegay omegaz diameter
+    mass`` file → ParticleSet sorted by id (densities from mass and diameter), through
+    :func:`hopperflow.io.particles.read_lammps_dump`; a missing or unreadable dump is a LammpsError."""
+    try:
+        return read_lammps_dump(path).particles
+    except ParticleFileError as err:
+        raise LammpsError(str(err)) from None
+
+
+def _kinetic_energy(p: ParticleSet) -> float:
+    m = p.masses
+    trans = 0.5 * float(np.sum(m * np.einsum("ij,ij->i", p.velocities, p.velocities)))
+    rot = 0.5 * float(np.sum(0.1 * m * p.diameters**2 * np.einsum("ij,ij->i", p.omegas, p.omegas)))
+    return trans + rot
+
+
+def read_timeseries(path: str | Path, first: tuple | None = None) -> dict[str, np.ndarray]:
+    """``fix print`` rows (time, discharged mass, in hopper, KE, overlap, atoms, then the
+    registered measurements' columns named in the title line) → the standard columns (flow
+    rate = Δ discharged mass / Δt over each row's bin), then those named extra columns (the
+    LAMMPS engine leaves out a registered measurement that has no ``lammps`` formula: its deck
+    prints no such column). ``first`` is a row (time, mass, n, ke, ovl) put in front when LAMMPS
+    did not print the initial step (its extra columns: NaN)."""
+    path = Path(path)
+    rows: list[list[float]] = []
+    extra: list[str] = []
+    n_raw = len(D.TS_RAW.split())
+    if path.exists():
+        for line in path.read_text().splitlines():
+            s = line.strip()
+            if not s:
+                continue
+            if s.startswith("#"):
+                names = s[1:].split()
+                if not rows and names[:n_raw] == D.TS_RAW.split():
+                    extra = [n for n in names[n_raw:] if n not in TIMESERIES_COLUMNS]
+                continue
+            try:
+                rows.append([float(v) for v in s.split()])
+            except ValueError:
+                continue
+    ts = TimeSeries(TIMESERIES_COLUMNS + tuple(extra))
+    if first is not None and (not rows or rows[0][0] > first[0] + 1e-12):
+        ts.add(*first)
+    for r in rows:
+        if ts.rows and r[0] <= ts.rows[-1][0]:
+            continue  # a repeated row (a run boundary)
+        more = {name: r[n_raw + k] for k, name in enumerate(extra) if n_raw + k < len(r)}
+        ts.add(r[0], max(r[1], 0.0), int(round(r[2])), r[3], r[4], **more)  # m0 − mass(above): round-off −1e-12
+    return ts.arrays()
+
+
+def _particle_steps(path: Path, sample_steps: int) -> float:
+    """Σ over samples of atoms × steps in the sample (from the atoms column); the first row is
+    the run's step 0 and covers no steps."""
+    total = 0.0
+    first = True
+    if path.exists():
+        for line in path.read_text().splitlines():
+            s = line.split()
+            if s and not s[0].startswith("#"):
+                if first:
+                    first = False
+                    continue
+                try:
+                    total += float(s[5]) * sample_steps
+                except (IndexError, ValueError):
+                    pass
+    return total
+
+
+def loop_stats(log: Path) -> list[tuple[float, int, int]]:
+    """(loop wall time s, steps, atoms at the end) of every ``run`` in a LAMMPS log."""
+    out = []
+    if log.exists():
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith("Loop time of"):
+                f = line.split()
+                try:
+                    out.append((float(f[3]), int(f[8]), int(f[11])))
+                except (IndexError, ValueError):
+                    pass
+    return out
+
+
+def _loop_time(log: Path) -> float:
+    t = 0.0
+    if log.exists():
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith("Loop time of"):
+                try:
+                    t += float(line.split()[3])
+                except (IndexError, ValueError):
+                    pass
+    return t
+
+
+class _Progress:
+    def __init__(self, progress, wd: Path, info: D.DeckInfo, s: Scenario):
+        import time
+
+        self.progress, self.wd, self.info, self.s = progress, wd, info, s
+        self.t0 = time.perf_counter()
+
+    def _rate(self) -> float:
+        import time
+
+        el = time.perf_counter() - self.t0
+        ps = _particle_steps(self.wd / "fill_timeseries.txt", self.info.sample_steps) + _particle_steps(
+            self.wd / "timeseries.txt", self.info.sample_steps
+        )
+        return ps / el if el > 0 else 0.0
+
+    def __call__(self) -> None:
+        if self.progress is None:
+            return
+        for name, phase, end, off in (
+            ("timeseries.txt", "discharge", phases(self.s)[2].run_time, 0.0),
+            ("fill_timeseries.txt", "fill", self.info.fill_steps * self.info.dt, self.info.fill_steps * self.info.dt),
+        ):
+            p = self.wd / name
+            if p.exists():
+                try:
+                    last = p.read_text().strip().splitlines()[-1].split()
+                    t = float(last[0])
+                except (IndexError, ValueError, OSError):
+                    continue
+                self.progress.update(
+                    phase=phase,
+                    time=t + off,
+                    end=end,
+                    particles=int(float(last[2])),
+                    rate=self._rate(),
+                    discharged=float(last[1]),
+                )
+                return
+
+
+def write_deck(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = None) -> Path:
+    """``--deck-only``: write ``in.hopper``, ``bed.data`` (when a bed is given) and a Slurm batch
+    example ``run_lammps.slurm`` into ``out_dir``; returns the deck's path."""
+    out = Path(out_dir)
+    info = D.write_deck(scenario, out, bed=bed)
+    ranks = max(scenario.engine.ranks, 1)
+    (out / "run_lammps.slurm").write_text(D.batch_script(scenario, info.path, ranks))
+    return info.path
+
+
+def read_run_dir(
+    scenario: Scenario, wd: str | Path, info: D.DeckInfo | None = None, *, wall_time: float = float("nan")
+) -> EngineOutput:
+    """Turn a finished LAMMPS run directory (this engine's, or a cluster run of ``write_deck``'s
+    deck) into an EngineOutput."""
+    wd = Path(wd)
+    dt = info.dt if info else None
+    if dt is None:
+        from hopperflow.model.timestep import choose_timestep
+
+        dt = choose_timestep(scenario).dt
+    sample = info.sample_steps if info else reporter(scenario, "timeseries").every_steps(dt)
+    bed = read_dump(wd / "bed.dump")
+    final = read_dump(wd / "final.dump")
+    n_bed = int(np.sum(bed.positions[:, 2] >= scenario.hopper.z_exit)) if len(bed) else 0
+    first = (0.0, 0.0, n_bed, _kinetic_energy(bed), float("nan"))
+    ts = read_timeseries(wd / "timeseries.txt", first)
+    fill = read_timeseries(wd / "fill_timeseries.txt")
+    # the fill's end (LAMMPS time since the fill began; atoms); no room (the scheduled deck)
+    fill_ph = phases(scenario)[0]
+    nominal = (info.fill_steps if info else max(0, round(fill_ph.duration / dt))) * dt
+    fill_time, no_room = nominal, False
+    if info is None or not info.has_bed:
+        try:
+            f = (wd / "inserted.txt").read_text().split()
+            fill_time = float(f[f.index("fill_end_time") + 1])
+        except (OSError, ValueError, IndexError):
+            pass
+        try:
+            no_room = float((wd / "fill_noroom.txt").read_text().split()[1]) > 0.5
+        except (OSError, ValueError, IndexError):
+            pass
+    # an extended fill: its time series is shifted to end at the opening t = 0 (as native)
+    extra = max(fill_time - nominal, 0.0)
+    if extra > 0.0 and len(fill["time_s"]):
+        fill["time_s"] = fill["time_s"] - extra
+    stop = (wd / "stop_reason.txt").read_text().strip() if (wd / "stop_reason.txt").exists() else "unknown"
+    sim_time = float(ts["time_s"][-1]) if len(ts["time_s"]) else 0.0
+    if (wd / "final.txt").exists():
+        try:
+            sim_time = float((wd / "final.txt").read_text().split()[1])
+        except (IndexError, ValueError):
+            pass
+    steps = _particle_steps(wd / "fill_timeseries.txt", sample) + _particle_steps(wd / "timeseries.txt", sample)
+    requested = info.requested if info else scenario.particles.count
+    info_d = dict(
+        engine="lammps",
+        law=scenario.contact.law,
+        timestep_s=dt,
+        particles_requested=int(requested if info and info.has_bed else scenario.particles.count),
+        particles_inserted=len(bed),
+        simulated_time_s=sim_time,
+        hopper_full=bool(no_room and len(bed) < requested),
+        fill_time_s=fill_time,
+        fill_time_nominal_s=fill_ph.duration,
+        fill_cap_s=fill_ph.cap,
+        wall_time_s=wall_time,
+        particle_steps=int(steps),
+        stop_reason=stop,
+        lammps_loop_time_s=_loop_time(wd / "log.lammps"),
+        lammps_dir=str(wd),
+    )
+    if scenario.output.fields:  # the static bed's fields from the deck's dumps (fields.py)
+        from hopperflow.engines.lammps.fields import static_bed_fields
+
+        info_d.update(static_bed_fields(scenario, wd, wd.parent))
+    return EngineOutput(ts, bed, final, info_d, fill)
+
+
+def _driven_fill(sess: LammpsSession, s: Scenario, wd: Path, info: D.DeckInfo, poll) -> dict:
+    """The fill, driven segment by segment with the native engine's rules (fill.next_wave,
+    fill.fill_ends; engines/native/driver.py ``_Run.run``): a wave at the start, then after each
+    ``sample_interval`` the state (time, top of the bed, KE, atoms, mass, mean diameter) decides
+    the next wave and whether the fill ends; segments run to the nominal ``fill_time`` and then
+    on to ``protocol.fill_cap``. Returns the fill's bookkeeping for the summary."""
+    rng = np.random.default_rng(phases(s)[0].seed)
+    requested = s.particles.count
+    interval = F.insertion_interval(s)
+    fill_time = info.fill_steps * info.dt
+    st: dict[str, Any] = dict(inserted=0, waves=0, last=-np.inf, no_room=False)
+
+    def maybe_insert(t: float, top: float, ke: float, n: int, mass: float) -> None:
+        remaining = requested - st["inserted"]
+        if remaining <= 0 or st["no_room"] or t - st["last"] < interval - 1e-12:
+            return
+        wave, st["no_room"] = F.next_wave(s, remaining, top, ke / max(n, 1), mass / n if n else 1.0, rng)
+        if wave is not None:
+            name = D.write_wave(wd, st["waves"], wave, s)
+            sess.send(f"read_data {name} add append")
+            st["inserted"] += len(wave)
+            st["waves"] += 1
+            st["last"] = t
+
+    settled = False
+    if info.fill_steps > 0:
+        maybe_insert(-fill_time, -np.inf, 0.0, 0, 0.0)
+    step = 0
+    while True:
+        end = info.fill_steps if step < info.fill_steps else info.cap_steps
+        if step >= end:
+            break
+        step = min(step + info.sample_steps, end)
+        sess.send(f"run {step} upto post no")
+        t, top, ke, n, mass, dmean = sess.query("time", "c_ztop", "v_ke", "atoms", "mass(all)", "c_dmean")
+        n = int(round(n))
+        maybe_insert(t - fill_time, top if n else -np.inf, ke, n, mass)
+        if poll is not None:
+            poll()
+        if F.fill_ends(s, step >= info.fill_steps, st["inserted"], requested, st["no_room"], n, ke, mass, dmean):
+            settled = True
+            break
+    return dict(
+        insertion_waves=st["waves"],
+        fill_settled=settled,
+        fill_no_room=st["no_room"],
+        hopper_full=bool(st["no_room"] and st["inserted"] < requested),
+    )
+
+
+def run(
+    scenario: Scenario,
+    out_dir: str | Path,
+    *,
+    bed: ParticleSet | None = None,
+    progress=None,
+    timeout: float | None = None,
+    fill: str = "driven",
+) -> EngineOutput:
+    """Run ``scenario`` through LAMMPS (``engine.ranks`` MPI ranks of the PyPI build, or
+    ``engine.lammps_command``), from ``bed`` when given (the outlet then opens at once), else
+    filling with hopperflow's insertion waves: ``fill="driven"`` (default) decides each wave
+    from the state as the native engine does (LAMMPS reads its commands from a pipe; the
+    commands sent are kept as ``lammps/in.hopper``), ``fill="scheduled"`` runs the ``--deck-only``
+    deck with its precomputed waves (fill.py). Raises :class:`LammpsError` (a SimulationError) on
+    failure."""
+    if fill not in ("driven", "scheduled"):
+        raise ValueError(f"fill = {fill!r}: expected 'driven' or 'scheduled'")
+    out = Path(out_dir).resolve()
+    wd = out / SUBDIR
+    wd.mkdir(parents=True, exist_ok=True)
+    for stale in (
+        "timeseries.txt",
+        "fill_timeseries.txt",
+        "bed.dump",
+        "final.dump",
+        "final.txt",
+        "stop_reason.txt",
+        "inserted.txt",
+        "fill_noroom.txt",
+        "bed_contacts.dump",
+        "bed_walls.dump",
+        LammpsSession.QUERY,
+    ):
+        (wd / stale).unlink(missing_ok=True)
+    for stale_snap in raw_snapshots(wd):  # an earlier attempt's snapshot dumps
+        stale_snap[2].unlink()
+    inst = find_lammps(scenario.engine.ranks, scenario.engine.lammps_command)
+    check_granular(inst, wd)
+    mode = "scheduled" if bed is not None else fill
+    info = D.write_deck(scenario, wd, bed=bed, ranks=inst.ranks, fill=mode)
+    poll = _Progress(progress, wd, info, scenario)
+    extra: dict = {}
+    if mode == "driven":
+        sess = LammpsSession(inst, wd, transcript=wd / D.DECK, timeout=timeout, poll=poll)
+        try:
+            sess.send(f"include {D.SETUP}")
+            extra = _driven_fill(sess, scenario, wd, info, poll)
+            sess.send(f"include {D.DISCHARGE}")
+            wall = sess.close()
+        except BaseException:
+            sess.kill()
+            raise
+    else:
+        wall = run_lammps(inst, info.path, wd, poll=poll, timeout=timeout)
+    result = read_run_dir(scenario, wd, info, wall_time=wall)
+    result.info.update(ranks=inst.ranks, lammps_command=inst.describe(), **extra)
+    if info.snapshot_steps is not None:  # the dumps → the native snapshots/ series (snapshots.py)
+        result.info["snapshots"] = collect_snapshots(
+            scenario, wd, out, dt=info.dt, fill_time=0.0 if bed is not None else result.info["fill_time_s"]
+        )
+    if bed is None:
+        result.info["lammps_fill"] = mode
+    return result

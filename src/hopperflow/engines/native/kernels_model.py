@@ -1,0 +1,348 @@
+"""The native engine's force kernels for a contact model composed of sub-models (issue 18,
+:mod:`hopperflow.model.contact.model`): the loops of :mod:`.kernels` with the composed model in
+place of the preset laws, a history row of :data:`~hopperflow.model.contact.model.N_HIST` floats
+per contact (tangential, rolling, twisting, touch flag) and the rolling / twisting torques.
+
+The preset laws keep :mod:`.kernels` untouched (their trajectories and speed). These kernels
+are compiled per choice of sub-models (:func:`specialise`), with only the chosen sub-models'
+scalar functions inlined; the neighbour lists, the cells and the integration helpers are those
+of :mod:`.kernels`. Shapes and units as there, except
+
+  hist   (n_pairs, N_HIST)          the pair's history row, as seen from the lower index i
+  whist  (N, n_walls, N_HIST)       the wall contacts' rows
+  pp, pw (N_COEF,)                  the coefficient vectors (model/contact/model.py)
+
+Seen from the other body of a pair, the tangential slip changes sign; the rolling
+displacement R*(ω_i − ω_j) × n, the twist (ω_i − ω_j)·n and the touch flag do not.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+
+from hopperflow.engines.native import kernels as K
+from hopperflow.model.contact.model import N_HIST
+from hopperflow.model.walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap, wall_reach
+
+# bound per choice by specialise(): the composed contact function and the normal model's
+# separation overlap δ_sep(c0, c1, R*) (≤ 0, jkr's beyond-contact range; 0 otherwise)
+contact_model: Any = None
+separation: Any = None
+
+# the neighbour-list helpers are the preset kernels'
+build_neighbors = K.build_neighbors
+balance_chunks = K.balance_chunks
+kill_escaped = K.kill_escaped
+initial_integrate = K.initial_integrate
+_half_kick = K._half_kick
+_drift = K._drift
+
+
+@njit(parallel=True, cache=False, error_model="numpy", fastmath=True)
+def transfer_history(new_off, new_nbr, old_off, old_nbr, old_hist, perm):
+    """As :func:`.kernels.transfer_history` for history rows of N_HIST floats (the tangential
+    slip flips sign with the order of the pair, the rest does not)."""
+    n = new_off.shape[0] - 1
+    hw = old_hist.shape[1]
+    hist = np.zeros((max(new_off[n], 1), hw))
+    for i0 in prange(n):
+        i = np.uint64(i0)
+        oi = perm[i]
+        if oi < 0:
+            continue
+        for k in range(np.uint64(new_off[i]), np.uint64(new_off[i + 1])):
+            oj = perm[np.uint64(new_nbr[k])]
+            if oj < 0:
+                continue
+            if oi < oj:
+                q = K._find(old_nbr, old_off[oi], old_off[oi + 1], oj)
+                sign = 1.0
+            else:
+                q = K._find(old_nbr, old_off[oj], old_off[oj + 1], oi)
+                sign = -1.0
+            if q >= 0:
+                for c in range(hw):
+                    hist[k, c] = (sign if c < 3 else 1.0) * old_hist[q, c]
+    return hist
+
+
+@njit(parallel=True, cache=False, error_model="numpy", fastmath=True)
+def wall_candidates(x, rad, alive, walls, skin, wmask, whist):
+    """As :func:`.kernels.wall_candidates` for wall history rows of any width."""
+    n = x.shape[0]
+    nw = walls.shape[0]
+    hw = whist.shape[2]
+    for i0 in prange(n):
+        i = np.uint64(i0)
+        m = 0
+        if alive[i]:
+            reach = rad[i] + skin
+            for e in range(nw):
+                if wall_reach(walls, e, x[i, 0], x[i, 1], x[i, 2]) < reach:
+                    m |= 1 << e
+        gone = wmask[i] & ~m
+        wmask[i] = m
+        if gone:
+            for e in range(nw):
+                if (gone >> e) & 1:
+                    for c in range(hw):
+                        whist[i, e, c] = 0.0
+
+
+@njit(cache=False, error_model="numpy")
+def rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls, skin, box_lo, box_hi, inv_cell, dims, nchunk, perm):
+    """As :func:`.kernels.rebuild`."""
+    _, lost = kill_escaped(x, alive, box_lo, box_hi)
+    noff, nnbr = build_neighbors(x, rad, alive, skin, box_lo, inv_cell, dims)
+    nhist = transfer_history(noff, nnbr, off, nbr, hist, perm)
+    wall_candidates(x, rad, alive, walls, skin, wmask, whist)
+    x0[:, :] = x
+    chunks = balance_chunks(noff, nchunk)
+    return noff, nnbr, nhist, chunks, lost
+
+
+@njit(parallel=True, cache=False, error_model="numpy", fastmath=True)
+def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, spill_hi, pp, dt, ovl):
+    """As :func:`.kernels.compute_pair_forces` with the composed model: τ_i = −r_i n × F_t + τ,
+    τ_j = −r_j n × F_t − τ (τ the rolling + twisting torque on i); a touching contact of an
+    adhesive normal model lasts while δ > δ_sep (its touch flag in hist[k, N_HIST − 1])."""
+    nchunk = chunks.shape[0] - 1
+    last = N_HIST - 1
+    for c0 in prange(nchunk):
+        c = np.uint64(c0)
+        omax = 0.0
+        lo = np.uint64(chunks[c])
+        hi = np.uint64(chunks[c + 1])
+        top = np.uint64(0)
+        for i in range(lo, hi):
+            for d in range(3):
+                f[i, d] = 0.0
+                tq[i, d] = 0.0
+        for i in range(lo, hi):
+            xi = x[i, 0]
+            yi = x[i, 1]
+            zi = x[i, 2]
+            ri = rad[i]
+            mi = mass[i]
+            fix = 0.0
+            fiy = 0.0
+            fiz = 0.0
+            tix = 0.0
+            tiy = 0.0
+            tiz = 0.0
+            for k in range(np.uint64(off[i]), np.uint64(off[i + 1])):
+                j = np.uint64(nbr[k])
+                dx = xi - x[j, 0]
+                dy = yi - x[j, 1]
+                dz = zi - x[j, 2]
+                rj = rad[j]
+                rs = ri + rj
+                d2 = dx * dx + dy * dy + dz * dz
+                r_eff = ri * rj / rs
+                if d2 >= rs * rs:
+                    keep = False
+                    if hist[k, last] > 0.0:
+                        lim = rs - separation(pp[0], pp[1], r_eff)
+                        keep = d2 < lim * lim
+                    if not keep:
+                        for q in range(N_HIST):
+                            hist[k, q] = 0.0
+                        continue
+                dist = math.sqrt(d2)
+                inv = 1.0 / dist
+                nx = dx * inv
+                ny = dy * inv
+                nz = dz * inv
+                delta = rs - dist
+                m_eff = mi * mass[j] / (mi + mass[j])
+                ox = ri * w[i, 0] + rj * w[j, 0]
+                oy = ri * w[i, 1] + rj * w[j, 1]
+                oz = ri * w[i, 2] + rj * w[j, 2]
+                vx = v[i, 0] - v[j, 0] + (ny * oz - nz * oy)
+                vy = v[i, 1] - v[j, 1] + (nz * ox - nx * oz)
+                vz = v[i, 2] - v[j, 2] + (nx * oy - ny * ox)
+                hist[k, last] = 1.0
+                fx, fy, fz, ftx, fty, ftz, rx, ry, rz, fn = contact_model(
+                    pp,
+                    nx,
+                    ny,
+                    nz,
+                    delta,
+                    r_eff,
+                    m_eff,
+                    vx,
+                    vy,
+                    vz,
+                    w[i, 0] - w[j, 0],
+                    w[i, 1] - w[j, 1],
+                    w[i, 2] - w[j, 2],
+                    hist[k],
+                    dt,
+                )
+                cx = ny * ftz - nz * fty
+                cy = nz * ftx - nx * ftz
+                cz = nx * fty - ny * ftx
+                fix += fx
+                fiy += fy
+                fiz += fz
+                tix += rx - ri * cx
+                tiy += ry - ri * cy
+                tiz += rz - ri * cz
+                if j < hi:
+                    f[j, 0] -= fx
+                    f[j, 1] -= fy
+                    f[j, 2] -= fz
+                    tq[j, 0] -= rj * cx + rx
+                    tq[j, 1] -= rj * cy + ry
+                    tq[j, 2] -= rj * cz + rz
+                else:
+                    fbuf[c, j, 0] -= fx
+                    fbuf[c, j, 1] -= fy
+                    fbuf[c, j, 2] -= fz
+                    tbuf[c, j, 0] -= rj * cx + rx
+                    tbuf[c, j, 1] -= rj * cy + ry
+                    tbuf[c, j, 2] -= rj * cz + rz
+                    top = max(top, j + np.uint64(1))
+                o = delta / (2.0 * min(ri, rj))
+                if o > omax:
+                    omax = o
+            f[i, 0] += fix
+            f[i, 1] += fiy
+            f[i, 2] += fiz
+            tq[i, 0] += tix
+            tq[i, 1] += tiy
+            tq[i, 2] += tiz
+        spill_hi[c] = top
+        ovl[c] = max(ovl[c], omax)
+
+
+@njit(cache=False, inline="always", error_model="numpy", fastmath=True)
+def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
+    """As :func:`.kernels._wall_forces` with the composed model (the wall does not spin)."""
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    tx = 0.0
+    ty = 0.0
+    tz = 0.0
+    omax = 0.0
+    m = wmask[i]
+    if m == 0:
+        return fx, fy, fz, tx, ty, tz, omax
+    last = N_HIST - 1
+    ri = rad[i]
+    for e in range(walls.shape[0]):
+        if not (m >> e) & 1:
+            continue
+        ok, gap, nx, ny, nz = wall_gap(walls, e, x[i, 0], x[i, 1], x[i, 2], ri)
+        r_eff = ri
+        if ok and walls[e, W_TYPE] == SEGMENT:
+            rho = math.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])
+            if rho > 1e-300:
+                nr = (nx * x[i, 0] + ny * x[i, 1]) / rho
+                if nr < -1e-12:
+                    rho_c = rho - (gap + ri) * nr
+                    r_eff = ri * 2.0 * rho_c / (2.0 * rho_c - ri)
+        touching = ok and walls[e, W_ACTIVE] >= 0.5 and gap < 0.0
+        if ok and walls[e, W_ACTIVE] >= 0.5 and not touching and whist[i, e, last] > 0.0:
+            touching = -gap > separation(pw[0], pw[1], r_eff)
+        if not touching:
+            for q in range(N_HIST):
+                whist[i, e, q] = 0.0
+            continue
+        delta = -gap
+        whist[i, e, last] = 1.0
+        wx = ri * w[i, 0]
+        wy = ri * w[i, 1]
+        wz = ri * w[i, 2]
+        vx = v[i, 0] + (ny * wz - nz * wy)
+        vy = v[i, 1] + (nz * wx - nx * wz)
+        vz = v[i, 2] + (nx * wy - ny * wx)
+        cfx, cfy, cfz, ftx, fty, ftz, rx, ry, rz, fn = contact_model(
+            pw, nx, ny, nz, delta, r_eff, mass[i], vx, vy, vz, w[i, 0], w[i, 1], w[i, 2], whist[i, e], dt
+        )
+        fx += cfx
+        fy += cfy
+        fz += cfz
+        tx += rx - ri * (ny * ftz - nz * fty)
+        ty += ry - ri * (nz * ftx - nx * ftz)
+        tz += rz - ri * (nx * fty - ny * ftx)
+        o = delta / (2.0 * ri)
+        if o > omax:
+            omax = o
+    return fx, fy, fz, tx, ty, tz, omax
+
+
+# finish_forces and run_steps are the preset kernels' own source, recompiled below with this
+# module's _wall_forces, compute_pair_forces and rebuild (jitspec.specialise)
+SPECIALISED = (
+    "transfer_history",
+    "wall_candidates",
+    "rebuild",
+    "compute_pair_forces",
+    "_wall_forces",
+)
+_SPECIALISED: dict = {}
+
+
+def _spec(module_globals: dict, names: tuple[str, ...], **replace):
+    """:func:`hopperflow.model.jitspec.specialise` without numba's disk cache: the copies share their
+    source and qualified name with the cached preset kernels, so caching them could load one for
+    the other."""
+    import types
+    from types import SimpleNamespace
+
+    import numba
+
+    g = dict(module_globals)
+    g.update(replace)
+    for name in names:
+        disp = module_globals[name]
+        py = disp.py_func
+        f = types.FunctionType(py.__code__, g, py.__name__, py.__defaults__, py.__closure__)
+        opts = {k: v for k, v in disp.targetoptions.items() if k not in ("nopython", "boundscheck", "cache")}
+        g[name] = numba.njit(**opts)(f)
+    return SimpleNamespace(**{name: g[name] for name in names})
+
+
+def specialise(choice):
+    """The kernels for the composed model ``choice`` (a :class:`~hopperflow.model.contact.model.ModelChoice`):
+    a namespace with the names the :class:`~.simulation.Simulation` calls (run_steps,
+    build_neighbors, transfer_history, wall_candidates, balance_chunks, kill_escaped, …).
+    Compiled in memory on first use; memoised per choice."""
+    from hopperflow.model.contact.model import compile_model
+
+    key = choice.key()
+    if key not in _SPECIALISED:
+        import numba
+
+        sep = choice.submodels()["normal"].separation
+        if sep is None:
+
+            def sep(c0, c1, r_eff):
+                return 0.0
+
+        rep = {
+            "contact_model": compile_model(choice),
+            "separation": numba.njit(inline="always", error_model="numpy", fastmath=True)(sep),
+        }
+        ns = _spec(globals(), SPECIALISED, **rep)
+        # the preset step loop, around these force kernels
+        g = {
+            "_wall_forces": ns._wall_forces,
+            "compute_pair_forces": ns.compute_pair_forces,
+            "rebuild": ns.rebuild,
+        }
+        loop = _spec(vars(K), ("finish_forces", "run_steps"), **g)
+        ns.finish_forces = loop.finish_forces
+        ns.run_steps = loop.run_steps
+        for name in ("build_neighbors", "balance_chunks", "kill_escaped", "initial_integrate"):
+            setattr(ns, name, globals()[name])
+        ns.wall_gap = wall_gap
+        ns.wall_reach = wall_reach
+        _SPECIALISED[key] = ns
+    return _SPECIALISED[key]

@@ -1,0 +1,97 @@
+"""The contact constants of a scenario, shared by every engine, and the restitution they give.
+
+:func:`scenario_law_parameters` is the one place where a scenario's material becomes the
+(particle–particle, particle–wall) law constants: the native kernels
+(engines/native/simulation.py), the LAMMPS deck (engines/lammps/laws.py) and the summary use it.
+
+hertz_history damping: γ_n is calibrated so that ``material.restitution`` (and
+``material.wall_restitution`` at walls) is the rebound restitution of a head-on impact at the
+reference speed of the auto time step (:func:`hopperflow.model.timestep.reference_speed`), for the
+reference sphere — of the number-mean diameter (``particles.diameter`` for a monodisperse bed) —
+against an equal sphere (m* = m/2, R* = r/2) and against a flat wall (m* = m, R* = r). Because
+gran/hertz/history's dashpot scales like the spring (both ∝ √(R*δ)) and γ_n is one constant, the
+restitution still depends on the impact: e falls with c ∝ γ_n R*^(1/5) m*^(3/5) v^(1/5)
+(materials.py), so slower impacts rebound a little more elastically, and at a fixed γ_n larger
+spheres far less (c ∝ d²): in a polydisperse bed the smallest spheres are more elastic and the
+largest more damped than the input (``effective_restitution`` reports the range). An explicit
+``contact.gamma_n`` overrides the calibration (for both contact kinds). SI units.
+"""
+
+from __future__ import annotations
+
+from hopperflow.model import materials as mat
+from hopperflow.model.psd import diameter_bounds, number_mean_diameter
+from hopperflow.model.scenario import Scenario
+
+
+def wall_material(s: Scenario) -> tuple[float, float, float, float]:
+    """(E_wall, ν_wall, e_wall, μ_wall) with the particle's values where the scenario leaves None
+    (:meth:`hopperflow.model.scenario.Material.wall_values`)."""
+    return s.material.wall_values()
+
+
+def reference_impacts(s: Scenario, bed=None) -> dict:
+    """The reference impacts the hertz_history damping is calibrated for: speed (m/s), sphere
+    diameter (m), and (m*, R*) of the particle–particle and particle–wall contacts (kg, m).
+    With a starting ``bed`` (``--from``) the reference sphere has the bed's number-mean diameter
+    and mean density instead of what ``particles.*`` would produce."""
+    from hopperflow.model.timestep import reference_speed
+
+    if bed is not None and len(bed):
+        d, rho = float(bed.diameters.mean()), float(bed.densities.mean())
+    else:
+        d, rho = number_mean_diameter(s.particles), s.particles.density
+    m = mat.sphere_mass(d, rho)
+    r = 0.5 * d
+    return {
+        "speed_m_s": reference_speed(s),
+        "diameter_m": d,
+        "particle_particle": (0.5 * m, 0.5 * r),
+        "particle_wall": (m, r),
+    }
+
+
+def scenario_law_parameters(s: Scenario, bed=None) -> tuple[mat.LawParameters, mat.LawParameters]:
+    """(particle–particle, particle–wall) constants of the scenario: the law's registry entry
+    (:func:`hopperflow.model.contact.registry.scenario_law_parameters`) at the reference impacts;
+    ``bed``: the starting bed of a ``--from`` run (:func:`reference_impacts`)."""
+    from hopperflow.model.contact.registry import scenario_law_parameters as _slp
+
+    return _slp(s, bed)
+
+
+def effective_restitution(s: Scenario) -> dict:
+    """The normal restitution of both contact kinds at the reference impact, as the run uses them
+    (written into summary.json). hertz_mindlin: the input (its damping makes e independent of the
+    impact speed, measured to ±0.005 in tests/test_contact.py); hertz_history: computed from the
+    γ_n in use (calibrated, or the explicit contact.gamma_n)."""
+    m = s.material
+    _, _, ew, _ = wall_material(s)
+    ref = reference_impacts(s)
+    out = {
+        "law": s.contact.law,
+        "reference_speed_m_s": ref["speed_m_s"],
+        "reference_diameter_m": ref["diameter_m"],
+        "input_particle_particle": m.restitution,
+        "input_particle_wall": ew,
+    }
+    if s.contact.law != "hertz_history":
+        out.update(particle_particle=m.restitution, particle_wall=ew, gamma_n_source=None)
+        return out
+    pp, pw = scenario_law_parameters(s)
+    v = ref["speed_m_s"]
+    dmin, dmax = diameter_bounds(s.particles)
+    for key, p in (("particle_particle", pp), ("particle_wall", pw)):
+        m_eff, r_eff = ref[key]
+        out[key] = mat.hertz_history_effective_restitution(p.kn, p.gamma_n, m_eff, r_eff, v)
+        out[f"gamma_n_{key}"] = p.gamma_n
+        if dmax > dmin:  # [largest sphere, smallest sphere] (equal pairs, or on a wall)
+            f = 0.5 if key == "particle_particle" else 1.0
+            out[f"{key}_range"] = [
+                mat.hertz_history_effective_restitution(
+                    p.kn, p.gamma_n, f * mat.sphere_mass(d, s.particles.density), f * 0.5 * d, v
+                )
+                for d in (dmax, dmin)
+            ]
+    out["gamma_n_source"] = "contact.gamma_n" if s.contact.gamma_n is not None else "calibrated"
+    return out

@@ -1,0 +1,301 @@
+"""Particle size distributions: diameters drawn by number (SPEC §2, docs/powders.md).
+
+Two kinds of distribution are supported (``particles.psd.kind``):
+
+``sieve``
+    A sieve analysis: a CSV with one row per sieve class, columns ``lower`` and ``upper`` (the
+    sieve openings bounding the class, in ``particles.psd.unit``) and either ``mass_fraction``
+    (fractions that sum to 1 within :data:`FRACTION_TOLERANCE`) or ``mass_retained`` (masses in
+    any unit; normalised). Lines starting with ``#`` are comments.
+
+    *Within a class* the mass is taken as uniformly distributed in diameter, i.e. the mass
+    density per unit diameter is constant, m(d) = w_i / (b_i − a_i) on [a_i, b_i]. Since a sphere
+    of diameter d has mass ∝ d³, the *number* density inside the class is n(d) ∝ d⁻³, and the
+    number fraction of class i is
+
+        f_i ∝ w_i / (b_i − a_i) · ∫_a^b d⁻³ dd = w_i (a_i⁻² − b_i⁻²) / (2 (b_i − a_i)),
+
+    which is "mass fraction / d³" with the exact class-equivalent d³ = 2 (b − a) / (a⁻² − b⁻²)
+    (the SPEC's rule, without choosing an arbitrary representative diameter). A class is drawn
+    by number with probability f_i, then d by inverting the d⁻³ CDF on [a_i, b_i]:
+
+        d = (a⁻² − u (a⁻² − b⁻²))^(−1/2),  u ~ U(0, 1).
+
+    With this choice the expected mass in every class of the drawn sample is exactly w_i (the
+    statistical test in ``tests/test_psd.py`` checks it), and the mass inside a class is spread
+    evenly in d, the least-informative assumption a sieve analysis allows. The class number
+    mean is 2ab/(a + b). A lower opening of 0 (the pan) has infinitely many fine particles under
+    this rule and is refused: give the pan a lower bound.
+
+``lognormal``
+    A number-based lognormal with ``median`` (m) and geometric standard deviation ``gsd``,
+    optionally truncated to [``min_diameter``, ``max_diameter``]. Without an explicit truncation
+    it is truncated at median·gsd^(±4) (probability 6·10⁻⁵ outside) so that the engine has a
+    finite largest particle for its neighbour cells.
+
+Scaling (``particles.psd.scale``)
+    The drawn diameters are multiplied by ``scale``; with ``scale = "auto"`` by the factor that
+    makes the distribution's number-mean diameter equal ``particles.diameter``. A 45 µm powder
+    thus runs in a 1 m outlet with the same D/d_mean as in its real device (SPEC §6, the
+    similarity argument in docs/powders.md). ``auto`` uses the analytic number mean of the
+    distribution, not the sample mean, so insertion waves drawn separately all share one scale.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from hopperflow.model.scenario import PSD, Particles
+from hopperflow.model.table import read_table
+
+FRACTION_TOLERANCE = 0.01  # |Σ mass_fraction − 1| allowed before the file is refused
+LOGNORMAL_TAIL_SIGMAS = 4.0
+UNIT_FACTORS = {"m": 1.0, "mm": 1e-3, "um": 1e-6}
+
+_HERE = Path(__file__).resolve()
+# Where example PSD files are looked for when a bare name is given (source tree / package data)
+EXAMPLE_DIRS = (_HERE.parents[1] / "examples", _HERE.parents[3] / "examples")
+
+
+class PSDError(ValueError):
+    """A PSD that cannot be used: the message names the file, the line and the field."""
+
+
+@dataclass(frozen=True)
+class SieveTable:
+    """A sieve analysis in metres: class bounds ``lower``/``upper`` (m), mass fractions ``mass``
+    (sum 1), number fractions ``number`` (sum 1, see the module docstring), ``source`` file."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    mass: np.ndarray
+    number: np.ndarray
+    source: str
+
+    @property
+    def number_mean(self) -> float:
+        """Number-mean diameter Σ f_i · 2 a_i b_i / (a_i + b_i) (m)."""
+        a, b = self.lower, self.upper
+        return float(np.sum(self.number * 2 * a * b / (a + b)))
+
+    def moment(self, k: int) -> float:
+        """Number moment E[d^k] (m^k) of the within-class d⁻³ density (k ≠ 2)."""
+        a, b = self.lower, self.upper
+        norm = (a**-2.0 - b**-2.0) / 2.0
+        if k == 2:
+            per = np.log(b / a) / norm
+        else:
+            per = (b ** (k - 2.0) - a ** (k - 2.0)) / (k - 2.0) / norm
+        return float(np.sum(self.number * per))
+
+
+def resolve_file(name: str) -> Path:
+    """The PSD file: as given (absolute or relative to the working directory), else a bare
+    name found in the shipped examples."""
+    p = Path(name)
+    if p.is_file():
+        return p.resolve()
+    for d in EXAMPLE_DIRS:
+        cand = d / p.name
+        if cand.is_file():
+            return cand
+    raise PSDError(
+        f"particles.psd.file = {name!r}: file not found (looked in the working directory and in "
+        f"{', '.join(str(d) for d in EXAMPLE_DIRS)})"
+    )
+
+
+def read_sieve_csv(path: str | Path, unit: str = "um") -> SieveTable:
+    """Read and validate a sieve-analysis CSV (see the module docstring). Openings are converted
+    from ``unit`` ('m', 'mm', 'um') to m. Errors name the file, the line and the field."""
+    path = resolve_file(str(path))
+    return _read_sieve_cached(str(path), path.stat().st_mtime_ns, unit)
+
+
+@lru_cache(maxsize=32)
+def _read_sieve_cached(path_s: str, _mtime: int, unit: str) -> SieveTable:
+    path = Path(path_s)
+    if unit not in UNIT_FACTORS:
+        raise PSDError(f"{path}: particles.psd.unit = {unit!r}; allowed: {', '.join(UNIT_FACTORS)}")
+    factor = UNIT_FACTORS[unit]
+    header_line, names, table = read_table(
+        path, ("lower", "upper"), PSDError, "columns lower,upper,mass_fraction (or mass_retained)"
+    )
+    if "mass_fraction" in names:
+        mcol = "mass_fraction"
+    elif "mass_retained" in names:
+        mcol = "mass_retained"
+    else:
+        raise PSDError(
+            f"{path}, line {header_line}: missing column 'mass_fraction' or 'mass_retained' (header: {','.join(names)})"
+        )
+    rows = []
+    for lineno, rec in table:
+        row = []
+        for col in ("lower", "upper", mcol):
+            raw = rec.get(col, "")
+            try:
+                x = float(raw)
+            except ValueError:
+                raise PSDError(f"{path}, line {lineno}: field '{col}' = {raw!r} is not a number") from None
+            if not math.isfinite(x) or x < 0:
+                raise PSDError(f"{path}, line {lineno}: field '{col}' = {raw!r} must be a finite number ≥ 0")
+            row.append(x)
+        lo, up, m = row
+        if lo <= 0:
+            raise PSDError(
+                f"{path}, line {lineno}: field 'lower' = {lo:g} must be > 0 (a pan class needs a "
+                "lower bound, e.g. the smallest particle seen)"
+            )
+        if up <= lo:
+            raise PSDError(f"{path}, line {lineno}: field 'upper' = {up:g} must exceed 'lower' = {lo:g}")
+        rows.append((lineno, lo, up, m))
+    if not rows:
+        raise PSDError(f"{path}: no sieve classes below the header (line {header_line})")
+    rows.sort(key=lambda r: r[1])
+    for (l0, _, u0, _), (l1, lo1, _, _) in zip(rows, rows[1:]):
+        if lo1 < u0 * (1 - 1e-9):
+            raise PSDError(f"{path}, line {l1}: field 'lower' = {lo1:g} overlaps the class on line {l0} (upper {u0:g})")
+    a = np.array([r[1] for r in rows]) * factor
+    b = np.array([r[2] for r in rows]) * factor
+    w = np.array([r[3] for r in rows], dtype=float)
+    total = w.sum()
+    if total <= 0:
+        raise PSDError(f"{path}: field '{mcol}': all classes are empty (sum = 0)")
+    if mcol == "mass_fraction" and abs(total - 1.0) > FRACTION_TOLERANCE:
+        raise PSDError(
+            f"{path}, lines {rows[0][0]}-{rows[-1][0]}: field 'mass_fraction' sums to {total:.6g}, "
+            f"not 1 (tolerance {FRACTION_TOLERANCE:g}); give fractions summing to 1 or name the "
+            "column 'mass_retained' to give masses"
+        )
+    w = w / total
+    f = w * (a**-2.0 - b**-2.0) / (2.0 * (b - a))
+    f = f / f.sum()
+    return SieveTable(a, b, w, f, str(path))
+
+
+# --------------------------------------------------------------------------- lognormal
+
+
+def _lognormal_bounds(psd: PSD) -> tuple[float, float]:
+    assert psd.median is not None and psd.gsd is not None  # a lognormal PSD has both (scenario validation)
+    lo = psd.min_diameter if psd.min_diameter is not None else psd.median * psd.gsd**-LOGNORMAL_TAIL_SIGMAS
+    hi = psd.max_diameter if psd.max_diameter is not None else psd.median * psd.gsd**LOGNORMAL_TAIL_SIGMAS
+    if hi <= lo:
+        raise PSDError(f"particles.psd: max_diameter = {hi:g} m must exceed min_diameter = {lo:g} m")
+    return lo, hi
+
+
+def _lognormal_u_range(psd: PSD) -> tuple[float, float, float, float]:
+    from scipy.stats import norm
+
+    lo, hi = _lognormal_bounds(psd)
+    assert psd.median is not None and psd.gsd is not None  # a lognormal PSD has both (scenario validation)
+    mu, s = math.log(psd.median), math.log(psd.gsd)
+    return float(norm.cdf((math.log(lo) - mu) / s)), float(norm.cdf((math.log(hi) - mu) / s)), mu, s
+
+
+def _lognormal_moment(psd: PSD, k: float) -> float:
+    """E[d^k] (m^k) of the truncated number lognormal."""
+    from scipy.stats import norm
+
+    lo, hi = _lognormal_bounds(psd)
+    assert psd.median is not None and psd.gsd is not None  # a lognormal PSD has both (scenario validation)
+    mu, s = math.log(psd.median), math.log(psd.gsd)
+    zlo, zhi = (math.log(lo) - mu) / s, (math.log(hi) - mu) / s
+    num = norm.cdf(zhi - k * s) - norm.cdf(zlo - k * s)
+    den = norm.cdf(zhi) - norm.cdf(zlo)
+    return float(math.exp(k * mu + 0.5 * (k * s) ** 2) * num / den)
+
+
+# --------------------------------------------------------------------------- the engine's API
+
+
+def _raw_mean_and_bounds(psd: PSD) -> tuple[float, float, float]:
+    """Unscaled (number mean, smallest, largest) diameter in m."""
+    if psd.kind == "sieve":
+        assert psd.file is not None  # a sieve PSD has its file (scenario validation)
+        t = read_sieve_csv(psd.file, psd.unit)
+        return t.number_mean, float(t.lower.min()), float(t.upper.max())
+    lo, hi = _lognormal_bounds(psd)
+    return _lognormal_moment(psd, 1.0), lo, hi
+
+
+def scale_factor(particles: Particles) -> float:
+    """The factor applied to raw PSD diameters: ``psd.scale``, or for ``"auto"``
+    particles.diameter / (number-mean diameter of the distribution)."""
+    psd = particles.psd
+    if psd is None:
+        return 1.0
+    if psd.scale == "auto":
+        mean, _, _ = _raw_mean_and_bounds(psd)
+        return particles.diameter / mean
+    return float(psd.scale)
+
+
+def sample_diameters(particles: Particles, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` diameters (m), drawn by number from the scenario's distribution and scaled
+    (module docstring). Monodisperse: ``particles.diameter`` for all."""
+    if particles.psd is None:
+        return np.full(n, particles.diameter)
+    psd = particles.psd
+    s = scale_factor(particles)
+    if psd.kind == "sieve":
+        assert psd.file is not None  # a sieve PSD has its file (scenario validation)
+        t = read_sieve_csv(psd.file, psd.unit)
+        k = rng.choice(len(t.number), size=n, p=t.number)
+        a, b = t.lower[k], t.upper[k]
+        u = rng.random(n)
+        d = (a**-2.0 - u * (a**-2.0 - b**-2.0)) ** -0.5
+        return d * s
+    from scipy.stats import norm
+
+    ulo, uhi, mu, sg = _lognormal_u_range(psd)
+    u = ulo + (uhi - ulo) * rng.random(n)
+    return np.exp(mu + sg * norm.ppf(u)) * s
+
+
+def diameter_bounds(particles: Particles) -> tuple[float, float]:
+    """(smallest, largest) diameter the distribution can produce, after scaling (m)."""
+    if particles.psd is None:
+        return particles.diameter, particles.diameter
+    s = scale_factor(particles)
+    _, lo, hi = _raw_mean_and_bounds(particles.psd)
+    return lo * s, hi * s
+
+
+def number_mean_diameter(particles: Particles) -> float:
+    """Analytic number-mean diameter after scaling (m)."""
+    if particles.psd is None:
+        return particles.diameter
+    mean, _, _ = _raw_mean_and_bounds(particles.psd)
+    return mean * scale_factor(particles)
+
+
+def mean_particle_volume(particles: Particles) -> float:
+    """Number-mean sphere volume (π/6) E[d³] after scaling (m³); used for cost estimates."""
+    if particles.psd is None:
+        return math.pi / 6.0 * particles.diameter**3
+    psd = particles.psd
+    s = scale_factor(particles)
+    if psd.kind == "sieve":
+        assert psd.file is not None  # a sieve PSD has its file (scenario validation)
+        m3 = read_sieve_csv(psd.file, psd.unit).moment(3)
+    else:
+        m3 = _lognormal_moment(psd, 3.0)
+    return math.pi / 6.0 * m3 * s**3
+
+
+def histogram_edges(particles: Particles) -> np.ndarray | None:
+    """Sieve class edges after scaling (m), for histograms; None for a lognormal."""
+    psd = particles.psd
+    if psd is None or psd.kind != "sieve":
+        return None
+    assert psd.file is not None  # a sieve PSD has its file (scenario validation)
+    t = read_sieve_csv(psd.file, psd.unit)
+    return np.unique(np.concatenate([t.lower, t.upper])) * scale_factor(particles)

@@ -1,0 +1,214 @@
+"""``hopperflow movie DIR``: an animated GIF of the discharge, from a run's snapshots.
+
+Each frame is the axial section of the hopper (spheres with |y| < one mean diameter, drawn to
+scale as their section by the plane y = 0) coloured by speed |v| (m/s) — or by diameter (m)
+for a polydisperse bed — with the wall profile, the simulated time t (s) and the current flow
+rate Q (kg/s, the slope of the discharged mass of ``timeseries.csv`` over ±``q_window`` s;
+negative t is the fill, the outlet opens at t = 0).
+
+Why GIF with matplotlib + Pillow: both are already dependencies (nothing to install, no
+ffmpeg binary), a GIF plays in every browser as a plain ``<img>`` (the study report embeds one
+inline) and in every slide tool; the price is a 256-colour palette, fine for this picture.
+An MP4 through imageio-ffmpeg would be smaller for long movies but needs a 30–60 MB binary.
+
+Snapshots are read from ``snapshots/particles.pvd`` (binary .vtu, :mod:`hopperflow.io.vtk`)
+or, failing that, the numbered LAMMPS dumps ``snapshots/particles.*.dump``.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+
+class MovieError(ValueError):
+    """No snapshots to make a movie from, or a bad option (the message says which)."""
+
+
+def _read_dump(path: Path) -> tuple[float, dict]:
+    """(time s, arrays) of one LAMMPS dump (:func:`hopperflow.io.particles.read_lammps_dump`)."""
+    from hopperflow.io.particles import read_lammps_dump
+
+    d = read_lammps_dump(path)
+    p = d.particles
+    return d.time, {"positions": p.positions, "diameter": p.diameters, "speed": np.linalg.norm(p.velocities, axis=1)}
+
+
+def snapshot_frames(run_dir: str | Path) -> list[tuple[float, Path]]:
+    """(simulated time s, file) of every snapshot of a run, in time order."""
+    from hopperflow.io.vtk import PVD_NAME, read_pvd
+
+    d = Path(run_dir) / "snapshots"
+    ent = read_pvd(d / PVD_NAME)
+    if ent:
+        return [(t, d / f) for t, f in ent if (d / f).is_file()]
+    dumps = sorted(d.glob("particles.*.dump"), key=lambda p: int(re.findall(r"\d+", p.name)[-1]))
+    out = []
+    for p in dumps:
+        with p.open() as fh:
+            head = [fh.readline().strip() for _ in range(2)]
+        out.append((float(head[1]) if head[0] == "ITEM: TIME" else float("nan"), p))
+    return out
+
+
+def _load(path: Path) -> dict:
+    if path.suffix == ".vtu":
+        from hopperflow.io.vtk import read_particles_vtu
+
+        return read_particles_vtu(path)
+    return _read_dump(path)[1]
+
+
+def _flow_rate(run_dir: Path, window: float):
+    """Q(t) (kg/s) from timeseries.csv: slope of the discharged mass over [t − w, t + w]."""
+    p = run_dir / "timeseries.csv"
+    if not p.is_file():
+        return lambda t: None
+    from hopperflow.workflows.runner import read_timeseries
+
+    ts = read_timeseries(p)
+    tt, mm = ts["time_s"], ts["discharged_mass_kg"]
+    if len(tt) < 2:
+        return lambda t: None
+
+    def q(t: float):
+        if t < 0 or t > tt[-1] + 1e-9:
+            return 0.0 if t < 0 else None
+        a, b = max(t - window, tt[0]), min(t + window, tt[-1])
+        if b <= a:
+            return None
+        return float((np.interp(b, tt, mm) - np.interp(a, tt, mm)) / (b - a))
+
+    return q
+
+
+def make_movie(
+    run_dir: str | Path,
+    out: str | Path | None = None,
+    *,
+    max_frames: int | None = None,
+    fps: float = 8.0,
+    color_by: str = "auto",
+    dpi: int = 80,
+    q_window: float = 0.25,
+    width_in: float = 4.0,
+) -> Path:
+    """Write ``out`` (default ``run_dir/movie.gif``) from the run's snapshots; returns its path.
+
+    ``max_frames``: keep at most this many snapshots, evenly spaced (first and last kept);
+    ``color_by``: "speed", "diameter" or "auto" (diameter when the scenario has a PSD).
+    The GIF has exactly one frame per snapshot kept."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import EllipseCollection
+    from PIL import Image
+
+    from hopperflow.model.geometry import profile_points
+    from hopperflow.model.scenario import from_dict
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "scenario.toml").is_file():
+        raise MovieError(f"{run_dir}: not a run directory (no scenario.toml)")
+    frames = snapshot_frames(run_dir)
+    if not frames:
+        raise MovieError(
+            f"{run_dir}: no snapshots; run with output.snapshot_interval set (e.g. --set output.snapshot_interval=0.2)"
+        )
+    if color_by not in ("auto", "speed", "diameter"):
+        raise MovieError(f"--color-by = {color_by!r}: expected auto, speed or diameter")
+    if max_frames is not None:
+        if max_frames < 1:
+            raise MovieError(f"--max-frames = {max_frames}: must be >= 1")
+        if len(frames) > max_frames:
+            idx = np.unique(np.round(np.linspace(0, len(frames) - 1, max_frames)).astype(int))
+            frames = [frames[i] for i in idx]
+    try:
+        s = from_dict(tomllib.loads((run_dir / "scenario.toml").read_text()), str(run_dir / "scenario.toml"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError) as err:
+        raise MovieError(f"{run_dir / 'scenario.toml'} is unreadable ({err})") from None
+    h = s.hopper
+    if color_by == "auto":
+        color_by = "diameter" if s.particles.psd is not None else "speed"
+    q_of = _flow_rate(run_dir, q_window)
+    data, skipped = [], []
+    for t, p in frames:
+        try:
+            data.append((t, _load(p)))
+        except Exception as err:  # noqa: BLE001  (one damaged snapshot must not lose the movie)
+            skipped.append(f"{p.name} ({type(err).__name__}: {err})")
+    if skipped:
+        import sys
+
+        shown = "; ".join(skipped[:3]) + (f" and {len(skipped) - 3} more" if len(skipped) > 3 else "")
+        print(f"warning: {len(skipped)} unreadable snapshot(s) left out of the movie: {shown}", file=sys.stderr)
+    if not data:
+        raise MovieError(f"{run_dir}: no snapshot could be read ({len(skipped)} damaged)")
+    allc = np.concatenate([d["speed"] if color_by == "speed" else d["diameter"] for _, d in data] or [np.zeros(1)])
+    vmin, vmax = (
+        (0.0, float(np.percentile(allc, 99)) if allc.size else 1.0)
+        if color_by == "speed"
+        else (float(allc.min()) if allc.size else 0.0, float(allc.max()) if allc.size else 1.0)
+    )
+    if vmax <= vmin:
+        vmax = vmin + 1e-12
+    prof = np.array(profile_points(h))
+    R, H, ze = h.cylinder_radius, h.cylinder_height, h.z_exit
+    aspect = (H - ze) * 1.08 / (2.5 * R)
+    fig, ax = plt.subplots(figsize=(width_in, max(2.5, width_in * aspect * 0.9)), dpi=dpi, constrained_layout=True)
+    cmap = plt.get_cmap("viridis")
+    images = []
+    label = "speed |v| (m/s)" if color_by == "speed" else "diameter d (m)"
+    sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(vmin, vmax))
+    fig.colorbar(sm, ax=ax, shrink=0.6, label=label)
+    for t, d in data:
+        ax.clear()
+        for sgn in (-1, 1):
+            ax.plot(sgn * prof[:, 0], prof[:, 1], color="k", lw=1.5)
+        pos, dia = d["positions"], np.asarray(d["diameter"], float)
+        slab = float(np.mean(dia)) if len(dia) else 0.0
+        sel = np.abs(pos[:, 1]) < slab if len(pos) else np.zeros(0, bool)
+        if sel.any():
+            r = np.sqrt(np.clip((dia[sel] / 2) ** 2 - pos[sel, 1] ** 2, 0, None))
+            c = (d["speed"] if color_by == "speed" else dia)[sel]
+            ec = EllipseCollection(
+                2 * r,
+                2 * r,
+                np.zeros(len(r)),
+                units="xy",
+                offsets=pos[sel][:, [0, 2]],
+                offset_transform=ax.transData,
+                cmap=cmap,
+                norm=sm.norm,
+            )
+            ec.set_array(np.asarray(c, float))
+            ax.add_collection(ec)
+        q = q_of(t)
+        ax.set_title(f"t = {t:.2f} s   Q = " + ("-" if q is None else f"{q:.3g} kg/s"), fontsize=9)
+        ax.set_aspect("equal")
+        ax.set_xlim(-1.1 * R, 1.1 * R)
+        ax.set_ylim(ze - 0.05 * (H - ze), H * 1.03)
+        ax.set_xlabel("x (m)", fontsize=8)
+        ax.set_ylabel("z (m)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi)
+        buf.seek(0)
+        images.append(Image.open(buf).convert("RGB").convert("P", palette=Image.Palette.ADAPTIVE))
+    plt.close(fig)
+    out = Path(out) if out is not None else run_dir / "movie.gif"
+    images[0].save(
+        out,
+        save_all=True,
+        append_images=images[1:],
+        duration=int(round(1000 / fps)),
+        loop=0,
+        optimize=False,
+        disposal=1,
+    )
+    return out
