@@ -24,6 +24,7 @@ from types import SimpleNamespace
 import numpy as np
 from numba import njit
 
+from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
 from hopperflow.model import materials as mat
 from hopperflow.model.contact.laws import contact_force
 from hopperflow.model.contact.model import KINDS, PARAMETER_FIELDS

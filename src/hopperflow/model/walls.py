@@ -39,6 +39,8 @@ from typing import Any
 import numba
 import numpy as np
 
+from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
+
 SEGMENT, RIM, DISC = 0, 1, 2
 
 # column layout of a packed wall element row

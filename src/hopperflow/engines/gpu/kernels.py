@@ -39,10 +39,13 @@ import numpy as np
 from numba import cuda
 
 from hopperflow.engines.native import kernels as NK
+from hopperflow.model import jitcache
 from hopperflow.model.contact.laws import compile_for
 from hopperflow.model.contact.pair import compile_for as compile_pair
 from hopperflow.model.jitspec import retarget
 from hopperflow.model.walls import compile_for as compile_walls
+
+jitcache.install_cuda()  # before the first cache=True kernel: the cache notices inlined sources
 
 SIMULATOR = os.environ.get("NUMBA_ENABLE_CUDASIM", "0") == "1"
 TPB = 32 if SIMULATOR else 128  # threads per block (the simulator runs each thread in Python)

@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from hopperflow.io.particles import ParticleSet
+from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
 from hopperflow.model.psd import diameter_bounds, sample_diameters
 from hopperflow.model.scenario import Scenario
 

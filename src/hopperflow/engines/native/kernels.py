@@ -36,6 +36,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
 from hopperflow.model.contact.laws import contact_force
 from hopperflow.model.contact.pair import njit_for as pair_njit_for
 from hopperflow.model.contact.pair import pair_contact

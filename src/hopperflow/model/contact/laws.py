@@ -23,6 +23,8 @@ import math
 
 import numba
 
+from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
+
 LAW_HERTZ_HISTORY = 0
 LAW_HERTZ_MINDLIN = 1
 _SQRT_5_6 = math.sqrt(5.0 / 6.0)

@@ -38,6 +38,7 @@ import math
 
 import numba
 
+from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
 from hopperflow.model.contact.laws import contact_force
 
 
