@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
 from hopperflow.model.contact.laws import contact_force
 from hopperflow.model.contact.pair import pair_contact
 from hopperflow.model.walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap

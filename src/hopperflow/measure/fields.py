@@ -52,6 +52,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
+
 KERNELS = {"gauss": 0, "lucy": 1}
 _GAUSS_CUT = 3.0
 # the Gaussian factorises into a z factor and an in-plane factor, each shifted to vanish at 3w
