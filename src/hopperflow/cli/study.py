@@ -73,8 +73,9 @@ def study_cmd(
     try:
         st = S.load_study(study, engine=engine)
         if dry_run:
-            from hopperflow.present.tables import dry_run_data, dry_run_text, page_width
+            from hopperflow.present.tables import dry_run_text, page_width
             from hopperflow.workflows.cost import speed_for
+            from hopperflow.workflows.study import dry_run_data
 
             data = dry_run_data(st, jobs, speed=speed_for)  # this machine's measured speed, when known
             if as_json:

@@ -12,17 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hopperflow.io.particles import ParticleSet
-
-# Columns of timeseries.csv, in order (SI units; time 0 = opening of the outlet).
-TIMESERIES_COLUMNS = (
-    "time_s",
-    "discharged_mass_kg",
-    "flow_rate_kg_s",
-    "particles_in_hopper",
-    "kinetic_energy_J",
-    "max_overlap_ratio",
-)
-
+from hopperflow.measure.registry import TIMESERIES_COLUMNS  # noqa: F401  (re-exported)
 
 # neighbour skin / largest diameter, for every engine (native lists, the LAMMPS deck's "neighbor")
 SKIN_FRACTION = 0.2

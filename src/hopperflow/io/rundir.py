@@ -25,6 +25,7 @@ from typing import Any
 
 from hopperflow.io.files import atomic_write_text as _atomic_write_text
 from hopperflow.io.files import timeseries_problem  # noqa: F401  (re-exported)
+from hopperflow.model.names import SAFE_NAME, _short, check_name  # noqa: F401  (re-exported)
 
 LOCK_FILE = ".lock"
 FINGERPRINT_FILE = "fingerprint.json"
@@ -32,7 +33,6 @@ FINGERPRINT_FILE = "fingerprint.json"
 VOLATILE = (("name",), ("engine", "threads"), ("output", "checkpoint_interval"))
 # files that mark a directory as a run directory (for --fresh)
 RUN_MARKERS = ("scenario.toml", FINGERPRINT_FILE, "checkpoint.npz", "summary.json", "summary_failed.json")
-SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9._+=-]{0,127}$")
 
 
 class RunDirError(Exception):
@@ -52,25 +52,6 @@ class Interrupted(KeyboardInterrupt):
 
 
 # --------------------------------------------------------------------------- names
-
-
-def check_name(name: str, what: str, *, segments: bool = False) -> str:
-    """``name`` if it is safe as a directory name: letters, digits, ``_ . + = -``, not starting
-    with ``.`` or ``-``, at most 128 characters; with ``segments`` several such names joined by
-    ``/`` (a study case's scenario name ``study/case``). Raises ValueError naming ``what``."""
-    parts = name.split("/") if segments else [name]
-    for p in parts:
-        if not SAFE_NAME.match(p):
-            raise ValueError(
-                f"{what} = {_short(name)} is not a safe name: use letters, digits and _ . + = - "
-                "(no path separators, not starting with '.' or '-', 1 to 128 characters)"
-            )
-    return name
-
-
-def _short(value, limit: int = 80) -> str:
-    r = repr(value)
-    return r if len(r) <= limit else f"{r[: limit - 20]}... ({len(r)} characters)"
 
 
 # --------------------------------------------------------------------------- writes

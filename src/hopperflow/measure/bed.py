@@ -8,8 +8,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from hopperflow.engines.base import TIMESERIES_COLUMNS
 from hopperflow.io.particles import ParticleSet
+from hopperflow.measure.registry import TIMESERIES_COLUMNS
 from hopperflow.model.geometry import volume_below
 from hopperflow.model.scenario import Hopper
 

@@ -62,13 +62,9 @@ _GAUSS_E = math.exp(-0.5 * _GAUSS_CUT * _GAUSS_CUT)
 # ∫ g(ζ) dζ = w Z1, ∫ g(ρ) 2πρ dρ = w² Z2 over |ζ|, ρ < 3w
 _GAUSS_Z1 = math.sqrt(2.0 * math.pi) * math.erf(_GAUSS_CUT / math.sqrt(2.0)) - 2.0 * _GAUSS_CUT * _GAUSS_E
 _GAUSS_Z2 = math.pi * (2.0 * (1.0 - _GAUSS_E) - _GAUSS_CUT * _GAUSS_CUT * _GAUSS_E)
-MAX_CELLS = 10_000_000  # a grid of more cells is refused (issue 19, bad input)
+from hopperflow.model.fieldspec import MAX_CELLS, cutoff, default_spacing  # noqa: E402,F401  (re-exported)
+
 FIELD_NAMES = ("phi", "vr", "vz", "sigma_rr", "sigma_zz", "sigma_rz", "sigma_tt", "temperature")
-
-
-def cutoff(kernel: str, width: float) -> float:
-    """Support radius (m) of the kernel of width ``width`` (m)."""
-    return _GAUSS_CUT * width if kernel == "gauss" else width
 
 
 def kernel_value(kernel: str, width: float, d_plane, dz=0.0) -> np.ndarray:
@@ -88,11 +84,6 @@ def kernel_value(kernel: str, width: float, d_plane, dz=0.0) -> np.ndarray:
 def _psi_np(kid: int, w: float, d):
     q = d / w
     return np.where(q < 1.0, 105.0 / (16.0 * math.pi * w**3) * (1.0 + 3.0 * q) * (1.0 - q) ** 3, 0.0)
-
-
-def default_spacing(kernel: str, width: float) -> float:
-    """Default grid spacing (m): w/2 for the Gaussian (σ = w), w/4 for Lucy (cut-off w)."""
-    return 0.5 * width if kernel == "gauss" else 0.25 * width
 
 
 def check_kernel(kernel: str) -> str:

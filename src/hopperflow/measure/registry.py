@@ -36,7 +36,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hopperflow.engines.base import TIMESERIES_COLUMNS
+# Columns of timeseries.csv, in order (SI units; time 0 = opening of the outlet).
+TIMESERIES_COLUMNS = (
+    "time_s",
+    "discharged_mass_kg",
+    "flow_rate_kg_s",
+    "particles_in_hopper",
+    "kinetic_energy_J",
+    "max_overlap_ratio",
+)
 
 
 @dataclass(frozen=True)

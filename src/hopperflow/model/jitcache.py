@@ -90,7 +90,7 @@ def _cuda_locators() -> tuple[list, list] | None:
     impl = getattr(cuda_caching, "CacheImpl", None)
     if impl is None or any(b is None for b in bases):
         return None
-    ours = [type(f"Cuda{b.__name__.lstrip('_')}", (_DependencyStamp, b), {}) for b in bases]
+    ours = [type(f"Cuda{b.__name__.lstrip('_')}", (_DependencyStamp, b), {}) for b in bases if b is not None]
     return impl._locator_classes, ours
 
 

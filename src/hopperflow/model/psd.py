@@ -47,11 +47,16 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from hopperflow.model.scenario import PSD, Particles
 from hopperflow.model.table import read_table
+
+# the scenario's sections PSD and Particles (hopperflow.model.scenario), not imported: the
+# scenario's own validators call these functions (the field settings' check)
+PSD = Any
+Particles = Any
 
 FRACTION_TOLERANCE = 0.01  # |Σ mass_fraction − 1| allowed before the file is refused
 LOGNORMAL_TAIL_SIGMAS = 4.0

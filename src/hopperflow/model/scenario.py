@@ -323,15 +323,6 @@ class Engine(_Section):
     ranks: int = Field(1, ge=1, description="MPI ranks (lammps)")
     lammps_command: str | None = Field(None, description="site LAMMPS command, e.g. 'srun lmp'")
 
-    @field_validator("name")
-    @classmethod
-    def _registered(cls, v):
-        from hopperflow.engines.registry import engine_names
-
-        if v not in engine_names():
-            raise ValueError(f"expected one of {', '.join(repr(n) for n in engine_names())}")
-        return v
-
 
 class Scenario(_Section):
     name: str = "scenario"
@@ -346,7 +337,7 @@ class Scenario(_Section):
     @field_validator("name")
     @classmethod
     def _safe_name(cls, v: str) -> str:
-        from hopperflow.io.rundir import check_name
+        from hopperflow.model.names import check_name
 
         return check_name(v, "name", segments=True)  # it names the default directory runs/<name>
 
@@ -369,7 +360,7 @@ class Scenario(_Section):
             )
         o = self.output
         if o.fields or o.fields_width is not None or o.fields_windows:  # (issue 19)
-            from hopperflow.measure.fields_run import check_fields
+            from hopperflow.model.fieldspec import check_fields
 
             check_fields(self)
         return self
@@ -377,7 +368,7 @@ class Scenario(_Section):
     @model_validator(mode="after")
     def _physical(self) -> Scenario:
         # every physical field within a range a real simulation can have (checks.PHYSICAL_RANGES)
-        from hopperflow.workflows.checks import range_problems
+        from hopperflow.model.ranges import range_problems
 
         if problems := range_problems(self):
             raise ValueError("; ".join(problems))

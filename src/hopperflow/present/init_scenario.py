@@ -106,7 +106,7 @@ def _range(finfo) -> str:
 
 def _physical(path: list[str]) -> str:
     """The field's physical range (hopperflow.workflows.checks.PHYSICAL_RANGES; docs/ranges.md), or ""."""
-    from hopperflow.workflows.checks import PHYSICAL_RANGES, _describe_range
+    from hopperflow.model.ranges import PHYSICAL_RANGES, _describe_range
 
     r = PHYSICAL_RANGES.get(".".join(path))
     return _describe_range(*r) if r else ""

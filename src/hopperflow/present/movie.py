@@ -68,7 +68,7 @@ def _flow_rate(run_dir: Path, window: float):
     p = run_dir / "timeseries.csv"
     if not p.is_file():
         return lambda t: None
-    from hopperflow.workflows.runner import read_timeseries
+    from hopperflow.io.files import read_timeseries
 
     ts = read_timeseries(p)
     tt, mm = ts["time_s"], ts["discharged_mass_kg"]

@@ -27,6 +27,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TextIO
 
+from hopperflow.present.fmt import fmt_hms, sig
+
 PROGRESS_FILE = "progress.json"
 PLAIN_INTERVAL_S = 30.0
 JSON_INTERVAL_S = 2.0
@@ -35,17 +37,7 @@ JSON_INTERVAL_S = 2.0
 # --------------------------------------------------------------------------- formatting
 
 
-def fmt_hms(seconds: float | None) -> str:
-    """Wall time as H:MM:SS ('-' when unknown)."""
-    if seconds is None or seconds != seconds or seconds < 0 or seconds == float("inf"):
-        return "-"
-    s = int(round(seconds))
-    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
-
-
 def _g3(x: float | None) -> str:
-    from hopperflow.present.tables import sig
-
     return sig(x)
 
 

@@ -8,46 +8,14 @@ column-wise: the key column(s) are repeated and the columns that do not fit go t
 
 from __future__ import annotations
 
-import math
 import shutil
 import sys
 import textwrap
 from dataclasses import dataclass, field
 
+from hopperflow.present.fmt import duration, fmt_hms, sig  # noqa: F401  (re-exported)
+
 PAGE = 80
-
-
-def sig(x, digits: int = 3) -> str:
-    """``x`` with ``digits`` significant digits, trailing zeros kept (``0.100``, ``53.6``), in
-    compact e-notation from 1e3 up and below 1e-4 (``4.00e5``, ``1.00e-6``); Python ints below
-    1e5 exactly (``300``, ``16200``); '-' for None / NaN."""
-    if x is None or isinstance(x, str):
-        return "-" if x is None else x
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    if isinstance(x, int) and abs(x) < 100_000:
-        return str(x)
-    x = float(x)
-    if not math.isfinite(x):
-        return "-" if math.isnan(x) else ("inf" if x > 0 else "-inf")
-    if x == 0:
-        return "0"
-    s = f"{x:#.{digits}g}"
-    if "e" in s:
-        m, e = s.split("e")
-        return f"{m.rstrip('.')}e{int(e)}"
-    return s.rstrip(".")
-
-
-def duration(seconds) -> str:
-    """A duration with 3 significant digits and a unit: s, min, h, d or yr (``53.6 d``)."""
-    if seconds is None or (isinstance(seconds, float) and not math.isfinite(seconds)):
-        return "-"
-    s = float(seconds)
-    for unit, size in (("yr", 365.25 * 86400), ("d", 86400), ("h", 3600), ("min", 60)):
-        if s >= size:
-            return f"{sig(s / size)} {unit}"
-    return f"{sig(s)} s"
 
 
 @dataclass
@@ -122,60 +90,8 @@ def wrap(text: str, width: int = PAGE) -> str:
 # --------------------------------------------------------------------------- study --dry-run
 
 
-def dry_run_data(st, jobs: int = 1, speed=None) -> dict:
-    """The cost of every case of a study (for the table and ``--json``); units in the keys.
-    ``speed``: see :func:`hopperflow.workflows.study.estimate_cost` (the CLI passes this machine's)."""
-    import copy
-
-    from hopperflow.workflows import study as S
-
-    rows, tot_ps, auto_ps, ext_ps = [], 0.0, 0.0, 0.0
-    tot_wall = {e: 0.0 for e in S.ENGINES}
-    rates, source = dict(S.THROUGHPUT_PARTICLE_STEPS_PER_S), dict(S.THROUGHPUT_SOURCE)
-    for c in st.cases:
-        cost = S.estimate_cost(c.scenario, c.name, c.diameter_ratio, speed=speed)
-        if c is st.cases[0] and cost.speed_source:  # the speeds used (this machine's when measured)
-            rates, source = dict(cost.speed_particle_steps_per_s), dict(cost.speed_source)
-        tot_ps += cost.particle_steps
-        ext_ps += cost.fill_extension_particle_steps
-        for e in S.ENGINES:
-            tot_wall[e] += cost.wall_time_s[e]
-        if c.scenario["protocol"].get("timestep") != "auto":
-            sc = copy.deepcopy(c.scenario)
-            sc["protocol"]["timestep"] = "auto"
-            auto_ps += S.estimate_cost(sc, c.name).particle_steps
-        else:
-            auto_ps += cost.particle_steps
-        rows.append(
-            {
-                "case": c.name,
-                "diameter_ratio": c.diameter_ratio,
-                "particle_diameter_m": cost.particle_diameter_m,
-                "particles_requested": cost.particles_requested,
-                "particles_estimate": cost.particles_estimate,
-                "timestep_s": cost.timestep_s,
-                "steps": cost.steps,
-                "particle_steps": cost.particle_steps,
-                "wall_time_s": dict(cost.wall_time_s),
-                "fill_extension_particle_steps": cost.fill_extension_particle_steps,
-            }
-        )
-    return {
-        "study": st.name,
-        "jobs": jobs,
-        "cases": rows,
-        "total": {"particle_steps": tot_ps, "wall_time_s": tot_wall, "fill_extension_particle_steps": ext_ps},
-        "engine": st.cases[0].scenario.get("engine", {}).get("name", "native") if st.cases else None,
-        "lammps_ranks": st.cases[0].scenario.get("engine", {}).get("ranks", 1) if st.cases else 1,
-        "throughput_particle_steps_per_s": rates,
-        "throughput_source": source,
-        "particle_steps_with_auto_timestep": auto_ps,
-    }
-
-
 def dry_run_text(data: dict, width: int = PAGE, wide: bool = False) -> str:
-    from hopperflow.workflows.study import ENGINES
-
+    ENGINES = tuple(data["throughput_particle_steps_per_s"])  # the engines the study priced
     t = Table(
         f"study {data['study']}: {len(data['cases'])} cases (dry run, nothing is run)",
         ["case", "D/d", "d [m]", "N", "N fit", "dt [s]", "steps", "p-steps", *(f"{e} wall" for e in ENGINES)],
@@ -342,7 +258,6 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
 
 def status_text(st: dict, width: int = PAGE, wide: bool = False) -> str:
     """``hopperflow status``: one run (key: value lines) or a study (one row per case)."""
-    from hopperflow.present.progress import fmt_hms
 
     def run_lines(s: dict) -> list[str]:
         out = [

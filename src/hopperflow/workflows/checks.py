@@ -11,7 +11,7 @@ study case (both through :func:`hopperflow.workflows.runner.run_scenario`). It r
 - a fixed time step above the stable limit (:func:`hopperflow.model.timestep.choose_timestep`), a time
   step that is not a positive finite number, a discharge shorter than one step, or more than
   :data:`MAX_STEPS` steps in all (fill cap + run time) / Δt;
-- a scenario whose fill cannot insert a sphere (:func:`hopperflow.workflows.runner.check_fills`);
+- a scenario whose fill cannot insert a sphere (:func:`check_fills`);
 - a starting bed (``--from``) with a non-finite value, a sphere outside the hopper, a sphere
   as wide as the outlet or wider, or two spheres overlapping by more than
   :data:`MAX_BED_OVERLAP` of the smaller one's diameter (a neighbour search with
@@ -30,106 +30,14 @@ import numpy as np
 # (lowest, highest, unit, zero allowed): the values a real simulation can have. The bounds are
 # generous (a micron powder to a 10 m boulder, aerogel to osmium and beyond), and keep every
 # derived quantity (masses, Hertz contact times, step counts) a finite double.
-PHYSICAL_RANGES: dict[str, tuple[float, float, str, bool]] = {
-    "hopper.cylinder_radius": (1e-4, 1e3, "m", False),
-    "hopper.cylinder_height": (1e-4, 1e4, "m", False),
-    "hopper.cone_height": (1e-6, 1e4, "m", True),
-    "hopper.outlet_diameter": (1e-5, 1e3, "m", False),
-    "hopper.outlet_length": (1e-6, 1e4, "m", True),
-    "hopper.box_margin": (1e-7, 1e3, "m", False),
-    "particles.count": (1, 1e9, "spheres", False),
-    "particles.diameter": (1e-6, 10.0, "m", False),
-    "particles.density": (1.0, 1e5, "kg/m^3", False),
-    "particles.initial_velocity": (-1e3, 1e3, "m/s (each component)", True),
-    "particles.psd.median": (1e-7, 10.0, "m", False),
-    "particles.psd.gsd": (1.0, 100.0, "", False),
-    "particles.psd.min_diameter": (1e-7, 10.0, "m", False),
-    "particles.psd.max_diameter": (1e-7, 10.0, "m", False),
-    "particles.psd.scale": (1e-6, 1e6, "", False),
-    "material.youngs_modulus": (1e3, 1e13, "Pa", False),
-    "material.wall_youngs_modulus": (1e3, 1e13, "Pa", False),
-    "material.friction": (0.0, 100.0, "", True),
-    "material.wall_friction": (0.0, 100.0, "", True),
-    "contact.kn": (1.0, 1e16, "Pa", False),
-    "contact.kt": (1.0, 1e16, "Pa", False),
-    "contact.gamma_n": (1e-12, 1e16, "1/(m s)", True),
-    "contact.gamma_t": (1e-12, 1e16, "1/(m s)", True),
-    "protocol.timestep": (1e-12, 1.0, "s", False),
-    "protocol.steps_per_contact": (10.0, 1e5, "", False),
-    "protocol.fill_time": (1e-6, 1e6, "s", True),
-    "protocol.max_fill_time": (1e-6, 1e7, "s", False),
-    "protocol.settle_kinetic_energy": (1e-30, 1e12, "J", False),
-    "protocol.insertion_interval": (1e-9, 1e6, "s", False),
-    "protocol.run_time": (1e-6, 1e6, "s", False),
-    "protocol.clog_time": (1e-6, 1e6, "s", False),
-    "output.sample_interval": (1e-9, 1e6, "s", False),
-    "output.snapshot_interval": (1e-9, 1e6, "s", False),
-    "output.checkpoint_interval": (1e-9, 1e7, "wall s", False),
-    "engine.threads": (0, 4096, "", True),
-    "engine.ranks": (1, 1e6, "", False),
-    "output.fields_interval": (1e-09, 1000000.0, "s", False),
-    "output.fields_width": (1e-08, 1000.0, "m", False),
-    "output.fields_window": (1e-06, 1000000.0, "s", False),
-    "output.fields_windows": (0.0, 1000000.0, "s (each end)", True),
-    "contact.surface_energy": (1e-09, 10.0, "J/m^2", True),
-    "contact.cohesion_energy_density": (0.001, 1000000000000.0, "J/m^3", True),
-    "contact.rolling_friction": (1e-09, 10.0, "-", True),
-    "contact.rolling_stiffness": (1e-09, 1e16, "N/m", True),
-    "contact.rolling_damping": (1e-12, 1e16, "kg/s (sds) or N m s (epsd)", True),
-    "contact.twisting_stiffness": (1e-12, 1e16, "N m/rad", True),
-    "contact.twisting_damping": (1e-12, 1e16, "N m s/rad", True),
-    "contact.twisting_friction": (1e-12, 1000.0, "m", True),
-    "material.wall_surface_energy": (1e-09, 10.0, "J/m^2", True),
-    "material.wall_cohesion_energy_density": (0.001, 1000000000000.0, "J/m^3", True),
-    "material.wall_rolling_friction": (1e-09, 10.0, "-", True),
-    "material.wall_rolling_stiffness": (1e-09, 1e16, "N/m", True),
-    "material.wall_rolling_damping": (1e-12, 1e16, "kg/s (sds) or N m s (epsd)", True),
-    "material.wall_twisting_stiffness": (1e-12, 1e16, "N m/rad", True),
-    "material.wall_twisting_damping": (1e-12, 1e16, "N m s/rad", True),
-    "material.wall_twisting_friction": (1e-12, 1000.0, "m", True),
-    "contact.normal_stiffness": (1e-06, 1e16, "N/m (hooke) or Pa (hertz)", False),
-    "contact.normal_damping": (1e-12, 1e16, "kg/s or 1/s or 1/(m s) (per damping model)", True),
-    "contact.tangential_stiffness": (1e-06, 1e16, "N/m or Pa", False),
-    "contact.tangential_damping_ratio": (1e-09, 1000.0, "-", True),
-    "contact.parameters": (-1e30, 1e30, "each plugin parameter (its sub-model checks its own range)", True),
-}
-MAX_STEPS = 1e10  # (fill cap + run time) / Δt: beyond this a run would not end on any machine
+from hopperflow.model.ranges import (  # noqa: F401  (re-exported)
+    MAX_STEPS,
+    PHYSICAL_RANGES,
+    _describe_range,
+    range_problems,
+)
+
 MAX_BED_OVERLAP = 0.1  # overlap / smaller diameter of two spheres of a starting bed
-
-
-def _describe_range(lo: float, hi: float, unit: str, zero: bool) -> str:
-    u = f" {unit}" if unit else ""
-    if lo < 0:
-        return f"|value| <= {hi:g}{u}"
-    return f"{'0 or ' if zero and lo > 0 else ''}{lo:g} to {hi:g}{u}"
-
-
-def _values(d: Any, path: str):
-    node = d
-    for p in path.split("."):
-        node = getattr(node, p, None)
-        if node is None:
-            return []
-    if isinstance(node, (tuple, list)):
-        return [v for v in node if isinstance(v, (int, float))]
-    return [node] if isinstance(node, (int, float)) and not isinstance(node, bool) else []
-
-
-def range_problems(s) -> list[str]:
-    """One line per field of scenario ``s`` outside :data:`PHYSICAL_RANGES` (field, value, range)."""
-    out = []
-    for path, (lo, hi, unit, zero) in PHYSICAL_RANGES.items():
-        for v in _values(s, path):
-            v = float(v)
-            if path == "particles.initial_velocity":
-                ok = abs(v) <= hi
-            else:
-                ok = (zero and v == 0) or lo <= v <= hi
-            if not ok:
-                out.append(
-                    f"{path} = {v:g}: outside the physical range {_describe_range(lo, hi, unit, zero)} (docs/ranges.md)"
-                )
-    return out
 
 
 @dataclass
@@ -179,13 +87,12 @@ def check_steps(s, ts, filled: bool) -> None:
 
 def check_bed(bed, s, source: str = "the bed") -> None:
     """A starting bed: every value finite, every sphere inside the hopper
-    (:func:`hopperflow.workflows.runner.check_bed`), none as wide as the outlet, and no two overlapping by
+    (:func:`check_inside`), none as wide as the outlet, and no two overlapping by
     more than :data:`MAX_BED_OVERLAP` of the smaller diameter (cKDTree neighbour search).
     ParticleFileError naming the row(s), 1-based."""
     from scipy.spatial import cKDTree
 
     from hopperflow.io.particles import ParticleFileError
-    from hopperflow.workflows.runner import check_bed as check_inside
 
     check_inside(bed, s, source)
     D = s.hopper.outlet_diameter
@@ -241,8 +148,69 @@ def check_start(s, from_bed=None) -> StartState:
         check_bed(bed, s, src)
     ts = choose_timestep(s, bed=bed)
     if bed is None:
-        from hopperflow.workflows.runner import check_fills
-
         check_fills(s)
     check_steps(s, ts, filled=bed is None)
     return StartState(bed, ts)
+
+
+def check_fills(s) -> None:
+    """Refuse, before any computation, a scenario that cannot put a sphere in the hopper."""
+    from hopperflow.engines.native.insertion import lattice_spacing
+    from hopperflow.model.psd import diameter_bounds
+    from hopperflow.model.scenario import ScenarioError
+
+    if s.protocol.fill_time <= 0:
+        raise ScenarioError(
+            "protocol.fill_time = 0 s leaves no time to insert spheres: give a fill time > 0 s, or start "
+            "from a bed with --from BED"
+        )
+    dmax = diameter_bounds(s.particles)[1]
+    sp = lattice_spacing(dmax, s.protocol.insertion_packing)
+    h = s.hopper
+    if h.cylinder_radius - 0.5 * sp <= 0 or h.cylinder_height - 0.5 * dmax < sp:
+        src = "particles.psd" if s.particles.psd is not None else "particles.diameter"
+        raise ScenarioError(
+            f"{src}: the largest sphere (d = {dmax:.3g} m, insertion lattice {sp:.3g} m) does not fit in the "
+            f"upper cylinder (radius {h.cylinder_radius:g} m, height {h.cylinder_height:g} m): nothing could be "
+            "inserted; use smaller spheres (e.g. a smaller particles.psd.gsd or a max_diameter)"
+        )
+
+
+def check_inside(bed, s, source: str = "the bed") -> None:
+    """Refuse a starting bed with a sphere that is not finite or lies outside the hopper (its
+    centre beyond the wall radius r(z), below the pipe exit or above the cylinder): ValueError
+    with the count and the first such row (1-based)."""
+    from hopperflow.io.particles import ParticleFileError
+    from hopperflow.model.geometry import profile_points
+
+    if len(bed) == 0:
+        raise ParticleFileError(f"{source}: no particles")
+    h = s.hopper
+    x, y, z = bed.positions.T
+    finite = (
+        np.isfinite(bed.positions).all(axis=1)
+        & np.isfinite(bed.velocities).all(axis=1)
+        & np.isfinite(bed.omegas).all(axis=1)
+        & np.isfinite(bed.diameters)
+        & np.isfinite(bed.densities)
+    )
+    bad_size = ~finite | ~(bed.diameters > 0) | ~(bed.densities > 0)
+    if bad_size.any():
+        i = int(np.flatnonzero(bad_size)[0])
+        raise ParticleFileError(
+            f"{source}: {int(bad_size.sum())} of {len(bed)} spheres have a non-finite value or a diameter or "
+            f"density <= 0, e.g. row {i + 1}: x, y, z = {tuple(float(v) for v in bed.positions[i])}, "
+            f"diameter {bed.diameters[i]:g} m, density {bed.densities[i]:g} kg/m^3"
+        )
+    prof = np.array(profile_points(h))
+    rw = np.interp(z, prof[:, 1], prof[:, 0])
+    tol = 1e-9 * max(h.cylinder_radius, 1.0)
+    out = (np.hypot(x, y) > rw + tol) | (z < h.z_exit - tol) | (z > h.cylinder_height + tol)
+    if out.any():
+        i = int(np.flatnonzero(out)[0])
+        raise ParticleFileError(
+            f"{source}: {int(out.sum())} of {len(bed)} spheres lie outside the hopper (centre beyond the wall, "
+            f"below the pipe exit z = {h.z_exit:g} m or above the cylinder top z = {h.cylinder_height:g} m), "
+            f"e.g. row {i + 1}: x, y, z = {tuple(float(v) for v in bed.positions[i])} m; "
+            "move the bed into the hopper or change the hopper"
+        )

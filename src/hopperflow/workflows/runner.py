@@ -16,7 +16,7 @@ from hopperflow.engines.base import TIMESERIES_COLUMNS, EngineOutput, Simulation
 from hopperflow.io.files import json_safe, write_json
 from hopperflow.io.files import read_timeseries as _read_timeseries
 from hopperflow.io.files import write_timeseries as _write_timeseries
-from hopperflow.io.particles import ParticleFileError, ParticleSet, read_particles, save_bed, write_lammps_dump
+from hopperflow.io.particles import ParticleSet, read_particles, save_bed, write_lammps_dump
 from hopperflow.measure.bed import fill_state, measure_bed
 from hopperflow.model.contact.bond import bond_numbers
 from hopperflow.model.geometry import box_bounds
@@ -195,43 +195,7 @@ def _movie(out_dir: Path) -> None:
         (out_dir / "movie.gif.error.txt").write_text(f"could not make movie.gif: {err}\n")
 
 
-def check_bed(bed: ParticleSet, s: Scenario, source: str = "the bed") -> None:
-    """Refuse a starting bed with a sphere that is not finite or lies outside the hopper (its
-    centre beyond the wall radius r(z), below the pipe exit or above the cylinder): ValueError
-    with the count and the first such row (1-based)."""
-    from hopperflow.model.geometry import profile_points
-
-    if len(bed) == 0:
-        raise ParticleFileError(f"{source}: no particles")
-    h = s.hopper
-    x, y, z = bed.positions.T
-    finite = (
-        np.isfinite(bed.positions).all(axis=1)
-        & np.isfinite(bed.velocities).all(axis=1)
-        & np.isfinite(bed.omegas).all(axis=1)
-        & np.isfinite(bed.diameters)
-        & np.isfinite(bed.densities)
-    )
-    bad_size = ~finite | ~(bed.diameters > 0) | ~(bed.densities > 0)
-    if bad_size.any():
-        i = int(np.flatnonzero(bad_size)[0])
-        raise ParticleFileError(
-            f"{source}: {int(bad_size.sum())} of {len(bed)} spheres have a non-finite value or a diameter or "
-            f"density <= 0, e.g. row {i + 1}: x, y, z = {tuple(float(v) for v in bed.positions[i])}, "
-            f"diameter {bed.diameters[i]:g} m, density {bed.densities[i]:g} kg/m^3"
-        )
-    prof = np.array(profile_points(h))
-    rw = np.interp(z, prof[:, 1], prof[:, 0])
-    tol = 1e-9 * max(h.cylinder_radius, 1.0)
-    out = (np.hypot(x, y) > rw + tol) | (z < h.z_exit - tol) | (z > h.cylinder_height + tol)
-    if out.any():
-        i = int(np.flatnonzero(out)[0])
-        raise ParticleFileError(
-            f"{source}: {int(out.sum())} of {len(bed)} spheres lie outside the hopper (centre beyond the wall, "
-            f"below the pipe exit z = {h.z_exit:g} m or above the cylinder top z = {h.cylinder_height:g} m), "
-            f"e.g. row {i + 1}: x, y, z = {tuple(float(v) for v in bed.positions[i])} m; "
-            "move the bed into the hopper or change the hopper"
-        )
+from hopperflow.workflows.checks import check_inside as check_bed  # noqa: E402,F401  (re-exported)
 
 
 def load_start_bed(s: Scenario, from_bed: str | Path | ParticleSet) -> ParticleSet:
@@ -247,27 +211,7 @@ def load_start_bed(s: Scenario, from_bed: str | Path | ParticleSet) -> ParticleS
     return bed
 
 
-def check_fills(s: Scenario) -> None:
-    """Refuse, before any computation, a scenario that cannot put a sphere in the hopper."""
-    from hopperflow.engines.native.insertion import lattice_spacing
-    from hopperflow.model.psd import diameter_bounds
-
-    if s.protocol.fill_time <= 0:
-        raise ScenarioError(
-            "protocol.fill_time = 0 s leaves no time to insert spheres: give a fill time > 0 s, or start "
-            "from a bed with --from BED"
-        )
-    dmax = diameter_bounds(s.particles)[1]
-    sp = lattice_spacing(dmax, s.protocol.insertion_packing)
-    h = s.hopper
-    if h.cylinder_radius - 0.5 * sp <= 0 or h.cylinder_height - 0.5 * dmax < sp:
-        src = "particles.psd" if s.particles.psd is not None else "particles.diameter"
-        raise ScenarioError(
-            f"{src}: the largest sphere (d = {dmax:.3g} m, insertion lattice {sp:.3g} m) does not fit in the "
-            f"upper cylinder (radius {h.cylinder_radius:g} m, height {h.cylinder_height:g} m): nothing could be "
-            "inserted; use smaller spheres (e.g. a smaller particles.psd.gsd or a max_diameter)"
-        )
-
+from hopperflow.workflows.checks import check_fills  # noqa: E402,F401  (re-exported: the study's check)
 
 STALE = ("error.txt", "summary_failed.json", "flow_rate.png.error.txt")
 

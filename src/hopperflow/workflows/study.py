@@ -853,3 +853,52 @@ def _run_study(study: Study, out: Path, jobs: int, console, show_progress: bool)
                 raise
             pool.shutdown(wait=True)
     return StudyOutcome(out, done, failed, skipped, time.time() - t0)
+
+
+def dry_run_data(st, jobs: int = 1, speed=None) -> dict:
+    """The cost of every case of a study (for the table and ``--json``); units in the keys.
+    ``speed``: see :func:`hopperflow.workflows.study.estimate_cost` (the CLI passes this machine's)."""
+    import copy
+
+    rows, tot_ps, auto_ps, ext_ps = [], 0.0, 0.0, 0.0
+    tot_wall = {e: 0.0 for e in ENGINES}
+    rates, source = dict(THROUGHPUT_PARTICLE_STEPS_PER_S), dict(THROUGHPUT_SOURCE)
+    for c in st.cases:
+        cost = estimate_cost(c.scenario, c.name, c.diameter_ratio, speed=speed)
+        if c is st.cases[0] and cost.speed_source:  # the speeds used (this machine's when measured)
+            rates, source = dict(cost.speed_particle_steps_per_s), dict(cost.speed_source)
+        tot_ps += cost.particle_steps
+        ext_ps += cost.fill_extension_particle_steps
+        for e in ENGINES:
+            tot_wall[e] += cost.wall_time_s[e]
+        if c.scenario["protocol"].get("timestep") != "auto":
+            sc = copy.deepcopy(c.scenario)
+            sc["protocol"]["timestep"] = "auto"
+            auto_ps += estimate_cost(sc, c.name).particle_steps
+        else:
+            auto_ps += cost.particle_steps
+        rows.append(
+            {
+                "case": c.name,
+                "diameter_ratio": c.diameter_ratio,
+                "particle_diameter_m": cost.particle_diameter_m,
+                "particles_requested": cost.particles_requested,
+                "particles_estimate": cost.particles_estimate,
+                "timestep_s": cost.timestep_s,
+                "steps": cost.steps,
+                "particle_steps": cost.particle_steps,
+                "wall_time_s": dict(cost.wall_time_s),
+                "fill_extension_particle_steps": cost.fill_extension_particle_steps,
+            }
+        )
+    return {
+        "study": st.name,
+        "jobs": jobs,
+        "cases": rows,
+        "total": {"particle_steps": tot_ps, "wall_time_s": tot_wall, "fill_extension_particle_steps": ext_ps},
+        "engine": st.cases[0].scenario.get("engine", {}).get("name", "native") if st.cases else None,
+        "lammps_ranks": st.cases[0].scenario.get("engine", {}).get("ranks", 1) if st.cases else 1,
+        "throughput_particle_steps_per_s": rates,
+        "throughput_source": source,
+        "particle_steps_with_auto_timestep": auto_ps,
+    }

@@ -42,8 +42,8 @@ import math
 from dataclasses import dataclass
 
 from hopperflow.model import materials as mat
+from hopperflow.model.contact.calibration import scenario_law_parameters as _scenario_law_parameters
 from hopperflow.model.contact.calibration import wall_material  # noqa: F401  (re-exported)
-from hopperflow.model.contact.registry import scenario_law_parameters as _scenario_law_parameters
 from hopperflow.model.scenario import Scenario
 
 

@@ -26,7 +26,8 @@ from hopperflow.engines.base import SKIN_FRACTION, SimulationError
 from hopperflow.engines.native import kernels as K
 from hopperflow.io.particles import ParticleSet
 from hopperflow.model import materials as mat
-from hopperflow.model.contact.registry import ContactLaw, get_law, law_constants  # noqa: F401  (law_constants re-exported)
+from hopperflow.model.contact.calibration import law_constants  # noqa: F401  (re-exported)
+from hopperflow.model.contact.registry import ContactLaw, get_law
 from hopperflow.model.geometry import box_bounds
 from hopperflow.model.scenario import Scenario
 from hopperflow.model.timestep import choose_timestep, particle_extremes

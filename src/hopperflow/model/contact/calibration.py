@@ -19,6 +19,8 @@ largest more damped than the input (``effective_restitution`` reports the range)
 
 from __future__ import annotations
 
+from typing import Any
+
 from hopperflow.model import materials as mat
 from hopperflow.model.psd import diameter_bounds, number_mean_diameter
 from hopperflow.model.scenario import Scenario
@@ -51,13 +53,36 @@ def reference_impacts(s: Scenario, bed=None) -> dict:
     }
 
 
-def scenario_law_parameters(s: Scenario, bed=None) -> tuple[mat.LawParameters, mat.LawParameters]:
+def scenario_law_parameters(s: Scenario, bed=None) -> tuple[Any, Any]:
     """(particle–particle, particle–wall) constants of the scenario: the law's registry entry
-    (:func:`hopperflow.model.contact.registry.scenario_law_parameters`) at the reference impacts;
+    at the reference impacts (two :class:`~hopperflow.model.materials.LawParameters`; a composed
+    model's coefficient vectors, :func:`hopperflow.model.contact.model.scenario_coefficients`);
     ``bed``: the starting bed of a ``--from`` run (:func:`reference_impacts`)."""
-    from hopperflow.model.contact.registry import scenario_law_parameters as _slp
+    if s.contact.law == "composed":  # a model of sub-models: its coefficients (contact/model.py)
+        from hopperflow.model.contact.model import scenario_coefficients
 
-    return _slp(s, bed)
+        return scenario_coefficients(s)
+    from hopperflow.model.contact.registry import get_law
+
+    law = get_law(s.contact.law)
+    ref = reference_impacts(s, bed)
+    kinds = {
+        k: dict(m_eff=ref[k][0], r_eff=ref[k][1], impact_speed=ref["speed_m_s"])
+        for k in ("particle_particle", "particle_wall")
+    }
+    m = s.material
+    pp = law.parameters(m.particle_pair(), kinds["particle_particle"], s.contact)
+    pw = law.parameters(m.wall_pair(), kinds["particle_wall"], s.contact)
+    return pp, pw
+
+
+def law_constants(s: Scenario, bed=None):
+    """Packed (particle–particle, particle–wall) constants for the kernels (numpy arrays)."""
+    from hopperflow.model.contact.registry import get_law
+
+    law = get_law(s.contact.law)
+    pp, pw = scenario_law_parameters(s, bed)
+    return law.pack(pp), law.pack(pw)
 
 
 def effective_restitution(s: Scenario) -> dict:

@@ -9,7 +9,6 @@ A :class:`ContactLaw` holds everything the rest of hopperflow needs to know abou
   section;
 - ``pack(params)``: the float vector the kernels read, ``[kernel id, p1, …, p6, μ]``;
 - ``reference(params, …)``: its NumPy twin (vectorised, for the tests);
-- ``lammps(scenario)``: its LAMMPS commands (:mod:`hopperflow.engines.lammps.laws`);
 - ``effective_modulus(pair, contact)``: E* (Pa) with the elastic normal force (4/3) E* √R* δ^{3/2}
   (or its equivalent), for the time step (:mod:`hopperflow.model.timestep`) and ``collide``;
 - ``scalar``: the law's portable scalar force function with the signature of
@@ -25,16 +24,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from hopperflow.model import materials as mat
 from hopperflow.model.contact import laws as _laws
 from hopperflow.model.contact.reference import reference_contact_force
-
-if TYPE_CHECKING:  # pragma: no cover
-    from hopperflow.model.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -48,7 +44,6 @@ class ContactLaw:
     pack: Callable[[Any], np.ndarray]
     reference: Callable[..., tuple]
     effective_modulus: Callable[..., float]  # (pair, contact=None) -> E* (Pa)
-    lammps: Callable[[Scenario], Any] | None = None
     scalar: Callable | None = None  # portable scalar force function (None: built-in dispatcher)
 
 
@@ -136,12 +131,6 @@ def _hertz_history_modulus(pair: mat.MaterialPair, contact=None) -> float:
     return 0.75 * kn
 
 
-def _lammps_commands(s: Scenario):
-    from hopperflow.engines.lammps.laws import law_commands
-
-    return law_commands(s)
-
-
 register_law(
     ContactLaw(
         "hertz_mindlin",
@@ -151,7 +140,6 @@ register_law(
         mat.LawParameters.pack,
         _builtin_reference("hertz_mindlin"),
         lambda pair, contact=None: mat.effective_modulus(pair.E, pair.nu, pair.E2, pair.nu2),
-        _lammps_commands,
     )
 )
 register_law(
@@ -163,7 +151,6 @@ register_law(
         mat.LawParameters.pack,
         _builtin_reference("hertz_history"),
         _hertz_history_modulus,
-        _lammps_commands,
     )
 )
 
@@ -202,43 +189,5 @@ register_law(
         lambda cm: np.asarray(cm, dtype=np.float64),
         _composed_reference,
         _composed_modulus,
-        _lammps_commands,
     )
 )
-
-# --------------------------------------------------------------------------- from a scenario
-
-
-def reference_impacts(s: Scenario, bed=None) -> dict[str, dict]:
-    """The reference impact of each contact kind, {"particle_particle": {...}, "particle_wall":
-    {...}} with m_eff (kg), r_eff (m) and impact_speed (m/s)
-    (:func:`hopperflow.model.contact.calibration.reference_impacts`)."""
-    from hopperflow.model.contact.calibration import reference_impacts as _ref
-
-    r = _ref(s, bed)
-    return {
-        k: dict(m_eff=r[k][0], r_eff=r[k][1], impact_speed=r["speed_m_s"])
-        for k in ("particle_particle", "particle_wall")
-    }
-
-
-def scenario_law_parameters(s: Scenario, bed=None):
-    """(particle–particle, particle–wall) constants of the scenario's law: the one derivation
-    every engine uses (``bed``: the starting bed of a ``--from`` run)."""
-    if s.contact.law == "composed":
-        from hopperflow.model.contact.model import scenario_coefficients
-
-        return scenario_coefficients(s)
-    law = get_law(s.contact.law)
-    ref = reference_impacts(s, bed)
-    m = s.material
-    pp = law.parameters(m.particle_pair(), ref["particle_particle"], s.contact)
-    pw = law.parameters(m.wall_pair(), ref["particle_wall"], s.contact)
-    return pp, pw
-
-
-def law_constants(s: Scenario, bed=None) -> tuple[np.ndarray, np.ndarray]:
-    """Packed (particle–particle, particle–wall) constants for the kernels."""
-    law = get_law(s.contact.law)
-    pp, pw = scenario_law_parameters(s, bed)
-    return law.pack(pp), law.pack(pw)
