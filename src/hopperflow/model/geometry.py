@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from hopperflow.model.scenario import Hopper
+from hopperflow.model.vessels import vessel_walls
 from hopperflow.model.walls import (  # noqa: F401  (the packed layout, re-exported)
     DISC,
     MAX_WALL_ELEMENTS,
@@ -35,13 +36,14 @@ from hopperflow.model.walls import (  # noqa: F401  (the packed layout, re-expor
 
 
 def profile_points(h: Hopper) -> list[tuple[float, float]]:
-    """The wall profile (r, z) from the pipe exit up to the cylinder top (m)."""
-    return hopper_points(h)
+    """The wall profile (r, z) from the lowest point (the pipe exit) up to the top (m): the
+    outline of the vessel ``h.shape`` (:func:`hopperflow.model.vessels.vessel_walls`)."""
+    return [tuple(p) for p in vessel_walls(h).outline] or hopper_points(h)
 
 
 def build_walls(h: Hopper) -> WallSet:
-    """The hopper's packed wall elements (:func:`hopperflow.model.walls.hopper_walls`)."""
-    return hopper_walls(h).pack()
+    """The vessel's packed wall elements (:func:`hopperflow.model.vessels.vessel_walls`)."""
+    return vessel_walls(h).pack()
 
 
 # --------------------------------------------------------------------------- volumes

@@ -53,6 +53,19 @@ class Hopper(_Section):
     outlet_length: float = Field(4.0, ge=0, description="length of the outlet pipe below the cone, m")
     box_margin: float = Field(0.1, gt=0, description="margin of the domain box around the hopper, m")
     top_cover: bool = Field(True, description="close the cylinder's top with a wall")
+    shape: str = Field(
+        "conical", description="the vessel, by name (hopperflow.model.vessels: 'conical', or a plugin's)"
+    )
+
+    @field_validator("shape")
+    @classmethod
+    def _known_shape(cls, v):
+        from hopperflow.model.vessels import vessel_names
+
+        names = vessel_names()  # the plugins' vessels included
+        if v not in names:
+            raise ValueError(f"expected one of {', '.join(repr(n) for n in names)}")
+        return v
 
     @model_validator(mode="after")
     def _outlet_fits(self) -> Hopper:

@@ -42,6 +42,7 @@ import numpy as np
 from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
 
 SEGMENT, RIM, DISC = 0, 1, 2
+ELEMENT_KINDS = {SEGMENT: "segment", RIM: "rim", DISC: "disc"}  # what the kernels' branches know
 
 # column layout of a packed wall element row
 W_TYPE, W_ACTIVE = 0, 1
@@ -97,7 +98,7 @@ def _wall_gap(walls, e, x, y, z, r):
         nr = dr / dist
         nz = dz / dist
         return True, dist - r, nr * erx, nr * ery, nz
-    else:  # DISC
+    elif typ == DISC:
         if rho > walls[e, W_R0]:
             return False, 0.0, 0.0, 0.0, 0.0
         nz = walls[e, W_NZ]
@@ -105,6 +106,8 @@ def _wall_gap(walls, e, x, y, z, r):
         if s <= -r:
             return False, 0.0, 0.0, 0.0, 0.0
         return True, s - r, 0.0, 0.0, nz
+    # an unknown kind never gets here (WallModel.pack and check_packed refuse it): no contact
+    return False, 0.0, 0.0, 0.0, 0.0
 
 
 def _wall_reach(walls, e, x, y, z):
@@ -127,10 +130,12 @@ def _wall_reach(walls, e, x, y, z):
         dr = rho - walls[e, W_R0]
         dz = z - walls[e, W_Z0]
         return math.sqrt(dr * dr + dz * dz)
-    else:  # DISC
+    elif typ == DISC:
         dr = max(rho - walls[e, W_R0], 0.0)
         dz = z - walls[e, W_Z0]
         return math.sqrt(dr * dr + dz * dz)
+    # an unknown kind never gets here (WallModel.pack and check_packed refuse it): never a candidate
+    return math.inf
 
 
 def compile_for(decorator, which: str = "gap"):
@@ -308,11 +313,22 @@ class WallModel:
         return self.elements[self.names.index(name)]
 
     def pack(self) -> WallSet:
+        """The rows the kernels read; ValueError for more than MAX_WALL_ELEMENTS elements or an
+        element of a kind the kernels do not know (never silently taken for another kind)."""
         if len(self.elements) > MAX_WALL_ELEMENTS:
             raise ValueError(f"{len(self.elements)} wall elements: at most {MAX_WALL_ELEMENTS} are supported")
+        for e in self.elements:
+            if not isinstance(e, (Segment, Rim, Disc)):
+                raise ValueError(
+                    f"wall element {getattr(e, 'name', '?')!r} is a {type(e).__name__}: the engines know "
+                    f"{', '.join(ELEMENT_KINDS.values())} elements (a new kind of surface needs its branch in "
+                    "_wall_gap and _wall_reach, and its LAMMPS translation)"
+                )
         rows = [e.pack() for e in self.elements]
         cap = next((k for k, e in enumerate(self.elements) if isinstance(e, Disc) and e.removable), -1)
-        return WallSet(np.vstack(rows) if rows else np.zeros((0, N_WALL_COLS)), self.names, cap)
+        packed = WallSet(np.vstack(rows) if rows else np.zeros((0, N_WALL_COLS)), self.names, cap)
+        check_packed(packed.elements, packed.names)
+        return packed
 
     def gap(self, x, y, z, r, *, include_removable: bool = True):
         """Smallest valid gap (m) over the elements, per sphere (NaN where none is valid)."""
@@ -340,6 +356,22 @@ class WallModel:
                 [float(prof[:, 1].min()) - margin, float(prof[:, 1].max()) + margin],
             ]
         )
+
+
+def check_packed(elements: np.ndarray, names=None) -> None:
+    """ValueError naming the row of a packed wall array whose kind (column W_TYPE) the kernels do
+    not know, or whose shape is not (n ≤ MAX_WALL_ELEMENTS, N_WALL_COLS): every engine checks
+    the array it is given before the first step."""
+    a = np.asarray(elements)
+    if a.ndim != 2 or a.shape[1] != N_WALL_COLS or a.shape[0] > MAX_WALL_ELEMENTS:
+        raise ValueError(f"packed walls of shape {a.shape}: expected (n <= {MAX_WALL_ELEMENTS}, {N_WALL_COLS})")
+    for k, kind in enumerate(a[:, W_TYPE]):
+        if kind not in ELEMENT_KINDS:
+            name = names[k] if names is not None and k < len(names) else f"row {k}"
+            raise ValueError(
+                f"wall element {name!r} has kind {kind:g}: the kernels know "
+                + ", ".join(f"{v} ({c})" for c, v in ELEMENT_KINDS.items())
+            )
 
 
 # --------------------------------------------------------------------------- builders

@@ -51,7 +51,7 @@ from hopperflow.model.protocol import Discharge, Fill, Release, StopRule, phases
 from hopperflow.model.psd import diameter_bounds
 from hopperflow.model.scenario import Scenario
 from hopperflow.model.timestep import choose_timestep
-from hopperflow.model.walls import hopper_walls
+from hopperflow.model.vessels import vessel_walls
 
 DECK = "in.hopper"
 DATA = "bed.data"
@@ -109,7 +109,7 @@ def _balance(ranks: int, every: int) -> list[str]:
 def _wall_regions(s: Scenario) -> list[str]:
     """The hopper's walls as LAMMPS regions: the wall model's translation
     (:func:`hopperflow.engines.lammps.walls.wall_regions`)."""
-    return wall_regions(hopper_walls(s.hopper))
+    return wall_regions(vessel_walls(s.hopper))
 
 
 def bed_for_lammps(bed: ParticleSet, s: Scenario) -> ParticleSet:

@@ -11,7 +11,7 @@ with its own wall while filling). All regions are joined in one ``region … uni
 
 from __future__ import annotations
 
-from hopperflow.model.walls import Disc, Segment, WallModel
+from hopperflow.model.walls import Disc, Rim, Segment, WallModel
 
 REGION_NAMES = {"cylinder": "w_cyl", "cone": "w_cone", "flat_bottom": "w_cone", "outlet_pipe": "w_pipe"}
 
@@ -21,9 +21,24 @@ def _g(x: float) -> str:
 
 
 def wall_regions(model: WallModel, union: str = "hopper") -> list[str]:
-    """LAMMPS ``region`` commands for the model's segments, top down, and their union."""
+    """LAMMPS ``region`` commands for the model's segments, top down, and their union.
+
+    An element this translation cannot represent is a ValueError naming it (never dropped): any
+    kind but Segment, Rim and Disc; a Disc that is neither the removable bottom cap nor a top
+    cover closing a cylinder's upper end."""
     segs = [e for e in model.elements if isinstance(e, Segment)]
     tops = [e for e in model.elements if isinstance(e, Disc) and e.facing < 0]
+    for e in model.elements:
+        if isinstance(e, (Segment, Rim)) or (isinstance(e, Disc) and e.removable):
+            continue
+        if isinstance(e, Disc) and e.facing < 0:
+            if any(s.r0 == s.r1 and abs(max(s.z0, s.z1) - e.z) < 1e-12 and abs(s.r0 - e.radius) < 1e-12 for s in segs):
+                continue
+        raise ValueError(
+            f"the LAMMPS engine cannot represent wall element {getattr(e, 'name', '?')!r} "
+            f"({type(e).__name__}): it translates segments (cylinder and cone regions), rims, the "
+            "removable bottom cap and a top cover on a cylinder; use --engine native or gpu"
+        )
     R = max(max(s.r0, s.r1) for s in segs)
     lines, names = [], []
     z_top_shift = None  # a flat segment above moved this segment's top end down

@@ -31,7 +31,8 @@ from hopperflow.model.contact.registry import ContactLaw, get_law
 from hopperflow.model.geometry import box_bounds
 from hopperflow.model.scenario import Scenario
 from hopperflow.model.timestep import choose_timestep, particle_extremes
-from hopperflow.model.walls import WallModel, WallSet, hopper_walls
+from hopperflow.model.vessels import vessel_walls
+from hopperflow.model.walls import WallModel, WallSet, check_packed
 
 # --------------------------------------------------------------------------- the state table
 
@@ -236,7 +237,7 @@ class Simulation:
         self.ts = choose_timestep(scenario, bed=bed)
         _, dmax, _ = particle_extremes(scenario, bed)
         count = len(bed) if bed is not None else scenario.particles.count
-        model = hopper_walls(scenario.hopper)
+        model = vessel_walls(scenario.hopper)
         wallset = model.pack()
         if walls is not None:  # (then wall_model is None, below)
             wallset = WallSet(np.ascontiguousarray(walls, dtype=float), [], -1)
@@ -252,7 +253,7 @@ class Simulation:
             threads=threads,
         )
         self.wall_model = model if walls is None else None
-        self.hopper_model = hopper_walls(scenario.hopper)
+        self.hopper_model = model if walls is None else vessel_walls(scenario.hopper)
         self.z_exit = scenario.hopper.z_exit
         self.max_overlap_ratio = scenario.protocol.max_overlap_ratio
 
@@ -292,6 +293,7 @@ class Simulation:
             walls = walls.pack()
         elif not isinstance(walls, WallSet):
             walls = WallSet(np.ascontiguousarray(walls, dtype=float), [], -1)
+        check_packed(walls.elements, walls.names)  # an unknown element kind is an error, never a disc
         self.wallset = walls
         self.walls = self.wallset.elements
         self.box_lo = np.ascontiguousarray(box[:, 0])
