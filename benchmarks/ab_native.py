@@ -28,10 +28,21 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_native  # noqa: E402  (the same bed)
 
 
+def _first(package: str, *modules: str):
+    """The first of ``modules`` that the copied ``package`` has (the layout changed over time)."""
+    for m in modules:
+        try:
+            return importlib.import_module(f"{package}.{m}")
+        except ModuleNotFoundError as err:
+            if err.name != f"{package}.{m}" and not f"{package}.{m}".startswith(str(err.name)):
+                raise
+    raise ModuleNotFoundError(f"{package}: none of {modules}")
+
+
 def load_copy(tree: Path, name: str, root: Path, law: str, bed: Path | None = None, overrides=None):
     shutil.copytree(tree / "src" / "hopperflow", root / name, ignore=shutil.ignore_patterns("__pycache__"))
-    scenario = importlib.import_module(f"{name}.scenario")
-    simulation = importlib.import_module(f"{name}.engine.native.simulation")
+    scenario = _first(name, "model.scenario", "scenario")  # the layered layout, or the flat one before it
+    simulation = _first(name, "engines.native.simulation", "engine.native.simulation")
     particles = importlib.import_module(f"{name}.io.particles")
     if overrides is None:
         preset, overrides = "paper-mini", bench_native.BED_OVERRIDES
