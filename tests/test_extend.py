@@ -4,7 +4,6 @@ from elements), a measurement (mean particle speed) and an engine. Plus the laye
 the core never imports the layers above, plotting selects no backend, the Python API writes
 nothing without an output directory."""
 
-import ast
 import importlib.util
 import math
 import os
@@ -392,8 +391,11 @@ def test_add_an_engine(tmp_path):
         assert (tmp_path / "run" / "summary.json").is_file() and res.summary["particles_inserted"] == 200
     finally:
         unregister_engine("toy")
+    # an unregistered engine: refused by the run, naming the field, before anything is written
+    s = load_scenario("quick", ["engine.name='toy'"])
     with pytest.raises(ScenarioError, match="engine.name"):
-        load_scenario("quick", ["engine.name='toy'"])
+        hf.run(s, out_dir=tmp_path / "refused")
+    assert not (tmp_path / "refused").exists()
 
 
 def test_gpu_is_not_offered_until_it_exists():
@@ -405,59 +407,12 @@ def test_gpu_is_not_offered_until_it_exists():
 # --------------------------------------------------------------------------- layering
 
 
-CORE = [
-    "scenario.py",
-    "geometry.py",
-    "walls.py",
-    "materials.py",
-    "timestep.py",
-    "measure.py",
-    "measurements.py",
-    "jitspec.py",
-    "psd.py",
-    "protocol.py",
-    "plugins.py",
-    "runner.py",
-    "rundir.py",
-    "contact",
-    "engine",
-    "io",
-]
-ABOVE = ("analysis", "plotting", "study", "cli", "cli_study", "report")
-
-
-def _imported_modules(path: Path):
-    """Absolute names of everything a file imports (lazy imports inside functions included)."""
-    pkg = ["hopperflow"] + list(path.relative_to(SRC).parent.parts)
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            yield from (a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            base = (pkg[: len(pkg) - node.level + 1] if node.level else []) + (node.module or "").split(".")
-            base = [b for b in base if b]
-            yield ".".join(base)
-            yield from (".".join(base + [a.name]) for a in node.names)
-
-
-def test_core_never_imports_the_layers_above():
-    files = []
-    for c in CORE:
-        p = SRC / c
-        files += sorted(p.rglob("*.py")) if p.is_dir() else [p]
-    bad = sorted(
-        {
-            f"{f.relative_to(SRC)}: {m}"
-            for f in files
-            for m in _imported_modules(f)
-            if m.split(".")[0] == "hopperflow" and len(m.split(".")) > 1 and m.split(".")[1] in ABOVE
-        }
-    )
-    assert bad == []
+# the layer rule of the whole package: tests/test_layers.py
 
 
 def test_cli_imports_the_study_commands_plainly():
-    src = (SRC / "cli.py").read_text()
-    assert "except ImportError" not in src and "from . import cli_study" in src
+    src = (SRC / "cli" / "__init__.py").read_text()
+    assert "except ImportError" not in src and "from hopperflow.cli import study as cli_study" in src
 
 
 def test_plotting_selects_no_backend():

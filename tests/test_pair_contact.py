@@ -97,7 +97,7 @@ def _calls(fn: ast.FunctionDef) -> set[str]:
         ("engines/native/kernels.py", "compute_pair_forces"),
         ("engines/gpu/kernels.py", "k_pair_forces"),
         ("engines/gpu/kernels.py", "k_pair_forces_half"),
-        ("collide.py", "_integrate"),
+        ("engines/collide.py", "_integrate"),
     ],
 )
 def test_pair_loops_call_the_shared_kinematics_not_a_copy(path, name):

@@ -14,11 +14,11 @@ __all__ = ["load_scenario", "run", "RunOutput", "__version__"]
 
 def __getattr__(name):  # lazy: `import hopperflow` stays light
     if name in ("run", "RunOutput"):
-        from hopperflow.workflows import api
+        from .workflows import api
 
         return getattr(api, name)
     if name == "load_scenario":
-        from hopperflow.model.scenario import load_scenario
+        from .model.scenario import load_scenario
 
         return load_scenario
     raise AttributeError(f"module 'hopperflow' has no attribute {name!r}")

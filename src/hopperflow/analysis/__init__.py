@@ -15,7 +15,7 @@ and uncertainties (docs/analysis.md).
   the content of analysis.json only through their ``to_dict()``.
 """
 
-from hopperflow.analysis.beverloo import (
+from .beverloo import (
     BeverlooFit,
     FitError,
     FitFailure,
@@ -24,8 +24,8 @@ from hopperflow.analysis.beverloo import (
     fit_beverloo,
     fit_beverloo_arrays,
 )
-from hopperflow.analysis.criterion import CriterionResult, CriterionRow, bed_height_criterion
-from hopperflow.analysis.experiment import (
+from .criterion import CriterionResult, CriterionRow, bed_height_criterion
+from .experiment import (
     MeasuredFlowError,
     PowderComparison,
     PowderRow,
@@ -34,9 +34,9 @@ from hopperflow.analysis.experiment import (
     dimensionless_flow_rate,
     read_measured_flow,
 )
-from hopperflow.analysis.records import CaseRecord, MissingCase
-from hopperflow.analysis.regime import RegimeResult, classify_run
-from hopperflow.analysis.runs import Analysis, AnalysisError, StudyAnalysis, StudyResults, analyze, analyze_run
+from .records import CaseRecord, MissingCase
+from .regime import RegimeResult, classify_run
+from .runs import Analysis, AnalysisError, StudyAnalysis, StudyResults, analyze, analyze_run
 
 __all__ = [
     "Analysis",

@@ -30,8 +30,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from hopperflow.analysis.records import case_fields
-from hopperflow.analysis.stats import finite_or_none, t_quantile
+from .records import case_fields
+from .stats import finite_or_none, t_quantile
 
 FITS = {"C": ("C",), "Ck": ("C", "k"), "Cka": ("C", "k", "a")}
 DEFAULT_K = 1.5  # the engineering literature's k for spheres (Nedderman 1992, ch. 10)

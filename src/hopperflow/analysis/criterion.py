@@ -26,8 +26,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from hopperflow.analysis.records import case_fields
-from hopperflow.analysis.stats import finite_or_none
+from .records import case_fields
+from .stats import finite_or_none
 
 THRESHOLDS = {"pi_h": 2.0, "n_layers": 20.0, "pi_p": 1.2}
 

@@ -32,9 +32,9 @@ from typing import Any
 
 import numpy as np
 
-from hopperflow.analysis.records import case_fields
-from hopperflow.analysis.stats import finite_or_none
-from hopperflow.model.table import read_table
+from ..model.table import read_table
+from .records import case_fields
+from .stats import finite_or_none
 
 G_DEFAULT = 9.81
 

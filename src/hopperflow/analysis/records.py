@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
-from hopperflow.analysis.regime import RegimeResult
+from .regime import RegimeResult
 
 
 @dataclass

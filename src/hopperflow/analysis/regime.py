@@ -50,8 +50,8 @@ from typing import Any
 
 import numpy as np
 
-from hopperflow.analysis import counting
-from hopperflow.analysis.stats import block_average, finite_or_none, moving_average
+from . import counting
+from .stats import block_average, finite_or_none, moving_average
 
 REGIMES = ("steady", "decaying", "clogged")
 

@@ -21,19 +21,19 @@ from pathlib import Path
 
 import numpy as np
 
-from hopperflow.analysis.beverloo import FITS, G_PAPER, BeverlooFit, FitError, FitFailure, fit_beverloo
-from hopperflow.analysis.criterion import CriterionResult, bed_height_criterion, bed_numbers
-from hopperflow.analysis.experiment import (
+from ..io.files import read_timeseries as _read_timeseries
+from ..io.files import write_json  # re-exported for report.py
+from .beverloo import FITS, G_PAPER, BeverlooFit, FitError, FitFailure, fit_beverloo
+from .criterion import CriterionResult, bed_height_criterion, bed_numbers
+from .experiment import (
     PowderComparison,
     compare_powders,
     dimensionless_flow_rate,
     read_measured_flow,
 )
-from hopperflow.analysis.records import CaseRecord, MissingCase
-from hopperflow.analysis.regime import classify_discharge
-from hopperflow.analysis.stats import finite_or_none
-from hopperflow.io.files import read_timeseries as _read_timeseries
-from hopperflow.io.files import write_json  # re-exported for report.py
+from .records import CaseRecord, MissingCase
+from .regime import classify_discharge
+from .stats import finite_or_none
 
 TS_COLUMNS = ("time_s", "discharged_mass_kg", "flow_rate_kg_s", "particles_in_hopper")
 
@@ -55,7 +55,7 @@ def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def is_run_dir(path: Path) -> bool:
-    from hopperflow.io.rundir import RunDirError, dir_kind
+    from ..io.rundir import RunDirError, dir_kind
 
     if not ((path / "summary.json").is_file() and (path / "timeseries.csv").is_file()):
         return False
@@ -68,7 +68,7 @@ def is_run_dir(path: Path) -> bool:
 def is_study_dir(path: Path) -> bool:
     """A study directory: recorded so when made (``.hopperflow.json``), or for a directory of an
     older version, one with a manifest.json (:func:`hopperflow.io.rundir.dir_kind`)."""
-    from hopperflow.io.rundir import dir_kind
+    from ..io.rundir import dir_kind
 
     return dir_kind(Path(path)) == "study" and (Path(path) / "manifest.json").is_file()
 
@@ -186,7 +186,7 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
         bond_number_smallest=summary.get("bond_number_smallest"),
         bond_number_median=summary.get("bond_number_median"),
     )
-    from hopperflow.analysis.saturation import outlet_saturation
+    from .saturation import outlet_saturation
 
     sat = outlet_saturation(ts, summary, scen, reg)
     if sat is not None:
@@ -392,7 +392,7 @@ def analyze(path: str | Path, **kwargs) -> Analysis:
         )
     write_json(path / "analysis.json", out.to_dict())
     if out.kind == "run":
-        from hopperflow.io.rundir import note_files
+        from ..io.rundir import note_files
 
         note_files(path, ["analysis.json"])  # the run's own file (--fresh removes it with the run)
     return out

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-from hopperflow.model.scenario import ScenarioError, load_scenario
+from ..model.scenario import ScenarioError, load_scenario
 
 app = typer.Typer(
     add_completion=False,
@@ -28,8 +28,8 @@ def _fail(msg: str, code: int = 2) -> None:
 
 # the choices come from the registries: an engine that is not available here (gpu until it
 # exists) is not offered, and a registered law is a --law choice
-from hopperflow.engines.registry import available_engines  # noqa: E402
-from hopperflow.model.contact.registry import law_names  # noqa: E402
+from ..engines.registry import available_engines  # noqa: E402
+from ..model.contact.registry import law_names  # noqa: E402
 
 EngineName = Enum("EngineName", {n: n for n in available_engines()}, type=str)  # type: ignore[misc]  # members from the registry
 
@@ -78,12 +78,12 @@ def run(
         overrides.append(f"engine.threads={threads}")
     try:
         s = load_scenario(scenario, overrides)
-        from hopperflow.workflows.checks import check_start
+        from ..workflows.checks import check_start
 
         bed = check_start(s, from_bed).bed  # the checks every entry point shares (hopperflow.workflows.checks)
     except (ScenarioError, ValueError) as err:
         _fail(str(err))
-    from hopperflow.workflows.cost import cost_text, record_speed, run_cost
+    from ..workflows.cost import cost_text, record_speed, run_cost
 
     try:
         cost = run_cost(s, bed=bed)
@@ -97,7 +97,7 @@ def run(
     if dry_run:
         return
     if s.engine.name == "gpu" and not deck_only:
-        from hopperflow.engines.gpu import unavailable_reason
+        from ..engines.gpu import unavailable_reason
 
         if why := unavailable_reason():
             _fail(why)
@@ -105,15 +105,15 @@ def run(
     if deck_only:
         if s.engine.name != "lammps":
             _fail("--deck-only needs --engine lammps")
-        from hopperflow.engines import lammps
+        from ..engines import lammps
 
         path = lammps.write_deck(s, out_dir, bed=bed)
         typer.echo(f"wrote {path}")
         return
-    from hopperflow.engines.base import SimulationError
-    from hopperflow.io.rundir import RunDirError, interrupt_guard, os_error_line
-    from hopperflow.present.progress import RunProgress
-    from hopperflow.workflows.api import run_scenario
+    from ..engines.base import SimulationError
+    from ..io.rundir import RunDirError, interrupt_guard, os_error_line
+    from ..present.progress import RunProgress
+    from ..workflows.api import run_scenario
 
     try:
         # progress.json is written by run_scenario (track_run) once the directory is locked and checked,
@@ -250,7 +250,7 @@ def collide(
     tangential velocity is the centre's, along x; the rebound angle is atan(|v_t|/v_n) from the
     normal. restitution_normal = rebound / incident normal (relative) speed.
     """
-    from hopperflow.engines.collide import CollisionSpec, simulate_collision
+    from ..engines.collide import CollisionSpec, simulate_collision
 
     if rigid_wall and (wall_youngs_modulus is not None or wall_poisson_ratio is not None):
         _fail("--rigid-wall excludes --wall-youngs-modulus / --wall-poisson-ratio")
@@ -308,7 +308,7 @@ def collide(
         _fail("--engine lammps: give the model as sub-models (--normal, --damping, --tangential, ...)")
     try:
         if engine == "lammps":  # refuse what LAMMPS lacks before running anything
-            from hopperflow.engines.lammps.submodels import unsupported
+            from ..engines.lammps.submodels import unsupported
 
             spec.validate()
             bad = unsupported(spec.model_choice())
@@ -316,8 +316,8 @@ def collide(
                 _fail("--engine lammps: " + "; ".join(bad))
         res = simulate_collision(spec)
         if engine == "lammps":
-            from hopperflow.engines.lammps.collide_model import lammps_model_collision
-            from hopperflow.engines.lammps.runner import LammpsError
+            from ..engines.lammps.collide_model import lammps_model_collision
+            from ..engines.lammps.runner import LammpsError
 
             try:
                 lmp = lammps_model_collision(spec, res)
@@ -336,14 +336,14 @@ def collide(
                 history, np.column_stack([hist[k] for k in hist]), delimiter=",", header=",".join(hist), comments=""
             )
         except OSError as err:
-            from hopperflow.io.rundir import os_error_line
+            from ..io.rundir import os_error_line
 
             _fail(os_error_line(err), code=1)
     typer.echo(json.dumps(res, indent=2))
 
 
-from hopperflow.cli import study as cli_study  # noqa: E402  (plain imports: a broken command fails loudly)
-from hopperflow.cli import tools as cli_tools
+from . import study as cli_study  # noqa: E402  (plain imports: a broken command fails loudly)
+from . import tools as cli_tools
 
 cli_tools.register(app)  # status, movie, init
 cli_study.register(app)

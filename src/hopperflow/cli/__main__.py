@@ -1,5 +1,5 @@
 """python -m hopperflow.cli: the command line."""
 
-from hopperflow.cli import main
+from . import main
 
 main()

@@ -14,14 +14,14 @@ USER_ERRORS: tuple = ()
 
 
 def _user_errors() -> tuple:
-    from hopperflow.analysis.beverloo import FitError
-    from hopperflow.analysis.experiment import MeasuredFlowError
-    from hopperflow.analysis.runs import AnalysisError
-    from hopperflow.io.particles import ParticleFileError
-    from hopperflow.io.rundir import RunDirError
-    from hopperflow.model.psd import PSDError
-    from hopperflow.model.scenario import ScenarioError
-    from hopperflow.workflows.study import StudyError
+    from ..analysis.beverloo import FitError
+    from ..analysis.experiment import MeasuredFlowError
+    from ..analysis.runs import AnalysisError
+    from ..io.particles import ParticleFileError
+    from ..io.rundir import RunDirError
+    from ..model.psd import PSDError
+    from ..model.scenario import ScenarioError
+    from ..workflows.study import StudyError
 
     return (
         StudyError,
@@ -42,7 +42,7 @@ def _fail(err: Exception) -> None:
     from rich.console import Console
     from rich.markup import escape
 
-    from hopperflow.io.rundir import os_error_line
+    from ..io.rundir import os_error_line
 
     code = getattr(err, "code", 2)
     if isinstance(err, OSError):
@@ -66,16 +66,16 @@ def study_cmd(
     """Run (or resume) a study: every case is a run directory under OUT/cases/."""
     from rich.console import Console
 
-    from hopperflow.io.rundir import interrupt_guard
-    from hopperflow.workflows import study as S
+    from ..io.rundir import interrupt_guard
+    from ..workflows import study as S
 
     console = Console()
     try:
         st = S.load_study(study, engine=engine)
         if dry_run:
-            from hopperflow.present.tables import dry_run_text, page_width
-            from hopperflow.workflows.cost import speed_for
-            from hopperflow.workflows.study import dry_run_data
+            from ..present.tables import dry_run_text, page_width
+            from ..workflows.cost import speed_for
+            from ..workflows.study import dry_run_data
 
             data = dry_run_data(st, jobs, speed=speed_for)  # this machine's measured speed, when known
             if as_json:
@@ -86,7 +86,7 @@ def study_cmd(
                 typer.echo(dry_run_text(data, page_width(), wide))
             return
         if any(c.scenario.get("engine", {}).get("name") == "gpu" for c in st.cases):
-            from hopperflow.engines.gpu import unavailable_reason
+            from ..engines.gpu import unavailable_reason
 
             if why := unavailable_reason():
                 _fail(ValueError(why))  # _fail escapes the markup itself
@@ -123,7 +123,7 @@ def analyze_cmd(
     as_json: bool = typer.Option(False, "--json", help="print the analysis as JSON (as in analysis.json)"),
 ) -> None:
     """Analyse a run or a study; writes analysis.json and prints the tables."""
-    from hopperflow.analysis.runs import analyze, check_options, is_study_dir
+    from ..analysis.runs import analyze, check_options, is_study_dir
 
     try:
         check_options(g, k, a, threshold)  # refused for a run directory too (where they are unused)
@@ -134,12 +134,12 @@ def analyze_cmd(
     if as_json:
         import json
 
-        from hopperflow.io.files import json_safe
+        from ..io.files import json_safe
 
         # the same sanitised content as analysis.json (NaN/inf → null: valid JSON on stdout too)
         typer.echo(json.dumps(json_safe(res), indent=2, default=str))
         return
-    from hopperflow.present.tables import analysis_text, page_width
+    from ..present.tables import analysis_text, page_width
 
     typer.echo(analysis_text(res, page_width(), wide))
     typer.echo(f"wrote {path / 'analysis.json'}")
@@ -156,7 +156,7 @@ def report_cmd(
     when it is out of date, analyses the study and writes report_analysis.json. Says which."""
     from rich.console import Console
 
-    from hopperflow.present.report import write_report
+    from ..present.report import write_report
 
     try:
         paths = write_report(path, out_dir=out, measured=measured)

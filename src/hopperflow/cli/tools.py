@@ -28,9 +28,9 @@ def status_cmd(
     or a study whose manifest.json does not, is "damaged", naming the file.
 
     Exit status: 0 finished or running, 1 failed, interrupted or damaged, 3 not started."""
-    from hopperflow.io.rundir import RunDirError, dir_kind
-    from hopperflow.present.progress import run_status, study_status
-    from hopperflow.present.tables import page_width, status_text
+    from ..io.rundir import RunDirError, dir_kind
+    from ..present.progress import run_status, study_status
+    from ..present.tables import page_width, status_text
 
     if path.exists() and not path.is_dir():
         _fail(f"{path} is a file, not a directory (expected a run or a study directory)")
@@ -59,7 +59,7 @@ def movie_cmd(
 ) -> None:
     """An animated GIF of the discharge: the axial section coloured by speed, with the walls,
     the simulated time and the current Q on each frame."""
-    from hopperflow.present.movie import MovieError, make_movie
+    from ..present.movie import MovieError, make_movie
 
     if fps <= 0:
         _fail(f"--fps = {fps:g}: must be > 0")
@@ -76,8 +76,8 @@ def init_cmd(
 ) -> None:
     """Write a complete, commented scenario (every field with unit, default and allowed range)
     that ``hopperflow run FILE.toml`` accepts unchanged."""
-    from hopperflow.model.scenario import PRESETS, ScenarioError
-    from hopperflow.present.init_scenario import write_scenario
+    from ..model.scenario import PRESETS, ScenarioError
+    from ..present.init_scenario import write_scenario
 
     if len(args) == 1:
         preset, file = "quick", args[0]
@@ -94,7 +94,7 @@ def init_cmd(
     except (FileExistsError, ScenarioError) as err:
         _fail(str(err))
     except OSError as err:
-        from hopperflow.io.rundir import os_error_line
+        from ..io.rundir import os_error_line
 
         if isinstance(err, FileNotFoundError) and not Path(file).parent.is_dir():
             _fail(f"{file}: the directory {Path(file).parent} does not exist; create it first")

@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hopperflow.io.particles import ParticleSet
-from hopperflow.measure.registry import TIMESERIES_COLUMNS  # noqa: F401  (re-exported)
+from ..io.particles import ParticleSet
+from ..measure.registry import TIMESERIES_COLUMNS  # noqa: F401  (re-exported)
 
 # neighbour skin / largest diameter, for every engine (native lists, the LAMMPS deck's "neighbor")
 SKIN_FRACTION = 0.2

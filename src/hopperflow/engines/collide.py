@@ -24,14 +24,14 @@ from types import SimpleNamespace
 import numpy as np
 from numba import njit
 
-from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
-from hopperflow.model import materials as mat
-from hopperflow.model.contact.laws import contact_force
-from hopperflow.model.contact.model import KINDS, PARAMETER_FIELDS
-from hopperflow.model.contact.pair import njit_for as pair_njit_for
-from hopperflow.model.contact.pair import pair_contact
-from hopperflow.model.contact.registry import LAWS, get_law
-from hopperflow.model.jitspec import specialise
+from ..model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
+from ..model import materials as mat
+from ..model.contact.laws import contact_force
+from ..model.contact.model import KINDS, PARAMETER_FIELDS
+from ..model.contact.pair import njit_for as pair_njit_for
+from ..model.contact.pair import pair_contact
+from ..model.contact.registry import LAWS, get_law
+from ..model.jitspec import specialise
 
 
 @dataclass
@@ -91,7 +91,7 @@ class CollisionSpec:
     def model_choice(self):
         """The :class:`hopperflow.model.contact.model.ModelChoice` of the sub-model fields (validated;
         unset kinds: hertz/material, coeff_restitution, mindlin, none, none, none)."""
-        from hopperflow.model.contact.model import ModelChoice
+        from ..model.contact.model import ModelChoice
 
         kinds = {k: getattr(self, k) for k in SUBMODEL_FIELDS if getattr(self, k) is not None}
         values = {k: getattr(self, k) for k in SUBMODEL_PARAMETERS if getattr(self, k) is not None}
@@ -309,7 +309,7 @@ def simulate_collision(spec: CollisionSpec) -> dict:
     """Run one impact; returns the rebound values and the force–time history (SI units)."""
     spec.validate()
     if spec.composed():
-        from hopperflow.engines.collide_model import simulate_model_collision
+        from .collide_model import simulate_model_collision
 
         return simulate_model_collision(spec)
     R, rho = spec.radius, spec.density

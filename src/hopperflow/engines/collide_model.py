@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from hopperflow.model import materials as mat
-from hopperflow.model.contact.model import H_TOUCH, N_HIST, ModelChoice, compile_model
+from ..model import materials as mat
+from ..model.contact.model import H_TOUCH, N_HIST, ModelChoice, compile_model
 
 contact_model: Any = None  # the composed model, bound per choice by integrator() (retarget)
 
@@ -152,7 +152,7 @@ def integrator(choice: ModelChoice):
     """:func:`_integrate_model` compiled around the chosen sub-models (memoised)."""
     key = choice.key()
     if key not in _INTEGRATORS:
-        from hopperflow.model.jitspec import retarget
+        from ..model.jitspec import retarget
 
         _INTEGRATORS[key] = retarget(_integrate_model, njit(error_model="numpy"), contact_model=compile_model(choice))
     return _INTEGRATORS[key]
@@ -168,7 +168,7 @@ def gpu_integrator(choice: ModelChoice):
     if key not in _GPU:
         from numba import cuda
 
-        from hopperflow.model.jitspec import retarget
+        from ..model.jitspec import retarget
 
         dev = retarget(_integrate_model, cuda.jit(device=True), contact_model=compile_model(choice, "cuda"))
 

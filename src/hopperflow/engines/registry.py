@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
-from hopperflow.engines.base import EngineOutput, SimulationError
+from .base import EngineOutput, SimulationError
 
 
 @runtime_checkable
@@ -68,7 +68,7 @@ class _Given(EngineEntry):
 
 
 def _plugins() -> None:
-    from hopperflow.model.plugins import load_plugins
+    from ..model.plugins import load_plugins
 
     load_plugins()
 
@@ -83,6 +83,19 @@ def available_engines() -> tuple[str, ...]:
     """The names of the engines that can run here (offered by the CLI)."""
     _plugins()
     return tuple(n for n, e in ENGINES.items() if e.load() is not None)
+
+
+def check_engine_name(name: str) -> str:
+    """``name`` if an engine is registered under it (the plugins' included); otherwise a
+    ScenarioError naming ``engine.name`` and the registered names. The scenario schema knows no
+    engines (the model layer imports nothing above it): every run checks here, before anything
+    is written (:func:`hopperflow.workflows.checks.check_start`)."""
+    from ..model.scenario import ScenarioError
+
+    names = engine_names()
+    if name not in names:
+        raise ScenarioError(f"engine.name = {name!r}: expected one of {', '.join(repr(n) for n in names)}")
+    return name
 
 
 def get_engine(name: str) -> Engine:

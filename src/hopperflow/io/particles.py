@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from hopperflow.io.files import atomic_write
+from .files import atomic_write
 
 
 class ParticleFileError(ValueError):
@@ -261,7 +261,7 @@ def write_lammps_dump(path: str | Path, p: ParticleSet, box: np.ndarray, timeste
 
 def set_dump_time(path: str | Path, time: float) -> None:
     """Rewrite the ``ITEM: TIME`` value (s) of a dump written by :func:`write_lammps_dump`."""
-    from hopperflow.io.files import atomic_write_text
+    from .files import atomic_write_text
 
     path = Path(path)
     lines = path.read_text().split("\n")

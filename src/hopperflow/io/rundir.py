@@ -23,9 +23,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from hopperflow.io.files import atomic_write_text as _atomic_write_text
-from hopperflow.io.files import timeseries_problem  # noqa: F401  (re-exported)
-from hopperflow.model.names import SAFE_NAME, _short, check_name  # noqa: F401  (re-exported)
+from ..model.names import SAFE_NAME, _short, check_name  # noqa: F401  (re-exported)
+from .files import atomic_write_text as _atomic_write_text
+from .files import timeseries_problem  # noqa: F401  (re-exported)
 
 LOCK_FILE = ".lock"
 FINGERPRINT_FILE = "fingerprint.json"

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hopperflow.io.particles import ParticleSet
+from .particles import ParticleSet
 
 PVD_NAME = "particles.pvd"
 
@@ -143,7 +143,7 @@ class SnapshotSeries:
 
 def wall_surface(hopper, n_theta: int = 72) -> tuple[np.ndarray, np.ndarray]:
     """(points (P,3) m, triangles (T,3)) of the wall profile revolved about the z axis."""
-    from hopperflow.model.geometry import profile_points
+    from ..model.geometry import profile_points
 
     prof = np.array(profile_points(hopper), float)  # (r, z) from the pipe exit up
     th = np.linspace(0.0, 2 * np.pi, n_theta, endpoint=False)

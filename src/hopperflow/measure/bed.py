@@ -8,10 +8,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from hopperflow.io.particles import ParticleSet
-from hopperflow.measure.registry import TIMESERIES_COLUMNS
-from hopperflow.model.geometry import volume_below
-from hopperflow.model.scenario import Hopper
+from ..io.particles import ParticleSet
+from ..model.geometry import volume_below
+from ..model.scenario import Hopper
+from .registry import TIMESERIES_COLUMNS
 
 
 class TimeSeries:
@@ -20,7 +20,7 @@ class TimeSeries:
     derived: (discharged mass − previous) / (time − previous time)."""
 
     def __init__(self, columns: tuple[str, ...] | None = None):
-        from hopperflow.measure.registry import timeseries_columns
+        from .registry import timeseries_columns
 
         self.columns = tuple(columns) if columns is not None else timeseries_columns()
         self.rows: list[tuple[float, ...]] = []

@@ -27,10 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
-from hopperflow.model.contact.laws import contact_force
-from hopperflow.model.contact.pair import pair_contact
-from hopperflow.model.walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap
+from ..model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
+from ..model.contact.laws import contact_force
+from ..model.contact.pair import pair_contact
+from ..model.walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap
 
 
 @dataclass
@@ -230,8 +230,8 @@ def _kernels_for(sim):
     if scalar is None:
         return _pair_contacts, _wall_contacts
     if scalar not in _SPECIAL:
-        from hopperflow.model.contact.pair import njit_for
-        from hopperflow.model.jitspec import specialise
+        from ..model.contact.pair import njit_for
+        from ..model.jitspec import specialise
 
         ns = specialise(
             globals(), ("_pair_contacts", "_wall_contacts"), contact_force=scalar, pair_contact=njit_for(scalar)

@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
+from ..model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
 
 KERNELS = {"gauss": 0, "lucy": 1}
 _GAUSS_CUT = 3.0
@@ -62,7 +62,7 @@ _GAUSS_E = math.exp(-0.5 * _GAUSS_CUT * _GAUSS_CUT)
 # ∫ g(ζ) dζ = w Z1, ∫ g(ρ) 2πρ dρ = w² Z2 over |ζ|, ρ < 3w
 _GAUSS_Z1 = math.sqrt(2.0 * math.pi) * math.erf(_GAUSS_CUT / math.sqrt(2.0)) - 2.0 * _GAUSS_CUT * _GAUSS_E
 _GAUSS_Z2 = math.pi * (2.0 * (1.0 - _GAUSS_E) - _GAUSS_CUT * _GAUSS_CUT * _GAUSS_E)
-from hopperflow.model.fieldspec import MAX_CELLS, cutoff, default_spacing  # noqa: E402,F401  (re-exported)
+from ..model.fieldspec import MAX_CELLS, cutoff, default_spacing  # noqa: E402,F401  (re-exported)
 
 FIELD_NAMES = ("phi", "vr", "vz", "sigma_rr", "sigma_zz", "sigma_rz", "sigma_tt", "temperature")
 

@@ -46,10 +46,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hopperflow.measure.contacts import sample_contacts
-from hopperflow.measure.fields import FieldAccumulator, Fields, make_grid
-from hopperflow.measure.janssen import janssen_fit, static_force_balance
-from hopperflow.model.fieldspec import MAX_CELLS, _grid_extent, check_fields, cutoff, default_spacing, field_settings  # noqa: F401  (re-exported)
+from ..model.fieldspec import MAX_CELLS, _grid_extent, check_fields, cutoff, default_spacing, field_settings  # noqa: F401  (re-exported)
+from .contacts import sample_contacts
+from .fields import FieldAccumulator, Fields, make_grid
+from .janssen import janssen_fit, static_force_balance
 
 FIELD_COLUMNS = ("wall_force_z_N", "p_outlet_Pa")  # the time-series columns with output.fields
 

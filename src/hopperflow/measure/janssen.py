@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from hopperflow.measure.fields import Fields
+from .fields import Fields
 
 
 def static_force_balance(masses, contacts, cap_index: int, gravity: float = 9.81) -> dict:

@@ -74,7 +74,7 @@ def unregister_measurement(name: str) -> None:
 
 def timeseries_columns() -> tuple[str, ...]:
     """The built-in columns, then the registered extra ones (the plugins' included)."""
-    from hopperflow.model.plugins import load_plugins
+    from ..model.plugins import load_plugins
 
     load_plugins()
     return TIMESERIES_COLUMNS + tuple(n for n in MEASUREMENTS if n not in TIMESERIES_COLUMNS)

@@ -22,7 +22,7 @@ def default_spacing(kernel: str, width: float) -> float:
 
 def field_settings(s) -> dict:
     """The resolved field settings of scenario ``s`` (module docstring)."""
-    from hopperflow.model.psd import number_mean_diameter
+    from .psd import number_mean_diameter
 
     o = s.output
     return dict(
@@ -48,7 +48,7 @@ def check_fields(s) -> None:
     o = s.output
     if not o.fields and o.fields_width is None and not o.fields_windows:
         return
-    from hopperflow.model.psd import diameter_bounds
+    from .psd import diameter_bounds
 
     st = field_settings(s)
     dmin = diameter_bounds(s.particles)[0]

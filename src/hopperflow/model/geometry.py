@@ -10,9 +10,9 @@ import math
 
 import numpy as np
 
-from hopperflow.model.scenario import Hopper
-from hopperflow.model.vessels import vessel_walls
-from hopperflow.model.walls import (  # noqa: F401  (the packed layout, re-exported)
+from .scenario import Hopper
+from .vessels import vessel_walls
+from .walls import (  # noqa: F401  (the packed layout, re-exported)
     DISC,
     MAX_WALL_ELEMENTS,
     N_WALL_COLS,

@@ -15,7 +15,7 @@ import numpy as np
 GRAVITY = 9.81  # m/s², along −z (SPEC)
 
 # the kernel ids of the built-in laws are defined once, with the laws (model/contact/laws.py)
-from hopperflow.model.contact.laws import LAW_HERTZ_HISTORY, LAW_HERTZ_MINDLIN  # noqa: E402
+from .contact.laws import LAW_HERTZ_HISTORY, LAW_HERTZ_MINDLIN  # noqa: E402
 
 LAW_IDS = {"hertz_history": LAW_HERTZ_HISTORY, "hertz_mindlin": LAW_HERTZ_MINDLIN}
 

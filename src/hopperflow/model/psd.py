@@ -51,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from hopperflow.model.table import read_table
+from .table import read_table
 
 # the scenario's sections PSD and Particles (hopperflow.model.scenario), not imported: the
 # scenario's own validators call these functions (the field settings' check)

@@ -60,7 +60,7 @@ class Hopper(_Section):
     @field_validator("shape")
     @classmethod
     def _known_shape(cls, v):
-        from hopperflow.model.vessels import vessel_names
+        from .vessels import vessel_names
 
         names = vessel_names()  # the plugins' vessels included
         if v not in names:
@@ -161,14 +161,14 @@ class Material(_Section):
 
     def particle_pair(self):
         """Particle against particle (:class:`hopperflow.model.materials.MaterialPair`)."""
-        from hopperflow.model.materials import MaterialPair
+        from .materials import MaterialPair
 
         E, nu = self.youngs_modulus, self.poisson_ratio
         return MaterialPair(E, nu, self.restitution, self.friction, E, nu)
 
     def wall_pair(self):
         """Particle against wall (:class:`hopperflow.model.materials.MaterialPair`)."""
-        from hopperflow.model.materials import MaterialPair
+        from .materials import MaterialPair
 
         Ew, nuw, ew, muw = self.wall_values()
         return MaterialPair(self.youngs_modulus, self.poisson_ratio, ew, muw, Ew, nuw)
@@ -228,7 +228,7 @@ class Contact(_Section):
         # a sub-model (or a sub-model parameter) given without a law, or over the default
         # hertz_mindlin (whose decomposition is the composed defaults: hertz/material,
         # coeff_restitution, mindlin), composes a model
-        from hopperflow.model.contact.model import PARAMETER_FIELDS
+        from .contact.model import PARAMETER_FIELDS
 
         if (
             isinstance(data, dict)
@@ -240,7 +240,7 @@ class Contact(_Section):
 
     @model_validator(mode="after")
     def _submodels(self) -> Contact:
-        from hopperflow.model.contact.model import check_contact_section
+        from .contact.model import check_contact_section
 
         check_contact_section(self)
         return self
@@ -248,7 +248,7 @@ class Contact(_Section):
     @field_validator("law")
     @classmethod
     def _registered(cls, v):
-        from hopperflow.model.contact.registry import law_names
+        from .contact.registry import law_names
 
         names = law_names()  # the plugins' laws included (hopperflow.plugins)
         if v not in names:
@@ -350,7 +350,7 @@ class Scenario(_Section):
     @field_validator("name")
     @classmethod
     def _safe_name(cls, v: str) -> str:
-        from hopperflow.model.names import check_name
+        from .names import check_name
 
         return check_name(v, "name", segments=True)  # it names the default directory runs/<name>
 
@@ -363,7 +363,7 @@ class Scenario(_Section):
                 f"hopper.outlet_diameter = {D:g} m cannot pass a particle of particles.diameter = "
                 f"{d:g} m: the outlet must be wider than one particle (D/d > 1)"
             )
-        from hopperflow.model.contact.model import check_wall_values
+        from .contact.model import check_wall_values
 
         check_wall_values(self)
         if 2 * self.hopper.cylinder_radius <= 2 * d:
@@ -373,7 +373,7 @@ class Scenario(_Section):
             )
         o = self.output
         if o.fields or o.fields_width is not None or o.fields_windows:  # (issue 19)
-            from hopperflow.model.fieldspec import check_fields
+            from .fieldspec import check_fields
 
             check_fields(self)
         return self
@@ -381,7 +381,7 @@ class Scenario(_Section):
     @model_validator(mode="after")
     def _physical(self) -> Scenario:
         # every physical field within a range a real simulation can have (checks.PHYSICAL_RANGES)
-        from hopperflow.model.ranges import range_problems
+        from .ranges import range_problems
 
         if problems := range_problems(self):
             raise ValueError("; ".join(problems))

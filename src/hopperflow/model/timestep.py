@@ -16,9 +16,9 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from hopperflow.model import materials as mat
-from hopperflow.model.psd import diameter_bounds
-from hopperflow.model.scenario import Scenario, ScenarioError
+from . import materials as mat
+from .psd import diameter_bounds
+from .scenario import Scenario, ScenarioError
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,7 @@ def particle_extremes(s: Scenario, bed=None) -> tuple[float, float, float]:
 def effective_normal_modulus(s: Scenario, wall: bool) -> float:
     """E* (Pa) such that the elastic normal force is (4/3) E* √R* δ^{3/2}, for the scenario's law
     (the law's own ``effective_modulus`` in :mod:`hopperflow.model.contact.registry`)."""
-    from hopperflow.model.contact.registry import get_law
+    from .contact.registry import get_law
 
     m = s.material
     return get_law(s.contact.law).effective_modulus(m.wall_pair() if wall else m.particle_pair(), s.contact)

@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from hopperflow.model.walls import WallModel, hopper_walls
+from .walls import WallModel, hopper_walls
 
 VESSELS: dict[str, Callable[[Any], WallModel]] = {}
 
@@ -33,7 +33,7 @@ def unregister_vessel(name: str) -> None:
 
 def vessel_names() -> tuple[str, ...]:
     """The registered vessels' names, the plugins' included."""
-    from hopperflow.model.plugins import load_plugins
+    from .plugins import load_plugins
 
     load_plugins()
     return tuple(VESSELS)

@@ -39,7 +39,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
+from . import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
 
 SEGMENT, RIM, DISC = 0, 1, 2
 ELEMENT_KINDS = {SEGMENT: "segment", RIM: "rim", DISC: "disc"}  # what the kernels' branches know

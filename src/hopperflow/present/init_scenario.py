@@ -19,7 +19,7 @@ import annotated_types as at
 import tomli_w
 from pydantic import BaseModel
 
-from hopperflow.model.scenario import PRESETS, Scenario, load_scenario
+from ..model.scenario import PRESETS, Scenario, load_scenario
 
 _HEADER = """\
 # hopperflow scenario, written by `hopperflow init {preset}` (hopperflow {version}).
@@ -106,7 +106,7 @@ def _range(finfo) -> str:
 
 def _physical(path: list[str]) -> str:
     """The field's physical range (hopperflow.workflows.checks.PHYSICAL_RANGES; docs/ranges.md), or ""."""
-    from hopperflow.model.ranges import PHYSICAL_RANGES, _describe_range
+    from ..model.ranges import PHYSICAL_RANGES, _describe_range
 
     r = PHYSICAL_RANGES.get(".".join(path))
     return _describe_range(*r) if r else ""
@@ -197,13 +197,13 @@ def _section(path: list[str], model: type[BaseModel], values: dict, lines: list[
 
 def scenario_toml(preset: str = "quick") -> str:
     """The commented TOML text of ``preset`` (a preset name or a scenario file)."""
-    from hopperflow._version import __version__
+    from .._version import __version__
 
     s = load_scenario(preset)
     values = s.to_dict()
     lines = _HEADER.format(preset=preset, version=__version__, name="FILE.toml").splitlines()
     lines += _doc(Scenario)
-    from hopperflow.model.contact.bond import bond_numbers
+    from ..model.contact.bond import bond_numbers
 
     bo = bond_numbers(s)
     if bo:  # a cohesive scenario: how strong its cohesion is against gravity
@@ -228,7 +228,7 @@ def write_scenario(path: str | Path, preset: str = "quick", *, force: bool = Fal
     if path.exists() and not force:
         raise FileExistsError(f"{path} exists; use --force to overwrite it")
     if preset not in PRESETS and not Path(preset).is_file():
-        from hopperflow.model.scenario import ScenarioError
+        from ..model.scenario import ScenarioError
 
         raise ScenarioError(f"unknown preset '{preset}'; presets are: {', '.join(PRESETS)}")
     text = scenario_toml(preset).replace("FILE.toml", path.name)

@@ -31,7 +31,7 @@ class MovieError(ValueError):
 
 def _read_dump(path: Path) -> tuple[float, dict]:
     """(time s, arrays) of one LAMMPS dump (:func:`hopperflow.io.particles.read_lammps_dump`)."""
-    from hopperflow.io.particles import read_lammps_dump
+    from ..io.particles import read_lammps_dump
 
     d = read_lammps_dump(path)
     p = d.particles
@@ -40,7 +40,7 @@ def _read_dump(path: Path) -> tuple[float, dict]:
 
 def snapshot_frames(run_dir: str | Path) -> list[tuple[float, Path]]:
     """(simulated time s, file) of every snapshot of a run, in time order."""
-    from hopperflow.io.vtk import PVD_NAME, read_pvd
+    from ..io.vtk import PVD_NAME, read_pvd
 
     d = Path(run_dir) / "snapshots"
     ent = read_pvd(d / PVD_NAME)
@@ -57,7 +57,7 @@ def snapshot_frames(run_dir: str | Path) -> list[tuple[float, Path]]:
 
 def _load(path: Path) -> dict:
     if path.suffix == ".vtu":
-        from hopperflow.io.vtk import read_particles_vtu
+        from ..io.vtk import read_particles_vtu
 
         return read_particles_vtu(path)
     return _read_dump(path)[1]
@@ -68,7 +68,7 @@ def _flow_rate(run_dir: Path, window: float):
     p = run_dir / "timeseries.csv"
     if not p.is_file():
         return lambda t: None
-    from hopperflow.io.files import read_timeseries
+    from ..io.files import read_timeseries
 
     ts = read_timeseries(p)
     tt, mm = ts["time_s"], ts["discharged_mass_kg"]
@@ -109,8 +109,8 @@ def make_movie(
     from matplotlib.collections import EllipseCollection
     from PIL import Image
 
-    from hopperflow.model.geometry import profile_points
-    from hopperflow.model.scenario import from_dict
+    from ..model.geometry import profile_points
+    from ..model.scenario import from_dict
 
     run_dir = Path(run_dir)
     if not (run_dir / "scenario.toml").is_file():

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hopperflow.present.plots import plt
+from .plots import plt
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
@@ -43,7 +43,7 @@ def _windows(fdir: Path) -> list[str]:
 def _outline(scenario) -> np.ndarray | None:
     if scenario is None:
         return None
-    from hopperflow.model.walls import hopper_walls
+    from ..model.walls import hopper_walls
 
     return np.asarray(hopper_walls(scenario.hopper).outline, float)
 
@@ -96,7 +96,7 @@ def plot_wall_stress(run_dir: Path, names: list[str], path: Path) -> Path | None
 
 
 def plot_outlet_pressure(run_dir: Path, path: Path) -> Path | None:
-    from hopperflow.io.files import read_timeseries
+    from ..io.files import read_timeseries
 
     ts = read_timeseries(run_dir / "timeseries.csv")
     if "p_outlet_Pa" not in ts:
@@ -192,7 +192,7 @@ def plot_run_fields(run_dir, summary: dict | None = None, scenario=None, out: Pa
 
         summary = json.loads((run_dir / "summary.json").read_text())
     if scenario is None and (run_dir / "scenario.toml").exists():
-        from hopperflow.model.scenario import load_scenario
+        from ..model.scenario import load_scenario
 
         scenario = load_scenario(run_dir / "scenario.toml")
     outline = _outline(scenario)

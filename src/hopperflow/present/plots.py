@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from hopperflow.analysis.counting import complete_bins, complete_rate_rows
+from ..analysis.counting import complete_bins, complete_rate_rows
 
 
 class _NoPyplot:
@@ -81,7 +81,7 @@ def plot_hopper_snapshot(positions, diameters, hopper, path, *, title: str = "",
     from matplotlib.collections import PatchCollection
     from matplotlib.patches import Circle
 
-    from hopperflow.model.geometry import profile_points
+    from ..model.geometry import profile_points
 
     pos = np.asarray(positions, float)
     dia = np.asarray(diameters, float)
@@ -212,7 +212,7 @@ def plot_beverloo(cases: list[dict], fit: dict | None, path, *, fit_label: str =
         dmin = min(c["particle_diameter_m"] for c in cases)
         dmax = max(c["particle_diameter_m"] for c in cases)
         dd = np.linspace(0.8 * dmin, 1.1 * dmax, 200)
-        from hopperflow.analysis.beverloo import beverloo_flow_rate
+        from ..analysis.beverloo import beverloo_flow_rate
 
         qq = beverloo_flow_rate(D, dd, rho, pr["C"]["value"], pr["k"]["value"], pr["a"]["value"], fit["g"])
         conf = 100 * fit.get("confidence", 0.95)

@@ -27,7 +27,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TextIO
 
-from hopperflow.present.fmt import fmt_hms, sig
+from .fmt import fmt_hms, sig
 
 PROGRESS_FILE = "progress.json"
 PLAIN_INTERVAL_S = 30.0
@@ -470,7 +470,7 @@ def holder_pid(run_dir: str | Path) -> int | None:
     file system, where the lock says nothing) the ``pid`` in ``progress.json`` of a run still
     marked running.
     """
-    from hopperflow.io.rundir import lock_holder
+    from ..io.rundir import lock_holder
 
     held = lock_holder(Path(run_dir))
     if held is not None:
@@ -504,7 +504,7 @@ def _alive(pid: int) -> bool:
 def run_status(run_dir: str | Path) -> dict:
     """State of a run directory: running, finished, failed, interrupted or not started, with
     the fields of its progress.json (if any) and of summary.json when finished."""
-    from hopperflow.io.rundir import summary_problem
+    from ..io.rundir import summary_problem
 
     d = Path(run_dir)
     prog = _read_progress(d)

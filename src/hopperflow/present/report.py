@@ -21,7 +21,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from hopperflow.analysis.runs import (
+from ..analysis.runs import (
     AnalysisError,
     StudyAnalysis,
     analyze_run,
@@ -34,8 +34,8 @@ from hopperflow.analysis.runs import (
 
 
 def _hopper_of(run_dir: Path):
-    from hopperflow.analysis.runs import read_scenario_toml
-    from hopperflow.model.scenario import from_dict
+    from ..analysis.runs import read_scenario_toml
+    from ..model.scenario import from_dict
 
     return from_dict(read_scenario_toml(run_dir), str(run_dir / "scenario.toml"))
 
@@ -136,7 +136,7 @@ def _fields_section(doc, run_dir: Path, fig_dir: Path, label: str | None = None)
     (:func:`hopperflow.present.plot_fields.plot_run_fields`), drawn into ``fig_dir``; nothing without."""
     if not (Path(run_dir) / "fields").is_dir():
         return
-    from hopperflow.present.plot_fields import caption, plot_run_fields
+    from .plot_fields import caption, plot_run_fields
 
     try:
         figs = plot_run_fields(run_dir, out=fig_dir)
@@ -159,8 +159,8 @@ def _case_table(doc: _Doc, cases: list[dict]):
 
 
 def _snapshot(doc: _Doc, rec: dict, fig_dir: Path):
-    from hopperflow.io.particles import load_bed
-    from hopperflow.present.plots import plot_hopper_snapshot
+    from ..io.particles import load_bed
+    from .plots import plot_hopper_snapshot
 
     run_dir = Path(rec["run_dir"])
     if not (run_dir / "bed.npz").is_file():
@@ -183,7 +183,7 @@ def _snapshot(doc: _Doc, rec: dict, fig_dir: Path):
 
 def _movie(doc: _Doc, rec: dict, target: float, fig_dir: Path) -> None:
     """A short GIF (at most 24 frames) of a case's discharge, from its snapshots (hopperflow.present.movie)."""
-    from hopperflow.present.movie import MovieError, make_movie, snapshot_frames
+    from .movie import MovieError, make_movie, snapshot_frames
 
     run_dir = Path(rec["run_dir"])
     if not snapshot_frames(run_dir):
@@ -268,7 +268,7 @@ def study_analysis(path: Path, out_dir: Path, measured=None) -> tuple[dict, str]
 def write_report(path: str | Path, *, out_dir: str | Path | None = None, measured=None) -> ReportPaths:
     """Write report.html and report.md for a study (or run) directory; returns their paths (and,
     as ``.analysis``, which analysis the report shows: see :func:`study_analysis`)."""
-    from hopperflow.present import plots as P
+    from . import plots as P
 
     path = Path(path)
     out_dir = Path(out_dir) if out_dir else path
@@ -297,7 +297,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         _fields_section(doc, path, fig_dir / "fields")
         doc.write(md_path, html_path, path.name)
         if out_dir == path:
-            from hopperflow.io.rundir import note_files
+            from ..io.rundir import note_files
 
             note_files(path, ["report_files", "report.md", "report.html"])
         return ReportPaths(html_path, md_path, "Analysis of the run recomputed by the report (not written).")
@@ -546,8 +546,8 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
 
 
 def _psd_panels(manifest: dict) -> list[dict]:
-    from hopperflow.model.psd import read_sieve_csv, sample_diameters
-    from hopperflow.model.scenario import PSD, Particles
+    from ..model.psd import read_sieve_csv, sample_diameters
+    from ..model.scenario import PSD, Particles
 
     out, seen = [], set()
     for c in manifest["cases"]:

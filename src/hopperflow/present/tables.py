@@ -13,7 +13,7 @@ import sys
 import textwrap
 from dataclasses import dataclass, field
 
-from hopperflow.present.fmt import duration, fmt_hms, sig  # noqa: F401  (re-exported)
+from .fmt import duration, fmt_hms, sig  # noqa: F401  (re-exported)
 
 PAGE = 80
 

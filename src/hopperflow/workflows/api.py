@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hopperflow.engines.base import EngineOutput
-from hopperflow.io.particles import ParticleSet, load_bed
-from hopperflow.model.scenario import Scenario, load_scenario  # noqa: F401  (re-exported: hf.load_scenario)
+from ..engines.base import EngineOutput
+from ..io.particles import ParticleSet, load_bed
+from ..model.scenario import Scenario, load_scenario  # noqa: F401  (re-exported: hf.load_scenario)
 
 
 @dataclass
@@ -42,14 +42,14 @@ class RunOutput:
 
 
 def _hooks():
-    from hopperflow.analysis.regime import classify_discharge
-    from hopperflow.present.plots import plot_flow_rate
+    from ..analysis.regime import classify_discharge
+    from ..present.plots import plot_flow_rate
 
     def figure(timeseries, path, *, summary=None, title=""):
         """The flow-rate figure, and with ``[output] fields`` the field figures in fields/."""
         out = plot_flow_rate(timeseries, path, summary=summary, title=title)
         if summary and "static_force_balance" in summary:
-            from hopperflow.present.plot_fields import plot_run_fields
+            from ..present.plot_fields import plot_run_fields
 
             plot_run_fields(Path(path).parent, summary)
         return out
@@ -60,7 +60,7 @@ def _hooks():
 def run_scenario(s: Scenario, out_dir: str | Path, **kw):
     """:func:`hopperflow.workflows.runner.run_scenario` with this layer's regime classifier and figure
     (what the CLI and the studies call)."""
-    from hopperflow.workflows import runner
+    from . import runner
 
     classify, figure = _hooks()
     return runner.run_scenario(s, out_dir, classify=classify, figure=figure, **kw)
@@ -80,8 +80,8 @@ def run(
     LAMMPS engine works in a temporary directory that is removed). With ``out_dir`` the standard
     run directory is written (and resumed / returned at once if finished, as
     :func:`hopperflow.workflows.runner.run_scenario`)."""
-    from hopperflow.workflows import runner
-    from hopperflow.workflows.checks import check_scenario_type, check_start
+    from . import runner
+    from .checks import check_scenario_type, check_start
 
     s = load_scenario(scenario) if isinstance(scenario, (str, Path)) else scenario
     check_scenario_type(s)

@@ -30,7 +30,7 @@ import numpy as np
 # (lowest, highest, unit, zero allowed): the values a real simulation can have. The bounds are
 # generous (a micron powder to a 10 m boulder, aerogel to osmium and beyond), and keep every
 # derived quantity (masses, Hertz contact times, step counts) a finite double.
-from hopperflow.model.ranges import (  # noqa: F401  (re-exported)
+from ..model.ranges import (  # noqa: F401  (re-exported)
     MAX_STEPS,
     PHYSICAL_RANGES,
     _describe_range,
@@ -50,7 +50,7 @@ class StartState:
 
 def check_scenario_type(s) -> None:
     """A clear TypeError for something that is not a Scenario (``hf.run(None)``)."""
-    from hopperflow.model.scenario import Scenario
+    from ..model.scenario import Scenario
 
     if not isinstance(s, Scenario):
         raise TypeError(
@@ -62,7 +62,7 @@ def check_scenario_type(s) -> None:
 def check_steps(s, ts, filled: bool) -> None:
     """The time step and the step count it implies: a finite Δt > 0, a discharge of at least one
     step, and at most :data:`MAX_STEPS` steps in all (ScenarioError)."""
-    from hopperflow.model.scenario import ScenarioError
+    from ..model.scenario import ScenarioError
 
     dt = ts.dt
     if not (math.isfinite(dt) and dt > 0):
@@ -92,7 +92,7 @@ def check_bed(bed, s, source: str = "the bed") -> None:
     ParticleFileError naming the row(s), 1-based."""
     from scipy.spatial import cKDTree
 
-    from hopperflow.io.particles import ParticleFileError
+    from ..io.particles import ParticleFileError
 
     check_inside(bed, s, source)
     D = s.hopper.outlet_diameter
@@ -130,11 +130,14 @@ def check_start(s, from_bed=None) -> StartState:
     physical ranges), the starting bed when ``from_bed`` is given (a path, or a ParticleSet),
     the time step it implies, the fill (no bed) and the step count. Returns the bed (read) and
     the :class:`~hopperflow.model.timestep.TimestepInfo`. Nothing is written."""
-    from hopperflow.io.particles import ParticleSet, read_particles
-    from hopperflow.model.scenario import ScenarioError
-    from hopperflow.model.timestep import choose_timestep
+    from ..io.particles import ParticleSet, read_particles
+    from ..model.scenario import ScenarioError
+    from ..model.timestep import choose_timestep
 
     check_scenario_type(s)
+    from ..engines.registry import check_engine_name
+
+    check_engine_name(s.engine.name)  # the model knows no engines: the run checks the name
     if problems := range_problems(s):
         raise ScenarioError("\n".join(problems))
     bed = None
@@ -155,9 +158,9 @@ def check_start(s, from_bed=None) -> StartState:
 
 def check_fills(s) -> None:
     """Refuse, before any computation, a scenario that cannot put a sphere in the hopper."""
-    from hopperflow.engines.native.insertion import lattice_spacing
-    from hopperflow.model.psd import diameter_bounds
-    from hopperflow.model.scenario import ScenarioError
+    from ..engines.native.insertion import lattice_spacing
+    from ..model.psd import diameter_bounds
+    from ..model.scenario import ScenarioError
 
     if s.protocol.fill_time <= 0:
         raise ScenarioError(
@@ -180,8 +183,8 @@ def check_inside(bed, s, source: str = "the bed") -> None:
     """Refuse a starting bed with a sphere that is not finite or lies outside the hopper (its
     centre beyond the wall radius r(z), below the pipe exit or above the cylinder): ValueError
     with the count and the first such row (1-based)."""
-    from hopperflow.io.particles import ParticleFileError
-    from hopperflow.model.geometry import profile_points
+    from ..io.particles import ParticleFileError
+    from ..model.geometry import profile_points
 
     if len(bed) == 0:
         raise ParticleFileError(f"{source}: no particles")

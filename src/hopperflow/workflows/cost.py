@@ -124,7 +124,7 @@ def _per_step_fit(recs: list[dict]) -> tuple[float, float] | None:
 
 def speed_for(engine: str, threads: int | None, particles: int) -> tuple[float, str, bool]:
     """(particle-steps/s, source, measured here?) for an estimate: the cache, else the table."""
-    from hopperflow.workflows.study import THROUGHPUT_PARTICLE_STEPS_PER_S, THROUGHPUT_SOURCE
+    from .study import THROUGHPUT_PARTICLE_STEPS_PER_S, THROUGHPUT_SOURCE
 
     got = measured_speed(engine, threads, particles)
     if got is not None:
@@ -145,8 +145,8 @@ def emptying_time(s, n_spheres: int) -> float | None:
     Q = C ρ_b √g (D − k d)^{5/2} (C = 0.58, k = 1.5, ρ_b = 0.6 ρ, d the number-mean diameter;
     :func:`hopperflow.analysis.beverloo.beverloo_flow_rate`); None where D ≤ k d (no Beverloo flow:
     a clog is likely and the run may go on to run_time)."""
-    from hopperflow.analysis.beverloo import beverloo_flow_rate
-    from hopperflow.model.psd import mean_particle_volume, number_mean_diameter
+    from ..analysis.beverloo import beverloo_flow_rate
+    from ..model.psd import mean_particle_volume, number_mean_diameter
 
     d = number_mean_diameter(s.particles)
     D = s.hopper.outlet_diameter
@@ -188,10 +188,10 @@ class RunCost:
 def run_cost(s, bed=None) -> RunCost:
     """:class:`RunCost` of scenario ``s`` (a :class:`~hopperflow.model.scenario.Scenario`), optionally
     starting from ``bed`` (its own sphere count and smallest sphere; no fill then)."""
-    from hopperflow.model.geometry import total_volume
-    from hopperflow.model.psd import mean_particle_volume
-    from hopperflow.model.timestep import choose_timestep, particle_extremes
-    from hopperflow.workflows.study import INSERT_PACKING
+    from ..model.geometry import total_volume
+    from ..model.psd import mean_particle_volume
+    from ..model.timestep import choose_timestep, particle_extremes
+    from .study import INSERT_PACKING
 
     ts = choose_timestep(s, bed=bed)
     dt = ts.dt
@@ -238,7 +238,7 @@ def run_cost(s, bed=None) -> RunCost:
 
 def _driver(c: RunCost) -> str:
     """The warning of a run above 1 h: which factor of N × T/Δt dominates."""
-    from hopperflow.workflows.study import format_duration
+    from .study import format_duration
 
     head = f"WARNING: this run needs about {format_duration(c.wall_time_s)} of wall time. "
     if c.steps >= c.particles_estimate:
@@ -264,7 +264,7 @@ def _driver(c: RunCost) -> str:
 
 def cost_text(c: RunCost) -> str:
     """The lines ``hopperflow run`` prints before the fill (and ``run --dry-run`` alone)."""
-    from hopperflow.workflows.study import format_duration
+    from .study import format_duration
 
     lines = [
         f"cost: Δt = {c.timestep_s:.3g} s{' (fixed)' if c.timestep_fixed else ' (auto)'}; "

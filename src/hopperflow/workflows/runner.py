@@ -11,17 +11,17 @@ from pathlib import Path
 
 import numpy as np
 
-from hopperflow._version import __version__
-from hopperflow.engines.base import TIMESERIES_COLUMNS, EngineOutput, SimulationError
-from hopperflow.io.files import json_safe, write_json
-from hopperflow.io.files import read_timeseries as _read_timeseries
-from hopperflow.io.files import write_timeseries as _write_timeseries
-from hopperflow.io.particles import ParticleSet, read_particles, save_bed, write_lammps_dump
-from hopperflow.measure.bed import fill_state, measure_bed
-from hopperflow.model.contact.bond import bond_numbers
-from hopperflow.model.geometry import box_bounds
-from hopperflow.model.scenario import Scenario, ScenarioError
-from hopperflow.model.timestep import choose_timestep  # noqa: F401  (re-exported)
+from .._version import __version__
+from ..engines.base import TIMESERIES_COLUMNS, EngineOutput, SimulationError
+from ..io.files import json_safe, write_json
+from ..io.files import read_timeseries as _read_timeseries
+from ..io.files import write_timeseries as _write_timeseries
+from ..io.particles import ParticleSet, read_particles, save_bed, write_lammps_dump
+from ..measure.bed import fill_state, measure_bed
+from ..model.contact.bond import bond_numbers
+from ..model.geometry import box_bounds
+from ..model.scenario import Scenario, ScenarioError
+from ..model.timestep import choose_timestep  # noqa: F401  (re-exported)
 
 
 @dataclass
@@ -33,7 +33,7 @@ class RunResult:
 
 def _engine_module(name: str):
     """The engine registered as ``name`` (:mod:`hopperflow.engines.registry`)."""
-    from hopperflow.engines.registry import get_engine
+    from ..engines.registry import get_engine
 
     return get_engine(name)
 
@@ -79,7 +79,7 @@ def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
     regime classifier of the layer above (``classify_discharge(timeseries, *, sample_interval,
     clog_time)`` → an object with ``regime`` and ``to_dict()``; :func:`hopperflow.workflows.api.run`
     passes :func:`hopperflow.analysis.regime.classify_discharge`): the core never imports it."""
-    from hopperflow.model.contact.calibration import effective_restitution
+    from ..model.contact.calibration import effective_restitution
 
     classify_discharge = classify
 
@@ -160,7 +160,7 @@ def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict, 
             out_dir / "particles_final.dump", out.final, box, time=fin_t, timestep=int(out.info.get("steps", 0))
         )
     if s.output.vtk:
-        from hopperflow.io.vtk import write_particles_vtu
+        from ..io.vtk import write_particles_vtu
 
         write_particles_vtu(out_dir / "bed.vtu", out.bed)
         write_particles_vtu(out_dir / "particles_final.vtu", out.final)
@@ -177,7 +177,7 @@ def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict, 
 
 def _walls(s: Scenario, out_dir: Path) -> None:
     """walls.stl: the hopper's wall surface, for ParaView / OVITO (hopperflow.io.vtk)."""
-    from hopperflow.io.vtk import write_walls
+    from ..io.vtk import write_walls
 
     try:
         write_walls(out_dir / "walls.stl", s.hopper)
@@ -187,7 +187,7 @@ def _walls(s: Scenario, out_dir: Path) -> None:
 
 def _movie(out_dir: Path) -> None:
     """output.movie: movie.gif of the discharge from the snapshots (hopperflow.present.movie)."""
-    from hopperflow.present.movie import MovieError, make_movie
+    from ..present.movie import MovieError, make_movie
 
     try:
         make_movie(out_dir)
@@ -195,13 +195,13 @@ def _movie(out_dir: Path) -> None:
         (out_dir / "movie.gif.error.txt").write_text(f"could not make movie.gif: {err}\n")
 
 
-from hopperflow.workflows.checks import check_inside as check_bed  # noqa: E402,F401  (re-exported)
+from .checks import check_inside as check_bed  # noqa: E402,F401  (re-exported)
 
 
 def load_start_bed(s: Scenario, from_bed: str | Path | ParticleSet) -> ParticleSet:
     """The starting bed of ``--from``, read and checked by :func:`hopperflow.workflows.checks.check_bed`
     (inside the hopper, narrower than the outlet, no deep overlaps)."""
-    from hopperflow.workflows.checks import check_bed as check_start_bed
+    from .checks import check_bed as check_start_bed
 
     if isinstance(from_bed, ParticleSet):
         bed, src = from_bed, "the bed"
@@ -211,7 +211,7 @@ def load_start_bed(s: Scenario, from_bed: str | Path | ParticleSet) -> ParticleS
     return bed
 
 
-from hopperflow.workflows.checks import check_fills  # noqa: E402,F401  (re-exported: the study's check)
+from .checks import check_fills  # noqa: E402,F401  (re-exported: the study's check)
 
 STALE = ("error.txt", "summary_failed.json", "flow_rate.png.error.txt")
 
@@ -235,8 +235,8 @@ def run_scenario(
     holding another scenario's run is refused (RunDirError) unless ``resume=False`` (``--fresh``),
     which first removes every file of the old run. Every refusal happens before anything is
     written. A run that inserts or simulates nothing raises SimulationError."""
-    from hopperflow.io import rundir
-    from hopperflow.workflows.checks import check_start
+    from ..io import rundir
+    from .checks import check_start
 
     out_dir = Path(out_dir)
     start = check_start(s, from_bed)  # every check of the scenario, the bed and the step, first
@@ -279,7 +279,7 @@ def _repair_scenario_file(s: Scenario, out_dir: Path) -> None:
     import sys
     import tomllib
 
-    from hopperflow.io import rundir
+    from ..io import rundir
 
     path = out_dir / "scenario.toml"
     try:
@@ -295,7 +295,7 @@ def _repair_scenario_file(s: Scenario, out_dir: Path) -> None:
 
 def _run_locked(s, out_dir, bed, ts_info, fp, engine, progress, classify, figure) -> RunResult:
     """The body of :func:`run_scenario` once the directory is locked and checked."""
-    from hopperflow.io import rundir
+    from ..io import rundir
 
     ckpt = out_dir / "checkpoint.npz"
     if not ckpt.exists():
@@ -305,7 +305,7 @@ def _run_locked(s, out_dir, bed, ts_info, fp, engine, progress, classify, figure
         (out_dir / "timestep.json").write_text(json.dumps(ts_info.to_dict(), indent=2) + "\n")
     _walls(s, out_dir)
     t0 = time.time()
-    from hopperflow.present.progress import track_run  # progress.json for `hopperflow status`
+    from ..present.progress import track_run  # progress.json for `hopperflow status`
 
     try:
         with track_run(progress, out_dir, s) as prog:
@@ -325,7 +325,7 @@ def _run_locked(s, out_dir, bed, ts_info, fp, engine, progress, classify, figure
     summary = summarize(s, out, classify)
     summary["elapsed_s"] = time.time() - t0
     if s.output.fields:  # the orifice profiles over the steady plateau (hopperflow.measure.fields_run)
-        from hopperflow.measure.fields_run import orifice_report
+        from ..measure.fields_run import orifice_report
 
         summary["orifice"] = orifice_report(
             out_dir, s, out.timeseries, summary.get("plateau_start_s"), summary.get("plateau_end_s")

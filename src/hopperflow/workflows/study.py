@@ -48,8 +48,8 @@ from typing import Any
 
 import tomli_w
 
-from hopperflow.io.files import atomic_write_text
-from hopperflow.model.scenario import PRESETS, ScenarioError, apply_overrides, from_dict, preset_dict
+from ..io.files import atomic_write_text
+from ..model.scenario import PRESETS, ScenarioError, apply_overrides, from_dict, preset_dict
 
 STUDY_PRESETS = {"paper": "study-paper.toml", "paper-mini": "study-paper-mini.toml"}
 ENGINES = ("native", "gpu", "lammps")
@@ -119,7 +119,7 @@ def _where(source: str, text: str, key: str) -> str:
 
 
 def _set_dotted(data: dict, key: str, value: Any, source: str) -> None:
-    from hopperflow.model.scenario import set_dotted
+    from ..model.scenario import set_dotted
 
     try:
         set_dotted(data, [p for p in key.split(".") if p], value)
@@ -187,7 +187,7 @@ def _resolve_file(name: str, base_dir: Path | None) -> str:
     for cand in ([base_dir / p] if base_dir else []) + [Path.cwd() / p]:
         if cand.is_file():
             return str(cand.resolve())
-    from hopperflow.model.psd import PSDError, resolve_file
+    from ..model.psd import PSDError, resolve_file
 
     try:
         return str(resolve_file(name))
@@ -329,8 +329,8 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
             sc.setdefault("particles", {})["psd"] = dict(p)
             ov = {"particles.diameter": D / ratio, "protocol.seed": seed}
             cases.append(Case(nm, "psd", _apply(sc, ov, source), float(ratio), label, seed, ov))
-        from hopperflow.model.psd import _raw_mean_and_bounds
-        from hopperflow.model.scenario import PSD
+        from ..model.psd import _raw_mean_and_bounds
+        from ..model.scenario import PSD
 
         try:
             psd_model = PSD(**p)
@@ -381,7 +381,7 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
             f"{source}: the study lists no cases: give a non-empty field 'diameter_ratios', "
             "a [[psd]] table or a [[case]] table"
         )
-    from hopperflow.io.rundir import check_name
+    from ..io.rundir import check_name
 
     try:
         check_name(name, f"{source}: study name")
@@ -412,7 +412,7 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
 
 
 def _example_dirs():
-    from hopperflow.model.psd import EXAMPLE_DIRS
+    from ..model.psd import EXAMPLE_DIRS
 
     return EXAMPLE_DIRS
 
@@ -519,9 +519,9 @@ def estimate_cost(scenario_dict: dict, name: str = "case", diameter_ratio: float
     (empty hopper, clog) cost less; a fill that has not settled by ``fill_time`` goes on up to
     ``protocol.max_fill_time`` (default 3 × fill_time), at most ``fill_extension_particle_steps``
     more."""
-    from hopperflow.model.geometry import total_volume
-    from hopperflow.model.psd import mean_particle_volume
-    from hopperflow.model.timestep import choose_timestep
+    from ..model.geometry import total_volume
+    from ..model.psd import mean_particle_volume
+    from ..model.timestep import choose_timestep
 
     s = from_dict(copy.deepcopy(scenario_dict), name)
     dt = choose_timestep(s).dt
@@ -639,7 +639,7 @@ def _tomlable(x):
 def case_status(out: Path, name: str) -> str:
     """done (summary and time series read back whole), damaged (a summary that does not: a rerun
     redoes the case), interrupted, failed or pending."""
-    from hopperflow.io.rundir import finished
+    from ..io.rundir import finished
 
     d = out / "cases" / name
     if (d / "summary.json").exists():
@@ -664,9 +664,9 @@ def run_case(scenario_dict: dict, out_dir: str, threads: int | None = None, prog
     """Run one case into ``out_dir`` via :func:`hopperflow.workflows.runner.run_scenario` (resumes, or
     returns at once when finished). Returns {"ok": bool, "error": str, "wall_time_s": float,
     "particle_steps_per_s": float}. Importable by worker processes."""
-    from hopperflow.engines.base import SimulationError
-    from hopperflow.io.rundir import RunDirError
-    from hopperflow.workflows.api import run_scenario
+    from ..engines.base import SimulationError
+    from ..io.rundir import RunDirError
+    from .api import run_scenario
 
     d = copy.deepcopy(scenario_dict)
     if threads is not None:
@@ -677,7 +677,7 @@ def run_case(scenario_dict: dict, out_dir: str, threads: int | None = None, prog
     except (SimulationError, ScenarioError, RunDirError) as err:
         return {"ok": False, "error": str(err)}
     except OSError as err:
-        from hopperflow.io.rundir import os_error_line
+        from ..io.rundir import os_error_line
 
         return {"ok": False, "error": os_error_line(err)}
     (Path(out_dir) / "error.txt").unlink(missing_ok=True)
@@ -729,7 +729,7 @@ def run_study(
     directory is locked for this process (a second writer is refused with the holder's PID)."""
     from rich.console import Console
 
-    from hopperflow.io.rundir import DirLock, claim_dir
+    from ..io.rundir import DirLock, claim_dir
 
     out = Path(out)
     console = console or Console(stderr=True)
@@ -785,7 +785,7 @@ def _run_study(study: Study, out: Path, jobs: int, console, show_progress: bool)
     done: list[str] = []
     threads = _threads_for(jobs)
     total = sum(costs.values())
-    from hopperflow.present.progress import (
+    from ..present.progress import (
         StudyProgress,  # rich bar on a terminal, plain lines otherwise; OUT/progress.json
     )
 

@@ -32,12 +32,12 @@ def unavailable_reason() -> str | None:
 
 def run(scenario, out_dir, *, bed=None, progress=None):
     """Fill (or start from ``bed``), release and discharge ``scenario`` on the GPU."""
-    from hopperflow.engines.base import SimulationError
+    from ..base import SimulationError
 
     why = unavailable_reason()
     if why:
         raise SimulationError(why)
-    from hopperflow.engines.gpu.driver import run as _run
+    from .driver import run as _run
 
     return _run(scenario, out_dir, bed=bed, progress=progress)
 
@@ -47,7 +47,7 @@ def versions() -> dict:
     numba-cuda and CUDA driver versions."""
     from importlib.metadata import version
 
-    from hopperflow.engines.gpu.simulation import device_name
+    from .simulation import device_name
 
     v: dict = {"gpu_device": device_name(), "numba_cuda": version("numba-cuda")}
     from numba import cuda

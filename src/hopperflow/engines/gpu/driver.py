@@ -6,11 +6,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hopperflow.engines.base import EngineOutput
-from hopperflow.engines.gpu.simulation import GpuSimulation
-from hopperflow.engines.native import driver as native_driver
-from hopperflow.io.particles import ParticleSet
-from hopperflow.model.scenario import Scenario
+from ...io.particles import ParticleSet
+from ...model.scenario import Scenario
+from ..base import EngineOutput
+from ..native import driver as native_driver
+from .simulation import GpuSimulation
 
 
 def run(

@@ -38,12 +38,12 @@ import os
 import numpy as np
 from numba import cuda
 
-from hopperflow.engines.native import kernels as NK
-from hopperflow.model import jitcache
-from hopperflow.model.contact.laws import compile_for
-from hopperflow.model.contact.pair import compile_for as compile_pair
-from hopperflow.model.jitspec import retarget
-from hopperflow.model.walls import compile_for as compile_walls
+from ...model import jitcache
+from ...model.contact.laws import compile_for
+from ...model.contact.pair import compile_for as compile_pair
+from ...model.jitspec import retarget
+from ...model.walls import compile_for as compile_walls
+from ..native import kernels as NK
 
 jitcache.install_cuda()  # before the first cache=True kernel: the cache notices inlined sources
 

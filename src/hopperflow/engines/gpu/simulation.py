@@ -25,10 +25,10 @@ from __future__ import annotations
 import numpy as np
 from numba import cuda
 
-from hopperflow.engines.base import SimulationError
-from hopperflow.engines.gpu import kernels as GK
-from hopperflow.engines.native.simulation import PARTICLE_FIELD_NAMES, PARTICLE_FIELDS, Simulation, _tail
-from hopperflow.io.particles import ParticleSet
+from ...io.particles import ParticleSet
+from ..base import SimulationError
+from ..native.simulation import PARTICLE_FIELD_NAMES, PARTICLE_FIELDS, Simulation, _tail
+from . import kernels as GK
 
 # device-only per-particle scratch beside the state table: largest pair overlap ratio
 DEVICE_SCRATCH = {"povl": np.float64}

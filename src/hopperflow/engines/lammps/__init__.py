@@ -1,9 +1,9 @@
 """The LAMMPS engine: scenario → LAMMPS deck, run on the PyPI build (1 or N MPI ranks) or a
 site's own ``lmp``, and the results read back into hopperflow's EngineOutput (docs/lammps.md)."""
 
-from hopperflow.engines.lammps.engine import read_run_dir, run, write_deck
-from hopperflow.engines.lammps.runner import LammpsError, find_lammps, preload_mpi
-from hopperflow.engines.lammps.snapshots import collect_snapshots
+from .engine import read_run_dir, run, write_deck
+from .runner import LammpsError, find_lammps, preload_mpi
+from .snapshots import collect_snapshots
 
 
 def unavailable(scenario) -> str | None:

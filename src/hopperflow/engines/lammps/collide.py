@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hopperflow.engines.lammps.laws import law_commands
-from hopperflow.engines.lammps.runner import LammpsError, find_lammps, run_lammps
-from hopperflow.model.scenario import Scenario
+from ...model.scenario import Scenario
+from .laws import law_commands
+from .runner import LammpsError, find_lammps, run_lammps
 
 
 def lammps_collision(
@@ -36,7 +36,7 @@ def lammps_collision(
     (N, on sphere 1 along the contact normal, > 0 repulsive), ``tangential_force`` (N, z
     component on sphere 1), ``x1 v1 w1`` (sphere 1 state, (n,3)), and the rebound values
     ``restitution`` (−v_n,out / v_n,in), ``v_out`` (3,), ``w_out`` (3,)."""
-    from hopperflow.model.materials import effective_modulus, hertz_contact_time, sphere_mass
+    from ...model.materials import effective_modulus, hertz_contact_time, sphere_mass
 
     d = diameter if diameter is not None else scenario.particles.diameter
     rho = scenario.particles.density

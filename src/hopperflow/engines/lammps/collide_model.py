@@ -6,15 +6,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from hopperflow.model.scenario import Scenario
+from ...model.scenario import Scenario
 
 
 def scenario_for_collision(spec) -> Scenario:
     """The scenario whose material and [contact] section are those of a ``collide``
     :class:`~hopperflow.engines.collide.CollisionSpec` with sub-models (for the LAMMPS cross-check)."""
-    from hopperflow.model.contact.model import KINDS as SUBMODEL_FIELDS
-    from hopperflow.model.contact.model import PARAMETER_FIELDS as SUBMODEL_PARAMETERS
-    from hopperflow.model.scenario import from_dict, preset_dict
+    from ...model.contact.model import KINDS as SUBMODEL_FIELDS
+    from ...model.contact.model import PARAMETER_FIELDS as SUBMODEL_PARAMETERS
+    from ...model.scenario import from_dict, preset_dict
 
     d = preset_dict("quick")
     contact = {k: getattr(spec, k) for k in SUBMODEL_FIELDS + SUBMODEL_PARAMETERS if getattr(spec, k) is not None}
@@ -43,14 +43,14 @@ def lammps_model_collision(spec, native: dict | None = None) -> dict:
     """``collide`` through LAMMPS (``pair_style granular`` / ``fix wall/gran granular``) with
     the native run's time step and step count (``native``: its result; run here when None):
     restitution, most compressive and most tensile normal force (N)."""
-    from hopperflow.engines.lammps.collide import lammps_collision
+    from .collide import lammps_collision
 
     if spec.roll or spec.twist or spec.incline_deg > 0:
         raise ValueError("--engine lammps: only impacts (not --roll / --incline / --twist)")
     if spec.rigid_wall:
         raise ValueError("--engine lammps: --rigid-wall cannot be written for LAMMPS's wall mixing")
     if native is None:
-        from hopperflow.engines.collide_model import simulate_model_collision
+        from ..collide_model import simulate_model_collision
 
         native = simulate_model_collision(spec)
     two = spec.target == "sphere"

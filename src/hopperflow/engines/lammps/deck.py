@@ -40,18 +40,18 @@ from pathlib import Path
 
 import numpy as np
 
-from hopperflow.engines.lammps.laws import law_commands
-from hopperflow.engines.lammps.walls import wall_regions
-from hopperflow.io.particles import ParticleSet, write_lammps_data
-from hopperflow.measure.bed import DEFAULT_SETTLE_FRACTION
-from hopperflow.measure.registry import Measurement, lammps_measurements
-from hopperflow.model.geometry import box_bounds
-from hopperflow.model.materials import GRAVITY
-from hopperflow.model.protocol import Discharge, Fill, Release, StopRule, phases, reporter
-from hopperflow.model.psd import diameter_bounds
-from hopperflow.model.scenario import Scenario
-from hopperflow.model.timestep import choose_timestep
-from hopperflow.model.vessels import vessel_walls
+from ...io.particles import ParticleSet, write_lammps_data
+from ...measure.bed import DEFAULT_SETTLE_FRACTION
+from ...measure.registry import Measurement, lammps_measurements
+from ...model.geometry import box_bounds
+from ...model.materials import GRAVITY
+from ...model.protocol import Discharge, Fill, Release, StopRule, phases, reporter
+from ...model.psd import diameter_bounds
+from ...model.scenario import Scenario
+from ...model.timestep import choose_timestep
+from ...model.vessels import vessel_walls
+from .laws import law_commands
+from .walls import wall_regions
 
 DECK = "in.hopper"
 DATA = "bed.data"
@@ -65,7 +65,7 @@ DISCHARGE_SNAPSHOTS = "particles.*.dump"  # from the opening: * = steps since th
 # the columns of hopperflow.io.particles.write_lammps_dump (the native snapshots), same names
 SNAPSHOT_COLUMNS = "id type x y z vx vy vz omegax omegay omegaz radius diameter mass"
 SNAPSHOT_MODIFY = "pad 9 sort id time yes format float %.9g colname omegax wx colname omegay wy colname omegaz wz"
-from hopperflow.engines.base import SKIN_FRACTION  # noqa: E402,F401  (neighbour skin / largest diameter, as the native engine)
+from ..base import SKIN_FRACTION  # noqa: E402,F401  (neighbour skin / largest diameter, as the native engine)
 
 
 def _g(x: float) -> str:
@@ -183,8 +183,8 @@ def _scheduled_fill(
     KE/n is below the threshold — an explicit ``protocol.settle_kinetic_energy`` at once, the
     default 1e-3 (mass(all)/atoms) g (mean diameter) after ``fill_steps`` — else at
     ``cap_steps``. Returns (lines, spheres planned)."""
-    from hopperflow.engines.lammps.fill import NO_ROOM_KE, insertion_interval, plan_waves, spacing
-    from hopperflow.engines.native.insertion import insertion_slab, min_slab_height
+    from ..native.insertion import insertion_slab, min_slab_height
+    from .fill import NO_ROOM_KE, insertion_interval, plan_waves, spacing
 
     waves = plan_waves(s)
     nw = len(waves)
@@ -494,7 +494,7 @@ def write_deck(
     )
     dadd('print "particles_inserted $(atoms) fill_end_time $(time:%.12g)" file inserted.txt screen no')
     if s.output.fields:  # the bed's contacts for the fields (engines/lammps/fields.py)
-        from hopperflow.engines.lammps.fields import contact_dump_commands
+        from .fields import contact_dump_commands
 
         D += contact_dump_commands()
     dadd("# ---- release: remove the cap, restart the clock")

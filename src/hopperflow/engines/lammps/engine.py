@@ -12,15 +12,15 @@ from typing import Any
 
 import numpy as np
 
-from hopperflow.engines.base import TIMESERIES_COLUMNS, EngineOutput
-from hopperflow.engines.lammps import deck as D
-from hopperflow.engines.lammps import fill as F
-from hopperflow.engines.lammps.runner import LammpsError, LammpsSession, check_granular, find_lammps, run_lammps
-from hopperflow.engines.lammps.snapshots import collect_snapshots, raw_snapshots
-from hopperflow.io.particles import ParticleFileError, ParticleSet, read_lammps_dump
-from hopperflow.measure.bed import TimeSeries
-from hopperflow.model.protocol import phases, reporter
-from hopperflow.model.scenario import Scenario
+from ...io.particles import ParticleFileError, ParticleSet, read_lammps_dump
+from ...measure.bed import TimeSeries
+from ...model.protocol import phases, reporter
+from ...model.scenario import Scenario
+from ..base import TIMESERIES_COLUMNS, EngineOutput
+from . import deck as D
+from . import fill as F
+from .runner import LammpsError, LammpsSession, check_granular, find_lammps, run_lammps
+from .snapshots import collect_snapshots, raw_snapshots
 
 SUBDIR = "lammps"
 
@@ -182,7 +182,7 @@ def read_run_dir(
     wd = Path(wd)
     dt = info.dt if info else None
     if dt is None:
-        from hopperflow.model.timestep import choose_timestep
+        from ...model.timestep import choose_timestep
 
         dt = choose_timestep(scenario).dt
     sample = info.sample_steps if info else reporter(scenario, "timeseries").every_steps(dt)
@@ -237,7 +237,7 @@ def read_run_dir(
         lammps_dir=str(wd),
     )
     if scenario.output.fields:  # the static bed's fields from the deck's dumps (fields.py)
-        from hopperflow.engines.lammps.fields import static_bed_fields
+        from .fields import static_bed_fields
 
         info_d.update(static_bed_fields(scenario, wd, wd.parent))
     return EngineOutput(ts, bed, final, info_d, fill)

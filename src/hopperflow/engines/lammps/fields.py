@@ -57,7 +57,7 @@ def _table(path: Path) -> tuple[list[str], np.ndarray]:
 
 def _element_of(model, c: np.ndarray) -> np.ndarray:
     """The row of the wall model's Segment nearest to each contact point (m)."""
-    from hopperflow.model.walls import Segment
+    from ...model.walls import Segment
 
     r = np.hypot(c[:, 0], c[:, 1])
     z = c[:, 2]
@@ -80,7 +80,7 @@ def read_contacts(wd: Path, ids: np.ndarray, positions: np.ndarray, model):
     """A :class:`~hopperflow.measure.contacts.ContactSample` from the dumps in ``wd``, its rows
     indexing the bed's rows (atom ``ids`` in bed order); wall contacts get the element row of
     ``model`` they lie on (the cap: its Disc)."""
-    from hopperflow.measure.contacts import ContactSample
+    from ...measure.contacts import ContactSample
 
     row = {int(a): k for k, a in enumerate(ids)}
     _, pc = _table(wd / CONTACTS)
@@ -114,9 +114,9 @@ def static_bed_fields(scenario, wd: Path, out_dir: Path | None) -> dict:
     """The static bed's field results (``static_force_balance``, ``janssen``) from the dumps
     of a finished LAMMPS run directory ``wd``, writing ``fields/fill_end.*`` and
     ``wall_stress_fill_end.csv`` into ``out_dir``; {} when the dumps are not there."""
-    from hopperflow.io.particles import read_lammps_dump
-    from hopperflow.measure.fields_run import FieldRecorder
-    from hopperflow.model.walls import hopper_walls
+    from ...io.particles import read_lammps_dump
+    from ...measure.fields_run import FieldRecorder
+    from ...model.walls import hopper_walls
 
     if not ((wd / CONTACTS).exists() and (wd / WALLS).exists() and (wd / "bed.dump").exists()):
         return {}

@@ -34,14 +34,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hopperflow.engines.native.insertion import insertion_slab, lattice_spacing, make_wave, min_slab_height
-from hopperflow.io.particles import ParticleSet
-from hopperflow.measure.bed import fill_may_end, settle_threshold
-from hopperflow.model import materials as mat
-from hopperflow.model.geometry import volume_below
-from hopperflow.model.protocol import Fill, phases
-from hopperflow.model.psd import diameter_bounds
-from hopperflow.model.scenario import Scenario
+from ...io.particles import ParticleSet
+from ...measure.bed import fill_may_end, settle_threshold
+from ...model import materials as mat
+from ...model.geometry import volume_below
+from ...model.protocol import Fill, phases
+from ...model.psd import diameter_bounds
+from ...model.scenario import Scenario
+from ..native.insertion import insertion_slab, lattice_spacing, make_wave, min_slab_height
 
 PLAN_PACKING = 0.5  # packing fraction assumed for the predicted bed top (settled beds: 0.57–0.6)
 PLAN_MARGIN = 2.0  # … plus this many d_max for the rough surface (the top is max(z + r), not the mean)

@@ -41,10 +41,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from hopperflow.model import materials as mat
-from hopperflow.model.contact.calibration import scenario_law_parameters as _scenario_law_parameters
-from hopperflow.model.contact.calibration import wall_material  # noqa: F401  (re-exported)
-from hopperflow.model.scenario import Scenario
+from ...model import materials as mat
+from ...model.contact.calibration import scenario_law_parameters as _scenario_law_parameters
+from ...model.contact.calibration import wall_material  # noqa: F401  (re-exported)
+from ...model.scenario import Scenario
 
 
 def _g(x: float) -> str:
@@ -77,7 +77,7 @@ def mindlin_xt(p: mat.LawParameters) -> float:
 
 def law_commands(s: Scenario) -> LawCommands:
     if s.contact.law == "composed":  # issue 18: sub-models (engines/lammps/submodels.py)
-        from hopperflow.engines.lammps.submodels import composed_commands
+        from .submodels import composed_commands
 
         style, coeff, wall = composed_commands(s)
         return LawCommands(style, coeff, wall, None, None)  # type: ignore[arg-type]

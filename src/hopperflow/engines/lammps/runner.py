@@ -26,7 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hopperflow.engines.base import SimulationError
+from ..base import SimulationError
 
 
 class LammpsError(SimulationError):

@@ -21,9 +21,9 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from hopperflow.engines.lammps.deck import DISCHARGE_SNAPSHOTS, FILL_SNAPSHOTS, SNAPSHOT_DIR
-from hopperflow.io.particles import read_lammps_dump
-from hopperflow.model.scenario import Scenario
+from ...io.particles import read_lammps_dump
+from ...model.scenario import Scenario
+from .deck import DISCHARGE_SNAPSHOTS, FILL_SNAPSHOTS, SNAPSHOT_DIR
 
 _NUM = re.compile(r"\.(\d+)\.dump$")
 
@@ -78,12 +78,12 @@ def collect_snapshots(
     if not raw:
         return 0
     if dt is None:
-        from hopperflow.model.timestep import choose_timestep
+        from ...model.timestep import choose_timestep
 
         dt = choose_timestep(s).dt
     if fill_time is None:
         fill_time = _fill_time(wd)
-    from hopperflow.io.vtk import PVD_NAME, SnapshotSeries
+    from ...io.vtk import PVD_NAME, SnapshotSeries
 
     dest = out_dir / "snapshots"
     if dest.resolve() == (wd / SNAPSHOT_DIR).resolve():

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import math
 
-from hopperflow.model import materials as mat
-from hopperflow.model.contact.model import choice_of
+from ...model import materials as mat
+from ...model.contact.model import choice_of
 
 
 def _g(x: float) -> str:

@@ -11,7 +11,7 @@ with its own wall while filling). All regions are joined in one ``region … uni
 
 from __future__ import annotations
 
-from hopperflow.model.walls import Disc, Rim, Segment, WallModel
+from ...model.walls import Disc, Rim, Segment, WallModel
 
 REGION_NAMES = {"cylinder": "w_cyl", "cone": "w_cone", "flat_bottom": "w_cone", "outlet_pipe": "w_pipe"}
 

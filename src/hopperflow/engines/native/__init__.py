@@ -1,5 +1,5 @@
 """The native numba CPU engine (the embedded default)."""
 
-from hopperflow.engines.native.driver import run
+from .driver import run
 
 __all__ = ["run"]

@@ -18,17 +18,17 @@ from typing import Any
 
 import numpy as np
 
-from hopperflow._version import __version__
-from hopperflow.engines.base import EngineOutput, SimulationError
-from hopperflow.engines.native.insertion import insertion_slab, lattice_spacing, make_wave, min_slab_height
-from hopperflow.engines.native.simulation import Simulation, steps_for
-from hopperflow.io.files import atomic_write
-from hopperflow.io.particles import ParticleSet
-from hopperflow.io.rundir import CorruptFileError, Interrupted, interrupted, polling
-from hopperflow.measure.bed import TimeSeries, fill_may_end, settle_threshold
-from hopperflow.measure.registry import sample_native
-from hopperflow.model.protocol import Discharge, Fill, phases, reporters
-from hopperflow.model.scenario import Scenario
+from ..._version import __version__
+from ...io.files import atomic_write
+from ...io.particles import ParticleSet
+from ...io.rundir import CorruptFileError, Interrupted, interrupted, polling
+from ...measure.bed import TimeSeries, fill_may_end, settle_threshold
+from ...measure.registry import sample_native
+from ...model.protocol import Discharge, Fill, phases, reporters
+from ...model.scenario import Scenario
+from ..base import EngineOutput, SimulationError
+from .insertion import insertion_slab, lattice_spacing, make_wave, min_slab_height
+from .simulation import Simulation, steps_for
 
 CHECKPOINT = "checkpoint.npz"
 # wall seconds between two signal checks inside one sample interval (issue 21 §4): a sample of a
@@ -91,7 +91,7 @@ class _Run:
         self._report_end = 0.0  # the end (s) of the phase's clock, for progress inside a sample
         self.fields = None  # CG fields at sample times (output.fields, hopperflow.measure.fields_run)
         if s.output.fields:
-            from hopperflow.measure.fields_run import FIELD_COLUMNS, FieldRecorder
+            from ...measure.fields_run import FIELD_COLUMNS, FieldRecorder
 
             self.fields = FieldRecorder(s, out_dir)
             self.fill_ts = TimeSeries(self.fill_ts.columns + FIELD_COLUMNS)
@@ -247,7 +247,7 @@ class _Run:
         if t - self.last_wave_time < interval - 1e-12:
             return
         z_lo, z_hi = insertion_slab(s, self._top_of_bed())
-        from hopperflow.model.psd import diameter_bounds
+        from ...model.psd import diameter_bounds
 
         sp = lattice_spacing(diameter_bounds(s.particles)[1], self.fill.insertion_packing)
         if z_hi - z_lo < min_slab_height(s):
@@ -297,8 +297,8 @@ class _Run:
         self.last_snapshot = k
         d = self.out_dir / "snapshots"
         d.mkdir(exist_ok=True)
-        from hopperflow.io.particles import write_lammps_dump
-        from hopperflow.model.geometry import box_bounds
+        from ...io.particles import write_lammps_dump
+        from ...model.geometry import box_bounds
 
         parts = sim.particles()
         if self.s.output.lammps_dump:
@@ -310,7 +310,7 @@ class _Run:
                 time=sim.time,
             )
         if self.s.output.vtk:  # binary .vtu + particles.pvd (ParaView plays it in simulated time)
-            from hopperflow.io.vtk import SnapshotSeries
+            from ...io.vtk import SnapshotSeries
 
             SnapshotSeries(d).add(sim.steps, sim.time, parts, sim.particle_ids())
 
@@ -321,8 +321,8 @@ class _Run:
         d = None if self.out_dir is None else self.out_dir / "snapshots"
         if d is None or not d.is_dir():
             return
-        from hopperflow.io.particles import set_dump_time
-        from hopperflow.io.vtk import SnapshotSeries
+        from ...io.particles import set_dump_time
+        from ...io.vtk import SnapshotSeries
 
         sim, total = self.sim, self.fill_duration
 

@@ -26,10 +26,10 @@ import math
 import numpy as np
 from numba import njit
 
-from hopperflow.io.particles import ParticleSet
-from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
-from hopperflow.model.psd import diameter_bounds, sample_diameters
-from hopperflow.model.scenario import Scenario
+from ...io.particles import ParticleSet
+from ...model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
+from ...model.psd import diameter_bounds, sample_diameters
+from ...model.scenario import Scenario
 
 
 def lattice_spacing(d_max: float, packing: float) -> float:
@@ -126,7 +126,7 @@ def _rsa_place(radii, R, z_lo, z_hi, seed, attempts):
 
 
 def _polydisperse_wave(s: Scenario, count: int, z_lo: float, z_hi: float, rng: np.random.Generator) -> ParticleSet:
-    from hopperflow.model.psd import mean_particle_volume
+    from ...model.psd import mean_particle_volume
 
     R = s.hopper.cylinder_radius
     volume = math.pi * R * R * max(z_hi - z_lo, 0.0)

@@ -36,11 +36,11 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
-from hopperflow.model.contact.laws import contact_force
-from hopperflow.model.contact.pair import njit_for as pair_njit_for
-from hopperflow.model.contact.pair import pair_contact
-from hopperflow.model.walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap, wall_reach  # noqa: F401  (also the tests')
+from ...model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
+from ...model.contact.laws import contact_force
+from ...model.contact.pair import njit_for as pair_njit_for
+from ...model.contact.pair import pair_contact
+from ...model.walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap, wall_reach  # noqa: F401  (also the tests')
 
 # --------------------------------------------------------------------------- neighbour lists
 
@@ -686,7 +686,7 @@ def specialise(contact_force_fn=None, wall_gap_fn=None, wall_reach_fn=None):
     on first call; memoised per pair of functions. Returns a namespace with the names of
     :data:`SPECIALISED` plus the unchanged kernels the engine calls."""
 
-    from hopperflow.model.jitspec import specialise as _spec
+    from ...model.jitspec import specialise as _spec
 
     key = (contact_force_fn, wall_gap_fn, wall_reach_fn)
     if key not in _SPECIALISED:

@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 from numba import njit, prange
 
-from hopperflow.engines.native import kernels as K
-from hopperflow.model.contact.model import N_HIST
-from hopperflow.model.walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap, wall_reach
+from ...model.contact.model import N_HIST
+from ...model.walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap, wall_reach
+from . import kernels as K
 
 # bound per choice by specialise(): the composed contact function and the normal model's
 # separation overlap δ_sep(c0, c1, R*) (≤ 0, jkr's beyond-contact range; 0 otherwise)
@@ -314,7 +314,7 @@ def specialise(choice):
     a namespace with the names the :class:`~.simulation.Simulation` calls (run_steps,
     build_neighbors, transfer_history, wall_candidates, balance_chunks, kill_escaped, …).
     Compiled in memory on first use; memoised per choice."""
-    from hopperflow.model.contact.model import compile_model
+    from ...model.contact.model import compile_model
 
     key = choice.key()
     if key not in _SPECIALISED:

@@ -22,17 +22,17 @@ from typing import TYPE_CHECKING
 import numba
 import numpy as np
 
-from hopperflow.engines.base import SKIN_FRACTION, SimulationError
-from hopperflow.engines.native import kernels as K
-from hopperflow.io.particles import ParticleSet
-from hopperflow.model import materials as mat
-from hopperflow.model.contact.calibration import law_constants  # noqa: F401  (re-exported)
-from hopperflow.model.contact.registry import ContactLaw, get_law
-from hopperflow.model.geometry import box_bounds
-from hopperflow.model.scenario import Scenario
-from hopperflow.model.timestep import choose_timestep, particle_extremes
-from hopperflow.model.vessels import vessel_walls
-from hopperflow.model.walls import WallModel, WallSet, check_packed
+from ...io.particles import ParticleSet
+from ...model import materials as mat
+from ...model.contact.calibration import law_constants  # noqa: F401  (re-exported)
+from ...model.contact.registry import ContactLaw, get_law
+from ...model.geometry import box_bounds
+from ...model.scenario import Scenario
+from ...model.timestep import choose_timestep, particle_extremes
+from ...model.vessels import vessel_walls
+from ...model.walls import WallModel, WallSet, check_packed
+from ..base import SKIN_FRACTION, SimulationError
+from . import kernels as K
 
 # --------------------------------------------------------------------------- the state table
 
@@ -113,7 +113,7 @@ def history_rows(h: np.ndarray, width: int) -> np.ndarray:
     k = min(3, w, width)
     out[..., :k] = h[..., :k]
     if width > 3 and w == 3:
-        from hopperflow.model.contact.model import H_TOUCH
+        from ...model.contact.model import H_TOUCH
 
         out[..., H_TOUCH] = np.any(h != 0.0, axis=-1)
     return out
@@ -137,7 +137,7 @@ class LawSetup:
     def from_scenario(cls, s: Scenario, bed: ParticleSet | None = None) -> LawSetup:
         """The scenario's law at its reference impacts (``bed``: the starting bed of a run)."""
         pp, pw = law_constants(s, bed)
-        from hopperflow.model.contact.model import choice_of
+        from ...model.contact.model import choice_of
 
         return cls(get_law(s.contact.law), pp, pw, choice_of(s.contact, s.material))
 
@@ -282,8 +282,8 @@ class Simulation:
         # model (issue 18) its own force kernels, with history rows of N_HIST floats
         self.hist_width = 3
         if law.model is not None:
-            from hopperflow.engines.native import kernels_model
-            from hopperflow.model.contact.model import N_HIST
+            from ...model.contact.model import N_HIST
+            from . import kernels_model
 
             self.kernels = kernels_model.specialise(law.model)
             self.hist_width = N_HIST

@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
-from hopperflow.model import materials as mat
-from hopperflow.model.contact.model import choice_of
+from .. import materials as mat
+from .model import choice_of
 
 
 def pull_off_force(s, d: float) -> float | None:
@@ -51,7 +51,7 @@ def median_diameter(s) -> float:
     """The number-median diameter (m) of the spheres ``particles.*`` produce (monodisperse: d)."""
     if s.particles.psd is None:
         return s.particles.diameter
-    from hopperflow.model.psd import sample_diameters
+    from ..psd import sample_diameters
 
     return float(np.median(sample_diameters(s.particles, 20000, np.random.default_rng(0))))
 
@@ -59,7 +59,7 @@ def median_diameter(s) -> float:
 def bond_numbers(s) -> dict:
     """{"bond_number_smallest", "bond_number_median", "pull_off_force_median_N"} of a cohesive
     scenario, {} otherwise (the summary's, init's and the study table's entries)."""
-    from hopperflow.model.psd import diameter_bounds
+    from ..psd import diameter_bounds
 
     dmin = diameter_bounds(s.particles)[0]
     dmed = median_diameter(s)

@@ -21,9 +21,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from hopperflow.model import materials as mat
-from hopperflow.model.psd import diameter_bounds, number_mean_diameter
-from hopperflow.model.scenario import Scenario
+from .. import materials as mat
+from ..psd import diameter_bounds, number_mean_diameter
+from ..scenario import Scenario
 
 
 def wall_material(s: Scenario) -> tuple[float, float, float, float]:
@@ -37,7 +37,7 @@ def reference_impacts(s: Scenario, bed=None) -> dict:
     diameter (m), and (m*, R*) of the particle–particle and particle–wall contacts (kg, m).
     With a starting ``bed`` (``--from``) the reference sphere has the bed's number-mean diameter
     and mean density instead of what ``particles.*`` would produce."""
-    from hopperflow.model.timestep import reference_speed
+    from ..timestep import reference_speed
 
     if bed is not None and len(bed):
         d, rho = float(bed.diameters.mean()), float(bed.densities.mean())
@@ -59,10 +59,10 @@ def scenario_law_parameters(s: Scenario, bed=None) -> tuple[Any, Any]:
     model's coefficient vectors, :func:`hopperflow.model.contact.model.scenario_coefficients`);
     ``bed``: the starting bed of a ``--from`` run (:func:`reference_impacts`)."""
     if s.contact.law == "composed":  # a model of sub-models: its coefficients (contact/model.py)
-        from hopperflow.model.contact.model import scenario_coefficients
+        from .model import scenario_coefficients
 
         return scenario_coefficients(s)
-    from hopperflow.model.contact.registry import get_law
+    from .registry import get_law
 
     law = get_law(s.contact.law)
     ref = reference_impacts(s, bed)
@@ -78,7 +78,7 @@ def scenario_law_parameters(s: Scenario, bed=None) -> tuple[Any, Any]:
 
 def law_constants(s: Scenario, bed=None):
     """Packed (particle–particle, particle–wall) constants for the kernels (numpy arrays)."""
-    from hopperflow.model.contact.registry import get_law
+    from .registry import get_law
 
     law = get_law(s.contact.law)
     pp, pw = scenario_law_parameters(s, bed)

@@ -23,7 +23,7 @@ import math
 
 import numba
 
-from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
+from .. import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
 
 LAW_HERTZ_HISTORY = 0
 LAW_HERTZ_MINDLIN = 1

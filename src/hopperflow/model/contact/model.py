@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import KINDS, Context, get_submodel
+from .submodels import KINDS, Context, get_submodel
 
 N_COEF = 16
 N_HIST = 9
@@ -157,7 +157,7 @@ class ModelChoice:
 
 
 def _users_of(name: str) -> list[str]:
-    from hopperflow.model.contact.submodels import SUBMODELS, _load
+    from .submodels import SUBMODELS, _load
 
     _load()
     return [
@@ -250,7 +250,7 @@ def scenario_coefficients(s) -> tuple[np.ndarray, np.ndarray]:
     """(particle–particle, particle–wall) coefficient vectors of a composed scenario: the one
     derivation every engine uses (wall: the wall's E, ν, restitution, friction and sub-model
     values where given, else the particles')."""
-    from hopperflow.model import materials as mat
+    from .. import materials as mat
 
     choice = choice_of(s.contact, s.material)
     if choice is None:
@@ -320,7 +320,7 @@ def compile_model(choice: ModelChoice, target: str = "cpu"):
     CPU (``numba.njit``, inlined) or ``"cuda"`` (``numba.cuda.jit(device=True)``); memoised."""
     key = (choice.key(), target)
     if key not in _COMPILED:
-        from hopperflow.model.jitspec import retarget
+        from ..jitspec import retarget
 
         if target == "cuda":
             from numba import cuda

@@ -38,8 +38,8 @@ import math
 
 import numba
 
-from hopperflow.model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
-from hopperflow.model.contact.laws import contact_force
+from .. import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
+from .laws import contact_force
 
 
 def _pair_contact(law, pp, dx, dy, dz, d2, ra, rb, ma, mb, v, w, a, b, sx, sy, sz, dt):
@@ -106,7 +106,7 @@ def compile_for(decorator, contact_force_fn=None):
     """:func:`_pair_contact` compiled with ``decorator`` (``numba.njit(...)`` or
     ``numba.cuda.jit(device=True)``), calling ``contact_force_fn`` (a law compiled for the same
     target; default: the native dispatcher :data:`hopperflow.model.contact.laws.contact_force`)."""
-    from hopperflow.model.jitspec import retarget
+    from ..jitspec import retarget
 
     if contact_force_fn is None:
         contact_force_fn = contact_force

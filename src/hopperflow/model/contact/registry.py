@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from hopperflow.model import materials as mat
-from hopperflow.model.contact import laws as _laws
-from hopperflow.model.contact.reference import reference_contact_force
+from .. import materials as mat
+from . import laws as _laws
+from .reference import reference_contact_force
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,7 @@ def unregister_law(name: str) -> None:
 
 def law_names() -> tuple[str, ...]:
     """The registered laws' names, the plugins' included (:mod:`hopperflow.plugins`)."""
-    from hopperflow.model.plugins import load_plugins
+    from ..plugins import load_plugins
 
     load_plugins()
     return tuple(LAWS)
@@ -70,7 +70,7 @@ def law_names() -> tuple[str, ...]:
 
 def get_law(name: str) -> ContactLaw:
     """The registered law ``name``; ValueError naming the allowed ones otherwise."""
-    from hopperflow.model.plugins import load_plugins
+    from ..plugins import load_plugins
 
     load_plugins()
     try:

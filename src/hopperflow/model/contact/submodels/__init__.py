@@ -173,6 +173,6 @@ def _load() -> None:
         _loaded = True
         for mod in _BUILTIN:
             importlib.import_module(f"{__name__}.{mod}")
-        from hopperflow.model.plugins import load_plugins
+        from ...plugins import load_plugins
 
         load_plugins()

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import Parameter, SubModel, register_submodel
+from . import Parameter, SubModel, register_submodel
 
 
 def cohesion_sjkr(c, delta, r_eff):

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import math
 
-from hopperflow.model.contact.submodels import SubModel, register_submodel
-from hopperflow.model.contact.submodels.damping_tsuji import reference
+from . import SubModel, register_submodel
+from .damping_tsuji import reference
 
 
 def beta_prime(e: float, normal: str) -> float:

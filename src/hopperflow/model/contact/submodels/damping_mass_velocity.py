@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import Parameter, SubModel, register_submodel
+from . import Parameter, SubModel, register_submodel
 
 
 def damping_mass_velocity(c, m_eff, a, knf):

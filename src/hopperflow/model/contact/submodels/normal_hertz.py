@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import Parameter, SubModel, register_submodel
+from . import Parameter, SubModel, register_submodel
 
 
 def normal_hertz(c0, c1, delta, r_eff):

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import SubModel, register_submodel
+from . import SubModel, register_submodel
 
 
 def normal_hertz_material(c0, c1, delta, r_eff):

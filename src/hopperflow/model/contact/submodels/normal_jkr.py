@@ -16,8 +16,8 @@ import math
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import SubModel, register_submodel
-from hopperflow.model.contact.submodels.normal_dmt import SURFACE_ENERGY
+from . import SubModel, register_submodel
+from .normal_dmt import SURFACE_ENERGY
 
 
 def normal_jkr(c0, c1, delta, r_eff):

@@ -15,9 +15,9 @@ import math
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import Parameter, SubModel, register_submodel
-from hopperflow.model.contact.submodels.rolling_sds import ROLLING_FRICTION
-from hopperflow.model.contact.submodels.tangential_linear_history import rotate_history
+from . import Parameter, SubModel, register_submodel
+from .rolling_sds import ROLLING_FRICTION
+from .tangential_linear_history import rotate_history
 
 
 def rolling_epsd(c0, c1, c2, r_eff, knf, fncrit, nx, ny, nz, wx, wy, wz, h0, h1, h2, dt):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import SubModel, register_submodel
+from . import SubModel, register_submodel
 
 
 def rolling_none(c0, c1, c2, r_eff, knf, fncrit, nx, ny, nz, wx, wy, wz, h0, h1, h2, dt):

@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import Parameter, SubModel, register_submodel
-from hopperflow.model.contact.submodels.tangential_linear_history import rotate_history
+from . import Parameter, SubModel, register_submodel
+from .tangential_linear_history import rotate_history
 
 ROLLING_FRICTION = Parameter("rolling_friction", "1", "μ_r: the rolling torque is at most μ_r R* F_n")
 

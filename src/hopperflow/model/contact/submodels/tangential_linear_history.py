@@ -9,8 +9,8 @@ import math
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import Parameter, SubModel, register_submodel
-from hopperflow.model.contact.submodels.tangential_linear_nohistory import TANGENTIAL_DAMPING_RATIO
+from . import Parameter, SubModel, register_submodel
+from .tangential_linear_nohistory import TANGENTIAL_DAMPING_RATIO
 
 
 def tangential_linear_history(k, xg, mu, a, m_eff, eta, fncrit, nx, ny, nz, vtx, vty, vtz, h0, h1, h2, h3, dt):

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import Parameter, SubModel, register_submodel
+from . import Parameter, SubModel, register_submodel
 
 
 def tangential_linear_nohistory(k, xg, mu, a, m_eff, eta, fncrit, nx, ny, nz, vtx, vty, vtz, h0, h1, h2, h3, dt):

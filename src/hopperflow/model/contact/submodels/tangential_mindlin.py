@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import math
 
-from hopperflow.model.contact.submodels import Parameter, SubModel, register_submodel
-from hopperflow.model.contact.submodels.tangential_linear_history import TANGENTIAL_DAMPING_RATIO, spring_reference
+from . import Parameter, SubModel, register_submodel
+from .tangential_linear_history import TANGENTIAL_DAMPING_RATIO, spring_reference
 
 MINDLIN_STIFFNESS = Parameter(
     "tangential_stiffness", "Pa", "k_t (N/m²) of mindlin; omitted: 8 G* from the material", strict=True, default=-1.0

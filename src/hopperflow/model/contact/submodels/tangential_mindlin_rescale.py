@@ -8,9 +8,9 @@ import math
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import SubModel, register_submodel
-from hopperflow.model.contact.submodels.tangential_linear_history import TANGENTIAL_DAMPING_RATIO, spring_reference
-from hopperflow.model.contact.submodels.tangential_mindlin import MINDLIN_STIFFNESS, mindlin_coefficients
+from . import SubModel, register_submodel
+from .tangential_linear_history import TANGENTIAL_DAMPING_RATIO, spring_reference
+from .tangential_mindlin import MINDLIN_STIFFNESS, mindlin_coefficients
 
 
 def tangential_mindlin_rescale(k, xg, mu, a, m_eff, eta, fncrit, nx, ny, nz, vtx, vty, vtz, h0, h1, h2, h3, dt):

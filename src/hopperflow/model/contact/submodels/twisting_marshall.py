@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import SubModel, register_submodel
-from hopperflow.model.contact.submodels.twisting_sds import sds_reference
+from . import SubModel, register_submodel
+from .twisting_sds import sds_reference
 
 
 def twisting_marshall(c0, c1, c2, a, kt, gt, mu, fncrit, wn, h, dt):

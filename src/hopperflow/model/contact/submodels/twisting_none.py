@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import SubModel, register_submodel
+from . import SubModel, register_submodel
 
 
 def twisting_none(c0, c1, c2, a, kt, gt, mu, fncrit, wn, h, dt):

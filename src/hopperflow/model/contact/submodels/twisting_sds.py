@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hopperflow.model.contact.submodels import Parameter, SubModel, register_submodel
+from . import Parameter, SubModel, register_submodel
 
 
 def twisting_sds(c0, c1, c2, a, kt, gt, mu, fncrit, wn, h, dt):
