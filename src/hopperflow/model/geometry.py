@@ -38,7 +38,7 @@ from .walls import (  # noqa: F401  (the packed layout, re-exported)
 def profile_points(h: Hopper) -> list[tuple[float, float]]:
     """The wall profile (r, z) from the lowest point (the pipe exit) up to the top (m): the
     outline of the vessel ``h.shape`` (:func:`hopperflow.model.vessels.vessel_walls`)."""
-    return [tuple(p) for p in vessel_walls(h).outline] or hopper_points(h)
+    return [(float(p[0]), float(p[1])) for p in vessel_walls(h).outline] or hopper_points(h)
 
 
 def build_walls(h: Hopper) -> WallSet:
