@@ -119,8 +119,8 @@ def test_status_shows_stage_total_and_eta(tmp_path):
 def test_study_dry_run_uses_this_machines_speed(tmp_path):
     """study --dry-run assumed the table's 9.5e6 particle-steps/s whatever the run; once a run
     has finished here it uses the measured speed, and says so."""
-    from hopperflow.present.tables import dry_run_data, dry_run_text
-    from hopperflow.workflows.study import load_study
+    from hopperflow.present.tables import dry_run_text
+    from hopperflow.workflows.study import dry_run_data, load_study
 
     f = tmp_path / "s.toml"
     f.write_text('name = "s"\nbase = "quick"\nset = { "engine.threads" = 1 }\ndiameter_ratios = [5, 7]\n')

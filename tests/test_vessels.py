@@ -82,7 +82,7 @@ def test_lammps_refuses_an_element_it_cannot_represent():
 
 def test_the_vessel_is_chosen_by_name():
     s = load_scenario("quick")
-    assert s.hopper.shape == "conical" and "conical" in vessel_names()
+    assert s.hopper.shape is None and "conical" in vessel_names()  # unset: the conical hopper
     assert vessel_walls(s.hopper) == hopper_walls(s.hopper)
     with pytest.raises(ScenarioError, match="hopper.shape.*'conical'"):
         load_scenario("quick", ["hopper.shape='bucket'"])

@@ -53,8 +53,10 @@ class Hopper(_Section):
     outlet_length: float = Field(4.0, ge=0, description="length of the outlet pipe below the cone, m")
     box_margin: float = Field(0.1, gt=0, description="margin of the domain box around the hopper, m")
     top_cover: bool = Field(True, description="close the cylinder's top with a wall")
-    shape: str = Field(
-        "conical", description="the vessel, by name (hopperflow.model.vessels: 'conical', or a plugin's)"
+    # None (the default) is "conical": a scenario that does not name its vessel keeps the
+    # fingerprint and scenario.toml it had before vessels had names
+    shape: str | None = Field(
+        None, description="the vessel, by name (hopperflow.model.vessels): unset = 'conical', or a plugin's"
     )
 
     @field_validator("shape")
@@ -62,6 +64,8 @@ class Hopper(_Section):
     def _known_shape(cls, v):
         from .vessels import vessel_names
 
+        if v is None:
+            return v
         names = vessel_names()  # the plugins' vessels included
         if v not in names:
             raise ValueError(f"expected one of {', '.join(repr(n) for n in names)}")

@@ -41,7 +41,7 @@ def vessel_names() -> tuple[str, ...]:
 
 def vessel_walls(hopper) -> WallModel:
     """The wall model of ``hopper.shape``; ValueError naming the known shapes otherwise."""
-    shape = getattr(hopper, "shape", "conical")
+    shape = getattr(hopper, "shape", None) or "conical"
     if shape not in vessel_names():
         raise ValueError(f"hopper.shape = {shape!r}: expected one of {', '.join(repr(n) for n in VESSELS)}")
     model = VESSELS[shape](hopper)
