@@ -1,4 +1,4 @@
-"""The run-cost estimate (hopperflow/cost.py) against the measured wall time (issue 21 §3).
+"""The run-cost estimate (hopperflow/cost.py) against the measured wall time (docs/analysis.md).
 
 With a fresh speed cache: (1) two calibration runs (300 and 1000 spheres of the quick preset,
 1.5 s simulated) record this machine's speed (cost.py fits wall per step = t0 + N c to them); (2) the estimate of the target run is taken from that cache, as

@@ -1,4 +1,4 @@
-"""The cost of ``[output] fields`` (issue 19): the same small discharge with fields off and on
+"""The cost of ``[output] fields`` (docs/fields.md): the same small discharge with fields off and on
 (default interval, width and windows), wall time of each, alternating OFF, ON, OFF, ON so that
 the machine's drift affects both alike. Compile time is paid by a warm-up run first.
 

@@ -1,4 +1,4 @@
-"""Side by side: the native engine and LAMMPS on the same settled discharge (issue 4, §4).
+"""Side by side: the native engine and LAMMPS on the same settled discharge (docs/lammps.md).
 
 The same bed (benchmarks/bench_native.py's: the paper-mini hopper widened to R_max = 1.5 m,
 24 000 spheres of d = 0.1 m, D/d = 10, filled by the native engine once and cached), the same

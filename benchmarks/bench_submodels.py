@@ -1,4 +1,4 @@
-"""The cost of composed contact models (issue 18) on the native engine, in one process: the
+"""The cost of composed contact models (docs/physics.md, contact sub-models) on the native engine, in one process: the
 same bed advanced alternately by the preset ``hertz_mindlin`` (kernels.py), its decomposition
 as sub-models (hertz/material + coeff_restitution + mindlin, kernels_model.py), and that model
 plus rolling (sds) and cohesion (sjkr), plus twisting (marshall). Slices alternate so that all

@@ -1,4 +1,4 @@
-"""Small settled beds for the field tests (issue 19): spheres dropped from a loose lattice into a
+"""Small settled beds for the field tests (docs/fields.md): spheres dropped from a loose lattice into a
 closed vertical cylinder and left to settle (the native engine, a few seconds of CPU)."""
 
 from __future__ import annotations

@@ -156,7 +156,7 @@ def static(law: str, n: str = "300", lists: str = "full") -> dict:
 
 def candidates(law: str = "hertz_history", n: str = "300") -> dict:
     """Wall candidates after a rebuild: the GPU engine's masks equal the native engine's
-    (closed-extent rule, wall_reach < r + skin, issue 8 §1), sphere by sphere (matched by the
+    (closed-extent rule, wall_reach < r + skin, docs/physics.md), sphere by sphere (matched by the
     state table's pid); and the old face-region rule (wall_gap < skin) gives other masks on
     this bed, so the check tells the two rules apart. Built with the generic constructor
     ``GpuSimulation(state, walls, law, dt)`` (no scenario)."""
@@ -329,7 +329,7 @@ def bed(law: str, n: str = "80") -> dict:
 
 def chunks(law: str, n: str = "80") -> dict:
     """advance(12) and advance(5) + advance(7) leave the same GPU state bit for bit (the driver
-    steps a sample interval in wall-time sized chunks, issue 21 §4), skin rebuilds included."""
+    steps a sample interval in wall-time sized chunks, docs/analysis.md), skin rebuilds included."""
     from hopperflow.engines.gpu.simulation import GpuSimulation
 
     s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])

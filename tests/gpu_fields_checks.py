@@ -1,4 +1,4 @@
-"""GPU-engine field checks against the native engine (issue 19), run by tests/test_fields_gpu.py
+"""GPU-engine field checks against the native engine (docs/fields.md), run by tests/test_fields_gpu.py
 in a subprocess (numba's CUDA simulator must be switched on before numba.cuda is imported; see
 tests/gpu_checks.py). Usage: python tests/gpu_fields_checks.py CHECK [ARG ...]; prints one JSON
 line; an AssertionError (exit 1) is a failure."""

@@ -16,7 +16,7 @@ from hopperflow.engines.collide import CollisionSpec
 from hopperflow.engines.collide_model import simulate_model_collision
 
 SIGMA, R = 0.07, 0.005
-SPEC = dict(
+docs/spec.md = dict(
     target="wall",
     radius=R,
     youngs_modulus=1e7,
@@ -39,7 +39,7 @@ def cpu() -> dict:
     from hopperflow.model.scenario import load_scenario
     from hopperflow.model.walls import Disc
 
-    spec = CollisionSpec(**SPEC)
+    spec = CollisionSpec(**docs/spec.md)
     r = simulate_model_collision(spec)
     s = load_scenario("quick", ["contact.cohesion='bridge'", f"contact.parameters={{bridge_tension={SIGMA}}}"])
     from hopperflow.model.contact.model import choice_of, scenario_coefficients
@@ -91,7 +91,7 @@ def cpu() -> dict:
 
 
 def cuda() -> dict:
-    spec = CollisionSpec(**SPEC)
+    spec = CollisionSpec(**docs/spec.md)
     a = simulate_model_collision(spec, "cpu")
     b = simulate_model_collision(spec, "cuda")
     keys = ("restitution_normal", "min_normal_force_N", "max_normal_force_N", "rebound_angular_velocity_rad_s")

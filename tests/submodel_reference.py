@@ -1,5 +1,5 @@
 """The fixed-seed trajectories of the two preset laws on the native engine, as the code before
-issue 18 (the sub-model composition) produced them: tests/test_submodels_presets.py compares the
+docs/physics.md, contact sub-models (the sub-model composition) produced them: tests/test_submodels_presets.py compares the
 current engine against tests/data/preset_trajectories.npz bit for bit.
 
 Regenerate (only when a change is MEANT to alter the presets' trajectories):

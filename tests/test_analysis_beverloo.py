@@ -101,7 +101,7 @@ def test_fit_errors():
     cs = cases_from(np.ones(len(RATIOS)), ["decaying"] * len(RATIOS))
     with pytest.raises(FitError, match="no steady cases"):
         fit_beverloo(cs)
-    # issue 21: a fit needs one degree of freedom, n >= p + 1 (n = p passes through every point)
+    # docs/analysis.md: a fit needs one degree of freedom, n >= p + 1 (n = p passes through every point)
     with pytest.raises(FitError, match="not enough cases.*at least 4"):
         fit_beverloo_arrays([1, 1], [0.1, 0.05], [1, 2], RHO, fit="Cka")
 
@@ -134,7 +134,7 @@ def test_criterion_predictions():
     assert rows["Dd12.5"].predicted == "decaying" and rows["Dd12.5"].agrees
     assert rows["Dd8"].agrees is False
     assert rows["Dd15"].agrees is None
-    # issue 21 §7: Dd20's bed ends 3 m inside the cone: the paper's h (in the cylinder) does not
+    # docs/analysis.md: Dd20's bed ends 3 m inside the cone: the paper's h (in the cylinder) does not
     # exist there, so it is "not applicable", not a judged Π_h = -3 "decaying" that "agrees"
     assert rows["Dd20"].pi_h is None and rows["Dd20"].agrees is None
     assert rows["Dd20"].note.startswith("not applicable: the bed ends in the cone")

@@ -111,7 +111,7 @@ def test_analyze_a_study_returns_typed_results(tmp_path):
     fit = r.beverloo["C_particle"]
     assert isinstance(fit, BeverlooFit)
     assert fit.n_cases == 3 and fit.params["C"].value == pytest.approx(0.58, abs=0.02) and fit.params["k"].fixed
-    # issue 21 §2: every case left out is named, the polydisperse ones too
+    # docs/analysis.md: every case left out is named, the polydisperse ones too
     assert {label for label, _ in fit.excluded} == {"Dd15", "Dd20", "psd-20-75um-s1", "psd-20-75um-s2"}
     assert dict(fit.excluded)["psd-20-75um-s1"].startswith("polydisperse cases are left out of the fit")
     assert isinstance(r.criterion, CriterionResult)

@@ -163,7 +163,7 @@ def test_compiled_law_matches_numpy_reference(law, mu):
 
 
 def test_paper_gamma_formula_is_reported_not_used(tmp_path):
-    """The paper's printed γ_n formula (units kg^½ Pa^½, SPEC §3.1) is kept for reference, but the
+    """The paper's printed γ_n formula (units kg^½ Pa^½, docs/spec.md §3.1) is kept for reference, but the
     γ_n that the engines get for the paper preset — native kernels and LAMMPS deck — is the
     calibrated one, not the paper's value."""
     from hopperflow.engines.lammps import write_deck

@@ -1,4 +1,4 @@
-"""Cost up front (issue 21 §3): `run --dry-run` prints Δt, particle-steps and the wall time and
+"""Cost up front (docs/analysis.md): `run --dry-run` prints Δt, particle-steps and the wall time and
 exits; the speed comes from this machine's cache once a run has finished here (and says where it
 comes from); above 1 h a warning names the biggest cost driver; `status` shows the stage, the
 simulated time of total and the ETA from the start."""

@@ -130,7 +130,7 @@ def test_item01_different_scenario_refused_and_fresh_replaces(finished, tmp_path
     assert "particles.diameter" in line and "--fresh" in line
     assert snapshot(d) == before
     (d / "stale-extra.dump").write_text("x")  # a file the old run left
-    from hopperflow.io.rundir import note_files  # (issue 22: --fresh removes what the run's record lists)
+    from hopperflow.io.rundir import note_files  # (docs/ranges.md: --fresh removes what the run's record lists)
 
     note_files(d, ["stale-extra.dump"])
     r = run_tiny(d, "--fresh", **{"particles.diameter": 0.08})

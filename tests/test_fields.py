@@ -1,4 +1,4 @@
-"""Coarse-grained fields (issue 19, part 1): the CG kernel on the (r, z) grid, the per-contact
+"""Coarse-grained fields (docs/fields.md, part 1): the CG kernel on the (r, z) grid, the per-contact
 forces sampled from the state, and closed-form checks."""
 
 from __future__ import annotations

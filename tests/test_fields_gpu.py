@@ -1,4 +1,4 @@
-"""Fields on the GPU engine (issue 19): the per-contact forces the field recorder samples from a
+"""Fields on the GPU engine (docs/fields.md): the per-contact forces the field recorder samples from a
 GpuSimulation's state (its host views of the lists and histories) equal the native engine's on
 the same state. Through numba's CUDA simulator in a subprocess (tests/gpu_fields_checks.py),
 like tests/test_gpu.py; on a GPU machine HOPPERFLOW_GPU_DEVICE=1 runs it on the device."""

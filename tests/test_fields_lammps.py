@@ -1,4 +1,4 @@
-"""Fields from the LAMMPS engine (issue 19, part 7): its deck dumps the bed's contacts at the
+"""Fields from the LAMMPS engine (docs/fields.md, part 7): its deck dumps the bed's contacts at the
 opening (engines/lammps/fields.py) and hopperflow computes the fields from them; the fields of
 the same bed from the two engines agree."""
 

@@ -1,4 +1,4 @@
-"""Fields in a run (issue 19, part 3): the [output] fields settings, their validation and the
+"""Fields in a run (docs/fields.md, part 3): the [output] fields settings, their validation and the
 files of a small native run."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Fills that give the requested, settled bed (issue 8 §4): polydisperse insertion waves, a fill
+"""Fills that give the requested, settled bed (docs/physics.md): polydisperse insertion waves, a fill
 that goes on until every sphere is in and the bed has settled, and the flags in summary.json."""
 
 import numpy as np
@@ -44,7 +44,7 @@ def test_polydisperse_fill_inserts_all_and_settles_into_a_random_packing(tmp_pat
     mixtures: 0.55 (random loose packing of frictional spheres, Onoda & Liniger, Phys. Rev.
     Lett. 64, 2727 (1990)) to 0.68 (random close packing of polydisperse spheres of this spread,
     ~0.66–0.68: Desmond & Weeks, Phys. Rev. E 90, 022204 (2014); Farr & Groot, J. Chem. Phys.
-    131, 244104 (2009)). Before issue 8 §4 the same fill inserted 555 of the 2000 spheres."""
+    131, 244104 (2009)). Before docs/physics.md the same fill inserted 555 of the 2000 spheres."""
     s = poly("particles.count=2000", "protocol.fill_time=1.5")
     sm = run_scenario(s, tmp_path).summary
     assert sm["particles_requested"] == 2000

@@ -1,4 +1,4 @@
-"""Fits that say what they are (issue 21 §2, §7): degrees of freedom, 95 % intervals, χ²_red and a
+"""Fits that say what they are (docs/analysis.md): degrees of freedom, 95 % intervals, χ²_red and a
 plain verdict, every excluded case named, the criterion's judged and unjudged cases, and the
 bed-height criterion of a bed that ends in the cone (a funnel)."""
 

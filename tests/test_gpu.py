@@ -61,7 +61,7 @@ def test_static_forces_torques_histories_equal_native(law, lists):
 @needs_numba_cuda
 def test_wall_candidates_closed_extent_rule_equal_native():
     """After a rebuild the GPU wall-candidate masks equal the native engine's, sphere by sphere
-    (by pid): the closed-extent rule wall_reach < r + skin (issue 8 §1), which on this bed gives
+    (by pid): the closed-extent rule wall_reach < r + skin (docs/physics.md), which on this bed gives
     other masks than the old face-region rule; the simulation built without a scenario."""
     r = check("candidates", "hertz_history", "300")
     assert r["differ_from_face_rule"] > 0 and r["candidates"] > 0

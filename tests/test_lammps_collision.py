@@ -1,4 +1,4 @@
-"""LAMMPS against our contact law, one binary collision at a time (SPEC §3).
+"""LAMMPS against our contact law, one binary collision at a time (docs/spec.md §3).
 
 The reference is hopperflow's own law (:func:`hopperflow.model.contact.laws.contact_force`) driven by
 an integrator that repeats LAMMPS's ``fix nve/sphere`` step exactly (half kick, drift, forces at

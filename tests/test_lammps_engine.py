@@ -1,5 +1,5 @@
 """The LAMMPS engine end to end: deck writing, errors, and a small discharge run from the same
-particles as the native engine, for both laws (SPEC §3, §5).
+particles as the native engine, for both laws (docs/spec.md §3, §5).
 
 Parity criterion: the two engines integrate the same law from the same bed, but a granular flow
 is chaotic, so trajectories decorrelate within a fraction of a second; what must agree is the
@@ -54,7 +54,7 @@ def test_deck_only_writes_deck_data_and_batch_script(tmp_path):
     ):
         assert needle in text, needle
     assert "srun lmp -in in.hopper" in (tmp_path / "run_lammps.slurm").read_text()
-    assert "fix pour" not in text and (tmp_path / "wave_0.data").exists()  # the native waves (issue 13)
+    assert "fix pour" not in text and (tmp_path / "wave_0.data").exists()  # the native waves (docs/lammps.md)
 
 
 def test_deck_hertz_history_uses_paper_pair_style(tmp_path):

@@ -1,4 +1,4 @@
-"""The LAMMPS engine fills the hopper as the native engine does (issue 13): the same insertion
+"""The LAMMPS engine fills the hopper as the native engine does (docs/lammps.md): the same insertion
 waves (engines/native/insertion.py, one ``read_data … add append`` per wave), the same wave and
 settle rules, the same requested/inserted counts, for mono- and polydisperse scenarios, and a
 ``--deck-only`` deck that carries its wave files.
@@ -37,7 +37,7 @@ from hopperflow.model.scenario import load_scenario  # noqa: E402
 # fill time, one wave as in the preset). fix pour left a denser bed here (phi 0.595 vs 0.567).
 NARROW = ["particles.count=1000", "hopper.cylinder_radius=0.6", "protocol.run_time=4.0", "protocol.clog_time=1.0"]
 # polydisperse, in a shorter cylinder that the first wave cannot fill (several waves), filled until
-# settled. Since issue 8 §4 a polydisperse wave is placed by random sequential addition and holds
+# settled. Since docs/physics.md a polydisperse wave is placed by random sequential addition and holds
 # all 700 at the default insertion_packing 0.4; at 0.15 the first wave holds 581 (plan: 581 + 119)
 POLY = [
     "particles.count=700",
@@ -156,7 +156,7 @@ def test_settle_criterion_ends_the_fill_early(tmp_path):
     assert sch.fill_timeseries["time_s"][-1] < -0.5
 
 
-# a nominal fill too short to settle (issue 8 §4): the native fill goes on past fill_time
+# a nominal fill too short to settle (docs/physics.md): the native fill goes on past fill_time
 EXTENDED = ["particles.count=300", "protocol.fill_time=0.3", "protocol.max_fill_time=3.0", "protocol.run_time=0.05"]
 
 

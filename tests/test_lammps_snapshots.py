@@ -1,4 +1,4 @@
-"""The snapshot reporter on the LAMMPS engine (issue 9): ``output.snapshot_interval`` becomes
+"""The snapshot reporter on the LAMMPS engine (docs/INTERFACES.md): ``output.snapshot_interval`` becomes
 dump commands in the deck (fill and discharge, on the native grid from the fill's start), and a
 LAMMPS run leaves the native run directory's ``snapshots/`` series (numbered dumps, .vtu files,
 ``particles.pvd`` with negative times during the fill) from which the movie is made.

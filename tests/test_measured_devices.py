@@ -1,4 +1,4 @@
-"""Measured data (issue 21 §6): a device column, duplicates refused, the size correction names its
+"""Measured data (docs/analysis.md): a device column, duplicates refused, the size correction names its
 k and whether it was fitted, captions name the file used, shipped example data marked on the
 figure itself."""
 

@@ -120,7 +120,7 @@ def test_energy_is_conserved_without_dissipation():
         sim.advance(250)
         energies.append(energy())
     # relative to the initial kinetic energy (the potential energy has an arbitrary datum);
-    # with wall contacts missed between list builds (before issue 8 §1) the error was ~11 %
+    # with wall contacts missed between list builds (before docs/physics.md) the error was ~11 %
     drift = np.max(np.abs(np.array(energies) - e0)) / ke0
     assert drift < 0.01, drift
     assert sim.rebuilds > 2

@@ -1,4 +1,4 @@
-"""One run, one regime (issue 8 §2): the runner's summary.json and ``hopperflow analyze`` classify
+"""One run, one regime (docs/physics.md): the runner's summary.json and ``hopperflow analyze`` classify
 the same record with the same call and parameters, and ``hopperflow report`` never overwrites the
 analysis.json that ``analyze`` wrote with chosen options."""
 

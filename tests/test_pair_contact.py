@@ -1,6 +1,6 @@
 """The shared pair kinematics (model/contact/pair.py) against NumPy — n, δ, R*, m*, the contact-point
 velocity and n × F_t around the NumPy reference law — and the kernels that call it instead of
-writing it out again (issue 9: parts a second backend reuses)."""
+writing it out again (docs/INTERFACES.md: parts a second backend reuses)."""
 
 import ast
 from pathlib import Path

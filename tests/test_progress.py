@@ -121,7 +121,7 @@ def test_status_running_finished_killed(tmp_path):
     (run / "summary.json").write_text(
         json.dumps({"regime": "steady", "steady_flow_rate_kg_s": 1.5, "wall_time_s": 12.0})
     )
-    # a finished run has a whole time series too (issue 22: status reads what analyze reads)
+    # a finished run has a whole time series too (docs/ranges.md: status reads what analyze reads)
     (run / "timeseries.csv").write_text("time_s,discharged_mass_kg,particles_in_hopper\n0.05,0.1,9\n")
     code, text = _status(run)
     assert code == 0 and ": finished" in text and "steady Q: 1.50 kg/s" in text, text

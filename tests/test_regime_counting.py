@@ -1,4 +1,4 @@
-"""Regime and steady Q from M(t) with counting statistics (issue 21 §1): synthetic Poisson
+"""Regime and steady Q from M(t) with counting statistics (docs/analysis.md): synthetic Poisson
 discharges of known rate and known decay at 3 and at 300 spheres per bin, the narrowed hopper of
 the user journey (0.66 g spheres, 0.02 s bins), the scaled funnel, and the partial last bin."""
 

@@ -115,7 +115,7 @@ def test_report_from_synthetic_study(tmp_path):
     assert "report_analysis.json" in text and "Analysis run by the report" in text
     fit = an["beverloo"]["C_particle"]
     assert fit["n_cases"] == 3 and abs(fit["params"]["C"]["value"] - 0.58) < 0.02
-    # issue 21 §2: every case left out is named, the polydisperse ones too
+    # docs/analysis.md: every case left out is named, the polydisperse ones too
     assert {e["label"] for e in fit["excluded"]} == {"Dd15", "Dd20", "psd-20-75um-s1", "psd-20-75um-s2"}
     assert "polydisperse cases are left out of the fit" in text
     assert an["criterion"]["n_agree"] == 5

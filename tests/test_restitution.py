@@ -1,4 +1,4 @@
-"""material.restitution means what it says for hertz_history too (issue 8 §3): γ_n is calibrated so
+"""material.restitution means what it says for hertz_history too (docs/physics.md): γ_n is calibrated so
 that a head-on impact at the reference speed rebounds with the input e, for particle–particle and
 particle–wall; ``collide`` calibrates at its own impact; summary.json and the LAMMPS deck carry
 the same constants. Tolerances: the calibration solves the continuous impact to rtol 1e-10;

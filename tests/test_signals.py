@@ -1,4 +1,4 @@
-"""Signals within seconds (issue 21 §4): the native step loop yields to the signal check every
+"""Signals within seconds (docs/analysis.md): the native step loop yields to the signal check every
 ~0.25 s of wall time inside a sample interval, so SIGINT/SIGTERM stop a run within 2 s in the fill
 and in the discharge even when the next sample is minutes of wall time away; the checkpoint
 written at that step resumes bit for bit."""

@@ -1,4 +1,4 @@
-"""The static bed (issue 19, part 2): contact forces sampled from the engine state, the force
+"""The static bed (docs/fields.md, part 2): contact forces sampled from the engine state, the force
 balance, hydrostatic and Janssen vertical stress in small settled columns (tests/fields_beds.py)."""
 
 from __future__ import annotations

@@ -71,7 +71,7 @@ def test_dry_run_states_cost_for_each_engine():
     assert cost.particles_estimate == 400_000 and cost.timestep_s == 1e-6
     assert cost.particle_steps == pytest.approx(4e5 * 110 / 1e-6, rel=1e-6)
     big = estimate_cost(load_study("paper").case("Dd5").scenario)
-    assert big.particles_estimate < 400_000  # 0.2 m spheres do not all fit (SPEC §2)
+    assert big.particles_estimate < 400_000  # 0.2 m spheres do not all fit (docs/spec.md §2)
 
 
 def test_vary_and_custom_cases(tmp_path):

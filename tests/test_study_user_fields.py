@@ -1,4 +1,4 @@
-"""A study never changes a field the user set (issue 21 §5): where the study's own rule (the D/d
+"""A study never changes a field the user set (docs/analysis.md): where the study's own rule (the D/d
 series, a [[psd]] diameter ratio) needs to set a field the user also set, loading the study is an
 error naming both."""
 

@@ -1,7 +1,7 @@
 """Issue 18: the presets ``hertz_mindlin`` and ``hertz_history`` keep their trajectories bit for
 bit on the native engine after the sub-model composition was added. The reference
 (tests/data/preset_trajectories.npz) was produced by tests/submodel_reference.py with the code
-before issue 18 (commit 1e18ccd)."""
+before docs/physics.md, contact sub-models (commit 1e18ccd)."""
 
 import llvmlite.binding as ll
 import numba

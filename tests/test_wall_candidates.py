@@ -1,4 +1,4 @@
-"""Wall candidate masks (issue 8 §1): no wall contact can start between two list builds with an
+"""Wall candidate masks (docs/physics.md): no wall contact can start between two list builds with an
 element that is not in the particle's mask, at every junction of the hopper profile and over
 a real fill and discharge."""
 
@@ -106,7 +106,7 @@ def test_wall_force_is_continuous_across_every_junction_without_a_rebuild(law):
 def test_no_wall_contact_is_missed_over_a_fill_and_discharge(tmp_path, monkeypatch):
     """A small fill and discharge (the engine's own protocol), stepped 4 steps at a time: after
     those force evaluations no sphere overlaps an active element outside its candidate mask (a
-    wall contact lasts tens of steps, so a missed one is seen; on the code before issue 8 §1
+    wall contact lasts tens of steps, so a missed one is seen; on the code before docs/physics.md
     this counted hundreds)."""
     from hopperflow.workflows.api import run_scenario
 

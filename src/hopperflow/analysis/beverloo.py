@@ -1,4 +1,4 @@
-"""The Beverloo fit across cases (SPEC §6; Beverloo, Leniger & van de Velde, Chem. Eng. Sci. 15,
+"""The Beverloo fit across cases (docs/spec.md §6; Beverloo, Leniger & van de Velde, Chem. Eng. Sci. 15,
 260 (1961); the paper's eq. 1):
 
     Q = C ρ √g (D − k d)^a                                              (kg/s)

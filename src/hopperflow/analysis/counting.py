@@ -1,5 +1,5 @@
 """Counting statistics of a discharge record: spheres per bin, bin merging, the linearity test of
-M(t) and the Poisson exponential fit (SPEC §6, docs/analysis.md "counting statistics").
+M(t) and the Poisson exponential fit (docs/spec.md §6, docs/analysis.md "counting statistics").
 
 A discharge is a stream of spheres through the outlet. In a bin of width Δt the discharged mass
 ΔM_i holds k_i = ΔM_i / m̄ spheres (m̄ = discharged mass / discharged spheres, kg); at a constant

@@ -1,9 +1,9 @@
-"""The bed-height criterion for Beverloo flow (the paper's §Results; SPEC §5.4, §6).
+"""The bed-height criterion for Beverloo flow (the paper's §Results; docs/spec.md §5.4, §6).
 
 Per case, from the settled bed at the opening:
 
 - h: height of the bed's free surface above the cone–cylinder junction z = 0 (m) — the paper's
-  reference (SPEC §5.4), the head of the bed standing in the cylinder;
+  reference (docs/spec.md §5.4), the head of the bed standing in the cylinder;
 - N_layers = h / d (particle layers), Π_h = h / D, Π_p = φ h / D with the measured packing
   fraction φ (the paper's dimensionless pressure parameter, P ~ ρ_b g h).
 

@@ -1,4 +1,4 @@
-"""Measured flow rates, polydisperse aggregation and similarity scaling (SPEC §6).
+"""Measured flow rates, polydisperse aggregation and similarity scaling (docs/spec.md §6).
 
 Measured-flow CSV (``#`` comments allowed): columns ``label, mean, std, unit`` and optionally
 ``device`` (the measuring device's name: Hall, Carney, any name; one PSD label may carry several
@@ -8,7 +8,7 @@ with the same label and device are refused (the file and both lines named). Unit
 ``s/50g`` (the Hall flowmeter, ASTM B213: the time for 50 g to pass a 2.54 mm orifice). A flow
 time t for mass m is the rate Q = m/t with σ_Q = Q σ_t / t (first-order propagation).
 
-Dimensionless flow rate (similarity, SPEC §6): Q* = Q / (ρ_b √g D^{5/2}) with the bulk density
+Dimensionless flow rate (similarity, docs/spec.md §6): Q* = Q / (ρ_b √g D^{5/2}) with the bulk density
 ρ_b = φ ρ (kg/m³). From Beverloo, Q* = C (ρ/ρ_b)(1 − k d/D)^{5/2}, a function of D/d only (and of
 the material through C and k), so a scaled simulation at the device's D/d predicts the device:
 Q_device = Q* ρ_b,device √g D_device^{5/2}. When the simulated D/d differs from the device's, the
@@ -146,7 +146,7 @@ def read_measured_flow(path: str | Path) -> list[MeasuredFlow]:
 
 
 def dimensionless_flow_rate(flow_rate_kg_s, bulk_density_kg_m3, outlet_diameter_m, g: float = G_DEFAULT):
-    """Q* = Q / (ρ_b √g D^{5/2}) (dimensionless; SPEC §6)."""
+    """Q* = Q / (ρ_b √g D^{5/2}) (dimensionless; docs/spec.md §6)."""
     return np.asarray(flow_rate_kg_s, float) / (
         np.asarray(bulk_density_kg_m3, float) * math.sqrt(g) * np.asarray(outlet_diameter_m, float) ** 2.5
     )

@@ -67,7 +67,7 @@ class CaseRecord:
     # p̄_outlet / its Janssen saturation value (runs with [output] fields; analysis/saturation.py)
     outlet_pressure_fraction: float | None = None
     outlet_saturation: dict | None = None
-    # the granular Bond numbers F_pull-off / (m g) of a cohesive run (issue 18; summary.json)
+    # the granular Bond numbers F_pull-off / (m g) of a cohesive run (docs/physics.md, contact sub-models; summary.json)
     bond_number_smallest: float | None = None
     bond_number_median: float | None = None
 

@@ -1,4 +1,4 @@
-"""Regime of one discharge: steady plateau, exponential decay or clog (SPEC §6, docs/analysis.md).
+"""Regime of one discharge: steady plateau, exponential decay or clog (docs/spec.md §6, docs/analysis.md).
 
 Input is the run's time series (``timeseries.csv``): time since the opening t (s), cumulative
 discharged mass M(t) (kg) and particles in the hopper. The flow rate of bin i is
@@ -52,8 +52,6 @@ import numpy as np
 
 from . import counting
 from .stats import block_average, finite_or_none, moving_average
-
-REGIMES = ("steady", "decaying", "clogged")
 
 
 @dataclass

@@ -35,8 +35,6 @@ from .records import CaseRecord, MissingCase
 from .regime import classify_discharge
 from .stats import finite_or_none
 
-TS_COLUMNS = ("time_s", "discharged_mass_kg", "flow_rate_kg_s", "particles_in_hopper")
-
 
 class AnalysisError(ValueError):
     """A directory that cannot be analysed: the message names the file and what is missing."""

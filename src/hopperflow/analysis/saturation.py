@@ -1,4 +1,4 @@
-"""Outlet pressure against its Janssen saturation value (issue 19, part 6).
+"""Outlet pressure against its Janssen saturation value (docs/fields.md, part 6).
 
 For a run recorded with ``[output] fields = true`` the time series holds ``p_outlet_Pa``, the
 mean vertical compressive stress across the outlet plane z = −cone_height

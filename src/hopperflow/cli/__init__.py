@@ -197,7 +197,7 @@ def collide(
     gamma_n: float | None = typer.Option(None, "--gamma-n", help="hertz_history normal damping (1/(m s))"),
     gamma_t: float | None = typer.Option(None, "--gamma-t", help="hertz_history tangential damping"),
     history: Path | None = typer.Option(None, "--history", help="write the force-time history CSV here"),
-    # issue 18: a model composed of sub-models (LAMMPS pair_style granular's names)
+    # docs/physics.md, contact sub-models: a model composed of sub-models (LAMMPS pair_style granular's names)
     normal: str | None = typer.Option(None, "--normal", help="hooke, hertz, hertz/material, dmt, jkr"),
     damping: str | None = typer.Option(
         None, "--damping", help="velocity, mass_velocity, viscoelastic, tsuji, coeff_restitution"

@@ -1,4 +1,4 @@
-"""Binary collisions for calibration (SPEC §7 ``collide``): one sphere on a flat wall, or two
+"""Binary collisions for calibration (docs/spec.md §7 ``collide``): one sphere on a flat wall, or two
 equal spheres, integrated with the engine's own contact law and velocity-Verlet scheme.
 
 Sign conventions (also in ``hopperflow collide --help``):
@@ -56,7 +56,7 @@ class CollisionSpec:
     gamma_n: float | None = None
     gamma_t: float | None = None
     gravity: float = 0.0  # m/s² along −z (normally off for a calibration impact)
-    # issue 18: a model composed of sub-models (any of these set; None = not composed) and
+    # docs/physics.md, contact sub-models: a model composed of sub-models (any of these set; None = not composed) and
     # the sub-models' parameters (collide_model.py, contact/submodels/)
     normal: str | None = None
     damping: str | None = None

@@ -1,4 +1,4 @@
-"""``collide`` with a composed contact model (issue 18, :mod:`hopperflow.model.contact.model`): a
+"""``collide`` with a composed contact model (docs/physics.md, contact sub-models, :mod:`hopperflow.model.contact.model`): a
 sphere on the wall z = 0 or two equal spheres, integrated by velocity Verlet (the engine's
 nve/sphere scheme) with the chosen sub-models compiled in, rolling and twisting torques and
 the per-contact history (tangential, rolling, twisting, touch flag) included.

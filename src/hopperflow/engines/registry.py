@@ -113,5 +113,5 @@ def get_engine(name: str) -> Engine:
 
 
 register_engine("native", f"{__package__}.native", "numba CPU engine (the default)")
-register_engine("gpu", f"{__package__}.gpu", "CUDA engine (issue 12)")
+register_engine("gpu", f"{__package__}.gpu", "CUDA engine (docs/gpu.md)")
 register_engine("lammps", f"{__package__}.lammps", "LAMMPS (PyPI build or a site lmp)")

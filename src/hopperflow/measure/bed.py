@@ -1,4 +1,4 @@
-"""Measurements shared by every engine (SPEC §5): the time series recorder, the bed height and
+"""Measurements shared by every engine (docs/spec.md §5): the time series recorder, the bed height and
 the packing fraction of a settled bed. SI units."""
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ class TimeSeries:
 class BedMeasurement:
     """Free-surface height of a settled bed and its packing fraction.
 
-    bed_height_m: above the cone–cylinder junction z = 0 (SPEC §5.4; negative when the bed stays
+    bed_height_m: above the cone–cylinder junction z = 0 (docs/spec.md §5.4; negative when the bed stays
     in the cone); bed_height_above_outlet_m: above the pipe exit z_exit;
     bed_height_above_orifice_m: above the cone's lower end (where D is defined);
     packing_fraction: solid volume / hopper volume between z_exit + d and the surface − 2d
@@ -153,7 +153,7 @@ def settle_threshold(
 
 
 def fill_may_end(settle_kinetic_energy: float | None, past_nominal: bool, all_in: bool) -> bool:
-    """The fill's end rule, before its settle test (issue 8 §4; both engines call it after each
+    """The fill's end rule, before its settle test (docs/physics.md; both engines call it after each
     ``sample_interval`` of the fill): every sphere is in (``all_in``: inserted >= requested, or
     no room for more) and either ``protocol.settle_kinetic_energy`` is given (an explicit
     threshold ends the fill at once) or the nominal ``protocol.fill_time`` has passed
@@ -181,7 +181,7 @@ def fill_state(
     g: float = 9.81,
     hopper_full: bool = False,
 ) -> dict:
-    """Whether a bed at the opening is the requested, settled bed (issue 8 §4): counts, its
+    """Whether a bed at the opening is the requested, settled bed (docs/physics.md): counts, its
     kinetic energy per sphere against the settle threshold, and ``fill_problem`` ("" when
     complete, else the reasons; a case with a problem is left out of fits and predictions).
     Fewer spheres than requested is a problem unless ``hopper_full`` (the engine found no room

@@ -1,4 +1,4 @@
-"""Per-contact forces at a sample time, recomputed from the state (issue 19, fields).
+"""Per-contact forces at a sample time, recomputed from the state (docs/fields.md, fields).
 
 The engines keep only each particle's total force; the coarse-grained stress needs every
 contact's force and branch vector. At a sample time (between steps, never inside the step

@@ -1,4 +1,4 @@
-"""Coarse-grained continuum fields on an axisymmetric (r, z) grid (issue 19).
+"""Coarse-grained continuum fields on an axisymmetric (r, z) grid (docs/fields.md).
 
 The coarse-graining (CG) of Goldhirsch (2010) and Weinhart et al. (2012, 2016), as MercuryDPM's
 CG module splits it — a *kernel* ψ of width w, a *grid*, and the *fields* — written anew for an
@@ -593,7 +593,7 @@ class Fields:
         return np.einsum("j,jk->k", a, getattr(self, name))
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The arrays of ``fields/<window>.npz`` (issue 19): r, z (m) and the fields (nr, nz)."""
+        """The arrays of ``fields/<window>.npz`` (docs/fields.md): r, z (m) and the fields (nr, nz)."""
         out = {"r": self.grid.r, "z": self.grid.z}
         for k in FIELD_NAMES:
             out[k] = getattr(self, k)

@@ -1,4 +1,4 @@
-"""Fields in a run (issue 19, part 3): the ``[output] fields`` settings, their validation, and
+"""Fields in a run (docs/fields.md, part 3): the ``[output] fields`` settings, their validation, and
 the recorder the native driver calls at sample times (the step loop is not touched).
 
 Settings (scenario section ``output``; all None by default, so scenarios without them keep

@@ -1,4 +1,4 @@
-"""The static bed (issue 19, part 2): the force balance at the end of the fill and the Janssen
+"""The static bed (docs/fields.md, part 2): the force balance at the end of the fill and the Janssen
 fit of the vertical stress.
 
 Force balance. At rest the walls and the bottom cap carry the bed's weight: with F_e the total

@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 
 _GAUSS_CUT = 3.0
-MAX_CELLS = 10_000_000  # a grid of more cells is refused (issue 19, bad input)
+MAX_CELLS = 10_000_000  # a grid of more cells is refused (docs/fields.md, bad input)
 
 
 def cutoff(kernel: str, width: float) -> float:

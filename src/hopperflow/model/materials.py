@@ -1,4 +1,4 @@
-"""Derived contact parameters and time scales (SPEC §3, §4). SI units throughout.
+"""Derived contact parameters and time scales (docs/spec.md §3, §4). SI units throughout.
 
 Notation: E* effective Young's modulus (Pa), G* effective shear modulus (Pa), R* effective radius
 (m), m* effective mass (kg), e normal restitution, β = ln e / sqrt(ln²e + π²) (≤ 0).
@@ -12,12 +12,10 @@ from functools import lru_cache
 
 import numpy as np
 
-GRAVITY = 9.81  # m/s², along −z (SPEC)
+GRAVITY = 9.81  # m/s², along −z (docs/spec.md)
 
 # the kernel ids of the built-in laws are defined once, with the laws (model/contact/laws.py)
 from .contact.laws import LAW_HERTZ_HISTORY, LAW_HERTZ_MINDLIN  # noqa: E402
-
-LAW_IDS = {"hertz_history": LAW_HERTZ_HISTORY, "hertz_mindlin": LAW_HERTZ_MINDLIN}
 
 
 @dataclass(frozen=True)
@@ -165,7 +163,7 @@ def paper_gamma_n(kn: float, e: float, m_eff: float) -> float:
     """The paper's printed formula γ_n = 10 sqrt(4 m_eff k_n / (1 + (π/ln e)²)).
 
     Kept for reference only: it has units of kg^½·Pa^½, not the 1/(m·s) that
-    ``gran/hertz/history`` multiplies by m_eff, so it is not used by any preset (SPEC §3).
+    ``gran/hertz/history`` multiplies by m_eff, so it is not used by any preset (docs/spec.md §3).
     """
     if e >= 1.0:
         return 0.0

@@ -1,4 +1,4 @@
-"""Particle size distributions: diameters drawn by number (SPEC §2, docs/powders.md).
+"""Particle size distributions: diameters drawn by number (docs/spec.md §2, docs/powders.md).
 
 Two kinds of distribution are supported (``particles.psd.kind``):
 
@@ -16,7 +16,7 @@ Two kinds of distribution are supported (``particles.psd.kind``):
         f_i ∝ w_i / (b_i − a_i) · ∫_a^b d⁻³ dd = w_i (a_i⁻² − b_i⁻²) / (2 (b_i − a_i)),
 
     which is "mass fraction / d³" with the exact class-equivalent d³ = 2 (b − a) / (a⁻² − b⁻²)
-    (the SPEC's rule, without choosing an arbitrary representative diameter). A class is drawn
+    (docs/spec.md's rule, without choosing an arbitrary representative diameter). A class is drawn
     by number with probability f_i, then d by inverting the d⁻³ CDF on [a_i, b_i]:
 
         d = (a⁻² − u (a⁻² − b⁻²))^(−1/2),  u ~ U(0, 1).
@@ -36,7 +36,7 @@ Two kinds of distribution are supported (``particles.psd.kind``):
 Scaling (``particles.psd.scale``)
     The drawn diameters are multiplied by ``scale``; with ``scale = "auto"`` by the factor that
     makes the distribution's number-mean diameter equal ``particles.diameter``. A 45 µm powder
-    thus runs in a 1 m outlet with the same D/d_mean as in its real device (SPEC §6, the
+    thus runs in a 1 m outlet with the same D/d_mean as in its real device (docs/spec.md §6, the
     similarity argument in docs/powders.md). ``auto`` uses the analytic number mean of the
     distribution, not the sample mean, so insertion waves drawn separately all share one scale.
 """
@@ -295,12 +295,3 @@ def mean_particle_volume(particles: Particles) -> float:
         m3 = _lognormal_moment(psd, 3.0)
     return math.pi / 6.0 * m3 * s**3
 
-
-def histogram_edges(particles: Particles) -> np.ndarray | None:
-    """Sieve class edges after scaling (m), for histograms; None for a lognormal."""
-    psd = particles.psd
-    if psd is None or psd.kind != "sieve":
-        return None
-    assert psd.file is not None  # a sieve PSD has its file (scenario validation)
-    t = read_sieve_csv(psd.file, psd.unit)
-    return np.unique(np.concatenate([t.lower, t.upper])) * scale_factor(particles)

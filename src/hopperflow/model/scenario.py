@@ -1,4 +1,4 @@
-"""The scenario: a typed, validated description of one hopper discharge (SPEC §1–5).
+"""The scenario: a typed, validated description of one hopper discharge (docs/spec.md §1–5).
 
 Everything is in SI units. A scenario is read from TOML (a preset name or a file), may be
 overridden field by field (``section.field=value``), and is written back fully resolved into
@@ -38,7 +38,7 @@ class _Section(BaseModel):
 
 
 class Hopper(_Section):
-    """Conical–cylindrical hopper with an outlet pipe (SPEC §1). z = 0 is the cone–cylinder junction.
+    """Conical–cylindrical hopper with an outlet pipe (docs/spec.md §1). z = 0 is the cone–cylinder junction.
 
     The upper cylinder spans z ∈ [0, cylinder_height]; the cone runs from radius
     ``outlet_diameter/2`` at z = −cone_height up to ``cylinder_radius`` at z = 0; the outlet pipe
@@ -95,7 +95,7 @@ class PSD(_Section):
 
     ``kind = "sieve"``: a CSV of sieve classes (see :mod:`hopperflow.model.psd`); ``kind = "lognormal"``:
     number-based lognormal with ``median`` (m) and geometric standard deviation ``gsd``. The drawn
-    diameters are multiplied by ``scale`` (a scaled hopper, SPEC §6), or, when ``scale`` is
+    diameters are multiplied by ``scale`` (a scaled hopper, docs/spec.md §6), or, when ``scale`` is
     ``"auto"``, scaled so that their number-mean equals ``particles.diameter``.
     """
 
@@ -121,7 +121,7 @@ class PSD(_Section):
 
 
 class Particles(_Section):
-    """Spheres to insert (SPEC §2). ``diameter`` is the monodisperse diameter, or the number-mean
+    """Spheres to insert (docs/spec.md §2). ``diameter`` is the monodisperse diameter, or the number-mean
     diameter a PSD is scaled to (m); ``density`` is the solid density (kg/m³)."""
 
     count: int = Field(400_000, gt=0, description="number of spheres requested")
@@ -132,7 +132,7 @@ class Particles(_Section):
 
 
 class Material(_Section):
-    """Elastic and frictional constants (SPEC §3). Walls are of the particle's material unless
+    """Elastic and frictional constants (docs/spec.md §3). Walls are of the particle's material unless
     ``wall_*`` fields are set."""
 
     youngs_modulus: float = Field(7.1e7, gt=0, description="E, Pa")
@@ -143,7 +143,7 @@ class Material(_Section):
     wall_poisson_ratio: float | None = Field(None, gt=-1.0, lt=0.5)
     wall_friction: float | None = Field(None, ge=0.0, le=1.0e4)
     wall_restitution: float | None = Field(None, gt=0.0, le=1.0)
-    # the sub-models' wall values (issue 18; ranges checked with the sub-models, model/contact/model.py)
+    # the sub-models' wall values (docs/physics.md, contact sub-models; ranges checked with the sub-models, model/contact/model.py)
     wall_surface_energy: float | None = Field(None, description="J/m^2; None = contact.surface_energy")
     wall_cohesion_energy_density: float | None = Field(None, description="J/m^3; None = the particles'")
     wall_rolling_friction: float | None = Field(None, description="mu_r at walls; None = the particles'")
@@ -188,12 +188,12 @@ KT_RANGE = (
 
 
 class Contact(_Section):
-    """Force law (SPEC §3).
+    """Force law (docs/spec.md §3).
 
     ``hertz_mindlin``: Hertz normal force with Mindlin no-slip tangential stiffness, damping
     from ``material.restitution`` (the recommended default).
     ``hertz_history``: LAMMPS ``gran/hertz/history``; ``kn``, ``kt`` (Pa), ``gamma_n``,
-    ``gamma_t`` (1/(m·s)) are derived from the material when None (SPEC §3.1).
+    ``gamma_t`` (1/(m·s)) are derived from the material when None (docs/spec.md §3.1).
     """
 
     law: str = Field("hertz_mindlin", description="a registered law (hopperflow.model.contact.registry)")
@@ -202,7 +202,7 @@ class Contact(_Section):
     gamma_n: float | None = Field(None, ge=0, description="hertz_history normal damping, 1/(m s)")
     gamma_t: float | None = Field(None, ge=0, description="hertz_history tangential damping, 1/(m s)")
     tangential_damping: bool = Field(True, description="LAMMPS dampflag")
-    # issue 18: a model composed of sub-models (LAMMPS pair_style granular's names); setting any
+    # docs/physics.md, contact sub-models: a model composed of sub-models (LAMMPS pair_style granular's names); setting any
     # of these makes law = "composed" (model/contact/model.py, contact/submodels/)
     normal: str | None = Field(None, description="hooke, hertz, hertz/material, dmt, jkr")
     damping: str | None = Field(None, description="velocity, mass_velocity, viscoelastic, tsuji, coeff_restitution")
@@ -271,7 +271,7 @@ class Contact(_Section):
 
 
 class Protocol(_Section):
-    """Fill, release and stop (SPEC §4–5). Times in s."""
+    """Fill, release and stop (docs/spec.md §4–5). Times in s."""
 
     timestep: float | Literal["auto"] = Field("auto", description="s, or 'auto'")
     force_timestep: bool = Field(False, description="accept a fixed timestep above the stable limit")
@@ -325,7 +325,7 @@ class Output(_Section):
     movie: bool = Field(
         False, description="make movie.gif of the discharge from the snapshots at the end (needs snapshot_interval)"
     )
-    # coarse-grained fields (issue 19, hopperflow.measure.fields_run); None = off / the default
+    # coarse-grained fields (docs/fields.md, hopperflow.measure.fields_run); None = off / the default
     fields: bool | None = Field(None, description="record CG fields, wall stress, p_outlet (default off)")
     fields_interval: float | None = Field(None, gt=0, description="s between field samples (10 x sample_interval)")
     fields_width: float | None = Field(None, gt=0, description="CG kernel width, m (mean diameter)")
@@ -376,7 +376,7 @@ class Scenario(_Section):
                 f"particles.diameter = {d:g} m"
             )
         o = self.output
-        if o.fields or o.fields_width is not None or o.fields_windows:  # (issue 19)
+        if o.fields or o.fields_width is not None or o.fields_windows:  # (docs/fields.md)
             from .fieldspec import check_fields
 
             check_fields(self)

@@ -1,4 +1,4 @@
-"""Time-step selection (SPEC §4): Rayleigh time, Hertz contact time, ``auto`` and refusal.
+"""Time-step selection (docs/spec.md §4): Rayleigh time, Hertz contact time, ``auto`` and refusal.
 
 auto:   Δt = min(0.2 T_R, t_c / protocol.steps_per_contact), 20 steps per contact by default:
         at Δt = t_c/20 a binary impact keeps its restitution within 0.5 % and its sampled peak

@@ -125,7 +125,7 @@ _EXAMPLES = {  # shown for fields left unset (None), so a user sees the shape of
     ("protocol", "clog_time"): 2.0,
     ("output", "snapshot_interval"): 0.5,
     ("engine", "lammps_command"): "srun lmp",
-    # issue 18: the sub-models (a [contact] with any of them composes a model, law = "composed")
+    # docs/physics.md, contact sub-models: the sub-models (a [contact] with any of them composes a model, law = "composed")
     ("contact", "normal"): "jkr",
     ("contact", "damping"): "coeff_restitution",
     ("contact", "tangential"): "mindlin",

@@ -1,4 +1,4 @@
-"""Figures of a run recorded with ``[output] fields = true`` (issue 19, part 6). Every axis
+"""Figures of a run recorded with ``[output] fields = true`` (docs/fields.md, part 6). Every axis
 carries its unit; drawn without pyplot (see :mod:`hopperflow.present.plots`).
 
 :func:`plot_run_fields` reads the run directory (``fields/*.npz``, ``wall_stress_*.csv``,

@@ -132,7 +132,7 @@ def _bed_flag(problem, hopper_full=False) -> str:
 
 
 def _fields_section(doc, run_dir: Path, fig_dir: Path, label: str | None = None) -> None:
-    """Inside the flow (issue 19): the field figures of a run recorded with ``[output] fields``
+    """Inside the flow (docs/fields.md): the field figures of a run recorded with ``[output] fields``
     (:func:`hopperflow.present.plot_fields.plot_run_fields`), drawn into ``fig_dir``; nothing without."""
     if not (Path(run_dir) / "fields").is_dir():
         return
@@ -444,7 +444,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
             ),
         )
 
-    for c in cases:  # runs recorded with [output] fields (issue 19)
+    for c in cases:  # runs recorded with [output] fields (docs/fields.md)
         _fields_section(doc, Path(c["run_dir"]), fig_dir / "fields" / str(c["label"]), c["label"])
 
     # tables

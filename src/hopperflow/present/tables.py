@@ -153,7 +153,7 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
         ["case", "D/d", "regime", "Q [kg/s]", "+-", "peak", "tau [s]", "h [m]", "Pi_h", "layers", "phi", "Q*"],
         align=["l", "r", "l"] + ["r"] * 9,
     )
-    # cohesive cases (issue 18): the granular Bond number of the median sphere, F_pull-off / (m g)
+    # cohesive cases (docs/physics.md, contact sub-models): the granular Bond number of the median sphere, F_pull-off / (m g)
     bond = any(c.get("bond_number_median") is not None for c in res["cases"])
     if bond:
         t.headers.append("Bo")

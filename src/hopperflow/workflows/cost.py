@@ -1,4 +1,4 @@
-"""The cost of a run up front (issue 21 §3): Δt, particle-steps and the wall time this machine
+"""The cost of a run up front (docs/analysis.md): Δt, particle-steps and the wall time this machine
 needs, from a speed measured on this machine for this engine.
 
 particle-steps = N_est × (fill_time + ∫ N(t)/N_est dt over the discharge) / Δt, with N_est and Δt

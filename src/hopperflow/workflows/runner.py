@@ -1,5 +1,5 @@
 """Run one scenario with the engine it names and write the self-describing run directory
-(SPEC §8; file list in docs/INTERFACES.md)."""
+(docs/spec.md §8; file list in docs/INTERFACES.md)."""
 
 from __future__ import annotations
 

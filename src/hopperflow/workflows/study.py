@@ -1,4 +1,4 @@
-"""Studies: a base scenario × what varies, run case by case, resumable (SPEC §2, §7; docs/study.md).
+"""Studies: a base scenario × what varies, run case by case, resumable (docs/spec.md §2, §7; docs/study.md).
 
 A study is a TOML file (or a preset: ``paper``, ``paper-mini``)::
 

@@ -350,7 +350,7 @@ def k_transfer_half(nbr, cnt, hoff, hnbr, hhist, perm, n_old, hist):
 @cuda.jit(cache=True)
 def k_wall_candidates(x, rad, alive, walls, skin, wmask, whist):
     """As native kernels.wall_candidates: bit mask of the elements whose closed extent is
-    within the skin (wall_reach < r + skin, issue 8 §1), histories of the elements that left it
+    within the skin (wall_reach < r + skin, docs/physics.md), histories of the elements that left it
     cleared."""
     i = cuda.grid(1)
     if i >= x.shape[0]:

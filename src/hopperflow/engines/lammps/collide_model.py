@@ -1,4 +1,4 @@
-"""``collide`` through LAMMPS for a composed contact model (issue 18): the cross-check of
+"""``collide`` through LAMMPS for a composed contact model (docs/physics.md, contact sub-models): the cross-check of
 :mod:`hopperflow.engines.collide_model` against ``pair_style granular`` / ``fix wall/gran granular``
 (the model's words from :mod:`.submodels`)."""
 

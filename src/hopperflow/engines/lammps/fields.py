@@ -1,4 +1,4 @@
-"""The LAMMPS engine's share of the fields (issue 19): at the opening the deck dumps what the
+"""The LAMMPS engine's share of the fields (docs/fields.md): at the opening the deck dumps what the
 computation needs, and hopperflow computes the static bed's fields from it with the same code
 as for the native engine (:meth:`hopperflow.measure.fields_run.FieldRecorder.fill_end_from`).
 

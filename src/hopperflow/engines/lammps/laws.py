@@ -76,7 +76,7 @@ def mindlin_xt(p: mat.LawParameters) -> float:
 
 
 def law_commands(s: Scenario) -> LawCommands:
-    if s.contact.law == "composed":  # issue 18: sub-models (engines/lammps/submodels.py)
+    if s.contact.law == "composed":  # docs/physics.md, contact sub-models: sub-models (engines/lammps/submodels.py)
         from .submodels import composed_commands
 
         style, coeff, wall = composed_commands(s)

@@ -1,4 +1,4 @@
-"""A composed contact model (issue 18, :mod:`hopperflow.model.contact.model`) as LAMMPS commands:
+"""A composed contact model (docs/physics.md, contact sub-models, :mod:`hopperflow.model.contact.model`) as LAMMPS commands:
 ``pair_style granular`` with ``pair_coeff * * <normal> … damping … tangential … rolling …
 twisting …`` and the same model for ``fix wall/gran`` / ``fix wall/gran/region granular``.
 

@@ -31,7 +31,7 @@ from .insertion import insertion_slab, lattice_spacing, make_wave, min_slab_heig
 from .simulation import Simulation, steps_for
 
 CHECKPOINT = "checkpoint.npz"
-# wall seconds between two signal checks inside one sample interval (issue 21 §4): a sample of a
+# wall seconds between two signal checks inside one sample interval (docs/analysis.md): a sample of a
 # tiny Δt can be millions of steps; the step loop yields every ~CHUNK_WALL_S so that SIGINT/SIGTERM
 # stop a run within 2 s, with a checkpoint at that step (resumed bit for bit)
 CHUNK_WALL_S = 0.25

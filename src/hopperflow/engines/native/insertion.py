@@ -1,4 +1,4 @@
-"""Insertion of spheres at random, non-overlapping positions in the upper cylinder (SPEC §2).
+"""Insertion of spheres at random, non-overlapping positions in the upper cylinder (docs/spec.md §2).
 
 A wave fills the slab z ∈ [z_lo, z_hi] of the cylinder. Later waves are inserted above the
 falling/settled bed when there is room, like LAMMPS ``fix pour``.
@@ -9,7 +9,7 @@ falling/settled bed when there is room, like LAMMPS ``fix pour``.
   own lattice cube). The wave takes a uniformly random subset of the sites.
 - A size distribution: a lattice sized for the largest sphere would hold a wave of solid
   fraction φ_ins ⟨d³⟩/d_max³ (≈ 0.04 for the shipped 20–75 µm powder), so the fill could not
-  insert the requested count in any reasonable time (issue 8 §4). Instead the wave is placed by
+  insert the requested count in any reasonable time (docs/physics.md). Instead the wave is placed by
   random sequential addition: as many diameters as make solid fraction ``RSA_FILL`` × φ_ins
   (0.3 by default, below the jamming limit of random addition, ≈ 0.38 for equal spheres) in the
   slab are drawn, sorted largest first and each placed at the first of up to ``RSA_ATTEMPTS``

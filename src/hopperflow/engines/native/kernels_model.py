@@ -1,4 +1,4 @@
-"""The native engine's force kernels for a contact model composed of sub-models (issue 18,
+"""The native engine's force kernels for a contact model composed of sub-models (docs/physics.md, contact sub-models,
 :mod:`hopperflow.model.contact.model`): the loops of :mod:`.kernels` with the composed model in
 place of the preset laws, a history row of :data:`~hopperflow.model.contact.model.N_HIST` floats
 per contact (tangential, rolling, twisting, touch flag) and the rolling / twisting torques.

@@ -131,7 +131,7 @@ class LawSetup:
     law: ContactLaw
     pp: np.ndarray
     pw: np.ndarray
-    model: object = None  # a composed model's contact.model.ModelChoice (issue 18)
+    model: object = None  # a composed model's contact.model.ModelChoice (docs/physics.md, contact sub-models)
 
     @classmethod
     def from_scenario(cls, s: Scenario, bed: ParticleSet | None = None) -> LawSetup:
@@ -279,7 +279,7 @@ class Simulation:
         self.law = law
         self.pp, self.pw = law.pp, law.pw
         # a law with its own scalar force function gets kernels compiled for it; a composed
-        # model (issue 18) its own force kernels, with history rows of N_HIST floats
+        # model (docs/physics.md, contact sub-models) its own force kernels, with history rows of N_HIST floats
         self.hist_width = 3
         if law.model is not None:
             from ...model.contact.model import N_HIST

@@ -1,4 +1,4 @@
-"""The granular Bond number of a cohesive scenario (issue 18): Bo = F_pull-off / (m g), the
+"""The granular Bond number of a cohesive scenario (docs/physics.md, contact sub-models): Bo = F_pull-off / (m g), the
 largest cohesive force two equal spheres can exert over the weight of one (Nase et al. 2001;
 Castellanos 2005). Bo ≳ 1: cohesion matters; Bo ≫ 1: the powder arches and clogs.
 

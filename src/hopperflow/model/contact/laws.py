@@ -1,4 +1,4 @@
-"""Contact force laws as portable scalar functions (SPEC §3).
+"""Contact force laws as portable scalar functions (docs/spec.md §3).
 
 Each function takes and returns scalars only (no arrays, no Python objects), so the same source
 compiles with ``numba.njit`` for the CPU engine and with ``numba.cuda.jit(device=True)`` for the

@@ -1,4 +1,4 @@
-"""A contact model composed of sub-models (issue 18; :mod:`.submodels`): the choice, its
+"""A contact model composed of sub-models (docs/physics.md, contact sub-models; :mod:`.submodels`): the choice, its
 validation, the per-interaction coefficients, one portable scalar function compiled from the
 chosen sub-models only (no branch for the others), and its NumPy twin.
 
@@ -207,7 +207,7 @@ def choice_of(contact, material=None) -> ModelChoice | None:
 
 
 def check_contact_section(contact) -> None:
-    """The [contact] rules of issue 18 (called by the scenario's validation)."""
+    """The [contact] rules of docs/physics.md, contact sub-models (called by the scenario's validation)."""
     chosen = [k for k in KINDS if getattr(contact, k) is not None]
     given = [k for k in PARAMETER_FIELDS if getattr(contact, k) is not None] + list(
         getattr(contact, "parameters", None) or {}

@@ -1,5 +1,5 @@
 """The kinematics of one sphere–sphere contact around the contact law, as a portable scalar
-function (SPEC §3): the native pair loop, both GPU pair kernels and ``collide`` call it instead
+function (docs/spec.md §3): the native pair loop, both GPU pair kernels and ``collide`` call it instead
 of each writing the normal, the overlap, the effective radius and mass, the contact-point
 velocity and the torque lever out again.
 

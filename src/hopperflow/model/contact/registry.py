@@ -155,7 +155,7 @@ register_law(
 )
 
 
-# --------------------------------------------------------------------------- composed (issue 18)
+# --------------------------------------------------------------------------- composed (docs/physics.md, contact sub-models)
 
 LAW_COMPOSED = 100  # not a kernel id of contact_force: composed models have their own kernels
 

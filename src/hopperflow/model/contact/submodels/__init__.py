@@ -1,4 +1,4 @@
-"""Contact sub-models (issue 18): a contact model is normal + damping + tangential + rolling +
+"""Contact sub-models (docs/physics.md, contact sub-models): a contact model is normal + damping + tangential + rolling +
 twisting (+ an additive cohesion where the normal model is not adhesive), as LAMMPS
 ``pair_style granular`` composes it (its ``gran_sub_mod_*``), with LAMMPS's names.
 
