@@ -55,11 +55,12 @@ SIGS = {
     "k_gather1": [(f1, i1, f1), (u8, i1, u8), (i1, i1, i1)],
     "k_gather2": [(f2, i1, f2)],
     "k_gather3": [(f3, i1, f3)],
-    "k_pair_forces": [(f2, f2, f2, f1, f1, i32_2, i32, f3, f1, F, f2, f2, f1)],
-    "k_pair_forces_half": [(f2, f2, f2, f1, f1, i32_2, i32, f3, f1, F, f2, f2, f1)],
-    "k_zero_forces": [(f2, f2)],
-    "k_finish": [(f2, f2, f2, f2, f2, f1, f1, f1, u8, f2, i1, f3, f1, f1, F, f1, B, f2, F, i32)],
-    "k_initial_integrate": [(f2, f2, f2, f2, f2, f1, f1, u8, f2, F, F, i32)],
+    "k_pair_forces": [(f2, f2, f2, f1, f1, i32_2, i32, f3, f1, F, f2, f2, f1, i1)],
+    "k_pair_forces_half": [(f2, f2, f2, f1, f1, i32_2, i32, f3, f1, F, f2, f2, f1, i1)],
+    "k_zero_forces": [(f2, f2, i1)],
+    "k_finish": [(f2, f2, f2, f2, f2, f1, f1, f1, u8, f2, i1, f3, f1, f1, F, f1, B, f2, F, i1)],
+    "k_initial_integrate": [(f2, f2, f2, f2, f2, f1, f1, u8, f2, F, F, i1)],
+    "k_gate_clear": [(i1, B)],
 }
 
 

@@ -436,14 +436,20 @@ def gather(d_src, d_perm, n: int):
 
 
 @cuda.jit(cache=True)
-def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
+def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl, gate):
     """f, tq ← the particle–particle contact forces and torques on particle i (one thread per
     particle, full list); histories of i's entries updated; povl[i] = max(povl[i], largest
     overlap / min(d_i, d_j)). Each pair is evaluated from its lower index a (as the native
     half list does): n = (x_a − x_b)/|x_a − x_b|, v = v_a − v_b + n × (r_a ω_a + r_b ω_b), and the
-    higher-index thread negates the force and its stored history (see the module docstring)."""
+    higher-index thread negates the force and its stored history (see the module docstring).
+    ``gate`` (see :func:`run_steps`): a no-op once the list is stale (gate[GATE_MOVED] set by the
+    last drift), and then gate[GATE_HALT] ← 1 so that this step's k_finish is one too."""
     i = cuda.grid(1)
     if i >= x.shape[0]:
+        return
+    if gate[GATE_MOVED]:
+        if i == 0:
+            gate[GATE_HALT] = 1
         return
     law = int(pp[0])
     ri = rad[i]
@@ -505,22 +511,27 @@ def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
 
 
 @cuda.jit(cache=True)
-def k_zero_forces(f, tq):
+def k_zero_forces(f, tq, gate):
     i = cuda.grid(1)
-    if i < f.shape[0]:
+    if i < f.shape[0] and not gate[GATE_MOVED]:
         for d in range(3):
             f[i, d] = 0.0
             tq[i, d] = 0.0
 
 
 @cuda.jit(cache=True)
-def k_pair_forces_half(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
+def k_pair_forces_half(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl, gate):
     """The alternative to k_pair_forces: a half list (j > i only), each pair evaluated once by
     thread i, the reaction on j added with atomics (f, tq zeroed before by k_zero_forces).
     Half the arithmetic and history memory, but the order of the atomic sums varies from run to
-    run: not bit-reproducible on a device (the simulator tests compare it to 1e-12)."""
+    run: not bit-reproducible on a device (the simulator tests compare it to 1e-12). ``gate``
+    as in k_pair_forces."""
     i = cuda.grid(1)
     if i >= x.shape[0]:
+        return
+    if gate[GATE_MOVED]:
+        if i == 0:
+            gate[GATE_HALT] = 1
         return
     law = int(pp[0])
     ri = rad[i]
@@ -579,18 +590,34 @@ def k_pair_forces_half(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl):
     povl[i] = omax
 
 
-def pair_forces(g) -> None:
-    """This step's pair forces and torques into f, tq (full or half list, see g.half_list)."""
+def pair_forces(g, gate=None) -> None:
+    """This step's pair forces and torques into f, tq (full or half list, see g.half_list);
+    ``gate``: the step loop's device flags (None: a fresh, open one)."""
     d = g.d
     L = g.lists
     nb = blocks(g.n)
+    if gate is None:
+        gate = new_gate()
     if g.half_list:
-        k_zero_forces[nb, TPB](d["f"], d["tq"])
+        k_zero_forces[nb, TPB](d["f"], d["tq"], gate)
         k = k_pair_forces_half
     else:
         k = k_pair_forces
     k[nb, TPB](
-        d["x"], d["v"], d["w"], d["rad"], d["mass"], L.nbr, L.cnt, L.hist, g.d_pp, g.dt, d["f"], d["tq"], d["povl"]
+        d["x"],
+        d["v"],
+        d["w"],
+        d["rad"],
+        d["mass"],
+        L.nbr,
+        L.cnt,
+        L.hist,
+        g.d_pp,
+        g.dt,
+        d["f"],
+        d["tq"],
+        d["povl"],
+        gate,
     )
 
 
@@ -622,14 +649,20 @@ def k_finish(
     then_drift,
     x0,
     half_skin,
-    moved,
+    gate,
 ):
     """f, tq (pair part) += wall contacts + gravity m·gvec; the second half kick of velocity
     Verlet; with then_drift the next step's first half kick and drift too (as the native
-    finish_forces). moved[0] ← 1 when a particle moved more than half_skin since the last build."""
+    finish_forces). gate[GATE_MOVED] ← 1 when a particle moved more than half_skin since the last
+    build. A no-op when this step's pair kernel found the list stale (gate[GATE_HALT]); else
+    thread 0 counts the step in gate[GATE_DONE] (see :func:`run_steps`)."""
     i = cuda.grid(1)
     if i >= x.shape[0]:
         return
+    if gate[GATE_HALT]:
+        return
+    if i == 0:
+        gate[GATE_DONE] += 1
     if not alive[i]:
         return
     wfx, wfy, wfz, wtx, wty, wtz, o = _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt)
@@ -645,17 +678,18 @@ def k_finish(
     if then_drift:  # two half kicks, not one full one: the rounding of separate steps
         _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
         if _drift(i, x, v, x0, dt, half_skin * half_skin):
-            moved[0] = 1
+            gate[GATE_MOVED] = 1
 
 
 @cuda.jit(cache=True)
-def k_initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_skin, moved):
-    """Velocity Verlet, first half (nve/sphere): v, ω by half a step, x by a full step."""
+def k_initial_integrate(x, v, w, f, tq, mass, inv_inertia, alive, x0, dt, half_skin, gate):
+    """Velocity Verlet, first half (nve/sphere): v, ω by half a step, x by a full step;
+    gate[GATE_MOVED] ← 1 when a particle moved more than half_skin since the last build."""
     i = cuda.grid(1)
     if i < x.shape[0] and alive[i]:
         _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
         if _drift(i, x, v, x0, dt, half_skin * half_skin):
-            moved[0] = 1
+            gate[GATE_MOVED] = 1
 
 
 # --------------------------------------------------------------------------- host loops
@@ -750,31 +784,94 @@ def rebuild_lists(g, perm=None, n_old: int | None = None, half=None) -> None:
     k_copy_rows[blocks(n), TPB](g.d["x"], g.d["x0"])
 
 
-def run_steps(g, nsteps: int) -> tuple[int, int]:
+# the step loop's device flags (int64): the list is stale (a particle moved more than half the
+# skin since the last build), this step is a no-op, steps completed since the host last cleared
+GATE_MOVED = 0
+GATE_HALT = 1
+GATE_DONE = 2
+BATCH_MIN = 4  # steps launched between two reads of the gate, at least ...
+BATCH_MAX = 256  # ... and at most (the host reads it at a rebuild and at the end of advance)
+
+
+def new_gate():
+    return cuda.to_device(np.zeros(3, np.int64))
+
+
+@cuda.jit(cache=True)
+def k_gate_clear(gate, keep_moved):
+    if cuda.grid(1) == 0:
+        if not keep_moved:
+            gate[GATE_MOVED] = 0
+        gate[GATE_HALT] = 0
+        gate[GATE_DONE] = 0
+
+
+def next_batch(last_gap: int, remaining: int) -> int:
+    """Steps to launch before the next read of the gate: about twice the last list lifetime
+    (so that most batches end at the rebuild, and few launches after it are no-ops), within
+    [BATCH_MIN, BATCH_MAX] and what is left of the advance."""
+    return max(1, min(remaining, max(BATCH_MIN, min(BATCH_MAX, 2 * last_gap))))
+
+
+def run_steps(g, nsteps: int, stats: dict | None = None) -> tuple[int, int]:
     """Advance ``nsteps`` velocity-Verlet steps on the device (the native run_steps' order:
     first half, then per step: rebuild if a particle moved half the skin, pair forces, walls +
-    gravity + second half kick fused with the next first half). Returns (rebuilds, lost)."""
+    gravity + second half kick fused with the next first half). Returns (rebuilds, lost).
+
+    No host read in the step loop: the steps are launched in batches (:func:`next_batch`); the
+    rebuild decision is taken on the device (the drift sets gate[GATE_MOVED]; the next step's
+    pair kernel then turns itself and every later kernel of the batch into a no-op, and the
+    finish kernels count the steps done). The host reads the three flags once per batch -- at a
+    rebuild, or at the end of the advance (a sample or a report) -- rebuilds if the list is
+    stale, and launches the steps that are left. The arithmetic and its order are those of a
+    step-by-step loop, so trajectories are unchanged. ``stats`` (optional) gets the number of
+    gate reads and of launched steps (no-ops included)."""
     d = g.d
     n = g.n
     nb = blocks(n)
     hs = 0.5 * g.skin
     nreb = 0
     lost = 0
-    flag = cuda.to_device(np.zeros(1, np.int32))
-    zero = np.zeros(1, np.int32)
+    reads = 0
+    launched = 0
+    gate = new_gate()
     k_initial_integrate[nb, TPB](
-        d["x"], d["v"], d["w"], d["f"], d["tq"], d["mass"], d["inv_inertia"], d["alive"], d["x0"], g.dt, hs, flag
+        d["x"], d["v"], d["w"], d["f"], d["tq"], d["mass"], d["inv_inertia"], d["alive"], d["x0"], g.dt, hs, gate
     )
-    for step in range(nsteps):
-        moved = int(flag.copy_to_host()[0])
-        if moved:
-            flag.copy_to_device(zero)
+    done = 0
+    gap = getattr(g, "list_lifetime", BATCH_MIN)
+    since = 0  # steps since the last rebuild
+    stale = False  # known stale (the last read said so)
+    while done < nsteps:
+        if stale:
+            k_gate_clear[1, 1](gate, False)
             _, other = kill_escaped(g)
             lost += other
             rebuild_lists(g)
             nreb += 1
-        pair_forces(g)
-        finish(g, step + 1 < nsteps, flag)
+            if since:
+                gap = since
+            since = 0
+        k = next_batch(gap, nsteps - done)
+        for j in range(k):
+            pair_forces(g, gate)
+            finish(g, done + j + 1 < nsteps, gate)
+        launched += k
+        h = gate.copy_to_host()  # the one read of the batch
+        reads += 1
+        ran = int(h[GATE_DONE])
+        done += ran
+        since += ran
+        stale = bool(h[GATE_MOVED])  # (a batch cut short is always a stale list)
+        if not stale:
+            k_gate_clear[1, 1](gate, True)  # the step count of the next batch from 0
+        if since > gap:
+            gap = since
+    g.list_lifetime = gap
+    if stats is not None:
+        stats["gate_reads"] = stats.get("gate_reads", 0) + reads
+        stats["launched_steps"] = stats.get("launched_steps", 0) + launched
+        stats["steps"] = stats.get("steps", 0) + nsteps
     return nreb, lost
 
 
@@ -787,8 +884,8 @@ def resort(g):
 
 def finish(g, then_drift: bool, flag) -> None:
     """k_finish on g's state: wall forces and gravity added to the pair forces, the second half
-    kick and, with ``then_drift``, the next step's first half (flag[0] = 1 when a particle has
-    moved half the skin since the last build)."""
+    kick and, with ``then_drift``, the next step's first half (``flag``: the step loop's gate,
+    flag[GATE_MOVED] = 1 when a particle has moved half the skin since the last build)."""
     d = g.d
     k_finish[blocks(g.n), TPB](
         d["x"],
@@ -816,6 +913,6 @@ def finish(g, then_drift: bool, flag) -> None:
 
 def finish_once(g, then_drift: bool) -> int:
     """One k_finish (the tests' static comparison); the moved flag."""
-    flag = cuda.to_device(np.zeros(1, np.int32))
+    flag = new_gate()
     finish(g, then_drift, flag)
-    return int(flag.copy_to_host()[0])
+    return int(flag.copy_to_host()[GATE_MOVED])

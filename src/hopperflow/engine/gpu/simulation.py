@@ -82,6 +82,7 @@ class GpuSimulation(Simulation):
         self._pending_half = None
         self._ovl_carry = 0.0
         self._walls_sent = None
+        self.step_stats: dict = {}  # the step loop's host reads of the gate (kernels.run_steps)
         super().__init__(*args, **kwargs)
 
     def _setup(self, **kw) -> None:
@@ -286,7 +287,7 @@ class GpuSimulation(Simulation):
             self.steps += nsteps
             return
         self._send_walls()
-        nreb, lost = GK.run_steps(self, nsteps)
+        nreb, lost = GK.run_steps(self, nsteps, self.step_stats)
         self._touch()
         self.rebuilds += int(nreb)
         self.steps += nsteps
