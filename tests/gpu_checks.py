@@ -327,6 +327,63 @@ def bed(law: str, n: str = "80") -> dict:
     return dict(pairs=len(hn), native_vs_gpu_dx=err)
 
 
+def _falling_bed(n, d, rng):
+    """n spheres of diameter d (m) on a loose grid in the cylinder (spacing 0.98 d: light
+    contacts), falling at about 1 m/s with a random part and random spins."""
+    k = int(np.ceil(np.sqrt(n))) + 1
+    g = (np.arange(k) - 0.5 * (k - 1)) * 0.98 * d
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    xy = np.column_stack([X.ravel(), Y.ravel()])
+    xy = xy[np.hypot(xy[:, 0], xy[:, 1]) < 0.3 - d]
+    pts = []
+    layer = 0
+    while len(pts) < n:
+        for p in xy:
+            pts.append((p[0], p[1], 0.05 + layer * 0.98 * d))
+        layer += 1
+    x = np.array(pts[:n])
+    v = rng.normal(scale=0.2, size=(n, 3))
+    v[:, 2] -= 1.0
+    w = rng.normal(scale=5.0, size=(n, 3))
+    return ParticleSet(x, np.full(n, d), np.full(n, 2500.0), v, w)
+
+
+def steploop(law: str = "hertz_history", n: str = "40", steps: str = "40") -> dict:
+    """The step loop without a host read per step (kernels.run_steps): the same trajectory and
+    the same skin rebuilds as the native engine over ``steps`` steps with several rebuilds
+    (spheres falling at ~1 m/s, Δt = 1e-4 s, skin 2 mm: a rebuild every ~10 steps), and the host
+    read the device's gate only once per batch (a rebuild or the end of the advance): far fewer
+    reads than steps, where the loop before issue 23 read it every step."""
+    from hopperflow.engine.gpu.simulation import GpuSimulation
+    from hopperflow.engine.native.simulation import LawSetup
+    from hopperflow.walls import hopper_walls
+
+    s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
+    bed = _falling_bed(int(n), 0.05, np.random.default_rng(21))
+    model = hopper_walls(s.hopper)
+    law_setup = LawSetup.from_scenario(s)
+    kw = dict(skin=0.002)
+    nat = Simulation(bed, model, law_setup, 1e-4, threads=1, **kw)
+    gpu = GpuSimulation(bed, model, law_setup, 1e-4, **kw)
+    r0n, r0g = nat.rebuilds, gpu.rebuilds
+    k = int(steps)
+    for part in (k // 2, k - k // 2):  # two advances (two samples)
+        nat.advance(part)
+        gpu.advance(part)
+    err = float(np.abs(np.asarray(gpu.x) - np.asarray(nat.x)).max())
+    errv = float(np.abs(np.asarray(gpu.v) - np.asarray(nat.v)).max() / np.abs(np.asarray(nat.v)).max())
+    reb_n, reb_g = nat.rebuilds - r0n, gpu.rebuilds - r0g
+    st = dict(gpu.step_stats)
+    assert reb_n == reb_g and reb_g >= 2, (reb_n, reb_g)
+    assert err < 1e-12 and errv < 1e-12, (err, errv)
+    touching = int(np.sum(np.any(np.asarray(nat.hist) != 0, axis=1)))
+    assert touching > 0, "no contact in the bed"
+    # one read per rebuild and per advance's end, and at most one more per batch that ran out
+    assert st["steps"] == k and st["gate_reads"] <= 2 * (reb_g + 2), st
+    assert st["gate_reads"] < k // 2, st
+    return dict(rebuilds=reb_g, dx=err, dv=errv, touching=touching, **st)
+
+
 if __name__ == "__main__":
     name, *args = sys.argv[1:]
     print(json.dumps({name: globals()[name](*args)}))

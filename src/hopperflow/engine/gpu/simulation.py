@@ -29,6 +29,7 @@ from ...io.particles import ParticleSet
 from ..base import SimulationError
 from ..native.simulation import PARTICLE_FIELD_NAMES, PARTICLE_FIELDS, Simulation, _tail
 from . import kernels as GK
+from . import memory as GM
 
 # device-only per-particle scratch beside the state table: largest pair overlap ratio
 DEVICE_SCRATCH = {"povl": np.float64}
@@ -95,6 +96,10 @@ class GpuSimulation(Simulation):
         super()._setup(**kw)
         self.nchunk = 1
         self.ncell = int(np.prod(self.dims))
+        # a scenario larger than the device's free memory: refused before the fill (issue 23)
+        why = GM.refusal(int(kw["count"]), int(self.walls.shape[0]), self.ncell, GM.free_device_memory())
+        if why:
+            raise SimulationError(why)
         self.d_box_lo = cuda.to_device(self.box_lo)
         self.d_box_hi = cuda.to_device(self.box_hi)
         self.d_dims = cuda.to_device(np.ascontiguousarray(self.dims, np.int64))
