@@ -384,6 +384,28 @@ def steploop(law: str = "hertz_history", n: str = "40", steps: str = "40") -> di
     return dict(rebuilds=reb_g, dx=err, dv=errv, touching=touching, **st)
 
 
+def memory_refusal(count: str = "400000", free: str = "67108864") -> dict:
+    """GpuSimulation(scenario) with ``free`` bytes of device memory free (injected through
+    HOPPERFLOW_GPU_FREE_BYTES): refused at set-up (before any sphere is inserted) when the
+    estimate exceeds it, with one line naming particles.count, the estimate and the free memory."""
+    import os
+
+    from hopperflow.engine.base import SimulationError
+    from hopperflow.engine.gpu import memory as GM
+    from hopperflow.engine.gpu.simulation import GpuSimulation
+
+    os.environ[GM.FREE_ENV] = free
+    s = load_scenario("quick", SMALL + [f"particles.count={count}"])
+    try:
+        sim = GpuSimulation(s)
+    except SimulationError as err:
+        msg = str(err)
+        assert "\n" not in msg, msg
+        return dict(refused=True, message=msg)
+    assert sim.n == 0
+    return dict(refused=False, message="")
+
+
 if __name__ == "__main__":
     name, *args = sys.argv[1:]
     print(json.dumps({name: globals()[name](*args)}))

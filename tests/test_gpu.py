@@ -21,6 +21,8 @@ ON_DEVICE = os.environ.get("HOPPERFLOW_GPU_DEVICE") == "1"
 
 needs_numba_cuda = pytest.mark.skipif(not HAVE_NUMBA_CUDA, reason="needs the gpu extra (numba-cuda)")
 pytestmark = pytest.mark.gpu
+# gpu_smoke: the subset benchmarks/gpu_check.sh runs with GPU_CHECK_SMOKE=1 (the simulator, < 2 min)
+smoke = pytest.mark.gpu_smoke
 
 
 def _env(simulator: bool) -> dict:
@@ -47,7 +49,14 @@ def check(name: str, *args: str, simulator: bool | None = None) -> dict:
 
 
 @needs_numba_cuda
-@pytest.mark.parametrize("law,lists", [("hertz_history", "full"), ("hertz_mindlin", "full"), ("hertz_history", "half")])
+@pytest.mark.parametrize(
+    "law,lists",
+    [
+        pytest.param("hertz_history", "full", marks=smoke),
+        ("hertz_mindlin", "full"),
+        pytest.param("hertz_history", "half", marks=smoke),
+    ],
+)
 def test_static_forces_torques_histories_equal_native(law, lists):
     """300 polydisperse spheres pressed into each other and into the hopper walls, random
     velocities, spins and histories: one force evaluation agrees with the native engine (the
@@ -59,6 +68,7 @@ def test_static_forces_torques_histories_equal_native(law, lists):
 
 
 @needs_numba_cuda
+@smoke
 def test_wall_candidates_closed_extent_rule_equal_native():
     """After a rebuild the GPU wall-candidate masks equal the native engine's, sphere by sphere
     (by pid): the closed-extent rule wall_reach < r + skin (issue 8 §1), which on this bed gives
@@ -68,6 +78,7 @@ def test_wall_candidates_closed_extent_rule_equal_native():
 
 
 @needs_numba_cuda
+@smoke
 def test_law_with_its_own_scalar_is_refused_in_one_line():
     """The GPU kernels are compiled for the built-in laws: a registered law's own scalar is
     refused with a line naming the law and the way out (--engine native)."""
@@ -109,6 +120,30 @@ def test_fill_and_discharge_agrees_with_native():
     m = 3000 * 3.141592653589793 / 6 * 0.06**3  # one sphere
     assert lo - m <= g["discharged"] <= hi + m, (g, natives)
     assert g["discharged"] > 20 * m
+
+
+@needs_numba_cuda
+@smoke
+def test_step_loop_reads_the_device_only_per_batch_and_follows_native():
+    """The step loop without a host read per step (issue 23): 40 falling spheres over 40 steps
+    in two advances, with several skin rebuilds decided on the device: the same rebuilds and the
+    same trajectory as the native engine, and the host read the device's gate at most twice per
+    rebuild (plus the advances' ends), under half as often as there were steps."""
+    r = check("steploop", "hertz_history", "40", "40")
+    assert r["rebuilds"] >= 2 and r["dx"] < 1e-12 and r["dv"] < 1e-12
+    assert r["gate_reads"] < 20 and r["launched_steps"] >= r["steps"] == 40
+
+
+@needs_numba_cuda
+@smoke
+def test_scenario_larger_than_the_device_memory_is_refused_before_the_fill():
+    """With the free device memory given as 64 MiB (HOPPERFLOW_GPU_FREE_BYTES), a 4e5-sphere
+    scenario is refused when the GPU simulation is set up, before any sphere is inserted: one
+    line with the field, the estimate and the free memory; 100 spheres fit and are accepted."""
+    r = check("memory_refusal", "400000", str(64 * 2**20))
+    assert r["refused"] and "particles.count = 400000" in r["message"] and "0.06 GiB free" in r["message"]
+    r = check("memory_refusal", "100", str(64 * 2**20))
+    assert not r["refused"]
 
 
 @needs_numba_cuda
