@@ -137,12 +137,12 @@ def test_step_loop_reads_the_device_only_per_batch_and_follows_native():
 @needs_numba_cuda
 @smoke
 def test_scenario_larger_than_the_device_memory_is_refused_before_the_fill():
-    """With the free device memory given as 64 MiB (HOPPERFLOW_GPU_FREE_BYTES), a 4e5-sphere
-    scenario is refused when the GPU simulation is set up, before any sphere is inserted: one
-    line with the field, the estimate and the free memory; 100 spheres fit and are accepted."""
-    r = check("memory_refusal", "400000", str(64 * 2**20))
-    assert r["refused"] and "particles.count = 400000" in r["message"] and "0.06 GiB free" in r["message"]
-    r = check("memory_refusal", "100", str(64 * 2**20))
+    """With the free device memory given as 1 GiB (HOPPERFLOW_GPU_FREE_BYTES), a 4e5-sphere
+    scenario (about 1.8 GiB) is refused when the GPU simulation is set up, before any sphere is
+    inserted: one line with the field, the estimate and the free memory; 100 spheres fit."""
+    r = check("memory_refusal", "400000", str(2**30))
+    assert r["refused"] and "particles.count = 400000" in r["message"] and "1.00 GiB free" in r["message"]
+    r = check("memory_refusal", "100", str(2**30))
     assert not r["refused"]
 
 
