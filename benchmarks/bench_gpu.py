@@ -617,7 +617,7 @@ def main() -> None:
         save()
     if SAMPLER is not None:
         SAMPLER.close()
-    if a.stage in ("paper", "all"):
+    if a.speed_file or a.speed_copy:  # the bench rows' speed, replaced by the paper case's when it ran
         paper = next((r for r in rows if r.get("case")), None)
         rec = speed_record(rows, paper, SIMULATOR)
         for f in (a.speed_file, a.speed_copy):

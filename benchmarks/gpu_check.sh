@@ -101,7 +101,7 @@ if [[ $STAGES == *,bench,* ]]; then
   echo "== 1. benchmark (limit ${LIM_BENCH} s; elapsed $(el) s)"
   s0=$(date +%s)
   timeout $LIM_BENCH $PY benchmarks/bench_gpu.py --stage bench "${BENCH_ARGS[@]}" --json "$OUT/bench_rows.json" \
-    2>&1 | tee "$OUT/bench.log"
+    --speed-file "$SPEED_FILE" --speed-copy "$OUT/gpu_speed.json" 2>&1 | tee "$OUT/bench.log"
   rc_bench=${PIPESTATUS[0]}; t_bench=$(( $(date +%s) - s0 ))
   echo "bench exit: $rc_bench ($t_bench s)"
 fi

@@ -67,6 +67,30 @@ THROUGHPUT_SOURCE = {
     "lammps": "measured per MPI rank: benchmarks/bench_lammps.py, 1 rank, hertz_history, "
     "24 000 spheres (docs/lammps.md, 2026-12-13 09:17)",
 }
+# what benchmarks/gpu_check.sh writes on a device (issue 23); until it exists the gpu figure above
+# stays "provisional"
+GPU_SPEED_FILE = Path(__file__).resolve().parents[2] / "benchmarks" / "gpu_speed.json"
+
+
+def gpu_speed_from_file(path: Path = GPU_SPEED_FILE) -> tuple[float, str] | None:
+    """The GPU engine's measured particle-steps/s and where it comes from, read from ``path``
+    (benchmarks/gpu_speed.json, written by benchmarks/gpu_check.sh on a device); None when the
+    file is missing or unreadable, has no positive speed, or came from numba's CUDA simulator."""
+    try:
+        d = json.loads(Path(path).read_text())
+        thr = float(d["particle_steps_per_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if d.get("simulator") or not (math.isfinite(thr) and thr > 0):
+        return None
+    return thr, (
+        f"measured on {d.get('device')}, {d.get('measured_utc')}: {d.get('source')} "
+        f"({Path(path).name}, written by {d.get('command')})"
+    )
+
+
+if (_gpu_measured := gpu_speed_from_file()) is not None:
+    THROUGHPUT_PARTICLE_STEPS_PER_S["gpu"], THROUGHPUT_SOURCE["gpu"] = _gpu_measured
 
 
 class StudyError(ValueError):
