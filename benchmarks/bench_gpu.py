@@ -312,7 +312,9 @@ def _step_for(sim, seconds: float, rebuild_every: int = 500) -> dict:
     }
 
 
-def measure_gpu(n: int, law: str, seconds: float, half_list: bool = False, kernel_steps: int = 0) -> dict:
+def measure_gpu(
+    n: int, law: str, seconds: float, half_list: bool = False, kernel_steps: int = 0, precision: str = "float64"
+) -> dict:
     from numba import cuda
 
     from hopperflow.engine.gpu import memory as GM
@@ -325,7 +327,7 @@ def measure_gpu(n: int, law: str, seconds: float, half_list: bool = False, kerne
         SAMPLER.reset()
     t = time.perf_counter()
     bed = lattice_bed(s, n)
-    sim = GpuSimulation(s, half_list=half_list)
+    sim = GpuSimulation(s, half_list=half_list, precision=precision)
     sim.add_particles(bed)
     sim.wallset.set_cap(False)
     sim.full_rebuild()
@@ -333,10 +335,13 @@ def measure_gpu(n: int, law: str, seconds: float, half_list: bool = False, kerne
     cuda.synchronize()
     setup = time.perf_counter() - t
     used, total = _device_memory()
-    est = GM.estimate_device_bytes(sim.n, int(sim.walls.shape[0]), sim.ncell, sim.lists.cap)
+    est = GM.estimate_device_bytes(
+        sim.n, int(sim.walls.shape[0]), sim.ncell, sim.lists.cap, np.dtype(sim.hist_dtype).itemsize
+    )
     row = {
         "engine": "gpu",
-        "lists": "half (atomics)" if half_list else "full",
+        "lists": ("half (atomics)" if half_list else "full") + (" mixed" if precision == "mixed" else ""),
+        "precision": precision,
         "device": device_name(),
         "law": law,
         "particles": n,
@@ -465,7 +470,10 @@ def speed_record(rows: list[dict], paper: dict | None, simulator: bool) -> dict:
         g = [
             r
             for r in rows
-            if r.get("engine") == "gpu" and r.get("law") == "hertz_history" and "particle_steps_per_s" in r
+            if r.get("engine") == "gpu"
+            and r.get("law") == "hertz_history"
+            and r.get("lists") == "full"
+            and "particle_steps_per_s" in r
         ]
         if g:
             thr, src = g[0]["particle_steps_per_s"], f"bench row hertz_history N={g[0]['particles']} (bench_gpu.py)"
@@ -539,6 +547,7 @@ def main() -> None:
     ap.add_argument("--native-seconds", type=float, default=15.0)
     ap.add_argument("--no-native", action="store_true")
     ap.add_argument("--no-half", action="store_true", help="skip the half-list (atomics) variant")
+    ap.add_argument("--no-mixed", action="store_true", help="skip the mixed-precision variant")
     ap.add_argument("--paper-seconds", type=float, default=40.0)
     ap.add_argument("--paper-particles", type=int, default=400_000, help="(smaller only for smoke tests)")
     ap.add_argument("--paper-run-time", type=float, default=None, help="simulated s (default: fit the time)")
@@ -576,6 +585,8 @@ def main() -> None:
                 plan.append(("gpu", n, law))
         if not a.no_half:
             plan.append(("gpu-half", sizes[0], laws[0]))
+        if not a.no_mixed:
+            plan.append(("gpu-mixed", sizes[0], laws[0]))
         if not a.no_native:
             plan.append(("native", sizes[0], laws[0]))
     if a.stage in ("paper", "all"):
@@ -585,6 +596,7 @@ def main() -> None:
         need = {
             "gpu": a.seconds + 5 + n / 2e5,
             "gpu-half": a.seconds + 5 + n / 2e5,
+            "gpu-mixed": a.seconds + 5 + n / 2e5,
             "native": a.native_seconds + 30,
             "paper": 0.5 * a.paper_seconds,
         }[kind]
@@ -594,10 +606,17 @@ def main() -> None:
             continue
         t_row = time.perf_counter()
         try:
-            if kind in ("gpu", "gpu-half"):
+            if kind in ("gpu", "gpu-half", "gpu-mixed"):
                 ks = a.kernel_steps if (kind, law) not in timed else 0
                 timed.add((kind, law))
-                r = measure_gpu(n, law, a.seconds, half_list=kind == "gpu-half", kernel_steps=ks)
+                r = measure_gpu(
+                    n,
+                    law,
+                    a.seconds,
+                    half_list=kind == "gpu-half",
+                    kernel_steps=ks,
+                    precision="mixed" if kind == "gpu-mixed" else "float64",
+                )
             elif kind == "native":
                 r = measure_native(n, law, a.native_seconds, a.native_threads)
             else:

@@ -8,7 +8,8 @@
 #   0. the device (nvidia-smi, numba-cuda, CuPy)                                   limit  20 s
 #   1. benchmarks/bench_gpu.py --stage bench: lattice beds of 4e5 and 2e6 spheres in the paper
 #      hopper, both laws (hertz_history, hertz_mindlin), in the order 4e5 hh, 2e6 hh, 4e5 hm,
-#      2e6 hm, then the half list (atomics) at 4e5 and the native engine on 16 cores at 4e5:
+#      2e6 hm, then the half list (atomics), the mixed-precision option (histories in float32)
+#      and the native engine on 16 cores, all three at 4e5 hertz_history:
 #      particle-steps/s, PEAK GPU memory (NVML sampled every 5 ms; also nvidia-smi every 200 ms
 #      into nvsmi.csv), the memory estimate beside it, per-kernel times by CUDA events, host
 #      reads of the step gate per step                                     budget 190 s, limit 215 s
@@ -64,7 +65,7 @@ if [ "${GPU_CHECK_SMOKE:-0}" = 1 ]; then
 else
   unset NUMBA_ENABLE_CUDASIM
   DEVICE_TESTS=1
-  TEST_ARGS=()
+  TEST_ARGS=(-s)  # -s: the MIXED_DISCHARGE line of the mixed-precision device test
   BENCH_ARGS=(--seconds 6 --kernel-steps 20 --native-seconds 10 --budget 190)
   PAPER_ARGS=(--paper-seconds 60 --budget 95)
   SPEED_FILE=benchmarks/gpu_speed.json
@@ -139,6 +140,10 @@ tests = ""
 if (out / "tests.log").exists():
     tl = [ln for ln in (out / "tests.log").read_text().splitlines() if re.search(r"\d+ (passed|failed|error)", ln)]
     tests = tl[-1].strip("= ") if tl else "no pytest summary line"
+mixed = None
+if (out / "tests.log").exists():
+    ml = re.findall(r"MIXED_DISCHARGE (\{.*?\})", (out / "tests.log").read_text())
+    mixed = json.loads(ml[-1]) if ml else None
 peak_smi = None
 if (out / "nvsmi.csv").exists():
     vals = [int(m.group(1)) for m in re.finditer(r", (\d+) MiB", (out / "nvsmi.csv").read_text())]
@@ -151,6 +156,7 @@ check = {
     "total_wall_s": int(os.environ["T_ALL"]),
     "tests": tests,
     "nvidia_smi_peak_used_mib": peak_smi,
+    "mixed_precision_discharge": mixed,
     **data,
 }
 (out / "check.json").write_text(json.dumps(check, indent=2) + "\n")
@@ -158,6 +164,8 @@ lines = summary_lines(data["rows"], data["skipped"])
 lines.append("")
 lines.append(f"tests: {tests or '(not run)'}; stages (exit, s): " + ", ".join(f"{k} {v['exit']} {v['wall_s']}" for k, v in stages.items())
              + f"; total {os.environ['T_ALL']} s; nvidia-smi peak used {peak_smi} MiB")
+if mixed:
+    lines.append(f"mixed precision discharge: {mixed['mixed_kg']:.4g} kg; native seeds {mixed['native_kg']} kg")
 (out / "summary.md").write_text("\n".join(lines) + "\n")
 print("\n== summary (" + ("SMOKE: simulator, not a measurement" if check["smoke"] else "device") + ")")
 print("\n".join(lines))

@@ -35,6 +35,7 @@ except (AttributeError, AssertionError, ImportError) as _err:
 from hopperflow.engine.gpu import kernels as GK  # noqa: E402
 
 f1, f2, f3 = T.float64[::1], T.float64[:, ::1], T.float64[:, :, ::1]
+h3 = T.float32[:, :, ::1]  # the mixed-precision option's histories
 i1, i32, i32_2, u8 = T.int64[::1], T.int32[::1], T.int32[:, ::1], T.uint8[::1]
 F, INT, B = T.float64, T.int64, T.boolean
 
@@ -47,16 +48,22 @@ SIGS = {
     "k_place": [(i1, i1, i1, i1)],
     "k_sort_cells": [(i1, i1)],
     "k_build_full": [(f2, f1, u8, F, f1, F, i1, i1, i1, i32_2, i32, i1, B)],
-    "k_transfer_full": [(i32_2, i32, i32_2, i32, f3, i1, INT, f3, B)],
-    "k_transfer_half": [(i32_2, i32, i1, i1, f2, i1, INT, f3)],
+    "k_transfer_full": [(i32_2, i32, i32_2, i32, f3, i1, INT, f3, B), (i32_2, i32, i32_2, i32, h3, i1, INT, h3, B)],
+    "k_transfer_half": [(i32_2, i32, i1, i1, f2, i1, INT, f3), (i32_2, i32, i1, i1, f2, i1, INT, h3)],
     "k_wall_candidates": [(f2, f1, u8, f2, F, i1, f3)],
     "k_kill_escaped": [(f2, u8, f1, f1, i1)],
     "k_copy_rows": [(f2, f2)],
     "k_gather1": [(f1, i1, f1), (u8, i1, u8), (i1, i1, i1)],
     "k_gather2": [(f2, i1, f2)],
     "k_gather3": [(f3, i1, f3)],
-    "k_pair_forces": [(f2, f2, f2, f1, f1, i32_2, i32, f3, f1, F, f2, f2, f1, i1)],
-    "k_pair_forces_half": [(f2, f2, f2, f1, f1, i32_2, i32, f3, f1, F, f2, f2, f1, i1)],
+    "k_pair_forces": [
+        (f2, f2, f2, f1, f1, i32_2, i32, f3, f1, F, f2, f2, f1, i1),
+        (f2, f2, f2, f1, f1, i32_2, i32, h3, f1, F, f2, f2, f1, i1),
+    ],
+    "k_pair_forces_half": [
+        (f2, f2, f2, f1, f1, i32_2, i32, f3, f1, F, f2, f2, f1, i1),
+        (f2, f2, f2, f1, f1, i32_2, i32, h3, f1, F, f2, f2, f1, i1),
+    ],
     "k_zero_forces": [(f2, f2, i1)],
     "k_finish": [(f2, f2, f2, f2, f2, f1, f1, f1, u8, f2, i1, f3, f1, f1, F, f1, B, f2, F, i1)],
     "k_initial_integrate": [(f2, f2, f2, f2, f2, f1, f1, u8, f2, F, F, i1)],

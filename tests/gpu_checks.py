@@ -68,10 +68,12 @@ def _pair_dict(off, nbr, hist):
     return {(int(a), int(b)): hist[q] for q, (a, b) in enumerate(zip(i, nbr[: len(i)]))}
 
 
-def static(law: str, n: str = "300", lists: str = "full") -> dict:
+def static(law: str, n: str = "300", lists: str = "full", precision: str = "float64") -> dict:
     """One force evaluation (pairs, walls, gravity, half kick) on a static configuration:
     forces, torques, velocities, pair and wall histories of the GPU engine equal the native
-    engine's to 1e-12 relative (of the largest value)."""
+    engine's to 1e-12 relative (of the largest value); with precision "mixed" (histories stored
+    in float32) to 1e-6."""
+    tol = 1e-12 if precision == "float64" else 1e-6
     from hopperflow.engine.gpu import kernels as GK
     from hopperflow.engine.gpu.simulation import GpuSimulation
 
@@ -81,8 +83,9 @@ def static(law: str, n: str = "300", lists: str = "full") -> dict:
     nat.add_particles(bed)
     st = _random_history(nat.state(), np.random.default_rng(6))
     nat.load_state(st)
-    gpu = GpuSimulation(s, half_list=lists == "half")
+    gpu = GpuSimulation(s, half_list=lists == "half", precision=precision)
     gpu.load_state(st)  # a native state on the GPU engine
+    assert gpu.lists is not None and gpu.lists.hist.dtype == gpu.hist_dtype
     assert gpu.n == nat.n
     # native: one force evaluation (as run_steps does it)
     nchunk = nat.nchunk
@@ -139,14 +142,14 @@ def static(law: str, n: str = "300", lists: str = "full") -> dict:
         scale = float(np.abs(b).max())
         err = float(np.abs(a - b).max()) / scale
         res[name] = err
-        assert scale > 0 and err <= 1e-12, (name, err)
+        assert scale > 0 and err <= tol, (name, err)
     hn = _pair_dict(nat.off, nat.nbr, nat.hist)
     hg = _pair_dict(gpu.off, gpu.nbr, gpu.hist)
     assert set(hn) == set(hg), "the neighbour lists differ"
     a = np.array([hg[k] for k in hn])
     b = np.array([hn[k] for k in hn])
     res["hist"] = float(np.abs(a - b).max() / np.abs(b).max())
-    assert res["hist"] <= 1e-12, res
+    assert res["hist"] <= tol, res
     touching = int(np.sum(np.any(b != 0, axis=1)))
     walls = int(np.sum(np.asarray(nat.wovl) > 0))
     res.update(pairs=len(hn), touching=touching, wall_contacts=walls)
@@ -242,6 +245,11 @@ def discharge(law: str, engine: str, seed: str = "12345") -> dict:
     from hopperflow.api import run_scenario
     from hopperflow.runner import read_timeseries
 
+    if engine == "gpu-mixed":  # the mixed-precision option (histories in float32)
+        import os
+
+        os.environ["HOPPERFLOW_GPU_PRECISION"] = "mixed"
+        engine = "gpu"
     s = _tiny(law, [f"engine.name='{engine}'", f"protocol.seed={seed}"])
     with tempfile.TemporaryDirectory() as tmp:
         res = run_scenario(s, Path(tmp) / "run")
@@ -256,6 +264,7 @@ def discharge(law: str, engine: str, seed: str = "12345") -> dict:
         steps=sm["particle_steps"],
         versions_device=versions.get("gpu_device"),
         versions_engine=versions.get("engine"),
+        precision=sm["engine_info"].get("precision", "float64"),
     )
 
 
@@ -348,12 +357,14 @@ def _falling_bed(n, d, rng):
     return ParticleSet(x, np.full(n, d), np.full(n, 2500.0), v, w)
 
 
-def steploop(law: str = "hertz_history", n: str = "40", steps: str = "40") -> dict:
+def steploop(law: str = "hertz_history", n: str = "40", steps: str = "40", precision: str = "float64") -> dict:
     """The step loop without a host read per step (kernels.run_steps): the same trajectory and
     the same skin rebuilds as the native engine over ``steps`` steps with several rebuilds
     (spheres falling at ~1 m/s, Δt = 1e-4 s, skin 2 mm: a rebuild every ~10 steps), and the host
     read the device's gate only once per batch (a rebuild or the end of the advance): far fewer
-    reads than steps, where the loop before issue 23 read it every step."""
+    reads than steps, where the loop before issue 23 read it every step. With precision "mixed"
+    (histories stored in float32): the same rebuilds, positions within 1e-9 m and velocities
+    within 1e-5 (relative) of the native float64 run."""
     from hopperflow.engine.gpu.simulation import GpuSimulation
     from hopperflow.engine.native.simulation import LawSetup
     from hopperflow.walls import hopper_walls
@@ -364,7 +375,7 @@ def steploop(law: str = "hertz_history", n: str = "40", steps: str = "40") -> di
     law_setup = LawSetup.from_scenario(s)
     kw = dict(skin=0.002)
     nat = Simulation(bed, model, law_setup, 1e-4, threads=1, **kw)
-    gpu = GpuSimulation(bed, model, law_setup, 1e-4, **kw)
+    gpu = GpuSimulation(bed, model, law_setup, 1e-4, precision=precision, **kw)
     r0n, r0g = nat.rebuilds, gpu.rebuilds
     k = int(steps)
     for part in (k // 2, k - k // 2):  # two advances (two samples)
@@ -375,7 +386,8 @@ def steploop(law: str = "hertz_history", n: str = "40", steps: str = "40") -> di
     reb_n, reb_g = nat.rebuilds - r0n, gpu.rebuilds - r0g
     st = dict(gpu.step_stats)
     assert reb_n == reb_g and reb_g >= 2, (reb_n, reb_g)
-    assert err < 1e-12 and errv < 1e-12, (err, errv)
+    tol_x, tol_v = (1e-12, 1e-12) if precision == "float64" else (1e-9, 1e-5)
+    assert err < tol_x and errv < tol_v, (err, errv)
     touching = int(np.sum(np.any(np.asarray(nat.hist) != 0, axis=1)))
     assert touching > 0, "no contact in the bed"
     # one read per rebuild and per advance's end, and at most one more per batch that ran out
@@ -404,6 +416,31 @@ def memory_refusal(count: str = "400000", free: str = "67108864") -> dict:
         return dict(refused=True, message=msg)
     assert sim.n == 0
     return dict(refused=False, message="")
+
+
+def bad_precision(value: str = "half") -> dict:
+    """An unknown precision is refused by name (the argument and HOPPERFLOW_GPU_PRECISION)."""
+    import os
+
+    from hopperflow.engine.base import SimulationError
+    from hopperflow.engine.gpu.simulation import PRECISION_ENV, GpuSimulation
+
+    s = load_scenario("quick", SMALL)
+    msgs = []
+    for how in ("argument", "environment"):
+        try:
+            if how == "argument":
+                GpuSimulation(s, precision=value)
+            else:
+                os.environ[PRECISION_ENV] = value
+                GpuSimulation(s)
+        except SimulationError as err:
+            msgs.append(str(err))
+            continue
+        raise AssertionError(f"precision {value!r} by {how} was accepted")
+    os.environ[PRECISION_ENV] = "mixed"
+    assert GpuSimulation(s).hist_dtype == np.float32
+    return dict(messages=msgs)
 
 
 if __name__ == "__main__":

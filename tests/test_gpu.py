@@ -68,6 +68,26 @@ def test_static_forces_torques_histories_equal_native(law, lists):
 
 
 @needs_numba_cuda
+def test_mixed_precision_runs_and_stays_close_to_float64():
+    """The mixed-precision option (pair histories stored in float32, contacts computed in
+    float64; off by default): one force evaluation within 1e-6 of the native float64 engine,
+    and not equal to it (the float32 storage is in effect); 40 steps with skin rebuilds: the
+    same rebuilds, positions within 1e-9 m, velocities within 1e-5. Whether it keeps the
+    discharge within the native seed-to-seed spread is for the device check to measure."""
+    r = check("static", "hertz_mindlin", "300", "full", "mixed")
+    assert r["hist"] <= 1e-6 and r["f"] <= 1e-6
+    assert r["hist"] > 1e-10, r  # rounded to float32: not the float64 result
+    r = check("steploop", "hertz_mindlin", "40", "40", "mixed")
+    assert r["rebuilds"] >= 2 and r["dx"] < 1e-9
+
+
+@needs_numba_cuda
+def test_unknown_precision_is_refused_by_name():
+    r = check("bad_precision", "half")
+    assert all("'half'" in m and "float64, mixed" in m for m in r["messages"]) and len(r["messages"]) == 2
+
+
+@needs_numba_cuda
 @smoke
 def test_wall_candidates_closed_extent_rule_equal_native():
     """After a rebuild the GPU wall-candidate masks equal the native engine's, sphere by sphere
@@ -144,6 +164,26 @@ def test_scenario_larger_than_the_device_memory_is_refused_before_the_fill():
     assert r["refused"] and "particles.count = 400000" in r["message"] and "1.00 GiB free" in r["message"]
     r = check("memory_refusal", "100", str(2**30))
     assert not r["refused"]
+
+
+@needs_numba_cuda
+@pytest.mark.slow
+@pytest.mark.skipif(not ON_DEVICE, reason="a device check (minutes in the simulator): benchmarks/gpu_check.sh")
+def test_mixed_precision_discharge_within_the_native_seed_spread():
+    """On a device only: the whole protocol on 100 spheres with the mixed-precision option
+    (histories in float32): the discharged mass within the native engine's spread over three
+    seeds (± one sphere), as the float64 GPU engine is. One line MIXED_DISCHARGE {...} in the
+    output (gpu_check.sh runs pytest with -s and puts it into check.json)."""
+    g = check("discharge", "hertz_history", "gpu-mixed", "12345")
+    natives = [check("discharge", "hertz_history", "native", seed, simulator=False) for seed in ("12345", "1", "2")]
+    lo = min(n["discharged"] for n in natives)
+    hi = max(n["discharged"] for n in natives)
+    m = 3000 * 3.141592653589793 / 6 * 0.06**3  # one sphere
+    print(
+        "MIXED_DISCHARGE " + json.dumps({"mixed_kg": g["discharged"], "native_kg": [n["discharged"] for n in natives]})
+    )
+    assert g["precision"] == "mixed" and g["inserted"] == natives[0]["inserted"]
+    assert lo - m <= g["discharged"] <= hi + m, (g, natives)
 
 
 @needs_numba_cuda

@@ -700,12 +700,14 @@ class Lists:
     k < cnt[i] of every row are written by the build and the history transfer, the rest are
     never read (uninitialised memory)."""
 
-    def __init__(self, n: int, cap: int):
+    def __init__(self, n: int, cap: int, hist_dtype=np.float64):
+        """``hist_dtype``: float64, or float32 for the mixed-precision option (the histories
+        stored in float32, every contact computed in float64; see GpuSimulation)."""
         self.cap = max(1, cap)
         self.n = n
         self.nbr = cuda.device_array((self.cap, max(n, 1)), np.int32)
         self.cnt = cuda.device_array(max(n, 1), np.int32)
-        self.hist = cuda.device_array((3, self.cap, max(n, 1)), np.float64)
+        self.hist = cuda.device_array((3, self.cap, max(n, 1)), hist_dtype)
 
     def nbytes(self) -> int:
         return int(self.nbr.nbytes + self.cnt.nbytes + self.hist.nbytes)
@@ -723,11 +725,12 @@ def build_full_list(g, n: int, cap_hint: int, xs=None) -> Lists:
     cap = max(cap_hint, 1)
     while True:
         spare = g.spare_lists
-        if spare is not None and spare.n == n and spare.cap >= cap:
+        hd = getattr(g, "hist_dtype", np.float64)
+        if spare is not None and spare.n == n and spare.cap >= cap and spare.hist.dtype == hd:
             L = spare
             g.spare_lists = None
         else:
-            L = Lists(n, cap)
+            L = Lists(n, cap, hd)
         mx = cuda.to_device(np.zeros(1, np.int64))
         k_build_full[blocks(n), TPB](
             xs,

@@ -7,9 +7,10 @@ The estimate counts the engine's own device arrays at their peak (see
   particle arrays   P · N, twice (a full re-sort gathers every array into a new one while the
                     old one is still held); P = Σ over the state table's fields of itemsize ×
                     the field's row size (n_walls for the wall histories), + 8 (``povl``)
-  neighbour lists   3 · N · (cap · (4 + 3 · 8) + 4): the list being built, the one in use and
+  neighbour lists   3 · N · (cap · (4 + 3 · h) + 4): the list being built, the one in use and
                     the spare (double buffering; a re-sort that changes N holds all three for a
-                    moment); int32 neighbours, float64 histories (3, cap, N), int32 counts
+                    moment); int32 neighbours, histories (3, cap, N) of h = 8 bytes (float64)
+                    or 4 (float32, the mixed-precision option), int32 counts
   binning scratch   3 · 8 · N (cell ids, items, the re-sort's own items) + 3 · 8 · n_cells
                     (counts, starts, fill)
   context reserve   CONTEXT_RESERVE bytes for the CUDA context, numba's and CuPy's pools
@@ -44,17 +45,20 @@ def particle_row_bytes(n_walls: int) -> int:
     return b + 8
 
 
-def estimate_device_bytes(n: int, n_walls: int, n_cells: int, cap: int = LIST_CAP) -> dict:
+def estimate_device_bytes(n: int, n_walls: int, n_cells: int, cap: int = LIST_CAP, hist_bytes: int = 8) -> dict:
     """The peak device memory (bytes) of a GPU simulation of ``n`` spheres, ``n_walls`` wall
     elements, ``n_cells`` binning cells and a list capacity of ``cap`` entries per sphere, by
-    part (see the module docstring) and in all (``"total"``)."""
+    part (see the module docstring) and in all (``"total"``); ``hist_bytes``: 8 (float64
+    histories) or 4 (the mixed-precision option)."""
+    if hist_bytes not in (4, 8):
+        raise ValueError(f"estimate_device_bytes: hist_bytes = {hist_bytes!r}, expected 4 or 8")
     for name, val, lo in (("particles", n, 0), ("walls", n_walls, 0), ("cells", n_cells, 1), ("cap", cap, 1)):
         if int(val) != val or val < lo:
             raise ValueError(f"estimate_device_bytes: {name} = {val!r}, expected an integer >= {lo}")
     n, n_walls, n_cells, cap = int(n), int(n_walls), int(n_cells), int(cap)
     parts = {
         "particle_arrays": 2 * particle_row_bytes(n_walls) * n,
-        "neighbour_lists": 3 * n * (cap * (4 + 3 * 8) + 4),
+        "neighbour_lists": 3 * n * (cap * (4 + 3 * hist_bytes) + 4),
         "binning": 3 * 8 * n + 3 * 8 * (n_cells + 1),
         "context_reserve": CONTEXT_RESERVE,
     }
@@ -81,12 +85,14 @@ def free_device_memory() -> int | None:
         return None
 
 
-def refusal(n: int, n_walls: int, n_cells: int, free: int | None, cap: int = LIST_CAP) -> str | None:
+def refusal(
+    n: int, n_walls: int, n_cells: int, free: int | None, cap: int = LIST_CAP, hist_bytes: int = 8
+) -> str | None:
     """None when the estimate fits in ``free`` bytes (or ``free`` is unknown), else one line
     naming the field (particles.count), the estimate and the free memory."""
     if free is None:
         return None
-    est = estimate_device_bytes(n, n_walls, n_cells, cap)
+    est = estimate_device_bytes(n, n_walls, n_cells, cap, hist_bytes)
     if est["total"] <= free:
         return None
     gib = 2.0**30
@@ -95,12 +101,12 @@ def refusal(n: int, n_walls: int, n_cells: int, free: int | None, cap: int = LIS
         f"(particle arrays {est['particle_arrays'] / gib:.2f}, neighbour lists {est['neighbour_lists'] / gib:.2f} "
         f"at {cap} entries per sphere, binning {est['binning'] / gib:.2f}, reserve "
         f"{est['context_reserve'] / gib:.2f}) and the device has {free / gib:.2f} GiB free: use fewer spheres "
-        f"(at most about {max_particles(n_walls, n_cells, free, cap)}) or --engine native"
+        f"(at most about {max_particles(n_walls, n_cells, free, cap, hist_bytes)}) or --engine native"
     )
 
 
-def max_particles(n_walls: int, n_cells: int, free: int, cap: int = LIST_CAP) -> int:
+def max_particles(n_walls: int, n_cells: int, free: int, cap: int = LIST_CAP, hist_bytes: int = 8) -> int:
     """The largest sphere count whose estimate fits in ``free`` bytes (0 if none)."""
-    e0 = estimate_device_bytes(0, n_walls, n_cells, cap)["total"]
-    per = estimate_device_bytes(1, n_walls, n_cells, cap)["total"] - e0
+    e0 = estimate_device_bytes(0, n_walls, n_cells, cap, hist_bytes)["total"]
+    per = estimate_device_bytes(1, n_walls, n_cells, cap, hist_bytes)["total"] - e0
     return max(0, int((free - e0) // per))

@@ -22,6 +22,8 @@ and ``load_state`` (arrays to the device; the full list rebuilt at the saved bui
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from numba import cuda
 
@@ -31,6 +33,9 @@ from ..native.simulation import PARTICLE_FIELD_NAMES, PARTICLE_FIELDS, Simulatio
 from . import kernels as GK
 from . import memory as GM
 
+# the precision option (issue 23): float64 everywhere, or the pair histories stored in float32
+PRECISIONS = ("float64", "mixed")
+PRECISION_ENV = "HOPPERFLOW_GPU_PRECISION"
 # device-only per-particle scratch beside the state table: largest pair overlap ratio
 DEVICE_SCRATCH = {"povl": np.float64}
 # per-particle arrays on the device: the state table's dtypes, then the scratch
@@ -68,10 +73,23 @@ class GpuSimulation(Simulation):
 
     engine_name = "gpu"
 
-    def __init__(self, *args, half_list: bool = False, **kwargs):
+    def __init__(self, *args, half_list: bool = False, precision: str | None = None, **kwargs):
         """As the native Simulation. ``half_list``: the alternative pair loop (half list,
-        reactions by atomics; not bit-reproducible on a device)."""
+        reactions by atomics; not bit-reproducible on a device). ``precision``: "float64" (the
+        default) or "mixed" (experimental, off by default: the pair histories stored in float32,
+        every contact still computed in float64 -- 12 instead of 24 bytes per list entry, the
+        largest array; see docs/gpu.md); None reads HOPPERFLOW_GPU_PRECISION (default
+        float64)."""
         self.half_list = bool(half_list)
+        if precision is None:
+            precision = os.environ.get(PRECISION_ENV, "") or "float64"
+        if precision not in PRECISIONS:
+            raise SimulationError(
+                f"GPU precision = {precision!r} (from the argument or {PRECISION_ENV}): expected one of "
+                f"{', '.join(PRECISIONS)}"
+            )
+        self.precision = precision
+        self.hist_dtype = np.float32 if precision == "mixed" else np.float64
         self.d: dict = {}
         self._empty: dict = {}
         self._cache: dict = {}
@@ -97,7 +115,13 @@ class GpuSimulation(Simulation):
         self.nchunk = 1
         self.ncell = int(np.prod(self.dims))
         # a scenario larger than the device's free memory: refused before the fill (issue 23)
-        why = GM.refusal(int(kw["count"]), int(self.walls.shape[0]), self.ncell, GM.free_device_memory())
+        why = GM.refusal(
+            int(kw["count"]),
+            int(self.walls.shape[0]),
+            self.ncell,
+            GM.free_device_memory(),
+            hist_bytes=np.dtype(self.hist_dtype).itemsize,
+        )
         if why:
             raise SimulationError(why)
         self.d_box_lo = cuda.to_device(self.box_lo)
@@ -109,7 +133,10 @@ class GpuSimulation(Simulation):
         self._send_walls()
 
     def engine_info(self) -> dict:
-        return {"device": device_name()}
+        info = {"device": device_name()}
+        if self.precision != "float64":
+            info["precision"] = self.precision
+        return info
 
     # ------------------------------------------------------------------ device <-> host
     def _touch(self) -> None:
@@ -160,7 +187,7 @@ class GpuSimulation(Simulation):
             L = self.lists
             nbr = L.nbr.copy_to_host()[:, :n].T  # (n, cap): row-major = grouped by i
             cnt = L.cnt.copy_to_host()[:n].astype(np.int64)
-            hist = L.hist.copy_to_host()[:, :, :n].transpose(2, 1, 0)  # (n, cap, 3)
+            hist = L.hist.copy_to_host()[:, :, :n].transpose(2, 1, 0).astype(np.float64)  # (n, cap, 3)
             k = np.arange(nbr.shape[1])[None, :]
             keep = (k < cnt[:, None]) & (nbr > np.arange(n)[:, None])
             off = np.zeros(n + 1, np.int64)
