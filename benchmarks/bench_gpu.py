@@ -241,7 +241,7 @@ def kernel_times(sim, steps: int) -> dict:
     for j in range(steps):
         GK.pair_forces(sim, gate)
         ev[2 * j + 1].record()
-        GK.finish(sim, True, gate)
+        GK.finish(sim, j + 1 < steps, gate)  # the last without the next first half (as run_steps)
         ev[2 * j + 2].record()
     ev[-1].synchronize()
     pair = [_elapsed_ms(ev[2 * j], ev[2 * j + 1]) for j in range(steps)]
