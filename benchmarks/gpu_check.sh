@@ -29,7 +29,9 @@
 #   python3 -m pip download --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
 #     --platform manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64 \
 #     -d .whl pydantic==2.14.4 pydantic-core==2.50.5 annotated-types==0.8.0 typing-inspection==0.4.5 \
-#     tomli-w==1.2.0 typing-extensions==4.16.0
+#     tomli-w==1.2.0 typing-extensions==4.16.0 meshio==5.3.5
+#
+# (meshio: the runs write .vtu snapshots, output.vtk = true by default; the image has not it)
 #
 # The call (device tool): run(command="bash benchmarks/gpu_check.sh", carry=[".whl"], timeout_s=480)
 # Results under $OUT (7 files, the tool brings back 8 at most): summary.md (the one table, also
@@ -161,6 +163,8 @@ check = {
 }
 (out / "check.json").write_text(json.dumps(check, indent=2) + "\n")
 lines = summary_lines(data["rows"], data["skipped"])
+dev = [ln for ln in check["device"].splitlines() if ln.strip()]
+lines.insert(0, "device: " + " / ".join(dev[1:2] + [ln for ln in dev if ln.startswith(("device:", "python"))]) + "\n")
 lines.append("")
 lines.append(f"tests: {tests or '(not run)'}; stages (exit, s): " + ", ".join(f"{k} {v['exit']} {v['wall_s']}" for k, v in stages.items())
              + f"; total {os.environ['T_ALL']} s; nvidia-smi peak used {peak_smi} MiB")
