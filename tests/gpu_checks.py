@@ -357,14 +357,17 @@ def _falling_bed(n, d, rng):
     return ParticleSet(x, np.full(n, d), np.full(n, 2500.0), v, w)
 
 
-def steploop(law: str = "hertz_history", n: str = "40", steps: str = "40", precision: str = "float64") -> dict:
+def steploop(
+    law: str = "hertz_history", n: str = "40", steps: str = "40", precision: str = "float64", lists: str = "full"
+) -> dict:
     """The step loop without a host read per step (kernels.run_steps): the same trajectory and
     the same skin rebuilds as the native engine over ``steps`` steps with several rebuilds
     (spheres falling at ~1 m/s, Δt = 1e-4 s, skin 2 mm: a rebuild every ~10 steps), and the host
     read the device's gate only once per batch (a rebuild or the end of the advance): far fewer
     reads than steps, where the loop before issue 23 read it every step. With precision "mixed"
     (histories stored in float32): the same rebuilds, positions within 1e-9 m and velocities
-    within 1e-5 (relative) of the native float64 run."""
+    within 1e-5 (relative) of the native float64 run. ``lists`` "half": the half list with
+    atomics (its force zeroing gated as well)."""
     from hopperflow.engine.gpu.simulation import GpuSimulation
     from hopperflow.engine.native.simulation import LawSetup
     from hopperflow.walls import hopper_walls
@@ -375,7 +378,7 @@ def steploop(law: str = "hertz_history", n: str = "40", steps: str = "40", preci
     law_setup = LawSetup.from_scenario(s)
     kw = dict(skin=0.002)
     nat = Simulation(bed, model, law_setup, 1e-4, threads=1, **kw)
-    gpu = GpuSimulation(bed, model, law_setup, 1e-4, precision=precision, **kw)
+    gpu = GpuSimulation(bed, model, law_setup, 1e-4, precision=precision, half_list=lists == "half", **kw)
     r0n, r0g = nat.rebuilds, gpu.rebuilds
     k = int(steps)
     for part in (k // 2, k - k // 2):  # two advances (two samples)

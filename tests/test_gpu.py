@@ -68,6 +68,14 @@ def test_static_forces_torques_histories_equal_native(law, lists):
 
 
 @needs_numba_cuda
+def test_step_loop_with_the_half_list_follows_native():
+    """The half list with atomics through the batched step loop (its force zeroing gated too):
+    the same rebuilds and trajectory as the native engine over 40 steps."""
+    r = check("steploop", "hertz_history", "40", "40", "float64", "half")
+    assert r["rebuilds"] >= 2 and r["dx"] < 1e-12 and r["dv"] < 1e-12
+
+
+@needs_numba_cuda
 def test_mixed_precision_runs_and_stays_close_to_float64():
     """The mixed-precision option (pair histories stored in float32, contacts computed in
     float64; off by default): one force evaluation within 1e-6 of the native float64 engine,
