@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from hopperflow import study as S
 from hopperflow.study import StudyError, estimate_cost, load_study, prepare_study_dir
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -66,6 +67,8 @@ def test_dry_run_states_cost_for_each_engine():
     r = cli("study", "paper", "--dry-run")
     assert r.returncode == 0, r.stderr
     for word in ("native", "gpu", "lammps", "particle-steps", "total", "provisional"):
+        if word == "provisional" and S.gpu_speed_from_file() is not None:
+            word = "measured on"  # a device check wrote benchmarks/gpu_speed.json (issue 23)
         assert word in r.stdout
     cost = estimate_cost(load_study("paper").case("Dd10").scenario)
     assert cost.particles_estimate == 400_000 and cost.timestep_s == 1e-6
