@@ -781,6 +781,7 @@ def rebuild_lists(g, perm=None, n_old: int | None = None, half=None) -> None:
     else:  # no history anywhere: the transfer with n_old = 0 only zeroes the entries
         k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, L.nbr, L.cnt, L.hist, perm, 0, L.hist, g.half_list)
     g.lists = L
+    g.list_builds = getattr(g, "list_builds", 0) + 1  # (run_steps: the list's age is its own)
     if old is not None and old.n == n:
         g.spare_lists = old  # double buffering: the next build reuses its memory
     k_wall_candidates[blocks(n), TPB](g.d["x"], g.d["rad"], g.d["alive"], g.d_walls, g.skin, g.d["wmask"], g.d["whist"])
@@ -809,11 +810,14 @@ def k_gate_clear(gate, keep_moved):
         gate[GATE_DONE] = 0
 
 
-def next_batch(last_gap: int, remaining: int) -> int:
-    """Steps to launch before the next read of the gate: about twice the last list lifetime
-    (so that most batches end at the rebuild, and few launches after it are no-ops), within
-    [BATCH_MIN, BATCH_MAX] and what is left of the advance."""
-    return max(1, min(remaining, max(BATCH_MIN, min(BATCH_MAX, 2 * last_gap))))
+def next_batch(lifetime: int, since: int, remaining: int) -> int:
+    """Steps to launch before the next read of the gate: the steps the list is expected to
+    last (``lifetime``, the last list's, minus the ``since`` steps it has lasted), so that a
+    batch ends at its rebuild with no launch wasted when lifetimes repeat; once past the
+    expected lifetime, batches of max(BATCH_MIN, since) (doubling: few reads in a long-lived
+    list). Within [1, BATCH_MAX] and what is left of the advance."""
+    want = lifetime - since if lifetime > since else max(BATCH_MIN, since)
+    return max(1, min(remaining, BATCH_MAX, want))
 
 
 def run_steps(g, nsteps: int, stats: dict | None = None) -> tuple[int, int]:
@@ -842,8 +846,9 @@ def run_steps(g, nsteps: int, stats: dict | None = None) -> tuple[int, int]:
         d["x"], d["v"], d["w"], d["f"], d["tq"], d["mass"], d["inv_inertia"], d["alive"], d["x0"], g.dt, hs, gate
     )
     done = 0
-    gap = getattr(g, "list_lifetime", BATCH_MIN)
-    since = 0  # steps since the last rebuild
+    gap = getattr(g, "list_lifetime", 0)  # steps the last list lasted (0: not known yet)
+    # steps the current list has lasted (across advances; 0 after any other rebuild)
+    since = getattr(g, "list_age", 0) if getattr(g, "list_age_build", -1) == getattr(g, "list_builds", 0) else 0
     stale = False  # known stale (the last read said so)
     while done < nsteps:
         if stale:
@@ -852,10 +857,9 @@ def run_steps(g, nsteps: int, stats: dict | None = None) -> tuple[int, int]:
             lost += other
             rebuild_lists(g)
             nreb += 1
-            if since:
-                gap = since
+            gap = since
             since = 0
-        k = next_batch(gap, nsteps - done)
+        k = next_batch(gap, since, nsteps - done)
         for j in range(k):
             pair_forces(g, gate)
             finish(g, done + j + 1 < nsteps, gate)
@@ -868,9 +872,9 @@ def run_steps(g, nsteps: int, stats: dict | None = None) -> tuple[int, int]:
         stale = bool(h[GATE_MOVED])  # (a batch cut short is always a stale list)
         if not stale:
             k_gate_clear[1, 1](gate, True)  # the step count of the next batch from 0
-        if since > gap:
-            gap = since
     g.list_lifetime = gap
+    g.list_age = since
+    g.list_age_build = getattr(g, "list_builds", 0)
     if stats is not None:
         stats["gate_reads"] = stats.get("gate_reads", 0) + reads
         stats["launched_steps"] = stats.get("launched_steps", 0) + launched
