@@ -59,9 +59,9 @@ if [ "${GPU_CHECK_SMOKE:-0}" = 1 ]; then
   export NUMBA_ENABLE_CUDASIM=1
   DEVICE_TESTS=0
   TEST_ARGS=(-m gpu_smoke)
-  BENCH_ARGS=(--sizes 120 --laws hertz_history,hertz_mindlin --seconds 0.5 --kernel-steps 2 --no-native
-              --budget 45)
-  PAPER_ARGS=(--paper-particles 200 --paper-run-time 0.001 --paper-seconds 30 --budget 40)
+  BENCH_ARGS=(--sizes 80 --laws hertz_history,hertz_mindlin --seconds 0.3 --kernel-steps 1 --no-native
+              --budget 40)
+  PAPER_ARGS=(--paper-particles 120 --paper-run-time 0.0005 --paper-seconds 30 --budget 40)
   SPEED_FILE=$OUT/gpu_speed.json
   LIM_BENCH=70; LIM_TESTS=100; LIM_PAPER=60
 else
@@ -164,7 +164,8 @@ check = {
 (out / "check.json").write_text(json.dumps(check, indent=2) + "\n")
 lines = summary_lines(data["rows"], data["skipped"])
 dev = [ln for ln in check["device"].splitlines() if ln.strip()]
-lines.insert(0, "device: " + " / ".join(dev[1:2] + [ln for ln in dev if ln.startswith(("device:", "python"))]) + "\n")
+smi = [ln for ln in dev if "MiB" in ln and not ln.startswith("name")]  # nvidia-smi's row
+lines.insert(0, "device: " + " / ".join(smi[:1] + [ln for ln in dev if ln.startswith(("device:", "python"))]) + "\n")
 lines.append("")
 lines.append(f"tests: {tests or '(not run)'}; stages (exit, s): " + ", ".join(f"{k} {v['exit']} {v['wall_s']}" for k, v in stages.items())
              + f"; total {os.environ['T_ALL']} s; nvidia-smi peak used {peak_smi} MiB")
