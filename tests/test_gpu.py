@@ -21,6 +21,8 @@ ON_DEVICE = os.environ.get("HOPPERFLOW_GPU_DEVICE") == "1"
 
 needs_numba_cuda = pytest.mark.skipif(not HAVE_NUMBA_CUDA, reason="needs the gpu extra (numba-cuda)")
 pytestmark = pytest.mark.gpu
+# gpu_smoke: the subset benchmarks/gpu_check.sh runs with GPU_CHECK_SMOKE=1 (the simulator, < 2 min)
+smoke = pytest.mark.gpu_smoke
 
 
 def _env(simulator: bool) -> dict:
@@ -47,7 +49,14 @@ def check(name: str, *args: str, simulator: bool | None = None) -> dict:
 
 
 @needs_numba_cuda
-@pytest.mark.parametrize("law,lists", [("hertz_history", "full"), ("hertz_mindlin", "full"), ("hertz_history", "half")])
+@pytest.mark.parametrize(
+    "law,lists",
+    [
+        pytest.param("hertz_history", "full", marks=smoke),
+        ("hertz_mindlin", "full"),
+        pytest.param("hertz_history", "half", marks=smoke),
+    ],
+)
 def test_static_forces_torques_histories_equal_native(law, lists):
     """300 polydisperse spheres pressed into each other and into the hopper walls, random
     velocities, spins and histories: one force evaluation agrees with the native engine (the
@@ -59,6 +68,35 @@ def test_static_forces_torques_histories_equal_native(law, lists):
 
 
 @needs_numba_cuda
+def test_step_loop_with_the_half_list_follows_native():
+    """The half list with atomics through the batched step loop (its force zeroing gated too):
+    the same rebuilds and trajectory as the native engine over 40 steps."""
+    r = check("steploop", "hertz_history", "40", "40", "float64", "half")
+    assert r["rebuilds"] >= 2 and r["dx"] < 1e-12 and r["dv"] < 1e-12
+
+
+@needs_numba_cuda
+def test_mixed_precision_runs_and_stays_close_to_float64():
+    """The mixed-precision option (pair histories stored in float32, contacts computed in
+    float64; off by default): one force evaluation within 1e-6 of the native float64 engine,
+    and not equal to it (the float32 storage is in effect); 40 steps with skin rebuilds: the
+    same rebuilds, positions within 1e-9 m, velocities within 1e-5. Whether it keeps the
+    discharge within the native seed-to-seed spread is for the device check to measure."""
+    r = check("static", "hertz_mindlin", "300", "full", "mixed")
+    assert r["hist"] <= 1e-6 and r["f"] <= 1e-6
+    assert r["hist"] > 1e-10, r  # rounded to float32: not the float64 result
+    r = check("steploop", "hertz_mindlin", "40", "40", "mixed")
+    assert r["rebuilds"] >= 2 and r["dx"] < 1e-9
+
+
+@needs_numba_cuda
+def test_unknown_precision_is_refused_by_name():
+    r = check("bad_precision", "half")
+    assert all("'half'" in m and "float64, mixed" in m for m in r["messages"]) and len(r["messages"]) == 2
+
+
+@needs_numba_cuda
+@smoke
 def test_wall_candidates_closed_extent_rule_equal_native():
     """After a rebuild the GPU wall-candidate masks equal the native engine's, sphere by sphere
     (by pid): the closed-extent rule wall_reach < r + skin (docs/physics.md), which on this bed gives
@@ -68,6 +106,7 @@ def test_wall_candidates_closed_extent_rule_equal_native():
 
 
 @needs_numba_cuda
+@smoke
 def test_law_with_its_own_scalar_is_refused_in_one_line():
     """The GPU kernels are compiled for the built-in laws: a registered law's own scalar is
     refused with a line naming the law and the way out (--engine native)."""
@@ -109,6 +148,50 @@ def test_fill_and_discharge_agrees_with_native():
     m = 3000 * 3.141592653589793 / 6 * 0.06**3  # one sphere
     assert lo - m <= g["discharged"] <= hi + m, (g, natives)
     assert g["discharged"] > 20 * m
+
+
+@needs_numba_cuda
+@smoke
+def test_step_loop_reads_the_device_only_per_batch_and_follows_native():
+    """The step loop without a host read per step (docs/gpu.md): 40 falling spheres over 40 steps
+    in two advances, with several skin rebuilds decided on the device: the same rebuilds and the
+    same trajectory as the native engine, and the host read the device's gate at most twice per
+    rebuild (plus the advances' ends), under half as often as there were steps."""
+    r = check("steploop", "hertz_history", "40", "40")
+    assert r["rebuilds"] >= 2 and r["dx"] < 1e-12 and r["dv"] < 1e-12
+    assert r["gate_reads"] < 20 and r["launched_steps"] >= r["steps"] == 40
+
+
+@needs_numba_cuda
+@smoke
+def test_scenario_larger_than_the_device_memory_is_refused_before_the_fill():
+    """With the free device memory given as 1 GiB (HOPPERFLOW_GPU_FREE_BYTES), a 4e5-sphere
+    scenario (about 1.8 GiB) is refused when the GPU simulation is set up, before any sphere is
+    inserted: one line with the field, the estimate and the free memory; 100 spheres fit."""
+    r = check("memory_refusal", "400000", str(2**30))
+    assert r["refused"] and "particles.count = 400000" in r["message"] and "1.00 GiB free" in r["message"]
+    r = check("memory_refusal", "100", str(2**30))
+    assert not r["refused"]
+
+
+@needs_numba_cuda
+@pytest.mark.slow
+@pytest.mark.skipif(not ON_DEVICE, reason="a device check (minutes in the simulator): benchmarks/gpu_check.sh")
+def test_mixed_precision_discharge_within_the_native_seed_spread():
+    """On a device only: the whole protocol on 100 spheres with the mixed-precision option
+    (histories in float32): the discharged mass within the native engine's spread over three
+    seeds (± one sphere), as the float64 GPU engine is. One line MIXED_DISCHARGE {...} in the
+    output (gpu_check.sh runs pytest with -s and puts it into check.json)."""
+    g = check("discharge", "hertz_history", "gpu-mixed", "12345")
+    natives = [check("discharge", "hertz_history", "native", seed, simulator=False) for seed in ("12345", "1", "2")]
+    lo = min(n["discharged"] for n in natives)
+    hi = max(n["discharged"] for n in natives)
+    m = 3000 * 3.141592653589793 / 6 * 0.06**3  # one sphere
+    print(
+        "MIXED_DISCHARGE " + json.dumps({"mixed_kg": g["discharged"], "native_kg": [n["discharged"] for n in natives]})
+    )
+    assert g["precision"] == "mixed" and g["inserted"] == natives[0]["inserted"]
+    assert lo - m <= g["discharged"] <= hi + m, (g, natives)
 
 
 @needs_numba_cuda

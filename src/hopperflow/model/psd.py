@@ -294,4 +294,3 @@ def mean_particle_volume(particles: Particles) -> float:
     else:
         m3 = _lognormal_moment(psd, 3.0)
     return math.pi / 6.0 * m3 * s**3
-
