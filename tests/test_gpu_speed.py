@@ -3,8 +3,9 @@ the figure from benchmarks/gpu_speed.json once a device wrote it, "provisional" 
 
 import json
 
-from hopperflow.present.tables import dry_run_data, dry_run_text
+from hopperflow.present.tables import dry_run_text
 from hopperflow.workflows import study as S
+from hopperflow.workflows.study import dry_run_data
 
 
 def _write(path, **kw):
