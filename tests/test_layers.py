@@ -115,7 +115,9 @@ def test_every_first_level_entry_is_a_layer():
     extra = sorted(
         p.name
         for p in SRC.iterdir()
-        if p.name not in ("__init__.py", "__pycache__", "examples") and p.name.removesuffix(".py") not in LAYERS
+        if (p.suffix == ".py" or (p.is_dir() and any(p.rglob("*.py"))))  # not a stale __pycache__ folder
+        and p.name not in ("__init__.py", "__pycache__", "examples")
+        and p.name.removesuffix(".py") not in LAYERS
     )
     assert extra == [], f"files or folders outside the layers: {extra}"
 

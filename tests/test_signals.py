@@ -107,7 +107,10 @@ def test_signal_in_the_discharge_stops_within_2_s(tmp_path):
 def test_interrupted_inside_samples_resumes_bit_for_bit(tmp_path, monkeypatch):
     """Interrupted inside a sample interval of the fill, then inside one of the discharge: the
     resumed run ends with the uninterrupted run's time series and particles."""
-    monkeypatch.setattr(driver, "CHUNK_WALL_S", 0.02)  # chunks of a few hundred steps
+    # every step its own chunk after the first 20, whatever this machine's speed: each interrupt
+    # lands inside a sample (with chunks sized by wall time a fast machine stepped the whole
+    # 5000-step interval in one chunk, and the interrupt fell on the sample's end)
+    monkeypatch.setattr(driver, "CHUNK_WALL_S", 1e-9)
     s = scen("protocol.timestep=2e-5", "protocol.fill_time=0.1", "protocol.run_time=0.1", "protocol.max_fill_time=0.1")
     s.output.sample_interval = 0.1  # one sample (5000 steps) per phase: every interrupt lands inside one
     seen = []

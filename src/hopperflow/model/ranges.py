@@ -47,7 +47,9 @@ PHYSICAL_RANGES: dict[str, tuple[float, float, str, bool]] = {
     "output.fields_width": (1e-08, 1000.0, "m", False),
     "output.fields_window": (1e-06, 1000000.0, "s", False),
     "output.fields_windows": (0.0, 1000000.0, "s (each end)", True),
-    "contact.surface_energy": (1e-09, 10.0, "J/m^2", True),
+    # up to 1e6 J/m²: a simulated sphere larger than the real one needs a scaled γ to keep its
+    # Bond number (Bo = 3 at d = 0.1 m, 3000 kg/m³ is γ ≈ 196 J/m²)
+    "contact.surface_energy": (1e-09, 1e6, "J/m^2", True),
     "contact.cohesion_energy_density": (0.001, 1000000000000.0, "J/m^3", True),
     "contact.rolling_friction": (1e-09, 10.0, "-", True),
     "contact.rolling_stiffness": (1e-09, 1e16, "N/m", True),
@@ -55,7 +57,7 @@ PHYSICAL_RANGES: dict[str, tuple[float, float, str, bool]] = {
     "contact.twisting_stiffness": (1e-12, 1e16, "N m/rad", True),
     "contact.twisting_damping": (1e-12, 1e16, "N m s/rad", True),
     "contact.twisting_friction": (1e-12, 1000.0, "m", True),
-    "material.wall_surface_energy": (1e-09, 10.0, "J/m^2", True),
+    "material.wall_surface_energy": (1e-09, 1e6, "J/m^2", True),
     "material.wall_cohesion_energy_density": (0.001, 1000000000000.0, "J/m^3", True),
     "material.wall_rolling_friction": (1e-09, 10.0, "-", True),
     "material.wall_rolling_stiffness": (1e-09, 1e16, "N/m", True),
