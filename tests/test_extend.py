@@ -411,7 +411,7 @@ def test_gpu_is_not_offered_until_it_exists():
 
 
 def test_cli_imports_the_study_commands_plainly():
-    src = (SRC / "cli" / "app.py").read_text()
+    src = (SRC / "cli" / "commands.py").read_text()
     assert "except ImportError" not in src and "from . import study as cli_study" in src
 
 

@@ -36,14 +36,15 @@ def test_sig_and_duration():
     assert duration(53.6 * 86400) == "53.6 d" and duration(90) == "1.50 min" and duration(2.0) == "2.00 s"
 
 
-def test_dry_run_fits_80_columns_piped():
+def test_dry_run_fits_80_columns_piped(tmp_path):
     """Piped (a subprocess, not a terminal): every line <= 80 columns, nothing cut, every case
-    and every engine's wall time present."""
+    and every engine's wall time present. An empty speed cache (not this machine's user cache,
+    which a finished run fills): the table's speeds, so the figures below are fixed."""
     r = subprocess.run(
         [sys.executable, "-m", "hopperflow.cli", "study", "paper", "--dry-run"],
         capture_output=True,
         text=True,
-        env={"PYTHONPATH": str(ROOT / "src"), "COLUMNS": "80"},
+        env={"PYTHONPATH": str(ROOT / "src"), "COLUMNS": "80", "HOPPERFLOW_CACHE_DIR": str(tmp_path / "cache")},
         timeout=120,
     )
     assert r.returncode == 0, r.stderr

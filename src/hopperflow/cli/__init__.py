@@ -1,4 +1,4 @@
-"""The command line (``hopperflow``): :mod:`.app` (run, collide, init, status, movie, and the
+"""The command line (``hopperflow``): :mod:`.commands` (run, collide, init, status, movie, and the
 commands of :mod:`.study` — study, analyze, report — and :mod:`.tools` registered on it).
 
 ``app`` and ``main`` load lazily, so that ``python -m hopperflow.cli.study`` (the study commands
@@ -11,14 +11,14 @@ __all__ = ["app", "main"]
 
 def main() -> None:
     """The ``hopperflow`` console script."""
-    from .app import main as _main
+    from .commands import main as _main
 
     _main()
 
 
 def __getattr__(name: str):
     if name == "app":
-        from .app import app
+        from .commands import app
 
         return app
     raise AttributeError(f"module 'hopperflow.cli' has no attribute {name!r}")
