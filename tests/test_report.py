@@ -202,3 +202,21 @@ def test_report_flags_cases_whose_fill_is_incomplete(tmp_path):
     row = an["powders"]["rows"][0]
     assert row["n_seeds"] == 1 and len(row["excluded"]) == 2
     assert "NOT USED" in html.read_text()
+
+
+def test_report_keeps_every_section_in_both_formats(tmp_path):
+    """write_report is written section by section (present/report.py): the study report still has
+    every section, in the same order, in the Markdown and in the HTML, and a run's report its own."""
+    synthetic_study(tmp_path)
+    html, md = write_report(tmp_path)
+    sections = ["Findings", "Figures", "Cases", "Beverloo fits", "Bed-height criterion", "Powders"]
+    assert [ln[3:] for ln in md.read_text().splitlines() if ln.startswith("## ")] == sections
+    assert re.findall(r"<h2>([^<]*)</h2>", html.read_text()) == sections
+    text = md.read_text()
+    assert text.index("cases finished") < text.index("## Findings")  # the overview before the findings
+    for table_head in ("| case | D/d |", "| fit | density |", "| case | Q (kg/s) | Beverloo", "| PSD | device |"):
+        assert table_head in text, table_head
+    html_run, md_run = write_report(tmp_path / "cases" / "Dd10", out_dir=tmp_path / "run_report")
+    assert [ln[3:] for ln in md_run.read_text().splitlines() if ln.startswith("## ")] == ["Case"]
+    assert "snapshot.png" in md_run.read_text() and "flow_rate_cases.png" in md_run.read_text()
+    assert re.findall(r"<h2>([^<]*)</h2>", html_run.read_text()) == ["Case"]

@@ -16,8 +16,8 @@ from __future__ import annotations
 import base64
 import html
 import json
+from dataclasses import dataclass
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -265,194 +265,305 @@ def study_analysis(path: Path, out_dir: Path, measured=None) -> tuple[dict, str]
     return data, (f"Analysis run by the report ({why}; {_fmt_options(an.options)}) and written to {own}{kept}.")
 
 
+@dataclass(frozen=True)
+class _StudyView:
+    """What the study report's sections read: the study's analysis (analysis.json form), its
+    manifest, and where the figures go."""
+
+    name: str
+    manifest: dict
+    cases: list[dict]
+    missing: list[dict]
+    beverloo: dict
+    criterion: dict
+    powders: dict | None
+    fig_dir: Path
+
+    @property
+    def series(self) -> list[dict]:
+        """The monodisperse cases (the D/d series)."""
+        return [c for c in self.cases if not c["polydisperse"]]
+
+    @property
+    def c_fit(self) -> dict:
+        """The Beverloo fit of C alone, particle density (empty when not fitted)."""
+        return self.beverloo.get("C_particle", {})
+
+
 def write_report(path: str | Path, *, out_dir: str | Path | None = None, measured=None) -> ReportPaths:
     """Write report.html and report.md for a study (or run) directory; returns their paths (and,
-    as ``.analysis``, which analysis the report shows: see :func:`study_analysis`)."""
-    from . import plots as P
+    as ``.analysis``, which analysis the report shows: see :func:`study_analysis`).
 
+    The study report is written section by section, in this order: the source of the analysis and
+    the finished cases (:func:`_overview_section`), the findings (:func:`_findings_section`), the
+    figures (:func:`_figures_section`), the case table, the Beverloo fits, the bed-height criterion
+    and the powders (:func:`_tables_section`). A new section is one more call here."""
     path = Path(path)
     out_dir = Path(out_dir) if out_dir else path
     fig_dir = out_dir / "report_files"
     fig_dir.mkdir(parents=True, exist_ok=True)
     md_path, html_path = out_dir / "report.md", out_dir / "report.html"
     if is_run_dir(path) and not is_study_dir(path):
-        rec = analyze_run(path).to_dict()  # the report reads cases in their analysis.json form
-        doc = _Doc(f"hopperflow run {path.name}", fig_dir, out_dir)
-        _snapshot(doc, rec, fig_dir)
-        ts = read_timeseries(path / "timeseries.csv")
-        f = P.plot_flow_rate_cases(
-            [
-                {
-                    "label": rec["label"],
-                    "time_s": ts["time_s"],
-                    "discharged_mass_kg": ts["discharged_mass_kg"],
-                    "rec": rec,
-                }
-            ],
-            fig_dir / "flow_rate_cases.png",
-        )
-        doc.figure(f, f"Flow rate Q(t) of {rec['label']}: {rec['regime']} ({rec['reason']}).")
-        doc.h2("Case")
-        _case_table(doc, [rec])
-        _fields_section(doc, path, fig_dir / "fields")
-        doc.write(md_path, html_path, path.name)
-        if out_dir == path:
-            from ..io.rundir import note_files
-
-            note_files(path, ["report_files", "report.md", "report.html"])
-        return ReportPaths(html_path, md_path, "Analysis of the run recomputed by the report (not written).")
+        return _write_run_report(path, out_dir, fig_dir, md_path, html_path)
     if not is_study_dir(path):
         raise AnalysisError(f"{path}: neither a study directory (manifest.json) nor a run directory")
+    study, source = _study_view(path, out_dir, fig_dir, measured)
+    doc = _Doc(f"hopperflow study {study.name}", fig_dir, out_dir)
+    _overview_section(doc, study, source)
+    _findings_section(doc, study)
+    _figures_section(doc, study)
+    _tables_section(doc, study)
+    doc.write(md_path, html_path, f"hopperflow study {study.name}")
+    return ReportPaths(html_path, md_path, source)
+
+
+def _write_run_report(path: Path, out_dir: Path, fig_dir: Path, md_path: Path, html_path: Path) -> ReportPaths:
+    """The report of a single run directory: its snapshot, Q(t), its case table and its fields."""
+    from . import plots
+
+    rec = analyze_run(path).to_dict()  # the report reads cases in their analysis.json form
+    doc = _Doc(f"hopperflow run {path.name}", fig_dir, out_dir)
+    _snapshot(doc, rec, fig_dir)
+    ts = read_timeseries(path / "timeseries.csv")
+    figure = plots.plot_flow_rate_cases(
+        [
+            {
+                "label": rec["label"],
+                "time_s": ts["time_s"],
+                "discharged_mass_kg": ts["discharged_mass_kg"],
+                "rec": rec,
+            }
+        ],
+        fig_dir / "flow_rate_cases.png",
+    )
+    doc.figure(figure, f"Flow rate Q(t) of {rec['label']}: {rec['regime']} ({rec['reason']}).")
+    doc.h2("Case")
+    _case_table(doc, [rec])
+    _fields_section(doc, path, fig_dir / "fields")
+    doc.write(md_path, html_path, path.name)
+    if out_dir == path:
+        from ..io.rundir import note_files
+
+        note_files(path, ["report_files", "report.md", "report.html"])
+    return ReportPaths(html_path, md_path, "Analysis of the run recomputed by the report (not written).")
+
+
+def _study_view(path: Path, out_dir: Path, fig_dir: Path, measured) -> tuple[_StudyView, str]:
+    """The study's analysis (:func:`study_analysis`) and manifest as the sections read them, and the
+    sentence saying where the analysis came from."""
     data, source = study_analysis(path, out_dir, measured)
     manifest = json.loads((path / "manifest.json").read_text())
-    an = SimpleNamespace(manifest=manifest)
-    res = SimpleNamespace(
+    study = _StudyView(
+        name=manifest.get("name", path.name),
+        manifest=manifest,
         cases=data["cases"],
         missing=data.get("missing", []),
         beverloo=data.get("beverloo", {}),
         criterion=data.get("criterion", {}),
         powders=data.get("powders"),
+        fig_dir=fig_dir,
     )
-    name = an.manifest.get("name", path.name)
-    doc = _Doc(f"hopperflow study {name}", fig_dir, out_dir)
+    return study, source
+
+
+def _overview_section(doc: _Doc, study: _StudyView, source: str) -> None:
+    """Where the analysis came from, and how many cases finished (naming those that did not)."""
     doc.p(source)
-    cases = res.cases
-    series = [c for c in cases if not c["polydisperse"]]
     doc.p(
-        f"{len(cases)} of {len(an.manifest['cases'])} cases finished"
+        f"{len(study.cases)} of {len(study.manifest['cases'])} cases finished"
         + (
-            f"; not finished: {', '.join(m['label'] + ' (' + m['status'] + ')' for m in res.missing)}"
-            if res.missing
+            f"; not finished: {', '.join(m['label'] + ' (' + m['status'] + ')' for m in study.missing)}"
+            if study.missing
             else ""
         )
         + ". Units SI; Q is the steady flow rate for steady cases and the mean discharge rate between 10 % and "
         "90 % of the discharged mass otherwise."
     )
 
-    # conclusions, in the paper's order
+
+def _findings_section(doc: _Doc, study: _StudyView) -> None:
+    """The conclusions, in the paper's order: the regime of D/d = 10 and 20, the Beverloo fit (and
+    C with the paper's convention), the bed-height criterion."""
     doc.h2("Findings")
     lines = []
     for target in (10, 20):
-        c = _pick_ratio(cases, target)
-        if c:
+        case = _pick_ratio(study.cases, target)
+        if case:
             extra = (
-                f", Q = {c['flow_rate_kg_s']:.4g} ± {c['steady_flow_rate_err_kg_s'] or 0:.2g} kg/s"
-                if c["regime"] == "steady"
-                else (f", τ = {c['decay_time_s']:.3g} s" if c.get("decay_time_s") else "")
+                f", Q = {case['flow_rate_kg_s']:.4g} ± {case['steady_flow_rate_err_kg_s'] or 0:.2g} kg/s"
+                if case["regime"] == "steady"
+                else (f", τ = {case['decay_time_s']:.3g} s" if case.get("decay_time_s") else "")
             )
-            lines.append(f"D/d = {target}: {c['regime']}{extra} (Π_h = {_fmt(c.get('pi_h'), '.3g')}).")
-    fitC = res.beverloo.get("C_particle", {})
-    if "params" in fitC:
+            lines.append(f"D/d = {target}: {case['regime']}{extra} (Π_h = {_fmt(case.get('pi_h'), '.3g')}).")
+    c_fit = study.c_fit
+    if "params" in c_fit:
         lines.append(
-            f"Beverloo fit over {fitC['n_cases']} steady case(s), particle density, g = {fitC['g']:g}: "
-            f"{fitC['description']}; {fitC.get('verdict') or 'not judged'}."
+            f"Beverloo fit over {c_fit['n_cases']} steady case(s), particle density, g = {c_fit['g']:g}: "
+            f"{c_fit['description']}; {c_fit.get('verdict') or 'not judged'}."
             + (
-                " Left out: " + "; ".join(f"{e['label']}: {e['reason']}" for e in fitC["excluded"]) + "."
-                if fitC.get("excluded")
+                " Left out: " + "; ".join(f"{e['label']}: {e['reason']}" for e in c_fit["excluded"]) + "."
+                if c_fit.get("excluded")
                 else ""
             )
         )
-    elif fitC:
-        lines.append(f"Beverloo fit: {fitC.get('error')}")
-    paper_fit = res.beverloo.get("C_particle_g9.8", {})
+    elif c_fit:
+        lines.append(f"Beverloo fit: {c_fit.get('error')}")
+    paper_fit = study.beverloo.get("C_particle_g9.8", {})
     if "params" in paper_fit:
         lines.append(
             f"With the paper's convention (g = 9.8 m/s², a = 2.5): C = {paper_fit['params']['C']['value']:.3g} "
             "(paper: 0.56)."
         )
-    cr = res.criterion
-    if cr.get("rows") or cr.get("excluded"):
+    criterion = study.criterion
+    if criterion.get("rows") or criterion.get("excluded"):
         lines.append(
-            f"Bed-height criterion {cr['quantity']} > {cr['threshold']:g}: "
-            + (cr.get("summary") or f"{cr['n_agree']} of {cr['n_tested']} judged cases agree")
+            f"Bed-height criterion {criterion['quantity']} > {criterion['threshold']:g}: "
+            + (criterion.get("summary") or f"{criterion['n_agree']} of {criterion['n_tested']} judged cases agree")
             + "."
         )
-    for ln in lines:
-        doc.p(ln)
+    for line in lines:
+        doc.p(line)
 
-    # figures
+
+def _figures_section(doc: _Doc, study: _StudyView) -> None:
+    """The paper's figures, in its order, then the field figures of the runs that recorded them."""
     doc.h2("Figures")
+    _snapshot_figure(doc, study)
+    _psd_figure(doc, study)
+    _flow_rate_figure(doc, study)
+    for target in (10, 20):  # a short movie of each, next to its Q(t), when the case has snapshots
+        case = _pick_ratio(study.cases, target)
+        if case:
+            _movie(doc, case, target, study.fig_dir)
+    _beverloo_figure(doc, study)
+    _bed_height_figure(doc, study)
+    _powders_figure(doc, study)
+    for case in study.cases:  # runs recorded with [output] fields (docs/fields.md)
+        _fields_section(doc, Path(case["run_dir"]), study.fig_dir / "fields" / str(case["label"]), case["label"])
+
+
+def _snapshot_figure(doc: _Doc, study: _StudyView) -> None:
+    """The hopper snapshot of D/d = 10 (else the first monodisperse case, else the first case)."""
+    series, cases = study.series, study.cases
     snap_case = _pick_ratio(cases, 10) or (series[0] if series else (cases[0] if cases else None))
     if snap_case:
-        _snapshot(doc, snap_case, fig_dir)
-    psd_info = _psd_panels(an.manifest)
+        _snapshot(doc, snap_case, study.fig_dir)
+
+
+def _psd_figure(doc: _Doc, study: _StudyView) -> None:
+    """The sieve PSDs of the study's polydisperse cases, with a sample's histogram."""
+    from . import plots
+
+    psd_info = _psd_panels(study.manifest)
     if psd_info:
-        f = P.plot_psd_histograms(psd_info, fig_dir / "psd.png")
+        figure = plots.plot_psd_histograms(psd_info, study.fig_dir / "psd.png")
         doc.figure(
-            f,
+            figure,
             "Particle size distributions: sieve analysis (solid, mass fraction per µm) and the mass "
             "histogram of 50 000 sampled diameters (dashed). The shipped PSDs are illustrative.",
         )
+
+
+def _flow_rate_figure(doc: _Doc, study: _StudyView) -> None:
+    """Q(t) of D/d = 10 and 20 with the steady plateau, the exponential fit and the peak."""
+    from . import plots
+
     panels = []
     for target in (10, 20):
-        c = _pick_ratio(cases, target)
-        if c:
-            ts = read_timeseries(Path(c["run_dir"]) / "timeseries.csv")
+        case = _pick_ratio(study.cases, target)
+        if case:
+            ts = read_timeseries(Path(case["run_dir"]) / "timeseries.csv")
             panels.append(
                 {
                     "label": f"D/d = {target}",
                     "time_s": ts["time_s"],
                     "discharged_mass_kg": ts["discharged_mass_kg"],
-                    "rec": c,
+                    "rec": case,
                 }
             )
     if panels:
-        f = P.plot_flow_rate_cases(panels, fig_dir / "flow_rate_cases.png")
+        figure = plots.plot_flow_rate_cases(panels, study.fig_dir / "flow_rate_cases.png")
         doc.figure(
-            f,
+            figure,
             "Flow rate Q(t) after the opening for "
             + " and ".join(p["label"] for p in panels)
             + ": steady plateau (red), exponential fit (orange dashed), transient peak (triangle).",
         )
-    for target in (10, 20):  # a short movie of each, next to its Q(t), when the case has snapshots
-        c = _pick_ratio(cases, target)
-        if c:
-            _movie(doc, c, target, fig_dir)
-    if series:
-        f = P.plot_beverloo(
-            series, fitC if "params" in fitC else None, fig_dir / "beverloo.png", fit_label="(C fitted)"
+
+
+def _beverloo_figure(doc: _Doc, study: _StudyView) -> None:
+    """Q against d for the monodisperse cases, with the fitted Beverloo curve."""
+    from . import plots
+
+    if study.series:
+        c_fit = study.c_fit
+        figure = plots.plot_beverloo(
+            study.series, c_fit if "params" in c_fit else None, study.fig_dir / "beverloo.png", fit_label="(C fitted)"
         )
         doc.figure(
-            f,
+            figure,
             "Flow rate vs particle diameter: steady DEM cases (filled, ±σ block average) fitted with "
             "Beverloo's law (red); non-steady cases shown open, not fitted.",
         )
-    if cr.get("rows"):
-        D = series[0]["outlet_diameter_m"]
-        f = P.plot_bed_height(
-            cr["rows"], D, cr["threshold"] if cr["quantity"] == "pi_h" else 2.0, fig_dir / "bed_height.png"
-        )
-        doc.figure(f, "Initial bed height h above the cone–cylinder junction vs D/d; dashed: Π_h = h/D = 2.")
-    pw = res.powders
-    if pw and pw.get("rows"):
-        device = pw.get("compared_in", "").startswith("device")
-        shipped = bool(pw.get("shipped_example"))
-        f = P.plot_powders(pw["rows"], fig_dir / "powders.png", device=device, shipped_example=shipped)
-        mfile = pw.get("measured_file")
-        corr = sorted({r["size_correction"] for r in pw["rows"] if r.get("size_correction")})
-        doc.figure(
-            f,
-            "Simulated (black squares, mean ± std over seeds) vs measured (red circles, ± std) flow "
-            "rates"
-            + (", simulations scaled to the device by Q* = Q/(ρ_b √g D^{5/2})" if device else "")
-            + (f"; {'; '.join(corr)}" if corr else "")
-            + (
-                f". Measurements from {mfile}"
-                + (": hopperflow's shipped example, illustrative numbers, not measurements." if shipped else ".")
-                if mfile
-                else ". No measured-flow file."
-            ),
-        )
 
-    for c in cases:  # runs recorded with [output] fields (docs/fields.md)
-        _fields_section(doc, Path(c["run_dir"]), fig_dir / "fields" / str(c["label"]), c["label"])
 
-    # tables
+def _bed_height_figure(doc: _Doc, study: _StudyView) -> None:
+    """The initial bed height against D/d, with the Π_h threshold."""
+    from . import plots
+
+    criterion = study.criterion
+    if criterion.get("rows"):
+        outlet_diameter = study.series[0]["outlet_diameter_m"]
+        figure = plots.plot_bed_height(
+            criterion["rows"],
+            outlet_diameter,
+            criterion["threshold"] if criterion["quantity"] == "pi_h" else 2.0,
+            study.fig_dir / "bed_height.png",
+        )
+        doc.figure(figure, "Initial bed height h above the cone–cylinder junction vs D/d; dashed: Π_h = h/D = 2.")
+
+
+def _powders_figure(doc: _Doc, study: _StudyView) -> None:
+    """Simulated against measured flow rates of the powders (scaled to the device when compared there)."""
+    from . import plots
+
+    powders = study.powders
+    if not (powders and powders.get("rows")):
+        return
+    device = powders.get("compared_in", "").startswith("device")
+    shipped = bool(powders.get("shipped_example"))
+    figure = plots.plot_powders(powders["rows"], study.fig_dir / "powders.png", device=device, shipped_example=shipped)
+    measured_file = powders.get("measured_file")
+    corrections = sorted({r["size_correction"] for r in powders["rows"] if r.get("size_correction")})
+    doc.figure(
+        figure,
+        "Simulated (black squares, mean ± std over seeds) vs measured (red circles, ± std) flow "
+        "rates"
+        + (", simulations scaled to the device by Q* = Q/(ρ_b √g D^{5/2})" if device else "")
+        + (f"; {'; '.join(corrections)}" if corrections else "")
+        + (
+            f". Measurements from {measured_file}"
+            + (": hopperflow's shipped example, illustrative numbers, not measurements." if shipped else ".")
+            if measured_file
+            else ". No measured-flow file."
+        ),
+    )
+
+
+def _tables_section(doc: _Doc, study: _StudyView) -> None:
+    """The tables: every case, the Beverloo fits, the bed-height criterion, the powders."""
     doc.h2("Cases")
-    _case_table(doc, cases)
+    _case_table(doc, study.cases)
+    _beverloo_tables(doc, study)
+    _criterion_table(doc, study)
+    _powders_table(doc, study)
+
+
+def _beverloo_tables(doc: _Doc, study: _StudyView) -> None:
+    """One row per Beverloo fit (or why it failed), then the residuals of the C-only fit."""
     doc.h2("Beverloo fits")
     rows = []
-    for key, fit in res.beverloo.items():
+    for key, fit in study.beverloo.items():
         if "params" in fit:
             rows.append(
                 [
@@ -469,7 +580,8 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         else:
             rows.append([key, fit.get("density", ""), "", fit.get("error", ""), "0", "–", "–", "–"])
     doc.table(["fit", "density", "g (m/s²)", "parameters (95 % CI)", "cases", "χ²_red", "verdict", "excluded"], rows)
-    if "residuals" in fitC:
+    c_fit = study.c_fit
+    if "residuals" in c_fit:
         doc.table(
             ["case", "Q (kg/s)", "Beverloo (kg/s)", "residual (kg/s)", "relative"],
             [
@@ -480,13 +592,18 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
                     _fmt(r["residual_kg_s"], ".3g"),
                     _fmt(r["relative_residual"], ".3f"),
                 ]
-                for r in fitC["residuals"]
+                for r in c_fit["residuals"]
             ],
         )
+
+
+def _criterion_table(doc: _Doc, study: _StudyView) -> None:
+    """The bed-height criterion per case: predicted against observed regime."""
     doc.h2("Bed-height criterion")
+    criterion = study.criterion
     # p_out/p_sat: the outlet pressure over the discharge / its Janssen saturation value
     # (analysis/saturation.py), for runs recorded with [output] fields
-    sat = any(r.get("outlet_pressure_fraction") is not None for r in cr.get("rows", []))
+    sat = any(r.get("outlet_pressure_fraction") is not None for r in criterion.get("rows", []))
     doc.table(
         ["case", "D/d", "h (m)", "N_layers", "Π_h", "Π_p", "predicted", "observed", "agrees", "note"]
         + (["p_out/p_sat"] if sat else []),
@@ -504,45 +621,52 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
                 r.get("note") or "–",
                 *([_fmt(r.get("outlet_pressure_fraction"), ".3g")] if sat else []),
             ]
-            for r in cr.get("rows", [])
+            for r in criterion.get("rows", [])
         ],
     )
-    if cr.get("summary"):
-        doc.p(f"Criterion: {cr['summary']}.")
-    if pw and pw.get("rows"):
-        doc.h2("Powders")
-        g = lambda x: None if x is None else 1e3 * x  # noqa: E731
-        doc.table(
+    if criterion.get("summary"):
+        doc.p(f"Criterion: {criterion['summary']}.")
+
+
+def _powders_table(doc: _Doc, study: _StudyView) -> None:
+    """The powders' simulated, predicted (device) and measured flow rates, in g/s on the device."""
+    powders = study.powders
+    if not (powders and powders.get("rows")):
+        return
+    doc.h2("Powders")
+
+    def grams(kg):
+        return None if kg is None else 1e3 * kg
+
+    doc.table(
+        [
+            "PSD",
+            "device",
+            "seeds",
+            "Q sim (kg/s)",
+            "std",
+            "Q*",
+            "device prediction (g/s)",
+            "measured (g/s)",
+            "std (g/s)",
+            "note",
+        ],
+        [
             [
-                "PSD",
-                "device",
-                "seeds",
-                "Q sim (kg/s)",
-                "std",
-                "Q*",
-                "device prediction (g/s)",
-                "measured (g/s)",
-                "std (g/s)",
-                "note",
-            ],
-            [
-                [
-                    r["label"],
-                    r.get("device") or "–",
-                    str(r["n_seeds"]),
-                    _fmt(r["flow_rate_kg_s"]),
-                    _fmt(r["flow_rate_std_kg_s"], ".2g"),
-                    _fmt(r["q_star"], ".3g"),
-                    _fmt(g(r["predicted_device_kg_s"]), ".3g"),
-                    _fmt(g(r["measured_kg_s"]), ".3g"),
-                    _fmt(g(r["measured_std_kg_s"]), ".2g"),
-                    "; ".join(x for x in (r.get("note", ""), r.get("size_correction", "")) if x),
-                ]
-                for r in pw["rows"]
-            ],
-        )
-    doc.write(md_path, html_path, f"hopperflow study {name}")
-    return ReportPaths(html_path, md_path, source)
+                r["label"],
+                r.get("device") or "–",
+                str(r["n_seeds"]),
+                _fmt(r["flow_rate_kg_s"]),
+                _fmt(r["flow_rate_std_kg_s"], ".2g"),
+                _fmt(r["q_star"], ".3g"),
+                _fmt(grams(r["predicted_device_kg_s"]), ".3g"),
+                _fmt(grams(r["measured_kg_s"]), ".3g"),
+                _fmt(grams(r["measured_std_kg_s"]), ".2g"),
+                "; ".join(x for x in (r.get("note", ""), r.get("size_correction", "")) if x),
+            ]
+            for r in powders["rows"]
+        ],
+    )
 
 
 def _psd_panels(manifest: dict) -> list[dict]:
