@@ -156,10 +156,7 @@ def classify_run(
     if clog_window is None:
         t = np.asarray(time_s, float)
         clog_window = clog_window_for(sample_interval, None, float(t[-1]) - min(0.0, float(t[0])) if len(t) else 0.0)
-    res = _classify(
-        time_s,
-        discharged_mass_kg,
-        particles_in_hopper,
+    options = RegimeOptions(
         sample_interval=sample_interval,
         min_plateau_fraction=min_plateau_fraction,
         min_spheres_per_bin=min_spheres_per_bin,
@@ -167,6 +164,7 @@ def classify_run(
         clog_window=clog_window,
         clog_min_remaining=clog_min_remaining,
     )
+    res = _classify(time_s, discharged_mass_kg, particles_in_hopper, options)
     res.regime_parameters = {
         "sample_interval_s": float(sample_interval),
         "clog_window_s": float(clog_window),
@@ -178,18 +176,109 @@ def classify_run(
     return res
 
 
-def _classify(
-    time_s,
-    discharged_mass_kg,
-    particles_in_hopper,
-    *,
-    sample_interval,
-    min_plateau_fraction,
-    min_spheres_per_bin,
-    significance,
-    clog_window,
-    clog_min_remaining,
-) -> RegimeResult:
+@dataclass(frozen=True)
+class RegimeOptions:
+    """The thresholds of one classification (see the module docstring): ``sample_interval`` (s
+    between rows), ``min_plateau_fraction``, ``min_spheres_per_bin``, ``significance``,
+    ``clog_window`` (s) and ``clog_min_remaining`` (fraction of the particles at the opening)."""
+
+    sample_interval: float
+    min_plateau_fraction: float
+    min_spheres_per_bin: float
+    significance: float
+    clog_window: float
+    clog_min_remaining: float
+
+
+@dataclass(frozen=True)
+class _FlowPhase:
+    """The flow phase of a record (s since the opening): its start, its end, the last time mass
+    left, whether the flow stopped (no mass for ``clog_window``), and the mean rate between 10 %
+    and 90 % of the discharged mass (kg/s; None when that span is empty)."""
+
+    start: float
+    end: float
+    last_flow: float
+    stopped: bool
+    mean_rate: float | None
+
+
+@dataclass(frozen=True)
+class _Samples:
+    """The counting samples of the flow phase (counting.py): ``nb`` bins of ``width`` s between
+    ``edges``, holding ``spheres`` spheres each (of mass ``sphere_mass`` kg), their mid times
+    ``mid_times`` and flow rates ``rates`` (kg/s), the dispersion φ, and the notes on how they were
+    formed; ``stats`` is the result's ``counting`` dict."""
+
+    sphere_mass: float
+    edges: np.ndarray
+    spheres: np.ndarray
+    mid_times: np.ndarray
+    rates: np.ndarray
+    width: float
+    nb: int
+    phi: float
+    notes: list
+    stats: dict
+
+    @property
+    def note(self) -> str:
+        return f" ({'; '.join(self.notes)})" if self.notes else ""
+
+
+def _classify(time_s, discharged_mass_kg, particles_in_hopper, options: RegimeOptions) -> RegimeResult:
+    """:func:`classify_run` with its thresholds in ``options``: the record, the flow phase, its
+    counting samples and peak, then clogged, steady or decaying, in that order."""
+    t, m, npart = _record_from_opening(time_s, discharged_mass_kg, particles_in_hopper)
+    n0 = int(npart[0]) if len(npart) else None
+    nend = int(npart[-1]) if len(npart) else None
+    base: dict[str, Any] = dict(particles_initial=n0, particles_left=nend)
+    trivial = _trivial_regime(m, nend, len(t), base)
+    if trivial is not None:
+        return trivial
+    mfin = float(m[-1])
+    remaining_enough = nend is not None and n0 and nend >= max(1.0, options.clog_min_remaining * n0)
+    dm = np.diff(m)
+    phase = _flow_phase(t, m, dm, options)
+    samples = _counting_samples(t, dm, mfin, n0, nend, phase, options)
+    res = RegimeResult(
+        "decaying",
+        None,
+        None,
+        None,
+        None,
+        None,
+        mean_flow_rate_kg_s=phase.mean_rate,
+        discharged_mass_kg=mfin,
+        flow_end_s=phase.end,
+        flow_stopped=bool(phase.stopped),
+        counting=samples.stats,
+        **base,
+    )
+    if samples.nb:
+        qp = moving_average(samples.rates, max(3, round(0.01 * samples.nb)))
+        ip = int(np.argmax(qp))
+        res.peak_flow_rate_kg_s, res.peak_time_s = float(qp[ip]), float(samples.mid_times[ip])
+    window = _linear_window(samples, mfin, options.significance)
+    res.plateau_fraction = window[2]
+    if phase.stopped and remaining_enough:
+        assert nend is not None and n0  # remaining_enough
+        res.regime = "clogged"
+        res.reason = (
+            f"no discharge for the last {t[-1] - phase.last_flow:.3g} s with {nend} of {n0} "
+            f"particles ({100 * nend / n0:.1f} %) left"
+        ) + samples.note
+        return res
+    if window[2] >= options.min_plateau_fraction:
+        _judge_steady(res, samples, window, options)
+        return res
+    _judge_decaying(res, samples, window[2], phase.start, options)
+    return res
+
+
+def _record_from_opening(time_s, discharged_mass_kg, particles_in_hopper):
+    """(t, M, N) as float arrays, M made non-decreasing, with the row M(0) = 0 at the opening
+    prepended when the record starts after it."""
     t = np.asarray(time_s, float)
     m = np.maximum.accumulate(np.asarray(discharged_mass_kg, float))
     npart = np.asarray(particles_in_hopper, float)
@@ -197,10 +286,13 @@ def _classify(
         t = np.concatenate([[0.0], t])
         m = np.concatenate([[0.0], m])
         npart = np.concatenate([[npart[0]], npart])
-    n0 = int(npart[0]) if len(npart) else None
-    nend = int(npart[-1]) if len(npart) else None
-    base: dict[str, Any] = dict(particles_initial=n0, particles_left=nend)
-    if len(t) < 4:
+    return t, m, npart
+
+
+def _trivial_regime(m, nend, n_rows: int, base: dict) -> RegimeResult | None:
+    """The regime of a record too short to classify (fewer than 4 rows) or of one that discharged
+    nothing; None for every other record."""
+    if n_rows < 4:
         return RegimeResult(
             "decaying" if len(m) and m[-1] > 0 else "clogged",
             None,
@@ -212,9 +304,7 @@ def _classify(
             reason="too few samples to classify",
             **base,
         )
-    mfin = float(m[-1])
-    remaining_enough = nend is not None and n0 and nend >= max(1.0, clog_min_remaining * n0)
-    if mfin <= 0:
+    if float(m[-1]) <= 0:
         return RegimeResult(
             "clogged" if nend else "decaying",
             None,
@@ -227,17 +317,28 @@ def _classify(
             reason="nothing was discharged" if nend else "empty hopper",
             **base,
         )
-    dm = np.diff(m)
-    last_flow = int(np.nonzero(dm > 0)[0][-1]) + 1
-    t_last = float(t[last_flow])
-    stopped = (t[-1] - t_last) >= clog_window - 1e-12
-    t_start = float(t[int(np.nonzero(dm > 0)[0][0])])
+    return None
+
+
+def _flow_phase(t, m, dm, options: RegimeOptions) -> _FlowPhase:
+    """From the first discharged mass to 98 % of the final mass when the flow stopped, else to the
+    end of the record (at least three sample intervals long)."""
+    mfin = float(m[-1])
+    flowing = np.nonzero(dm > 0)[0]
+    t_last = float(t[int(flowing[-1]) + 1])
+    stopped = (t[-1] - t_last) >= options.clog_window - 1e-12
+    t_start = float(t[int(flowing[0])])
     t_end = _time_at_mass(t, m, 0.98 * mfin) if stopped else float(t[-1])
-    t_end = max(t_end, t_start + 3 * sample_interval)
+    t_end = max(t_end, t_start + 3 * options.sample_interval)
     t10, t90 = _time_at_mass(t, m, 0.1 * mfin), _time_at_mass(t, m, 0.9 * mfin)
     mean_rate = 0.8 * mfin / (t90 - t10) if t90 > t10 else None
+    return _FlowPhase(t_start, t_end, t_last, bool(stopped), mean_rate)
 
-    # ---- samples: complete bins of the flow phase, in spheres (counting.py)
+
+def _counting_samples(t, dm, mfin: float, n0, nend, phase: _FlowPhase, options: RegimeOptions) -> _Samples:
+    """The complete bins of the flow phase in spheres (counting.py), merged until they hold
+    ``min_spheres_per_bin`` spheres on average; the notes say what was left out or merged."""
+    sample_interval, min_spheres_per_bin = options.sample_interval, options.min_spheres_per_bin
     spheres_out = (n0 - nend) if n0 is not None and nend is not None else 0
     if spheres_out > 0:
         sphere_mass, mass_from = mfin / spheres_out, "discharged mass / discharged spheres"
@@ -248,113 +349,111 @@ def _classify(
     if not keep[-1]:
         notes.append(f"the last bin ({t[-1] - t[-2]:.3g} s < Δt_s = {sample_interval:.3g} s) is partial: not a sample")
     tm_all = 0.5 * (t[1:] + t[:-1])
-    sel = keep & (tm_all >= t_start) & (tm_all <= t_end + 0.5 * sample_interval)
+    sel = keep & (tm_all >= phase.start) & (tm_all <= phase.end + 0.5 * sample_interval)
     idx = np.nonzero(sel)[0]
     if len(idx):  # one contiguous run of bins (the flow phase)
         idx = np.arange(idx[0], idx[-1] + 1)
     k_raw = dm[idx] / sphere_mass
     per_bin = float(k_raw.mean()) if len(k_raw) else 0.0
-    f = counting.merge_factor(per_bin, min_spheres_per_bin, len(k_raw))
-    nb = len(k_raw) // f
-    if f > 1:
+    merge = counting.merge_factor(per_bin, min_spheres_per_bin, len(k_raw))
+    nb = len(k_raw) // merge
+    if merge > 1:
         notes.append(
             f"the {sample_interval:.3g} s bins held {per_bin:.3g} spheres on average (fewer than "
-            f"{min_spheres_per_bin:g}): merged {f} at a time into {f * sample_interval:.3g} s bins"
+            f"{min_spheres_per_bin:g}): merged {merge} at a time into {merge * sample_interval:.3g} s bins"
         )
-        if per_bin * f < min_spheres_per_bin:
-            notes.append(f"only {nb} bins of {per_bin * f:.3g} spheres: fewer spheres per bin than asked")
-    edges = t[idx[0] : idx[0] + nb * f + 1 : f] if nb else np.zeros(0)
-    k = k_raw[: nb * f].reshape(nb, f).sum(axis=1) if nb else np.zeros(0)
-    width = f * sample_interval
-    tf = 0.5 * (edges[1:] + edges[:-1]) if nb else np.zeros(0)
-    qf = k * sphere_mass / np.diff(edges) if nb else np.zeros(0)
-    phi = counting.dispersion(k)
+        if per_bin * merge < min_spheres_per_bin:
+            notes.append(f"only {nb} bins of {per_bin * merge:.3g} spheres: fewer spheres per bin than asked")
+    edges = t[idx[0] : idx[0] + nb * merge + 1 : merge] if nb else np.zeros(0)
+    spheres = k_raw[: nb * merge].reshape(nb, merge).sum(axis=1) if nb else np.zeros(0)
+    width = merge * sample_interval
+    mid_times = 0.5 * (edges[1:] + edges[:-1]) if nb else np.zeros(0)
+    rates = spheres * sphere_mass / np.diff(edges) if nb else np.zeros(0)
+    phi = counting.dispersion(spheres)
     stats: dict[str, Any] = {
         "sphere_mass_kg": sphere_mass,
         "sphere_mass_from": mass_from,
         "spheres_discharged": mfin / sphere_mass,
         "spheres_per_sample": per_bin,
-        "bins_merged": f,
+        "bins_merged": merge,
         "bin_width_s": width,
         "samples": int(nb),
         "dispersion": phi,
         "notes": notes,
     }
-    res = RegimeResult(
-        "decaying",
-        None,
-        None,
-        None,
-        None,
-        None,
-        mean_flow_rate_kg_s=mean_rate,
-        discharged_mass_kg=mfin,
-        flow_end_s=t_end,
-        flow_stopped=bool(stopped),
-        counting=stats,
-        **base,
-    )
-    note = f" ({'; '.join(notes)})" if notes else ""
-    if nb:
-        qp = moving_average(qf, max(3, round(0.01 * nb)))
-        ip = int(np.argmax(qp))
-        res.peak_flow_rate_kg_s, res.peak_time_s = float(qp[ip]), float(tf[ip])
+    return _Samples(sphere_mass, edges, spheres, mid_times, rates, width, nb, phi, notes, stats)
 
-    # ---- steady: the window with the most mass on which M(t) is linear within its errors
+
+def _linear_window(samples: _Samples, mfin: float, significance: float) -> tuple[int, int, float, float, float]:
+    """The window with the most mass on which M(t) is linear within its errors, starting in the
+    first half of the flow phase: (first bin, end bin, its mass fraction, KS p, trend p); recorded
+    in the samples' stats as ``linear_window``."""
     p_ks = p_sl = 1.0
-    s, e = counting.longest_linear_window(tf, k, phi, significance, max(1, nb // 2)) if nb >= 6 else (0, 0)
-    frac = float(k[s:e].sum() * sphere_mass / mfin) if e > s else 0.0
-    res.plateau_fraction = frac
+    nb, spheres = samples.nb, samples.spheres
+    s, e = (
+        counting.longest_linear_window(samples.mid_times, spheres, samples.phi, significance, max(1, nb // 2))
+        if nb >= 6
+        else (0, 0)
+    )
+    frac = float(spheres[s:e].sum() * samples.sphere_mass / mfin) if e > s else 0.0
     if e > s:
-        p_ks, p_sl = counting.linearity_tests(tf, k, s, e, phi)
-        stats["linear_window"] = {"start_s": float(edges[s]), "end_s": float(edges[e]), "mass_fraction": frac}
+        p_ks, p_sl = counting.linearity_tests(samples.mid_times, spheres, s, e, samples.phi)
+        stats = samples.stats
+        stats["linear_window"] = {
+            "start_s": float(samples.edges[s]),
+            "end_s": float(samples.edges[e]),
+            "mass_fraction": frac,
+        }
         stats["linear_window"].update({"ks_p_value": p_ks, "trend_p_value": p_sl})
-    if stopped and remaining_enough:
-        res.regime = "clogged"
-        assert nend is not None and n0  # remaining_enough
-        res.reason = (
-            f"no discharge for the last {t[-1] - t_last:.3g} s with {nend} of {n0} "
-            f"particles ({100 * nend / n0:.1f} %) left"
-        ) + note
-        return res
-    if frac >= min_plateau_fraction:
-        ts_, te_ = float(edges[s]), float(edges[e])
-        n_w = float(k[s:e].sum())
-        q = n_w * sphere_mass / (te_ - ts_)
-        err = math.sqrt(phi * n_w) * sphere_mass / (te_ - ts_)
-        if e - s >= 16:  # correlated fluctuations beyond counting noise (Flyvbjerg & Petersen)
-            err = max(err, float(block_average(qf[s:e])[1]))
-        res.steady_flow_rate_kg_s, res.steady_flow_rate_err_kg_s = q, err
-        res.plateau_start_s, res.plateau_end_s = ts_, te_
-        res.regime = "steady"
-        res.reason = (
-            f"M(t) linear within its counting errors from {ts_:.3g} to {te_:.3g} s, "
-            f"{100 * frac:.0f} % of the discharged mass (needs {100 * min_plateau_fraction:.0f} %; "
-            f"KS p = {p_ks:.2g}, trend p = {p_sl:.2g}, α = {significance:g})"
-        ) + note
-        return res
+    return s, e, frac, p_ks, p_sl
 
-    # ---- decaying: an exponential significantly better than a constant rate after the peak
+
+def _judge_steady(res: RegimeResult, samples: _Samples, window, options: RegimeOptions) -> None:
+    """Steady: Q is the window's mass over its duration, ± the counting error (or the blocking
+    error of the bin rates when larger, from 16 bins on)."""
+    s, e, frac, p_ks, p_sl = window
+    ts_, te_ = float(samples.edges[s]), float(samples.edges[e])
+    n_w = float(samples.spheres[s:e].sum())
+    q = n_w * samples.sphere_mass / (te_ - ts_)
+    err = math.sqrt(samples.phi * n_w) * samples.sphere_mass / (te_ - ts_)
+    if e - s >= 16:  # correlated fluctuations beyond counting noise (Flyvbjerg & Petersen)
+        err = max(err, float(block_average(samples.rates[s:e])[1]))
+    res.steady_flow_rate_kg_s, res.steady_flow_rate_err_kg_s = q, err
+    res.plateau_start_s, res.plateau_end_s = ts_, te_
+    res.regime = "steady"
+    res.reason = (
+        f"M(t) linear within its counting errors from {ts_:.3g} to {te_:.3g} s, "
+        f"{100 * frac:.0f} % of the discharged mass (needs {100 * options.min_plateau_fraction:.0f} %; "
+        f"KS p = {p_ks:.2g}, trend p = {p_sl:.2g}, α = {options.significance:g})"
+    ) + samples.note
+
+
+def _judge_decaying(res: RegimeResult, samples: _Samples, frac: float, t_start: float, options: RegimeOptions) -> None:
+    """Decaying: τ of an exponential fitted after the peak when it is significantly better than a
+    constant rate (F-test at ``significance``); otherwise the reason says the flow is unsteady."""
     res.regime = "decaying"
-    after = tf >= (res.peak_time_s if res.peak_time_s is not None else t_start)
-    fit = counting.fit_poisson_exponential(tf[after] - float(res.peak_time_s or 0.0), k[after])
+    after = samples.mid_times >= (res.peak_time_s if res.peak_time_s is not None else t_start)
+    fit = counting.fit_poisson_exponential(
+        samples.mid_times[after] - float(res.peak_time_s or 0.0), samples.spheres[after]
+    )
     head = (
         f"M(t) is linear within its errors over at most {100 * frac:.0f} % of the discharged mass "
-        f"(needs {100 * min_plateau_fraction:.0f} %)"
+        f"(needs {100 * options.min_plateau_fraction:.0f} %)"
     )
     if fit is None:
-        res.reason = head + "; too few samples after the peak for an exponential fit" + note
-        return res
-    stats["decay_test"] = fit.to_dict()
+        res.reason = head + "; too few samples after the peak for an exponential fit" + samples.note
+        return
+    samples.stats["decay_test"] = fit.to_dict()
     test = f"F = {fit.f_statistic:.3g} on (1, {fit.dof}) dof, p = {fit.p_value:.2g}"
-    if fit.b < 0 and fit.p_value < significance:
+    if fit.b < 0 and fit.p_value < options.significance:
         tau = -1.0 / fit.b
         res.decay_time_s, res.decay_time_err_s = tau, fit.b_err / fit.b**2
-        res.decay_initial_rate_kg_s = math.exp(fit.a) * sphere_mass / width
-        res.reason = head + f"; an exponential decay fits significantly better than a constant rate ({test})" + note
+        res.decay_initial_rate_kg_s = math.exp(fit.a) * samples.sphere_mass / samples.width
+        res.reason = (
+            head + f"; an exponential decay fits significantly better than a constant rate ({test})" + samples.note
+        )
     else:
         res.reason = (
             head + f"; an exponential decay is not significantly better than a constant rate ({test}): "
-            "unsteady, not resolved as a decay" + note
+            "unsteady, not resolved as a decay" + samples.note
         )
-    return res

@@ -222,45 +222,104 @@ def _resolve_file(name: str, base_dir: Path | None) -> str:
 KNOWN_KEYS = {"name", "base", "set", "seeds", "diameter_ratios", "measured", "psd", "case", "vary", "description"}
 
 
+@dataclass(frozen=True)
+class _StudySource:
+    """A study definition as read (:func:`load_study_text`): the parsed TOML, its text, its name for
+    messages and the directory its relative paths are read from."""
+
+    data: dict
+    text: str
+    source: str
+    base_dir: Path | None
+
+    def where(self, key: str) -> str:
+        """The source and the line that sets ``key`` (for error messages)."""
+        return _where(self.source, self.text, key)
+
+
+@dataclass(frozen=True)
+class _StudyBase:
+    """The study's base scenario: the dict every case starts from (``set`` applied), the fields the
+    user set (dotted key → (value, where)), the outlet diameter D (m) and the seeds."""
+
+    data: dict
+    user_fields: dict
+    outlet_diameter: float
+    seeds: list
+
+
 def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
-    """Resolve a study preset or TOML file into its cases (every scenario validated)."""
-    data, text, source, base_dir = load_study_text(spec)
-    unknown = sorted(set(data) - KNOWN_KEYS)
+    """Resolve a study preset or TOML file into its cases (every scenario validated).
+
+    The steps, in order: the known fields, the base scenario (:func:`_study_base`), the cases of
+    the D/d series, of each [[psd]] table and of each [[case]] table, each crossed with ``vary``,
+    the names checked, every case's scenario validated, the measured-flow file found."""
+    study_file = _StudySource(*load_study_text(spec))
+    data, source = study_file.data, study_file.source
+    _check_study_fields(study_file)
+    name = str(data.get("name", Path(str(spec)).stem))
+    base = _study_base(study_file, engine)
+    cases: list[Case] = []
+    _add_series_cases(cases, study_file, base)
+    _add_psd_cases(cases, study_file, base)
+    _add_custom_cases(cases, study_file, base)
+    cases = _vary_cases(cases, study_file)
+    if not cases:
+        raise StudyError(
+            f"{source}: the study lists no cases: give a non-empty field 'diameter_ratios', "
+            "a [[psd]] table or a [[case]] table"
+        )
+    _check_case_names(name, cases, study_file)
+    _validate_case_scenarios(name, cases, source)
+    measured = _measured_path(data.get("measured"), study_file.base_dir)
+    definition = {k: v for k, v in data.items()}
+    definition["engine_override"] = engine
+    return Study(name, source, definition, cases, measured)
+
+
+def _check_study_fields(study_file: _StudySource) -> None:
+    """An unknown top-level field is an error naming it, its line and the allowed fields."""
+    unknown = sorted(set(study_file.data) - KNOWN_KEYS)
     if unknown:
         raise StudyError(
-            f"{_where(source, text, unknown[0])}: unknown field '{unknown[0]}' "
-            f"(allowed: {', '.join(sorted(KNOWN_KEYS))})"
+            f"{study_file.where(unknown[0])}: unknown field '{unknown[0]}' (allowed: {', '.join(sorted(KNOWN_KEYS))})"
         )
-    name = str(data.get("name", Path(str(spec)).stem))
-    base = data.get("base")
+
+
+def _base_scenario_data(study_file: _StudySource) -> tuple[Any, dict]:
+    """(the ``base`` field as the user's fields read it, the base scenario's dict): ``base`` is a
+    preset name, a scenario TOML (relative to the study file) or a [base] table (with ``preset``)."""
+    base = study_file.data.get("base")
+    source, where = study_file.source, study_file.where("base")
     if base is None:
         raise StudyError(f"{source}: missing field 'base' (a preset name, a scenario TOML or a [base] table)")
     if isinstance(base, str):
         if base in PRESETS:
-            base_data = preset_dict(base)
-        else:
-            bp = Path(base)
-            if not bp.is_absolute() and base_dir is not None:
-                bp = base_dir / bp
-            if not bp.is_file():
-                raise StudyError(
-                    f"{_where(source, text, 'base')}: field 'base' = {base!r} is neither a "
-                    f"preset ({', '.join(PRESETS)}) nor a file"
-                )
-            try:
-                base_data = tomllib.loads(bp.read_text())
-            except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-                raise StudyError(
-                    f"{_where(source, text, 'base')}: the base scenario {bp} is unreadable ({err})"
-                ) from None
-            base = {"__file__": str(bp), **copy.deepcopy(base_data)}
-    elif isinstance(base, dict):
+            return base, preset_dict(base)
+        base_path = Path(base)
+        if not base_path.is_absolute() and study_file.base_dir is not None:
+            base_path = study_file.base_dir / base_path
+        if not base_path.is_file():
+            raise StudyError(f"{where}: field 'base' = {base!r} is neither a preset ({', '.join(PRESETS)}) nor a file")
+        try:
+            base_data = tomllib.loads(base_path.read_text())
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+            raise StudyError(f"{where}: the base scenario {base_path} is unreadable ({err})") from None
+        return {"__file__": str(base_path), **copy.deepcopy(base_data)}, base_data
+    if isinstance(base, dict):
         base = copy.deepcopy(base)
         preset = base.pop("preset", None)
         base_data = preset_dict(preset) if preset else {}
         _deep_merge(base_data, base)
-    else:
-        raise StudyError(f"{_where(source, text, 'base')}: field 'base' must be a string or a table")
+        return base, base_data
+    raise StudyError(f"{where}: field 'base' must be a string or a table")
+
+
+def _study_base(study_file: _StudySource, engine: str | None) -> _StudyBase:
+    """The base scenario with the study's ``set`` and the ``--engine`` override applied, validated;
+    with the user's fields, the outlet diameter and the seeds (default: the base's seed)."""
+    data, source = study_file.data, study_file.source
+    base, base_data = _base_scenario_data(study_file)
     user_fields = _user_fields(base, base_data, data.get("set"))  # the fields the user set, by key
     base_data = _apply(copy.deepcopy(base_data), data.get("set"), source)
     if engine is not None:
@@ -268,171 +327,207 @@ def load_study(spec: str | Path, *, engine: str | None = None) -> Study:
             raise StudyError(f"--engine {engine!r}: expected one of {', '.join(ENGINES)}")
         base_data.setdefault("engine", {})["name"] = engine
     try:
-        base_s = from_dict(copy.deepcopy(base_data), f"{source}: base")
+        base_scenario = from_dict(copy.deepcopy(base_data), f"{source}: base")
     except ScenarioError as err:
         raise StudyError(str(err)) from None
-    D = base_s.hopper.outlet_diameter
-    default_seed = base_s.protocol.seed
-    seeds = data.get("seeds", [default_seed])
+    seeds = data.get("seeds", [base_scenario.protocol.seed])
     if not isinstance(seeds, list) or not all(isinstance(s, int) and s >= 0 for s in seeds) or not seeds:
-        raise StudyError(f"{_where(source, text, 'seeds')}: field 'seeds' must be a non-empty list of integers ≥ 0")
+        raise StudyError(f"{study_file.where('seeds')}: field 'seeds' must be a non-empty list of integers ≥ 0")
+    return _StudyBase(base_data, user_fields, base_scenario.hopper.outlet_diameter, seeds)
 
-    cases: list[Case] = []
-    ratios = data.get("diameter_ratios", [])
+
+def _add_series_cases(cases: list[Case], study_file: _StudySource, base: _StudyBase) -> None:
+    """The D/d series: one monodisperse case per ratio and seed, d = D / (D/d)."""
+    source = study_file.source
+    ratios = study_file.data.get("diameter_ratios", [])
     if ratios:  # the series' own rule: d = D / (D/d), monodisperse
         for key in ("particles.diameter", "particles.psd"):
             _refuse_user_field(
-                user_fields, key, f"'diameter_ratios' = {ratios} (the D/d series sets d = D/(D/d) and no PSD)"
+                base.user_fields, key, f"'diameter_ratios' = {ratios} (the D/d series sets d = D/(D/d) and no PSD)"
             )
     if not isinstance(ratios, list):
-        raise StudyError(f"{_where(source, text, 'diameter_ratios')}: field 'diameter_ratios' must be a list")
-    for r in ratios:
-        if not isinstance(r, (int, float)) or r <= 1:
-            raise StudyError(
-                f"{_where(source, text, 'diameter_ratios')}: field 'diameter_ratios' "
-                f"value {r!r}: D/d must be a number > 1"
-            )
-        for seed in seeds:
-            nm = f"Dd{_fmt(r)}" + (f"-s{seed}" if len(seeds) > 1 else "")
-            ov = {"particles.diameter": D / r, "protocol.seed": seed}
-            sc = copy.deepcopy(base_data)
-            sc.get("particles", {}).pop("psd", None)
-            cases.append(Case(nm, "series", _apply(sc, ov, source), float(r), None, seed, ov))
-    psds = data.get("psd", [])
-    if not isinstance(psds, list):
-        raise StudyError(f"{_where(source, text, 'psd')}: field 'psd' must be an array of tables [[psd]]")
-    for i, p in enumerate(psds):
-        where = _where(source, text, "psd")
-        if not isinstance(p, dict):
-            raise StudyError(f"{where}: [[psd]] #{i + 1} must be a table")
-        p = dict(p)
-        label = p.pop("label", None)
-        ratio = p.pop("diameter_ratio", None)
-        pseeds = p.pop("seeds", seeds)
-        if not label:
-            raise StudyError(f"{where}: [[psd]] #{i + 1}: missing field 'label'")
+        raise StudyError(f"{study_file.where('diameter_ratios')}: field 'diameter_ratios' must be a list")
+    for ratio in ratios:
         if not isinstance(ratio, (int, float)) or ratio <= 1:
-            raise StudyError(f"{where}: [[psd]] '{label}': field 'diameter_ratio' (D/d_mean > 1) is required")
-        if p.get("file"):
-            p["file"] = _resolve_file(p["file"], base_dir)
-        rule = (
-            f"[[psd]] '{label}': diameter_ratio = {ratio:g} (sets d_mean = D/{ratio:g}, particles.psd.scale = 'auto')"
-        )
-        _refuse_user_field(user_fields, "particles.diameter", rule)
-        # the user's own particles.psd fields stay; one the [[psd]] table sets differently is an error
-        table = {"kind": "sieve", **p, "label": label}  # what the [[psd]] table sets
-        for key, (val, where_set) in user_fields.items():
-            sub = key.removeprefix("particles.psd.")
-            mine = _resolve_file(val, base_dir) if sub == "file" and isinstance(val, str) else val
-            if sub != key and sub in table and table[sub] != mine:
-                raise StudyError(
-                    f"{where}: [[psd]] '{label}' sets {sub} = {table[sub]!r}, but particles.psd.{sub} = {val!r} "
-                    f"is set in {where_set}; remove one"
-                )
-        p = {
-            **{
-                k.removeprefix("particles.psd."): v
-                for k, (v, _) in user_fields.items()
-                if k.startswith("particles.psd.")
-            },
-            **p,
-        }
-        scale = p.get("scale", "auto")
-        if scale != "auto":  # the diameter ratio needs the PSD scaled to d_mean = D / ratio
-            origin = user_fields.get("particles.psd.scale", (None, f"the [[psd]] table '{label}'"))[1]
             raise StudyError(
-                f"{where}: {rule} conflicts with particles.psd.scale = {scale!r} set in {origin}; "
-                "remove one (a study never changes a field you set)"
+                f"{study_file.where('diameter_ratios')}: field 'diameter_ratios' "
+                f"value {ratio!r}: D/d must be a number > 1"
             )
-        p["scale"] = "auto"
-        p["label"] = label
-        raw_mean = None
-        for seed in pseeds:
-            nm = f"psd-{label}-s{seed}"
-            sc = copy.deepcopy(base_data)
-            sc.setdefault("particles", {})["psd"] = dict(p)
-            ov = {"particles.diameter": D / ratio, "protocol.seed": seed}
-            cases.append(Case(nm, "psd", _apply(sc, ov, source), float(ratio), label, seed, ov))
-        from ..model.psd import _raw_mean_and_bounds
-        from ..model.scenario import PSD
+        for seed in base.seeds:
+            case_name = f"Dd{_fmt(ratio)}" + (f"-s{seed}" if len(base.seeds) > 1 else "")
+            overrides = {"particles.diameter": base.outlet_diameter / ratio, "protocol.seed": seed}
+            scenario = copy.deepcopy(base.data)
+            scenario.get("particles", {}).pop("psd", None)
+            cases.append(
+                Case(case_name, "series", _apply(scenario, overrides, source), float(ratio), None, seed, overrides)
+            )
 
-        try:
-            psd_model = PSD(**p)
-        except Exception as err:
-            raise StudyError(f"{where}: [[psd]] '{label}': {err}") from None
-        raw_mean = _raw_mean_and_bounds(psd_model)[0]  # reads and validates the sieve file now
-        for c in cases:
-            if c.psd_label == label:
-                c.psd_mean_diameter_raw_m = raw_mean
-    extra = data.get("case", [])
-    if not isinstance(extra, list):
-        raise StudyError(f"{_where(source, text, 'case')}: field 'case' must be an array of tables [[case]]")
-    for i, c in enumerate(extra):
-        where = _where(source, text, "case")
-        if not isinstance(c, dict) or not c.get("name"):
-            raise StudyError(f"{where}: [[case]] #{i + 1}: missing field 'name'")
-        unknown = sorted(set(c) - {"name", "set"})
-        if unknown:
-            raise StudyError(f"{where}: [[case]] '{c['name']}': unknown field '{unknown[0]}' (allowed: name, set)")
-        ov = c.get("set", {})
-        sc = _apply(copy.deepcopy(base_data), ov, source)
-        cases.append(
-            Case(str(c["name"]), "custom", sc, None, None, None, _flatten(ov) if isinstance(ov, dict) else {"set": ov})
-        )
-    vary = data.get("vary")
-    if vary:
-        if not isinstance(vary, dict) or not all(isinstance(v, list) and v for v in vary.values()):
-            raise StudyError(f"{_where(source, text, 'vary')}: field 'vary' must map dotted keys to non-empty lists")
-        for key, values in _flatten(vary).items():
-            new = []
-            for c in cases:
-                for v in values:
-                    sc = _apply(copy.deepcopy(c.scenario), {key: v}, source)
-                    nc = Case(
-                        f"{c.name}-{key.split('.')[-1]}{v}",
-                        c.kind,
-                        sc,
-                        c.diameter_ratio,
-                        c.psd_label,
-                        c.seed,
-                        {**c.overrides, key: v},
-                        c.psd_mean_diameter_raw_m,
-                    )
-                    new.append(nc)
-            cases = new
-    if not cases:
+
+def _add_psd_cases(cases: list[Case], study_file: _StudySource, base: _StudyBase) -> None:
+    """The [[psd]] tables: one case per table and seed, the PSD scaled to d_mean = D / diameter_ratio;
+    each case records the raw (unscaled) mean diameter of its PSD."""
+    psds = study_file.data.get("psd", [])
+    if not isinstance(psds, list):
+        raise StudyError(f"{study_file.where('psd')}: field 'psd' must be an array of tables [[psd]]")
+    for index, table in enumerate(psds):
+        _add_psd_table_cases(cases, study_file, base, index, table)
+
+
+def _psd_table_fields(study_file: _StudySource, base: _StudyBase, index: int, table) -> tuple[dict, str, float, list]:
+    """One [[psd]] table checked against the fields the user set: (the PSD's fields with
+    ``scale = 'auto'`` and its label, the label, D/d_mean, the seeds)."""
+    where = study_file.where("psd")
+    if not isinstance(table, dict):
+        raise StudyError(f"{where}: [[psd]] #{index + 1} must be a table")
+    psd = dict(table)
+    label = psd.pop("label", None)
+    ratio = psd.pop("diameter_ratio", None)
+    seeds = psd.pop("seeds", base.seeds)
+    if not label:
+        raise StudyError(f"{where}: [[psd]] #{index + 1}: missing field 'label'")
+    if not isinstance(ratio, (int, float)) or ratio <= 1:
+        raise StudyError(f"{where}: [[psd]] '{label}': field 'diameter_ratio' (D/d_mean > 1) is required")
+    if psd.get("file"):
+        psd["file"] = _resolve_file(psd["file"], study_file.base_dir)
+    rule = f"[[psd]] '{label}': diameter_ratio = {ratio:g} (sets d_mean = D/{ratio:g}, particles.psd.scale = 'auto')"
+    user_fields = base.user_fields
+    _refuse_user_field(user_fields, "particles.diameter", rule)
+    # the user's own particles.psd fields stay; one the [[psd]] table sets differently is an error
+    table_sets = {"kind": "sieve", **psd, "label": label}  # what the [[psd]] table sets
+    for key, (val, where_set) in user_fields.items():
+        sub = key.removeprefix("particles.psd.")
+        mine = _resolve_file(val, study_file.base_dir) if sub == "file" and isinstance(val, str) else val
+        if sub != key and sub in table_sets and table_sets[sub] != mine:
+            raise StudyError(
+                f"{where}: [[psd]] '{label}' sets {sub} = {table_sets[sub]!r}, but particles.psd.{sub} = {val!r} "
+                f"is set in {where_set}; remove one"
+            )
+    psd = {
+        **{k.removeprefix("particles.psd."): v for k, (v, _) in user_fields.items() if k.startswith("particles.psd.")},
+        **psd,
+    }
+    scale = psd.get("scale", "auto")
+    if scale != "auto":  # the diameter ratio needs the PSD scaled to d_mean = D / ratio
+        origin = user_fields.get("particles.psd.scale", (None, f"the [[psd]] table '{label}'"))[1]
         raise StudyError(
-            f"{source}: the study lists no cases: give a non-empty field 'diameter_ratios', "
-            "a [[psd]] table or a [[case]] table"
+            f"{where}: {rule} conflicts with particles.psd.scale = {scale!r} set in {origin}; "
+            "remove one (a study never changes a field you set)"
         )
+    psd["scale"] = "auto"
+    psd["label"] = label
+    return psd, label, ratio, seeds
+
+
+def _add_psd_table_cases(cases: list[Case], study_file: _StudySource, base: _StudyBase, index: int, table) -> None:
+    """The cases of one [[psd]] table (see :func:`_add_psd_cases`)."""
+    from ..model.psd import _raw_mean_and_bounds
+    from ..model.scenario import PSD
+
+    psd, label, ratio, seeds = _psd_table_fields(study_file, base, index, table)
+    for seed in seeds:
+        case_name = f"psd-{label}-s{seed}"
+        scenario = copy.deepcopy(base.data)
+        scenario.setdefault("particles", {})["psd"] = dict(psd)
+        overrides = {"particles.diameter": base.outlet_diameter / ratio, "protocol.seed": seed}
+        cases.append(
+            Case(case_name, "psd", _apply(scenario, overrides, study_file.source), float(ratio), label, seed, overrides)
+        )
+    try:
+        psd_model = PSD(**psd)
+    except Exception as err:
+        raise StudyError(f"{study_file.where('psd')}: [[psd]] '{label}': {err}") from None
+    raw_mean = _raw_mean_and_bounds(psd_model)[0]  # reads and validates the sieve file now
+    for case in cases:
+        if case.psd_label == label:
+            case.psd_mean_diameter_raw_m = raw_mean
+
+
+def _add_custom_cases(cases: list[Case], study_file: _StudySource, base: _StudyBase) -> None:
+    """The [[case]] tables: a name and the fields it sets on the base scenario."""
+    extra = study_file.data.get("case", [])
+    if not isinstance(extra, list):
+        raise StudyError(f"{study_file.where('case')}: field 'case' must be an array of tables [[case]]")
+    for index, table in enumerate(extra):
+        where = study_file.where("case")
+        if not isinstance(table, dict) or not table.get("name"):
+            raise StudyError(f"{where}: [[case]] #{index + 1}: missing field 'name'")
+        unknown = sorted(set(table) - {"name", "set"})
+        if unknown:
+            raise StudyError(f"{where}: [[case]] '{table['name']}': unknown field '{unknown[0]}' (allowed: name, set)")
+        overrides = table.get("set", {})
+        scenario = _apply(copy.deepcopy(base.data), overrides, study_file.source)
+        recorded = _flatten(overrides) if isinstance(overrides, dict) else {"set": overrides}
+        cases.append(Case(str(table["name"]), "custom", scenario, None, None, None, recorded))
+
+
+def _vary_cases(cases: list[Case], study_file: _StudySource) -> list[Case]:
+    """Every case crossed with each ``vary`` key's values (one case per combination)."""
+    vary = study_file.data.get("vary")
+    if not vary:
+        return cases
+    if not isinstance(vary, dict) or not all(isinstance(v, list) and v for v in vary.values()):
+        raise StudyError(f"{study_file.where('vary')}: field 'vary' must map dotted keys to non-empty lists")
+    for key, values in _flatten(vary).items():
+        varied = []
+        for case in cases:
+            for value in values:
+                scenario = _apply(copy.deepcopy(case.scenario), {key: value}, study_file.source)
+                varied.append(
+                    Case(
+                        f"{case.name}-{key.split('.')[-1]}{value}",
+                        case.kind,
+                        scenario,
+                        case.diameter_ratio,
+                        case.psd_label,
+                        case.seed,
+                        {**case.overrides, key: value},
+                        case.psd_mean_diameter_raw_m,
+                    )
+                )
+        cases = varied
+    return cases
+
+
+def _check_case_names(name: str, cases: list[Case], study_file: _StudySource) -> None:
+    """The study's and the cases' names are safe directory names, and the cases' are distinct."""
     from ..io.rundir import check_name
 
     try:
-        check_name(name, f"{source}: study name")
-        for c in cases:
-            check_name(c.name, f"{_where(source, text, 'case')}: case name")
+        check_name(name, f"{study_file.source}: study name")
+        for case in cases:
+            check_name(case.name, f"{study_file.where('case')}: case name")
     except ValueError as err:
         raise StudyError(str(err)) from None
-    names = [c.name for c in cases]
+    names = [case.name for case in cases]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise StudyError(f"{source}: case name '{dup[0]}' occurs twice; give the cases distinct names")
-    for c in cases:
-        c.scenario["name"] = f"{name}/{c.name}"
+        raise StudyError(f"{study_file.source}: case name '{dup[0]}' occurs twice; give the cases distinct names")
+
+
+def _validate_case_scenarios(name: str, cases: list[Case], source: str) -> None:
+    """Each case's scenario named ``study/case`` and validated (stored in its resolved dict form)."""
+    for case in cases:
+        case.scenario["name"] = f"{name}/{case.name}"
         try:
-            c.scenario = from_dict(c.scenario, f"{source}: case '{c.name}'").to_dict()
+            case.scenario = from_dict(case.scenario, f"{source}: case '{case.name}'").to_dict()
         except ScenarioError as err:
             raise StudyError(str(err)) from None
-    measured = data.get("measured")
-    if measured:
-        mp = Path(measured)
-        if not mp.is_absolute():
-            cands = ([base_dir / mp] if base_dir else []) + [Path.cwd() / mp] + [d / mp.name for d in _example_dirs()]
-            mp = next((c for c in cands if c.is_file()), mp)
-        measured = str(mp.resolve()) if mp.is_file() else str(mp)
-    definition = {k: v for k, v in data.items()}
-    definition["engine_override"] = engine
-    return Study(name, source, definition, cases, measured)
+
+
+def _measured_path(measured, base_dir: Path | None) -> str | None:
+    """The measured-flow file: absolute, or found beside the study file, in the working directory
+    or among the shipped examples (left as given when found nowhere)."""
+    if not measured:
+        return measured
+    measured_path = Path(measured)
+    if not measured_path.is_absolute():
+        candidates = (
+            ([base_dir / measured_path] if base_dir else [])
+            + [Path.cwd() / measured_path]
+            + [d / measured_path.name for d in _example_dirs()]
+        )
+        measured_path = next((c for c in candidates if c.is_file()), measured_path)
+    return str(measured_path.resolve()) if measured_path.is_file() else str(measured_path)
 
 
 def _example_dirs():
@@ -793,90 +888,136 @@ def _stop_pool(pool) -> None:
         p.join(5)
 
 
-def _run_study(study: Study, out: Path, jobs: int, console, show_progress: bool) -> StudyOutcome:
+@dataclass
+class _StudyRunState:
+    """What the case loops of :func:`_run_study` share: the study, its directory, the progress bar
+    and its task, each case's cost (particle steps), the threads per case, and the cases booked."""
 
-    prepare_study_dir(study, out)
-    t0 = time.time()
+    study: Study
+    out: Path
+    console: Any
+    progress: Any
+    task: Any
+    costs: dict
+    threads: int | None
+    done: list = field(default_factory=list)
+    failed: dict = field(default_factory=dict)
+    n_done: int = 0
+
+    def book(self, case: Case, result: dict) -> None:
+        """Book one finished case (ok or failed)."""
+        self.n_done = _record(case, result, self.done, self.failed, self.console, self.n_done)
+
+    def cases_text(self) -> str:
+        return f"{self.n_done}/{len(self.study.cases)} cases"
+
+
+def _case_costs(study: Study) -> dict[str, float]:
+    """Each case's cost in particle steps (1 where it cannot be estimated): the progress bar's weights."""
     costs = {}
     for c in study.cases:
         try:
             costs[c.name] = estimate_cost(c.scenario, c.name).particle_steps
         except Exception:
             costs[c.name] = 1.0
+    return costs
+
+
+def _run_study(study: Study, out: Path, jobs: int, console, show_progress: bool) -> StudyOutcome:
+    """The cases not finished yet, one after the other (``jobs`` ≤ 1) or in a process pool."""
+    prepare_study_dir(study, out)
+    t0 = time.time()
+    costs = _case_costs(study)
     skipped = [c.name for c in study.cases if case_status(out, c.name) == "done"]
     todo = [c for c in study.cases if c.name not in skipped]
-    failed: dict[str, str] = {}
-    done: list[str] = []
-    threads = _threads_for(jobs)
-    total = sum(costs.values())
     from ..present.progress import (
         StudyProgress,  # rich bar on a terminal, plain lines otherwise; OUT/progress.json
     )
 
     progress = StudyProgress(study.name, out, console=console, disable=not show_progress, n_cases=len(study.cases))
-    n_done = len(skipped)
+    state = _StudyRunState(study, out, console, progress, None, costs, _threads_for(jobs), n_done=len(skipped))
     with progress:
-        task = progress.add_task(
+        state.task = progress.add_task(
             f"study {study.name}",
-            total=total,
+            total=sum(costs.values()),
             completed=sum(costs[n] for n in skipped),
-            cases=f"{n_done}/{len(study.cases)} cases",
+            cases=state.cases_text(),
         )
         if skipped:
             console.print(f"{len(skipped)} case(s) already finished: {', '.join(skipped)}")
         if jobs <= 1:
-            for c in todo:
-                base_done = progress.tasks[0].completed
-
-                def cb(kw, c=c, base_done=base_done):
-                    end = kw.get("end") or 0.0
-                    tt = kw.get("time") or 0.0
-                    s = c.scenario["protocol"]
-                    fill = s["fill_time"]
-                    span = max(fill + s["run_time"], 1e-12)
-                    elapsed = (tt + fill if tt < 0 else tt) if kw.get("phase") == "fill" else fill + tt
-                    frac = elapsed / span
-                    frac = min(max(frac, 0.0), 1.0)
-                    progress.update(
-                        task,
-                        completed=base_done + frac * costs[c.name],
-                        description=f"{c.name} ({kw.get('phase', '')} t={tt:.2f}/{end:.2f} s)",
-                    )
-
-                progress.update(task, description=f"running {c.name}")
-                r = run_case(c.scenario, str(out / "cases" / c.name), threads, _CaseProgress(cb))
-                n_done = _record(c, r, done, failed, console, n_done)
-                progress.update(task, completed=base_done + costs[c.name], cases=f"{n_done}/{len(study.cases)} cases")
+            _run_cases_in_turn(state, todo)
         else:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor, as_completed
+            _run_cases_in_pool(state, todo, jobs)
+    return StudyOutcome(out, state.done, state.failed, skipped, time.time() - t0)
 
-            pool = ProcessPoolExecutor(
-                max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_worker_init, initargs=(os.getpid(),)
-            )
+
+def _case_progress_callback(state: _StudyRunState, case: Case, base_done: float):
+    """The engine's progress callback of one case: the bar advances by the case's share of simulated
+    time (fill, then run) times its cost."""
+
+    def callback(kw):
+        end = kw.get("end") or 0.0
+        sim_time = kw.get("time") or 0.0
+        protocol = case.scenario["protocol"]
+        fill = protocol["fill_time"]
+        span = max(fill + protocol["run_time"], 1e-12)
+        elapsed = (sim_time + fill if sim_time < 0 else sim_time) if kw.get("phase") == "fill" else fill + sim_time
+        frac = elapsed / span
+        frac = min(max(frac, 0.0), 1.0)
+        state.progress.update(
+            state.task,
+            completed=base_done + frac * state.costs[case.name],
+            description=f"{case.name} ({kw.get('phase', '')} t={sim_time:.2f}/{end:.2f} s)",
+        )
+
+    return callback
+
+
+def _run_cases_in_turn(state: _StudyRunState, todo: list[Case]) -> None:
+    """The cases one after the other in this process, the bar following each one's simulated time."""
+    progress, task = state.progress, state.task
+    for case in todo:
+        base_done = progress.tasks[0].completed
+        progress.update(task, description=f"running {case.name}")
+        callback = _case_progress_callback(state, case, base_done)
+        result = run_case(case.scenario, str(state.out / "cases" / case.name), state.threads, _CaseProgress(callback))
+        state.book(case, result)
+        progress.update(task, completed=base_done + state.costs[case.name], cases=state.cases_text())
+
+
+def _run_cases_in_pool(state: _StudyRunState, todo: list[Case], jobs: int) -> None:
+    """The cases in a pool of ``jobs`` spawned processes; the bar advances as each one finishes.
+    An interrupt stops the pool (its workers too) before it is raised again."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    progress, task = state.progress, state.task
+    pool = ProcessPoolExecutor(
+        max_workers=jobs, mp_context=mp.get_context("spawn"), initializer=_worker_init, initargs=(os.getpid(),)
+    )
+    try:
+        futures = {pool.submit(run_case, c.scenario, str(state.out / "cases" / c.name), state.threads): c for c in todo}
+        running = [c.name for c in todo[:jobs]]
+        progress.update(task, description=f"running {', '.join(running)}")
+        for future in as_completed(futures):
+            case = futures[future]
             try:
-                futs = {pool.submit(run_case, c.scenario, str(out / "cases" / c.name), threads): c for c in todo}
-                running = [c.name for c in todo[:jobs]]
-                progress.update(task, description=f"running {', '.join(running)}")
-                for f in as_completed(futs):
-                    c = futs[f]
-                    try:
-                        r = f.result()
-                    except Exception as err:  # a crashed worker process
-                        r = {"ok": False, "error": f"{type(err).__name__}: {err}"}
-                    n_done = _record(c, r, done, failed, console, n_done)
-                    left = [x.name for x in todo if x.name not in done and x.name not in failed]
-                    progress.update(
-                        task,
-                        advance=costs[c.name],
-                        cases=f"{n_done}/{len(study.cases)} cases",
-                        description=f"running {', '.join(left[:jobs])}" if left else "done",
-                    )
-            except BaseException:
-                _stop_pool(pool)
-                raise
-            pool.shutdown(wait=True)
-    return StudyOutcome(out, done, failed, skipped, time.time() - t0)
+                result = future.result()
+            except Exception as err:  # a crashed worker process
+                result = {"ok": False, "error": f"{type(err).__name__}: {err}"}
+            state.book(case, result)
+            left = [x.name for x in todo if x.name not in state.done and x.name not in state.failed]
+            progress.update(
+                task,
+                advance=state.costs[case.name],
+                cases=state.cases_text(),
+                description=f"running {', '.join(left[:jobs])}" if left else "done",
+            )
+    except BaseException:
+        _stop_pool(pool)
+        raise
+    pool.shutdown(wait=True)
 
 
 def dry_run_data(st, jobs: int = 1, speed=None) -> dict:
