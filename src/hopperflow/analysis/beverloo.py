@@ -176,91 +176,152 @@ def fit_beverloo_arrays(
     density_convention: str = "particle",
 ) -> BeverlooFit:
     """Fit Q = C ρ √g (D − k d)^a to arrays (SI). ``fit`` is 'C', 'Ck' or 'Cka'; ``k`` and ``a``
-    are the fixed values (and starting values when fitted)."""
-    from scipy.optimize import curve_fit
+    are the fixed values (and starting values when fitted).
 
+    Steps: the data (:func:`_fit_data`), the weighted least squares (:func:`_least_squares`), the
+    parameters with their confidence intervals (:func:`_fit_parameters`), χ² and the verdict, the
+    residual of every case (:func:`_case_residuals`)."""
     if fit not in FITS:
         raise FitError(f"fit = {fit!r}; allowed: {', '.join(FITS)}")
-    D = np.asarray(outlet_diameter, float)
-    d = np.asarray(particle_diameter, float)
-    Q = np.asarray(flow_rate, float)
-    rho = np.asarray(density, float) * np.ones_like(Q)
-    n = len(Q)
     names = FITS[fit]
+    data = _fit_data(outlet_diameter, particle_diameter, flow_rate, density, flow_rate_err, labels)
+    n = len(data.flow_rate)
     if n < len(names) + 1:
         raise FitError(
             f"not enough cases: Beverloo fit '{fit}' has {len(names)} free parameter(s) and needs at "
             f"least {len(names) + 1} cases with a steady flow rate (one degree of freedom), got {n}"
         )
-    labels = list(labels) if labels is not None else [f"case{i}" for i in range(n)]
+    law = _BeverlooLaw(names, k, a, math.sqrt(g))
+    popt, pcov = _least_squares(data, law, fit)
+    dof = n - len(names)
+    params = _fit_parameters(popt, pcov, law, dof, confidence)
+    fitted = law(data.x, *popt)
+    res = data.flow_rate - fitted
+    sigma = data.sigma
+    w = 1.0 / sigma**2 if sigma is not None else np.ones(n)
+    chi2 = float(np.sum(w * res**2) / dof) if dof > 0 else None
+    chi2_p, verdict = _verdict(chi2, dof, res, fitted, sigma, data.labels)
+    residuals = _case_residuals(data, fitted)
+    return BeverlooFit(fit, density_convention, g, confidence, params, residuals, [], chi2, dof, n, chi2_p, verdict)
+
+
+@dataclass(frozen=True)
+class _FitData:
+    """The cases of a fit as arrays (SI): D, d, ρ (per case), Q, the per-case errors σ_Q (None
+    unless every case has a finite positive one) and the labels."""
+
+    outlet_diameter: np.ndarray
+    particle_diameter: np.ndarray
+    density: np.ndarray
+    flow_rate: np.ndarray
+    sigma: np.ndarray | None
+    labels: list
+
+    @property
+    def x(self) -> np.ndarray:
+        """The independent variables of the law, rows D, d, ρ."""
+        return np.vstack([self.outlet_diameter, self.particle_diameter, self.density])
+
+
+def _fit_data(outlet_diameter, particle_diameter, flow_rate, density, flow_rate_err, labels) -> _FitData:
+    """The fit's arrays; ρ broadcast to every case, the default labels case0, case1, …"""
+    q = np.asarray(flow_rate, float)
+    n = len(q)
     sigma = None
     if flow_rate_err is not None:
         s = np.asarray([np.nan if e is None else e for e in flow_rate_err], float)
         if np.all(np.isfinite(s) & (s > 0)):
             sigma = s
-    x = np.vstack([D, d, rho])
-    sg = math.sqrt(g)
+    return _FitData(
+        np.asarray(outlet_diameter, float),
+        np.asarray(particle_diameter, float),
+        np.asarray(density, float) * np.ones_like(q),
+        q,
+        sigma,
+        list(labels) if labels is not None else [f"case{i}" for i in range(n)],
+    )
 
-    def model(x, *p):
-        vals = dict(zip(names, p))
-        kk, aa = vals.get("k", k), vals.get("a", a)
-        return vals["C"] * x[2] * sg * np.clip(x[0] - kk * x[1], 1e-12, None) ** aa
 
+@dataclass(frozen=True)
+class _BeverlooLaw:
+    """Q = C ρ √g (D − k d)^a with the free parameters ``names`` (the others fixed at ``k``, ``a``);
+    ``sqrt_g`` = √g (m^½/s)."""
+
+    names: tuple
+    k: float
+    a: float
+    sqrt_g: float
+
+    def __call__(self, x, *p):
+        vals = dict(zip(self.names, p))
+        k, a = vals.get("k", self.k), vals.get("a", self.a)
+        return vals["C"] * x[2] * self.sqrt_g * np.clip(x[0] - k * x[1], 1e-12, None) ** a
+
+
+def _least_squares(data: _FitData, law: _BeverlooLaw, fit: str):
+    """(popt, pcov) of the weighted least squares (scipy's curve_fit, trust region within bounds
+    C ≥ 0, 0 ≤ k < min D/d, 0.5 ≤ a ≤ 6), started from C by linear least squares at the fixed k, a."""
+    import warnings
+
+    from scipy.optimize import OptimizeWarning, curve_fit
+
+    D, d, rho, Q = data.outlet_diameter, data.particle_diameter, data.density, data.flow_rate
+    k, a, n_free = law.k, law.a, len(law.names)
     # start: C from the fixed k, a by linear least squares
-    base = rho * sg * np.clip(D - k * d, 1e-12, None) ** a
+    base = rho * law.sqrt_g * np.clip(D - k * d, 1e-12, None) ** a
     c0 = float(np.sum(base * Q) / np.sum(base * base))
-    p0 = [c0, k, a][: len(names)]
+    p0 = [c0, k, a][:n_free]
     kmax = float(np.min(D / d)) * (1 - 1e-6)
-    lower = [0.0, 0.0, 0.5][: len(names)]
-    upper = [np.inf, kmax, 6.0][: len(names)]
+    lower = [0.0, 0.0, 0.5][:n_free]
+    upper = [np.inf, kmax, 6.0][:n_free]
     p0 = [
         min(max(v, lo + 1e-9), hi - 1e-9) if math.isfinite(hi) else max(v, lo + 1e-9)
         for v, lo, hi in zip(p0, lower, upper)
     ]
-    import warnings
-
-    from scipy.optimize import OptimizeWarning
-
     try:
         with warnings.catch_warnings():  # n = p: no covariance, reported as missing intervals
             warnings.simplefilter("ignore", OptimizeWarning)
-            popt, pcov = curve_fit(
-                model, x, Q, p0=p0, sigma=sigma, absolute_sigma=False, bounds=(lower, upper), maxfev=20000
+            return curve_fit(
+                law, data.x, Q, p0=p0, sigma=data.sigma, absolute_sigma=False, bounds=(lower, upper), maxfev=20000
             )
     except (RuntimeError, ValueError) as err:
         raise FitError(f"Beverloo fit '{fit}' did not converge: {err}") from None
-    dof = n - len(names)
+
+
+def _fit_parameters(popt, pcov, law: _BeverlooLaw, dof: int, confidence: float) -> dict[str, Parameter]:
+    """C, k, a in that order: the fitted ones with σ and the Student-t interval at ``confidence``
+    (none without a degree of freedom or a finite variance), the others marked fixed."""
     tq = t_quantile(confidence, dof)
     params: dict[str, Parameter] = {}
-    for i, nm in enumerate(names):
+    for i, name in enumerate(law.names):
         se = math.sqrt(pcov[i, i]) if dof > 0 and np.isfinite(pcov[i, i]) else None
         lo = popt[i] - tq * se if se is not None else None
         hi = popt[i] + tq * se if se is not None else None
-        params[nm] = Parameter(nm, float(popt[i]), se, lo, hi)
-    for nm, val in (("C", None), ("k", k), ("a", a)):
-        if nm not in params:
-            params[nm] = Parameter(nm, float(val), None, None, None, fixed=True)  # type: ignore[arg-type]  # C (None) is always fitted
-    params = {nm: params[nm] for nm in ("C", "k", "a")}
-    fitted = model(x, *popt)
-    res = Q - fitted
-    w = 1.0 / sigma**2 if sigma is not None else np.ones(n)
-    chi2 = float(np.sum(w * res**2) / dof) if dof > 0 else None
-    chi2_p, verdict = _verdict(chi2, dof, res, fitted, sigma, labels)
-    residuals = [
+        params[name] = Parameter(name, float(popt[i]), se, lo, hi)
+    for name, val in (("C", None), ("k", law.k), ("a", law.a)):
+        if name not in params:
+            params[name] = Parameter(name, float(val), None, None, None, fixed=True)  # type: ignore[arg-type]  # C (None) is always fitted
+    return {name: params[name] for name in ("C", "k", "a")}
+
+
+def _case_residuals(data: _FitData, fitted) -> list[CaseResidual]:
+    """Every case's Q, fitted Q, residual and relative residual."""
+    res = data.flow_rate - fitted
+    sigma = data.sigma
+    return [
         CaseResidual(
-            labels[i],
-            float(D[i]),
-            float(d[i]),
-            float(rho[i]),
-            float(Q[i]),
+            data.labels[i],
+            float(data.outlet_diameter[i]),
+            float(data.particle_diameter[i]),
+            float(data.density[i]),
+            float(data.flow_rate[i]),
             None if sigma is None else float(sigma[i]),
             float(fitted[i]),
             float(res[i]),
             float(res[i] / fitted[i]) if fitted[i] else math.nan,
         )
-        for i in range(n)
+        for i in range(len(data.flow_rate))
     ]
-    return BeverlooFit(fit, density_convention, g, confidence, params, residuals, [], chi2, dof, n, chi2_p, verdict)
 
 
 def _pct(r: float, f: float) -> str:

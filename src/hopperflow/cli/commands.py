@@ -67,6 +67,26 @@ def run(
 ) -> None:
     """Fill the hopper, open the outlet and measure the discharge; writes a run directory. The
     cost (Δt, particle-steps, the wall time at this machine's measured speed) is printed first."""
+    overrides = _run_overrides(set_, engine, ranks, lammps_command, threads)
+    s, bed = _load_run_scenario(scenario, overrides, from_bed)
+    cost = _print_run_cost(s, bed, dry_run)
+    if dry_run:
+        return
+    if s.engine.name == "gpu" and not deck_only:
+        from ..engines.gpu import unavailable_reason
+
+        if why := unavailable_reason():
+            _fail(why)
+    out_dir = out or Path("runs") / s.name
+    if deck_only:
+        _write_lammps_deck(s, out_dir, bed)
+        return
+    res = _run_with_progress(s, out_dir, bed, cost, quiet=quiet, fresh=fresh)
+    _print_run_summary(s, out_dir, res.summary)
+
+
+def _run_overrides(set_: list[str], engine, ranks: int | None, lammps_command: str | None, threads: int | None):
+    """The --set overrides, then the engine options as the overrides they stand for."""
     overrides = list(set_)
     if engine is not None:
         overrides.append(f"engine.name={json.dumps(engine.value)}")
@@ -76,6 +96,12 @@ def run(
         overrides.append(f"engine.lammps_command={json.dumps(lammps_command)}")
     if threads is not None:
         overrides.append(f"engine.threads={threads}")
+    return overrides
+
+
+def _load_run_scenario(scenario: str, overrides: list[str], from_bed: Path | None):
+    """(scenario, bed or None): the scenario with its overrides and the start checks every entry
+    point shares (:func:`hopperflow.workflows.checks.check_start`); bad input exits with status 2."""
     try:
         s = load_scenario(scenario, overrides)
         from ..workflows.checks import check_start
@@ -83,7 +109,13 @@ def run(
         bed = check_start(s, from_bed).bed  # the checks every entry point shares (hopperflow.workflows.checks)
     except (ScenarioError, ValueError) as err:
         _fail(str(err))
-    from ..workflows.cost import cost_text, record_speed, run_cost
+    return s, bed
+
+
+def _print_run_cost(s, bed, dry_run: bool):
+    """Print the run's cost (:func:`hopperflow.workflows.cost.run_cost`) and return it; None when
+    it cannot be estimated (an error for --dry-run, which only prints the cost)."""
+    from ..workflows.cost import cost_text, run_cost
 
     try:
         cost = run_cost(s, bed=bed)
@@ -94,22 +126,23 @@ def run(
         typer.echo(f"cost: not estimated ({type(err).__name__}: {err})")
     if cost is not None:
         typer.echo(cost_text(cost))
-    if dry_run:
-        return
-    if s.engine.name == "gpu" and not deck_only:
-        from ..engines.gpu import unavailable_reason
+    return cost
 
-        if why := unavailable_reason():
-            _fail(why)
-    out_dir = out or Path("runs") / s.name
-    if deck_only:
-        if s.engine.name != "lammps":
-            _fail("--deck-only needs --engine lammps")
-        from ..engines import lammps
 
-        path = lammps.write_deck(s, out_dir, bed=bed)
-        typer.echo(f"wrote {path}")
-        return
+def _write_lammps_deck(s, out_dir: Path, bed) -> None:
+    """--deck-only: the LAMMPS input deck and batch script, not run."""
+    if s.engine.name != "lammps":
+        _fail("--deck-only needs --engine lammps")
+    from ..engines import lammps
+
+    path = lammps.write_deck(s, out_dir, bed=bed)
+    typer.echo(f"wrote {path}")
+
+
+def _run_with_progress(s, out_dir: Path, bed, cost, *, quiet: bool, fresh: bool):
+    """The run (:func:`hopperflow.workflows.api.run_scenario`) under the progress bar, its ETA
+    started from the cost estimate; every failure exits with one line (status 1, 2, or 130 when
+    interrupted)."""
     from ..engines.base import SimulationError
     from ..io.rundir import RunDirError, interrupt_guard, os_error_line
     from ..present.progress import RunProgress
@@ -123,7 +156,7 @@ def run(
         if cost is not None:
             prog.state["eta_s"] = prog.state["estimated_wall_s"] = cost.wall_time_s
         with interrupt_guard(), prog:
-            res = run_scenario(s, out_dir, from_bed=bed, progress=prog, resume=not fresh)
+            return run_scenario(s, out_dir, from_bed=bed, progress=prog, resume=not fresh)
     except SimulationError as err:
         _fail(f"the run stopped: {err}\n(what was measured before is kept in {out_dir})", code=1)
     except RunDirError as err:
@@ -136,7 +169,13 @@ def run(
         _fail(os_error_line(err), code=1)
     except KeyboardInterrupt:
         _fail(f"interrupted; rerun the same command to resume (from {out_dir / 'checkpoint.npz'})", code=130)
-    sm = res.summary
+    raise AssertionError("unreachable: _fail exits")
+
+
+def _print_run_summary(s, out_dir: Path, sm: dict) -> None:
+    """Record this machine's speed, then print the run's one-line summary and its figure."""
+    from ..workflows.cost import record_speed
+
     record_speed(
         s.engine.name, s.engine.threads, sm.get("particles_inserted") or 0, sm.get("particle_steps_per_s") or 0
     )
@@ -250,62 +289,77 @@ def collide(
     tangential velocity is the centre's, along x; the rebound angle is atan(|v_t|/v_n) from the
     normal. restitution_normal = rebound / incident normal (relative) speed.
     """
-    from ..engines.collide import CollisionSpec, simulate_collision
+    from ..engines.collide import CollisionSpec
 
-    if rigid_wall and (wall_youngs_modulus is not None or wall_poisson_ratio is not None):
+    spec = CollisionSpec(
+        target=target.value,
+        law=law.value,
+        radius=radius,
+        density=density,
+        youngs_modulus=youngs_modulus,
+        poisson_ratio=poisson_ratio,
+        restitution=restitution,
+        friction=friction,
+        speed=speed,
+        angle_deg=angle,
+        spin=spin,
+        wall_youngs_modulus=wall_youngs_modulus,
+        wall_poisson_ratio=wall_poisson_ratio,
+        rigid_wall=rigid_wall,
+        timestep=timestep,
+        kn=kn,
+        kt=kt,
+        gamma_n=gamma_n,
+        gamma_t=gamma_t,
+        gravity=gravity,
+        normal=normal,
+        damping=damping,
+        tangential=tangential,
+        rolling=rolling,
+        twisting=twisting,
+        cohesion=cohesion,
+        surface_energy=surface_energy,
+        cohesion_energy_density=cohesion_energy_density,
+        rolling_friction=rolling_friction,
+        rolling_stiffness=rolling_stiffness,
+        rolling_damping=rolling_damping,
+        twisting_stiffness=twisting_stiffness,
+        twisting_damping=twisting_damping,
+        twisting_friction=twisting_friction,
+        normal_stiffness=normal_stiffness,
+        normal_damping=normal_damping,
+        tangential_stiffness=tangential_stiffness,
+        tangential_damping_ratio=tangential_damping_ratio,
+        roll=roll,
+        incline_deg=incline,
+        twist=twist,
+        duration=duration,
+    )
+    _check_collide_options(spec, history, engine)
+    res = _collide_on(engine, spec)
+    _write_collision_history(res.pop("history", None), history)
+    typer.echo(json.dumps(res, indent=2))
+
+
+def _check_collide_options(spec, history: Path | None, engine: str) -> None:
+    """The option combinations collide refuses before running anything."""
+    if spec.rigid_wall and (spec.wall_youngs_modulus is not None or spec.wall_poisson_ratio is not None):
         _fail("--rigid-wall excludes --wall-youngs-modulus / --wall-poisson-ratio")
-    if law.value != "hertz_history" and any(v is not None for v in (kn, kt, gamma_n, gamma_t)):
+    if spec.law != "hertz_history" and any(v is not None for v in (spec.kn, spec.kt, spec.gamma_n, spec.gamma_t)):
         _fail("--kn/--kt/--gamma-n/--gamma-t apply to --law hertz_history only")
     if history is not None and not history.parent.is_dir():
         _fail(f"--history {history}: the directory {history.parent} does not exist")
-    spec = CollisionSpec(
-        target.value,
-        law.value,
-        radius,
-        density,
-        youngs_modulus,
-        poisson_ratio,
-        restitution,
-        friction,
-        speed,
-        angle,
-        spin,
-        wall_youngs_modulus,
-        wall_poisson_ratio,
-        rigid_wall,
-        timestep,
-        kn,
-        kt,
-        gamma_n,
-        gamma_t,
-        gravity,
-        normal,
-        damping,
-        tangential,
-        rolling,
-        twisting,
-        cohesion,
-        surface_energy,
-        cohesion_energy_density,
-        rolling_friction,
-        rolling_stiffness,
-        rolling_damping,
-        twisting_stiffness,
-        twisting_damping,
-        twisting_friction,
-        normal_stiffness,
-        normal_damping,
-        tangential_stiffness,
-        tangential_damping_ratio,
-        roll,
-        incline,
-        twist,
-        duration,
-    )
     if engine not in ("native", "lammps"):
         _fail(f"--engine = {engine!r}: expected 'native' or 'lammps'")
     if engine == "lammps" and not spec.composed():
         _fail("--engine lammps: give the model as sub-models (--normal, --damping, --tangential, ...)")
+
+
+def _collide_on(engine: str, spec) -> dict:
+    """The collision on the native engine, or on both (``{"lammps": ..., "native": ...}``, the
+    native one without its history) for --engine lammps, after refusing what LAMMPS lacks."""
+    from ..engines.collide import simulate_collision
+
     try:
         if engine == "lammps":  # refuse what LAMMPS lacks before running anything
             from ..engines.lammps.submodels import unsupported
@@ -327,19 +381,21 @@ def collide(
             res = {"lammps": lmp, "native": res}
     except ValueError as err:
         _fail(str(err))
-    hist = res.pop("history", None)
-    if history is not None and hist is not None:
-        import numpy as np
+    return res
 
-        try:
-            np.savetxt(
-                history, np.column_stack([hist[k] for k in hist]), delimiter=",", header=",".join(hist), comments=""
-            )
-        except OSError as err:
-            from ..io.rundir import os_error_line
 
-            _fail(os_error_line(err), code=1)
-    typer.echo(json.dumps(res, indent=2))
+def _write_collision_history(hist: dict | None, history: Path | None) -> None:
+    """--history: the force-time history as CSV, one column per quantity."""
+    if history is None or hist is None:
+        return
+    import numpy as np
+
+    try:
+        np.savetxt(history, np.column_stack([hist[k] for k in hist]), delimiter=",", header=",".join(hist), comments="")
+    except OSError as err:
+        from ..io.rundir import os_error_line
+
+        _fail(os_error_line(err), code=1)
 
 
 from . import study as cli_study  # noqa: E402  (plain imports: a broken command fails loudly)

@@ -146,9 +146,23 @@ def dry_run_text(data: dict, width: int = PAGE, wide: bool = False) -> str:
 
 
 def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
-    """The tables ``hopperflow analyze`` prints (cases, Beverloo fits, criterion, powders)."""
-    parts = []
-    t = Table(
+    """The tables ``hopperflow analyze`` prints (cases, Beverloo fits, criterion, powders); a run's
+    analysis has the case table only."""
+    parts = [_cases_text(res, width, wide)]
+    if res.get("kind") != "study":
+        return "\n".join(parts)
+    parts.append(_beverloo_text(res["beverloo"], width))
+    parts.append(_criterion_text(res["criterion"], width, wide))
+    powders = res.get("powders")
+    if powders:
+        parts.append(_powders_text(powders, width, wide))
+    return "\n".join(parts)
+
+
+def _cases_text(res: dict, width: int, wide: bool) -> str:
+    """One row per analysed case (with the Bond number when a case is cohesive), the cases that
+    did not finish as notes."""
+    table = Table(
         "cases",
         ["case", "D/d", "regime", "Q [kg/s]", "+-", "peak", "tau [s]", "h [m]", "Pi_h", "layers", "phi", "Q*"],
         align=["l", "r", "l"] + ["r"] * 9,
@@ -156,101 +170,111 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
     # cohesive cases (docs/physics.md, contact sub-models): the granular Bond number of the median sphere, F_pull-off / (m g)
     bond = any(c.get("bond_number_median") is not None for c in res["cases"])
     if bond:
-        t.headers.append("Bo")
-        if t.align is not None:
-            t.align.append("r")
-    for c in res["cases"]:
-        t.add(
-            c["label"],
-            sig(c.get("diameter_ratio")),
-            c["regime"],
-            sig(c.get("flow_rate_kg_s")),
-            sig(c.get("steady_flow_rate_err_kg_s")),
-            sig(c.get("peak_flow_rate_kg_s")),
-            sig(c.get("decay_time_s")),
-            sig(c.get("bed_height_m")),
-            sig(c.get("pi_h")),
-            sig(c.get("n_layers")),
-            sig(c.get("packing_fraction")),
-            sig(c.get("q_star")),
-            *([sig(c.get("bond_number_median"))] if bond else []),
+        table.headers.append("Bo")
+        if table.align is not None:
+            table.align.append("r")
+    for case in res["cases"]:
+        table.add(
+            case["label"],
+            sig(case.get("diameter_ratio")),
+            case["regime"],
+            sig(case.get("flow_rate_kg_s")),
+            sig(case.get("steady_flow_rate_err_kg_s")),
+            sig(case.get("peak_flow_rate_kg_s")),
+            sig(case.get("decay_time_s")),
+            sig(case.get("bed_height_m")),
+            sig(case.get("pi_h")),
+            sig(case.get("n_layers")),
+            sig(case.get("packing_fraction")),
+            sig(case.get("q_star")),
+            *([sig(case.get("bond_number_median"))] if bond else []),
         )
-    t.notes = [f"{m['label']}: {m['status']}" for m in res.get("missing", [])]
-    parts.append(t.render(width, wide))
-    if res.get("kind") != "study":
-        return "\n".join(parts)
+    table.notes = [f"{m['label']}: {m['status']}" for m in res.get("missing", [])]
+    return table.render(width, wide)
+
+
+def _beverloo_text(beverloo: dict, width: int) -> str:
+    """One wrapped line per Beverloo fit: its parameters, χ²_red and verdict, the cases left out."""
     lines = ["Beverloo fits  Q = C rho sqrt(g) (D - k d)^a"]
-    for key, fit in res["beverloo"].items():
+    for key, fit in beverloo.items():
         if "error" in fit:
             lines.append(wrap(f"- {key} ({fit.get('density', '')}): {fit['error']}", width))
             continue
-        out = "; ".join(f"{e['label']}: {e['reason']}" for e in fit["excluded"]) or "none"
+        excluded = "; ".join(f"{e['label']}: {e['reason']}" for e in fit["excluded"]) or "none"
         lines.append(
             wrap(
                 f"- {key} ({fit['density']} density, g = {fit['g']:g}): {fit['description']}; "
                 f"{fit['n_cases']} cases, {fit.get('dof', 0)} dof, chi2_red = {sig(fit.get('chi2_reduced'))}: "
-                f"{fit.get('verdict') or '-'}; excluded: {out}",
+                f"{fit.get('verdict') or '-'}; excluded: {excluded}",
                 width,
             )
         )
-    parts.append("\n".join(lines) + "\n")
-    cr = res["criterion"]
+    return "\n".join(lines) + "\n"
+
+
+def _criterion_text(criterion: dict, width: int, wide: bool) -> str:
+    """The bed-height criterion per case: predicted against observed (p_out/p_sat when recorded)."""
     # p_out/p_sat: the outlet pressure over its Janssen saturation (runs recorded with fields)
-    sat = any(r.get("outlet_pressure_fraction") is not None for r in cr["rows"])
-    ct = Table(
-        f"bed-height criterion: {cr['quantity']} > {cr['threshold']:g} -> steady "
-        f"({cr['n_agree']}/{cr['n_tested']} agree)",
+    sat = any(r.get("outlet_pressure_fraction") is not None for r in criterion["rows"])
+    table = Table(
+        f"bed-height criterion: {criterion['quantity']} > {criterion['threshold']:g} -> steady "
+        f"({criterion['n_agree']}/{criterion['n_tested']} agree)",
         ["case", "D/d", "h [m]", "layers", "Pi_h", "Pi_p", "predicted", "observed", "agrees"]
         + (["p_out/p_sat"] if sat else []),
         align=["l"] + ["r"] * 5 + ["l"] * 3 + (["r"] if sat else []),
     )
-    for r in cr["rows"]:
-        ct.add(
-            r["label"],
-            sig(r["diameter_ratio"]),
-            sig(r["bed_height_m"]),
-            sig(r["n_layers"]),
-            sig(r["pi_h"]),
-            sig(r["pi_p"]),
-            str(r["predicted"]),
-            str(r["observed"]),
-            {True: "yes", False: "NO", None: "-"}[r["agrees"]],
-            *([sig(r.get("outlet_pressure_fraction"))] if sat else []),
+    for row in criterion["rows"]:
+        table.add(
+            row["label"],
+            sig(row["diameter_ratio"]),
+            sig(row["bed_height_m"]),
+            sig(row["n_layers"]),
+            sig(row["pi_h"]),
+            sig(row["pi_p"]),
+            str(row["predicted"]),
+            str(row["observed"]),
+            {True: "yes", False: "NO", None: "-"}[row["agrees"]],
+            *([sig(row.get("outlet_pressure_fraction"))] if sat else []),
         )
-    if cr.get("summary"):
-        ct.notes = [cr["summary"]]
-    parts.append(ct.render(width, wide))
-    pw = res.get("powders")
-    if pw:
-        pt = Table(
-            "powders: simulated vs measured",
-            ["PSD", "seeds", "Q sim [kg/s]", "std", "Q*", "device [g/s]", "measured [g/s]", "std [g/s]"],
+    if criterion.get("summary"):
+        table.notes = [criterion["summary"]]
+    return table.render(width, wide)
+
+
+def _powders_text(powders: dict, width: int, wide: bool) -> str:
+    """The powders: simulated against measured flow rates (g/s on the device), the size corrections
+    and the measured file as notes."""
+    table = Table(
+        "powders: simulated vs measured",
+        ["PSD", "seeds", "Q sim [kg/s]", "std", "Q*", "device [g/s]", "measured [g/s]", "std [g/s]"],
+    )
+
+    def grams(kg):
+        return None if kg is None else 1e3 * kg
+
+    for row in powders["rows"]:
+        table.add(
+            row["label"] + (f" ({row['device']})" if row.get("device") else ""),
+            str(row["n_seeds"]),
+            sig(row["flow_rate_kg_s"]),
+            sig(row["flow_rate_std_kg_s"]),
+            sig(row["q_star"]),
+            sig(grams(row["predicted_device_kg_s"])),
+            sig(grams(row["measured_kg_s"])),
+            sig(grams(row["measured_std_kg_s"])),
         )
-        g = lambda x: None if x is None else 1e3 * x  # noqa: E731
-        for r in pw["rows"]:
-            pt.add(
-                r["label"] + (f" ({r['device']})" if r.get("device") else ""),
-                str(r["n_seeds"]),
-                sig(r["flow_rate_kg_s"]),
-                sig(r["flow_rate_std_kg_s"]),
-                sig(r["q_star"]),
-                sig(g(r["predicted_device_kg_s"])),
-                sig(g(r["measured_kg_s"])),
-                sig(g(r["measured_std_kg_s"])),
+    measured_file = powders.get("measured_file")
+    table.notes = [row["size_correction"] for row in powders["rows"] if row.get("size_correction")]
+    if measured_file:
+        table.notes.append(
+            f"measured: {measured_file}"
+            + (
+                " (hopperflow's shipped example: illustrative, not measurements)"
+                if powders.get("shipped_example")
+                else ""
             )
-        src = pw.get("measured_file")
-        pt.notes = [r["size_correction"] for r in pw["rows"] if r.get("size_correction")]
-        if src:
-            pt.notes.append(
-                f"measured: {src}"
-                + (
-                    " (hopperflow's shipped example: illustrative, not measurements)"
-                    if pw.get("shipped_example")
-                    else ""
-                )
-            )
-        parts.append(pt.render(width, wide))
-    return "\n".join(parts)
+        )
+    return table.render(width, wide)
 
 
 # --------------------------------------------------------------------------- status
