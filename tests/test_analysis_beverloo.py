@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hopperflow.analysis import (
+    BeverlooOptions,
     FitError,
     MeasuredFlowError,
     bed_height_criterion,
@@ -38,7 +39,9 @@ def test_fit_recovers_parameters_within_interval(fit):
     trials = 40
     for seed in range(trials):
         q, err = synthetic(true["C"], true["k"], true["a"], 0.02, seed)
-        r = fit_beverloo_arrays(np.full_like(d, D), d, q, RHO, flow_rate_err=err, fit=fit, k=true["k"], a=true["a"])
+        r = fit_beverloo_arrays(
+            np.full_like(d, D), d, q, RHO, flow_rate_err=err, options=BeverlooOptions(fit, k=true["k"], a=true["a"])
+        )
         for p in fit:
             par = r.params[p]
             assert not par.fixed
@@ -51,14 +54,14 @@ def test_fit_recovers_parameters_within_interval(fit):
 def test_fit_detects_wrong_model():
     """A fit with k fixed at a wrong value is visibly off: its interval misses the true C."""
     q, err = synthetic(0.58, 1.5, 2.5, 0.005, 0)
-    r = fit_beverloo_arrays(np.full_like(d, D), d, q, RHO, flow_rate_err=err, fit="C", k=0.0)
+    r = fit_beverloo_arrays(np.full_like(d, D), d, q, RHO, flow_rate_err=err, options=BeverlooOptions("C", k=0.0))
     assert not (r.params["C"].ci_low <= 0.58 <= r.params["C"].ci_high)
     assert r.chi2_reduced > 10
 
 
 def test_fit_exact_data_and_residuals():
     q = beverloo_flow_rate(D, d, RHO, 0.56, 1.4, 2.5, 9.8)
-    r = fit_beverloo_arrays(np.full_like(d, D), d, q, RHO, fit="C", k=1.4, g=9.8)
+    r = fit_beverloo_arrays(np.full_like(d, D), d, q, RHO, options=BeverlooOptions("C", k=1.4, g=9.8))
     assert r.C == pytest.approx(0.56, rel=1e-9)
     assert max(abs(x.relative_residual) for x in r.residuals) < 1e-9
     assert r.params["a"].fixed and r.params["k"].fixed and r.dof == len(d) - 1
@@ -103,7 +106,7 @@ def test_fit_errors():
         fit_beverloo(cs)
     # docs/analysis.md: a fit needs one degree of freedom, n >= p + 1 (n = p passes through every point)
     with pytest.raises(FitError, match="not enough cases.*at least 4"):
-        fit_beverloo_arrays([1, 1], [0.1, 0.05], [1, 2], RHO, fit="Cka")
+        fit_beverloo_arrays([1, 1], [0.1, 0.05], [1, 2], RHO, options=BeverlooOptions("Cka"))
 
 
 def test_criterion_predictions():

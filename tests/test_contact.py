@@ -8,7 +8,7 @@ import pytest
 from hopperflow.engines.collide import CollisionSpec, simulate_collision
 from hopperflow.model import materials as mat
 from hopperflow.model.contact.laws import contact_force
-from hopperflow.model.contact.reference import reference_contact_force
+from hopperflow.model.contact.reference import Contacts, reference_contact_force
 
 E, NU, RHO, R = 7.1e7, 0.33, 3000.0, 0.05
 
@@ -96,7 +96,11 @@ def test_hertz_history_kt_zero_is_refused_with_the_range():
     with pytest.raises(ValueError, match=r"--kt = 0.0 .* > 0 Pa"):
         simulate_collision(CollisionSpec(law="hertz_history", kt=0.0))
     with pytest.raises(ValueError, match="kt > 0"):
-        mat.law_parameters("hertz_history", E, NU, 0.5, 0.5, kt=0.0, gamma_n=1.0)
+        mat.law_parameters(
+            "hertz_history",
+            mat.MaterialPair(E, NU, 0.5, 0.5, E, NU),
+            constants=mat.HertzHistoryConstants(kt=0.0, gamma_n=1.0),
+        )
 
 
 def test_oblique_sticking_impact_conserves_angular_momentum_about_contact():
@@ -136,7 +140,11 @@ def test_compiled_law_matches_numpy_reference(law, mu):
     rng = np.random.default_rng(3)
     n, delta, v, hist = _random_contacts(rng)
     kn, _ = mat.hertz_history_stiffness(E, NU)
-    lp = mat.law_parameters(law, E, NU, 0.5, mu, gamma_n=mat.funnel_gamma_n(kn, 0.5, 1.5))
+    lp = mat.law_parameters(
+        law,
+        mat.MaterialPair(E, NU, 0.5, mu, E, NU),
+        constants=mat.HertzHistoryConstants(gamma_n=mat.funnel_gamma_n(kn, 0.5, 1.5)),
+    )
     p = lp.pack()
     params = dict(
         kn=lp.kn,
@@ -148,7 +156,7 @@ def test_compiled_law_matches_numpy_reference(law, mu):
         beta=lp.beta,
         mu=mu,
     )
-    f_ref, ft_ref, s_ref, fn_ref = reference_contact_force(law, params, n, delta, 0.025, 0.8, v, hist, 1e-4)
+    f_ref, ft_ref, s_ref, fn_ref = reference_contact_force(law, params, Contacts(n, delta, 0.025, 0.8, v, hist), 1e-4)
     for k in range(len(delta)):
         out = contact_force(
             int(p[0]), p[1], p[2], p[3], p[4], p[5], p[6], p[7], *n[k], delta[k], 0.025, 0.8, *v[k], *hist[k], 1e-4

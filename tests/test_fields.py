@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hopperflow.measure.contacts import ContactSample
-from hopperflow.measure.fields import FieldAccumulator, fields_of, kernel_value, make_grid
+from hopperflow.measure.fields import FieldAccumulator, GridBounds, fields_of, kernel_value, make_grid
 
 D = 0.1  # sphere diameter (m)
 RHO_P = 3000.0
@@ -75,7 +75,9 @@ def test_solid_fraction_converges_with_kernel_width():
     d = np.full(len(x), D)
     errs = []
     for w in (0.25 * D, 0.5 * D, 1.0 * D, 1.5 * D):
-        f = fields_of(x, np.zeros_like(x), d, _mass(d), width=w, r_max=0.8, z_range=(-0.5, 2.0), spacing=0.02)
+        f = fields_of(
+            x, np.zeros_like(x), d, _mass(d), width=w, grid=GridBounds(r_max=0.8, z_range=(-0.5, 2.0), spacing=0.02)
+        )
         inner = (f.grid.r[:, None] < 0.35) & (f.grid.z[None, :] > 0.55) & (f.grid.z[None, :] < 0.95)
         errs.append(float(np.max(np.abs(f.phi[inner] / (math.pi / 6) - 1.0))))
     assert errs[0] > 0.3  # a kernel narrower than a sphere sees the grains
@@ -95,7 +97,7 @@ def test_lattice_stress_is_the_closed_form():
     sign = np.where(idx.sum(axis=1) % 2 == 0, 1.0, -1.0)
     v = np.column_stack([sign * u, np.zeros(len(x)), np.full(len(x), v0)])
     c = _lattice_contacts(idx, x, fh, fv)
-    f = fields_of(x, v, d, m, c, width=D, r_max=0.8, z_range=(-0.5, 2.0), spacing=0.025)
+    f = fields_of(x, v, d, m, c, width=D, grid=GridBounds(r_max=0.8, z_range=(-0.5, 2.0), spacing=0.025))
     inner = (f.grid.r[:, None] < 0.3) & (f.grid.z[None, :] > 0.6) & (f.grid.z[None, :] < 0.9)
     rho_b = float(np.mean(f.rho[inner]))
     assert rho_b == pytest.approx(m[0] / a**3, rel=0.01)
@@ -107,7 +109,7 @@ def test_lattice_stress_is_the_closed_form():
     np.testing.assert_allclose(f.sigma_rr[inner] + f.sigma_tt[inner], -2 * fh / a**2 - rho_b * u * u, rtol=0.01)
     assert np.max(np.abs(f.sigma_rz[inner])) < 0.01 * fv / a**2
     # without velocities the in-plane stress is isotropic: σ_rr = σ_θθ = −fh/a²
-    g = fields_of(x, np.zeros_like(x), d, m, c, width=D, r_max=0.8, z_range=(-0.5, 2.0), spacing=0.025)
+    g = fields_of(x, np.zeros_like(x), d, m, c, width=D, grid=GridBounds(r_max=0.8, z_range=(-0.5, 2.0), spacing=0.025))
     np.testing.assert_allclose(g.sigma_rr[inner], -fh / a**2, rtol=0.01)
     np.testing.assert_allclose(g.sigma_tt[inner], -fh / a**2, rtol=0.01)
     np.testing.assert_allclose(g.pressure[inner], (2 * fh + fv) / (3 * a**2), rtol=0.01)

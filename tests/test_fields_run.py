@@ -199,7 +199,7 @@ def test_orifice_identity_cg_flux_is_the_measured_flow_rate(tmp_path):
 def _plug_fields(core_only: bool):
     """A lattice filling a silo of radius 1 m falling at 1 m/s (mass flow), or only its core
     r < 0.4 m falling while the rest rests (funnel flow)."""
-    from hopperflow.measure.fields import fields_of
+    from hopperflow.measure.fields import GridBounds, fields_of
 
     a = 0.1
     ii, jj, kk = np.mgrid[-10:11, -10:11, 0:8]
@@ -210,7 +210,14 @@ def _plug_fields(core_only: bool):
     v = np.zeros_like(x)
     v[:, 2] = np.where(r < 0.4, -1.0, 0.0) if core_only else -1.0
     n = len(x)
-    return fields_of(x, v, np.full(n, a), np.full(n, 3000 * np.pi / 6 * a**3), width=a, r_max=1.3, z_range=(-0.3, 1.1))
+    return fields_of(
+        x,
+        v,
+        np.full(n, a),
+        np.full(n, 3000 * np.pi / 6 * a**3),
+        width=a,
+        grid=GridBounds(r_max=1.3, z_range=(-0.3, 1.1)),
+    )
 
 
 def test_flow_pattern_mass_and_funnel():

@@ -10,7 +10,7 @@ import pytest
 
 from hopperflow.model import materials as mat
 from hopperflow.model.contact.pair import pair_contact
-from hopperflow.model.contact.reference import reference_contact_force
+from hopperflow.model.contact.reference import Contacts, reference_contact_force
 
 SRC = Path(__file__).resolve().parents[1] / "src" / "hopperflow"
 E, NU, DT = 7.1e7, 0.33, 1e-4
@@ -34,7 +34,9 @@ def _touching_pairs(rng, m=150):
 
 
 def _params(law, mu):
-    lp = mat.law_parameters(law, E, NU, 0.5, mu, gamma_n=50.0)
+    lp = mat.law_parameters(
+        law, mat.MaterialPair(E, NU, 0.5, mu, E, NU), constants=mat.HertzHistoryConstants(gamma_n=50.0)
+    )
     d = dict(kn=lp.kn, kt=lp.kt, gamma_n=lp.gamma_n, gamma_t=lp.gamma_t, e_star=lp.e_star, g_star=lp.g_star)
     return lp.pack(), dict(d, beta=lp.beta, mu=mu)
 
@@ -61,7 +63,9 @@ def test_pair_contact_is_the_pair_kinematics_around_the_law(law, mu):
     r_eff = rad[A] * rad[B] / (rad[A] + rad[B])
     m_eff = mass[A] * mass[B] / (mass[A] + mass[B])
     vrel = v[A] - v[B] + np.cross(n, rad[A, None] * w[A] + rad[B, None] * w[B])
-    f_ref, ft_ref, s_ref, fn_ref = reference_contact_force(law, params, n, delta, r_eff, m_eff, vrel, hist, DT)
+    f_ref, ft_ref, s_ref, fn_ref = reference_contact_force(
+        law, params, Contacts(n, delta, r_eff, m_eff, vrel, hist), DT
+    )
     c_ref = np.cross(n, ft_ref)
     for k, (a, b) in enumerate(zip(A, B)):
         fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, dl = _call(p, x, v, w, rad, mass, a, b, hist[k])

@@ -12,7 +12,7 @@ from pathlib import Path
 from typer.testing import CliRunner
 
 from hopperflow.cli import app
-from hopperflow.present.progress import RunProgress, StudyProgress, run_status, study_status
+from hopperflow.present.progress import ProgressOutput, RunProgress, StudyProgress, run_status, study_status
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -27,7 +27,7 @@ class FakeClock:
 
 def test_plain_lines_every_30_s_and_at_each_phase_change(tmp_path):
     clock, out = FakeClock(), io.StringIO()  # a StringIO is not a terminal: plain lines
-    with RunProgress("demo", out_dir=tmp_path, stream=out, clock=clock, run_time=10.0) as p:
+    with RunProgress("demo", out_dir=tmp_path, output=ProgressOutput(out, clock), run_time=10.0) as p:
         assert p.mode == "plain"
         for k in range(7):  # fill: an update every 10 wall s
             clock.t = 10.0 * k
@@ -57,7 +57,7 @@ def test_interrupt_and_failure_are_recorded(tmp_path):
     for exc, state in ((KeyboardInterrupt, "interrupted"), (RuntimeError, "failed")):
         d = tmp_path / state
         try:
-            with RunProgress("x", out_dir=d, stream=io.StringIO()) as p:
+            with RunProgress("x", out_dir=d, output=ProgressOutput(io.StringIO())) as p:
                 p.update(phase="fill", time=0.1, end=1.0, particles=3, rate=1.0)
                 raise exc("boom")
         except exc:
@@ -68,7 +68,7 @@ def test_interrupt_and_failure_are_recorded(tmp_path):
 
 def test_study_plain_lines(tmp_path):
     clock, out = FakeClock(), io.StringIO()
-    with StudyProgress("mini", tmp_path, stream=out, clock=clock, n_cases=2) as p:
+    with StudyProgress("mini", tmp_path, output=ProgressOutput(out, clock), n_cases=2) as p:
         task = p.add_task("study mini", total=10.0, completed=0.0, cases="0/2 cases")
         clock.t = 5.0
         p.update(task, completed=1.0, description="Dd5 (fill t=0.10/1.00 s)")
@@ -162,7 +162,7 @@ def test_runner_writes_progress_json_without_a_display(tmp_path):
 
 def test_terminal_mode_draws_a_bar(tmp_path):
     out = io.StringIO()
-    with RunProgress("bar", out_dir=tmp_path, stream=out, mode="bar") as p:
+    with RunProgress("bar", out_dir=tmp_path, output=ProgressOutput(out), mode="bar") as p:
         p.update(phase="discharge", time=1.0, end=2.0, particles=7, rate=3.0, discharged=0.5)
     assert "discharge" in out.getvalue() and "in hopper" in out.getvalue()
     assert json.loads((tmp_path / "progress.json").read_text())["state"] == "finished"

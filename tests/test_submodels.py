@@ -12,6 +12,7 @@ import pytest
 from hopperflow.engines.collide import CollisionSpec, simulate_collision
 from hopperflow.model.contact import submodels as S
 from hopperflow.model.contact.model import N_HIST, ModelChoice, compile_model, reference_model
+from hopperflow.model.contact.reference import Contacts
 
 G = 9.81
 E, NU = 1.0e7, 0.33
@@ -147,7 +148,7 @@ def test_composed_model_matches_the_composition_of_the_twins(choice):
     dt = 1e-6
     h_native = h.copy()
     out = run(cm, n, delta, r, m, v, w, h_native, dt)
-    F, Ft, tau, fn, h_ref = reference_model(choice, cm, n, delta, r, m, v, w, h, dt)
+    F, Ft, tau, fn, h_ref = reference_model(choice, cm, Contacts(n, delta, r, m, v, h, w), dt)
     scale = np.abs(fn).max()
     np.testing.assert_allclose(out[:, 0:3], F, rtol=1e-9, atol=1e-12 * scale)
     np.testing.assert_allclose(out[:, 3:6], Ft, rtol=1e-9, atol=1e-12 * scale)
@@ -229,9 +230,9 @@ def test_sjkr_force_is_k_coh_times_the_overlap_area():
         for ch in (wet, dry):
             cm = ch.coefficients(5e6, 2e6, 0.5, 0.5)
             fn.append(_normal_force(compile_model(ch), cm, delta, R))
-            assert reference_model(ch, cm, n, np.array([delta]), R, 1e-4, z, z, np.zeros((1, N_HIST)), 1e-6)[3][
-                0
-            ] == pytest.approx(fn[-1], rel=1e-12)
+            assert reference_model(ch, cm, Contacts(n, np.array([delta]), R, 1e-4, z, np.zeros((1, N_HIST)), z), 1e-6)[
+                3
+            ][0] == pytest.approx(fn[-1], rel=1e-12)
         area = math.pi * 2.0 * R * delta  # the overlap circle, π a_o², a_o² = 2R*δ
         assert fn[1] - fn[0] == pytest.approx(k_coh * area, rel=1e-9)
 

@@ -17,6 +17,7 @@ and uncertainties (docs/analysis.md).
 
 from .beverloo import (
     BeverlooFit,
+    BeverlooOptions,
     FitError,
     FitFailure,
     Parameter,
@@ -48,6 +49,7 @@ __all__ = [
     "CaseRecord",
     "MissingCase",
     "BeverlooFit",
+    "BeverlooOptions",
     "FitError",
     "FitFailure",
     "Parameter",

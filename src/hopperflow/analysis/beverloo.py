@@ -160,6 +160,20 @@ def beverloo_flow_rate(outlet_diameter, particle_diameter, density, C, k, a=DEFA
     return C * np.asarray(density, float) * math.sqrt(g) * eff**a
 
 
+@dataclass(frozen=True)
+class BeverlooOptions:
+    """How a Beverloo fit is made: ``fit`` 'C', 'Ck' or 'Cka' (the free parameters), ``k`` and
+    ``a`` the fixed values (and starting values when fitted), g (m/s²), the ``confidence`` of the
+    intervals, and the ``density_convention`` recorded with the fit ('particle' ρ or 'bulk' φ ρ)."""
+
+    fit: str = "C"
+    k: float = DEFAULT_K
+    a: float = DEFAULT_A
+    g: float = 9.81
+    confidence: float = 0.95
+    density_convention: str = "particle"
+
+
 def fit_beverloo_arrays(
     outlet_diameter,
     particle_diameter,
@@ -168,19 +182,14 @@ def fit_beverloo_arrays(
     *,
     flow_rate_err=None,
     labels=None,
-    fit: str = "C",
-    k: float = DEFAULT_K,
-    a: float = DEFAULT_A,
-    g: float = 9.81,
-    confidence: float = 0.95,
-    density_convention: str = "particle",
+    options: BeverlooOptions = BeverlooOptions(),
 ) -> BeverlooFit:
-    """Fit Q = C ρ √g (D − k d)^a to arrays (SI). ``fit`` is 'C', 'Ck' or 'Cka'; ``k`` and ``a``
-    are the fixed values (and starting values when fitted).
+    """Fit Q = C ρ √g (D − k d)^a to arrays (SI) as ``options`` say (:class:`BeverlooOptions`).
 
     Steps: the data (:func:`_fit_data`), the weighted least squares (:func:`_least_squares`), the
     parameters with their confidence intervals (:func:`_fit_parameters`), χ² and the verdict, the
     residual of every case (:func:`_case_residuals`)."""
+    fit, k, a, g, confidence = options.fit, options.k, options.a, options.g, options.confidence
     if fit not in FITS:
         raise FitError(f"fit = {fit!r}; allowed: {', '.join(FITS)}")
     names = FITS[fit]
@@ -202,7 +211,9 @@ def fit_beverloo_arrays(
     chi2 = float(np.sum(w * res**2) / dof) if dof > 0 else None
     chi2_p, verdict = _verdict(chi2, dof, res, fitted, sigma, data.labels)
     residuals = _case_residuals(data, fitted)
-    return BeverlooFit(fit, density_convention, g, confidence, params, residuals, [], chi2, dof, n, chi2_p, verdict)
+    return BeverlooFit(
+        fit, options.density_convention, g, confidence, params, residuals, [], chi2, dof, n, chi2_p, verdict
+    )
 
 
 @dataclass(frozen=True)
@@ -398,12 +409,7 @@ def fit_beverloo(
         rho,
         flow_rate_err=[c.get("steady_flow_rate_err_kg_s") for c in keep],
         labels=[c.get("label", "?") for c in keep],
-        fit=fit,
-        k=k,
-        a=a,
-        g=g,
-        confidence=confidence,
-        density_convention=density,
+        options=BeverlooOptions(fit, k, a, g, confidence, density),
     )
     out.excluded = excluded
     return out

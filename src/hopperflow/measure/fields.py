@@ -611,6 +611,17 @@ class Fields:
         np.savez_compressed(path, **arrays)
 
 
+@dataclass(frozen=True)
+class GridBounds:
+    """The default grid of :func:`fields_of`, bound by bound: nodes every ``spacing`` (m; default
+    :func:`default_spacing`) from the axis to ``r_max`` (m; default the farthest sphere + the
+    kernel's cut-off) over ``z_range`` (m; default the spheres' extent ± the cut-off)."""
+
+    r_max: float | None = None
+    z_range: tuple[float, float] | None = None
+    spacing: float | None = None
+
+
 def fields_of(
     x,
     v,
@@ -620,22 +631,19 @@ def fields_of(
     *,
     width: float,
     kernel: str = "gauss",
-    grid: Grid | None = None,
-    r_max: float | None = None,
-    z_range: tuple[float, float] | None = None,
-    spacing: float | None = None,
+    grid: Grid | GridBounds = GridBounds(),
 ) -> Fields:
-    """The CG fields of one state (one sample). ``grid`` default: nodes every ``spacing``
-    (default :func:`default_spacing`) from the axis to ``r_max`` (default: the farthest sphere + the cut-off) and
-    over ``z_range`` (default: the spheres' extent ± the cut-off)."""
+    """The CG fields of one state (one sample), on ``grid``: a :class:`Grid`, or the
+    :class:`GridBounds` of a grid made around the spheres."""
     x = np.asarray(x, float).reshape(-1, 3)
-    if grid is None:
+    if isinstance(grid, GridBounds):
         c = cutoff(check_kernel(kernel), width)
+        r_max, z_range = grid.r_max, grid.z_range
         if r_max is None:
             r_max = float(np.hypot(x[:, 0], x[:, 1]).max(initial=0.0)) + c
         if z_range is None:
             z_range = (float(x[:, 2].min()) - c, float(x[:, 2].max()) + c)
-        grid = make_grid(r_max, z_range[0], z_range[1], spacing or default_spacing(kernel, width))
+        grid = make_grid(r_max, z_range[0], z_range[1], grid.spacing or default_spacing(kernel, width))
     acc = FieldAccumulator(grid, width, kernel)
     acc.add(x, v, diameters, masses, contacts)
     return acc.result()

@@ -207,52 +207,63 @@ class LawParameters:
         return np.asarray(v, dtype=np.float64)
 
 
+@dataclass(frozen=True)
+class ReferenceImpact:
+    """The head-on impact at which hertz_history's γ_n is calibrated: effective mass ``m_eff``
+    (kg), effective radius ``r_eff`` (m) and relative normal speed ``impact_speed`` (m/s)."""
+
+    m_eff: float
+    r_eff: float
+    impact_speed: float
+
+
+@dataclass(frozen=True)
+class HertzHistoryConstants:
+    """Explicit hertz_history constants, each overriding the derived one when given: ``kn``,
+    ``kt`` (Pa), ``gamma_n``, ``gamma_t`` (1/(m·s); γ_t defaults to γ_n/2), and
+    ``tangential_damping`` (False: γ_t = 0)."""
+
+    kn: float | None = None
+    kt: float | None = None
+    gamma_n: float | None = None
+    gamma_t: float | None = None
+    tangential_damping: bool = True
+
+
 def law_parameters(
     law: str,
-    E: float,
-    nu: float,
-    e: float,
-    mu: float,
+    pair: MaterialPair,
     *,
-    E2: float | None = None,
-    nu2: float | None = None,
-    m_eff: float | None = None,
-    r_eff: float | None = None,
-    impact_speed: float | None = None,
-    kn: float | None = None,
-    kt: float | None = None,
-    gamma_n: float | None = None,
-    gamma_t: float | None = None,
-    tangential_damping: bool = True,
+    reference: ReferenceImpact | None = None,
+    constants: HertzHistoryConstants = HertzHistoryConstants(),
 ) -> LawParameters:
-    """Constants of ``law`` for a body of (E, ν) against one of (E2, ν2) (E2 = inf: rigid; None:
-    the same material). For hertz_history, γ_n is calibrated so that a head-on impact of
-    effective mass ``m_eff`` (kg) and radius ``r_eff`` (m) at relative normal speed
-    ``impact_speed`` (m/s) rebounds with restitution e (:func:`hertz_history_gamma_n`); explicit
-    hertz_history constants override the derived ones (γ_t defaults to γ_n/2)."""
-    E2 = E if E2 is None else E2
-    nu2 = nu if nu2 is None else nu2
+    """Constants of ``law`` for the interaction ``pair``: body (E, ν) against body (E2, ν2)
+    (E2 = inf: rigid), with its restitution e and friction μ. For hertz_history, γ_n is
+    calibrated so that the ``reference`` head-on impact rebounds with restitution e
+    (:func:`hertz_history_gamma_n`); explicit hertz_history ``constants`` override the derived
+    ones (γ_t defaults to γ_n/2)."""
+    E, nu, e, mu = pair.E, pair.nu, pair.restitution, pair.friction
     if law == "hertz_history":
         kn_d, kt_d = hertz_history_stiffness(E, nu)
-        kn_v = kn if kn is not None else kn_d
-        kt_v = kt if kt is not None else kt_d
+        kn_v = constants.kn if constants.kn is not None else kn_d
+        kt_v = constants.kt if constants.kt is not None else kt_d
         if not kt_v > 0:
             raise ValueError(f"contact.kt = {kt_v!r}: allowed range kt > 0 Pa (the Coulomb rescale divides by kt)")
-        if gamma_n is not None:
-            gn = gamma_n
-        elif m_eff is None or r_eff is None or impact_speed is None:
+        if constants.gamma_n is not None:
+            gn = constants.gamma_n
+        elif reference is None:
             raise ValueError("hertz_history: give gamma_n, or m_eff, r_eff and impact_speed to calibrate it")
         else:
-            gn = hertz_history_gamma_n(kn_v, e, m_eff, r_eff, impact_speed)
-        gt = gamma_t if gamma_t is not None else 0.5 * gn
-        if not tangential_damping:
+            gn = hertz_history_gamma_n(kn_v, e, reference.m_eff, reference.r_eff, reference.impact_speed)
+        gt = constants.gamma_t if constants.gamma_t is not None else 0.5 * gn
+        if not constants.tangential_damping:
             gt = 0.0
         return LawParameters(LAW_HERTZ_HISTORY, kn=kn_v, kt=kt_v, gamma_n=gn, gamma_t=gt, mu=mu)
     if law == "hertz_mindlin":
         return LawParameters(
             LAW_HERTZ_MINDLIN,
-            e_star=effective_modulus(E, nu, E2, nu2),
-            g_star=effective_shear_modulus(E, nu, E2, nu2),
+            e_star=effective_modulus(E, nu, pair.E2, pair.nu2),
+            g_star=effective_shear_modulus(E, nu, pair.E2, pair.nu2),
             beta=damping_beta(e),
             mu=mu,
         )

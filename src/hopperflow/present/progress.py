@@ -23,6 +23,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TextIO
@@ -62,6 +63,19 @@ def _now_iso() -> str:
 
 
 # --------------------------------------------------------------------------- one run
+
+
+@dataclass(frozen=True)
+class ProgressOutput:
+    """Where and how often progress is shown (injectable for tests): the ``stream`` (default
+    stdout for a run, the console's file or stderr for a study), the ``clock`` (wall seconds,
+    monotonic; default :func:`time.monotonic`), the seconds between plain lines (``interval``)
+    and between writes of progress.json (``json_interval``)."""
+
+    stream: TextIO | None = None
+    clock: Callable[[], float] | None = None
+    interval: float = PLAIN_INTERVAL_S
+    json_interval: float = JSON_INTERVAL_S
 
 
 class _Progress:
@@ -134,7 +148,7 @@ class RunProgress(_Progress):
     hopper; ``rate``: particle-steps per wall second; ``discharged``: mass past the exit (kg).
     ``mode``: "auto" (bar on a terminal, plain lines otherwise), "bar", "plain" or "off";
     ``disable=True`` is "off" (progress.json is still written when ``out_dir`` is given).
-    ``clock`` (wall seconds, monotonic) and ``stream`` are injectable for tests; ``run_time``
+    ``output`` (:class:`ProgressOutput`: stream, clock, intervals) is injectable for tests; ``run_time``
     (s, the discharge's planned duration) lets the ETA during the fill include the discharge.
     """
 
@@ -145,16 +159,13 @@ class RunProgress(_Progress):
         out_dir: str | Path | None = None,
         *,
         mode: str = "auto",
-        stream: TextIO | None = None,
-        clock: Callable[[], float] | None = None,
-        interval: float = PLAIN_INTERVAL_S,
-        json_interval: float = JSON_INTERVAL_S,
+        output: ProgressOutput = ProgressOutput(),
         run_time: float | None = None,
     ):
         self.label = label
-        self.stream = stream if stream is not None else sys.stdout
-        self.clock = clock or time.monotonic
-        self.interval, self.json_interval = interval, json_interval
+        self.stream = output.stream if output.stream is not None else sys.stdout
+        self.clock = output.clock or time.monotonic
+        self.interval, self.json_interval = output.interval, output.json_interval
         self.out_dir = Path(out_dir) if out_dir is not None else None
         if disable:
             mode = "off"
@@ -327,16 +338,14 @@ class StudyProgress(_Progress):
         console=None,
         disable: bool = False,
         mode: str = "auto",
-        stream: TextIO | None = None,
-        clock: Callable[[], float] | None = None,
-        interval: float = PLAIN_INTERVAL_S,
-        json_interval: float = JSON_INTERVAL_S,
+        output: ProgressOutput = ProgressOutput(),
         n_cases: int = 0,
     ):
         self.label = label
         self.out_dir = Path(out_dir) if out_dir is not None else None
-        self.clock = clock or time.monotonic
-        self.interval, self.json_interval = interval, json_interval
+        self.clock = output.clock or time.monotonic
+        self.interval, self.json_interval = output.interval, output.json_interval
+        stream = output.stream
         if stream is None:
             stream = console.file if console is not None else sys.stderr
         self.stream = stream

@@ -342,18 +342,19 @@ def compile_model(choice: ModelChoice, target: str = "cpu"):
 # --------------------------------------------------------------------------- NumPy twin
 
 
-def reference_model(choice: ModelChoice, cm, n, delta, r_eff, m_eff, v, w, h, dt):
-    """The composed model from the sub-models' NumPy twins, vectorised over M contacts:
-    n, v, w (M, 3), delta (M,), r_eff, m_eff (M,) or scalars, h (M, N_HIST). Returns (F (M, 3),
-    F_t (M, 3), τ (M, 3), F_n (M,), new h)."""
+def reference_model(choice: ModelChoice, cm, contacts, dt):
+    """The composed model from the sub-models' NumPy twins, vectorised over M contacts
+    (:class:`hopperflow.model.contact.reference.Contacts`: n, v, w (M, 3), delta (M,), r_eff,
+    m_eff (M,) or scalars, hist (M, N_HIST)) over one step ``dt`` (s). Returns (F (M, 3),
+    F_t (M, 3), τ (M, 3), F_n (M,), new history)."""
     sms = choice.submodels()
-    n = np.asarray(n, float)
-    delta = np.asarray(delta, float)
-    r_eff = np.broadcast_to(np.asarray(r_eff, float), delta.shape)
-    m_eff = np.broadcast_to(np.asarray(m_eff, float), delta.shape)
-    v = np.asarray(v, float)
-    w = np.asarray(w, float)
-    h = np.array(h, float)
+    n = np.asarray(contacts.n, float)
+    delta = np.asarray(contacts.delta, float)
+    r_eff = np.broadcast_to(np.asarray(contacts.r_eff, float), delta.shape)
+    m_eff = np.broadcast_to(np.asarray(contacts.m_eff, float), delta.shape)
+    v = np.asarray(contacts.v, float)
+    w = np.asarray(contacts.w, float)
+    h = np.array(contacts.hist, float)
     fne, a, knf, fpull = sms["normal"].reference(cm[0], cm[1], delta, r_eff)
     eta = sms["damping"].reference(cm[2], m_eff, a, knf)
     vn = np.sum(v * n, axis=1)

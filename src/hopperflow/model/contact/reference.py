@@ -8,19 +8,40 @@ conventions of :mod:`.laws`; returns (force on i (M, 3), tangential force (M, 3)
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
+
+
+class Contacts(NamedTuple):
+    """M contacts as the twins take them (conventions of :mod:`.laws`): unit normals ``n`` (M, 3),
+    overlaps ``delta`` (M,) m, effective radii ``r_eff`` and masses ``m_eff`` ((M,) or scalars; m,
+    kg), contact-point velocities ``v`` of i relative to j (M, 3) m/s, the tangential histories
+    ``hist`` ((M, 3) m for the laws, (M, N_HIST) for a composed model) and, for a composed model,
+    the relative angular velocities ``w`` = ω_i − ω_j (M, 3) rad/s."""
+
+    n: Any
+    delta: Any
+    r_eff: Any
+    m_eff: Any
+    v: Any
+    hist: Any
+    w: Any = None
 
 
 def _tangential(v, n):
     return v - np.sum(v * n, axis=1, keepdims=True) * n
 
 
-def reference_contact_force(law: str, params: dict, n, delta, r_eff, m_eff, vrel, hist, dt):
-    n = np.asarray(n, float)
-    delta = np.asarray(delta, float)
-    r_eff = np.broadcast_to(np.asarray(r_eff, float), delta.shape)
-    m_eff = np.broadcast_to(np.asarray(m_eff, float), delta.shape)
-    vrel = np.asarray(vrel, float)
+def reference_contact_force(law: str, params: dict, contacts: Contacts, dt):
+    """The force of ``law`` (``params``: kn, kt, gamma_n, gamma_t, e_star, g_star, beta, mu) on i
+    at each of the ``contacts`` over one step ``dt`` (s); see the module docstring."""
+    n = np.asarray(contacts.n, float)
+    delta = np.asarray(contacts.delta, float)
+    r_eff = np.broadcast_to(np.asarray(contacts.r_eff, float), delta.shape)
+    m_eff = np.broadcast_to(np.asarray(contacts.m_eff, float), delta.shape)
+    vrel = np.asarray(contacts.v, float)
+    hist = contacts.hist
     vn = np.sum(vrel * n, axis=1)
     vt = _tangential(vrel, n)
     a = np.sqrt(delta * r_eff)

@@ -30,7 +30,7 @@ import numpy as np
 
 from .. import materials as mat
 from . import laws as _laws
-from .reference import reference_contact_force
+from .reference import Contacts, reference_contact_force
 
 
 @dataclass(frozen=True)
@@ -86,20 +86,19 @@ def _builtin_parameters(name: str):
     def parameters(pair: mat.MaterialPair, reference=None, contact=None) -> mat.LawParameters:
         """``reference``: the reference impact of this contact kind, {"m_eff" kg, "r_eff" m,
         "impact_speed" m/s} (hertz_history calibrates γ_n at it; see model/contact/calibration.py)."""
-        extra = {}
+        constants = mat.HertzHistoryConstants()
         if contact is not None:
-            extra = dict(
+            constants = mat.HertzHistoryConstants(
                 kn=contact.kn,
                 kt=contact.kt,
                 gamma_n=contact.gamma_n,
                 gamma_t=contact.gamma_t,
                 tangential_damping=contact.tangential_damping,
             )
+        impact = None
         if name == "hertz_history" and reference is not None:
-            extra.update(m_eff=reference["m_eff"], r_eff=reference["r_eff"], impact_speed=reference["impact_speed"])
-        return mat.law_parameters(
-            name, pair.E, pair.nu, pair.restitution, pair.friction, E2=pair.E2, nu2=pair.nu2, **extra
-        )
+            impact = mat.ReferenceImpact(reference["m_eff"], reference["r_eff"], reference["impact_speed"])
+        return mat.law_parameters(name, pair, reference=impact, constants=constants)
 
     return parameters
 
@@ -116,7 +115,7 @@ def _builtin_reference(name: str):
             beta=params.beta,
             mu=params.mu,
         )
-        return reference_contact_force(name, d, n, delta, r_eff, m_eff, vrel, hist, dt)
+        return reference_contact_force(name, d, Contacts(n, delta, r_eff, m_eff, vrel, hist), dt)
 
     return reference
 
