@@ -118,8 +118,8 @@ def bed_height_criterion(cases, *, quantity: str = "pi_h", threshold: float | No
         if h is None or D is None or not d:
             out.excluded.append((label, "no bed height, outlet or particle diameter"))
             continue
-        nl, ph, pp = bed_numbers(h, D, d, c.get("packing_fraction"))
-        value = {"pi_h": ph, "n_layers": nl, "pi_p": pp}[quantity]
+        n_layers, pi_h, pi_p = bed_numbers(h, D, d, c.get("packing_fraction"))
+        value = {"pi_h": pi_h, "n_layers": n_layers, "pi_p": pi_p}[quantity]
         predicted = None if value is None else ("steady" if value > thr else "decaying")
         obs = c.get("regime")
         agrees = None if predicted is None or obs not in ("steady", "decaying") else predicted == obs
@@ -136,6 +136,8 @@ def bed_height_criterion(cases, *, quantity: str = "pi_h", threshold: float | No
         elif obs not in ("steady", "decaying"):
             note = f"regime is {obs}: the criterion is silent on clogging"
         out.rows.append(
-            CriterionRow(label, D / d, h, nl, ph, pp, predicted, obs, agrees, note, c.get("outlet_pressure_fraction"))
+            CriterionRow(
+                label, D / d, h, n_layers, pi_h, pi_p, predicted, obs, agrees, note, c.get("outlet_pressure_fraction")
+            )
         )
     return out

@@ -70,10 +70,10 @@ def scenario_law_parameters(s: Scenario, bed=None) -> tuple[Any, Any]:
         k: dict(m_eff=ref[k][0], r_eff=ref[k][1], impact_speed=ref["speed_m_s"])
         for k in ("particle_particle", "particle_wall")
     }
-    m = s.material
-    pp = law.parameters(m.particle_pair(), kinds["particle_particle"], s.contact)
-    pw = law.parameters(m.wall_pair(), kinds["particle_wall"], s.contact)
-    return pp, pw
+    material = s.material
+    particle_particle = law.parameters(material.particle_pair(), kinds["particle_particle"], s.contact)
+    particle_wall = law.parameters(material.wall_pair(), kinds["particle_wall"], s.contact)
+    return particle_particle, particle_wall
 
 
 def law_constants(s: Scenario, bed=None):
@@ -81,8 +81,8 @@ def law_constants(s: Scenario, bed=None):
     from .registry import get_law
 
     law = get_law(s.contact.law)
-    pp, pw = scenario_law_parameters(s, bed)
-    return law.pack(pp), law.pack(pw)
+    particle_particle, particle_wall = scenario_law_parameters(s, bed)
+    return law.pack(particle_particle), law.pack(particle_wall)
 
 
 def effective_restitution(s: Scenario) -> dict:
@@ -90,31 +90,35 @@ def effective_restitution(s: Scenario) -> dict:
     (written into summary.json). hertz_mindlin: the input (its damping makes e independent of the
     impact speed, measured to ±0.005 in tests/test_contact.py); hertz_history: computed from the
     γ_n in use (calibrated, or the explicit contact.gamma_n)."""
-    m = s.material
-    _, _, ew, _ = wall_material(s)
+    material = s.material
+    _, _, wall_restitution, _ = wall_material(s)
     ref = reference_impacts(s)
     out = {
         "law": s.contact.law,
         "reference_speed_m_s": ref["speed_m_s"],
         "reference_diameter_m": ref["diameter_m"],
-        "input_particle_particle": m.restitution,
-        "input_particle_wall": ew,
+        "input_particle_particle": material.restitution,
+        "input_particle_wall": wall_restitution,
     }
     if s.contact.law != "hertz_history":
-        out.update(particle_particle=m.restitution, particle_wall=ew, gamma_n_source=None)
+        out.update(particle_particle=material.restitution, particle_wall=wall_restitution, gamma_n_source=None)
         return out
-    pp, pw = scenario_law_parameters(s)
-    v = ref["speed_m_s"]
+    particle_particle, particle_wall = scenario_law_parameters(s)
+    speed = ref["speed_m_s"]
     dmin, dmax = diameter_bounds(s.particles)
-    for key, p in (("particle_particle", pp), ("particle_wall", pw)):
+    for key, params in (("particle_particle", particle_particle), ("particle_wall", particle_wall)):
         m_eff, r_eff = ref[key]
-        out[key] = mat.hertz_history_effective_restitution(p.kn, p.gamma_n, m_eff, r_eff, v)
-        out[f"gamma_n_{key}"] = p.gamma_n
+        out[key] = mat.hertz_history_effective_restitution(params.kn, params.gamma_n, m_eff, r_eff, speed)
+        out[f"gamma_n_{key}"] = params.gamma_n
         if dmax > dmin:  # [largest sphere, smallest sphere] (equal pairs, or on a wall)
-            f = 0.5 if key == "particle_particle" else 1.0
+            mass_share = 0.5 if key == "particle_particle" else 1.0  # m* = m/2, R* = r/2 for equal spheres
             out[f"{key}_range"] = [
                 mat.hertz_history_effective_restitution(
-                    p.kn, p.gamma_n, f * mat.sphere_mass(d, s.particles.density), f * 0.5 * d, v
+                    params.kn,
+                    params.gamma_n,
+                    mass_share * mat.sphere_mass(d, s.particles.density),
+                    mass_share * 0.5 * d,
+                    speed,
                 )
                 for d in (dmax, dmin)
             ]
