@@ -21,7 +21,7 @@ SLOW_FILES = {
     "test_engine.py",
     "test_lammps_engine.py",
     "test_lammps_collision.py",
-    # whole runs, studies, LAMMPS fills, the CUDA simulator and the browser (added with issues 8-13)
+    # whole runs, studies, LAMMPS fills, the CUDA simulator and the browser
     "test_faults.py",
     "test_lammps_fill.py",
     "test_gpu.py",

@@ -211,7 +211,7 @@ def test_dimensionless_similarity():
 
 
 def test_cases_with_an_incomplete_fill_are_left_out_of_fits_and_powder_predictions():
-    """Issue 8 §4: a case whose bed is not the requested, settled bed (fill_problem) enters
+    """The end of the fill (docs/physics.md, "Protocol and measurements"): a case whose bed is not the requested, settled bed (fill_problem) enters
     neither the Beverloo fit nor the powder comparison, and the reason is recorded."""
     q = beverloo_flow_rate(D, d, RHO, 0.58, 1.5, 2.5)
     cs = cases_from(q, ["steady"] * len(q))

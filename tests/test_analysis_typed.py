@@ -1,4 +1,4 @@
-"""Issue 9: analysis results stay typed objects until they are written. ``analyze`` and
+"""Analysis results stay typed objects until they are written. ``analyze`` and
 ``StudyAnalysis(...).run().results`` return dataclasses (cases, fits, criterion, powders); their
 ``to_dict()`` is exactly what analysis.json holds, keys in the documented order."""
 

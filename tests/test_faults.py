@@ -1,4 +1,4 @@
-"""Issue 10: run directories, runs that did not happen, faults and signals, hostile input.
+"""Reliability: run directories, runs that did not happen, faults and signals, hostile input.
 
 One test per numbered item of the issue (test_item01 … test_item13). Behaviour about processes,
 signals and files is tested with real subprocesses of the command line.

@@ -1,4 +1,4 @@
-"""Issue 22: reliability, third round. One test (or a few) per defect class of the issue
+"""Reliability, third round. One test (or a few) per defect class of the issue
 (test_class01 … test_class11); each fails on the code before the fix (the reason is in its
 docstring). Runs are tiny (300 spheres, 0.8 s simulated); most checks are refusals that happen
 before any step, called in-process."""

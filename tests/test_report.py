@@ -160,7 +160,7 @@ def test_report_reads_the_analysis_that_analyze_wrote(tmp_path):
 
 
 def test_report_flags_cases_whose_fill_is_incomplete(tmp_path):
-    """Issue 8 §4: the case table marks a case whose bed is not the requested, settled bed (here
+    """The end of the fill (docs/physics.md, "Protocol and measurements"): the case table marks a case whose bed is not the requested, settled bed (here
     an old summary with fewer spheres inserted than requested, and a new one saying it did not
     settle) and analysis.json leaves it out of the powder comparison with the reason."""
     rng = np.random.default_rng(1)

@@ -1,4 +1,4 @@
-"""Issue 18: contact models composed of sub-models — each sub-model's compiled scalar function
+"""Contact models composed of sub-models — each sub-model's compiled scalar function
 against its NumPy twin, the composition against the twins' composition, and the closed forms
 (JKR and DMT pull-off, SJKR force, SDS rolling deceleration and stop distance, EPSD on an
 incline, marshall twisting), plus the refusals of bad input."""

@@ -1,4 +1,4 @@
-"""Issue 18, fine powders: the granular Bond number Bo = F_pull-off / (m g) (model/contact/bond.py)
+"""Contact sub-models, fine powders (docs/physics.md): the granular Bond number Bo = F_pull-off / (m g) (model/contact/bond.py)
 in closed form, in init's text and a run's summary, and a hopper run with strong cohesion
 (Bo ≈ 3) that flows slower than the same run dry, or clogs — and says which."""
 

@@ -1,4 +1,4 @@
-"""Issue 18: the native engine runs composed contact models (engines/native/kernels_model.py)
+"""Contact sub-models (docs/physics.md): the native engine runs composed contact models (engines/native/kernels_model.py)
 — the same impacts as ``collide`` (model/contact/model.py's function, collide_model.py's integrator)
 agree to round-off, rolling and twisting torques, jkr's beyond-contact range and the wide
 history rows included — and its state (pair and wall history rows) survives a bed file."""

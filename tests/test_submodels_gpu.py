@@ -1,4 +1,4 @@
-"""Issue 18: the composed sub-models compiled for CUDA (``numba.cuda.jit(device=True)`` of the
+"""Contact sub-models (docs/physics.md): the composed sub-models compiled for CUDA (``numba.cuda.jit(device=True)`` of the
 same sources, through numba's CUDA simulator: CI has no GPU) give the same collisions as the
 CPU (``numba.njit``) within 1e-9 relative — sphere–wall and sphere–sphere, every kind of
 sub-model in at least one case. Runs in a subprocess (tests/submodel_gpu_check.py) so that the

@@ -1,4 +1,4 @@
-"""Issue 18: composed models through LAMMPS (engines/lammps/submodels.py) — the native ``collide``
+"""Contact sub-models (docs/physics.md): composed models through LAMMPS (engines/lammps/submodels.py) — the native ``collide``
 and LAMMPS's ``pair_style granular`` / ``fix wall/gran granular`` agree on the restitution and
 the most compressive force within 1 %, and on the most tensile force of the adhesive models
 (jkr, dmt) within 1 %. (The most tensile force of a non-adhesive contact is the damping force of

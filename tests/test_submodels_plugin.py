@@ -1,4 +1,4 @@
-"""Issue 18, docs/INTERFACES.md "How to add a sub-model": a toy sub-model registered from a plugin
+"""Contact sub-models (docs/physics.md), docs/INTERFACES.md "How to add a sub-model": a toy sub-model registered from a plugin
 package (cohesion = "bridge", F = 2πσR*, touching no library module) runs in ``collide``, on the
 native engine (same impact, 1e-9) and through the CUDA target (simulator, 1e-9), is accepted by
 the scenario with its own parameter, and is refused by name for LAMMPS."""

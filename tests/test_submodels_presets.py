@@ -1,4 +1,4 @@
-"""Issue 18: the presets ``hertz_mindlin`` and ``hertz_history`` keep their trajectories bit for
+"""Contact sub-models (docs/physics.md): the presets ``hertz_mindlin`` and ``hertz_history`` keep their trajectories bit for
 bit on the native engine after the sub-model composition was added. The reference
 (tests/data/preset_trajectories.npz) was produced by tests/submodel_reference.py with the code
 before docs/physics.md, contact sub-models (commit 1e18ccd)."""
