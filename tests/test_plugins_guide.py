@@ -124,8 +124,10 @@ def test_plugin_vessel_measurement_and_engine_on_the_native_engine(tmp_path):
     assert out["plug_engine"]["timeseries"] == out["timeseries"]
 
 
+@pytest.mark.gpu
 @pytest.mark.skipif(importlib.util.find_spec("numba_cuda") is None, reason="needs the gpu extra (numba-cuda)")
 def test_plugin_vessel_and_measurement_on_the_gpu_engine_in_the_simulator(tmp_path):
+    """About 4 min in the simulator on the shared 2-core machine (60 spheres, fill and discharge)."""
     out = _run(tmp_path, "gpu", simulator=True)
     _check_vessel_and_measurement(out, "gpu")
     # the plugin's sub-model: the GPU engine's kernels are compiled for the built-in laws; it
