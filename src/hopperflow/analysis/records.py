@@ -70,6 +70,8 @@ class CaseRecord:
     # the granular Bond numbers F_pull-off / (m g) of a cohesive run (docs/physics.md, contact sub-models; summary.json)
     bond_number_smallest: float | None = None
     bond_number_median: float | None = None
+    # hall / carney funnels: the flow time in s/50 g and its error (analysis/funnel.py)
+    funnel: dict | None = None
 
     @property
     def regime(self) -> str:
@@ -104,6 +106,7 @@ class CaseRecord:
         if self.bond_number_median is not None:  # cohesive runs only
             d["bond_number_smallest"] = self.bond_number_smallest
             d["bond_number_median"] = self.bond_number_median
+        d.update(self.funnel or {})  # funnel runs only
         return d
 
 
@@ -116,6 +119,7 @@ _TAIL = (
     "outlet_saturation",
     "bond_number_smallest",
     "bond_number_median",
+    "funnel",
 )
 
 

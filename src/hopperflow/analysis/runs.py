@@ -190,6 +190,14 @@ def analyze_run(run_dir: str | Path, meta: dict | None = None, **regime_kwargs) 
     if sat is not None:
         rec.outlet_saturation = sat
         rec.outlet_pressure_fraction = sat["fraction"]
+    from .funnel import funnel_fields  # hall / carney: s per 50 g from the recomputed steady rate
+
+    rec.funnel = (
+        funnel_fields(
+            scen.get("hopper", {}).get("shape"), reg.regime, reg.steady_flow_rate_kg_s, reg.steady_flow_rate_err_kg_s
+        )
+        or None
+    )
     if summary.get("regime") is not None and summary["regime"] != reg.regime:
         # a summary written by another version or with other parameters: say so, never hide it
         rec.summary_regime = summary["regime"]

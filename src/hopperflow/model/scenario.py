@@ -56,8 +56,25 @@ class Hopper(_Section):
     # None (the default) is "conical": a scenario that does not name its vessel keeps the
     # fingerprint and scenario.toml it had before vessels had names
     shape: str | None = Field(
-        None, description="the vessel, by name (hopperflow.model.vessels): unset = 'conical', or a plugin's"
+        None,
+        description="the vessel, by name (hopperflow.model.vessels): unset = 'conical', 'flat', 'hall', "
+        "'carney', 'profile', or a plugin's",
     )
+    cone_angle: float | None = Field(
+        None, description="included cone angle 2 theta, degrees (sets cone_height; hall/carney: 60)"
+    )
+    profile: list[tuple[float, float]] | None = Field(
+        None, description="shape = 'profile': the wall's (r, z) points from the orifice up, m"
+    )
+    profile_file: str | None = Field(None, description="shape = 'profile': a CSV of r, z (m) instead")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _vessel_fields(cls, data):
+        # the vessel's defaults and derived fields (hall: the standard's funnel; profile: from its points)
+        from .vessels import resolve_hopper
+
+        return resolve_hopper(data)
 
     @field_validator("shape")
     @classmethod
@@ -383,6 +400,13 @@ class Scenario(_Section):
         return self
 
     @model_validator(mode="after")
+    def _orifice_passes(self) -> Scenario:
+        from .vessels import check_orifice
+
+        check_orifice(self)  # the orifice wider than the largest sphere, a PSD's included
+        return self
+
+    @model_validator(mode="after")
     def _physical(self) -> Scenario:
         # every physical field within a range a real simulation can have (checks.PHYSICAL_RANGES)
         from .ranges import range_problems
@@ -522,5 +546,10 @@ def load_scenario(spec: str | Path, overrides: list[str] | tuple[str, ...] | str
             cand = path.parent / psd["file"]
             if cand.exists():
                 psd["file"] = str(cand.resolve())
+        hop = data.get("hopper", {})  # a vessel profile file, too
+        if isinstance(hop, dict) and hop.get("profile_file") and not Path(hop["profile_file"]).is_absolute():
+            cand = path.parent / hop["profile_file"]
+            if cand.exists():
+                hop["profile_file"] = str(cand.resolve())
     data = apply_overrides(data, overrides)
     return from_dict(data, source)

@@ -43,9 +43,9 @@ def _windows(fdir: Path) -> list[str]:
 def _outline(scenario) -> np.ndarray | None:
     if scenario is None:
         return None
-    from ..model.walls import hopper_walls
+    from ..model.vessels import vessel_walls
 
-    return np.asarray(hopper_walls(scenario.hopper).outline, float)
+    return np.asarray(vessel_walls(scenario.hopper).outline, float)
 
 
 def plot_field_map(npz: Path, path: Path, outline=None, title: str = "") -> Path:

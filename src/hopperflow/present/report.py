@@ -31,6 +31,7 @@ from ..analysis.runs import (
     read_timeseries,
     write_json,
 )
+from .funnel import funnel_section
 
 
 def _hopper_of(run_dir: Path):
@@ -294,6 +295,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         doc.figure(f, f"Flow rate Q(t) of {rec['label']}: {rec['regime']} ({rec['reason']}).")
         doc.h2("Case")
         _case_table(doc, [rec])
+        funnel_section(doc, [rec])
         _fields_section(doc, path, fig_dir / "fields")
         doc.write(md_path, html_path, path.name)
         if out_dir == path:
@@ -369,6 +371,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         )
     for ln in lines:
         doc.p(ln)
+    funnel_section(doc, cases)
 
     # figures
     doc.h2("Figures")

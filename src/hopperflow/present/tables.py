@@ -14,6 +14,7 @@ import textwrap
 from dataclasses import dataclass, field
 
 from .fmt import duration, fmt_hms, sig  # noqa: F401  (re-exported)
+from .funnel import lab_table
 
 PAGE = 80
 
@@ -177,6 +178,8 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
         )
     t.notes = [f"{m['label']}: {m['status']}" for m in res.get("missing", [])]
     parts.append(t.render(width, wide))
+    if lab := lab_table(res["cases"]):  # hall / carney runs: s per 50 g (present/funnel.py)
+        parts.append(Table(**lab).render(width, wide))
     if res.get("kind") != "study":
         return "\n".join(parts)
     lines = ["Beverloo fits  Q = C rho sqrt(g) (D - k d)^a"]

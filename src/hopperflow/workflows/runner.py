@@ -141,6 +141,9 @@ def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
     ):  # with output.fields (hopperflow.measure.fields_run)
         if key in info:
             summary[key] = info[key]
+    from ..analysis.funnel import summary_funnel_fields  # hall / carney: the flow time in s per 50 g
+
+    summary.update(summary_funnel_fields(s, summary))
     return json_safe(summary)
 
 
