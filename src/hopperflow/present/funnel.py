@@ -2,8 +2,8 @@
 
 One row per powder: the cases whose vessel is a funnel (an analysis.json entry with a
 ``funnel`` key, :mod:`hopperflow.analysis.funnel`) grouped by their label with the device's name
-(``hall``, ``carney``) taken out, so that ``32-75um_dry_hall`` and ``32-75um_dry_carney`` share
-the row ``32-75um_dry``. A flow time is t ± σ (s/50 g) over the cases of that powder and device:
+(``hall``, ``carney``) taken out, so that ``32-75um_dry_hall-s1`` and ``32-75um_dry_carney-s2`` share
+the row ``32-75um_dry`` (the device's name and a seed suffix ``-s<n>`` are taken out). A flow time is t ± σ (s/50 g) over the cases of that powder and device:
 one case gives its own error; several (seeds) give their mean and the standard error of the mean
 (the spread between seeds, which includes the counting error). "no flow" is a clogged funnel. The
 density column is the simulated settled bed's bulk density φ ρ (g/cm³), the nearest the simulation
@@ -23,9 +23,13 @@ DEVICES = (("hall", "Hall (ASTM B213)"), ("carney", "Carney (ASTM B964)"))
 _DEVICE_TOKEN = re.compile(r"(^|[_\-\s.])(hall|carney)(?=$|[_\-\s.])", re.IGNORECASE)
 
 
+_SEED_TOKEN = re.compile(r"[_\-\s.]s\d+$")  # a study's seed suffix (``psd-32-75um-s2``)
+
+
 def powder_name(label: str) -> str:
-    """The case label without the device's name (``32-75um_dry_hall`` → ``32-75um_dry``)."""
-    out = _DEVICE_TOKEN.sub("", label).strip("_-. ")
+    """The case label without the device's name and the seed suffix (``32-75um_dry_hall-s2`` →
+    ``32-75um_dry``): the cases of one powder share it."""
+    out = _DEVICE_TOKEN.sub("", _SEED_TOKEN.sub("", label)).strip("_-. ")
     return out or "powder"
 
 
