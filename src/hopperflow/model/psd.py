@@ -39,6 +39,13 @@ Scaling (``particles.psd.scale``)
     thus runs in a 1 m outlet with the same D/d_mean as in its real device (docs/spec.md §6, the
     similarity argument in docs/powders.md). ``auto`` uses the analytic number mean of the
     distribution, not the sample mean, so insertion waves drawn separately all share one scale.
+
+Coarse-graining (``particles.coarse_grain`` = α, :mod:`hopperflow.model.coarse`)
+    ``particles.diameter`` and the PSD (after ``scale``) are the *real* sizes; the functions below
+    that the engines call (:func:`sample_diameters`, :func:`diameter_bounds`,
+    :func:`number_mean_diameter`, :func:`mean_particle_volume`) return the *simulated* ones,
+    α times larger (α³ times the volume); ``real=True`` gives the real ones. α = 1 (the
+    default) changes nothing.
 """
 
 from __future__ import annotations
@@ -243,13 +250,24 @@ def scale_factor(particles: Particles) -> float:
     return float(psd.scale)
 
 
-def sample_diameters(particles: Particles, n: int, rng: np.random.Generator) -> np.ndarray:
+def _alpha(particles: Particles, real: bool) -> float:
+    """The coarse-graining factor α applied to real diameters (1 for ``real``)."""
+    if real:
+        return 1.0
+    from .coarse_rules import coarse_grain
+
+    return coarse_grain(particles)
+
+
+def sample_diameters(particles: Particles, n: int, rng: np.random.Generator, real: bool = False) -> np.ndarray:
     """``n`` diameters (m), drawn by number from the scenario's distribution and scaled
-    (module docstring). Monodisperse: ``particles.diameter`` for all."""
+    (module docstring), times the coarse-graining α unless ``real``. Monodisperse:
+    ``particles.diameter`` (× α) for all."""
+    alpha = _alpha(particles, real)
     if particles.psd is None:
-        return np.full(n, particles.diameter)
+        return np.full(n, particles.diameter * alpha)
     psd = particles.psd
-    s = scale_factor(particles)
+    s = scale_factor(particles) * alpha
     if psd.kind == "sieve":
         assert psd.file is not None  # a sieve PSD has its file (scenario validation)
         t = read_sieve_csv(psd.file, psd.unit)
@@ -265,29 +283,33 @@ def sample_diameters(particles: Particles, n: int, rng: np.random.Generator) -> 
     return np.exp(mu + sg * norm.ppf(u)) * s
 
 
-def diameter_bounds(particles: Particles) -> tuple[float, float]:
-    """(smallest, largest) diameter the distribution can produce, after scaling (m)."""
+def diameter_bounds(particles: Particles, real: bool = False) -> tuple[float, float]:
+    """(smallest, largest) diameter the distribution can produce, after scaling (m; × α unless ``real``)."""
+    a = _alpha(particles, real)
     if particles.psd is None:
-        return particles.diameter, particles.diameter
-    s = scale_factor(particles)
+        return particles.diameter * a, particles.diameter * a
+    s = scale_factor(particles) * a
     _, lo, hi = _raw_mean_and_bounds(particles.psd)
     return lo * s, hi * s
 
 
-def number_mean_diameter(particles: Particles) -> float:
-    """Analytic number-mean diameter after scaling (m)."""
+def number_mean_diameter(particles: Particles, real: bool = False) -> float:
+    """Analytic number-mean diameter after scaling (m; × α unless ``real``)."""
+    a = _alpha(particles, real)
     if particles.psd is None:
-        return particles.diameter
+        return particles.diameter * a
     mean, _, _ = _raw_mean_and_bounds(particles.psd)
-    return mean * scale_factor(particles)
+    return mean * scale_factor(particles) * a
 
 
-def mean_particle_volume(particles: Particles) -> float:
-    """Number-mean sphere volume (π/6) E[d³] after scaling (m³); used for cost estimates."""
+def mean_particle_volume(particles: Particles, real: bool = False) -> float:
+    """Number-mean sphere volume (π/6) E[d³] after scaling (m³; × α³ unless ``real``); used for
+    cost estimates and the fill."""
+    a = _alpha(particles, real)
     if particles.psd is None:
-        return math.pi / 6.0 * particles.diameter**3
+        return math.pi / 6.0 * (particles.diameter * a) ** 3
     psd = particles.psd
-    s = scale_factor(particles)
+    s = scale_factor(particles) * a
     if psd.kind == "sieve":
         assert psd.file is not None  # a sieve PSD has its file (scenario validation)
         m3 = read_sieve_csv(psd.file, psd.unit).moment(3)

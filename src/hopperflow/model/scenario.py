@@ -23,9 +23,10 @@ from pathlib import Path
 from typing import Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
 PRESETS = ("quick", "paper-mini", "paper")
+COARSE_GRAIN_MAX = 1000.0  # particles.coarse_grain: a sphere standing for 10^9 real ones at most
 
 
 class ScenarioError(ValueError):
@@ -129,6 +130,22 @@ class Particles(_Section):
     density: float = Field(3000.0, gt=0, description="solid density rho, kg/m^3")
     psd: PSD | None = None
     initial_velocity: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="m/s")
+    # None (the default) is 1: a scenario without it keeps its fingerprint and scenario.toml
+    coarse_grain: float | None = Field(
+        None,
+        description="alpha >= 1: each simulated sphere stands for alpha^3 real ones of diameter d/alpha "
+        "(diameter / psd are the real sizes; hopperflow.model.coarse, docs/physics.md)",
+    )
+
+    @field_validator("coarse_grain")
+    @classmethod
+    def _coarse_grain_range(cls, v):
+        if v is not None and not (1.0 <= v <= COARSE_GRAIN_MAX):
+            raise ValueError(
+                f"allowed range 1 <= particles.coarse_grain <= {COARSE_GRAIN_MAX:g} (1: no coarse-graining; "
+                "< 1 would make the simulated spheres smaller than the real ones)"
+            )
+        return v
 
 
 class Material(_Section):
@@ -225,6 +242,9 @@ class Contact(_Section):
     tangential_stiffness: float | None = Field(None, description="linear_history N/m, mindlin Pa (unset: 8 G*)")
     tangential_damping_ratio: float | None = Field(None, description="x_gamma_t: gamma_t = x gamma_n (default 0.5)")
     parameters: dict[str, float] | None = Field(None, description="a plugin sub-model's own parameters, by name")
+    # particles.coarse_grain, set by the scenario's validation: choice_of scales γ and k_coh by it
+    # (hopperflow.model.coarse); not a field, so never written to scenario.toml
+    _coarse_grain: float = PrivateAttr(1.0)
 
     @model_validator(mode="before")
     @classmethod
@@ -380,6 +400,16 @@ class Scenario(_Section):
             from .fieldspec import check_fields
 
             check_fields(self)
+        return self
+
+    @model_validator(mode="after")
+    def _coarse_grained(self) -> Scenario:
+        # α ≥ 1 checked (orifice, unscalable parameters) and handed to the contact model
+        # (hopperflow.model.coarse): init and run both refuse a bad one
+        from .coarse import check_coarse_grain, coarse_grain
+
+        check_coarse_grain(self)
+        self.contact._coarse_grain = coarse_grain(self.particles)
         return self
 
     @model_validator(mode="after")

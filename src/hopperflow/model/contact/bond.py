@@ -48,10 +48,12 @@ def pull_off_force(s, d: float) -> float | None:
 
 
 def median_diameter(s) -> float:
-    """The number-median diameter (m) of the spheres ``particles.*`` produce (monodisperse: d)."""
+    """The number-median diameter (m) of the simulated spheres ``particles.*`` produce
+    (monodisperse: d, × particles.coarse_grain)."""
+    from ..psd import number_mean_diameter, sample_diameters
+
     if s.particles.psd is None:
-        return s.particles.diameter
-    from ..psd import sample_diameters
+        return number_mean_diameter(s.particles)
 
     return float(np.median(sample_diameters(s.particles, 20000, np.random.default_rng(0))))
 

@@ -203,6 +203,11 @@ def choice_of(contact, material=None) -> ModelChoice | None:
     wall = {}
     if material is not None:
         wall = {k: getattr(material, f"wall_{k}") for k in WALL_FIELDS if getattr(material, f"wall_{k}") is not None}
+    alpha = getattr(contact, "_coarse_grain", 1.0)  # particles.coarse_grain (model/coarse.py)
+    if alpha != 1.0:
+        from ..coarse_rules import scale_values
+
+        values, wall = scale_values(values, alpha), scale_values(wall, alpha)
     return ModelChoice(**kinds, values=values, wall=wall)
 
 
