@@ -330,3 +330,22 @@ def test_a_small_hall_funnel_fills_and_discharges(tmp_path):
 
     rec = analyze_run(tmp_path / "run").to_dict()
     assert rec["flow_time_s_per_50g"] == pytest.approx(0.050 / rec["steady_flow_rate_kg_s"])
+
+
+# --------------------------------------------------------------------------- the hall preset
+
+
+def test_the_hall_preset_is_a_coarse_grained_partial_fill_of_the_hall_funnel():
+    from hopperflow.model.psd import mean_particle_volume, number_mean_diameter
+
+    s = load_scenario("hall")
+    h, p = s.hopper, s.particles
+    assert h.shape == "hall" and h.outlet_diameter == HALL_ORIFICE_M and h.cone_angle == 60.0
+    assert p.psd is not None and p.psd.label == "32-75um" and p.coarse_grain is not None and p.coarse_grain > 1
+    assert s.contact.surface_energy is None and s.contact.cohesion in (None, "none")  # dry
+    # at least 5 simulated (number-mean) diameters across the orifice
+    assert h.outlet_diameter / number_mean_diameter(p) >= 5.0
+    # a partial fill: the settled bed (packing 0.55 to 0.64) ends inside the cone, below its rim
+    solid = p.count * mean_particle_volume(p)
+    for phi in (0.55, 0.64):
+        assert G.volume_below(h, h.z_exit) < solid / phi < G.volume_below(h, 0.0)

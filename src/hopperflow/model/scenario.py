@@ -25,7 +25,7 @@ from typing import Any, Literal
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
-PRESETS = ("quick", "paper-mini", "paper")
+PRESETS = ("quick", "paper-mini", "paper", "hall")
 COARSE_GRAIN_MAX = 1000.0  # particles.coarse_grain: a sphere standing for 10^9 real ones at most
 
 
