@@ -330,6 +330,15 @@ def test_a_small_hall_funnel_fills_and_discharges(tmp_path):
 
     rec = analyze_run(tmp_path / "run").to_dict()
     assert rec["flow_time_s_per_50g"] == pytest.approx(0.050 / rec["steady_flow_rate_kg_s"])
+    # the LAMMPS engine runs the same funnel (its walls: region cone/cylinder translation) and
+    # measures the same steady rate within the two runs' errors
+    pytest.importorskip("lammps")
+    lmp = run_scenario(from_dict({**FUNNEL_RUN, "engine": {"name": "lammps"}}), tmp_path / "lammps").summary
+    assert lmp["engine"] == "lammps" and lmp["regime"] == "steady" and lmp["stop_reason"] == "empty"
+    assert lmp["discharged_mass_kg"] == pytest.approx(lmp["bed_mass_kg"])
+    q, ql = sm["steady_flow_rate_kg_s"], lmp["steady_flow_rate_kg_s"]
+    assert abs(q - ql) < 4.0 * math.hypot(sm["steady_flow_rate_err_kg_s"], lmp["steady_flow_rate_err_kg_s"])
+    assert lmp["flow_time_s_per_50g"] == pytest.approx(0.050 / ql)
 
 
 # --------------------------------------------------------------------------- the hall preset

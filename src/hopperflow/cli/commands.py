@@ -36,7 +36,7 @@ EngineName = Enum("EngineName", {n: n for n in available_engines()}, type=str)  
 
 @app.command()
 def run(
-    scenario: str = typer.Argument(..., help="a preset (quick, paper-mini, paper) or a scenario TOML file"),
+    scenario: str = typer.Argument(..., help="a preset (quick, paper-mini, paper, hall) or a scenario TOML file"),
     out: Path | None = typer.Option(None, "--out", "-o", help="run directory (default runs/<name>)"),
     set_: list[str] = typer.Option([], "--set", help="override a field: section.field=value (repeatable)"),
     from_bed: Path | None = typer.Option(

@@ -71,7 +71,7 @@ def movie_cmd(
 
 
 def init_cmd(
-    args: list[str] = typer.Argument(..., help="[PRESET] FILE.toml; PRESET: quick (default), paper-mini, paper"),
+    args: list[str] = typer.Argument(..., help="[PRESET] FILE.toml; PRESET: quick (default), paper-mini, paper, hall"),
     force: bool = typer.Option(False, "--force", help="overwrite FILE.toml"),
 ) -> None:
     """Write a complete, commented scenario (every field with unit, default and allowed range)
