@@ -13,6 +13,10 @@ PHYSICAL_RANGES: dict[str, tuple[float, float, str, bool]] = {
     "hopper.outlet_diameter": (1e-5, 1e3, "m", False),
     "hopper.outlet_length": (1e-6, 1e4, "m", True),
     "hopper.box_margin": (1e-7, 1e3, "m", False),
+    "hopper.cone_angle": (0.01, 179.99, "degrees (included angle)", False),
+    # each point's r and z; the vessel's r and heights are then held to the hopper ranges above
+    # through the fields derived from the points (model/vessels/profile.py)
+    "hopper.profile": (-1e4, 1e4, "m (each r, z; r > 0)", False),
     "particles.count": (1, 1e9, "spheres", False),
     "particles.diameter": (1e-6, 10.0, "m", False),
     "particles.density": (1.0, 1e5, "kg/m^3", False),
