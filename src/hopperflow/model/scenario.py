@@ -92,19 +92,28 @@ class Hopper(_Section):
 
 
 class PSD(_Section):
-    """A particle size distribution to sample diameters from (by number).
+    """A particle size distribution to sample diameters from (by number; :mod:`hopperflow.model.psd`).
 
-    ``kind = "sieve"``: a CSV of sieve classes (see :mod:`hopperflow.model.psd`); ``kind = "lognormal"``:
-    number-based lognormal with ``median`` (m) and geometric standard deviation ``gsd``. The drawn
-    diameters are multiplied by ``scale`` (a scaled hopper, docs/spec.md §6), or, when ``scale`` is
-    ``"auto"``, scaled so that their number-mean equals ``particles.diameter``.
+    ``kind = "sieve"``: a CSV of sieve classes (``file``, openings in ``unit``); ``kind = "laser"``:
+    a laser-diffraction table (``file``: columns lower, upper, volume_percent); ``kind = "quantiles"``:
+    ``d10``, ``d50``, ``d90`` (m, of the ``basis``: "volume" as laser diffraction reports them, or
+    "number"), fitted by a lognormal or a Rosin–Rammler distribution (``fit``; the fit and its
+    residuals are in summary.json); ``kind = "lognormal"``: number-based lognormal with ``median``
+    (m) and geometric standard deviation ``gsd``. The drawn diameters are multiplied by ``scale``
+    (a scaled hopper, docs/spec.md §6), or, when ``scale`` is ``"auto"``, scaled so that their
+    number-mean equals ``particles.diameter``.
     """
 
-    kind: Literal["sieve", "lognormal"] = "sieve"
-    file: str | None = Field(None, description="sieve-analysis CSV (kind = sieve)")
-    unit: Literal["m", "mm", "um"] = Field("um", description="unit of the sieve openings in the file")
+    kind: Literal["sieve", "lognormal", "quantiles", "laser"] = "sieve"
+    file: str | None = Field(None, description="sieve-analysis CSV (kind = sieve) or laser table (kind = laser)")
+    unit: Literal["m", "mm", "um"] = Field("um", description="unit of the sizes in the file")
     median: float | None = Field(None, gt=0, description="lognormal number median, m (kind = lognormal)")
     gsd: float | None = Field(None, gt=1, description="lognormal geometric standard deviation (> 1)")
+    d10: float | None = Field(None, description="10 % finer than this, m (kind = quantiles)")
+    d50: float | None = Field(None, description="50 % finer than this, m (kind = quantiles)")
+    d90: float | None = Field(None, description="90 % finer than this, m (kind = quantiles)")
+    basis: Literal["volume", "number"] | None = Field(None, description="d10/d50/d90 by volume (default) or number")
+    fit: Literal["lognormal", "rosin_rammler"] | None = Field(None, description="fitted to d10/d50/d90 (lognormal)")
     min_diameter: float | None = Field(None, gt=0, description="truncate the lognormal below, m")
     max_diameter: float | None = Field(None, gt=0, description="truncate the lognormal above, m")
     scale: float | Literal["auto"] = Field("auto", description="factor applied to drawn diameters")
@@ -112,10 +121,17 @@ class PSD(_Section):
 
     @model_validator(mode="after")
     def _complete(self) -> PSD:
-        if self.kind == "sieve" and not self.file:
-            raise ValueError("particles.psd.file is required when particles.psd.kind = 'sieve'")
+        if self.kind in ("sieve", "laser") and not self.file:
+            raise ValueError(f"particles.psd.file is required when particles.psd.kind = {self.kind!r}")
         if self.kind == "lognormal" and (self.median is None or self.gsd is None):
             raise ValueError("particles.psd.median and particles.psd.gsd are required for a lognormal PSD")
+        given = [k for k in ("d10", "d50", "d90", "basis", "fit") if getattr(self, k) is not None]
+        if self.kind != "quantiles" and given:
+            raise ValueError(f"particles.psd.{given[0]} is used only with particles.psd.kind = 'quantiles'")
+        if self.kind == "quantiles":
+            from .psd import check_quantiles
+
+            check_quantiles(self.d10, self.d50, self.d90)
         if isinstance(self.scale, float) and self.scale <= 0:
             raise ValueError(f"particles.psd.scale = {self.scale:g} must be > 0 or 'auto'")
         return self

@@ -51,7 +51,10 @@ _MORE_DOC = {
     ("contact", "law"): "contact force law (see the section's comment)",
     ("particles", "psd"): "particle size distribution",
     ("psd", "label"): "name of the PSD in tables and figures",
-    ("psd", "kind"): "sieve (a CSV of sieve classes) or lognormal",
+    (
+        "psd",
+        "kind",
+    ): "sieve (a CSV of sieve classes), laser (a CSV of volume % per size bin), quantiles (d10/d50/d90) or lognormal",
     ("psd", "scale"): "factor applied to drawn diameters, or 'auto' (number-mean = particles.diameter)",
 }
 

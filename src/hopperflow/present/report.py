@@ -31,6 +31,7 @@ from ..analysis.runs import (
     read_timeseries,
     write_json,
 )
+from .psd_figure import psd_section
 
 
 def _hopper_of(run_dir: Path):
@@ -294,6 +295,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         doc.figure(f, f"Flow rate Q(t) of {rec['label']}: {rec['regime']} ({rec['reason']}).")
         doc.h2("Case")
         _case_table(doc, [rec])
+        psd_section(doc, path, fig_dir)  # the inserted PSD against the target (present/psd_figure.py)
         _fields_section(doc, path, fig_dir / "fields")
         doc.write(md_path, html_path, path.name)
         if out_dir == path:

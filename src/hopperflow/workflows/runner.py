@@ -18,9 +18,9 @@ from ..io.files import read_timeseries as _read_timeseries
 from ..io.files import write_timeseries as _write_timeseries
 from ..io.particles import ParticleSet, read_particles, save_bed, write_lammps_dump
 from ..measure.bed import fill_state, measure_bed
-from ..model.coarse import coarse_grain_summary
 from ..model.contact.bond import bond_numbers
 from ..model.geometry import box_bounds
+from ..model.particles_summary import particles_summary
 from ..model.scenario import Scenario, ScenarioError
 from ..model.timestep import choose_timestep  # noqa: F401  (re-exported)
 
@@ -133,8 +133,9 @@ def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
         "effective_restitution": effective_restitution(s),
         # the granular Bond number F_pull-off / (m g) when cohesion is on (model/contact/bond.py)
         **bond_numbers(s),
-        # α, the real spheres the run stands for, real and simulated sizes (model/coarse.py)
-        **coarse_grain_summary(s, out.bed),
+        # α, the real spheres the run stands for, real and simulated sizes; the inserted PSD against
+        # the target (model/particles_summary.py)
+        **particles_summary(s, out.bed),
         "engine_info": info,
     }
     for key in (
