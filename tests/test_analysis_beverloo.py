@@ -166,12 +166,14 @@ def test_measured_csv_missing_column(tmp_path):
         read_measured_flow(f)
 
 
-def test_shipped_measured_csv_and_powder_comparison():
-    from pathlib import Path
-
-    rows = read_measured_flow(
-        Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv"
+def test_measured_csv_and_powder_comparison(tmp_path):
+    # the test's own file (hopperflow ships a template without measurements)
+    f = tmp_path / "my_flow.csv"
+    f.write_text(
+        "label,mean,std,unit,orifice_diameter_m,bulk_density_kg_m3\n"
+        "20-75um,21.4,0.8,s/50g,0.00254,1750\n32-75um,18.2,0.5,s/50g,0.00254,1690\n"
     )
+    rows = read_measured_flow(f)
     assert {r.label for r in rows} == {"20-75um", "32-75um"}
     cs = []
     for lab, q in (("20-75um", [100.0, 104.0, 96.0]), ("32-75um", [120.0])):

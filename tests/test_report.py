@@ -86,17 +86,13 @@ def synthetic_study(tmp_path):
             }
         )
     cases.append({"name": "Dd12.5", "kind": "series", "diameter_ratio": 12.5, "scenario": cases[0]["scenario"]})
-    (tmp_path / "manifest.json").write_text(
-        json.dumps(
-            {
-                "name": "synthetic",
-                "measured": str(
-                    Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv"
-                ),
-                "cases": cases,
-            }
-        )
+    # the study's own measured-flow file (test inputs; hopperflow ships no measurements)
+    mfile = tmp_path / "my_measured.csv"
+    mfile.write_text(
+        "label,mean,std,unit,orifice_diameter_m,bulk_density_kg_m3\n"
+        "20-75um,21.4,0.8,s/50g,0.00254,1750\n32-75um,18.2,0.5,s/50g,0.00254,1690\n"
     )
+    (tmp_path / "manifest.json").write_text(json.dumps({"name": "synthetic", "measured": str(mfile), "cases": cases}))
 
 
 def test_report_from_synthetic_study(tmp_path):

@@ -54,7 +54,7 @@ def test_paper_study_cases():
     psd = [c for c in st.cases if c.kind == "psd"]
     assert {c.psd_label for c in psd} == {"20-75um", "32-75um"}
     assert all(c.scenario["particles"]["psd"]["scale"] == "auto" for c in psd)
-    assert st.measured and Path(st.measured).is_file()
+    assert st.measured is None  # hopperflow ships no measurements (examples/measured_flow_template.csv)
 
 
 def test_paper_mini_study_resolves():
@@ -131,8 +131,10 @@ def test_changed_definition_is_refused(tmp_path):
 def tiny_study(tmp_path_factory):
     """A real 4-case study (steady, a clog, and two PSD seeds) run with --jobs 2."""
     d = tmp_path_factory.mktemp("tiny")
+    mfile = d / "my_flow.csv"  # the study's own measurements (test inputs; none are shipped)
+    mfile.write_text("label,mean,std,unit,orifice_diameter_m,bulk_density_kg_m3\n20-75um,21.4,0.8,s/50g,0.00254,1750\n")
     clog = (
-        f'measured = "{Path(__import__("hopperflow").__file__).resolve().parent / "examples" / "measured_flow.csv"}"\n'
+        f'measured = "{mfile}"\n'
         '[[case]]\nname = "clog"\nset = { "particles.diameter" = 0.28, "protocol.clog_time" = 0.4, '
         '"protocol.run_time" = 3.0 }\n'
         '[[psd]]\nlabel = "20-75um"\nfile = "psd_20-75um.csv"\ndiameter_ratio = 7\nseeds = [1, 2]\n'

@@ -15,9 +15,11 @@ Q_device = Q* ρ_b,device √g D_device^{5/2}. When the simulated D/d differs fr
 Beverloo ratio [(1 − k/(D/d)_dev) / (1 − k/(D/d)_sim)]^{5/2} corrects it (given k); each
 comparison row says which k it used and whether it was fitted (``size_correction``).
 
-:func:`is_shipped_example` tells the file shipped with hopperflow (illustrative numbers, not
-measurements) from a user's own: the report's caption names the file used and the figure marks
-shipped example data on the figure itself.
+hopperflow ships no measurements: ``examples/measured_flow_template.csv`` is a template (the
+columns and their units, no rows), and reading it is refused with a message saying to copy it
+and add one's own rows. A "measured" series therefore only ever comes from a file the user
+supplies, and the report names that file under the figure. :func:`is_shipped_example` tells a
+file in hopperflow's examples folder from a user's own.
 """
 
 from __future__ import annotations
@@ -141,6 +143,11 @@ def read_measured_flow(path: str | Path) -> list[MeasuredFlow]:
             )
         )
     if not out:
+        if is_shipped_example(path):
+            raise MeasuredFlowError(
+                f"{path}: hopperflow's template holds no measurements (columns and units only); copy it, "
+                "add your own rows below the header and pass your copy (--measured FILE or measured = FILE)"
+            )
         raise MeasuredFlowError(f"{path}: no rows below the header (line {hline})")
     return out
 
@@ -191,7 +198,7 @@ class PowderComparison:
     rows: list[PowderRow] = field(default_factory=list)
     measured_file: str | None = None
     compared_in: str = "kg/s"
-    shipped_example: bool = False  # the measurements are hopperflow's shipped illustrative file
+    shipped_example: bool = False  # the file is in hopperflow's examples folder (none with rows is shipped)
 
     def to_dict(self) -> dict:
         d = asdict(self)

@@ -7,7 +7,7 @@ A study is a TOML file (or a preset: ``paper``, ``paper-mini``)::
     set = { "protocol.run_time" = 30 }  # dotted-key overrides of the base (or a list "a.b=v")
     seeds = [12345]                     # seeds of the D/d series (default: the base's seed)
     diameter_ratios = [5, 8, 10]        # D/d series at fixed N: d = D / (D/d)
-    measured = "measured_flow.csv"      # measured flow rates for the polydisperse comparison
+    measured = "my_flow.csv"            # your measured flow rates (examples/measured_flow_template.csv)
 
     [[psd]]                             # polydisperse cases, one per PSD × seed
     label = "20-75um"
