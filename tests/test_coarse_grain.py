@@ -158,3 +158,17 @@ def test_a_parameter_without_a_scaling_rule_is_refused():
         _scenario(1.5, ["contact.normal=hooke", "contact.normal_stiffness=1e5", "contact.damping=velocity"])
     # the same parameter at α = 1 is accepted
     _scenario(None, ["contact.normal=hooke", "contact.normal_stiffness=1e5", "contact.damping=velocity"])
+
+
+def test_the_native_engine_receives_the_scaled_cohesion():
+    """The engine's packed particle–particle and particle–wall constants (jkr: [E*, γ, ...]) carry α² γ."""
+    from hopperflow.engines.native.simulation import LawSetup
+
+    real, cg = _scenario(None, JKR), _scenario(2.0, JKR)
+    a, b = LawSetup.from_scenario(real), LawSetup.from_scenario(cg)
+    assert a.pp[1] == pytest.approx(2.0) and b.pp[1] == pytest.approx(4.0 * 2.0)
+    assert b.pw[1] == pytest.approx(4.0 * a.pw[1])
+    assert b.pp[0] == a.pp[0]  # E* unchanged
+    sj_real, sj_cg = _scenario(None, SJKR), _scenario(2.0, SJKR)
+    k0, k1 = LawSetup.from_scenario(sj_real).pp[12], LawSetup.from_scenario(sj_cg).pp[12]
+    assert k0 == pytest.approx(5.0e4) and k1 == pytest.approx(2.0 ** (1 / 3) * 5.0e4)

@@ -243,3 +243,42 @@ def test_quantiles_with_another_kind_are_refused():
 def test_a_laser_kind_needs_its_file():
     with pytest.raises(ScenarioError, match=r"particles\.psd\.file is required when particles\.psd\.kind = 'laser'"):
         load_scenario("quick", ["particles.psd.kind=laser"])
+
+
+# ------------------------------------------------------------------ figure
+
+
+def test_a_run_report_draws_the_inserted_psd_against_the_target(tmp_path):
+    from hopperflow.io.particles import ParticleSet, save_bed
+    from hopperflow.present.psd_figure import psd_section
+
+    s = load_scenario(
+        "quick",
+        [
+            "particles.psd.kind=quantiles",
+            "particles.psd.d10=30e-6",
+            "particles.psd.d50=40e-6",
+            "particles.psd.d90=52e-6",
+        ],
+    )
+    run = tmp_path / "run"
+    run.mkdir()
+    s.write(run / "scenario.toml")
+    d = P.sample_diameters(s.particles, 500, np.random.default_rng(4))
+    save_bed(run / "bed.npz", ParticleSet(np.zeros((500, 3)), d, np.full(500, 3000.0)))
+    figures = []
+
+    class Doc:
+        def figure(self, path, caption):
+            figures.append((path, caption))
+
+    psd_section(Doc(), run, tmp_path)
+    ((path, caption),) = figures
+    assert path.is_file() and path.stat().st_size > 10_000
+    cmp = P.psd_comparison(s.particles, d)
+    assert f"{cmp['psd_ks_distance']:.3g} by number" in caption and "d10/d50/d90 = 30/40/52 µm by volume" in caption
+    # monodisperse: no figure
+    figures.clear()
+    load_scenario("quick").write(run / "scenario.toml")
+    psd_section(Doc(), run, tmp_path)
+    assert figures == []
