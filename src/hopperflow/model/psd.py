@@ -1,6 +1,10 @@
 """Particle size distributions: diameters drawn by number (docs/spec.md §2, docs/powders.md).
 
-Two kinds of distribution are supported (``particles.psd.kind``):
+Four kinds of distribution are supported (``particles.psd.kind``): ``sieve`` and ``lognormal``
+below, ``laser`` (a laser-diffraction volume-% table, :func:`read_laser_csv`, drawn as a sieve
+table) and ``quantiles`` (d10/d50/d90 fitted by a lognormal or a Rosin–Rammler distribution,
+:func:`fit_quantiles`; docs/powders.md). :func:`psd_comparison` measures how far inserted spheres
+are from the target (Kolmogorov–Smirnov, by number and by volume).
 
 ``sieve``
     A sieve analysis: a CSV with one row per sieve class, columns ``lower`` and ``upper`` (the

@@ -139,7 +139,9 @@ class PSD(_Section):
 
 class Particles(_Section):
     """Spheres to insert (docs/spec.md §2). ``diameter`` is the monodisperse diameter, or the number-mean
-    diameter a PSD is scaled to (m); ``density`` is the solid density (kg/m³)."""
+    diameter a PSD is scaled to (m); ``density`` is the solid density (kg/m³). With ``coarse_grain``
+    = α > 1 these are the real powder's sizes and the engines simulate ``count`` spheres α times
+    larger (:mod:`hopperflow.model.coarse`)."""
 
     count: int = Field(400_000, gt=0, description="number of spheres requested")
     diameter: float = Field(0.1, gt=0, description="diameter d, m")
