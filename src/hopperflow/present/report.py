@@ -32,6 +32,7 @@ from ..analysis.runs import (
     write_json,
 )
 from .funnel import funnel_section
+from .psd_figure import psd_section
 
 
 def _hopper_of(run_dir: Path):
@@ -296,6 +297,7 @@ def write_report(path: str | Path, *, out_dir: str | Path | None = None, measure
         doc.h2("Case")
         _case_table(doc, [rec])
         funnel_section(doc, [rec])
+        psd_section(doc, path, fig_dir)  # the inserted PSD against the target (present/psd_figure.py)
         _fields_section(doc, path, fig_dir / "fields")
         doc.write(md_path, html_path, path.name)
         if out_dir == path:
