@@ -358,3 +358,15 @@ def test_the_hall_preset_is_a_coarse_grained_partial_fill_of_the_hall_funnel():
     solid = p.count * mean_particle_volume(p)
     for phi in (0.55, 0.64):
         assert G.volume_below(h, h.z_exit) < solid / phi < G.volume_below(h, 0.0)
+
+
+def test_collinear_points_merge_and_lammps_refuses_a_downward_ledge():
+    # a point in the middle of a straight wall is dropped: one segment, one LAMMPS region
+    h = scen({"shape": "profile", "profile": [[0.002, -0.03], [0.004, -0.02], [0.006, -0.01], [0.006, 0.01]]}).hopper
+    assert [list(p) for p in h.profile] == [[0.002, -0.03], [0.006, -0.01], [0.006, 0.01]]
+    # a neck: the wall steps inwards at z = -0.01 (an annulus facing down): native walls, no LAMMPS
+    neck = [[0.002, -0.03], [0.008, -0.02], [0.008, -0.01], [0.005, -0.01], [0.005, 0.0], [0.01, 0.0], [0.01, 0.02]]
+    model = vessel_walls(scen({"shape": "profile", "profile": neck}).hopper)
+    assert set(model.pack().elements[:, K.W_TYPE]) <= set(K.ELEMENT_KINDS)
+    with pytest.raises(ValueError, match="cannot represent wall element 'wall_2' .*facing down"):
+        wall_regions(model)

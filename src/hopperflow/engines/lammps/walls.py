@@ -25,7 +25,8 @@ def wall_regions(model: WallModel, union: str = "hopper") -> list[str]:
 
     An element this translation cannot represent is a ValueError naming it (never dropped): any
     kind but Segment, Rim and Disc; a Disc that is neither the removable bottom cap nor a top
-    cover closing a cylinder's upper end."""
+    cover closing a cylinder's upper end; a flat annulus that faces down (a profile vessel's
+    ledge under a neck, run inwards)."""
     segs = [e for e in model.elements if isinstance(e, Segment)]
     tops = [e for e in model.elements if isinstance(e, Disc) and e.facing < 0]
     for e in model.elements:
@@ -53,6 +54,12 @@ def wall_regions(model: WallModel, union: str = "hopper") -> list[str]:
             lines.append(f"region {name} cylinder z 0 0 {_g(lo_r)} {_g(lo_z)} {_g(hi_z)} side in units box {faces}")
         else:
             if lo_z == hi_z:  # flat annulus: a cone of negligible height
+                if s.r1 < s.r0:  # run inwards: it faces down (a ledge under a neck), not a floor
+                    raise ValueError(
+                        f"the LAMMPS engine cannot represent wall element {s.name!r} (a flat annulus at "
+                        f"z = {s.z0:g} m facing down, r from {s.r0:g} to {s.r1:g} m): its translation makes "
+                        "upward-facing floors only; use --engine native or gpu"
+                    )
                 r_in, r_out = min(s.r0, s.r1), max(s.r0, s.r1)
                 eps = 1e-6 * R
                 lo_r, hi_r, lo_z = r_in, r_out, hi_z - eps

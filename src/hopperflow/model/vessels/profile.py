@@ -11,7 +11,11 @@ into ``hopper.profile``, so the resolved scenario.toml holds the vessel itself. 
   (a point on the axis would close the vessel there);
 - the profile ends with a vertical segment (r constant, z rising), the fill cylinder the spheres
   are inserted in, and no point lies farther from the axis than it (the domain box is that wide);
-- no two segments cross or overlap, and no segment has zero length.
+- no two segments cross or overlap, and no segment has zero length (a point between two
+  segments running the same way along one line is dropped: they are one segment).
+
+A flat annulus run inwards (a ledge facing down, under a neck) is a wall the native and GPU
+engines take; the LAMMPS translation refuses it, naming it.
 
 Anything else is refused with the field and the reason. The vessel's coordinates are shifted so
 that z = 0 is the foot of the fill cylinder (as the conical hopper's cone–cylinder junction), and
@@ -87,6 +91,20 @@ def _segments_meet(p1, p2, q1, q2) -> bool:
     )
 
 
+def _merge_collinear(pts: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """The points without those between two segments running the same way along one line (one
+    segment, not two: the LAMMPS translation makes one region per segment)."""
+    out = [pts[0]]
+    for k in range(1, len(pts) - 1):
+        a, b, c = out[-1], pts[k], pts[k + 1]
+        d1, d2 = (b[0] - a[0], b[1] - a[1]), (c[0] - b[0], c[1] - b[1])
+        if abs(_cross(*d1, *d2)) <= 1e-12 * math.hypot(*d1) * math.hypot(*d2) and d1[0] * d2[0] + d1[1] * d2[1] > 0:
+            continue
+        out.append(b)
+    out.append(pts[-1])
+    return out
+
+
 def check_profile(points) -> list[tuple[float, float]]:
     """The profile as floats, or ValueError naming ``hopper.profile``, the point (0-based) and
     the reason it is not a closed vessel (module docstring)."""
@@ -114,6 +132,7 @@ def check_profile(points) -> list[tuple[float, float]]:
                 f"{F}: z falls from {za:g} to {zb:g} m between points {k - 1} and {k}; z must not decrease "
                 "from the orifice up (r(z) single valued: an overhang is not a vessel this shape describes)"
             )
+    pts = _merge_collinear(pts)
     (ra, za), (rb, zb) = pts[-2], pts[-1]
     if ra != rb:
         raise ValueError(
