@@ -370,3 +370,31 @@ def test_collinear_points_merge_and_lammps_refuses_a_downward_ledge():
     assert set(model.pack().elements[:, K.W_TYPE]) <= set(K.ELEMENT_KINDS)
     with pytest.raises(ValueError, match="cannot represent wall element 'wall_2' .*facing down"):
         wall_regions(model)
+
+
+@pytest.mark.gpu
+@pytest.mark.parametrize("shape", ["hall", "profile"])
+def test_the_gpu_engine_takes_the_vessels_walls_as_native_does(shape):
+    """tests/vessel_gpu_check.py through numba's CUDA simulator (a subprocess, a few seconds): one
+    force evaluation on a static bed pressed into the vessel's walls, GPU = native to 1e-12."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("numba_cuda")
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1", NUMBA_NUM_THREADS="1")
+    env["PYTHONPATH"] = str(root / "src") + os.pathsep + env.get("PYTHONPATH", "")
+    r = subprocess.run(
+        [sys.executable, str(root / "tests" / "vessel_gpu_check.py"), shape, "300"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    res = json.loads(r.stdout.strip().splitlines()[-1])["static"]
+    assert res["wall_contacts"] > 20 and max(res[k] for k in ("f", "tq", "v", "w", "whist")) <= 1e-12
+    assert ("cone" if shape == "hall" else "wall_0") in res["walls"]
