@@ -23,9 +23,10 @@ from pathlib import Path
 from typing import Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, field_validator, model_validator
 
-PRESETS = ("quick", "paper-mini", "paper")
+PRESETS = ("quick", "paper-mini", "paper", "hall")
+COARSE_GRAIN_MAX = 1000.0  # particles.coarse_grain: a sphere standing for 10^9 real ones at most
 
 
 class ScenarioError(ValueError):
@@ -56,8 +57,25 @@ class Hopper(_Section):
     # None (the default) is "conical": a scenario that does not name its vessel keeps the
     # fingerprint and scenario.toml it had before vessels had names
     shape: str | None = Field(
-        None, description="the vessel, by name (hopperflow.model.vessels): unset = 'conical', or a plugin's"
+        None,
+        description="the vessel, by name (hopperflow.model.vessels): unset = 'conical', 'flat', 'hall', "
+        "'carney', 'profile', or a plugin's",
     )
+    cone_angle: float | None = Field(
+        None, description="included cone angle 2 theta, degrees (sets cone_height; hall/carney: 60)"
+    )
+    profile: list[tuple[float, float]] | None = Field(
+        None, description="shape = 'profile': the wall's (r, z) points from the orifice up, m"
+    )
+    profile_file: str | None = Field(None, description="shape = 'profile': a CSV of r, z (m) instead")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _vessel_fields(cls, data):
+        # the vessel's defaults and derived fields (hall: the standard's funnel; profile: from its points)
+        from .vessels import resolve_hopper
+
+        return resolve_hopper(data)
 
     @field_validator("shape")
     @classmethod
@@ -91,19 +109,28 @@ class Hopper(_Section):
 
 
 class PSD(_Section):
-    """A particle size distribution to sample diameters from (by number).
+    """A particle size distribution to sample diameters from (by number; :mod:`hopperflow.model.psd`).
 
-    ``kind = "sieve"``: a CSV of sieve classes (see :mod:`hopperflow.model.psd`); ``kind = "lognormal"``:
-    number-based lognormal with ``median`` (m) and geometric standard deviation ``gsd``. The drawn
-    diameters are multiplied by ``scale`` (a scaled hopper, docs/spec.md §6), or, when ``scale`` is
-    ``"auto"``, scaled so that their number-mean equals ``particles.diameter``.
+    ``kind = "sieve"``: a CSV of sieve classes (``file``, openings in ``unit``); ``kind = "laser"``:
+    a laser-diffraction table (``file``: columns lower, upper, volume_percent); ``kind = "quantiles"``:
+    ``d10``, ``d50``, ``d90`` (m, of the ``basis``: "volume" as laser diffraction reports them, or
+    "number"), fitted by a lognormal or a Rosin–Rammler distribution (``fit``; the fit and its
+    residuals are in summary.json); ``kind = "lognormal"``: number-based lognormal with ``median``
+    (m) and geometric standard deviation ``gsd``. The drawn diameters are multiplied by ``scale``
+    (a scaled hopper, docs/spec.md §6), or, when ``scale`` is ``"auto"``, scaled so that their
+    number-mean equals ``particles.diameter``.
     """
 
-    kind: Literal["sieve", "lognormal"] = "sieve"
-    file: str | None = Field(None, description="sieve-analysis CSV (kind = sieve)")
-    unit: Literal["m", "mm", "um"] = Field("um", description="unit of the sieve openings in the file")
+    kind: Literal["sieve", "lognormal", "quantiles", "laser"] = "sieve"
+    file: str | None = Field(None, description="sieve-analysis CSV (kind = sieve) or laser table (kind = laser)")
+    unit: Literal["m", "mm", "um"] = Field("um", description="unit of the sizes in the file")
     median: float | None = Field(None, gt=0, description="lognormal number median, m (kind = lognormal)")
     gsd: float | None = Field(None, gt=1, description="lognormal geometric standard deviation (> 1)")
+    d10: float | None = Field(None, description="10 % finer than this, m (kind = quantiles)")
+    d50: float | None = Field(None, description="50 % finer than this, m (kind = quantiles)")
+    d90: float | None = Field(None, description="90 % finer than this, m (kind = quantiles)")
+    basis: Literal["volume", "number"] | None = Field(None, description="d10/d50/d90 by volume (default) or number")
+    fit: Literal["lognormal", "rosin_rammler"] | None = Field(None, description="fitted to d10/d50/d90 (lognormal)")
     min_diameter: float | None = Field(None, gt=0, description="truncate the lognormal below, m")
     max_diameter: float | None = Field(None, gt=0, description="truncate the lognormal above, m")
     scale: float | Literal["auto"] = Field("auto", description="factor applied to drawn diameters")
@@ -111,10 +138,17 @@ class PSD(_Section):
 
     @model_validator(mode="after")
     def _complete(self) -> PSD:
-        if self.kind == "sieve" and not self.file:
-            raise ValueError("particles.psd.file is required when particles.psd.kind = 'sieve'")
+        if self.kind in ("sieve", "laser") and not self.file:
+            raise ValueError(f"particles.psd.file is required when particles.psd.kind = {self.kind!r}")
         if self.kind == "lognormal" and (self.median is None or self.gsd is None):
             raise ValueError("particles.psd.median and particles.psd.gsd are required for a lognormal PSD")
+        given = [k for k in ("d10", "d50", "d90", "basis", "fit") if getattr(self, k) is not None]
+        if self.kind != "quantiles" and given:
+            raise ValueError(f"particles.psd.{given[0]} is used only with particles.psd.kind = 'quantiles'")
+        if self.kind == "quantiles":
+            from .psd import check_quantiles
+
+            check_quantiles(self.d10, self.d50, self.d90)
         if isinstance(self.scale, float) and self.scale <= 0:
             raise ValueError(f"particles.psd.scale = {self.scale:g} must be > 0 or 'auto'")
         return self
@@ -122,13 +156,31 @@ class PSD(_Section):
 
 class Particles(_Section):
     """Spheres to insert (docs/spec.md §2). ``diameter`` is the monodisperse diameter, or the number-mean
-    diameter a PSD is scaled to (m); ``density`` is the solid density (kg/m³)."""
+    diameter a PSD is scaled to (m); ``density`` is the solid density (kg/m³). With ``coarse_grain``
+    = α > 1 these are the real powder's sizes and the engines simulate ``count`` spheres α times
+    larger (:mod:`hopperflow.model.coarse`)."""
 
     count: int = Field(400_000, gt=0, description="number of spheres requested")
     diameter: float = Field(0.1, gt=0, description="diameter d, m")
     density: float = Field(3000.0, gt=0, description="solid density rho, kg/m^3")
     psd: PSD | None = None
     initial_velocity: tuple[float, float, float] = Field((0.0, 0.0, 0.0), description="m/s")
+    # None (the default) is 1: a scenario without it keeps its fingerprint and scenario.toml
+    coarse_grain: float | None = Field(
+        None,
+        description="alpha >= 1: each simulated sphere stands for alpha^3 real ones of diameter d/alpha "
+        "(diameter / psd are the real sizes; hopperflow.model.coarse, docs/physics.md)",
+    )
+
+    @field_validator("coarse_grain")
+    @classmethod
+    def _coarse_grain_range(cls, v):
+        if v is not None and not (1.0 <= v <= COARSE_GRAIN_MAX):
+            raise ValueError(
+                f"allowed range 1 <= particles.coarse_grain <= {COARSE_GRAIN_MAX:g} (1: no coarse-graining; "
+                "< 1 would make the simulated spheres smaller than the real ones)"
+            )
+        return v
 
 
 class Material(_Section):
@@ -225,6 +277,9 @@ class Contact(_Section):
     tangential_stiffness: float | None = Field(None, description="linear_history N/m, mindlin Pa (unset: 8 G*)")
     tangential_damping_ratio: float | None = Field(None, description="x_gamma_t: gamma_t = x gamma_n (default 0.5)")
     parameters: dict[str, float] | None = Field(None, description="a plugin sub-model's own parameters, by name")
+    # particles.coarse_grain, set by the scenario's validation: choice_of scales γ and k_coh by it
+    # (hopperflow.model.coarse); not a field, so never written to scenario.toml
+    _coarse_grain: float = PrivateAttr(1.0)
 
     @model_validator(mode="before")
     @classmethod
@@ -383,6 +438,23 @@ class Scenario(_Section):
         return self
 
     @model_validator(mode="after")
+    def _coarse_grained(self) -> Scenario:
+        # α ≥ 1 checked (orifice, unscalable parameters) and handed to the contact model
+        # (hopperflow.model.coarse): init and run both refuse a bad one
+        from .coarse import check_coarse_grain, coarse_grain
+
+        check_coarse_grain(self)
+        self.contact._coarse_grain = coarse_grain(self.particles)
+        return self
+
+    @model_validator(mode="after")
+    def _orifice_passes(self) -> Scenario:
+        from .vessels import check_orifice
+
+        check_orifice(self)  # the orifice wider than the largest sphere, a PSD's included
+        return self
+
+    @model_validator(mode="after")
     def _physical(self) -> Scenario:
         # every physical field within a range a real simulation can have (checks.PHYSICAL_RANGES)
         from .ranges import range_problems
@@ -522,5 +594,10 @@ def load_scenario(spec: str | Path, overrides: list[str] | tuple[str, ...] | str
             cand = path.parent / psd["file"]
             if cand.exists():
                 psd["file"] = str(cand.resolve())
+        hop = data.get("hopper", {})  # a vessel profile file, too
+        if isinstance(hop, dict) and hop.get("profile_file") and not Path(hop["profile_file"]).is_absolute():
+            cand = path.parent / hop["profile_file"]
+            if cand.exists():
+                hop["profile_file"] = str(cand.resolve())
     data = apply_overrides(data, overrides)
     return from_dict(data, source)

@@ -31,6 +31,8 @@ from ..analysis.runs import (
     read_timeseries,
     write_json,
 )
+from .funnel import funnel_section
+from .psd_figure import psd_section
 
 
 def _hopper_of(run_dir: Path):
@@ -339,6 +341,8 @@ def _write_run_report(path: Path, out_dir: Path, fig_dir: Path, md_path: Path, h
     doc.figure(figure, f"Flow rate Q(t) of {rec['label']}: {rec['regime']} ({rec['reason']}).")
     doc.h2("Case")
     _case_table(doc, [rec])
+    funnel_section(doc, [rec])
+    psd_section(doc, path, fig_dir)  # the inserted PSD against the target (present/psd_figure.py)
     _fields_section(doc, path, fig_dir / "fields")
     doc.write(md_path, html_path, path.name)
     if out_dir == path:
@@ -423,6 +427,7 @@ def _findings_section(doc: _Doc, study: _StudyView) -> None:
         )
     for line in lines:
         doc.p(line)
+    funnel_section(doc, study.cases)
 
 
 def _figures_section(doc: _Doc, study: _StudyView) -> None:

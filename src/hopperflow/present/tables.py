@@ -14,6 +14,7 @@ import textwrap
 from dataclasses import dataclass, field
 
 from .fmt import duration, fmt_hms, sig  # noqa: F401  (re-exported)
+from .funnel import lab_table
 
 PAGE = 80
 
@@ -149,6 +150,8 @@ def analysis_text(res: dict, width: int = PAGE, wide: bool = False) -> str:
     """The tables ``hopperflow analyze`` prints (cases, Beverloo fits, criterion, powders); a run's
     analysis has the case table only."""
     parts = [_cases_text(res, width, wide)]
+    if lab := lab_table(res["cases"]):  # hall / carney runs: s per 50 g (present/funnel.py)
+        parts.append(Table(**lab).render(width, wide))
     if res.get("kind") != "study":
         return "\n".join(parts)
     parts.append(_beverloo_text(res["beverloo"], width))

@@ -20,6 +20,7 @@ from ..io.particles import ParticleSet, read_particles, save_bed, write_lammps_d
 from ..measure.bed import fill_state, measure_bed
 from ..model.contact.bond import bond_numbers
 from ..model.geometry import box_bounds
+from ..model.particles_summary import particles_summary
 from ..model.scenario import Scenario, ScenarioError
 from ..model.timestep import choose_timestep  # noqa: F401  (re-exported)
 
@@ -132,6 +133,9 @@ def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
         "effective_restitution": effective_restitution(s),
         # the granular Bond number F_pull-off / (m g) when cohesion is on (model/contact/bond.py)
         **bond_numbers(s),
+        # α, the real spheres the run stands for, real and simulated sizes; the inserted PSD against
+        # the target (model/particles_summary.py)
+        **particles_summary(s, out.bed),
         "engine_info": info,
     }
     for key in (
@@ -141,6 +145,9 @@ def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
     ):  # with output.fields (hopperflow.measure.fields_run)
         if key in info:
             summary[key] = info[key]
+    from ..analysis.funnel import summary_funnel_fields  # hall / carney: the flow time in s per 50 g
+
+    summary.update(summary_funnel_fields(s, summary))
     return json_safe(summary)
 
 
