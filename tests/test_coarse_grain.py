@@ -172,3 +172,10 @@ def test_the_native_engine_receives_the_scaled_cohesion():
     sj_real, sj_cg = _scenario(None, SJKR), _scenario(2.0, SJKR)
     k0, k1 = LawSetup.from_scenario(sj_real).pp[12], LawSetup.from_scenario(sj_cg).pp[12]
     assert k0 == pytest.approx(5.0e4) and k1 == pytest.approx(2.0 ** (1 / 3) * 5.0e4)
+
+
+def test_setting_coarse_grain_on_a_made_scenario_scales_sizes_and_cohesion_together():
+    s = _scenario(None, JKR)
+    s.particles.coarse_grain = 2.0
+    assert number_mean_diameter(s.particles) == pytest.approx(2.0 * s.particles.diameter)
+    assert choice_of(s.contact, s.material).resolved()["surface_energy"] == pytest.approx(4.0 * 2.0)

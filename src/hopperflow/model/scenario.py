@@ -260,9 +260,10 @@ class Contact(_Section):
     tangential_stiffness: float | None = Field(None, description="linear_history N/m, mindlin Pa (unset: 8 G*)")
     tangential_damping_ratio: float | None = Field(None, description="x_gamma_t: gamma_t = x gamma_n (default 0.5)")
     parameters: dict[str, float] | None = Field(None, description="a plugin sub-model's own parameters, by name")
-    # particles.coarse_grain, set by the scenario's validation: choice_of scales γ and k_coh by it
-    # (hopperflow.model.coarse); not a field, so never written to scenario.toml
-    _coarse_grain: float = PrivateAttr(1.0)
+    # the scenario's particles section, set by the scenario's validation: choice_of scales γ and
+    # k_coh by its coarse_grain (hopperflow.model.coarse), also after s.particles.coarse_grain = α;
+    # not a field, so never written to scenario.toml
+    _particles: Any = PrivateAttr(None)
 
     @model_validator(mode="before")
     @classmethod
@@ -424,10 +425,10 @@ class Scenario(_Section):
     def _coarse_grained(self) -> Scenario:
         # α ≥ 1 checked (orifice, unscalable parameters) and handed to the contact model
         # (hopperflow.model.coarse): init and run both refuse a bad one
-        from .coarse import check_coarse_grain, coarse_grain
+        from .coarse import check_coarse_grain
 
         check_coarse_grain(self)
-        self.contact._coarse_grain = coarse_grain(self.particles)
+        self.contact._particles = self.particles
         return self
 
     @model_validator(mode="after")

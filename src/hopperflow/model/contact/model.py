@@ -203,10 +203,11 @@ def choice_of(contact, material=None) -> ModelChoice | None:
     wall = {}
     if material is not None:
         wall = {k: getattr(material, f"wall_{k}") for k in WALL_FIELDS if getattr(material, f"wall_{k}") is not None}
-    alpha = getattr(contact, "_coarse_grain", 1.0)  # particles.coarse_grain (model/coarse.py)
-    if alpha != 1.0:
-        from ..coarse_rules import scale_values
+    particles = getattr(contact, "_particles", None)  # the scenario's (model/coarse.py)
+    if particles is not None and getattr(particles, "coarse_grain", None) not in (None, 1.0):
+        from ..coarse_rules import coarse_grain, scale_values
 
+        alpha = coarse_grain(particles)
         values, wall = scale_values(values, alpha), scale_values(wall, alpha)
     return ModelChoice(**kinds, values=values, wall=wall)
 
