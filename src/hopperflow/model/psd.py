@@ -501,14 +501,20 @@ def target_cdf(particles: Particles, d: np.ndarray, basis: str = "number", real:
     x = d / (scale_factor(particles) * _alpha(particles, real))  # in the distribution's own sizes
     dist = _distribution(particles.psd)
     if isinstance(dist, SieveTable):
-        a, b = dist.lower[None, :], dist.upper[None, :]
-        xx = x[:, None]
+        # classes sorted and not overlapping (read_sieve_csv): those below class j (the last with
+        # lower <= d) are finer than d entirely, class j in part; O(N log K)
+        w = dist.number if basis == "number" else dist.mass
+        before = np.concatenate([[0.0], np.cumsum(w)])
+        j = np.searchsorted(dist.lower, x, side="right") - 1
+        inside = j >= 0
+        jj = np.clip(j, 0, len(w) - 1)
+        a, b = dist.lower[jj], dist.upper[jj]
+        xc = np.clip(x, a, b)
         if basis == "number":
-            with np.errstate(divide="ignore"):
-                part = (a**-2.0 - np.maximum(xx, a) ** -2.0) / (a**-2.0 - b**-2.0)
-            return np.clip(part, 0.0, 1.0) @ dist.number
-        part = (np.minimum(np.maximum(xx, a), b) - a) / (b - a)
-        return np.clip(part, 0.0, 1.0) @ dist.mass
+            part = (a**-2.0 - xc**-2.0) / (a**-2.0 - b**-2.0)
+        else:
+            part = (xc - a) / (b - a)
+        return np.where(inside, before[jj] + w[jj] * np.clip(part, 0.0, 1.0), 0.0)
     lo, hi = _lognormal_bounds(dist)
     mu, s = math.log(dist.median), math.log(dist.gsd)
     if basis == "volume":
