@@ -54,7 +54,7 @@ def _fail(err: Exception) -> None:
 
 
 def study_cmd(
-    study: str = typer.Argument(..., help="study preset (paper, paper-mini) or a study TOML file"),
+    study: str = typer.Argument(..., help="study preset (paper, paper-mini, powders) or a study TOML file"),
     out: Path | None = typer.Option(None, "--out", "-o", help="study directory (default: runs/<study name>)"),
     jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="cases run in parallel processes"),
     engine: str | None = typer.Option(None, "--engine", help="native | gpu | lammps (all cases)"),

@@ -23,7 +23,7 @@ DEVICES = (("hall", "Hall (ASTM B213)"), ("carney", "Carney (ASTM B964)"))
 _DEVICE_TOKEN = re.compile(r"(^|[_\-\s.])(hall|carney)(?=$|[_\-\s.])", re.IGNORECASE)
 
 
-_SEED_TOKEN = re.compile(r"[_\-\s.]s\d+$")  # a study's seed suffix (``psd-32-75um-s2``)
+_SEED_TOKEN = re.compile(r"[_\-\s.](s|seed)\d+$")  # a study's seed suffix (``psd-32-75um-s2``, ``-seed2``)
 
 
 def powder_name(label: str) -> str:
@@ -62,6 +62,8 @@ def lab_rows(cases: list[dict]) -> list[dict[str, Any]]:
         row[f"n_{dev}"] = row.get(f"n_{dev}", 0) + 1
         if c.get("bulk_density_kg_m3"):
             row["_rho"].append(1e-3 * float(c["bulk_density_kg_m3"]))
+        if c.get("bond_number_median") is not None:
+            row["bond_number_median"] = float(c["bond_number_median"])
         t = c.get("flow_time_s_per_50g")
         if t is not None:
             times.setdefault((name, dev), []).append((float(t), c.get("flow_time_s_per_50g_err")))
@@ -96,20 +98,69 @@ HEADERS = ["powder", "PSD", "Hall [s/50 g]", "Carney [s/50 g]", "bulk density [g
 
 def lab_table(cases: list[dict]) -> dict[str, Any] | None:
     """The lab-style table's title, headers, rows and notes (``present.tables.Table(**...)``), or
-    None when no case ran in a funnel."""
+    None when no case ran in a funnel. A "Bo" column (the granular Bond number of the median
+    sphere, F_pull-off / (m g)) when a case is cohesive; the notes end with :func:`cut_comparisons`."""
     rows = lab_rows(cases)
     if not rows:
         return None
+    bond = any(r.get("bond_number_median") is not None for r in rows)
+    headers = HEADERS + (["Bo (median)"] if bond else [])
+    body = []
+    for r in rows:
+        line = [r["powder"], r["psd"] or "-", _cell(r["hall"]), _cell(r["carney"]), sig(r["bulk_density_g_cm3"])]
+        if bond:
+            line.append(sig(r.get("bond_number_median")) if r.get("bond_number_median") is not None else "0 (dry)")
+        body.append(line)
     return {
         "title": "funnels: flow time as the lab reports it",
-        "headers": HEADERS,
-        "rows": [
-            [r["powder"], r["psd"] or "-", _cell(r["hall"]), _cell(r["carney"]), sig(r["bulk_density_g_cm3"])]
-            for r in rows
-        ],
-        "align": ["l", "l", "r", "r", "r"],
-        "notes": [NOTE],
+        "headers": headers,
+        "rows": body,
+        "align": ["l", "l", "r", "r", "r"] + (["r"] if bond else []),
+        "notes": [NOTE, *cut_comparisons(rows)],
     }
+
+
+def _condition(row: dict[str, Any]) -> str:
+    """The powder's name without its PSD label (``32-75um_dry`` → ``dry``): the rows of one
+    condition differ only by their cut."""
+    name, psd = str(row["powder"]), str(row.get("psd") or "")
+    out = name.replace(psd, "", 1).strip("_-. ") if psd else name
+    return out or "-"
+
+
+def cut_comparisons(rows: list[dict[str, Any]]) -> list[str]:
+    """One sentence per device and condition holding two or more cuts with a flow time: which cut
+    flows faster (the shortest t, s/50 g) than the slowest and by how much, with the difference's
+    1σ error (σ's added in quadrature) and whether it exceeds 2σ (resolved by these seeds)."""
+    out = []
+    groups: dict[tuple[str, str], list[tuple[str, float, float | None]]] = {}
+    for r in rows:
+        for dev, _ in DEVICES:
+            v = r.get(dev)
+            if isinstance(v, tuple):
+                groups.setdefault((dev, _condition(r)), []).append((str(r.get("psd") or r["powder"]), v[0], v[1]))
+    for (dev, cond), vals in groups.items():
+        if len({psd for psd, _, _ in vals}) < 2:
+            continue
+        vals.sort(key=lambda v: v[1])
+        (fast, t_fast, e_fast), (slow, t_slow, e_slow) = vals[0], vals[-1]
+        name = dict(DEVICES)[dev].split(" (")[0]
+        diff = t_slow - t_fast
+        if e_fast is None or e_slow is None:
+            out.append(
+                f"{name} funnel, {cond}: {fast} flows faster than {slow} ({sig(t_fast)} vs {sig(t_slow)} s/50 g; "
+                f"no error on one of them, so not judged)."
+            )
+            continue
+        err = math.hypot(e_fast, e_slow)
+        pct = 100.0 * diff / t_fast
+        verdict = "resolved (> 2 sigma)" if diff > 2.0 * err else "NOT resolved by these seeds (< 2 sigma)"
+        out.append(
+            f"{name} funnel, {cond}: {fast} flows faster than {slow}: {sig(t_fast)} +- {sig(e_fast)} vs "
+            f"{sig(t_slow)} +- {sig(e_slow)} s/50 g, {slow} takes {sig(diff)} +- {sig(err)} s/50 g "
+            f"({sig(pct)} %) longer: {verdict}."
+        )
+    return out
 
 
 def funnel_section(doc, cases: list[dict]) -> None:
@@ -120,4 +171,5 @@ def funnel_section(doc, cases: list[dict]) -> None:
         return
     doc.h2("Funnels (flow time as the lab reports it)")
     doc.table([h.replace("+-", "±") for h in tab["headers"]], [[c.replace("+-", "±") for c in r] for r in tab["rows"]])
-    doc.p(tab["notes"][0].replace("+-", "±"))
+    for note in tab["notes"]:
+        doc.p(note.replace("+-", "±").replace(" sigma", "σ"))

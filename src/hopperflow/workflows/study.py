@@ -1,6 +1,6 @@
 """Studies: a base scenario × what varies, run case by case, resumable (docs/spec.md §2, §7; docs/study.md).
 
-A study is a TOML file (or a preset: ``paper``, ``paper-mini``)::
+A study is a TOML file (or a preset: ``paper``, ``paper-mini``, ``powders``)::
 
     name = "my-study"
     base = "paper-mini"                 # preset name or scenario TOML path; or a [base] table
@@ -51,7 +51,7 @@ import tomli_w
 from ..io.files import atomic_write_text
 from ..model.scenario import PRESETS, ScenarioError, apply_overrides, from_dict, preset_dict
 
-STUDY_PRESETS = {"paper": "study-paper.toml", "paper-mini": "study-paper-mini.toml"}
+STUDY_PRESETS = {"paper": "study-paper.toml", "paper-mini": "study-paper-mini.toml", "powders": "study-powders.toml"}
 ENGINES = ("native", "gpu", "lammps")
 INSERT_PACKING = 0.6  # packing fraction assumed for the "fits in the hopper" estimate
 
