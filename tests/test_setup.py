@@ -152,6 +152,15 @@ def test_a_setup_is_immutable():
         st.data["name"] = "other"  # type: ignore[index]
     with pytest.raises(TypeError):
         st.data["protocol"]["seed"] = 3  # type: ignore[index]
+    # the sections' raw values read through, read-only
+    assert st.protocol.insertion_packing == s.protocol.insertion_packing
+    assert st.particles.psd.kind == s.particles.psd.kind and st.hopper.z_exit == s.hopper.z_exit
+    assert st.engine.name == s.engine.name and st.material.particle_pair() == s.material.particle_pair()
+    for section, field in ((st.hopper, "cylinder_radius"), (st.output, "sample_interval"), (st.particles.psd, "gsd")):
+        with pytest.raises(AttributeError, match="read-only"):
+            setattr(section, field, 1.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        st.protocol.insertion_packing = 0.1  # type: ignore[misc]
     # each simulation packs its own wall rows (its cap opens and closes): the Setup's walls stay
     ws = st.walls.pack()
     ws.set_cap(False)
@@ -172,7 +181,6 @@ def test_as_setup_takes_a_setup_or_a_scenario():
         as_setup(st, _bed(s))
 
 
-@pytest.mark.xfail(strict=True, reason="the engines take the Setup in the next commits")
 def test_no_engine_module_imports_the_scenario_module():
     """Type-checking and lazy imports included (an AST walk of every import statement, and the
     text of each file for a mention in an import line)."""

@@ -1,7 +1,9 @@
 """Engines behind one typed protocol, registered by name.
 
-An engine is anything with ``run(scenario, out_dir, *, bed, progress) -> EngineOutput``
-(:class:`Engine`). It is registered lazily by module path, so that listing the engines imports
+An engine is anything with ``run(setup, out_dir, *, bed, progress) -> EngineOutput``
+(:class:`Engine`); ``setup`` is the scenario resolved once (:class:`hopperflow.model.setup.Setup`:
+the walls, the particle spec, the contact constants, the time step, the protocol; each section's
+raw values read through, read-only), ``bed`` the starting bed it was resolved with. It is registered lazily by module path, so that listing the engines imports
 none of them; an engine whose module does not (yet) provide ``run`` — the GPU engine until it
 lands — is registered but not *offered*: :func:`available_engines` (the CLI's ``--engine``
 choices) leaves it out and :func:`get_engine` explains. ``out_dir`` may be None: the engine then
@@ -22,7 +24,7 @@ from .base import EngineOutput, SimulationError
 class Engine(Protocol):
     """The one engine interface (a module or an object)."""
 
-    def run(self, scenario, out_dir: str | Path | None, *, bed=None, progress=None) -> EngineOutput: ...
+    def run(self, setup, out_dir: str | Path | None, *, bed=None, progress=None) -> EngineOutput: ...
 
 
 @dataclass(frozen=True)
@@ -90,7 +92,7 @@ def check_engine_name(name: str) -> str:
     ScenarioError naming ``engine.name`` and the registered names. The scenario schema knows no
     engines (the model layer imports nothing above it): every run checks here, before anything
     is written (:func:`hopperflow.workflows.checks.check_start`)."""
-    from ..model.scenario import ScenarioError
+    from ..model.setup import ScenarioError
 
     names = engine_names()
     if name not in names:

@@ -169,8 +169,10 @@ class FieldRecorder:
     ``finish(sim)`` at the end. Writes under ``out_dir`` (None: keeps the results in memory)."""
 
     def __init__(self, s, out_dir: Path | None):
+        """``s``: the resolved :class:`~hopperflow.model.setup.Setup` (its number-mean diameter is the
+        default kernel width), or a scenario."""
         self.s = s
-        self.st = field_settings(s)
+        self.st = field_settings(s, getattr(s.particles, "number_mean_diameter", None))
         self.out_dir = out_dir
         w, kern = self.st["width"], self.st["kernel"]
         r_max, z_lo, z_hi = _grid_extent(s, w, kern)

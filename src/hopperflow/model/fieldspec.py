@@ -20,15 +20,21 @@ def default_spacing(kernel: str, width: float) -> float:
     return 0.5 * width if kernel == "gauss" else 0.25 * width
 
 
-def field_settings(s) -> dict:
-    """The resolved field settings of scenario ``s`` (module docstring)."""
+def field_settings(s, mean_diameter: float | None = None) -> dict:
+    """The resolved field settings of scenario ``s`` (module docstring); ``mean_diameter``: the
+    number-mean diameter (m) when already resolved (:class:`hopperflow.model.setup.ParticleSpec`),
+    else computed from ``s.particles``."""
     from .psd import number_mean_diameter
 
     o = s.output
+    if o.fields_width is not None:
+        width = o.fields_width
+    else:
+        width = mean_diameter if mean_diameter is not None else number_mean_diameter(s.particles)
     return dict(
         on=bool(o.fields),
         interval=o.fields_interval if o.fields_interval is not None else 10.0 * o.sample_interval,
-        width=o.fields_width if o.fields_width is not None else number_mean_diameter(s.particles),
+        width=width,
         kernel=o.fields_kernel or "gauss",
         window=o.fields_window if o.fields_window is not None else 1.0,
         windows=[tuple(map(float, w)) for w in (o.fields_windows or [])],

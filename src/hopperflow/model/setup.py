@@ -30,8 +30,10 @@ from types import MappingProxyType
 from typing import Any, Protocol
 
 import numpy as np
+from pydantic import BaseModel
 
 from .protocol import Discharge, Fill, Release, Reporter, phases, reporters
+from .scenario import ScenarioError  # noqa: F401  (re-exported: what resolving and the run's checks raise)
 from .timestep import TimestepInfo
 from .walls import WallModel
 
@@ -51,6 +53,65 @@ class ScenarioLike(Protocol):
 
     def to_dict(self) -> dict[str, Any]: ...
 
+    def to_toml(self) -> str: ...
+
+    def write(self, path: Any) -> None: ...
+
+
+class ReadOnly:
+    """A read-only view of one validated scenario section (a pydantic model): its fields, properties
+    and methods read through; a nested section is viewed read-only too; assigning raises
+    ``AttributeError``. ``unwrap()`` gives the section itself (for the model functions that take it)."""
+
+    __slots__ = ("_section",)
+
+    def __init__(self, section: Any):
+        object.__setattr__(self, "_section", section)
+
+    def __getattr__(self, name: str) -> Any:
+        return _readonly(getattr(object.__getattribute__(self, "_section"), name))
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"a resolved setup is read-only: cannot set {name!r} (resolve a changed scenario)")
+
+    __delattr__ = __setattr__  # type: ignore[assignment]
+
+    def __eq__(self, other: object) -> bool:
+        return unwrap(self) == unwrap(other)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"ReadOnly({unwrap(self)!r})"
+
+    def unwrap(self) -> Any:
+        return object.__getattribute__(self, "_section")
+
+
+def unwrap(obj: Any) -> Any:
+    """The section behind a :class:`ReadOnly` view (``obj`` itself otherwise)."""
+    return object.__getattribute__(obj, "_section") if isinstance(obj, ReadOnly) else obj
+
+
+def _readonly(value: Any) -> Any:
+    if isinstance(value, BaseModel):
+        return ReadOnly(value)
+    if isinstance(value, list):
+        return tuple(value)
+    if isinstance(value, dict):
+        return MappingProxyType(value)
+    return value
+
+
+class _Forward:
+    """A frozen spec whose scenario section's raw values read through (``spec.insertion_packing``
+    is ``section.insertion_packing``), read-only; its own fields are the resolved values."""
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "section" or name.startswith("__"):
+            raise AttributeError(name)
+        return _readonly(getattr(self.section, name))  # type: ignore[attr-defined]
+
 
 def _frozen_array(a) -> np.ndarray:
     """A read-only copy of ``a``."""
@@ -69,7 +130,7 @@ def _frozen_mapping(obj: Any) -> Any:
 
 
 @dataclass(frozen=True)
-class ParticleSpec:
+class ParticleSpec(_Forward):
     """The spheres of a run. ``section``: the scenario's ``particles`` section (what
     :func:`hopperflow.model.psd.sample_diameters` draws from). Bounds from ``particles.*``
     (:func:`~hopperflow.model.psd.diameter_bounds`, m); ``run_*``: the extremes of the spheres the run
@@ -122,9 +183,11 @@ class ContactKind:
 
 
 @dataclass(frozen=True)
-class Contacts:
-    """The contact law and its constants per contact kind (docs/physics.md)."""
+class Contacts(_Forward):
+    """The contact law and its constants per contact kind (docs/physics.md); ``section``: the
+    scenario's ``contact`` section (its raw values read through)."""
 
+    section: Any
     law: str  # contact.law
     entry: Any  # the law's registry entry (hopperflow.model.contact.registry.ContactLaw)
     model: Any  # a composed model's ModelChoice (hopperflow.model.contact.model), None for a preset law
@@ -143,7 +206,7 @@ class Contacts:
 
 
 @dataclass(frozen=True)
-class ProtocolSpec:
+class ProtocolSpec(_Forward):
     """The protocol as phases and reporters (:mod:`hopperflow.model.protocol`), and ``section``
     the scenario's ``protocol`` section for the settings that are not phases (max_overlap_ratio,
     fill_time, ...)."""
@@ -154,11 +217,11 @@ class ProtocolSpec:
     reporters: tuple[Reporter, ...]
     section: Any
 
-    def every(self, name: str) -> float | None:
-        """The interval of reporter ``name`` (s, simulated or wall clock; None: off)."""
+    def reporter(self, name: str) -> Reporter:
+        """The reporter ``name`` (:func:`hopperflow.model.protocol.reporter`)."""
         for r in self.reporters:
             if r.name == name:
-                return r.interval
+                return r
         raise KeyError(f"no reporter {name!r}")
 
 
@@ -168,16 +231,16 @@ class Setup:
     (``--from``), whose spheres then set the time step, the reference impacts and the extremes."""
 
     name: str
-    engine: str  # engine.name
-    threads: int | None  # engine.threads
-    hopper: Any  # the scenario's hopper section (dimensions: cylinder_height, z_exit, ...)
+    engine: Any  # the scenario's engine section, read-only (name, threads, ...)
+    hopper: Any  # the scenario's hopper section, read-only (cylinder_height, z_exit, ...)
+    material: Any  # the scenario's material section, read-only
     walls: WallModel  # the vessel's wall model (pack() gives each simulation its own packed rows)
     box: np.ndarray  # (3, 2) m, the domain box (hopperflow.model.geometry.box_bounds), read-only
     particles: ParticleSpec
     contact: Contacts
     timestep: TimestepInfo
     protocol: ProtocolSpec
-    output: Any  # the scenario's output section
+    output: Any  # the scenario's output section, read-only
     from_bed: bool
     data: Mapping[str, Any]  # the validated scenario as a read-only nested mapping (to_dict())
     scenario: ScenarioLike  # a private deep copy of the validated scenario, for the writers
@@ -190,6 +253,14 @@ class Setup:
     def to_dict(self) -> dict[str, Any]:
         """The scenario's data (a fresh, mutable dict: :meth:`hopperflow.model.scenario.Scenario.to_dict`)."""
         return self.scenario.to_dict()
+
+    def to_toml(self) -> str:
+        """The scenario as TOML (:meth:`hopperflow.model.scenario.Scenario.to_toml`)."""
+        return self.scenario.to_toml()
+
+    def write(self, path) -> None:
+        """scenario.toml (:meth:`hopperflow.model.scenario.Scenario.write`)."""
+        self.scenario.write(path)
 
 
 def resolve(scenario: Any, bed=None) -> Setup:
@@ -232,6 +303,7 @@ def resolve(scenario: Any, bed=None) -> Setup:
         for name, par in (("particle_particle", pp), ("particle_wall", pw))
     }
     contacts = Contacts(
+        section=s.contact,
         law=s.contact.law,
         entry=law,
         model=choice_of(s.contact, s.material),
@@ -243,20 +315,39 @@ def resolve(scenario: Any, bed=None) -> Setup:
     protocol = ProtocolSpec(fill, release, discharge, reporters(s), s.protocol)
     return Setup(
         name=s.name,
-        engine=s.engine.name,
-        threads=s.engine.threads,
-        hopper=s.hopper,
+        engine=ReadOnly(s.engine),
+        hopper=ReadOnly(s.hopper),
+        material=ReadOnly(s.material),
         walls=vessel_walls(s.hopper),
         box=_frozen_array(box_bounds(s.hopper)),
         particles=spec,
         contact=contacts,
         timestep=ts,
         protocol=protocol,
-        output=s.output,
+        output=ReadOnly(s.output),
         from_bed=bed is not None,
         data=_frozen_mapping(s.to_dict()),
         scenario=s,
     )
+
+
+# what an engine's entry point accepts: the runner's resolved Setup, or a scenario (resolved there)
+SetupOrScenario = Setup | ScenarioLike
+
+
+def from_data(data: dict[str, Any], source: str = "scenario", bed=None) -> Setup:
+    """Validate scenario ``data`` (:func:`hopperflow.model.scenario.from_dict`) and :func:`resolve` it:
+    for an engine module that builds a scenario of its own (the LAMMPS collision cross-check)."""
+    from .scenario import from_dict
+
+    return resolve(from_dict(data, source), bed)
+
+
+def preset_data(name: str) -> dict[str, Any]:
+    """A shipped preset's data (:func:`hopperflow.model.scenario.preset_dict`)."""
+    from .scenario import preset_dict
+
+    return preset_dict(name)
 
 
 def as_setup(obj: Any, bed=None) -> Setup:

@@ -104,13 +104,14 @@ def run(
             )
         return RunOutput(done.timeseries, done.bed, done.final, res.summary, done.fill_timeseries, Path(out_dir))
     # the same checks as with a directory (and as the CLI and a study's cases): hopperflow.workflows.checks
-    bed = check_start(s, bed).bed
+    start = check_start(s, bed)
+    bed, setup = start.bed, start.setup  # the scenario resolved once, for the engine
     engine = runner._engine_module(s.engine.name)
     runner._engine_ready(s, engine)
     if s.engine.name == "native":
-        out: EngineOutput = engine.run(s, None, bed=bed, progress=progress)
+        out: EngineOutput = engine.run(setup, None, bed=bed, progress=progress)
     else:
         with tempfile.TemporaryDirectory(prefix="hopperflow-") as tmp:
-            out = engine.run(s, Path(tmp), bed=bed, progress=progress)
+            out = engine.run(setup, Path(tmp), bed=bed, progress=progress)
     summary = runner.summarize(s, out, classify)
     return RunOutput(out.timeseries, out.bed, out.final, summary, out.fill_timeseries, None)

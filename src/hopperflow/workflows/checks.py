@@ -42,10 +42,13 @@ MAX_BED_OVERLAP = 0.1  # overlap / smaller diameter of two spheres of a starting
 
 @dataclass
 class StartState:
-    """What a run starts from, checked: the starting bed (None: filled) and the time step."""
+    """What a run starts from, checked: the starting bed (None: filled), the time step, and the
+    scenario resolved once with that bed (:class:`hopperflow.model.setup.Setup`), which the engines,
+    measurements and writers take."""
 
     bed: Any
     timestep: Any
+    setup: Any = None
 
 
 def check_scenario_type(s) -> None:
@@ -128,11 +131,12 @@ def check_bed(bed, s, source: str = "the bed") -> None:
 def check_start(s, from_bed=None) -> StartState:
     """Every check before a run (module docstring), in order: the scenario (its type, its
     physical ranges), the starting bed when ``from_bed`` is given (a path, or a ParticleSet),
-    the time step it implies, the fill (no bed) and the step count. Returns the bed (read) and
-    the :class:`~hopperflow.model.timestep.TimestepInfo`. Nothing is written."""
+    the time step it implies, the fill (no bed) and the step count. Returns the bed (read), the
+    :class:`~hopperflow.model.timestep.TimestepInfo` and the resolved
+    :class:`~hopperflow.model.setup.Setup`. Nothing is written."""
     from ..io.particles import ParticleSet, read_particles
     from ..model.scenario import ScenarioError
-    from ..model.timestep import choose_timestep
+    from ..model.setup import resolve
 
     check_scenario_type(s)
     from ..engines.registry import check_engine_name
@@ -149,15 +153,16 @@ def check_start(s, from_bed=None) -> StartState:
         else:
             raise TypeError(f"bed: expected a ParticleSet or a path, got {type(from_bed).__name__}")
         check_bed(bed, s, src)
-    ts = choose_timestep(s, bed=bed)
+    setup = resolve(s, bed)  # the time step first (a refused step raises here), then the rest, once
     if bed is None:
-        check_fills(s)
-    check_steps(s, ts, filled=bed is None)
-    return StartState(bed, ts)
+        check_fills(s, setup.particles.max_diameter)
+    check_steps(s, setup.timestep, filled=bed is None)
+    return StartState(bed, setup.timestep, setup)
 
 
-def check_fills(s) -> None:
-    """Refuse, before any computation, a scenario that cannot put a sphere in the hopper."""
+def check_fills(s, max_diameter: float | None = None) -> None:
+    """Refuse, before any computation, a scenario that cannot put a sphere in the hopper;
+    ``max_diameter``: the largest diameter (m) when already resolved, else from ``particles.*``."""
     from ..engines.native.insertion import lattice_spacing
     from ..model.psd import diameter_bounds
     from ..model.scenario import ScenarioError
@@ -167,7 +172,7 @@ def check_fills(s) -> None:
             "protocol.fill_time = 0 s leaves no time to insert spheres: give a fill time > 0 s, or start "
             "from a bed with --from BED"
         )
-    dmax = diameter_bounds(s.particles)[1]
+    dmax = max_diameter if max_diameter is not None else diameter_bounds(s.particles)[1]
     sp = lattice_spacing(dmax, s.protocol.insertion_packing)
     h = s.hopper
     if h.cylinder_radius - 0.5 * sp <= 0 or h.cylinder_height - 0.5 * dmax < sp:

@@ -241,6 +241,7 @@ def run_scenario(
     out_dir = Path(out_dir)
     start = check_start(s, from_bed)  # every check of the scenario, the bed and the step, first
     bed, ts_info = start.bed, start.timestep
+    setup = start.setup  # the scenario resolved once: what the engine takes (hopperflow.model.setup)
     engine = _engine_module(s.engine.name)
     _engine_ready(s, engine)
     fp = rundir.fingerprint(s.to_dict(), rundir.bed_digest(bed))
@@ -259,7 +260,7 @@ def run_scenario(
         before = rundir.entries(out_dir)
         rundir.note_files(out_dir, rundir.RUN_WRITES)  # listed before written (a kill -9 leaves them listed)
         try:
-            return _run_locked(s, out_dir, bed, ts_info, fp, engine, progress, classify, figure)
+            return _run_locked(s, setup, out_dir, bed, ts_info, fp, engine, progress, classify, figure)
         finally:
             rundir.note_files(out_dir, rundir.entries(out_dir) - before, prune=True)
 
@@ -293,8 +294,9 @@ def _repair_scenario_file(s: Scenario, out_dir: Path) -> None:
     print(f"warning: {path} was unreadable; rewritten from this run's scenario", file=sys.stderr)
 
 
-def _run_locked(s, out_dir, bed, ts_info, fp, engine, progress, classify, figure) -> RunResult:
-    """The body of :func:`run_scenario` once the directory is locked and checked."""
+def _run_locked(s, setup, out_dir, bed, ts_info, fp, engine, progress, classify, figure) -> RunResult:
+    """The body of :func:`run_scenario` once the directory is locked and checked; the engine takes
+    the resolved ``setup`` (:class:`hopperflow.model.setup.Setup`)."""
     from ..io import rundir
 
     ckpt = out_dir / "checkpoint.npz"
@@ -309,7 +311,7 @@ def _run_locked(s, out_dir, bed, ts_info, fp, engine, progress, classify, figure
 
     try:
         with track_run(progress, out_dir, s) as prog:
-            out = engine.run(s, out_dir, bed=bed, progress=prog)
+            out = engine.run(setup, out_dir, bed=bed, progress=prog)
             _check_happened(out)
     except SimulationError as err:
         partial = getattr(err, "partial", None)

@@ -7,13 +7,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from ...io.particles import ParticleSet
-from ...model.scenario import Scenario
+from ...model.setup import SetupOrScenario
 from ..base import EngineOutput
 from ..native import driver as native_driver
 from .simulation import GpuSimulation
 
 
 def run(
-    scenario: Scenario, out_dir: str | Path | None, *, bed: ParticleSet | None = None, progress=None
+    scenario: SetupOrScenario, out_dir: str | Path | None, *, bed: ParticleSet | None = None, progress=None
 ) -> EngineOutput:
     return native_driver.run(scenario, out_dir, bed=bed, progress=progress, simulation=GpuSimulation)

@@ -4,7 +4,8 @@ Sphere–sphere: two atoms with ``pair_style granular`` / ``gran/hertz/history``
 atom against a ``fix wall/gran`` plane (x = 0). Sphere 1 starts just out of contact and moves
 along +x (the normal) at ``speed·cos(angle)`` with a tangential component ``speed·sin(angle)``
 along z and spin ``spin`` (rad/s) about y; sphere 2 (when present) starts at rest. No gravity.
-Everything SI; the same :class:`~hopperflow.model.scenario.Scenario` constants as a hopper run.
+Everything SI; the same scenario constants as a hopper run (a resolved
+:class:`~hopperflow.model.setup.Setup`, or a scenario).
 """
 
 from __future__ import annotations
@@ -15,13 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ...model.scenario import Scenario
+from ...model.setup import SetupOrScenario
 from .laws import law_commands
 from .runner import LammpsError, find_lammps, run_lammps
 
 
 def lammps_collision(
-    scenario: Scenario,
+    scenario: SetupOrScenario,
     *,
     diameter: float | None = None,
     speed: float = 1.0,

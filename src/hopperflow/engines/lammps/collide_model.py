@@ -6,17 +6,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...model.scenario import Scenario
+from ...model.setup import Setup, from_data, preset_data
 
 
-def scenario_for_collision(spec) -> Scenario:
-    """The scenario whose material and [contact] section are those of a ``collide``
+def scenario_for_collision(spec) -> Setup:
+    """The (resolved) scenario whose material and [contact] section are those of a ``collide``
     :class:`~hopperflow.engines.collide.CollisionSpec` with sub-models (for the LAMMPS cross-check)."""
     from ...model.contact.model import KINDS as SUBMODEL_FIELDS
     from ...model.contact.model import PARAMETER_FIELDS as SUBMODEL_PARAMETERS
-    from ...model.scenario import from_dict, preset_dict
 
-    d = preset_dict("quick")
+    d = preset_data("quick")
     contact = {k: getattr(spec, k) for k in SUBMODEL_FIELDS + SUBMODEL_PARAMETERS if getattr(spec, k) is not None}
     contact["law"] = "composed"
     if spec.parameters:
@@ -36,7 +35,7 @@ def scenario_for_collision(spec) -> Scenario:
     d["hopper"] = dict(
         d.get("hopper", {}), outlet_diameter=max(20 * spec.radius, 0.01), cylinder_radius=max(100 * spec.radius, 0.1)
     )
-    return from_dict(d, "collide")
+    return from_data(d, "collide")
 
 
 def lammps_model_collision(spec, native: dict | None = None) -> dict:

@@ -43,14 +43,11 @@ import numpy as np
 from ...io.particles import ParticleSet, write_lammps_data
 from ...measure.bed import DEFAULT_SETTLE_FRACTION
 from ...measure.registry import Measurement, lammps_measurements
-from ...model.geometry import box_bounds
 from ...model.materials import GRAVITY
-from ...model.protocol import Discharge, Fill, Release, StopRule, phases, reporter
-from ...model.psd import diameter_bounds
-from ...model.scenario import Scenario
-from ...model.timestep import choose_timestep
-from ...model.vessels import vessel_walls
+from ...model.protocol import Discharge, Fill, Release, StopRule, phases
+from ...model.setup import Setup, SetupOrScenario
 from .laws import law_commands
+from .resolved import deck_setup
 from .walls import wall_regions
 
 DECK = "in.hopper"
@@ -106,15 +103,15 @@ def _balance(ranks: int, every: int) -> list[str]:
     return ["balance 1.05 rcb", f"fix bal all balance {every} 1.05 rcb"]
 
 
-def _wall_regions(s: Scenario) -> list[str]:
+def _wall_regions(s: Setup) -> list[str]:
     """The hopper's walls as LAMMPS regions: the wall model's translation
     (:func:`hopperflow.engines.lammps.walls.wall_regions`)."""
-    return wall_regions(vessel_walls(s.hopper))
+    return wall_regions(s.walls)
 
 
-def bed_for_lammps(bed: ParticleSet, s: Scenario) -> ParticleSet:
+def bed_for_lammps(bed: ParticleSet, s: Setup) -> ParticleSet:
     """The bed's particles that lie inside the box (LAMMPS refuses atoms outside it)."""
-    box = box_bounds(s.hopper)
+    box = s.box
     inside = np.all((bed.positions > box[:, 0]) & (bed.positions < box[:, 1]), axis=1)
     return bed.select(inside)
 
@@ -148,7 +145,7 @@ _BUILTIN_VARS = "${md} ${nin} ${ke} ${ovl} ${nall}"
 
 
 def _fill_prelude(
-    s: Scenario, dt: float, fill_steps: int, sample: int, ranks: int, every_bal: int, extra: tuple = ()
+    s: Setup, dt: float, fill_steps: int, sample: int, ranks: int, every_bal: int, extra: tuple = ()
 ) -> list[str]:
     """The fill's time series (``fill_timeseries.txt``, time counted from −fill_time) and, on
     several ranks, the load balance (both fill modes)."""
@@ -167,15 +164,15 @@ def wave_file(k: int) -> str:
     return WAVE_DATA.format(k)
 
 
-def write_wave(out: Path, k: int, wave: ParticleSet, s: Scenario) -> str:
+def write_wave(out: Path, k: int, wave: ParticleSet, s: Setup) -> str:
     """``wave_k.data`` (atom style sphere, with velocities) for ``read_data … add append``."""
     name = wave_file(k)
-    write_lammps_data(out / name, wave, box_bounds(s.hopper), title=f"hopperflow insertion wave {k} for {s.name}")
+    write_lammps_data(out / name, wave, s.box, title=f"hopperflow insertion wave {k} for {s.name}")
     return name
 
 
 def _scheduled_fill(
-    s: Scenario, out: Path, dt: float, fill_steps: int, sample: int, cap_steps: int, fill: Fill
+    s: Setup, out: Path, dt: float, fill_steps: int, sample: int, cap_steps: int, fill: Fill
 ) -> tuple[list[str], int]:
     """Deck lines of a scheduled fill (fill.plan_waves) and the wave files beside the deck:
     ``wave_k.data`` (the spheres) and ``wave_k.in`` (when wave k goes in). The end rule is the
@@ -188,7 +185,7 @@ def _scheduled_fill(
 
     waves = plan_waves(s)
     nw = len(waves)
-    dmax = diameter_bounds(s.particles)[1]
+    dmax = s.particles.max_diameter
     iv = insertion_interval(s) - 1e-12
     ke_room = NO_ROOM_KE * 9.81 * spacing(s)
     for k, w in enumerate(waves):
@@ -367,7 +364,7 @@ def _discharge_loop(discharge: Discharge, dt: float, sample: int) -> list[str]:
 
 
 def write_deck(
-    s: Scenario,
+    s: SetupOrScenario,
     out_dir: str | Path,
     *,
     bed: ParticleSet | None = None,
@@ -397,7 +394,11 @@ def write_deck(
     """
     if fill not in ("scheduled", "driven"):
         raise ValueError(f"fill = {fill!r}: expected 'scheduled' or 'driven'")
-    fill_ph, _, discharge = phases(s, from_bed=bed is not None) if protocol is None else protocol
+    s = deck_setup(s)  # ``s``: a resolved Setup or a scenario; time step, constants and Fill from particles.*
+    if protocol is None:  # the resolved protocol (a run from a bed: a Fill of zero duration)
+        p_ = s.protocol
+        protocol = (p_.fill, p_.release, p_.discharge) if bed is None else phases(s, from_bed=True)
+    fill_ph, _, discharge = protocol
     extra = _extra_measurements()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -405,17 +406,17 @@ def write_deck(
         old.unlink()
     ranks = s.engine.ranks if ranks is None else ranks
     h, p = s.hopper, s.protocol
-    dt = choose_timestep(s).dt
-    _, dmax = diameter_bounds(s.particles)
+    dt = s.dt
+    dmax = s.particles.max_diameter
     law = law_commands(s)
-    box = box_bounds(h)
-    sample = reporter(s, "timeseries").every_steps(dt)
+    box = s.box
+    sample = s.protocol.reporter("timeseries").every_steps(dt)
     fill_steps = 0 if bed is not None else max(0, int(round(fill_ph.duration / dt)))  # a bed: no fill
     cap_steps = 0 if bed is not None else max(fill_steps, int(round(fill_ph.cap / dt)))
     run_steps = max(1, int(round(discharge.run_time / dt)))
-    snap = reporter(s, "snapshots")
+    snap = s.protocol.reporter("snapshots")
     snap_steps = snap.every_steps(dt) if snap.interval is not None else None
-    monodisperse = s.particles.psd is None
+    monodisperse = not s.particles.polydisperse
     L: list[str] = []
     add = L.append
     add(f"# hopperflow LAMMPS deck for scenario '{s.name}' (law {s.contact.law}); SI units")
@@ -543,7 +544,7 @@ def write_deck(
     )
 
 
-def batch_script(s: Scenario, deck: Path, ranks: int) -> str:
+def batch_script(s: SetupOrScenario, deck: Path, ranks: int) -> str:
     """A Slurm batch script example for a cluster's own LAMMPS (``srun lmp -in in.hopper``)."""
     nodes = max(1, math.ceil(ranks / 64))
     return f"""#!/bin/bash

@@ -14,11 +14,12 @@ import numpy as np
 
 from ...io.particles import ParticleFileError, ParticleSet, read_lammps_dump
 from ...measure.bed import TimeSeries
-from ...model.protocol import phases, reporter
-from ...model.scenario import Scenario
+from ...model.protocol import phases
+from ...model.setup import Setup, SetupOrScenario
 from ..base import TIMESERIES_COLUMNS, EngineOutput
 from . import deck as D
 from . import fill as F
+from .resolved import deck_setup
 from .runner import LammpsError, LammpsSession, check_granular, find_lammps, run_lammps
 from .snapshots import collect_snapshots, raw_snapshots
 
@@ -124,7 +125,7 @@ def _loop_time(log: Path) -> float:
 
 
 class _Progress:
-    def __init__(self, progress, wd: Path, info: D.DeckInfo, s: Scenario):
+    def __init__(self, progress, wd: Path, info: D.DeckInfo, s: Setup):
         import time
 
         self.progress, self.wd, self.info, self.s = progress, wd, info, s
@@ -164,9 +165,11 @@ class _Progress:
                 return
 
 
-def write_deck(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | None = None) -> Path:
+def write_deck(scenario: SetupOrScenario, out_dir: str | Path, *, bed: ParticleSet | None = None) -> Path:
     """``--deck-only``: write ``in.hopper``, ``bed.data`` (when a bed is given) and a Slurm batch
-    example ``run_lammps.slurm`` into ``out_dir``; returns the deck's path."""
+    example ``run_lammps.slurm`` into ``out_dir``; returns the deck's path. ``scenario``: a
+    resolved Setup or a scenario (resolved here, :func:`.resolved.deck_setup`)."""
+    scenario = deck_setup(scenario)
     out = Path(out_dir)
     info = D.write_deck(scenario, out, bed=bed)
     ranks = max(scenario.engine.ranks, 1)
@@ -175,17 +178,16 @@ def write_deck(scenario: Scenario, out_dir: str | Path, *, bed: ParticleSet | No
 
 
 def read_run_dir(
-    scenario: Scenario, wd: str | Path, info: D.DeckInfo | None = None, *, wall_time: float = float("nan")
+    scenario: SetupOrScenario, wd: str | Path, info: D.DeckInfo | None = None, *, wall_time: float = float("nan")
 ) -> EngineOutput:
     """Turn a finished LAMMPS run directory (this engine's, or a cluster run of ``write_deck``'s
-    deck) into an EngineOutput."""
+    deck) into an EngineOutput. ``scenario``: a resolved Setup or a scenario."""
     wd = Path(wd)
+    scenario = deck_setup(scenario)
     dt = info.dt if info else None
     if dt is None:
-        from ...model.timestep import choose_timestep
-
-        dt = choose_timestep(scenario).dt
-    sample = info.sample_steps if info else reporter(scenario, "timeseries").every_steps(dt)
+        dt = scenario.dt
+    sample = info.sample_steps if info else scenario.protocol.reporter("timeseries").every_steps(dt)
     bed = read_dump(wd / "bed.dump")
     final = read_dump(wd / "final.dump")
     n_bed = int(np.sum(bed.positions[:, 2] >= scenario.hopper.z_exit)) if len(bed) else 0
@@ -193,7 +195,7 @@ def read_run_dir(
     ts = read_timeseries(wd / "timeseries.txt", first)
     fill = read_timeseries(wd / "fill_timeseries.txt")
     # the fill's end (LAMMPS time since the fill began; atoms); no room (the scheduled deck)
-    fill_ph = phases(scenario)[0]
+    fill_ph = scenario.protocol.fill
     nominal = (info.fill_steps if info else max(0, round(fill_ph.duration / dt))) * dt
     fill_time, no_room = nominal, False
     if info is None or not info.has_bed:
@@ -243,13 +245,13 @@ def read_run_dir(
     return EngineOutput(ts, bed, final, info_d, fill)
 
 
-def _driven_fill(sess: LammpsSession, s: Scenario, wd: Path, info: D.DeckInfo, poll) -> dict:
+def _driven_fill(sess: LammpsSession, s: Setup, wd: Path, info: D.DeckInfo, poll) -> dict:
     """The fill, driven segment by segment with the native engine's rules (fill.next_wave,
     fill.fill_ends; engines/native/driver.py ``_Run.run``): a wave at the start, then after each
     ``sample_interval`` the state (time, top of the bed, KE, atoms, mass, mean diameter) decides
     the next wave and whether the fill ends; segments run to the nominal ``fill_time`` and then
     on to ``protocol.fill_cap``. Returns the fill's bookkeeping for the summary."""
-    rng = np.random.default_rng(phases(s)[0].seed)
+    rng = np.random.default_rng(s.protocol.fill.seed)
     requested = s.particles.count
     interval = F.insertion_interval(s)
     fill_time = info.fill_steps * info.dt
@@ -294,7 +296,7 @@ def _driven_fill(sess: LammpsSession, s: Scenario, wd: Path, info: D.DeckInfo, p
 
 
 def run(
-    scenario: Scenario,
+    scenario: SetupOrScenario,
     out_dir: str | Path,
     *,
     bed: ParticleSet | None = None,
@@ -308,9 +310,12 @@ def run(
     from the state as the native engine does (LAMMPS reads its commands from a pipe; the
     commands sent are kept as ``lammps/in.hopper``), ``fill="scheduled"`` runs the ``--deck-only``
     deck with its precomputed waves (fill.py). Raises :class:`LammpsError` (a SimulationError) on
-    failure."""
+    failure. ``scenario``: the runner's resolved :class:`~hopperflow.model.setup.Setup` (or a
+    scenario); the deck's time step, constants and Fill come from ``particles.*``, not from the
+    bed (:func:`.resolved.deck_setup`)."""
     if fill not in ("driven", "scheduled"):
         raise ValueError(f"fill = {fill!r}: expected 'driven' or 'scheduled'")
+    scenario = deck_setup(scenario)
     out = Path(out_dir).resolve()
     wd = out / SUBDIR
     wd.mkdir(parents=True, exist_ok=True)

@@ -38,43 +38,51 @@ from ...io.particles import ParticleSet
 from ...measure.bed import fill_may_end, settle_threshold
 from ...model import materials as mat
 from ...model.geometry import volume_below
-from ...model.protocol import Fill, phases
-from ...model.psd import diameter_bounds
-from ...model.scenario import Scenario
+from ...model.protocol import Fill
+from ...model.setup import Setup, SetupOrScenario
 from ..native.insertion import insertion_slab, lattice_spacing, make_wave, min_slab_height
+from .resolved import deck_setup
 
 PLAN_PACKING = 0.5  # packing fraction assumed for the predicted bed top (settled beds: 0.57–0.6)
 PLAN_MARGIN = 2.0  # … plus this many d_max for the rough surface (the top is max(z + r), not the mean)
 NO_ROOM_KE = 1e-3  # "settled" for the no-room rule: KE per particle < NO_ROOM_KE m g s (as native)
 
 
-def _fill(s: Scenario) -> Fill:
-    """The scenario's Fill phase (:func:`hopperflow.model.protocol.phases`)."""
-    return phases(s)[0]
+def _fill(s: Setup) -> Fill:
+    """The scenario's Fill phase (:func:`hopperflow.model.protocol.phases`, resolved)."""
+    return s.protocol.fill
 
 
-def insertion_interval(s: Scenario) -> float:
+def insertion_interval(s: SetupOrScenario) -> float:
     """Seconds between waves: the Fill's ``insertion_interval`` or, for ``"auto"``, half the time a
     sphere takes to fall the cylinder height, 0.5 sqrt(2 H / g) (as the native engine)."""
+    s = deck_setup(s)
     iv = _fill(s).insertion_interval
     if iv == "auto":
         return 0.5 * math.sqrt(2.0 * s.hopper.cylinder_height / mat.GRAVITY)
     return float(iv)
 
 
-def spacing(s: Scenario) -> float:
+def spacing(s: SetupOrScenario) -> float:
     """Insertion lattice spacing s (m) for the largest sphere."""
-    return lattice_spacing(diameter_bounds(s.particles)[1], _fill(s).insertion_packing)
+    s = deck_setup(s)
+    return lattice_spacing(s.particles.max_diameter, _fill(s).insertion_packing)
 
 
 def next_wave(
-    s: Scenario, remaining: int, top_of_bed: float, ke_per_particle: float, mean_mass: float, rng: np.random.Generator
+    s: SetupOrScenario,
+    remaining: int,
+    top_of_bed: float,
+    ke_per_particle: float,
+    mean_mass: float,
+    rng: np.random.Generator,
 ) -> tuple[ParticleSet | None, bool]:
     """The native insertion rule once the insertion interval has elapsed (mirrors
     ``engines/native/driver.py`` ``_Run._maybe_insert``): returns (wave or None, no_room).
 
     ``top_of_bed``: max(z + r) over the particles in (m; −inf when none); ``ke_per_particle`` (J)
     and ``mean_mass`` (kg) for the "settled, so no room" test KE/n < 1e-3 m g s."""
+    s = deck_setup(s)
     z_lo, z_hi = insertion_slab(s, top_of_bed)
     sp = spacing(s)
     if z_hi - z_lo < min_slab_height(s):
@@ -84,7 +92,7 @@ def next_wave(
 
 
 def fill_ends(
-    s: Scenario,
+    s: SetupOrScenario,
     past_nominal: bool,
     inserted: int,
     requested: int,
@@ -99,7 +107,7 @@ def fill_ends(
     room), an explicit threshold or ``past_nominal`` (the fill is past ``fill_time``), and the
     kinetic energy per sphere ``ke_total / n`` (J) below the threshold, from the mean mass
     ``mass_total / n`` (kg) and ``mean_diameter`` (m) of the spheres in."""
-    settle = _fill(s).settle_kinetic_energy
+    settle = _fill(deck_setup(s)).settle_kinetic_energy
     if not fill_may_end(settle, past_nominal, inserted >= requested or no_room):
         return False
     if n <= 0:
@@ -108,12 +116,12 @@ def fill_ends(
     return bool(ke_total / n < thr)
 
 
-def _predicted_top(s: Scenario, solid_volume: float) -> float:
+def _predicted_top(s: Setup, solid_volume: float) -> float:
     """Predicted top of the bed (m): the height below which ``solid_volume`` at
     :data:`PLAN_PACKING` fills the hopper, plus :data:`PLAN_MARGIN` d_max."""
     target = solid_volume / PLAN_PACKING
     h = s.hopper
-    margin = PLAN_MARGIN * diameter_bounds(s.particles)[1]
+    margin = PLAN_MARGIN * s.particles.max_diameter
     lo, hi = h.z_exit, h.cylinder_height
     if volume_below(h, hi) <= target:
         return hi + margin
@@ -135,11 +143,12 @@ class PlannedWave:
     z_lo: float
 
 
-def plan_waves(s: Scenario) -> list[PlannedWave]:
+def plan_waves(s: SetupOrScenario) -> list[PlannedWave]:
     """The waves of a scheduled (deck-only) fill. Wave 0 is the native first wave (empty hopper);
     wave k ≥ 1 goes into the slab above the top predicted for waves 0..k-1 settled at
     :data:`PLAN_PACKING`, with as many spheres as are still missing. At most one wave per
     insertion interval of the longest fill, ``protocol.fill_cap``."""
+    s = deck_setup(s)
     fill = _fill(s)
     rng = np.random.default_rng(fill.seed)
     requested = s.particles.count

@@ -42,9 +42,9 @@ import math
 from dataclasses import dataclass
 
 from ...model import materials as mat
-from ...model.contact.calibration import scenario_law_parameters as _scenario_law_parameters
 from ...model.contact.calibration import wall_material  # noqa: F401  (re-exported)
-from ...model.scenario import Scenario
+from ...model.setup import SetupOrScenario
+from .resolved import deck_setup
 
 
 def _g(x: float) -> str:
@@ -62,12 +62,14 @@ class LawCommands:
     xt_wall: float | None = None
 
 
-def scenario_law_parameters(s: Scenario) -> tuple[mat.LawParameters, mat.LawParameters]:
-    """(particle–particle, particle–wall) constants: the native engine's, the law's registry
-    entry (:func:`hopperflow.model.contact.registry.scenario_law_parameters`; hertz_history: γ_n
+def scenario_law_parameters(s: SetupOrScenario) -> tuple[mat.LawParameters, mat.LawParameters]:
+    """(particle–particle, particle–wall) constants: the native engine's, resolved once
+    (:attr:`hopperflow.model.setup.Setup.contact`, from
+    :func:`hopperflow.model.contact.calibration.scenario_law_parameters`; hertz_history: γ_n
     calibrated per contact kind so that a head-on impact at the reference speed rebounds with the
-    input e)."""
-    return _scenario_law_parameters(s)
+    input e). ``s``: a Setup or a scenario (resolved without a bed, :func:`.resolved.deck_setup`)."""
+    c = deck_setup(s).contact
+    return c.particle_particle.parameters, c.particle_wall.parameters
 
 
 def mindlin_xt(p: mat.LawParameters) -> float:
@@ -75,7 +77,9 @@ def mindlin_xt(p: mat.LawParameters) -> float:
     return math.sqrt(4.0 * p.g_star / p.e_star)
 
 
-def law_commands(s: Scenario) -> LawCommands:
+def law_commands(s: SetupOrScenario) -> LawCommands:
+    """The pair and wall commands of ``s`` (a Setup or a scenario)."""
+    s = deck_setup(s)
     if s.contact.law == "composed":  # docs/physics.md, contact sub-models: sub-models (engines/lammps/submodels.py)
         from .submodels import composed_commands
 
@@ -98,7 +102,7 @@ def law_commands(s: Scenario) -> LawCommands:
         return LawCommands(f"pair_style gran/hertz/history {args_p}", "pair_coeff * *", wall, pp, pw, None, xt_w)
     m = s.material
     nu = m.poisson_ratio
-    Ew, nuw, ew, muw = wall_material(s)
+    Ew, nuw, ew, muw = s.material.wall_values()
     xt_p, xt_w = mindlin_xt(pp), mindlin_xt(pw)
     coeff = (
         f"hertz/material {_g(m.youngs_modulus)} {_g(m.restitution)} {_g(nu)} "

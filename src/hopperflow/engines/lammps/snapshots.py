@@ -22,8 +22,9 @@ import re
 from pathlib import Path
 
 from ...io.particles import read_lammps_dump
-from ...model.scenario import Scenario
+from ...model.setup import SetupOrScenario
 from .deck import DISCHARGE_SNAPSHOTS, FILL_SNAPSHOTS, SNAPSHOT_DIR
+from .resolved import deck_setup
 
 _NUM = re.compile(r"\.(\d+)\.dump$")
 
@@ -65,7 +66,7 @@ def _retimed(text: str, step: int, time: float) -> str:
 
 
 def collect_snapshots(
-    s: Scenario, wd: str | Path, out_dir: str | Path, *, dt: float | None = None, fill_time: float | None = None
+    s: SetupOrScenario, wd: str | Path, out_dir: str | Path, *, dt: float | None = None, fill_time: float | None = None
 ) -> int:
     """Move the snapshot dumps of the LAMMPS directory ``wd`` into ``out_dir/snapshots`` (see the
     module docstring); returns the number of snapshots. ``dt`` (s; default the scenario's
@@ -78,9 +79,7 @@ def collect_snapshots(
     if not raw:
         return 0
     if dt is None:
-        from ...model.timestep import choose_timestep
-
-        dt = choose_timestep(s).dt
+        dt = deck_setup(s).dt
     if fill_time is None:
         fill_time = _fill_time(wd)
     from ...io.vtk import PVD_NAME, SnapshotSeries

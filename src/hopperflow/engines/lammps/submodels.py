@@ -71,9 +71,9 @@ def model_words(choice, values: dict, E: float, nu: float, restitution: float, f
 
 def composed_commands(s) -> tuple[str, str, str]:
     """(pair_style line, pair_coeff line, wall fix arguments) of a composed scenario ``s`` (a
-    :class:`hopperflow.model.scenario.Scenario`, not imported here: the LAMMPS law module imports this)
-    (:func:`hopperflow.engines.lammps.laws.law_commands` wraps them in its ``LawCommands``)."""
-    choice = choice_of(s.contact, s.material)
+    resolved :class:`hopperflow.model.setup.Setup`, whose ``contact.model`` is the choice, or a
+    scenario) (:func:`hopperflow.engines.lammps.laws.law_commands` wraps them in its ``LawCommands``)."""
+    choice = getattr(s.contact, "model", None) or choice_of(s.contact, s.material)
     if choice is None:
         raise ValueError(f"contact.law = {s.contact.law!r} is not a composed model")
     m = s.material

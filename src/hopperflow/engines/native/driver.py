@@ -24,8 +24,8 @@ from ...io.particles import ParticleSet
 from ...io.rundir import CorruptFileError, Interrupted, interrupted, polling
 from ...measure.bed import TimeSeries, fill_may_end, settle_threshold
 from ...measure.registry import sample_native
-from ...model.protocol import Discharge, Fill, phases, reporters
-from ...model.scenario import Scenario
+from ...model.protocol import Discharge, Fill
+from ...model.setup import Setup, SetupOrScenario, as_setup
 from ..base import EngineOutput, SimulationError
 from .insertion import insertion_slab, lattice_spacing, make_wave, min_slab_height
 from .simulation import Simulation, steps_for
@@ -43,7 +43,7 @@ class _NullProgress:
         pass
 
 
-def _fingerprint(s: Scenario, bed: ParticleSet | None) -> str:
+def _fingerprint(s: Setup, bed: ParticleSet | None) -> str:
     d = s.to_dict()
     d.pop("output", None)
     d["engine"] = {"name": d.get("engine", {}).get("name")}
@@ -55,18 +55,17 @@ class _Run:
     """One discharge: holds the simulation, the recorders and the phase bookkeeping."""
 
     def __init__(
-        self, s: Scenario, out_dir: Path | None, bed: ParticleSet | None, progress, simulation: type = Simulation
+        self, s: Setup, out_dir: Path | None, bed: ParticleSet | None, progress, simulation: type = Simulation
     ):
-        self.s = s
+        self.s = s  # the resolved scenario (hopperflow.model.setup): nothing is derived again here
         self.out_dir = out_dir
         self.progress = progress or _NullProgress()
         # ``simulation``: the Simulation class (the GPU engine passes its subclass)
         self.sim = simulation(s, threads=s.engine.threads or None, bed=bed)
         # the protocol as phases and reporters (hopperflow.model.protocol): what this driver runs
-        self.fill: Fill
-        self.discharge: Discharge
-        self.fill, _, self.discharge = phases(s, from_bed=bed is not None)
-        self.every = {r.name: r.interval for r in reporters(s)}  # s (simulated or wall clock)
+        self.fill: Fill = s.protocol.fill
+        self.discharge: Discharge = s.protocol.discharge
+        self.every = {r.name: r.interval for r in s.protocol.reporters}  # s (simulated or wall clock)
         self.rng = np.random.default_rng(self.fill.seed)
         self.fill_ts = TimeSeries()
         self.ts = TimeSeries()
@@ -247,9 +246,7 @@ class _Run:
         if t - self.last_wave_time < interval - 1e-12:
             return
         z_lo, z_hi = insertion_slab(s, self._top_of_bed())
-        from ...model.psd import diameter_bounds
-
-        sp = lattice_spacing(diameter_bounds(s.particles)[1], self.fill.insertion_packing)
+        sp = lattice_spacing(s.particles.max_diameter, self.fill.insertion_packing)
         if z_hi - z_lo < min_slab_height(s):
             # no room above the bed: if it has settled, what is in is all that fits
             ke = self.sim.kinetic_energy() / max(self.sim.n, 1)
@@ -298,14 +295,13 @@ class _Run:
         d = self.out_dir / "snapshots"
         d.mkdir(exist_ok=True)
         from ...io.particles import write_lammps_dump
-        from ...model.geometry import box_bounds
 
         parts = sim.particles()
         if self.s.output.lammps_dump:
             write_lammps_dump(
                 d / f"particles.{sim.steps:09d}.dump",
                 parts,
-                box_bounds(self.s.hopper),
+                self.s.box,
                 timestep=sim.steps,
                 time=sim.time,
             )
@@ -489,7 +485,7 @@ class _Run:
 
 
 def run(
-    scenario: Scenario,
+    scenario: SetupOrScenario,
     out_dir: str | Path | None,
     *,
     bed: ParticleSet | None = None,
@@ -497,12 +493,14 @@ def run(
     simulation: type = Simulation,
 ) -> EngineOutput:
     """Fill (or start from ``bed``), release and discharge ``scenario`` on the CPU; with
-    ``out_dir`` None nothing is written (no checkpoints, no snapshots). ``simulation``: the
-    Simulation class to run the protocol with (the GPU engine passes ``GpuSimulation``)."""
+    ``out_dir`` None nothing is written (no checkpoints, no snapshots). ``scenario``: the resolved
+    :class:`~hopperflow.model.setup.Setup` (the runner's; a scenario is resolved here).
+    ``simulation``: the Simulation class to run the protocol with (the GPU engine passes
+    ``GpuSimulation``)."""
     if out_dir is not None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-    r = _Run(scenario, out_dir, bed, progress, simulation)
+    r = _Run(as_setup(scenario, bed), out_dir, bed, progress, simulation)
     try:
         with polling():
             return r.run()

@@ -28,17 +28,16 @@ from numba import njit
 
 from ...io.particles import ParticleSet
 from ...model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
-from ...model.psd import diameter_bounds, sample_diameters
-from ...model.scenario import Scenario
+from ...model.setup import Setup
 
 
 def lattice_spacing(d_max: float, packing: float) -> float:
     return d_max * (math.pi / (6.0 * packing)) ** (1.0 / 3.0)
 
 
-def wave_sites(s: Scenario, z_lo: float, z_hi: float) -> np.ndarray:
+def wave_sites(s: Setup, z_lo: float, z_hi: float) -> np.ndarray:
     """Lattice-cell centres (M, 3) inside the cylinder slab [z_lo, z_hi] (m)."""
-    _, dmax = diameter_bounds(s.particles)
+    dmax = s.particles.max_diameter
     sp = lattice_spacing(dmax, s.protocol.insertion_packing)
     R = s.hopper.cylinder_radius - 0.5 * sp - 1e-9 * sp
     if R <= 0 or z_hi - z_lo < sp:
@@ -125,52 +124,50 @@ def _rsa_place(radii, R, z_lo, z_hi, seed, attempts):
     return pos, placed
 
 
-def _polydisperse_wave(s: Scenario, count: int, z_lo: float, z_hi: float, rng: np.random.Generator) -> ParticleSet:
-    from ...model.psd import mean_particle_volume
-
+def _polydisperse_wave(s: Setup, count: int, z_lo: float, z_hi: float, rng: np.random.Generator) -> ParticleSet:
     R = s.hopper.cylinder_radius
     volume = math.pi * R * R * max(z_hi - z_lo, 0.0)
-    k = min(count, int(RSA_FILL * s.protocol.insertion_packing * volume / mean_particle_volume(s.particles)))
+    k = min(count, int(RSA_FILL * s.protocol.insertion_packing * volume / s.particles.mean_volume()))
     if k <= 0:
         return ParticleSet(np.zeros((0, 3)), np.zeros(0), np.asarray(s.particles.density))
-    d = np.sort(sample_diameters(s.particles, k, rng))[::-1].copy()  # largest first
+    d = np.sort(s.particles.sample(k, rng))[::-1].copy()  # largest first
     pos, placed = _rsa_place(0.5 * d, R, z_lo, z_hi, int(rng.integers(2**31 - 1)), RSA_ATTEMPTS)
     keep = placed == 1
-    vel = np.tile(np.asarray(s.particles.initial_velocity, float), (int(keep.sum()), 1))
+    vel = np.tile(s.particles.initial_velocity, (int(keep.sum()), 1))
     return ParticleSet(pos[keep], d[keep], np.asarray(s.particles.density), vel)
 
 
-def min_slab_height(s: Scenario) -> float:
+def min_slab_height(s: Setup) -> float:
     """Thinnest slab (m) a wave is inserted into: two lattice layers for one diameter, the
     largest diameter for a size distribution (random addition needs no lattice)."""
-    _, dmax = diameter_bounds(s.particles)
-    if s.particles.psd is None:
+    dmax = s.particles.max_diameter
+    if not s.particles.polydisperse:
         return 2.0 * lattice_spacing(dmax, s.protocol.insertion_packing)
     return dmax
 
 
-def make_wave(s: Scenario, count: int, z_lo: float, z_hi: float, rng: np.random.Generator) -> ParticleSet:
+def make_wave(s: Setup, count: int, z_lo: float, z_hi: float, rng: np.random.Generator) -> ParticleSet:
     """Up to ``count`` spheres in the slab [z_lo, z_hi] (m): fewer if the slab has fewer lattice
     sites (one diameter) or room for less than solid fraction ``protocol.insertion_packing``
     (a size distribution; module docstring)."""
-    if s.particles.psd is not None:
+    if s.particles.polydisperse:
         return _polydisperse_wave(s, count, z_lo, z_hi, rng)
     sites = wave_sites(s, z_lo, z_hi)
     k = min(count, len(sites))
     if k == 0:
         return ParticleSet(np.zeros((0, 3)), np.zeros(0), np.asarray(s.particles.density))
-    _, dmax = diameter_bounds(s.particles)
+    dmax = s.particles.max_diameter
     sp = lattice_spacing(dmax, s.protocol.insertion_packing)
     chosen = sites[np.sort(rng.choice(len(sites), size=k, replace=False))]
     jitter = rng.uniform(-0.5, 0.5, size=(k, 3)) * (sp - dmax)
-    d = sample_diameters(s.particles, k, rng)
-    vel = np.tile(np.asarray(s.particles.initial_velocity, float), (k, 1))
+    d = s.particles.sample(k, rng)
+    vel = np.tile(s.particles.initial_velocity, (k, 1))
     return ParticleSet(chosen + jitter, d, np.asarray(s.particles.density), vel)
 
 
-def insertion_slab(s: Scenario, top_of_bed: float) -> tuple[float, float]:
+def insertion_slab(s: Setup, top_of_bed: float) -> tuple[float, float]:
     """The slab a new wave may use: above everything already inserted, below the top cover."""
-    _, dmax = diameter_bounds(s.particles)
+    dmax = s.particles.max_diameter
     z_hi = s.hopper.cylinder_height - 0.5 * dmax
     z_lo = max(0.0, top_of_bed + dmax)
     return z_lo, z_hi

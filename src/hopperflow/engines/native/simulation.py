@@ -26,10 +26,7 @@ from ...io.particles import ParticleSet
 from ...model import materials as mat
 from ...model.contact.calibration import law_constants  # noqa: F401  (re-exported)
 from ...model.contact.registry import ContactLaw, get_law
-from ...model.geometry import box_bounds
-from ...model.scenario import Scenario
-from ...model.timestep import choose_timestep, particle_extremes
-from ...model.vessels import vessel_walls
+from ...model.setup import Setup, as_setup
 from ...model.walls import WallModel, WallSet, check_packed
 from ..base import SKIN_FRACTION, SimulationError
 from . import kernels as K
@@ -134,16 +131,21 @@ class LawSetup:
     model: object = None  # a composed model's contact.model.ModelChoice (docs/physics.md, contact sub-models)
 
     @classmethod
-    def from_scenario(cls, s: Scenario, bed: ParticleSet | None = None) -> LawSetup:
-        """The scenario's law at its reference impacts (``bed``: the starting bed of a run)."""
-        pp, pw = law_constants(s, bed)
-        from ...model.contact.model import choice_of
+    def from_scenario(cls, s, bed: ParticleSet | None = None) -> LawSetup:
+        """The scenario's law at its reference impacts (``bed``: the starting bed of a run); ``s``:
+        a resolved :class:`~hopperflow.model.setup.Setup` or a scenario (resolved here)."""
+        return cls.from_setup(as_setup(s, bed))
 
-        return cls(get_law(s.contact.law), pp, pw, choice_of(s.contact, s.material))
+    @classmethod
+    def from_setup(cls, setup: Setup) -> LawSetup:
+        """The resolved setup's law and its constants per contact kind (writeable copies: the
+        kernels take plain arrays, the setup's are read-only)."""
+        c = setup.contact
+        return cls(c.entry, np.array(c.pp), np.array(c.pw), c.model)
 
     @classmethod
     def from_material(cls, name: str, material, *, reference: dict | None = None, contact=None) -> LawSetup:
-        """From a :class:`hopperflow.model.scenario.Material` (particle and wall values); ``reference``:
+        """From a scenario's ``material`` section (particle and wall values); ``reference``:
         {"particle_particle": {m_eff, r_eff, impact_speed}, "particle_wall": {...}} for a law that
         calibrates its damping at a reference impact (hertz_history without contact.gamma_n)."""
         law = get_law(name)
@@ -191,8 +193,8 @@ class Simulation:
         and ``bed``, the starting bed of a run (``--from``), sizes the time step, the law's
         reference impacts and the neighbour cells with its diameters and count, not
         ``particles.*``."""
-        if isinstance(state, Scenario):
-            self._init_scenario(state, threads=threads, walls=walls, gravity=gravity, bed=bed)
+        if isinstance(state, Setup) or hasattr(state, "hopper"):  # a resolved setup, or a scenario
+            self._init_scenario(as_setup(state, bed), threads=threads, walls=walls, gravity=gravity, bed=bed)
             return
         if law is None or dt is None or walls is None:
             raise TypeError("Simulation(state, walls, law, dt): walls, law and dt are required")
@@ -228,34 +230,36 @@ class Simulation:
 
     @classmethod
     def from_scenario(
-        cls, scenario: Scenario, threads: int | None = None, *, walls=None, gravity=None, bed: ParticleSet | None = None
+        cls, scenario, threads: int | None = None, *, walls=None, gravity=None, bed: ParticleSet | None = None
     ):
+        """``scenario``: a resolved :class:`~hopperflow.model.setup.Setup`, or a scenario (resolved here)."""
         return cls(scenario, threads=threads, walls=walls, gravity=gravity, bed=bed)
 
-    def _init_scenario(self, scenario: Scenario, threads=None, walls=None, gravity=None, bed=None) -> None:
-        self.scenario = scenario
-        self.ts = choose_timestep(scenario, bed=bed)
-        _, dmax, _ = particle_extremes(scenario, bed)
-        count = len(bed) if bed is not None else scenario.particles.count
-        model = vessel_walls(scenario.hopper)
-        wallset = model.pack()
+    def _init_scenario(self, setup: Setup, threads=None, walls=None, gravity=None, bed=None) -> None:
+        """The scenario form: every value from the resolved ``setup`` (time step, the run's largest
+        sphere and count, the walls, the law's constants, the box), none derived here."""
+        self.scenario = setup
+        self.ts = setup.timestep
+        dmax = setup.particles.run_max_diameter
+        model = setup.walls
+        wallset = model.pack()  # this simulation's own rows (its cap opens and closes)
         if walls is not None:  # (then wall_model is None, below)
             wallset = WallSet(np.ascontiguousarray(walls, dtype=float), [], -1)
         self._setup(
             walls=wallset,
-            law=LawSetup.from_scenario(scenario, bed),
+            law=LawSetup.from_setup(setup),
             dt=self.ts.dt,
-            box=box_bounds(scenario.hopper),
+            box=np.array(setup.box),
             skin=SKIN_FRACTION * dmax,
             dmax=dmax,
-            count=count,
+            count=setup.particles.run_count,
             gravity=gravity,
             threads=threads,
         )
         self.wall_model = model if walls is None else None
-        self.hopper_model = model if walls is None else vessel_walls(scenario.hopper)
-        self.z_exit = scenario.hopper.z_exit
-        self.max_overlap_ratio = scenario.protocol.max_overlap_ratio
+        self.hopper_model = model
+        self.z_exit = setup.hopper.z_exit
+        self.max_overlap_ratio = setup.protocol.max_overlap_ratio
 
     def _setup(
         self,
