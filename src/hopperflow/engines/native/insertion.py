@@ -28,15 +28,21 @@ from numba import njit
 
 from ...io.particles import ParticleSet
 from ...model import jitcache  # noqa: F401  (before any cache=True kernel: the cache notices inlined sources)
-from ...model.setup import Setup
+from ...model.setup import Setup, SetupOrScenario, resolve
+
+
+def _resolved(s: SetupOrScenario) -> Setup:
+    """``s`` itself when resolved (the driver's), else the scenario resolved (a direct call)."""
+    return s if isinstance(s, Setup) else resolve(s)
 
 
 def lattice_spacing(d_max: float, packing: float) -> float:
     return d_max * (math.pi / (6.0 * packing)) ** (1.0 / 3.0)
 
 
-def wave_sites(s: Setup, z_lo: float, z_hi: float) -> np.ndarray:
+def wave_sites(s: SetupOrScenario, z_lo: float, z_hi: float) -> np.ndarray:
     """Lattice-cell centres (M, 3) inside the cylinder slab [z_lo, z_hi] (m)."""
+    s = _resolved(s)
     dmax = s.particles.max_diameter
     sp = lattice_spacing(dmax, s.protocol.insertion_packing)
     R = s.hopper.cylinder_radius - 0.5 * sp - 1e-9 * sp
@@ -137,19 +143,21 @@ def _polydisperse_wave(s: Setup, count: int, z_lo: float, z_hi: float, rng: np.r
     return ParticleSet(pos[keep], d[keep], np.asarray(s.particles.density), vel)
 
 
-def min_slab_height(s: Setup) -> float:
+def min_slab_height(s: SetupOrScenario) -> float:
     """Thinnest slab (m) a wave is inserted into: two lattice layers for one diameter, the
     largest diameter for a size distribution (random addition needs no lattice)."""
+    s = _resolved(s)
     dmax = s.particles.max_diameter
     if not s.particles.polydisperse:
         return 2.0 * lattice_spacing(dmax, s.protocol.insertion_packing)
     return dmax
 
 
-def make_wave(s: Setup, count: int, z_lo: float, z_hi: float, rng: np.random.Generator) -> ParticleSet:
+def make_wave(s: SetupOrScenario, count: int, z_lo: float, z_hi: float, rng: np.random.Generator) -> ParticleSet:
     """Up to ``count`` spheres in the slab [z_lo, z_hi] (m): fewer if the slab has fewer lattice
     sites (one diameter) or room for less than solid fraction ``protocol.insertion_packing``
     (a size distribution; module docstring)."""
+    s = _resolved(s)
     if s.particles.polydisperse:
         return _polydisperse_wave(s, count, z_lo, z_hi, rng)
     sites = wave_sites(s, z_lo, z_hi)
@@ -165,8 +173,9 @@ def make_wave(s: Setup, count: int, z_lo: float, z_hi: float, rng: np.random.Gen
     return ParticleSet(chosen + jitter, d, np.asarray(s.particles.density), vel)
 
 
-def insertion_slab(s: Setup, top_of_bed: float) -> tuple[float, float]:
+def insertion_slab(s: SetupOrScenario, top_of_bed: float) -> tuple[float, float]:
     """The slab a new wave may use: above everything already inserted, below the top cover."""
+    s = _resolved(s)
     dmax = s.particles.max_diameter
     z_hi = s.hopper.cylinder_height - 0.5 * dmax
     z_lo = max(0.0, top_of_bed + dmax)
