@@ -213,3 +213,22 @@ def test_the_import_check_sees_a_type_checking_import(tmp_path, monkeypatch):
         "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from hopperflow.model.scenario import Scenario\n"
     )
     assert "hopperflow.model.scenario" in _imports(f, {"hopperflow.model.scenario", "hopperflow.engines.probe"})
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_the_summary_values_from_the_setup_equal_the_derived_ones(name):
+    """summary.json's effective restitution and Bond numbers, from the resolved setup (the runner's)
+    and derived from the scenario (the old path), are equal; a setup resolved with a starting bed
+    keeps the summary's reference at particles.* (as before)."""
+    from hopperflow.model.contact.bond import bond_numbers
+    from hopperflow.model.contact.calibration import effective_restitution
+
+    s = SCENARIOS[name]()
+    st = resolve(s)
+    assert effective_restitution(s, st) == effective_restitution(s)
+    assert effective_restitution(s, resolve(s, _bed(s))) == effective_restitution(s)
+    assert bond_numbers(s, st.particles.min_diameter) == bond_numbers(s)
+    if name == "composed":  # cohesive (jkr): the comparison is not of two empty dicts
+        assert bond_numbers(s)["bond_number_smallest"] > 0
+    if name == "psd":  # hertz_history over a size range: the range is reported
+        assert len(effective_restitution(s, st)["particle_particle_range"]) == 2

@@ -113,5 +113,5 @@ def run(
     else:
         with tempfile.TemporaryDirectory(prefix="hopperflow-") as tmp:
             out = engine.run(setup, Path(tmp), bed=bed, progress=progress)
-    summary = runner.summarize(s, out, classify)
+    summary = runner.summarize(setup, out, classify)
     return RunOutput(out.timeseries, out.bed, out.final, summary, out.fill_timeseries, None)

@@ -8,6 +8,7 @@ import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -19,8 +20,8 @@ from ..io.files import write_timeseries as _write_timeseries
 from ..io.particles import ParticleSet, read_particles, save_bed, write_lammps_dump
 from ..measure.bed import fill_state, measure_bed
 from ..model.contact.bond import bond_numbers
-from ..model.geometry import box_bounds
 from ..model.scenario import Scenario, ScenarioError
+from ..model.setup import Setup, resolve, unwrap
 from ..model.timestep import choose_timestep  # noqa: F401  (re-exported)
 
 
@@ -74,17 +75,27 @@ def _versions(engine: str, module=None) -> dict:
     return v
 
 
-def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
-    """summary.json content from an engine's output (engine-independent). ``classify`` is the
+def _resolved(s) -> Setup:
+    """``s`` when it is the run's resolved :class:`~hopperflow.model.setup.Setup`, else the scenario
+    resolved (a direct call of :func:`summarize` or :func:`write_outputs` with a scenario)."""
+    return s if isinstance(s, Setup) else resolve(s)
+
+
+def summarize(s: Setup | Scenario, out: EngineOutput, classify) -> dict:
+    """summary.json content from an engine's output (engine-independent). ``s``: the run's resolved
+    :class:`~hopperflow.model.setup.Setup` (or a scenario, resolved here), whose resolved values
+    (size bounds, contact constants) the summary reports. ``classify`` is the
     regime classifier of the layer above (``classify_discharge(timeseries, *, sample_interval,
     clog_time)`` → an object with ``regime`` and ``to_dict()``; :func:`hopperflow.workflows.api.run`
     passes :func:`hopperflow.analysis.regime.classify_discharge`): the core never imports it."""
     from ..model.contact.calibration import effective_restitution
 
+    setup = _resolved(s)
+    s = setup
     classify_discharge = classify
 
     ts = out.timeseries
-    bed = measure_bed(out.bed, s.hopper)
+    bed = measure_bed(out.bed, unwrap(s.hopper))
     d_mean = float(np.mean(out.bed.diameters)) if len(out.bed) else s.particles.diameter
     D = s.hopper.outlet_diameter
     # the same call, with the same parameters, as ``hopperflow analyze`` (analysis/runs.py)
@@ -129,9 +140,9 @@ def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
         "pi_p": phi * bed.bed_height_m / D if phi == phi and bed.bed_height_m >= 0 else None,
         # the normal restitution both contact kinds have at the reference impact speed (hertz_history:
         # from the calibrated or explicit γ_n; model/contact/calibration.py)
-        "effective_restitution": effective_restitution(s),
+        "effective_restitution": effective_restitution(cast(Scenario, setup.scenario), setup),
         # the granular Bond number F_pull-off / (m g) when cohesion is on (model/contact/bond.py)
-        **bond_numbers(s),
+        **bond_numbers(setup.scenario, setup.particles.min_diameter),
         "engine_info": info,
     }
     for key in (
@@ -144,11 +155,13 @@ def summarize(s: Scenario, out: EngineOutput, classify) -> dict:
     return json_safe(summary)
 
 
-def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict, figure=None) -> None:
-    """The run directory's files; ``figure(timeseries, path, summary=, title=)`` draws
+def write_outputs(s: Setup | Scenario, out_dir: Path, out: EngineOutput, summary: dict, figure=None) -> None:
+    """The run directory's files; ``s``: the run's resolved Setup (or a scenario, resolved here);
+    ``figure(timeseries, path, summary=, title=)`` draws
     flow_rate.png (the layer above passes :func:`hopperflow.present.plots.plot_flow_rate`; None: no
     figure)."""
-    box = box_bounds(s.hopper)
+    s = _resolved(s)
+    box = s.box
     write_timeseries(out_dir / "timeseries.csv", out.timeseries)
     if out.fill_timeseries and len(out.fill_timeseries.get("time_s", [])):
         write_timeseries(out_dir / "fill_timeseries.csv", out.fill_timeseries)
@@ -175,12 +188,12 @@ def write_outputs(s: Scenario, out_dir: Path, out: EngineOutput, summary: dict, 
     write_json(out_dir / "summary.json", summary)
 
 
-def _walls(s: Scenario, out_dir: Path) -> None:
+def _walls(s: Setup | Scenario, out_dir: Path) -> None:
     """walls.stl: the hopper's wall surface, for ParaView / OVITO (hopperflow.io.vtk)."""
     from ..io.vtk import write_walls
 
     try:
-        write_walls(out_dir / "walls.stl", s.hopper)
+        write_walls(out_dir / "walls.stl", unwrap(s.hopper))
     except Exception as err:  # a viewer aid must never lose a run
         (out_dir / "walls.stl.error.txt").write_text(f"could not write walls.stl: {err}\n")
 
@@ -305,7 +318,7 @@ def _run_locked(s, setup, out_dir, bed, ts_info, fp, engine, progress, classify,
         rundir.atomic_write_text(out_dir / rundir.FINGERPRINT_FILE, json.dumps(fp, indent=2) + "\n")
         (out_dir / "versions.json").write_text(json.dumps(_versions(s.engine.name, engine), indent=2) + "\n")
         (out_dir / "timestep.json").write_text(json.dumps(ts_info.to_dict(), indent=2) + "\n")
-    _walls(s, out_dir)
+    _walls(setup, out_dir)
     t0 = time.time()
     from ..present.progress import track_run  # progress.json for `hopperflow status`
 
@@ -318,23 +331,23 @@ def _run_locked(s, setup, out_dir, bed, ts_info, fp, engine, progress, classify,
         if partial is not None and (
             len(partial.timeseries.get("time_s", [])) or len(partial.fill_timeseries.get("time_s", []))
         ):
-            summary = summarize(s, partial, classify)
+            summary = summarize(setup, partial, classify)
             summary["stop_reason"] = f"error: {err}"
-            write_outputs(s, out_dir, partial, summary, figure)
+            write_outputs(setup, out_dir, partial, summary, figure)
             (out_dir / "summary.json").replace(out_dir / "summary_failed.json")
         (out_dir / "error.txt").write_text(str(err) + "\n")
         raise
-    summary = summarize(s, out, classify)
+    summary = summarize(setup, out, classify)
     summary["elapsed_s"] = time.time() - t0
-    if s.output.fields:  # the orifice profiles over the steady plateau (hopperflow.measure.fields_run)
+    if setup.output.fields:  # the orifice profiles over the steady plateau (hopperflow.measure.fields_run)
         from ..measure.fields_run import orifice_report
 
         summary["orifice"] = orifice_report(
-            out_dir, s, out.timeseries, summary.get("plateau_start_s"), summary.get("plateau_end_s")
+            out_dir, setup, out.timeseries, summary.get("plateau_start_s"), summary.get("plateau_end_s")
         )
     for f in STALE:
         (out_dir / f).unlink(missing_ok=True)
-    write_outputs(s, out_dir, out, summary, figure)
+    write_outputs(setup, out_dir, out, summary, figure)
     ckpt.unlink(missing_ok=True)
     return RunResult(out_dir, summary, out)
 

@@ -56,12 +56,13 @@ def median_diameter(s) -> float:
     return float(np.median(sample_diameters(s.particles, 20000, np.random.default_rng(0))))
 
 
-def bond_numbers(s) -> dict:
+def bond_numbers(s, min_diameter: float | None = None) -> dict:
     """{"bond_number_smallest", "bond_number_median", "pull_off_force_median_N"} of a cohesive
-    scenario, {} otherwise (the summary's, init's and the study table's entries)."""
+    scenario, {} otherwise (the summary's, init's and the study table's entries);
+    ``min_diameter``: the smallest diameter (m) when already resolved, else from ``particles.*``."""
     from ..psd import diameter_bounds
 
-    dmin = diameter_bounds(s.particles)[0]
+    dmin = min_diameter if min_diameter is not None else diameter_bounds(s.particles)[0]
     dmed = median_diameter(s)
     fmin, fmed = pull_off_force(s, dmin), pull_off_force(s, dmed)
     if fmin is None or fmed is None:

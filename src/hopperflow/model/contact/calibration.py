@@ -85,14 +85,26 @@ def law_constants(s: Scenario, bed=None):
     return law.pack(pp), law.pack(pw)
 
 
-def effective_restitution(s: Scenario) -> dict:
+def effective_restitution(s: Scenario, resolved=None) -> dict:
     """The normal restitution of both contact kinds at the reference impact, as the run uses them
     (written into summary.json). hertz_mindlin: the input (its damping makes e independent of the
     impact speed, measured to ±0.005 in tests/test_contact.py); hertz_history: computed from the
-    γ_n in use (calibrated, or the explicit contact.gamma_n)."""
+    γ_n in use (calibrated, or the explicit contact.gamma_n). ``resolved``: the scenario's
+    :class:`hopperflow.model.setup.Setup` resolved without a bed, whose reference impacts, constants
+    and size bounds are taken instead of deriving them again (the same values)."""
     m = s.material
     _, _, ew, _ = wall_material(s)
-    ref = reference_impacts(s)
+    if resolved is not None and resolved.from_bed:
+        resolved = None  # the summary's reference is that of particles.*, not of a starting bed
+    if resolved is not None:
+        c = resolved.contact
+        ref = {
+            "speed_m_s": c.reference_speed,
+            "diameter_m": c.reference_diameter,
+            **{k: (getattr(c, k).m_eff, getattr(c, k).r_eff) for k in ("particle_particle", "particle_wall")},
+        }
+    else:
+        ref = reference_impacts(s)
     out = {
         "law": s.contact.law,
         "reference_speed_m_s": ref["speed_m_s"],
@@ -103,9 +115,13 @@ def effective_restitution(s: Scenario) -> dict:
     if s.contact.law != "hertz_history":
         out.update(particle_particle=m.restitution, particle_wall=ew, gamma_n_source=None)
         return out
-    pp, pw = scenario_law_parameters(s)
+    if resolved is not None:
+        pp, pw = resolved.contact.particle_particle.parameters, resolved.contact.particle_wall.parameters
+        dmin, dmax = resolved.particles.min_diameter, resolved.particles.max_diameter
+    else:
+        pp, pw = scenario_law_parameters(s)
+        dmin, dmax = diameter_bounds(s.particles)
     v = ref["speed_m_s"]
-    dmin, dmax = diameter_bounds(s.particles)
     for key, p in (("particle_particle", pp), ("particle_wall", pw)):
         m_eff, r_eff = ref[key]
         out[key] = mat.hertz_history_effective_restitution(p.kn, p.gamma_n, m_eff, r_eff, v)
