@@ -55,9 +55,10 @@ class _Run:
     """One discharge: holds the simulation, the recorders and the phase bookkeeping."""
 
     def __init__(
-        self, s: Setup, out_dir: Path | None, bed: ParticleSet | None, progress, simulation: type = Simulation
+        self, s: SetupOrScenario, out_dir: Path | None, bed: ParticleSet | None, progress, simulation: type = Simulation
     ):
-        self.s = s  # the resolved scenario (hopperflow.model.setup): nothing is derived again here
+        s = as_setup(s, bed)  # the resolved scenario (hopperflow.model.setup): nothing is derived again here
+        self.s: Setup = s
         self.out_dir = out_dir
         self.progress = progress or _NullProgress()
         # ``simulation``: the Simulation class (the GPU engine passes its subclass)
@@ -500,7 +501,7 @@ def run(
     if out_dir is not None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-    r = _Run(as_setup(scenario, bed), out_dir, bed, progress, simulation)
+    r = _Run(scenario, out_dir, bed, progress, simulation)
     try:
         with polling():
             return r.run()
