@@ -17,7 +17,7 @@ from hopperflow.model.geometry import box_bounds
 from hopperflow.model.protocol import phases, reporters
 from hopperflow.model.psd import diameter_bounds, number_mean_diameter
 from hopperflow.model.scenario import from_dict, preset_dict
-from hopperflow.model.setup import Setup, as_setup, resolve
+from hopperflow.model.setup import Setup, as_setup, resolve, thaw
 from hopperflow.model.timestep import choose_timestep, particle_extremes
 from hopperflow.model.vessels import vessel_walls
 from test_layers import SRC, _imports, _modules
@@ -52,15 +52,6 @@ def _bed(s) -> ParticleSet:
     d = 1.3 * s.particles.diameter
     pos = np.array([[0.0, 0.0, 0.5 * s.hopper.cylinder_height + k * 2 * d] for k in range(3)])
     return ParticleSet(pos, np.array([d, 1.1 * d, 1.2 * d]), np.full(3, 0.8 * s.particles.density))
-
-
-def _thaw(x):
-    """A read-only mapping as plain dicts and lists."""
-    if hasattr(x, "items"):
-        return {k: _thaw(v) for k, v in x.items()}
-    if isinstance(x, tuple):
-        return [_thaw(v) for v in x]
-    return x
 
 
 def _values(x):
@@ -112,7 +103,7 @@ def test_resolve_gives_what_the_model_functions_give(name, with_bed):
     fill, release, discharge = phases(s, from_bed=with_bed)
     assert (st.protocol.fill, st.protocol.release, st.protocol.discharge) == (fill, release, discharge)
     assert st.protocol.reporters == reporters(s)
-    assert _thaw(st.data) == s.to_dict() and st.to_dict() == s.to_dict()
+    assert thaw(st.data) == s.to_dict() and st.to_dict() == s.to_dict()
     assert st.from_bed is with_bed
 
 
@@ -228,6 +219,10 @@ def test_the_summary_values_from_the_setup_equal_the_derived_ones(name):
     assert effective_restitution(s, st) == effective_restitution(s)
     assert effective_restitution(s, resolve(s, _bed(s))) == effective_restitution(s)
     assert bond_numbers(s, st.particles.min_diameter) == bond_numbers(s)
+    # what resolve() keeps for the summary (summary.json reads these)
+    assert thaw(st.effective_restitution) == effective_restitution(s)
+    assert thaw(resolve(s, _bed(s)).effective_restitution) == effective_restitution(s)
+    assert thaw(st.bond_numbers) == bond_numbers(s)
     if name == "composed":  # cohesive (jkr): the comparison is not of two empty dicts
         assert bond_numbers(s)["bond_number_smallest"] > 0
     if name == "psd":  # hertz_history over a size range: the range is reported

@@ -120,6 +120,15 @@ def _frozen_array(a) -> np.ndarray:
     return out
 
 
+def thaw(obj: Any) -> Any:
+    """A read-only mapping of :class:`Setup` as plain, fresh dicts and lists (for JSON)."""
+    if isinstance(obj, Mapping):
+        return {k: thaw(v) for k, v in obj.items()}
+    if isinstance(obj, tuple):
+        return [thaw(v) for v in obj]
+    return obj
+
+
 def _frozen_mapping(obj: Any) -> Any:
     """A read-only view of nested dicts and lists (dicts → MappingProxyType, lists → tuples)."""
     if isinstance(obj, Mapping):
@@ -242,6 +251,10 @@ class Setup:
     protocol: ProtocolSpec
     output: Any  # the scenario's output section, read-only
     from_bed: bool
+    # what summary.json reports of the contacts, at the reference impact of particles.* (never of a
+    # starting bed): model/contact/calibration.effective_restitution, model/contact/bond.bond_numbers
+    effective_restitution: Mapping[str, Any]
+    bond_numbers: Mapping[str, Any]
     data: Mapping[str, Any]  # the validated scenario as a read-only nested mapping (to_dict())
     scenario: ScenarioLike  # a private deep copy of the validated scenario, for the writers
 
@@ -311,6 +324,13 @@ def resolve(scenario: Any, bed=None) -> Setup:
         reference_diameter=float(ref["diameter_m"]),
         **kinds,
     )
+    from types import SimpleNamespace
+
+    from .contact.bond import bond_numbers
+    from .contact.calibration import effective_restitution
+
+    # from the constants just resolved (a setup from a bed: calibration's own reference of particles.*)
+    restitution = effective_restitution(s, SimpleNamespace(contact=contacts, particles=spec, from_bed=bed is not None))
     fill, release, discharge = phases(s, from_bed=bed is not None)
     protocol = ProtocolSpec(fill, release, discharge, reporters(s), s.protocol)
     return Setup(
@@ -326,6 +346,8 @@ def resolve(scenario: Any, bed=None) -> Setup:
         protocol=protocol,
         output=ReadOnly(s.output),
         from_bed=bed is not None,
+        effective_restitution=_frozen_mapping(restitution),
+        bond_numbers=_frozen_mapping(bond_numbers(s, spec.min_diameter)),
         data=_frozen_mapping(s.to_dict()),
         scenario=s,
     )

@@ -8,7 +8,6 @@ import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import cast
 
 import numpy as np
 
@@ -19,9 +18,8 @@ from ..io.files import read_timeseries as _read_timeseries
 from ..io.files import write_timeseries as _write_timeseries
 from ..io.particles import ParticleSet, read_particles, save_bed, write_lammps_dump
 from ..measure.bed import fill_state, measure_bed
-from ..model.contact.bond import bond_numbers
 from ..model.scenario import Scenario, ScenarioError
-from ..model.setup import Setup, resolve, unwrap
+from ..model.setup import Setup, resolve, thaw, unwrap
 from ..model.timestep import choose_timestep  # noqa: F401  (re-exported)
 
 
@@ -88,8 +86,6 @@ def summarize(s: Setup | Scenario, out: EngineOutput, classify) -> dict:
     regime classifier of the layer above (``classify_discharge(timeseries, *, sample_interval,
     clog_time)`` → an object with ``regime`` and ``to_dict()``; :func:`hopperflow.workflows.api.run`
     passes :func:`hopperflow.analysis.regime.classify_discharge`): the core never imports it."""
-    from ..model.contact.calibration import effective_restitution
-
     setup = _resolved(s)
     s = setup
     classify_discharge = classify
@@ -140,9 +136,9 @@ def summarize(s: Setup | Scenario, out: EngineOutput, classify) -> dict:
         "pi_p": phi * bed.bed_height_m / D if phi == phi and bed.bed_height_m >= 0 else None,
         # the normal restitution both contact kinds have at the reference impact speed (hertz_history:
         # from the calibrated or explicit γ_n; model/contact/calibration.py)
-        "effective_restitution": effective_restitution(cast(Scenario, setup.scenario), setup),
+        "effective_restitution": thaw(setup.effective_restitution),
         # the granular Bond number F_pull-off / (m g) when cohesion is on (model/contact/bond.py)
-        **bond_numbers(setup.scenario, setup.particles.min_diameter),
+        **thaw(setup.bond_numbers),
         "engine_info": info,
     }
     for key in (
