@@ -113,17 +113,20 @@ def read_contacts(wd: Path, ids: np.ndarray, positions: np.ndarray, model):
 def static_bed_fields(scenario, wd: Path, out_dir: Path | None) -> dict:
     """The static bed's field results (``static_force_balance``, ``janssen``) from the dumps
     of a finished LAMMPS run directory ``wd``, writing ``fields/fill_end.*`` and
-    ``wall_stress_fill_end.csv`` into ``out_dir``; {} when the dumps are not there."""
+    ``wall_stress_fill_end.csv`` into ``out_dir``; {} when the dumps are not there. ``scenario``:
+    the resolved Setup (or a scenario, resolved here); the walls are its vessel's, as the deck's."""
     from ...io.particles import read_lammps_dump
     from ...measure.fields_run import FieldRecorder
-    from ...model.walls import hopper_walls
+    from .resolved import deck_setup
+
+    scenario = deck_setup(scenario)
 
     if not ((wd / CONTACTS).exists() and (wd / WALLS).exists() and (wd / "bed.dump").exists()):
         return {}
     bed = read_lammps_dump(wd / "bed.dump")
     p = bed.particles
     ids = np.asarray(bed.ids)
-    model = hopper_walls(scenario.hopper)
+    model = scenario.walls
     c = read_contacts(wd, ids, p.positions, model)
     rec = FieldRecorder(scenario, out_dir)
     inside = p.positions[:, 2] >= scenario.hopper.z_exit
