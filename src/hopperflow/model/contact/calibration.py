@@ -85,14 +85,26 @@ def law_constants(s: Scenario, bed=None):
     return law.pack(particle_particle), law.pack(particle_wall)
 
 
-def effective_restitution(s: Scenario) -> dict:
+def effective_restitution(s: Scenario, resolved=None) -> dict:
     """The normal restitution of both contact kinds at the reference impact, as the run uses them
     (written into summary.json). hertz_mindlin: the input (its damping makes e independent of the
     impact speed, measured to ±0.005 in tests/test_contact.py); hertz_history: computed from the
-    γ_n in use (calibrated, or the explicit contact.gamma_n)."""
+    γ_n in use (calibrated, or the explicit contact.gamma_n). ``resolved``: the scenario's
+    :class:`hopperflow.model.setup.Setup` resolved without a bed, whose reference impacts, constants
+    and size bounds are taken instead of deriving them again (the same values)."""
     material = s.material
     _, _, wall_restitution, _ = wall_material(s)
-    ref = reference_impacts(s)
+    if resolved is not None and resolved.from_bed:
+        resolved = None  # the summary's reference is that of particles.*, not of a starting bed
+    if resolved is not None:
+        c = resolved.contact
+        ref = {
+            "speed_m_s": c.reference_speed,
+            "diameter_m": c.reference_diameter,
+            **{k: (getattr(c, k).m_eff, getattr(c, k).r_eff) for k in ("particle_particle", "particle_wall")},
+        }
+    else:
+        ref = reference_impacts(s)
     out = {
         "law": s.contact.law,
         "reference_speed_m_s": ref["speed_m_s"],
@@ -103,9 +115,14 @@ def effective_restitution(s: Scenario) -> dict:
     if s.contact.law != "hertz_history":
         out.update(particle_particle=material.restitution, particle_wall=wall_restitution, gamma_n_source=None)
         return out
-    particle_particle, particle_wall = scenario_law_parameters(s)
+    if resolved is not None:
+        particle_particle = resolved.contact.particle_particle.parameters
+        particle_wall = resolved.contact.particle_wall.parameters
+        dmin, dmax = resolved.particles.min_diameter, resolved.particles.max_diameter
+    else:
+        particle_particle, particle_wall = scenario_law_parameters(s)
+        dmin, dmax = diameter_bounds(s.particles)
     speed = ref["speed_m_s"]
-    dmin, dmax = diameter_bounds(s.particles)
     for key, params in (("particle_particle", particle_particle), ("particle_wall", particle_wall)):
         m_eff, r_eff = ref[key]
         out[key] = mat.hertz_history_effective_restitution(params.kn, params.gamma_n, m_eff, r_eff, speed)
