@@ -219,8 +219,9 @@ def test_the_lammps_translation_of_each_vessel():
 def test_a_lammps_deck_is_written_for_the_funnel(tmp_path):
     pytest.importorskip("lammps")
     from hopperflow.engines.lammps.deck import _wall_regions
+    from hopperflow.model.setup import resolve
 
-    s = scen({"shape": "hall"})
+    s = resolve(scen({"shape": "hall"}))
     assert _wall_regions(s)[-1] == "region hopper union 3 w_cyl w_cone w_pipe"
 
 
