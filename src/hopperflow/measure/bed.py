@@ -130,7 +130,10 @@ def measure_bed(p: ParticleSet, h: Hopper, n_rings: int | None = None) -> BedMea
     if hi > lo:
         sel = (z >= lo) & (z < hi)
         solid = float(np.sum(np.pi / 6.0 * p.diameters[sel] ** 3))
-        phi = solid / (volume_below(h, hi) - volume_below(h, lo))
+        volume = volume_below(h, hi) - volume_below(h, lo)
+        # a vessel whose outline starts above the hopper fields' z_exit (a plugin's flat silo on
+        # z = 0) holds no volume in a measured region below its lowest point: no packing there
+        phi = solid / volume if volume > 0.0 else math.nan
     else:
         phi = math.nan
     return BedMeasurement(surface, surface - h.z_exit, surface + h.cone_height, phi, surface)
