@@ -63,8 +63,12 @@ MAX_WALL_ELEMENTS = 16  # a particle's wall-candidate set is a bit mask in an in
 def _wall_gap(walls, e, x, y, z, r):
     """Signed gap (m) between a sphere (centre x, y, z; radius r) and packed wall element e, and
     the unit normal from the wall to the sphere. valid = False when the sphere is outside the
-    element's face region (another element is the closest feature) or through the wall by more
-    than r. Returns (valid, gap, nx, ny, nz)."""
+    element's face region (another element is the closest feature) or farther than r from the
+    face's plane. A segment or disc is a thin shell touched from either side: a centre behind
+    the face (signed distance s < 0, the side a sphere reaches only round a free end, such as
+    the outlet's bottom rim) touches the back face, gap = |s| − r with the normal reversed;
+    read as a contact of the front face, it would be an overlap r − s near a whole diameter
+    and a push through the wall. Returns (valid, gap, nx, ny, nz)."""
     typ = walls[e, W_TYPE]
     rho = math.sqrt(x * x + y * y)
     if rho > 1e-300:
@@ -84,6 +88,8 @@ def _wall_gap(walls, e, x, y, z, r):
         s = dr * nr + dz * nz
         if s <= -r:
             return False, 0.0, 0.0, 0.0, 0.0
+        if s < 0.0:  # the back face
+            return True, -s - r, -nr * erx, -nr * ery, -nz
         return True, s - r, nr * erx, nr * ery, nz
     elif typ == RIM:
         dr = rho - walls[e, W_R0]
@@ -105,6 +111,8 @@ def _wall_gap(walls, e, x, y, z, r):
         s = (z - walls[e, W_Z0]) * nz
         if s <= -r:
             return False, 0.0, 0.0, 0.0, 0.0
+        if s < 0.0:  # the back face
+            return True, -s - r, 0.0, 0.0, -nz
         return True, s - r, 0.0, 0.0, nz
     # an unknown kind never gets here (WallModel.pack and check_packed refuse it): no contact
     return False, 0.0, 0.0, 0.0, 0.0
@@ -210,7 +218,8 @@ class Segment:
         t = dr * tr + dz * tz
         s = dr * (-tz) + dz * tr
         valid = (t >= 0.0) & (t <= L) & (s > -np.asarray(r, float))
-        return _result(valid, s - r, -tz, tr, erx, ery)
+        side = np.where(s < 0.0, -1.0, 1.0)  # a centre behind the face touches the back face (_wall_gap)
+        return _result(valid, np.abs(s) - r, -tz * side, tr * side, erx, ery)
 
 
 @dataclass(frozen=True)
@@ -273,7 +282,8 @@ class Disc:
         rho, erx, ery = _radial(x, y)
         s = (np.asarray(z, float) - self.z) * self.facing
         valid = (rho <= self.radius) & (s > -np.asarray(r, float))
-        return _result(valid, s - r, 0.0, self.facing, erx, ery)
+        side = np.where(s < 0.0, -1.0, 1.0)  # the back face (_wall_gap)
+        return _result(valid, np.abs(s) - r, 0.0, self.facing * side, erx, ery)
 
 
 WallElement = Segment | Rim | Disc
