@@ -125,3 +125,25 @@ def test_preset_law_sphere_on_the_outer_face():
     sim.step(1)
     assert sim.take_max_overlap() == pytest.approx(0.01, rel=1e-6)
     assert sim.v[0, 0] > 0.0  # pushed away from the axis, off the outer face
+
+
+@pytest.mark.parametrize(
+    ("height", "fails"),
+    [(0.5 * RAD, False), (0.5 * L_PIPE, True)],
+    ids=["beside the exit: round the free end", "halfway up the pipe: through the wall"],
+)
+def test_health_check_tells_round_the_free_end_from_through_the_wall(height, fails):
+    """A sphere wholly outside the pipe (ρ > R + r) just above the exit went round its free end
+    (legitimate with adhesion); halfway up the pipe it can only have passed through the wall."""
+    from hopperflow.engines.native.simulation import SimulationError
+
+    law = LawSetup.from_material("hertz_mindlin", Material(youngs_modulus=E, poisson_ratio=NU))
+    x0 = np.array([[R_PIPE + 1.5 * RAD, 0.0, Z_EXIT + height]])
+    p = ParticleSet(x0, np.array([2 * RAD]), RHO, np.zeros((1, 3)), np.zeros((1, 3)))
+    sim = Simulation(p, _pipe(), law, 2e-6, box=_box(), gravity=(0.0, 0.0, 0.0), threads=1)
+    sim.z_exit = Z_EXIT
+    if fails:
+        with pytest.raises(SimulationError, match="passed through the hopper wall"):
+            sim.check_health(0.0)
+    else:
+        sim.check_health(0.0)

@@ -511,6 +511,11 @@ class Simulation:
             rho = np.hypot(self.x[a, 0], self.x[a, 1])
             rw = model.radius_at(z)  # the wall radius r(z), piecewise linear
             out = rho > rw + 0.5 * self.rad[a] * 2.0
+            # a wall element is a thin shell touched from both sides (model/walls.py): a sphere
+            # may go round the outlet's free end onto the outer face (adhesion carries it there),
+            # which is no passage through the wall; so the test leaves out the spheres within two
+            # of the largest diameters above the exit
+            out &= z > self.z_exit + 4.0 * float(self.rad[a].max())
             if out.any():
                 raise SimulationError(
                     f"{int(out.sum())} particle(s) passed through the hopper wall by t = {self.time:.4g} s "
