@@ -127,20 +127,32 @@ def test_preset_law_sphere_on_the_outer_face():
     assert sim.v[0, 0] > 0.0  # pushed away from the axis, off the outer face
 
 
+def _pipe_and_cone():
+    """The outlet pipe and a 60° cone (half-angle 30°) of 2 mm height above it."""
+    top = Z_EXIT + L_PIPE
+    cone = (R_PIPE + 2e-3 * math.tan(math.radians(30.0)), top + 2e-3)
+    return profile_walls([(R_PIPE, Z_EXIT), (R_PIPE, top), cone], ["outlet_pipe", "cone"], cap=False)
+
+
 @pytest.mark.parametrize(
-    ("height", "fails"),
-    [(0.5 * RAD, False), (0.5 * L_PIPE, True)],
-    ids=["beside the exit: round the free end", "halfway up the pipe: through the wall"],
+    ("where", "fails"),
+    [("beside the exit", False), ("halfway up the pipe", False), ("outside the cone", True)],
 )
-def test_health_check_tells_round_the_free_end_from_through_the_wall(height, fails):
-    """A sphere wholly outside the pipe (ρ > R + r) just above the exit went round its free end
-    (legitimate with adhesion); halfway up the pipe it can only have passed through the wall."""
+def test_health_check_tells_round_the_free_end_from_through_the_wall(where, fails):
+    """A sphere wholly outside the vessel (ρ > r_wall(z) + r) beside the outlet pipe came round its
+    free end (legitimate with adhesion: cohesive spheres stack up along the pipe's outer face);
+    outside the cone, above the pipe, it can only have passed through the wall."""
     from hopperflow.engines.native.simulation import SimulationError
 
+    z = {"beside the exit": Z_EXIT + 0.5 * RAD, "halfway up the pipe": Z_EXIT + 0.5 * L_PIPE}.get(
+        where, Z_EXIT + L_PIPE + 1.5e-3
+    )
+    walls = _pipe_and_cone()
+    rho = float(walls.radius_at(np.array([z]))[0]) + 1.5 * RAD
+    p = ParticleSet(np.array([[rho, 0.0, z]]), np.array([2 * RAD]), RHO, np.zeros((1, 3)), np.zeros((1, 3)))
     law = LawSetup.from_material("hertz_mindlin", Material(youngs_modulus=E, poisson_ratio=NU))
-    x0 = np.array([[R_PIPE + 1.5 * RAD, 0.0, Z_EXIT + height]])
-    p = ParticleSet(x0, np.array([2 * RAD]), RHO, np.zeros((1, 3)), np.zeros((1, 3)))
-    sim = Simulation(p, _pipe(), law, 2e-6, box=_box(), gravity=(0.0, 0.0, 0.0), threads=1)
+    box = np.array([[-0.006, 0.006], [-0.006, 0.006], [Z_EXIT - 0.002, Z_EXIT + L_PIPE + 0.003]])
+    sim = Simulation(p, walls, law, 2e-6, box=box, gravity=(0.0, 0.0, 0.0), threads=1)
     sim.z_exit = Z_EXIT
     if fails:
         with pytest.raises(SimulationError, match="passed through the hopper wall"):

@@ -155,6 +155,18 @@ class LawSetup:
         return cls(law, law.pack(pp), law.pack(pw))
 
 
+def _outside_reach(model, z_exit: float) -> float:
+    """The height (m) up to which a sphere outside the vessel may have come round the outlet's
+    free end along the outer face of the outlet pipe: the top of the outline's lowest segment
+    when that segment is vertical (a pipe or throat), else the exit ``z_exit``."""
+    outline = getattr(model, "outline", None)
+    if outline is not None and len(outline) >= 2:
+        (r0, z0), (r1, z1) = outline[0], outline[1]
+        if abs(float(r1) - float(r0)) <= 1e-12 * max(abs(float(r0)), 1.0) and float(z1) > float(z0):
+            return float(z1)
+    return z_exit
+
+
 class Simulation:
     """State arrays (see :data:`PARTICLE_FIELDS` and the kernels module docstring for shapes and
     units) and the stepping loop."""
@@ -512,10 +524,11 @@ class Simulation:
             rw = model.radius_at(z)  # the wall radius r(z), piecewise linear
             out = rho > rw + 0.5 * self.rad[a] * 2.0
             # a wall element is a thin shell touched from both sides (model/walls.py): a sphere
-            # may go round the outlet's free end onto the outer face (adhesion carries it there),
-            # which is no passage through the wall; so the test leaves out the spheres within two
-            # of the largest diameters above the exit
-            out &= z > self.z_exit + 4.0 * float(self.rad[a].max())
+            # may go round the outlet's free end onto the outer face of the outlet pipe (adhesion
+            # carries it there, and cohesive spheres stack up along it), which is no passage
+            # through the wall; so the test leaves out the outside of the outlet pipe (the lowest
+            # outline segment when it is vertical) and two of the largest diameters above it
+            out &= z > _outside_reach(model, self.z_exit) + 4.0 * float(self.rad[a].max())
             if out.any():
                 raise SimulationError(
                     f"{int(out.sum())} particle(s) passed through the hopper wall by t = {self.time:.4g} s "
