@@ -9,7 +9,7 @@ short cylindrical throat, the orifice:
 ===================  ==========  ============  ==============================================
 field                Hall        Carney        source
 ===================  ==========  ============  ==============================================
-``outlet_diameter``  2.5 mm      5.0 mm        B213 / ISO 4490 (0.100 in); B964 (0.200 in)
+``outlet_diameter``  2.5 mm      5.0 mm        metric orifices (see below)
 ``outlet_length``    3.2 mm      3.2 mm        the throat, 0.125 in (the standards' figure)
 ``cone_angle``       60°         60°           the included angle of the cone
 ``cylinder_radius``  25 mm       25 mm         **assumed**: the cone's upper radius
@@ -17,6 +17,8 @@ field                Hall        Carney        source
 ``box_margin``       5 mm        5 mm          the domain box around the funnel
 ===================  ==========  ============  ==============================================
 
+The orifices are the metric ones (ISO 4490: 2.5 mm); ASTM B213 and B964 state 0.100 in
+(2.54 mm) and 0.200 in (5.08 mm): set ``outlet_diameter`` for the inch funnels.
 Every value is a default: a field given in ``[hopper]`` wins. The orifice, its throat and the cone
 angle are the controlling dimensions (the standards calibrate the funnel with a reference powder,
 not by its outer dimensions); the cone's upper radius was not taken from the standards' figure
