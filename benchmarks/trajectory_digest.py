@@ -7,7 +7,7 @@ Run it with two trees and compare the lines (same machine, same thread count)::
     diff old.txt new.txt   # empty: bit-identical
 
 It uses only the package's top-level API (``hf.load_scenario``, ``hf.run``), which every layout
-has. Per law it prints the SHA-256 of the time series' columns and of the final bed's positions,
+has. Per law (and for one composed model) it prints the SHA-256 of the time series' columns and of the final bed's positions,
 velocities and spins at the opening and at the end (float64 bytes).
 """
 
@@ -22,8 +22,22 @@ import hopperflow as hf
 SMALL = ["particles.count=300", "protocol.fill_time=0.6", "protocol.run_time=0.5", "protocol.seed=7"]
 
 
+# a composed contact model (the native engine's kernels_model): cohesive JKR normal force with
+# Mindlin tangential history, EPSD rolling and SDS twisting resistance
+COMPOSED = [
+    "contact.normal=jkr",
+    "contact.damping=viscoelastic",
+    "contact.tangential=mindlin",
+    "contact.rolling=epsd",
+    "contact.twisting=marshall",
+    "contact.surface_energy=0.5",
+    "contact.rolling_friction=0.1",
+]
+
+
 def digest(law: str) -> str:
-    s = hf.load_scenario("quick", [*SMALL, f"contact.law={law}"])
+    extra = COMPOSED if law == "composed" else [f"contact.law={law}"]
+    s = hf.load_scenario("quick", [*SMALL, *extra])
     r = hf.run(s)
     h = hashlib.sha256()
     for name in sorted(r.timeseries):
@@ -39,5 +53,5 @@ def digest(law: str) -> str:
 
 
 if __name__ == "__main__":
-    for law in ("hertz_mindlin", "hertz_history"):
+    for law in ("hertz_mindlin", "hertz_history", "composed"):
         print(digest(law), flush=True)

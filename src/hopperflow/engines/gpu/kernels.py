@@ -56,6 +56,38 @@ pair_contact = compile_pair(cuda.jit(device=True), contact_force)
 wall_gap = compile_walls(cuda.jit(device=True))
 wall_reach = compile_walls(cuda.jit(device=True), "reach")
 
+# The native kernels' per-particle helpers, compiled from their source as device functions (one
+# source, two targets: jitspec.retarget), with the device versions of what they call: the cell
+# lookup and the neighbour sweep of the list build, the wall-candidate mask, the escape test,
+# the half-list slot of a pair (history transfer), the wall forces, the half kick, the drift
+# and the end of a step. What stays below in two versions is what the layouts make differ: the
+# GPU's list is ELL column-major and full (k_transfer_full's row search, _store_col), the
+# native one CSR and half, with per-chunk spill buffers (compute_pair_forces); each is said
+# where it is.
+
+
+def _device(fn, **replace):
+    return retarget(fn, cuda.jit(device=True), **replace)
+
+
+def _store_col_py(out, i, c, j):
+    """out[c, i] ← j: entry c of particle i in the ELL list (column-major, see the module
+    docstring); the native scratch is particle-major (native kernels._store_row)."""
+    out[c, i] = j
+
+
+_store_col = cuda.jit(device=True)(_store_col_py)
+_cell_of = _device(NK._cell_of)
+_sweep_cells = _device(NK._sweep_cells, _cell_of=_cell_of, _store_row=_store_col)
+_find = _device(NK._find)
+_half_slot = _device(NK._half_slot, _find=_find)
+_wall_mask = _device(NK._wall_mask, wall_reach=wall_reach)
+_escape_side = _device(NK._escape_side)
+_wall_forces = _device(NK._wall_forces, wall_gap=wall_gap, contact_force=contact_force)
+_half_kick = _device(NK._half_kick)
+_drift = _device(NK._drift)
+_finish_particle = _device(NK._finish_particle, _wall_forces=_wall_forces, _half_kick=_half_kick, _drift=_drift)
+
 try:  # CuPy is optional: the prefix sum of the binning uses it when present
     if SIMULATOR:
         raise ImportError
@@ -96,17 +128,6 @@ def scratch(g, name: str, n: int, dtype, zero: bool = False):
 
 
 # --------------------------------------------------------------------------- binning
-
-
-@cuda.jit(device=True)
-def _cell_of(px, py, pz, box_lo, inv_cell, dims):
-    ix = int((px - box_lo[0]) * inv_cell)
-    iy = int((py - box_lo[1]) * inv_cell)
-    iz = int((pz - box_lo[2]) * inv_cell)
-    ix = min(max(ix, 0), dims[0] - 1)
-    iy = min(max(iy, 0), dims[1] - 1)
-    iz = min(max(iz, 0), dims[2] - 1)
-    return ix, iy, iz
 
 
 @cuda.jit(cache=True)
@@ -245,36 +266,15 @@ def k_build_full(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, nbr,
     if not alive[i]:
         cnt[i] = 0
         return
-    ix, iy, iz = _cell_of(x[i, 0], x[i, 1], x[i, 2], box_lo, inv_cell, dims)
-    xi = x[i, 0]
-    yi = x[i, 1]
-    zi = x[i, 2]
-    ri = rad[i] + skin
-    c = 0
-    for cz in range(max(iz - 1, 0), min(iz + 2, dims[2])):
-        for cy in range(max(iy - 1, 0), min(iy + 2, dims[1])):
-            row = (cz * dims[1] + cy) * dims[0]
-            q0 = start[row + max(ix - 1, 0)]
-            q1 = start[row + min(ix + 2, dims[0])]
-            for q in range(q0, q1):
-                j = items[q]
-                if j == i or (half and j < i):
-                    continue
-                dx = xi - x[j, 0]
-                dy = yi - x[j, 1]
-                dz = zi - x[j, 2]
-                cut = ri + rad[j]
-                if dx * dx + dy * dy + dz * dz < cut * cut:
-                    if c < cap:
-                        nbr[c, i] = j
-                    c += 1
+    c = _sweep_cells(np.uint64(i), x, rad, skin, box_lo, inv_cell, dims, start, items, nbr, cap, half)
     cnt[i] = c
     cuda.atomic.max(maxcnt, 0, c)
 
 
 @cuda.jit(device=True)
 def _find_row(nbr, cnt, i, j):
-    """k with nbr[k, i] == j, or −1."""
+    """k with nbr[k, i] == j, or −1: the ELL twin of native kernels._find (row i is column i
+    here, a CSR slice there: the layouts make the two differ)."""
     for k in range(cnt[i]):
         if nbr[k, i] == j:
             return k
@@ -331,20 +331,11 @@ def k_transfer_half(nbr, cnt, hoff, hnbr, hhist, perm, n_old, hist):
         oj = perm[nbr[k, i]]
         if oj < 0 or oj >= n_old:
             continue
-        if oi < oj:
-            a = oi
-            b = oj
-            sg = 1.0
-        else:
-            a = oj
-            b = oi
-            sg = -1.0
-        for q in range(hoff[a], hoff[a + 1]):
-            if hnbr[q] == b:
-                hist[0, k, i] = sg * hhist[q, 0]
-                hist[1, k, i] = sg * hhist[q, 1]
-                hist[2, k, i] = sg * hhist[q, 2]
-                break
+        q, sg = _half_slot(hoff, hnbr, oi, oj)
+        if q >= 0:
+            hist[0, k, i] = sg * hhist[q, 0]
+            hist[1, k, i] = sg * hhist[q, 1]
+            hist[2, k, i] = sg * hhist[q, 2]
 
 
 @cuda.jit(cache=True)
@@ -353,23 +344,8 @@ def k_wall_candidates(x, rad, alive, walls, skin, wmask, whist):
     within the skin (wall_reach < r + skin, docs/physics.md), histories of the elements that left it
     cleared."""
     i = cuda.grid(1)
-    if i >= x.shape[0]:
-        return
-    nw = walls.shape[0]
-    m = 0
-    if alive[i]:
-        reach = rad[i] + skin
-        for e in range(nw):
-            if wall_reach(walls, e, x[i, 0], x[i, 1], x[i, 2]) < reach:
-                m |= 1 << e
-    gone = wmask[i] & ~m
-    wmask[i] = m
-    if gone:
-        for e in range(nw):
-            if (gone >> e) & 1:
-                whist[i, e, 0] = 0.0
-                whist[i, e, 1] = 0.0
-                whist[i, e, 2] = 0.0
+    if i < x.shape[0]:
+        _wall_mask(i, x, rad, alive, walls, skin, wmask, whist)
 
 
 @cuda.jit(cache=True)
@@ -377,16 +353,10 @@ def k_kill_escaped(x, alive, box_lo, box_hi, counts):
     """Particles outside the box are gone; counts[0] += through the bottom, counts[1] += other."""
     i = cuda.grid(1)
     if i < x.shape[0] and alive[i]:
-        out = False
-        for d in range(3):
-            if x[i, d] < box_lo[d] or x[i, d] > box_hi[d]:
-                out = True
-        if out:
+        side = _escape_side(x, i, box_lo, box_hi)
+        if side:
             alive[i] = 0
-            if x[i, 2] < box_lo[2]:
-                cuda.atomic.add(counts, 0, 1)
-            else:
-                cuda.atomic.add(counts, 1, 1)
+            cuda.atomic.add(counts, side - 1, 1)
 
 
 @cuda.jit(cache=True)
@@ -446,7 +416,11 @@ def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl, gate)
     half list does): n = (x_a − x_b)/|x_a − x_b|, v = v_a − v_b + n × (r_a ω_a + r_b ω_b), and the
     higher-index thread negates the force and its stored history (see the module docstring).
     ``gate`` (see :func:`run_steps`): a no-op once the list is stale (gate[GATE_MOVED] set by the
-    last drift), and then gate[GATE_HALT] ← 1 so that this step's k_finish is one too."""
+    last drift), and then gate[GATE_HALT] ← 1 so that this step's k_finish is one too.
+
+    The contact itself is the shared pair_contact; the loop around it must differ from the
+    native compute_pair_forces (a full list with one thread per particle and the sign of the
+    pair's side, against a half list in chunks with spill buffers)."""
     i = cuda.grid(1)
     if i >= x.shape[0]:
         return
@@ -624,13 +598,6 @@ def pair_forces(g, gate=None) -> None:
     )
 
 
-# the native kernels' own helpers, compiled from their source as device functions (one source:
-# jitspec.retarget), with the device wall gap and contact law in place of the CPU ones
-_wall_forces = retarget(NK._wall_forces, cuda.jit(device=True), wall_gap=wall_gap, contact_force=contact_force)
-_half_kick = retarget(NK._half_kick, cuda.jit(device=True))
-_drift = retarget(NK._drift, cuda.jit(device=True))
-
-
 @cuda.jit(cache=True)
 def k_finish(
     x,
@@ -668,20 +635,37 @@ def k_finish(
         gate[GATE_DONE] += 1
     if not alive[i]:
         return
-    wfx, wfy, wfz, wtx, wty, wtz, o = _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt)
-    f[i, 0] = f[i, 0] + (wfx + mass[i] * gvec[0])
-    f[i, 1] = f[i, 1] + (wfy + mass[i] * gvec[1])
-    f[i, 2] = f[i, 2] + (wfz + mass[i] * gvec[2])
-    tq[i, 0] = tq[i, 0] + wtx
-    tq[i, 1] = tq[i, 1] + wty
-    tq[i, 2] = tq[i, 2] + wtz
-    if o > wovl[i]:
-        wovl[i] = o
-    _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
-    if then_drift:  # two half kicks, not one full one: the rounding of separate steps
-        _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
-        if _drift(i, x, v, x0, dt, half_skin * half_skin):
-            gate[GATE_MOVED] = 1
+    # the pair part is already in f, tq (k_pair_forces); the native finish sums the chunks'
+    # spilled reactions into it first: the one part of the finish that must differ
+    moved = _finish_particle(
+        i,
+        f[i, 0],
+        f[i, 1],
+        f[i, 2],
+        tq[i, 0],
+        tq[i, 1],
+        tq[i, 2],
+        x,
+        v,
+        w,
+        f,
+        tq,
+        rad,
+        mass,
+        inv_inertia,
+        walls,
+        wmask,
+        whist,
+        pw,
+        gvec,
+        dt,
+        wovl,
+        then_drift,
+        x0,
+        half_skin * half_skin,
+    )
+    if moved:
+        gate[GATE_MOVED] = 1
 
 
 @cuda.jit(cache=True)

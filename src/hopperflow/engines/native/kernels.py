@@ -83,6 +83,48 @@ def build_cells(x, alive, box_lo, inv_cell, dims):
     return start, items
 
 
+@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
+def _store_row(out, i, c, j):
+    """out[i, c] ← j: entry c of particle i's row in the native scratch (particle-major). The
+    GPU's ELL list is column-major (out[c, i]): the one line of the sweep that must differ."""
+    out[i, c] = j
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
+def _sweep_cells(i, x, rad, skin, box_lo, inv_cell, dims, start, items, out, cap, half):
+    """The neighbours of particle i (an unsigned index) in the 27 cells around it: every j ≠ i
+    with |x_i − x_j| < r_i + r_j + skin (m), and with ``half`` only j > i (the half list). The
+    cells are swept in x-rows (the three cells of a row are contiguous in the cell-sorted
+    ``items``), z then y, items by index: the order is a deterministic function of the
+    positions. The first ``cap`` are stored with :func:`_store_row`; returns how many there
+    are (more than ``cap``: the caller grows the capacity and sweeps again). Both engines' list
+    builds (native _pair_pass, GPU k_build_full)."""
+    ix, iy, iz = _cell_of(x[i, 0], x[i, 1], x[i, 2], box_lo, inv_cell, dims)
+    cnt = 0
+    xi = x[i, 0]
+    yi = x[i, 1]
+    zi = x[i, 2]
+    ri = rad[i] + skin
+    for cz in range(max(iz - 1, 0), min(iz + 2, dims[2])):
+        for cy in range(max(iy - 1, 0), min(iy + 2, dims[1])):
+            row = (cz * dims[1] + cy) * dims[0]
+            q0 = np.uint64(start[row + max(ix - 1, 0)])
+            q1 = np.uint64(start[row + min(ix + 2, dims[0])])
+            for q in range(q0, q1):
+                j = np.uint64(items[q])
+                if j == i or (half and j < i):
+                    continue
+                dx = xi - x[j, 0]
+                dy = yi - x[j, 1]
+                dz = zi - x[j, 2]
+                cut = ri + rad[j]
+                if dx * dx + dy * dy + dz * dz < cut * cut:
+                    if cnt < cap:
+                        _store_row(out, i, cnt, j)
+                    cnt += 1
+    return cnt
+
+
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, scratch, counts):
     """One sweep over the 27 surrounding cells: the neighbours j > i of each particle go into
@@ -94,30 +136,7 @@ def _pair_pass(x, rad, alive, skin, box_lo, inv_cell, dims, start, items, scratc
         if not alive[i]:
             counts[i] = 0
             continue
-        ix, iy, iz = _cell_of(x[i, 0], x[i, 1], x[i, 2], box_lo, inv_cell, dims)
-        cnt = 0
-        xi = x[i, 0]
-        yi = x[i, 1]
-        zi = x[i, 2]
-        ri = rad[i] + skin
-        for cz in range(max(iz - 1, 0), min(iz + 2, dims[2])):
-            for cy in range(max(iy - 1, 0), min(iy + 2, dims[1])):
-                row = (cz * dims[1] + cy) * dims[0]
-                q0 = np.uint64(start[row + max(ix - 1, 0)])
-                q1 = np.uint64(start[row + min(ix + 2, dims[0])])
-                for q in range(q0, q1):
-                    j = np.uint64(items[q])
-                    if j <= i:
-                        continue
-                    dx = xi - x[j, 0]
-                    dy = yi - x[j, 1]
-                    dz = zi - x[j, 2]
-                    cut = ri + rad[j]
-                    if dx * dx + dy * dy + dz * dz < cut * cut:
-                        if cnt < cap:
-                            scratch[i, cnt] = j
-                        cnt += 1
-        counts[i] = cnt
+        counts[i] = _sweep_cells(i, x, rad, skin, box_lo, inv_cell, dims, start, items, scratch, cap, True)
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
@@ -166,14 +185,33 @@ def _find(nbr, a, b, j):
     return -1
 
 
+@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
+def _half_slot(off, nbr, a, b):
+    """Where the pair of particles a, b is in a half list (CSR off/nbr, each pair stored in
+    the row of its lower index): (q, sign), q its entry or −1, sign −1.0 when b < a (the stored
+    history is seen from b). The history transfers of both engines (native transfer_history,
+    GPU k_transfer_half)."""
+    if a < b:
+        return _find(nbr, off[a], off[a + 1], b), 1.0
+    return _find(nbr, off[b], off[b + 1], a), -1.0
+
+
+# the first N_SLIP floats of a contact's history are its tangential slip (m), seen from one
+# body: it changes sign with the order of the pair; the rest of a composed model's row
+# (rolling displacement, twist, touch flag: kernels_model) does not
+N_SLIP = 3
+
+
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def transfer_history(new_off, new_nbr, old_off, old_nbr, old_hist, perm):
-    """Carry each pair's tangential history from the old list to the new one.
+    """Carry each pair's history row (old_hist (n_pairs, width)) from the old list to the new one.
 
     perm[i_new] = i_old (−1 for a particle that did not exist). A pair is stored under its lower
-    index; if the order of the two particles flipped, the history changes sign."""
+    index; if the order of the two particles flipped, the slip (the first N_SLIP floats)
+    changes sign."""
     n = new_off.shape[0] - 1
-    hist = np.zeros((max(new_off[n], 1), 3))
+    width = old_hist.shape[1]
+    hist = np.zeros((max(new_off[n], 1), width))
     for i0 in prange(n):
         i = np.uint64(i0)  # unsigned: see the module docstring
         oi = perm[i]
@@ -183,17 +221,32 @@ def transfer_history(new_off, new_nbr, old_off, old_nbr, old_hist, perm):
             oj = perm[np.uint64(new_nbr[k])]
             if oj < 0:
                 continue
-            if oi < oj:
-                q = _find(old_nbr, old_off[oi], old_off[oi + 1], oj)
-                sign = 1.0
-            else:
-                q = _find(old_nbr, old_off[oj], old_off[oj + 1], oi)
-                sign = -1.0
+            q, sign = _half_slot(old_off, old_nbr, oi, oj)
             if q >= 0:
-                hist[k, 0] = sign * old_hist[q, 0]
-                hist[k, 1] = sign * old_hist[q, 1]
-                hist[k, 2] = sign * old_hist[q, 2]
+                for c in range(width):
+                    hist[k, c] = (sign if c < N_SLIP else 1.0) * old_hist[q, c]
     return hist
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
+def _wall_mask(i, x, rad, alive, walls, skin, wmask, whist):
+    """wmask[i] ← the bit mask of the wall elements particle i may touch before the next build
+    (wall_reach < r + skin: within the skin of the element's closed extent; 0 for a particle
+    that is gone); the history rows (any width) of the elements that left the mask are
+    cleared. Both engines' wall candidates (native wall_candidates, GPU k_wall_candidates)."""
+    m = 0
+    if alive[i]:
+        reach = rad[i] + skin
+        for e in range(walls.shape[0]):
+            if wall_reach(walls, e, x[i, 0], x[i, 1], x[i, 2]) < reach:
+                m |= 1 << e
+    gone = wmask[i] & ~m
+    wmask[i] = m
+    if gone:
+        for e in range(walls.shape[0]):
+            if (gone >> e) & 1:
+                for c in range(whist.shape[2]):
+                    whist[i, e, c] = 0.0
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
@@ -204,24 +257,8 @@ def wall_candidates(x, rad, alive, walls, skin, wmask, whist):
     region the centre is in now: a list is rebuilt before any centre moves skin/2, so no contact
     can start between builds with an element outside the mask. Only an element that was a
     candidate before can hold history, so only those are cleared (the history array is large)."""
-    n = x.shape[0]
-    nw = walls.shape[0]
-    for i0 in prange(n):
-        i = np.uint64(i0)  # unsigned: see the module docstring
-        m = 0
-        if alive[i]:
-            reach = rad[i] + skin
-            for e in range(nw):
-                if wall_reach(walls, e, x[i, 0], x[i, 1], x[i, 2]) < reach:
-                    m |= 1 << e
-        gone = wmask[i] & ~m
-        wmask[i] = m
-        if gone:
-            for e in range(nw):
-                if (gone >> e) & 1:
-                    whist[i, e, 0] = 0.0
-                    whist[i, e, 1] = 0.0
-                    whist[i, e, 2] = 0.0
+    for i0 in prange(x.shape[0]):
+        _wall_mask(np.uint64(i0), x, rad, alive, walls, skin, wmask, whist)  # unsigned: see the module docstring
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
@@ -263,6 +300,19 @@ def balance_chunks(off, nchunk):
     return chunks
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _escape_side(x, i, box_lo, box_hi):
+    """Where particle i is against the box (m): 0 inside, 1 out through the bottom (discharged),
+    2 out elsewhere (a blow-up symptom). Both engines' kill_escaped."""
+    out = False
+    for d in range(3):
+        if x[i, d] < box_lo[d] or x[i, d] > box_hi[d]:
+            out = True
+    if not out:
+        return 0
+    return 1 if x[i, 2] < box_lo[2] else 2
+
+
 @njit(cache=True, error_model="numpy")
 def kill_escaped(x, alive, box_lo, box_hi):
     """Mark particles outside the box as gone; returns how many left through the bottom and how
@@ -271,13 +321,10 @@ def kill_escaped(x, alive, box_lo, box_hi):
     other = 0
     for i in range(x.shape[0]):
         if alive[i]:
-            out = False
-            for d in range(3):
-                if x[i, d] < box_lo[d] or x[i, d] > box_hi[d]:
-                    out = True
-            if out:
+            side = _escape_side(x, i, box_lo, box_hi)
+            if side:
                 alive[i] = 0
-                if x[i, 2] < box_lo[2]:
+                if side == 1:
                     bottom += 1
                 else:
                     other += 1
@@ -492,6 +539,56 @@ def _drift(i, x, v, x0, dt, lim2):
     return 1 if dx * dx + dy * dy + dz * dz > lim2 else 0
 
 
+@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
+def _finish_particle(
+    i,
+    fx,
+    fy,
+    fz,
+    tx,
+    ty,
+    tz,
+    x,
+    v,
+    w,
+    f,
+    tq,
+    rad,
+    mass,
+    inv_inertia,
+    walls,
+    wmask,
+    whist,
+    pw,
+    gvec,
+    dt,
+    wovl,
+    then_drift,
+    x0,
+    lim2,
+):
+    """The end of a step for particle i (alive), given its pair force (fx, fy, fz) (N) and torque
+    (tx, ty, tz) (N·m): f_i ← pair + wall contacts + m_i·gvec, τ_i ← pair + wall torques,
+    wovl[i] ← the largest wall overlap / d_i so far; the second half kick of velocity Verlet;
+    with ``then_drift`` the next step's first half kick and drift. Returns 1 if particle i then
+    lies more than sqrt(lim2) (m) from its position at the last build, else 0. Both engines'
+    force finish (native finish_forces, GPU k_finish)."""
+    wfx, wfy, wfz, wtx, wty, wtz, o = _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt)
+    f[i, 0] = fx + (wfx + mass[i] * gvec[0])
+    f[i, 1] = fy + (wfy + mass[i] * gvec[1])
+    f[i, 2] = fz + (wfz + mass[i] * gvec[2])
+    tq[i, 0] = tx + wtx
+    tq[i, 1] = ty + wty
+    tq[i, 2] = tz + wtz
+    if o > wovl[i]:
+        wovl[i] = o
+    _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
+    if then_drift:  # two half kicks, not one full one: the rounding of separate steps
+        _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
+        return _drift(i, x, v, x0, dt, lim2)
+    return 0
+
+
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
 def finish_forces(
     x,
@@ -550,26 +647,40 @@ def finish_forces(
                 tbuf[c, i, 1] = 0.0
                 tbuf[c, i, 2] = 0.0
         if alive[i]:
-            wfx, wfy, wfz, wtx, wty, wtz, o = _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt)
-            fx += wfx + mass[i] * gvec[0]
-            fy += wfy + mass[i] * gvec[1]
-            fz += wfz + mass[i] * gvec[2]
-            tx += wtx
-            ty += wty
-            tz += wtz
-            if o > wovl[i]:
-                wovl[i] = o
-        f[i, 0] = fx
-        f[i, 1] = fy
-        f[i, 2] = fz
-        tq[i, 0] = tx
-        tq[i, 1] = ty
-        tq[i, 2] = tz
-        if alive[i]:
-            _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
-            if then_drift:  # two half kicks, not one full one: the rounding of separate steps
-                _half_kick(i, v, w, f, tq, mass, inv_inertia, 0.5 * dt)
-                moved += _drift(i, x, v, x0, dt, lim2)
+            moved += _finish_particle(
+                i,
+                fx,
+                fy,
+                fz,
+                tx,
+                ty,
+                tz,
+                x,
+                v,
+                w,
+                f,
+                tq,
+                rad,
+                mass,
+                inv_inertia,
+                walls,
+                wmask,
+                whist,
+                pw,
+                gvec,
+                dt,
+                wovl,
+                then_drift,
+                x0,
+                lim2,
+            )
+        else:
+            f[i, 0] = fx
+            f[i, 1] = fy
+            f[i, 2] = fz
+            tq[i, 0] = tx
+            tq[i, 1] = ty
+            tq[i, 2] = tz
     return moved
 
 
@@ -669,6 +780,8 @@ def run_steps(nsteps, dt, gvec, state, nlist, walls, law, grid, scratch):
 # the kernels that call contact_force or wall_gap, and those that call them
 SPECIALISED = (
     "_wall_forces",
+    "_finish_particle",
+    "_wall_mask",
     "compute_pair_forces",
     "finish_forces",
     "wall_candidates",

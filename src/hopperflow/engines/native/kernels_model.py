@@ -33,76 +33,18 @@ from . import kernels as K
 contact_model: Any = None
 separation: Any = None
 
-# the neighbour-list helpers are the preset kernels'
+# the neighbour lists, the history transfer (any row width: the slip flips sign with the pair's
+# order, the rest does not), the wall candidates, the rebuild and the integration helpers are
+# the preset kernels'
 build_neighbors = K.build_neighbors
+transfer_history = K.transfer_history
+wall_candidates = K.wall_candidates
+rebuild = K.rebuild
 balance_chunks = K.balance_chunks
 kill_escaped = K.kill_escaped
 initial_integrate = K.initial_integrate
 _half_kick = K._half_kick
 _drift = K._drift
-
-
-@njit(parallel=True, cache=False, error_model="numpy", fastmath=True)
-def transfer_history(new_off, new_nbr, old_off, old_nbr, old_hist, perm):
-    """As :func:`.kernels.transfer_history` for history rows of N_HIST floats (the tangential
-    slip flips sign with the order of the pair, the rest does not)."""
-    n = new_off.shape[0] - 1
-    hw = old_hist.shape[1]
-    hist = np.zeros((max(new_off[n], 1), hw))
-    for i0 in prange(n):
-        i = np.uint64(i0)
-        oi = perm[i]
-        if oi < 0:
-            continue
-        for k in range(np.uint64(new_off[i]), np.uint64(new_off[i + 1])):
-            oj = perm[np.uint64(new_nbr[k])]
-            if oj < 0:
-                continue
-            if oi < oj:
-                q = K._find(old_nbr, old_off[oi], old_off[oi + 1], oj)
-                sign = 1.0
-            else:
-                q = K._find(old_nbr, old_off[oj], old_off[oj + 1], oi)
-                sign = -1.0
-            if q >= 0:
-                for c in range(hw):
-                    hist[k, c] = (sign if c < 3 else 1.0) * old_hist[q, c]
-    return hist
-
-
-@njit(parallel=True, cache=False, error_model="numpy", fastmath=True)
-def wall_candidates(x, rad, alive, walls, skin, wmask, whist):
-    """As :func:`.kernels.wall_candidates` for wall history rows of any width."""
-    n = x.shape[0]
-    nw = walls.shape[0]
-    hw = whist.shape[2]
-    for i0 in prange(n):
-        i = np.uint64(i0)
-        m = 0
-        if alive[i]:
-            reach = rad[i] + skin
-            for e in range(nw):
-                if wall_reach(walls, e, x[i, 0], x[i, 1], x[i, 2]) < reach:
-                    m |= 1 << e
-        gone = wmask[i] & ~m
-        wmask[i] = m
-        if gone:
-            for e in range(nw):
-                if (gone >> e) & 1:
-                    for c in range(hw):
-                        whist[i, e, c] = 0.0
-
-
-@njit(cache=False, error_model="numpy")
-def rebuild(x, rad, alive, x0, off, nbr, hist, wmask, whist, walls, skin, box_lo, box_hi, inv_cell, dims, nchunk, perm):
-    """As :func:`.kernels.rebuild`."""
-    _, lost = kill_escaped(x, alive, box_lo, box_hi)
-    noff, nnbr = build_neighbors(x, rad, alive, skin, box_lo, inv_cell, dims)
-    nhist = transfer_history(noff, nnbr, off, nbr, hist, perm)
-    wall_candidates(x, rad, alive, walls, skin, wmask, whist)
-    x0[:, :] = x
-    chunks = balance_chunks(noff, nchunk)
-    return noff, nnbr, nhist, chunks, lost
 
 
 @njit(parallel=True, cache=False, error_model="numpy", fastmath=True)
@@ -278,11 +220,8 @@ def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
 
 
 # finish_forces and run_steps are the preset kernels' own source, recompiled below with this
-# module's _wall_forces, compute_pair_forces and rebuild (jitspec.specialise)
+# module's _wall_forces and compute_pair_forces (jitspec.specialise)
 SPECIALISED = (
-    "transfer_history",
-    "wall_candidates",
-    "rebuild",
     "compute_pair_forces",
     "_wall_forces",
 )
@@ -335,12 +274,19 @@ def specialise(choice):
         g = {
             "_wall_forces": ns._wall_forces,
             "compute_pair_forces": ns.compute_pair_forces,
-            "rebuild": ns.rebuild,
         }
-        loop = _spec(vars(K), ("finish_forces", "run_steps"), **g)
+        loop = _spec(vars(K), ("_finish_particle", "finish_forces", "run_steps"), **g)
         ns.finish_forces = loop.finish_forces
         ns.run_steps = loop.run_steps
-        for name in ("build_neighbors", "balance_chunks", "kill_escaped", "initial_integrate"):
+        for name in (
+            "build_neighbors",
+            "transfer_history",
+            "wall_candidates",
+            "rebuild",
+            "balance_chunks",
+            "kill_escaped",
+            "initial_integrate",
+        ):
             setattr(ns, name, globals()[name])
         ns.wall_gap = wall_gap
         ns.wall_reach = wall_reach
