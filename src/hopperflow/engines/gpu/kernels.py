@@ -83,7 +83,8 @@ _find = _device(NK._find)
 _half_slot = _device(NK._half_slot, _find=_find)
 _wall_mask = _device(NK._wall_mask, wall_reach=wall_reach)
 _escape_side = _device(NK._escape_side)
-_wall_forces = _device(NK._wall_forces, wall_gap=wall_gap, contact_force=contact_force)
+_wall_r_eff = _device(NK._wall_r_eff)
+_wall_forces = _device(NK._wall_forces, wall_gap=wall_gap, contact_force=contact_force, _wall_r_eff=_wall_r_eff)
 _half_kick = _device(NK._half_kick)
 _drift = _device(NK._drift)
 _finish_particle = _device(NK._finish_particle, _wall_forces=_wall_forces, _half_kick=_half_kick, _drift=_drift)
@@ -281,6 +282,22 @@ def _find_row(nbr, cnt, i, j):
     return -1
 
 
+@cuda.jit(device=True)
+def _old_partner(hist, nbr, perm, n_old, k, i, oi):
+    """Entry k of row i of a new list (both GPU transfers): its history zeroed; returns the old
+    index of its partner, or −1 when either particle is new (oi = perm[i]; perm: new → old,
+    an index < 0 or ≥ n_old is a new particle)."""
+    hist[0, k, i] = 0.0
+    hist[1, k, i] = 0.0
+    hist[2, k, i] = 0.0
+    if oi < 0 or oi >= n_old:
+        return -1
+    oj = perm[nbr[k, i]]
+    if oj < 0 or oj >= n_old:
+        return -1
+    return oj
+
+
 @cuda.jit(cache=True)
 def k_transfer_full(nbr, cnt, onbr, ocnt, ohist, perm, n_old, hist, half):
     """hist of the new list from the old one: entry (i, j) takes old entry (perm[i], perm[j])
@@ -291,13 +308,8 @@ def k_transfer_full(nbr, cnt, onbr, ocnt, ohist, perm, n_old, hist, half):
         return
     oi = perm[i]
     for k in range(cnt[i]):
-        hist[0, k, i] = 0.0
-        hist[1, k, i] = 0.0
-        hist[2, k, i] = 0.0
-        if oi < 0 or oi >= n_old:
-            continue
-        oj = perm[nbr[k, i]]
-        if oj < 0 or oj >= n_old:
+        oj = _old_partner(hist, nbr, perm, n_old, k, i, oi)
+        if oj < 0:
             continue
         a = oi
         b = oj
@@ -323,13 +335,8 @@ def k_transfer_half(nbr, cnt, hoff, hnbr, hhist, perm, n_old, hist):
         return
     oi = perm[i]
     for k in range(cnt[i]):
-        hist[0, k, i] = 0.0
-        hist[1, k, i] = 0.0
-        hist[2, k, i] = 0.0
-        if oi < 0 or oi >= n_old:
-            continue
-        oj = perm[nbr[k, i]]
-        if oj < 0 or oj >= n_old:
+        oj = _old_partner(hist, nbr, perm, n_old, k, i, oi)
+        if oj < 0:
             continue
         q, sg = _half_slot(hoff, hnbr, oi, oj)
         if q >= 0:

@@ -436,6 +436,24 @@ def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf,
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=True)
+def _wall_r_eff(x, i, walls, e, gap, nx, ny, ri):
+    """The effective radius R* (m) of particle i (radius ri, m) on wall element e at the gap
+    ``gap`` (m) along the outward normal (nx, ny, ·): the concave curvature of the pipe, cone and
+    cylinder to first order, as LAMMPS's region walls take it, R* = r · 2ρ/(2ρ − r), ρ the
+    wall's radius at the contact point (docs/physics.md); r for a disc or a convex side. The
+    preset and the composed wall forces (this module, kernels_model), and so the GPU's."""
+    r_eff = ri
+    if walls[e, W_TYPE] == SEGMENT:
+        rho = math.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])
+        if rho > 1e-300:
+            nr = (nx * x[i, 0] + ny * x[i, 1]) / rho
+            if nr < -1e-12:
+                rho_c = rho - (gap + ri) * nr
+                r_eff = ri * 2.0 * rho_c / (2.0 * rho_c - ri)
+    return r_eff
+
+
+@njit(cache=True, inline="always", error_model="numpy", fastmath=True)
 def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
     """Total wall force and torque on particle i; updates its wall histories."""
     fx = 0.0
@@ -460,16 +478,7 @@ def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
             whist[i, e, 2] = 0.0
             continue
         delta = -gap
-        # concave curvature of the pipe, cone and cylinder, to first order as LAMMPS's region
-        # walls do: R* = r · 2ρ/(2ρ − r), ρ the wall radius at the contact point (docs/physics.md)
-        r_eff = ri
-        if walls[e, W_TYPE] == SEGMENT:
-            rho = math.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])
-            if rho > 1e-300:
-                nr = (nx * x[i, 0] + ny * x[i, 1]) / rho
-                if nr < -1e-12:
-                    rho_c = rho - (gap + ri) * nr
-                    r_eff = ri * 2.0 * rho_c / (2.0 * rho_c - ri)
+        r_eff = _wall_r_eff(x, i, walls, e, gap, nx, ny, ri)
         wx = ri * w[i, 0]
         wy = ri * w[i, 1]
         wz = ri * w[i, 2]

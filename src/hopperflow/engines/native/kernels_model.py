@@ -18,14 +18,14 @@ displacement R*(ω_i − ω_j) × n, the twist (ω_i − ω_j)·n and the touch 
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 from numba import njit, prange
 
 from ...model.contact.model import N_HIST
-from ...model.walls import SEGMENT, W_ACTIVE, W_TYPE, wall_gap, wall_reach
+from ...model.contact.pair import pair_kinematics
+from ...model.walls import W_ACTIVE, wall_gap, wall_reach
 from . import kernels as K
 
 # bound per choice by specialise(): the composed contact function and the normal model's
@@ -45,6 +45,7 @@ kill_escaped = K.kill_escaped
 initial_integrate = K.initial_integrate
 _half_kick = K._half_kick
 _drift = K._drift
+_wall_r_eff = K._wall_r_eff
 
 
 @njit(parallel=True, cache=False, error_model="numpy", fastmath=True)
@@ -94,19 +95,10 @@ def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf,
                         for q in range(N_HIST):
                             hist[k, q] = 0.0
                         continue
-                dist = math.sqrt(d2)
-                inv = 1.0 / dist
-                nx = dx * inv
-                ny = dy * inv
-                nz = dz * inv
-                delta = rs - dist
-                m_eff = mi * mass[j] / (mi + mass[j])
-                ox = ri * w[i, 0] + rj * w[j, 0]
-                oy = ri * w[i, 1] + rj * w[j, 1]
-                oz = ri * w[i, 2] + rj * w[j, 2]
-                vx = v[i, 0] - v[j, 0] + (ny * oz - nz * oy)
-                vy = v[i, 1] - v[j, 1] + (nz * ox - nx * oz)
-                vz = v[i, 2] - v[j, 2] + (nx * oy - ny * ox)
+                # the shared pair kinematics (model/contact/pair.py), a = i, b = j
+                nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz = pair_kinematics(
+                    dx, dy, dz, d2, ri, rj, mi, mass[j], v, w, i, j
+                )
                 hist[k, last] = 1.0
                 fx, fy, fz, ftx, fty, ftz, rx, ry, rz, fn = contact_model(
                     pp,
@@ -181,14 +173,7 @@ def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
         if not (m >> e) & 1:
             continue
         ok, gap, nx, ny, nz = wall_gap(walls, e, x[i, 0], x[i, 1], x[i, 2], ri)
-        r_eff = ri
-        if ok and walls[e, W_TYPE] == SEGMENT:
-            rho = math.sqrt(x[i, 0] * x[i, 0] + x[i, 1] * x[i, 1])
-            if rho > 1e-300:
-                nr = (nx * x[i, 0] + ny * x[i, 1]) / rho
-                if nr < -1e-12:
-                    rho_c = rho - (gap + ri) * nr
-                    r_eff = ri * 2.0 * rho_c / (2.0 * rho_c - ri)
+        r_eff = _wall_r_eff(x, i, walls, e, gap, nx, ny, ri) if ok else ri
         touching = ok and walls[e, W_ACTIVE] >= 0.5 and gap < 0.0
         if ok and walls[e, W_ACTIVE] >= 0.5 and not touching and whist[i, e, last] > 0.0:
             touching = -gap > separation(pw[0], pw[1], r_eff)

@@ -42,20 +42,13 @@ from .. import jitcache  # noqa: F401  (before any cache=True kernel: the cache 
 from .laws import contact_force
 
 
-def _pair_contact(law, pp, dx, dy, dz, d2, ra, rb, ma, mb, v, w, a, b, sx, sy, sz, dt):
-    """One touching pair (see the module docstring for the equations and units).
-
-    Arguments: the law id and its packed constants pp (pp[1…6] = p1…p6, pp[7] = μ; pp[0] is
-    the id, read once by the caller), d = x_a − x_b (m) and d² = |d|² (m²), the radii (m) and
-    masses (kg) of a and b (the caller holds them in registers), the velocity (m/s) and angular
-    velocity (rad/s) arrays with the two row indices a and b (read only here, so only for
-    touching pairs), the pair's history s as seen from a (m) and Δt (s).
-    Precondition: d² < (r_a + r_b)².
-
-    Returns (fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta): the force on a (N), the torque
-    lever c = n × F_t (N; τ_a = −r_a c, τ_b = −r_b c), the updated history (m), the normal
-    force (N) and the overlap δ (m).
-    """
+def _pair_kinematics(dx, dy, dz, d2, ra, rb, ma, mb, v, w, a, b):
+    """The geometry and relative motion of a touching pair (see the module docstring): from
+    d = x_a − x_b (m), d² (m²), the radii (m) and masses (kg), the velocity (m/s) and angular
+    velocity (rad/s) arrays and the rows a, b: (nx, ny, nz, δ, R*, m*, vx, vy, vz), the unit
+    normal from b to a, the overlap (m), the effective radius (m) and mass (kg) and the
+    contact-point velocity of a relative to b (m/s). The preset laws' pair contact below and
+    the composed models' pair loop (engines/native/kernels_model.py) share it."""
     rs = ra + rb
     dist = math.sqrt(d2)
     inv = 1.0 / dist
@@ -72,6 +65,24 @@ def _pair_contact(law, pp, dx, dy, dz, d2, ra, rb, ma, mb, v, w, a, b, sx, sy, s
     vx = v[a, 0] - v[b, 0] + (ny * wz - nz * wy)
     vy = v[a, 1] - v[b, 1] + (nz * wx - nx * wz)
     vz = v[a, 2] - v[b, 2] + (nx * wy - ny * wx)
+    return nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz
+
+
+def _pair_contact(law, pp, dx, dy, dz, d2, ra, rb, ma, mb, v, w, a, b, sx, sy, sz, dt):
+    """One touching pair (see the module docstring for the equations and units).
+
+    Arguments: the law id and its packed constants pp (pp[1…6] = p1…p6, pp[7] = μ; pp[0] is
+    the id, read once by the caller), d = x_a − x_b (m) and d² = |d|² (m²), the radii (m) and
+    masses (kg) of a and b (the caller holds them in registers), the velocity (m/s) and angular
+    velocity (rad/s) arrays with the two row indices a and b (read only here, so only for
+    touching pairs), the pair's history s as seen from a (m) and Δt (s).
+    Precondition: d² < (r_a + r_b)².
+
+    Returns (fx, fy, fz, cx, cy, cz, sx, sy, sz, fn, delta): the force on a (N), the torque
+    lever c = n × F_t (N; τ_a = −r_a c, τ_b = −r_b c), the updated history (m), the normal
+    force (N) and the overlap δ (m).
+    """
+    nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz = pair_kinematics(dx, dy, dz, d2, ra, rb, ma, mb, v, w, a, b)
     fx, fy, fz, ftx, fty, ftz, sx, sy, sz, fn = contact_force(
         law,
         pp[1],
@@ -110,12 +121,15 @@ def compile_for(decorator, contact_force_fn=None):
 
     if contact_force_fn is None:
         contact_force_fn = contact_force
-    return retarget(_pair_contact, decorator, contact_force=contact_force_fn)
+    return retarget(
+        _pair_contact, decorator, contact_force=contact_force_fn, pair_kinematics=decorator(_pair_kinematics)
+    )
 
 
 # the flags of contact_force and of the native kernels that inline it
 NJIT_FLAGS = dict(cache=True, inline="always", error_model="numpy", fastmath=True)
 
+pair_kinematics = numba.njit(**NJIT_FLAGS)(_pair_kinematics)
 pair_contact = numba.njit(**NJIT_FLAGS)(_pair_contact)
 
 
