@@ -32,7 +32,8 @@ def retarget(fn, decorator, **replace):
     """Compile the Python source of ``fn`` (a jitted function's ``py_func``, or a plain
     function) with another ``decorator`` — ``numba.cuda.jit(device=True)`` for the GPU engine —
     with its globals ``replace``-d (the device versions of the functions it calls). One source,
-    two targets: the native kernels' helpers (``_wall_forces``, ``_half_kick``, ``_drift``) are
+    two targets: the native kernels' per-particle helpers (``_sweep_cells``, ``_wall_mask``,
+    ``_half_slot``, ``_escape_side``, ``_wall_forces``, ``_finish_particle``, …; docs/gpu.md) are
     the GPU engine's device functions."""
     py = getattr(fn, "py_func", fn)
     g = dict(py.__globals__)

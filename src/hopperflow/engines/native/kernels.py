@@ -24,6 +24,12 @@ forces in f, tq directly; since j > i, only reactions on particles past its rang
 spill buffer, and finish_forces adds the spilled part (a band of a few cell layers at each chunk
 boundary) instead of reducing whole per-thread copies of the force arrays.
 
+The per-particle helpers (``_cell_of``, ``_sweep_cells``, ``_half_slot``, ``_wall_mask``,
+``_escape_side``, ``_wall_r_eff``, ``_wall_forces``, ``_half_kick``, ``_drift``,
+``_finish_particle``) are the one source of both engines: the GPU engine compiles them as device
+functions (model/jitspec.retarget, engines/gpu/kernels.py; table in docs/gpu.md). Only what
+the layouts make differ is written twice, and said so where it is.
+
 Loop indices and indices read from arrays are cast to np.uint64 in the parallel kernels: for a
 signed index numba cannot prove ≥ 0 it emits a negative-index wraparound test at every access
 (about 10 % of the pair loop); the results are bit for bit the same.
