@@ -35,16 +35,27 @@ def test_deck_dumps_the_contacts_only_with_fields(tmp_path):
     off = write_deck(load_scenario("quick", BASE[:-1]), tmp_path / "off").path.read_text()
     assert "compute hf_pl all pair/local fx fy fz" in on and "region hopper contacts" in on
     assert "hf_pl" not in off and "region hopper contacts" not in off and "NULL contacts" not in off
+    # the discharge's dumps come after the opening (the cap's fix is gone: only the region's array)
+    assert on.index("dump hf_da all custom") > on.index("unfix cap") and "hf_d" not in off
+    assert "f_cap" not in on[on.index("unfix cap") :]
 
 
-def test_native_and_lammps_fields_of_the_same_bed_agree(tmp_path):
+@pytest.fixture(scope="module")
+def native_bed(tmp_path_factory):
+    """A native fill of 400 spheres: its summary and its bed with the velocities and contact
+    histories dropped, so that both engines start from the same state."""
+    d = tmp_path_factory.mktemp("fill")
+    native = run_scenario(load_scenario("quick", BASE + ["protocol.run_time=0.1"]), d / "fill", resume=False)
+    b = load_bed(d / "fill" / "bed.npz")
+    return native.summary, ParticleSet(b.positions, b.diameters, b.densities)
+
+
+def test_native_and_lammps_fields_of_the_same_bed_agree(tmp_path, native_bed):
     """A native bed (histories and velocities dropped, so that both engines start from the same
     state) run from by both engines: the fields of the bed at the opening agree within 3 % (of
     each field's largest magnitude), and so do the force balances."""
-    native = run_scenario(load_scenario("quick", BASE + ["protocol.run_time=0.1"]), tmp_path / "fill", resume=False)
-    assert native.summary["static_force_balance"]["imbalance"] == pytest.approx(0.0, abs=0.01)
-    b = load_bed(tmp_path / "fill" / "bed.npz")
-    bed = ParticleSet(b.positions, b.diameters, b.densities)
+    summary, bed = native_bed
+    assert summary["static_force_balance"]["imbalance"] == pytest.approx(0.0, abs=0.01)
     out = {}
     summaries = {}
     for eng in ("native", "lammps"):
@@ -61,3 +72,88 @@ def test_native_and_lammps_fields_of_the_same_bed_agree(tmp_path):
     for k in ("weight_N", "walls_z_N", "bottom_z_N"):
         assert fc[k] == pytest.approx(fa[k], rel=0.03)
     assert (tmp_path / "lammps" / "wall_stress_fill_end.csv").exists()
+
+
+def _v0_samples(run_dir, s) -> np.ndarray:
+    """v₀/√(gD) of each field sample's orifice profile (the same fit as the summary's)."""
+    from hopperflow.measure.fields_run import fit_orifice_profile
+
+    z = np.load(run_dir / "fields" / "orifice_samples.npz")
+    h = s.hopper
+    v0 = [fit_orifice_profile(z["r"], vz, h.outlet_radius)[0] for vz in z["vz"]]
+    return np.array(v0) / np.sqrt(9.81 * h.outlet_diameter)
+
+
+def test_native_and_lammps_discharge_fields_agree(tmp_path, native_bed):
+    """The discharge from the same bed on both engines (1 s, two windows, a field sample at every
+    row): the same files with the same columns and grids; the time-series columns of the opening's
+    row (the same state on both) agree to 1e-6; on LAMMPS the CG mass of each window is the mass
+    of the spheres on the grid within 1 % and the orifice identity holds within 3 %; v₀/√(gD) of
+    the two engines agree within 3 standard errors of the per-sample fits (measured: native
+    0.820, LAMMPS 0.856, σ of the difference 0.065; the flows differ after the first steps, so
+    only statistics can be compared)."""
+    import csv
+    import json
+
+    from hopperflow.engines.lammps.fields import DISCHARGE_ATOMS, frames
+
+    _, bed = native_bed
+    runs, scen = {}, {}
+    more = ["protocol.run_time=1.0", "output.fields_window=0.5", "output.fields_interval=0.05"]
+    for eng in ("native", "lammps"):
+        scen[eng] = load_scenario("quick", BASE + more + [f"engine.name={eng}"])
+        run_scenario(scen[eng], tmp_path / eng, resume=False, from_bed=bed)
+        runs[eng] = json.loads((tmp_path / eng / "summary.json").read_text())
+    nat, lam = tmp_path / "native", tmp_path / "lammps"
+    windows = ("discharge_0_0.5", "discharge_0.5_1")
+    for w in windows:
+        a, c = np.load(nat / "fields" / f"{w}.npz"), np.load(lam / "fields" / f"{w}.npz")
+        assert set(a.files) == set(c.files)
+        assert np.array_equal(a["r"], c["r"]) and np.array_equal(a["z"], c["z"])
+        assert float(c["vz"].min()) < -0.5  # the spheres fall through the outlet
+        for d in (nat, lam):
+            assert (d / "fields" / f"{w}.vtu").stat().st_size > 0
+            assert (d / f"wall_stress_{w}.csv").read_text().splitlines()[0] == "s_m,r_m,z_m,sigma_n_Pa,tau_Pa"
+    # orifice.csv: the same columns and radii
+    on, ol = (list(csv.reader(open(d / "orifice.csv"))) for d in (nat, lam))
+    assert on[0] == ol[0] == ["r_m", "vz_m_s", "phi"] and [r[0] for r in on] == [r[0] for r in ol]
+    # the time series: the same columns; at the opening (the same bed, cap removed) the same values
+    tn = np.genfromtxt(nat / "timeseries.csv", delimiter=",", names=True)
+    tl = np.genfromtxt(lam / "timeseries.csv", delimiter=",", names=True)
+    assert tn.dtype.names == tl.dtype.names and tl.dtype.names[-2:] == ("wall_force_z_N", "p_outlet_Pa")
+    for k in ("wall_force_z_N", "p_outlet_Pa"):
+        assert np.all(np.isfinite(tl[k]))
+        assert tl[k][0] == pytest.approx(tn[k][0], rel=1e-6), k
+    assert tl["wall_force_z_N"][0] < 0 and tl["p_outlet_Pa"][0] > 0
+    # the summaries: the same keys; the same flow pattern
+    sn, sl = runs["native"], runs["lammps"]
+    assert set(sl["orifice"]) == set(sn["orifice"]) and "error" not in sl["orifice"]
+    assert [w["window"] for w in sl["flow_pattern"]["windows"]] == list(windows)
+    assert sl["flow_pattern"]["pattern"] == sn["flow_pattern"]["pattern"]
+    # LAMMPS on its own: the CG mass of a window = the mean mass of the spheres on the grid (their
+    # centres above its lowest row) over the window's samples, from the dumps the fields came from
+    s = scen["lammps"]
+    dt = sl["engine_info"]["timestep_s"]
+    for w in windows:
+        f = np.load(lam / "fields" / f"{w}.npz")
+        r, z = f["r"], f["z"]
+        g = r[1] - r[0]
+        area = 2 * np.pi * r * g
+        area[0] = np.pi * (g / 2) ** 2
+        cg = float(np.sum(f["rho"] * area[:, None] * (z[1] - z[0])))
+        held = []
+        for step, cols, a in frames(lam / "lammps" / DISCHARGE_ATOMS):
+            if float(f["t_first"]) - 1e-9 <= step * dt <= float(f["t_last"]) + 1e-9:
+                held.append(float(a[a[:, cols.index("z")] >= z[0], cols.index("mass")].sum()))
+        assert len(held) == int(f["samples"]) >= 5
+        assert cg == pytest.approx(np.mean(held), rel=0.01), w
+    o = sl["orifice"]
+    assert o["cg_mass_flux_kg_s"] + o["pipe_storage_kg_s"] == pytest.approx(o["measured_flow_rate_kg_s"], rel=0.03)
+    # v0/sqrt(gD): within 3 standard errors of the difference (one sample per row, 0.05 s apart,
+    # about a sphere's transit time through the outlet plane: treated as independent)
+    vn, vl = _v0_samples(nat, scen["native"]), _v0_samples(lam, s)
+    assert len(vn) >= 15 and len(vl) >= 15
+    sigma = float(np.hypot(vn.std(ddof=1) / np.sqrt(len(vn)), vl.std(ddof=1) / np.sqrt(len(vl))))
+    a, c = sn["orifice"]["v0_over_sqrt_gD"], o["v0_over_sqrt_gD"]
+    assert 0.3 < a < 3.0 and 0.3 < c < 3.0
+    assert abs(a - c) <= 3.0 * sigma, (a, c, sigma)

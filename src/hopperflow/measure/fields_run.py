@@ -205,8 +205,11 @@ class FieldRecorder:
         return FieldAccumulator(self.grid, self.st["width"], self.st["kernel"])
 
     # -- the time series
-    def row_values(self, sim) -> dict[str, float]:
-        c = sample_contacts(sim)
+    def row_values(self, sim, contacts=None) -> dict[str, float]:
+        """The time-series columns :data:`FIELD_COLUMNS` of the state ``sim``; ``contacts``: its
+        ContactSample when the engine has it already (the LAMMPS engine's dumps), else sampled
+        from ``sim`` (:func:`hopperflow.measure.contacts.sample_contacts`)."""
+        c = sample_contacts(sim) if contacts is None else contacts
         h = self.s.hopper
         return {
             "wall_force_z_N": wall_force_z(c),
@@ -268,7 +271,12 @@ class FieldRecorder:
         n = max(1, int(math.floor(t_end / self.st["window"] + 1e-9)))
         return [(k * self.st["window"], (k + 1) * self.st["window"]) for k in range(n)]
 
-    def sample(self, sim) -> None:
+    def sample(self, sim, contacts=None) -> None:
+        """A discharge row's state: a field sample when one is due (every ``fields_interval``
+        inside a window). ``contacts``: the state's ContactSample, or a callable returning it
+        (asked only when a sample is taken), when the engine has it (the LAMMPS engine); None:
+        sampled from ``sim``. ``sim`` needs ``time``, ``x``, ``v``, ``rad``, ``mass``, ``alive``,
+        ``wallset.cap_index`` and ``wall_model``."""
         t = sim.time
         if t + 0.5 * self.s.output.sample_interval < self.next_t:  # rows come at about sample_interval
             return
@@ -281,7 +289,7 @@ class FieldRecorder:
                 self.window, self.acc = w, self._acc()
             if self.window == w and t <= w[1] + 1e-9:
                 assert self.acc is not None
-                c = sample_contacts(sim)
+                c = sample_contacts(sim) if contacts is None else (contacts() if callable(contacts) else contacts)
                 self.acc.add(sim.x, sim.v, 2 * sim.rad, np.where(sim.alive == 1, sim.mass, 0.0), c, t)
                 self._last_contacts = c
                 self._orifice_sample(sim, t)

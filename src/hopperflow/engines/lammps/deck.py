@@ -506,6 +506,10 @@ def write_deck(
     dadd("reset_timestep 0 time 0.0")
     if snap_steps is not None:
         D += _discharge_snapshots(snap_steps, after_fill=bed is None)
+    if s.output.fields:  # the discharge's state at every row for the fields (engines/lammps/fields.py)
+        from .fields import discharge_dump_commands
+
+        D += discharge_dump_commands(sample)
     dadd("variable m0 equal $(mass(all):%.17g)")
     dadd("variable md equal v_m0-mass(all,above)")
     row, title = _print_row("t", _BUILTIN_VARS, extra)

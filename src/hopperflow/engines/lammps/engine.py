@@ -19,6 +19,7 @@ from ...model.setup import Setup, SetupOrScenario
 from ..base import TIMESERIES_COLUMNS, EngineOutput
 from . import deck as D
 from . import fill as F
+from .fields import DUMPS as FIELD_DUMPS
 from .resolved import deck_setup
 from .runner import LammpsError, LammpsSession, check_granular, find_lammps, run_lammps
 from .snapshots import collect_snapshots, raw_snapshots
@@ -238,10 +239,10 @@ def read_run_dir(
         lammps_loop_time_s=_loop_time(wd / "log.lammps"),
         lammps_dir=str(wd),
     )
-    if scenario.output.fields:  # the static bed's fields from the deck's dumps (fields.py)
-        from .fields import static_bed_fields
+    if scenario.output.fields:  # the static bed's and the discharge's fields from the deck's dumps (fields.py)
+        from .fields import run_fields
 
-        info_d.update(static_bed_fields(scenario, wd, wd.parent))
+        info_d.update(run_fields(scenario, wd, wd.parent, ts, dt))
     return EngineOutput(ts, bed, final, info_d, fill)
 
 
@@ -328,8 +329,7 @@ def run(
         "stop_reason.txt",
         "inserted.txt",
         "fill_noroom.txt",
-        "bed_contacts.dump",
-        "bed_walls.dump",
+        *FIELD_DUMPS,
         LammpsSession.QUERY,
     ):
         (wd / stale).unlink(missing_ok=True)

@@ -13,9 +13,27 @@ tangential histories during a setup):
   of the bottom cap (``fix cap``): in contact (1/0), force on the particle (3), contact point
   (3), radius.
 
+What the deck writes in the discharge (from the opening, every time-series row, i.e. every
+``sample_steps`` steps, step 0 included; one multi-frame file each):
+
+- ``discharge_contacts.dump`` (``dump local``): the same per-pair columns as ``bed_contacts.dump``;
+- ``discharge_atoms.dump`` (``dump custom``): ``id x y z vx vy vz radius mass`` and the region
+  wall's ``contacts`` array (the cap is gone after the opening).
+
+:func:`run_fields` replays these frames through the native engine's recorder
+(:class:`hopperflow.measure.fields_run.FieldRecorder`): every frame gives the time-series row's
+``wall_force_z_N`` and ``p_outlet_Pa`` (``row_values``), every frame after the opening is offered
+to ``sample`` (which takes a field sample every ``fields_interval`` inside a window, as for the
+native engine), and ``finish`` writes the windows, ``orifice_samples.npz`` and the flow pattern;
+the runner then writes ``orifice.csv`` and the summary's ``orifice`` from them as for any engine.
+
 Limits: a sphere touching two of the region's surfaces at once (a corner) appears once, with
-the contact LAMMPS computed last; only the static bed (``fields/fill_end.*``, the summary's
-``static_force_balance`` and ``janssen``), not the discharge windows nor the time-series columns.
+the contact LAMMPS computed last. The forces of a frame are those of the step's force
+computation (pair/local re-evaluates the pairs with the end-of-step velocities, the walls'
+``contacts`` array keeps the mid-step one), as the native engine's samples they are not the
+same as the last step's by the damping term's change over half a step. The fill's time series
+(``fill_timeseries.csv``) does not get the two columns (no dumps during the fill). The dumps
+cost about (13 × atoms + 5 × contacts) numbers per row on disk, read back after the run.
 """
 
 from __future__ import annotations
@@ -26,6 +44,9 @@ import numpy as np
 
 CONTACTS = "bed_contacts.dump"
 WALLS = "bed_walls.dump"
+DISCHARGE_CONTACTS = "discharge_contacts.dump"
+DISCHARGE_ATOMS = "discharge_atoms.dump"
+DUMPS = (CONTACTS, WALLS, DISCHARGE_CONTACTS, DISCHARGE_ATOMS)  # removed before a run (engine.py)
 
 
 def contact_dump_commands() -> list[str]:
@@ -44,6 +65,21 @@ def contact_dump_commands() -> list[str]:
         "undump hf_w",
         "uncompute hf_pl",
         "uncompute hf_pp",
+    ]
+
+
+def discharge_dump_commands(every: int) -> list[str]:
+    """The discharge's dumps (module docstring), every ``every`` steps from the opening; after
+    ``reset_timestep 0`` and ``unfix cap``."""
+    walls = " ".join(f"f_walls[{k}]" for k in range(1, 9))
+    return [
+        f"# ---- the discharge's state for the fields every {every} steps (hopperflow.engines.lammps.fields)",
+        "compute hf_dl all pair/local fx fy fz",
+        "compute hf_dp all property/local patom1 patom2",
+        f"dump hf_dc all local {every} {DISCHARGE_CONTACTS} c_hf_dp[1] c_hf_dp[2] c_hf_dl[1] c_hf_dl[2] c_hf_dl[3]",
+        "dump_modify hf_dc format float %.12g",
+        f"dump hf_da all custom {every} {DISCHARGE_ATOMS} id x y z vx vy vz radius mass {walls}",
+        "dump_modify hf_da sort id format float %.12g",
     ]
 
 
@@ -76,69 +112,171 @@ def _element_of(model, c: np.ndarray) -> np.ndarray:
     return idx
 
 
-def read_contacts(wd: Path, ids: np.ndarray, positions: np.ndarray, model):
-    """A :class:`~hopperflow.measure.contacts.ContactSample` from the dumps in ``wd``, its rows
-    indexing the bed's rows (atom ``ids`` in bed order); wall contacts get the element row of
-    ``model`` they lie on (the cap: its Disc)."""
+def _sample_from(ids, positions, model, pc: np.ndarray, wa: np.ndarray, fixes) -> object:
+    """A ContactSample from a frame's pair rows ``pc`` (id1, id2, fx, fy, fz) and per-atom rows
+    ``wa`` (id first); ``fixes``: (column of the fix's contact flag in ``wa``, is the cap). Pairs
+    or atoms whose id is not in ``ids`` (gone between the two dumps) are left out."""
     from ...measure.contacts import ContactSample
 
     row = {int(a): k for k, a in enumerate(ids)}
-    _, pc = _table(wd / CONTACTS)
+    ok = np.array([int(a) in row and int(b) in row for a, b in pc[:, :2]], bool) if len(pc) else np.zeros(0, bool)
+    pc = pc[ok]
     i = np.array([row[int(a)] for a in pc[:, 0]], np.int64)
     j = np.array([row[int(b)] for b in pc[:, 1]], np.int64)
-    f = pc[:, 2:5]
+    f = pc[:, 2:5].reshape(-1, 3)
     # each pair once (several ranks with newton off can dump a pair twice)
     key = np.minimum(i, j) * (len(ids) + 1) + np.maximum(i, j)
     _, first = np.unique(key, return_index=True)
     i, j, f = i[first], j[first], f[first]
-    cols, wa = _table(wd / WALLS)
+    wa = wa[np.array([int(a) in row for a in wa[:, 0]], bool)] if len(wa) else wa
     wrow = np.array([row[int(a)] for a in wa[:, 0]], np.int64)
     cap = model.pack().cap_index
     wi, we, wf, wc = [], [], [], []
-    for off, is_cap in ((1, False), (9, True)):
+    for off, is_cap in fixes:
         on = wa[:, off] > 0.5
         wi.append(wrow[on])
         wf.append(wa[on, off + 1 : off + 4])
         wc.append(wa[on, off + 4 : off + 7])
         we.append(np.full(int(on.sum()), cap, np.int64) if is_cap else _element_of(model, wa[on, off + 4 : off + 7]))
     wi_a = np.concatenate(wi)
-    wc_a = np.concatenate(wc)
+    wc_a = np.concatenate(wc).reshape(-1, 3)
     b = positions[wi_a] - wc_a
     n = b / np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-300)
     return ContactSample(
-        i, j, f, positions[i] - positions[j], wi_a, np.concatenate(we), np.concatenate(wf), wc_a, b, n, model.names
+        i,
+        j,
+        f,
+        positions[i] - positions[j],
+        wi_a,
+        np.concatenate(we),
+        np.concatenate(wf).reshape(-1, 3),
+        wc_a,
+        b,
+        n,
+        model.names,
     )
 
 
-def static_bed_fields(scenario, wd: Path, out_dir: Path | None) -> dict:
-    """The static bed's field results (``static_force_balance``, ``janssen``) from the dumps
-    of a finished LAMMPS run directory ``wd``, writing ``fields/fill_end.*`` and
-    ``wall_stress_fill_end.csv`` into ``out_dir``; {} when the dumps are not there. ``scenario``:
-    the resolved Setup (or a scenario, resolved here); the walls are its vessel's, as the deck's."""
+def read_contacts(wd: Path, ids: np.ndarray, positions: np.ndarray, model):
+    """A :class:`~hopperflow.measure.contacts.ContactSample` from the dumps in ``wd``, its rows
+    indexing the bed's rows (atom ``ids`` in bed order); wall contacts get the element row of
+    ``model`` they lie on (the cap: its Disc)."""
+    _, pc = _table(wd / CONTACTS)
+    _, wa = _table(wd / WALLS)
+    return _sample_from(ids, positions, model, pc, wa, ((1, False), (9, True)))
+
+
+def frames(path: Path):
+    """The frames of a multi-frame LAMMPS text dump (``dump custom`` or ``dump local``):
+    yields (step, column names, rows (n × columns) array)."""
+    with open(path) as fh:
+        step, n, cols = None, 0, None
+        for line in fh:
+            if not line.startswith("ITEM:"):
+                continue
+            head = line[5:].strip()
+            if head == "TIMESTEP":
+                step = int(next(fh))
+            elif head.startswith("NUMBER OF"):
+                n = int(next(fh))
+            elif head.startswith("BOX BOUNDS"):
+                for _ in range(3):
+                    next(fh)
+            elif head.startswith(("ATOMS", "ENTRIES")):
+                cols = head.split()[1:]
+                body = [next(fh) for _ in range(n)]
+                a = np.loadtxt(body, ndmin=2) if n else np.zeros((0, len(cols)))
+                yield step, cols, a.reshape(-1, len(cols))
+
+
+class _State:
+    """One frame as the recorder reads a simulation (``time``, ``x``, ``v``, ``rad``, ``mass``,
+    ``alive``, ``wallset.cap_index`` / ``names``, ``wall_model``): the atoms LAMMPS still has."""
+
+    def __init__(self, time: float, x, v, rad, mass, model):
+        from types import SimpleNamespace
+
+        self.time = time
+        self.x, self.v, self.rad, self.mass = x, v, rad, mass
+        self.alive = np.ones(len(x), np.uint8)
+        self.wall_model = model
+        self.wallset = SimpleNamespace(cap_index=model.pack().cap_index, names=list(model.names))
+
+
+def _paired(wd: Path):
+    """(step, atom columns, atom rows, pair rows) of the discharge dumps, the two files' frames
+    matched by step (a step only one of them holds is skipped)."""
+    atoms = frames(wd / DISCHARGE_ATOMS)
+    pairs = frames(wd / DISCHARGE_CONTACTS)
+    pa = next(pairs, None)
+    for step, cols, a in atoms:
+        while pa is not None and pa[0] < step:
+            pa = next(pairs, None)
+        if pa is not None and pa[0] == step:
+            yield step, cols, a, pa[2]
+
+
+def run_fields(
+    scenario, wd: Path, out_dir: Path | None, timeseries: dict | None = None, dt: float | None = None
+) -> dict:
+    """The fields of a finished LAMMPS run directory ``wd`` from its dumps, with the native
+    engine's recorder, writing into ``out_dir``: the static bed (``fields/fill_end.*``,
+    ``wall_stress_fill_end.csv``; info ``static_force_balance``, ``janssen``) when its dumps are
+    there; the discharge (``fields/discharge_*``, their wall stress, ``orifice_samples.npz``;
+    info ``flow_pattern``, ``fields_windows``) when the discharge dumps are there, and then the
+    ``timeseries`` dict (its ``time_s``, s) gains the columns ``wall_force_z_N`` (N) and
+    ``p_outlet_Pa`` (Pa), one value per row from the frame of the row's step (``time_s / dt``;
+    NaN for a row without one). Returns the info ({} without dumps). ``scenario``: the resolved
+    Setup (or a scenario, resolved here); the walls are its vessel's, as the deck's."""
     from ...io.particles import read_lammps_dump
-    from ...measure.fields_run import FieldRecorder
+    from ...measure.fields_run import FIELD_COLUMNS, FieldRecorder
     from .resolved import deck_setup
 
     scenario = deck_setup(scenario)
-
-    if not ((wd / CONTACTS).exists() and (wd / WALLS).exists() and (wd / "bed.dump").exists()):
-        return {}
-    bed = read_lammps_dump(wd / "bed.dump")
-    p = bed.particles
-    ids = np.asarray(bed.ids)
     model = scenario.walls
-    c = read_contacts(wd, ids, p.positions, model)
     rec = FieldRecorder(scenario, out_dir)
-    inside = p.positions[:, 2] >= scenario.hopper.z_exit
-    rec.fill_end_from(
-        c,
-        p.positions,
-        p.velocities,
-        p.diameters,
-        p.masses,
-        inside,
-        names=model.names,
-        cap_index=model.pack().cap_index,
-        model=model,
-    )
-    return rec.info
+    done = False
+    if (wd / CONTACTS).exists() and (wd / WALLS).exists() and (wd / "bed.dump").exists():
+        bed = read_lammps_dump(wd / "bed.dump")
+        p = bed.particles
+        c = read_contacts(wd, np.asarray(bed.ids), p.positions, model)
+        inside = p.positions[:, 2] >= scenario.hopper.z_exit
+        rec.fill_end_from(
+            c,
+            p.positions,
+            p.velocities,
+            p.diameters,
+            p.masses,
+            inside,
+            names=model.names,
+            cap_index=model.pack().cap_index,
+            model=model,
+        )
+        done = True
+    if (wd / DISCHARGE_ATOMS).exists() and (wd / DISCHARGE_CONTACTS).exists():
+        dt = float(scenario.dt if dt is None else dt)
+        t_rows = np.asarray(timeseries["time_s"], dtype=np.float64) if timeseries is not None else np.zeros(0)
+        n_rows = len(t_rows)
+        row_step = np.rint(t_rows / dt).astype(np.int64) if n_rows else None
+        cols_out = {k: np.full(n_rows, np.nan) for k in FIELD_COLUMNS}
+        last = _State(0.0, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), model)
+        for step, cols, a, pc in _paired(wd):
+            k = {name: i for i, name in enumerate(cols)}
+            x = a[:, [k["x"], k["y"], k["z"]]]
+            st = _State(
+                step * dt, x, a[:, [k["vx"], k["vy"], k["vz"]]], a[:, k["radius"]].copy(), a[:, k["mass"]].copy(), model
+            )
+            c = _sample_from(a[:, k["id"]], x, model, pc, a, ((k["f_walls[1]"], False),))
+            if row_step is not None:
+                vals = rec.row_values(st, c)
+                hit = row_step == step
+                for name in FIELD_COLUMNS:
+                    cols_out[name][hit] = vals[name]
+            if step > 0:  # as the native driver: field samples after the opening's row
+                rec.sample(st, c)
+            last = st
+        rec.finish(last)
+        if timeseries is not None:
+            timeseries.update(cols_out)
+        done = True
+    return rec.info if done else {}
