@@ -157,6 +157,10 @@ def _fill_prelude(
     ]
     if ranks > 1:
         L += _balance(ranks, every_bal)
+    if s.output.fields:  # the fill's state at every row for the time-series columns (fields.py)
+        from .fields import fill_dump_commands
+
+        L += fill_dump_commands(sample)
     return L
 
 
@@ -488,6 +492,10 @@ def write_deck(
     dadd = D.append
     if bed is None:
         dadd("unfix fts")
+        if s.output.fields:
+            from .fields import fill_undump_commands
+
+            D += fill_undump_commands()
     dadd("# ---- the settled bed at the opening")
     dadd(
         "write_dump all custom bed.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "

@@ -242,7 +242,7 @@ def read_run_dir(
     if scenario.output.fields:  # the static bed's and the discharge's fields from the deck's dumps (fields.py)
         from .fields import run_fields
 
-        info_d.update(run_fields(scenario, wd, wd.parent, ts, dt))
+        info_d.update(run_fields(scenario, wd, wd.parent, ts, dt, fill, nominal + extra))
     return EngineOutput(ts, bed, final, info_d, fill)
 
 

@@ -46,7 +46,16 @@ CONTACTS = "bed_contacts.dump"
 WALLS = "bed_walls.dump"
 DISCHARGE_CONTACTS = "discharge_contacts.dump"
 DISCHARGE_ATOMS = "discharge_atoms.dump"
-DUMPS = (CONTACTS, WALLS, DISCHARGE_CONTACTS, DISCHARGE_ATOMS)  # removed before a run (engine.py)
+FILL_CONTACTS = "fill_contacts.dump"
+FILL_ATOMS = "fill_atoms.dump"
+DUMPS = (
+    CONTACTS,
+    WALLS,
+    DISCHARGE_CONTACTS,
+    DISCHARGE_ATOMS,
+    FILL_CONTACTS,
+    FILL_ATOMS,
+)  # removed before a run (engine.py)
 
 
 def contact_dump_commands() -> list[str]:
@@ -81,6 +90,27 @@ def discharge_dump_commands(every: int) -> list[str]:
         f"dump hf_da all custom {every} {DISCHARGE_ATOMS} id x y z vx vy vz radius mass {walls}",
         "dump_modify hf_da sort id format float %.12g",
     ]
+
+
+def fill_dump_commands(every: int) -> list[str]:
+    """The fill's dumps (as the discharge's, with the cap's ``contacts`` array too), every
+    ``every`` steps from the fill's start; :func:`fill_undump_commands` ends them before the
+    cap is removed."""
+    walls = " ".join(f"f_walls[{k}]" for k in range(1, 9))
+    cap = " ".join(f"f_cap[{k}]" for k in range(1, 9))
+    return [
+        f"# ---- the fill's state for the time-series columns every {every} steps (hopperflow.engines.lammps.fields)",
+        "compute hf_fl all pair/local fx fy fz",
+        "compute hf_fp all property/local patom1 patom2",
+        f"dump hf_fc all local {every} {FILL_CONTACTS} c_hf_fp[1] c_hf_fp[2] c_hf_fl[1] c_hf_fl[2] c_hf_fl[3]",
+        "dump_modify hf_fc format float %.12g",
+        f"dump hf_fa all custom {every} {FILL_ATOMS} id x y z vx vy vz radius mass {walls} {cap}",
+        "dump_modify hf_fa sort id format float %.12g",
+    ]
+
+
+def fill_undump_commands() -> list[str]:
+    return ["undump hf_fc", "undump hf_fa", "uncompute hf_fl", "uncompute hf_fp"]
 
 
 def _table(path: Path) -> tuple[list[str], np.ndarray]:
@@ -203,11 +233,11 @@ class _State:
         self.wallset = SimpleNamespace(cap_index=model.pack().cap_index, names=list(model.names))
 
 
-def _paired(wd: Path):
-    """(step, atom columns, atom rows, pair rows) of the discharge dumps, the two files' frames
+def _paired(wd: Path, atoms_file: str, contacts_file: str):
+    """(step, atom columns, atom rows, pair rows) of a pair of dumps, the two files' frames
     matched by step (a step only one of them holds is skipped)."""
-    atoms = frames(wd / DISCHARGE_ATOMS)
-    pairs = frames(wd / DISCHARGE_CONTACTS)
+    atoms = frames(wd / atoms_file)
+    pairs = frames(wd / contacts_file)
     pa = next(pairs, None)
     for step, cols, a in atoms:
         while pa is not None and pa[0] < step:
@@ -216,8 +246,43 @@ def _paired(wd: Path):
             yield step, cols, a, pa[2]
 
 
+def _replay(rec, wd: Path, files: tuple[str, str], model, dt: float, rows, t0: float, sample: bool):
+    """Every frame of the dumps ``files`` (atoms, contacts) through the recorder: the
+    time-series columns of the rows ``rows`` (their times s; the frame of step k is at
+    t0 + k dt) → {column: array, NaN for a row without a frame}; with ``sample`` each frame after
+    step 0 is offered to ``rec.sample`` (the discharge). Returns (columns, the last frame's state)."""
+    from ...measure.fields_run import FIELD_COLUMNS
+
+    t_rows = np.asarray(rows, dtype=np.float64) if rows is not None else np.zeros(0)
+    row_step = np.rint((t_rows - t0) / dt).astype(np.int64)
+    out = {k: np.full(len(t_rows), np.nan) for k in FIELD_COLUMNS}
+    last = _State(t0, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), model)
+    for step, cols, a, pc in _paired(wd, *files):
+        k = {name: i for i, name in enumerate(cols)}
+        x = a[:, [k["x"], k["y"], k["z"]]]
+        v = a[:, [k["vx"], k["vy"], k["vz"]]]
+        st = _State(t0 + step * dt, x, v, a[:, k["radius"]].copy(), a[:, k["mass"]].copy(), model)
+        fixes = [(k[f"f_{fix}[1]"], fix == "cap") for fix in ("walls", "cap") if f"f_{fix}[1]" in k]
+        c = _sample_from(a[:, k["id"]], x, model, pc, a, fixes)
+        hit = row_step == step
+        if hit.any():
+            vals = rec.row_values(st, c)
+            for name in FIELD_COLUMNS:
+                out[name][hit] = vals[name]
+        if sample and step > 0:  # as the native driver: field samples after the opening's row
+            rec.sample(st, c)
+        last = st
+    return out, last
+
+
 def run_fields(
-    scenario, wd: Path, out_dir: Path | None, timeseries: dict | None = None, dt: float | None = None
+    scenario,
+    wd: Path,
+    out_dir: Path | None,
+    timeseries: dict | None = None,
+    dt: float | None = None,
+    fill_timeseries: dict | None = None,
+    fill_time: float = 0.0,
 ) -> dict:
     """The fields of a finished LAMMPS run directory ``wd`` from its dumps, with the native
     engine's recorder, writing into ``out_dir``: the static bed (``fields/fill_end.*``,
@@ -226,10 +291,12 @@ def run_fields(
     info ``flow_pattern``, ``fields_windows``) when the discharge dumps are there, and then the
     ``timeseries`` dict (its ``time_s``, s) gains the columns ``wall_force_z_N`` (N) and
     ``p_outlet_Pa`` (Pa), one value per row from the frame of the row's step (``time_s / dt``;
-    NaN for a row without one). Returns the info ({} without dumps). ``scenario``: the resolved
-    Setup (or a scenario, resolved here); the walls are its vessel's, as the deck's."""
+    NaN for a row without one); so does ``fill_timeseries`` from the fill's dumps (its rows'
+    times: ``fill_time`` s before the LAMMPS clock, which starts with the fill). Returns the info
+    ({} without dumps). ``scenario``: the resolved Setup (or a scenario, resolved here); the walls
+    are its vessel's, as the deck's."""
     from ...io.particles import read_lammps_dump
-    from ...measure.fields_run import FIELD_COLUMNS, FieldRecorder
+    from ...measure.fields_run import FieldRecorder
     from .resolved import deck_setup
 
     scenario = deck_setup(scenario)
@@ -253,30 +320,17 @@ def run_fields(
             model=model,
         )
         done = True
+    dt = float(scenario.dt if dt is None else dt)
+    if fill_timeseries is not None and (wd / FILL_ATOMS).exists() and (wd / FILL_CONTACTS).exists():
+        t_fill = fill_timeseries.get("time_s")
+        cols, _ = _replay(rec, wd, (FILL_ATOMS, FILL_CONTACTS), model, dt, t_fill, -fill_time, False)
+        if t_fill is not None and len(t_fill):
+            fill_timeseries.update(cols)
     if (wd / DISCHARGE_ATOMS).exists() and (wd / DISCHARGE_CONTACTS).exists():
-        dt = float(scenario.dt if dt is None else dt)
-        t_rows = np.asarray(timeseries["time_s"], dtype=np.float64) if timeseries is not None else np.zeros(0)
-        n_rows = len(t_rows)
-        row_step = np.rint(t_rows / dt).astype(np.int64) if n_rows else None
-        cols_out = {k: np.full(n_rows, np.nan) for k in FIELD_COLUMNS}
-        last = _State(0.0, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), model)
-        for step, cols, a, pc in _paired(wd):
-            k = {name: i for i, name in enumerate(cols)}
-            x = a[:, [k["x"], k["y"], k["z"]]]
-            st = _State(
-                step * dt, x, a[:, [k["vx"], k["vy"], k["vz"]]], a[:, k["radius"]].copy(), a[:, k["mass"]].copy(), model
-            )
-            c = _sample_from(a[:, k["id"]], x, model, pc, a, ((k["f_walls[1]"], False),))
-            if row_step is not None:
-                vals = rec.row_values(st, c)
-                hit = row_step == step
-                for name in FIELD_COLUMNS:
-                    cols_out[name][hit] = vals[name]
-            if step > 0:  # as the native driver: field samples after the opening's row
-                rec.sample(st, c)
-            last = st
+        rows = timeseries.get("time_s") if timeseries is not None else None
+        cols, last = _replay(rec, wd, (DISCHARGE_ATOMS, DISCHARGE_CONTACTS), model, dt, rows, 0.0, True)
         rec.finish(last)
         if timeseries is not None:
-            timeseries.update(cols_out)
+            timeseries.update(cols)
         done = True
     return rec.info if done else {}
