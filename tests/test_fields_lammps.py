@@ -86,12 +86,13 @@ def _v0_samples(run_dir, s) -> np.ndarray:
 
 def test_native_and_lammps_discharge_fields_agree(tmp_path, native_bed):
     """The discharge from the same bed on both engines (1 s, two windows, a field sample at every
-    row): the same files with the same columns and grids; the time-series columns of the opening's
-    row (the same state on both) agree to 1e-6; on LAMMPS the CG mass of each window is the mass
-    of the spheres on the grid within 1 % and the orifice identity holds within 3 %; v₀/√(gD) of
-    the two engines agree within 3 standard errors of the per-sample fits (measured: native
-    0.820, LAMMPS 0.856, σ of the difference 0.065; the flows differ after the first steps, so
-    only statistics can be compared)."""
+    row): the same files with the same columns and grids; at the opening's row (the same state on
+    both) p_outlet agrees to 1e-6 (3e-10 measured) and the wall force within 1 % (0.11 %: the
+    junction's vertex, below); on LAMMPS the CG mass of each window is the mean mass of the spheres
+    on the grid within 1 % (0.2 % measured) and the orifice identity holds within 3 % (0.988);
+    v₀/√(gD) of the two engines agree within 3 standard errors of the per-sample fits (measured:
+    native 0.846, LAMMPS 0.833, σ of the difference 0.066; the flows part after the first steps,
+    so only statistics can be compared)."""
     import csv
     import json
 
@@ -122,8 +123,11 @@ def test_native_and_lammps_discharge_fields_agree(tmp_path, native_bed):
     tl = np.genfromtxt(lam / "timeseries.csv", delimiter=",", names=True)
     assert tn.dtype.names == tl.dtype.names and tl.dtype.names[-2:] == ("wall_force_z_N", "p_outlet_Pa")
     for k in ("wall_force_z_N", "p_outlet_Pa"):
-        assert np.all(np.isfinite(tl[k]))
-        assert tl[k][0] == pytest.approx(tn[k][0], rel=1e-6), k
+        assert np.all(np.isfinite(tl[k])) and np.all(np.isfinite(tn[k]))
+    assert tl["p_outlet_Pa"][0] == pytest.approx(tn["p_outlet_Pa"][0], rel=1e-6)
+    # the walls: LAMMPS gives a sphere at the cone-pipe junction the vertex contact twice (the open
+    # edges of both regions), native once (its Rim): 0.11 % of the total here
+    assert tl["wall_force_z_N"][0] == pytest.approx(tn["wall_force_z_N"][0], rel=0.01)
     assert tl["wall_force_z_N"][0] < 0 and tl["p_outlet_Pa"][0] > 0
     # the summaries: the same keys; the same flow pattern
     sn, sl = runs["native"], runs["lammps"]
@@ -157,3 +161,45 @@ def test_native_and_lammps_discharge_fields_agree(tmp_path, native_bed):
     a, c = sn["orifice"]["v0_over_sqrt_gD"], o["v0_over_sqrt_gD"]
     assert 0.3 < a < 3.0 and 0.3 < c < 3.0
     assert abs(a - c) <= 3.0 * sigma, (a, c, sigma)
+
+
+def test_lammps_fill_contacts_are_complete_and_balance_the_weight(tmp_path):
+    """A LAMMPS fill (settled: KE/n < 1e-5 J): every atom's contacts as hopperflow reads them
+    (pairs with their tangential part, the region's and the cap's wall contacts, the region's
+    second contacts restored) plus its weight are LAMMPS's own total force on it (to 1e-6 of the
+    largest contact force; 1e-9 N measured); the static force balance holds within 1 % (0.3 %
+    measured; without the pairs' tangential part and the second contacts it was 2.5 % off); the
+    fill's time series gets the two columns, its last row's wall force −(weight) within 2 %."""
+    from hopperflow.engines.lammps.fields import WALLS, _table, read_contacts
+    from hopperflow.engines.lammps.resolved import deck_setup
+    from hopperflow.io.particles import read_lammps_dump
+
+    s = load_scenario(
+        "quick", BASE + ["protocol.run_time=0.05", "protocol.settle_kinetic_energy=1e-5", "engine.name=lammps"]
+    )
+    r = run_scenario(s, tmp_path / "run", resume=False)
+    bal = r.summary["static_force_balance"]
+    assert bal["walls_z_N"] + bal["bottom_z_N"] == pytest.approx(bal["weight_N"], rel=0.01)
+    wd = tmp_path / "run" / "lammps"
+    bed = read_lammps_dump(wd / "bed.dump")
+    p = bed.particles
+    model = deck_setup(s).walls
+    c = read_contacts(wd, np.asarray(bed.ids), p.positions, model, 0.5 * p.diameters, p.masses)
+    cols, wa = _table(wd / WALLS)
+    f_lmp = wa[:, [cols.index("fx"), cols.index("fy"), cols.index("fz")]]
+    f = np.zeros_like(p.positions)
+    np.add.at(f, c.pair_i, c.pair_f)
+    np.add.at(f, c.pair_j, -c.pair_f)
+    np.add.at(f, c.wall_i, c.wall_f)
+    f[:, 2] -= p.masses * 9.81
+    scale = float(np.abs(c.pair_f).max())
+    assert float(np.abs(f - f_lmp).max()) <= 1e-6 * scale
+    # a frictional bed: the tangential parts are there (some at the Coulomb limit)
+    b = c.pair_b / np.linalg.norm(c.pair_b, axis=1, keepdims=True)
+    fn = np.sum(c.pair_f * b, axis=1)
+    ft = np.linalg.norm(c.pair_f - fn[:, None] * b, axis=1)
+    assert float(np.max(ft / np.maximum(fn, 1e-12))) == pytest.approx(s.material.friction, rel=1e-6)
+    fill = np.genfromtxt(tmp_path / "run" / "fill_timeseries.csv", delimiter=",", names=True)
+    assert fill.dtype.names[-2:] == ("wall_force_z_N", "p_outlet_Pa")
+    assert np.all(np.isfinite(fill["wall_force_z_N"])) and np.all(np.isfinite(fill["p_outlet_Pa"]))
+    assert fill["wall_force_z_N"][-1] == pytest.approx(-bal["weight_N"], rel=0.02)

@@ -7,33 +7,42 @@ the forces of the current state without advancing anything — LAMMPS does not u
 tangential histories during a setup):
 
 - ``bed_contacts.dump`` (``dump local``): per particle pair, the atom ids (``compute
-  property/local patom1 patom2``) and the force on the first from the second (``compute
-  pair/local fx fy fz``);
+  property/local patom1 patom2``) and the force on the first from the second, ``compute
+  pair/local fx fy fz p1 p2 p3``: the granular pair styles' ``single()`` gives the normal force
+  as ``fx fy fz`` and the tangential one as ``p1 p2 p3`` (LAMMPS's pair_granular / pair_gran
+  docs); the contact force is their sum;
 - ``bed_walls.dump``: per atom, the ``contacts`` arrays of the region wall (``fix walls``) and
   of the bottom cap (``fix cap``): in contact (1/0), force on the particle (3), contact point
-  (3), radius.
+  (3), radius; then the atom's total force ``fx fy fz``.
 
-What the deck writes in the discharge (from the opening, every time-series row, i.e. every
-``sample_steps`` steps, step 0 included; one multi-frame file each):
+What the deck writes in the fill and the discharge (every time-series row, i.e. every
+``sample_steps`` steps; one multi-frame file each; the fill's from its first step until just
+before the opening, the discharge's from the opening, step 0 included):
 
-- ``discharge_contacts.dump`` (``dump local``): the same per-pair columns as ``bed_contacts.dump``;
-- ``discharge_atoms.dump`` (``dump custom``): ``id x y z vx vy vz radius mass`` and the region
-  wall's ``contacts`` array (the cap is gone after the opening).
+- ``fill_contacts.dump``, ``discharge_contacts.dump`` (``dump local``): the per-pair columns of
+  ``bed_contacts.dump``;
+- ``fill_atoms.dump``, ``discharge_atoms.dump`` (``dump custom``): ``id x y z vx vy vz radius
+  mass``, the ``contacts`` arrays (the region's; during the fill the cap's too) and ``fx fy fz``.
 
 :func:`run_fields` replays these frames through the native engine's recorder
-(:class:`hopperflow.measure.fields_run.FieldRecorder`): every frame gives the time-series row's
-``wall_force_z_N`` and ``p_outlet_Pa`` (``row_values``), every frame after the opening is offered
-to ``sample`` (which takes a field sample every ``fields_interval`` inside a window, as for the
-native engine), and ``finish`` writes the windows, ``orifice_samples.npz`` and the flow pattern;
-the runner then writes ``orifice.csv`` and the summary's ``orifice`` from them as for any engine.
+(:class:`hopperflow.measure.fields_run.FieldRecorder`): every frame gives its time-series row's
+``wall_force_z_N`` and ``p_outlet_Pa`` (``row_values``), every discharge frame after the opening
+is offered to ``sample`` (which takes a field sample every ``fields_interval`` inside a window,
+as for the native engine), and ``finish`` writes the windows, ``orifice_samples.npz`` and the
+flow pattern; the runner then writes ``orifice.csv`` and the summary's ``orifice`` from them as
+for any engine.
 
-Limits: a sphere touching two of the region's surfaces at once (a corner) appears once, with
-the contact LAMMPS computed last. The forces of a frame are those of the step's force
-computation (pair/local re-evaluates the pairs with the end-of-step velocities, the walls'
-``contacts`` array keeps the mid-step one), as the native engine's samples they are not the
-same as the last step's by the damping term's change over half a step. The fill's time series
-(``fill_timeseries.csv``) does not get the two columns (no dumps during the fill). The dumps
-cost about (13 × atoms + 5 × contacts) numbers per row on disk, read back after the run.
+The region's ``contacts`` array holds one contact per atom (the surface LAMMPS computed last):
+a sphere touching two of the region's surfaces (the cone and the pipe at their junction) loses
+one. :func:`_second_contacts` restores it from the atom's total force (the force identity
+F = Σ pairs + Σ walls − m g ẑ, exact to round-off for every other atom); its contact point is
+the nearest point of the other overlapped Segment.
+
+Limits: the forces of a frame are those of the step's force computation (pair/local
+re-evaluates the pairs with the end-of-step velocities, the walls' ``contacts`` array keeps the
+mid-step one); as the native engine's samples they differ from the last step's by the damping
+term's change over half a step, and so does a restored second contact. The dumps cost about
+(16 × atoms + 8 × contacts) numbers per row on disk, read back after the run.
 """
 
 from __future__ import annotations
@@ -63,10 +72,10 @@ def contact_dump_commands() -> list[str]:
     cap = " ".join(f"f_cap[{k}]" for k in range(1, 9))
     return [
         "# ---- the bed's contacts for the fields (hopperflow.engines.lammps.fields)",
-        "compute hf_pl all pair/local fx fy fz",
+        "compute hf_pl all pair/local fx fy fz p1 p2 p3",
         "compute hf_pp all property/local patom1 patom2",
-        f"dump hf_c all local 1 {CONTACTS} c_hf_pp[1] c_hf_pp[2] c_hf_pl[1] c_hf_pl[2] c_hf_pl[3]",
-        f"dump hf_w all custom 1 {WALLS} id {walls} {cap}",
+        f"dump hf_c all local 1 {CONTACTS} c_hf_pp[1] c_hf_pp[2] c_hf_pl[1] c_hf_pl[2] c_hf_pl[3] c_hf_pl[4] c_hf_pl[5] c_hf_pl[6]",
+        f"dump hf_w all custom 1 {WALLS} id {walls} {cap} fx fy fz",
         "dump_modify hf_w sort id format float %.12g",
         "dump_modify hf_c format float %.12g",
         "run 0 post no",
@@ -83,11 +92,11 @@ def discharge_dump_commands(every: int) -> list[str]:
     walls = " ".join(f"f_walls[{k}]" for k in range(1, 9))
     return [
         f"# ---- the discharge's state for the fields every {every} steps (hopperflow.engines.lammps.fields)",
-        "compute hf_dl all pair/local fx fy fz",
+        "compute hf_dl all pair/local fx fy fz p1 p2 p3",
         "compute hf_dp all property/local patom1 patom2",
-        f"dump hf_dc all local {every} {DISCHARGE_CONTACTS} c_hf_dp[1] c_hf_dp[2] c_hf_dl[1] c_hf_dl[2] c_hf_dl[3]",
+        f"dump hf_dc all local {every} {DISCHARGE_CONTACTS} c_hf_dp[1] c_hf_dp[2] c_hf_dl[1] c_hf_dl[2] c_hf_dl[3] c_hf_dl[4] c_hf_dl[5] c_hf_dl[6]",
         "dump_modify hf_dc format float %.12g",
-        f"dump hf_da all custom {every} {DISCHARGE_ATOMS} id x y z vx vy vz radius mass {walls}",
+        f"dump hf_da all custom {every} {DISCHARGE_ATOMS} id x y z vx vy vz radius mass {walls} fx fy fz",
         "dump_modify hf_da sort id format float %.12g",
     ]
 
@@ -100,11 +109,11 @@ def fill_dump_commands(every: int) -> list[str]:
     cap = " ".join(f"f_cap[{k}]" for k in range(1, 9))
     return [
         f"# ---- the fill's state for the time-series columns every {every} steps (hopperflow.engines.lammps.fields)",
-        "compute hf_fl all pair/local fx fy fz",
+        "compute hf_fl all pair/local fx fy fz p1 p2 p3",
         "compute hf_fp all property/local patom1 patom2",
-        f"dump hf_fc all local {every} {FILL_CONTACTS} c_hf_fp[1] c_hf_fp[2] c_hf_fl[1] c_hf_fl[2] c_hf_fl[3]",
+        f"dump hf_fc all local {every} {FILL_CONTACTS} c_hf_fp[1] c_hf_fp[2] c_hf_fl[1] c_hf_fl[2] c_hf_fl[3] c_hf_fl[4] c_hf_fl[5] c_hf_fl[6]",
         "dump_modify hf_fc format float %.12g",
-        f"dump hf_fa all custom {every} {FILL_ATOMS} id x y z vx vy vz radius mass {walls} {cap}",
+        f"dump hf_fa all custom {every} {FILL_ATOMS} id x y z vx vy vz radius mass {walls} {cap} fx fy fz",
         "dump_modify hf_fa sort id format float %.12g",
     ]
 
@@ -142,10 +151,75 @@ def _element_of(model, c: np.ndarray) -> np.ndarray:
     return idx
 
 
-def _sample_from(ids, positions, model, pc: np.ndarray, wa: np.ndarray, fixes) -> object:
+def _segment_overlaps(model, r: np.ndarray, z: np.ndarray, rad: np.ndarray):
+    """For the wall model's Segments (their element rows ``seg``, S of them): the distance
+    (n, S) of each sphere's centre (r, z) (m) to each, the nearest point (n, S, 2) (m), and
+    whether the sphere (radius ``rad``, m) overlaps it."""
+    from ...model.walls import Segment
+
+    seg = [k for k, e in enumerate(model.elements) if isinstance(e, Segment)]
+    d = np.full((len(r), len(seg)), np.inf)
+    near = np.zeros((len(r), len(seg), 2))
+    for q, k in enumerate(seg):
+        e = model.elements[k]
+        dr, dz = e.r1 - e.r0, e.z1 - e.z0
+        u = np.clip(((r - e.r0) * dr + (z - e.z0) * dz) / (dr * dr + dz * dz), 0.0, 1.0)
+        near[:, q, 0], near[:, q, 1] = e.r0 + u * dr, e.z0 + u * dz
+        d[:, q] = np.hypot(r - near[:, q, 0], z - near[:, q, 1])
+    return np.array(seg, np.int64), d, near, d < rad[:, None]
+
+
+def _second_contacts(model, x, radii, masses, total, i, j, f, wi, we, wf, region):
+    """The contacts LAMMPS's region wall does not report. Its ``contacts`` array holds one
+    contact per atom (the region surface computed last), so a sphere touching two of the
+    region's surfaces (at a junction of the profile) loses one. The lost one's force is what the
+    atom's total force ``total`` (N; LAMMPS's ``fx fy fz``: pairs, walls and gravity) leaves
+    after the pairs, the reported wall contacts and the weight,
+    F_lost = F − Σ_j f_ij − Σ F_reported + m g ẑ; it goes to the other Segment the sphere
+    overlaps, at that Segment's point nearest to the centre (on the sphere's azimuth). Only
+    spheres that overlap two or more Segments and have one region contact reported
+    (``region``: which reported contacts are the region's; the cap's fix is separate).
+    Returns (rows, elements, forces N, contact points m)."""
+    from ...model.materials import GRAVITY
+
+    r = np.hypot(x[:, 0], x[:, 1])
+    seg, d, near, over = _segment_overlaps(model, r, x[:, 2], radii)
+    n_reg = np.bincount(wi[region], minlength=len(x))
+    cand = np.flatnonzero((over.sum(axis=1) >= 2) & (n_reg == 1))
+    rows, elems, forces, points = [], [], [], []
+    if len(cand):
+        lost = np.asarray(total, float).copy()
+        np.add.at(lost, i, -f)
+        np.add.at(lost, j, f)
+        np.add.at(lost, wi, -wf)
+        lost[:, 2] += masses * GRAVITY
+        reg_e = np.full(len(x), -1, np.int64)
+        reg_e[wi[region]] = we[region]
+        for a in cand:
+            other = np.flatnonzero(over[a] & (seg != reg_e[a]))
+            if len(other) == 0:
+                continue
+            q = other[np.argmin(d[a, other])]
+            er = x[a, :2] / r[a] if r[a] > 0 else np.array([1.0, 0.0])
+            rows.append(a)
+            elems.append(seg[q])
+            forces.append(lost[a])
+            points.append([near[a, q, 0] * er[0], near[a, q, 0] * er[1], near[a, q, 1]])
+    return (
+        np.array(rows, np.int64),
+        np.array(elems, np.int64),
+        np.array(forces, float).reshape(-1, 3),
+        np.array(points, float).reshape(-1, 3),
+    )
+
+
+def _sample_from(ids, positions, model, pc: np.ndarray, wa: np.ndarray, fixes, *, radii=None, masses=None):
     """A ContactSample from a frame's pair rows ``pc`` (id1, id2, fx, fy, fz) and per-atom rows
     ``wa`` (id first); ``fixes``: (column of the fix's contact flag in ``wa``, is the cap). Pairs
-    or atoms whose id is not in ``ids`` (gone between the two dumps) are left out."""
+    or atoms whose id is not in ``ids`` (gone between the two dumps) are left out. With
+    ``radii``, ``masses`` (m, kg; rows of ``ids``) and ``wa`` holding the total force (the
+    columns after the last fix's, fx fy fz), the contacts the region's array does not hold are
+    added (:func:`_second_contacts`)."""
     from ...measure.contacts import ContactSample
 
     row = {int(a): k for k, a in enumerate(ids)}
@@ -153,7 +227,9 @@ def _sample_from(ids, positions, model, pc: np.ndarray, wa: np.ndarray, fixes) -
     pc = pc[ok]
     i = np.array([row[int(a)] for a in pc[:, 0]], np.int64)
     j = np.array([row[int(b)] for b in pc[:, 1]], np.int64)
-    f = pc[:, 2:5].reshape(-1, 3)
+    # the granular pair styles' single(): fx fy fz is the normal force, p1 p2 p3 the tangential
+    # one (both on the first atom from the second)
+    f = pc[:, 2:5].reshape(-1, 3) + (pc[:, 5:8].reshape(-1, 3) if pc.shape[1] >= 8 else 0.0)
     # each pair once (several ranks with newton off can dump a pair twice)
     key = np.minimum(i, j) * (len(ids) + 1) + np.maximum(i, j)
     _, first = np.unique(key, return_index=True)
@@ -161,39 +237,40 @@ def _sample_from(ids, positions, model, pc: np.ndarray, wa: np.ndarray, fixes) -
     wa = wa[np.array([int(a) in row for a in wa[:, 0]], bool)] if len(wa) else wa
     wrow = np.array([row[int(a)] for a in wa[:, 0]], np.int64)
     cap = model.pack().cap_index
-    wi, we, wf, wc = [], [], [], []
+    wi, we, wf, wc, reg = [], [], [], [], []
     for off, is_cap in fixes:
         on = wa[:, off] > 0.5
         wi.append(wrow[on])
         wf.append(wa[on, off + 1 : off + 4])
         wc.append(wa[on, off + 4 : off + 7])
         we.append(np.full(int(on.sum()), cap, np.int64) if is_cap else _element_of(model, wa[on, off + 4 : off + 7]))
+        reg.append(np.full(int(on.sum()), not is_cap))
     wi_a = np.concatenate(wi)
+    we_a = np.concatenate(we)
+    wf_a = np.concatenate(wf).reshape(-1, 3)
     wc_a = np.concatenate(wc).reshape(-1, 3)
+    fcol = max(off for off, _ in fixes) + 8
+    if radii is not None and masses is not None and wa.shape[1] >= fcol + 3 and len(positions):
+        total = np.zeros((len(ids), 3))
+        total[wrow] = wa[:, fcol : fcol + 3]
+        si, se, sf, sc = _second_contacts(
+            model, positions, radii, masses, total, i, j, f, wi_a, we_a, wf_a, np.concatenate(reg)
+        )
+        wi_a, we_a = np.concatenate([wi_a, si]), np.concatenate([we_a, se])
+        wf_a, wc_a = np.concatenate([wf_a, sf]), np.concatenate([wc_a, sc])
     b = positions[wi_a] - wc_a
     n = b / np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-300)
-    return ContactSample(
-        i,
-        j,
-        f,
-        positions[i] - positions[j],
-        wi_a,
-        np.concatenate(we),
-        np.concatenate(wf).reshape(-1, 3),
-        wc_a,
-        b,
-        n,
-        model.names,
-    )
+    return ContactSample(i, j, f, positions[i] - positions[j], wi_a, we_a, wf_a, wc_a, b, n, model.names)
 
 
-def read_contacts(wd: Path, ids: np.ndarray, positions: np.ndarray, model):
+def read_contacts(wd: Path, ids: np.ndarray, positions: np.ndarray, model, radii=None, masses=None):
     """A :class:`~hopperflow.measure.contacts.ContactSample` from the dumps in ``wd``, its rows
     indexing the bed's rows (atom ``ids`` in bed order); wall contacts get the element row of
-    ``model`` they lie on (the cap: its Disc)."""
+    ``model`` they lie on (the cap: its Disc). With ``radii`` and ``masses`` (m, kg) the
+    region's lost second contacts are added (:func:`_second_contacts`)."""
     _, pc = _table(wd / CONTACTS)
     _, wa = _table(wd / WALLS)
-    return _sample_from(ids, positions, model, pc, wa, ((1, False), (9, True)))
+    return _sample_from(ids, positions, model, pc, wa, ((1, False), (9, True)), radii=radii, masses=masses)
 
 
 def frames(path: Path):
@@ -263,7 +340,7 @@ def _replay(rec, wd: Path, files: tuple[str, str], model, dt: float, rows, t0: f
         v = a[:, [k["vx"], k["vy"], k["vz"]]]
         st = _State(t0 + step * dt, x, v, a[:, k["radius"]].copy(), a[:, k["mass"]].copy(), model)
         fixes = [(k[f"f_{fix}[1]"], fix == "cap") for fix in ("walls", "cap") if f"f_{fix}[1]" in k]
-        c = _sample_from(a[:, k["id"]], x, model, pc, a, fixes)
+        c = _sample_from(a[:, k["id"]], x, model, pc, a, fixes, radii=st.rad, masses=st.mass)
         hit = row_step == step
         if hit.any():
             vals = rec.row_values(st, c)
@@ -306,7 +383,7 @@ def run_fields(
     if (wd / CONTACTS).exists() and (wd / WALLS).exists() and (wd / "bed.dump").exists():
         bed = read_lammps_dump(wd / "bed.dump")
         p = bed.particles
-        c = read_contacts(wd, np.asarray(bed.ids), p.positions, model)
+        c = read_contacts(wd, np.asarray(bed.ids), p.positions, model, 0.5 * p.diameters, p.masses)
         inside = p.positions[:, 2] >= scenario.hopper.z_exit
         rec.fill_end_from(
             c,
