@@ -157,6 +157,10 @@ def _fill_prelude(
     ]
     if ranks > 1:
         L += _balance(ranks, every_bal)
+    if s.output.fields:  # the fill's state at every row for the time-series columns (fields.py)
+        from .fields import fill_dump_commands
+
+        L += fill_dump_commands(sample)
     return L
 
 
@@ -488,6 +492,10 @@ def write_deck(
     dadd = D.append
     if bed is None:
         dadd("unfix fts")
+        if s.output.fields:
+            from .fields import fill_undump_commands
+
+            D += fill_undump_commands()
     dadd("# ---- the settled bed at the opening")
     dadd(
         "write_dump all custom bed.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
@@ -506,6 +514,10 @@ def write_deck(
     dadd("reset_timestep 0 time 0.0")
     if snap_steps is not None:
         D += _discharge_snapshots(snap_steps, after_fill=bed is None)
+    if s.output.fields:  # the discharge's state at every row for the fields (engines/lammps/fields.py)
+        from .fields import discharge_dump_commands
+
+        D += discharge_dump_commands(sample)
     dadd("variable m0 equal $(mass(all):%.17g)")
     dadd("variable md equal v_m0-mass(all,above)")
     row, title = _print_row("t", _BUILTIN_VARS, extra)
