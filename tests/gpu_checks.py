@@ -17,7 +17,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from hopperflow.engines.native import kernels as K  # noqa: E402
 from hopperflow.engines.native.simulation import Simulation  # noqa: E402
 from hopperflow.io.particles import ParticleSet  # noqa: E402
 from hopperflow.model.geometry import wall_radius_at  # noqa: E402
@@ -31,6 +30,47 @@ SMALL = [
     "hopper.outlet_length=0.05",
     "particles.diameter=0.05",
 ]
+
+
+# composed contact models (docs/physics.md, contact sub-models), by a short name: JKR cohesion with
+# Mindlin friction and rolling and twisting resistance, as trajectory_digest.py's (epsd + marshall),
+# and one with the other rolling / twisting sub-models and mindlin_rescale (whose 4th history
+# float, a_prev, does not change sign)
+MODELS = {
+    "jkr-epsd-marshall": [
+        "contact.normal='jkr'",
+        "contact.damping='viscoelastic'",
+        "contact.tangential='mindlin'",
+        "contact.rolling='epsd'",
+        "contact.twisting='marshall'",
+        "contact.surface_energy=0.5",
+        "contact.rolling_friction=0.1",
+    ],
+    "jkr-sds-sds": [
+        "contact.normal='jkr'",
+        "contact.damping='coeff_restitution'",
+        "contact.tangential='mindlin_rescale'",
+        "contact.rolling='sds'",
+        "contact.twisting='sds'",
+        "contact.surface_energy=0.5",
+        "contact.rolling_stiffness=2e4",
+        "contact.rolling_damping=0.5",
+        "contact.rolling_friction=0.2",
+        "contact.twisting_stiffness=0.5",
+        "contact.twisting_damping=1e-3",
+        "contact.twisting_friction=2e-3",
+    ],
+}
+
+
+def _law(law: str) -> list[str]:
+    """The scenario overrides of a preset law's name or of a composed model's (MODELS)."""
+    return list(MODELS[law]) if law in MODELS else [f"contact.law='{law}'"]
+
+
+# the column groups of a composed model's history row (contact.model: tangential slip, a_prev,
+# rolling, twist, touch flag), compared each against its own largest value
+H_GROUPS = {"slip": (0, 3), "hist3": (3, 4), "rolling": (4, 7), "twist": (7, 8), "touch": (8, 9)}
 
 
 def _static_bed(s, n, seed):
@@ -53,14 +93,87 @@ def _static_bed(s, n, seed):
     return ParticleSet(x, d, s.particles.density, v, w)
 
 
+def _random_rows(rng, shape, width):
+    """Random history rows: the slip (m) for a preset law; for a composed model (width N_HIST)
+    also a_prev (m, ≥ 0), the rolling history, the twist and a touch flag of 0 or 1."""
+    h = rng.normal(scale=2e-4, size=tuple(shape) + (width,))
+    if width > 3:
+        h[..., 3] = rng.uniform(0.0, 2e-3, size=shape)
+        h[..., 4:7] *= 10.0  # epsd: a torque (N m), sds: a displacement (m)
+        h[..., 7] = rng.normal(scale=1e-2, size=shape)  # rad
+        h[..., 8] = rng.integers(0, 2, size=shape)
+    return h
+
+
 def _random_history(st, rng):
     st = dict(st)
     k = int(st["off"][-1])
     hist = np.array(st["hist"], copy=True)
-    hist[:k] = rng.normal(scale=2e-4, size=(k, 3))
+    w = hist.shape[1]
+    hist[:k] = _random_rows(rng, (k,), w)
     st["hist"] = hist
-    st["whist"] = rng.normal(scale=2e-4, size=np.shape(st["whist"]))
+    whist = np.asarray(st["whist"])
+    st["whist"] = _random_rows(rng, whist.shape[:2], whist.shape[2])
     return st
+
+
+def _jkr_band(st, sim, rng, pairs: int = 36, walls: int = 24) -> dict:
+    """Move spheres of a state (x only, not x0: the lists stay those built at x0) so that some
+    pairs and some wall contacts are just apart, by 0.5 |δ_sep| (inside jkr's beyond-contact
+    range) or 2 |δ_sep| (beyond it), with the touch flag set or not: (in range, flag 1) is kept
+    past δ = 0, (in range, flag 0) and (beyond, flag 1) end. Returns the counts placed."""
+    from hopperflow.model.walls import wall_gap
+
+    choice = sim.law.model
+    x = np.array(st["x"], copy=True)
+    rad = np.asarray(st["rad"])
+    off, nbr = np.asarray(st["off"]), np.asarray(st["nbr"])
+    hist = np.array(st["hist"], copy=True)
+    whist = np.array(st["whist"], copy=True)
+    used = np.zeros(len(x), bool)
+    kinds = ((0.5, 1.0), (0.5, 0.0), (2.0, 1.0))
+    placed = {"pairs": 0, "walls": 0}
+    for i in rng.permutation(len(x)):
+        for q in range(off[i], off[i + 1]):
+            j = int(nbr[q])
+            if placed["pairs"] >= pairs or used[i] or used[j]:
+                continue
+            rs = rad[i] + rad[j]
+            d = x[i] - x[j]
+            dist = float(np.sqrt(d @ d))
+            if not 0.0 < dist - rs < 2e-3:
+                continue
+            frac, flag = kinds[placed["pairs"] % 3]
+            sep = choice.separation(sim.pp, rad[i] * rad[j] / rs)
+            x[j] = x[i] - d / dist * (rs + frac * abs(sep))
+            hist[q, 8] = flag
+            used[i] = used[j] = True
+            placed["pairs"] += 1
+    wm = np.asarray(st["wmask"])
+    w = np.asarray(st["walls"])
+    for i in rng.permutation(len(x)):
+        if placed["walls"] >= walls or used[i]:
+            continue
+        for e in range(w.shape[0]):
+            if not (int(wm[i]) >> e) & 1:
+                continue
+            ok, gap, nx, ny, nz = wall_gap(w, e, x[i, 0], x[i, 1], x[i, 2], rad[i])
+            if not (ok and 0.0 < gap < 2e-3):
+                continue
+            frac, flag = kinds[placed["walls"] % 3]
+            sep = abs(choice.separation(sim.pw, rad[i]))
+            xi = x[i] - np.array([nx, ny, nz]) * (gap - frac * sep)
+            ok2, gap2, *_ = wall_gap(w, e, xi[0], xi[1], xi[2], rad[i])
+            if not (ok2 and 0.0 < gap2 < 3.0 * sep):
+                continue
+            x[i] = xi
+            whist[i, e, 8] = flag
+            used[i] = True
+            placed["walls"] += 1
+            break
+    st = dict(st)
+    st.update(x=x, hist=hist, whist=whist)
+    return st, placed
 
 
 def _pair_dict(off, nbr, hist):
@@ -71,23 +184,32 @@ def _pair_dict(off, nbr, hist):
 def static(law: str, n: str = "300", lists: str = "full", precision: str = "float64") -> dict:
     """One force evaluation (pairs, walls, gravity, half kick) on a static configuration:
     forces, torques, velocities, pair and wall histories of the GPU engine equal the native
-    engine's to 1e-12 relative (of the largest value); with precision "mixed" (histories stored
-    in float32) to 1e-6."""
+    engine's to 1e-12 relative (of the largest value; a composed model's history per column
+    group, H_GROUPS); with precision "mixed" (histories stored in float32) to 1e-6. ``law``: a
+    preset law, or a composed model of MODELS (then some pairs and wall contacts are placed just
+    apart, inside and beyond jkr's beyond-contact range, with and without their touch flag)."""
     tol = 1e-12 if precision == "float64" else 1e-6
     from hopperflow.engines.gpu import kernels as GK
     from hopperflow.engines.gpu.simulation import GpuSimulation
 
-    s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
+    s = load_scenario("quick", SMALL + _law(law))
     bed = _static_bed(s, int(n), 5)
     nat = Simulation(s, threads=1)
     nat.add_particles(bed)
-    st = _random_history(nat.state(), np.random.default_rng(6))
+    rng = np.random.default_rng(6)
+    st = _random_history(nat.state(), rng)
+    composed = law in MODELS
+    placed: dict = {}
+    if composed:
+        st, placed = _jkr_band(st, nat, rng)
     nat.load_state(st)
     gpu = GpuSimulation(s, half_list=lists == "half", precision=precision)
     gpu.load_state(st)  # a native state on the GPU engine
     assert gpu.lists is not None and gpu.lists.hist.dtype == gpu.hist_dtype
     assert gpu.n == nat.n
-    # native: one force evaluation (as run_steps does it)
+    assert (gpu.model_kernels is not None) == composed and gpu.lists.hist.shape[0] == nat.hist_width
+    # native: one force evaluation (as run_steps does it; a composed model's kernels_model)
+    K = nat.kernels
     nchunk = nat.nchunk
     K.compute_pair_forces(
         nat.x,
@@ -137,23 +259,52 @@ def static(law: str, n: str = "300", lists: str = "full", precision: str = "floa
     GK.finish_once(gpu, False)
     gpu._touch()
     res = {}
-    for name in ("f", "tq", "v", "w", "whist"):
-        a, b = getattr(gpu, name), getattr(nat, name)
+
+    def rel(a, b, name):
+        a, b = np.asarray(a, float), np.asarray(b, float)
         scale = float(np.abs(b).max())
-        err = float(np.abs(a - b).max()) / scale
+        err = float(np.abs(a - b).max()) / scale if scale > 0 else float(np.abs(a).max())
         res[name] = err
-        assert scale > 0 and err <= tol, (name, err)
+        assert (scale > 0 or name.endswith("hist3")) and err <= tol, (name, err)
+
+    for name in ("f", "tq", "v", "w"):
+        rel(getattr(gpu, name), getattr(nat, name), name)
     hn = _pair_dict(nat.off, nat.nbr, nat.hist)
     hg = _pair_dict(gpu.off, gpu.nbr, gpu.hist)
     assert set(hn) == set(hg), "the neighbour lists differ"
     a = np.array([hg[k] for k in hn])
     b = np.array([hn[k] for k in hn])
-    res["hist"] = float(np.abs(a - b).max() / np.abs(b).max())
-    assert res["hist"] <= tol, res
+    groups = H_GROUPS if composed else {"": (0, 3)}
+    for g, (lo, hi) in groups.items():
+        rel(a[:, lo:hi], b[:, lo:hi], "hist" + (g and "_" + g))
+        rel(np.asarray(gpu.whist)[..., lo:hi], np.asarray(nat.whist)[..., lo:hi], "whist" + (g and "_" + g))
+    if composed:  # the worst group under the preset names too
+        res["hist"] = max(v for k, v in res.items() if k.startswith("hist_"))
+        res["whist"] = max(v for k, v in res.items() if k.startswith("whist_"))
     touching = int(np.sum(np.any(b != 0, axis=1)))
     walls = int(np.sum(np.asarray(nat.wovl) > 0))
     res.update(pairs=len(hn), touching=touching, wall_contacts=walls)
     assert touching > 100 and walls > 20, res
+    if composed:
+        # contacts kept past δ = 0 (jkr, touch flag set, δ_sep < δ < 0), in the native result
+        x, r = np.asarray(nat.x), np.asarray(nat.rad)
+        i = np.repeat(np.arange(nat.n), np.diff(nat.off))
+        j = np.asarray(nat.nbr)[: len(i)]
+        apart = np.linalg.norm(x[i] - x[j], axis=1) >= r[i] + r[j]
+        kept = int(np.sum(apart & (np.asarray(nat.hist)[: len(i), 8] == 1.0)))
+        from hopperflow.model.walls import wall_gap
+
+        wkept = 0
+        wm = np.asarray(nat.wmask)
+        for q, e in zip(*np.nonzero(np.asarray(nat.whist)[:, :, 8] == 1.0)):
+            if not (int(wm[q]) >> int(e)) & 1:
+                continue  # (a history outside the candidate mask is not read)
+            ok, gap, *_ = wall_gap(nat.walls, int(e), x[q, 0], x[q, 1], x[q, 2], r[q])
+            wkept += int(ok and gap >= 0.0)
+        res.update(placed=placed, kept_apart=kept, wall_kept_apart=wkept)
+        assert kept >= 5 and wkept >= 2, res
+        assert np.abs(b[:, 4:8]).max() > 0 and np.abs(b[:, 3]).max() > 0, "no rolling / twisting history"
+        assert np.abs(np.asarray(nat.tq)).max() > 0
     return res
 
 
@@ -396,7 +547,7 @@ def steploop(
     from hopperflow.engines.native.simulation import LawSetup
     from hopperflow.model.walls import hopper_walls
 
-    s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
+    s = load_scenario("quick", SMALL + _law(law))
     bed = _falling_bed(int(n), 0.05, np.random.default_rng(21))
     model = hopper_walls(s.hopper)
     law_setup = LawSetup.from_scenario(s)

@@ -11,12 +11,15 @@ Data layout (float64 throughout, SI units; the per-particle arrays are the nativ
 see :mod:`hopperflow.engines.native.kernels`):
 
   x, v, w, f, tq, x0   (N, 3);  rad, mass, inv_inertia, wovl, povl (N,);  alive (N,) uint8
-  wmask (N,) int64, whist (N, n_walls, 3)            wall candidates and histories (as native)
+  wmask (N,) int64, whist (N, n_walls, W)            wall candidates and histories (as native)
   nbr (cap, N) int32, cnt (N,) int32                 FULL neighbour list in ELL form, column-major
                                                      (entry k of particle i is nbr[k, i]: a warp
                                                      reads consecutive addresses)
-  hist (3, cap, N)                                   the tangential history of entry (i, nbr[k, i])
-                                                     as seen from i (the other entry holds −hist)
+  hist (W, cap, N)                                   the history of entry (i, nbr[k, i]) as seen
+                                                     from i (the other entry holds −slip and the
+                                                     rest unchanged); W = 3 (the tangential slip)
+                                                     for the preset laws, contact.model.N_HIST
+                                                     for a composed model (kernels_model.py)
 
 Full list, one thread per particle, no atomics: each pair is evaluated by both of its threads.
 Both evaluate the same expression on the same inputs -- the pair taken from its lower index, as
@@ -88,6 +91,9 @@ _wall_forces = _device(NK._wall_forces, wall_gap=wall_gap, contact_force=contact
 _half_kick = _device(NK._half_kick)
 _drift = _device(NK._drift)
 _finish_particle = _device(NK._finish_particle, _wall_forces=_wall_forces, _half_kick=_half_kick, _drift=_drift)
+# the first N_SLIP floats of a history row are the tangential slip, which changes sign with the
+# pair's order; a composed model's rolling, twist and touch flag do not (native kernels.N_SLIP)
+N_SLIP = NK.N_SLIP
 
 try:  # CuPy is optional: the prefix sum of the binning uses it when present
     if SIMULATOR:
@@ -286,10 +292,10 @@ def _find_row(nbr, cnt, i, j):
 def _old_partner(hist, nbr, perm, n_old, k, i, oi):
     """Entry k of row i of a new list (both GPU transfers): its history zeroed; returns the old
     index of its partner, or −1 when either particle is new (oi = perm[i]; perm: new → old,
-    an index < 0 or ≥ n_old is a new particle)."""
-    hist[0, k, i] = 0.0
-    hist[1, k, i] = 0.0
-    hist[2, k, i] = 0.0
+    an index < 0 or ≥ n_old is a new particle). Any history width (3 for the preset laws,
+    contact.model.N_HIST for a composed model)."""
+    for c in range(hist.shape[0]):
+        hist[c, k, i] = 0.0
     if oi < 0 or oi >= n_old:
         return -1
     oj = perm[nbr[k, i]]
@@ -302,7 +308,9 @@ def _old_partner(hist, nbr, perm, n_old, k, i, oi):
 def k_transfer_full(nbr, cnt, onbr, ocnt, ohist, perm, n_old, hist, half):
     """hist of the new list from the old one: entry (i, j) takes old entry (perm[i], perm[j])
     (perm: new → old index; ≥ n_old or < 0 = new particle, no history). With ``half`` (both
-    lists half lists) a pair whose order flipped is found in the other row, negated."""
+    lists half lists) a pair whose order flipped is found in the other row, its slip (the first
+    N_SLIP floats of the row) negated; the rest of a composed model's row (rolling, twist, touch
+    flag) does not change sign (as native transfer_history)."""
     i = cuda.grid(1)
     if i >= cnt.shape[0]:
         return
@@ -320,16 +328,16 @@ def k_transfer_full(nbr, cnt, onbr, ocnt, ohist, perm, n_old, hist, half):
             sg = -1.0
         q = _find_row(onbr, ocnt, a, b)
         if q >= 0:
-            hist[0, k, i] = sg * ohist[0, q, a]
-            hist[1, k, i] = sg * ohist[1, q, a]
-            hist[2, k, i] = sg * ohist[2, q, a]
+            for c in range(hist.shape[0]):
+                hist[c, k, i] = (sg if c < N_SLIP else 1.0) * ohist[c, q, a]
 
 
 @cuda.jit(cache=True)
 def k_transfer_half(nbr, cnt, hoff, hnbr, hhist, perm, n_old, hist):
     """hist of the new full list from a native half list (CSR off/nbr/hist, pairs stored under
     their lower index, see the native kernels): entry (i, j) takes the pair (perm[i], perm[j]),
-    negated when it was stored from the other side."""
+    its slip (the first N_SLIP floats) negated when it was stored from the other side, the rest
+    of the row as it is (hhist and hist of the same width)."""
     i = cuda.grid(1)
     if i >= cnt.shape[0]:
         return
@@ -340,9 +348,8 @@ def k_transfer_half(nbr, cnt, hoff, hnbr, hhist, perm, n_old, hist):
             continue
         q, sg = _half_slot(hoff, hnbr, oi, oj)
         if q >= 0:
-            hist[0, k, i] = sg * hhist[q, 0]
-            hist[1, k, i] = sg * hhist[q, 1]
-            hist[2, k, i] = sg * hhist[q, 2]
+            for c in range(hist.shape[0]):
+                hist[c, k, i] = (sg if c < N_SLIP else 1.0) * hhist[q, c]
 
 
 @cuda.jit(cache=True)
@@ -582,11 +589,12 @@ def pair_forces(g, gate=None) -> None:
     nb = blocks(g.n)
     if gate is None:
         gate = new_gate()
+    km = getattr(g, "model_kernels", None)  # a composed model's (engines/gpu/kernels_model.py)
     if g.half_list:
         k_zero_forces[nb, TPB](d["f"], d["tq"], gate)
-        k = k_pair_forces_half
+        k = k_pair_forces_half if km is None else km.k_pair_forces_half
     else:
-        k = k_pair_forces
+        k = k_pair_forces if km is None else km.k_pair_forces
     k[nb, TPB](
         d["x"],
         d["v"],
@@ -694,14 +702,16 @@ class Lists:
     k < cnt[i] of every row are written by the build and the history transfer, the rest are
     never read (uninitialised memory)."""
 
-    def __init__(self, n: int, cap: int, hist_dtype=np.float64):
+    def __init__(self, n: int, cap: int, hist_dtype=np.float64, width: int = 3):
         """``hist_dtype``: float64, or float32 for the mixed-precision option (the histories
-        stored in float32, every contact computed in float64; see GpuSimulation)."""
+        stored in float32, every contact computed in float64; see GpuSimulation). ``width``:
+        floats of history per entry (3, the slip, for the preset laws; contact.model.N_HIST
+        for a composed model): hist is (width, cap, N)."""
         self.cap = max(1, cap)
         self.n = n
         self.nbr = cuda.device_array((self.cap, max(n, 1)), np.int32)
         self.cnt = cuda.device_array(max(n, 1), np.int32)
-        self.hist = cuda.device_array((3, self.cap, max(n, 1)), hist_dtype)
+        self.hist = cuda.device_array((width, self.cap, max(n, 1)), hist_dtype)
 
     def nbytes(self) -> int:
         return int(self.nbr.nbytes + self.cnt.nbytes + self.hist.nbytes)
@@ -720,11 +730,18 @@ def build_full_list(g, n: int, cap_hint: int, xs=None) -> Lists:
     while True:
         spare = g.spare_lists
         hd = getattr(g, "hist_dtype", np.float64)
-        if spare is not None and spare.n == n and spare.cap >= cap and spare.hist.dtype == hd:
+        hw = getattr(g, "hist_width", 3)
+        if (
+            spare is not None
+            and spare.n == n
+            and spare.cap >= cap
+            and spare.hist.dtype == hd
+            and spare.hist.shape[0] == hw
+        ):
             L = spare
             g.spare_lists = None
         else:
-            L = Lists(n, cap, hd)
+            L = Lists(n, cap, hd, hw)
         mx = cuda.to_device(np.zeros(1, np.int64))
         k_build_full[blocks(n), TPB](
             xs,
@@ -886,9 +903,12 @@ def resort(g):
 def finish(g, then_drift: bool, flag) -> None:
     """k_finish on g's state: wall forces and gravity added to the pair forces, the second half
     kick and, with ``then_drift``, the next step's first half (``flag``: the step loop's gate,
-    flag[GATE_MOVED] = 1 when a particle has moved half the skin since the last build)."""
+    flag[GATE_MOVED] = 1 when a particle has moved half the skin since the last build); a
+    composed model's k_finish (its wall forces) where g has one."""
     d = g.d
-    k_finish[blocks(g.n), TPB](
+    km = getattr(g, "model_kernels", None)
+    k = k_finish if km is None else km.k_finish
+    k[blocks(g.n), TPB](
         d["x"],
         d["v"],
         d["w"],

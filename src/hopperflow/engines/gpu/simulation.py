@@ -29,7 +29,7 @@ from numba import cuda
 
 from ...io.particles import ParticleSet
 from ..base import SimulationError
-from ..native.simulation import PARTICLE_FIELD_NAMES, PARTICLE_FIELDS, Simulation, _tail
+from ..native.simulation import PARTICLE_FIELD_NAMES, PARTICLE_FIELDS, Simulation, _tail, history_rows
 from . import kernels as GK
 from . import memory as GM
 
@@ -111,13 +111,14 @@ class GpuSimulation(Simulation):
                 f"contact.law = {law.law.name!r}: the GPU engine's kernels are compiled for the "
                 f"built-in laws only (a registered law's own scalar needs --engine native)"
             )
+        super()._setup(**kw)  # (a composed model: hist_width = contact.model.N_HIST)
+        # a model composed of sub-models (docs/physics.md, contact sub-models): its own pair and
+        # finish kernels, compiled for its sub-models (engines/gpu/kernels_model.py)
+        self.model_kernels = None
         if getattr(law, "model", None) is not None:
-            raise SimulationError(
-                "contact.law = 'composed': the GPU engine's kernels are compiled for the built-in laws only; "
-                "a model composed of sub-models (contact.normal, rolling, ...) runs on --engine native "
-                "(its sub-models compile for CUDA: contact.model.compile_model(choice, 'cuda'))"
-            )
-        super()._setup(**kw)
+            from . import kernels_model as GKM
+
+            self.model_kernels = GKM.specialise(law.model)
         self.nchunk = 1
         self.ncell = int(np.prod(self.dims))
         # a scenario larger than the device's free memory: refused before the fill (docs/gpu.md)
@@ -127,6 +128,7 @@ class GpuSimulation(Simulation):
             self.ncell,
             GM.free_device_memory(),
             hist_bytes=np.dtype(self.hist_dtype).itemsize,
+            hist_floats=self.hist_width,
         )
         if why:
             raise SimulationError(why)
@@ -187,13 +189,14 @@ class GpuSimulation(Simulation):
         if c is not None and c[0] == self._epoch:
             return c[1]
         n = self._n
+        hw = self.hist_width
         if self.lists is None or n == 0:
-            out = (np.zeros(n + 1, np.int64), np.zeros(1, np.int64), np.zeros((1, 3)))
+            out = (np.zeros(n + 1, np.int64), np.zeros(1, np.int64), np.zeros((1, hw)))
         else:
             L = self.lists
             nbr = L.nbr.copy_to_host()[:, :n].T  # (n, cap): row-major = grouped by i
             cnt = L.cnt.copy_to_host()[:n].astype(np.int64)
-            hist = L.hist.copy_to_host()[:, :, :n].transpose(2, 1, 0).astype(np.float64)  # (n, cap, 3)
+            hist = L.hist.copy_to_host()[:, :, :n].transpose(2, 1, 0).astype(np.float64)  # (n, cap, hw)
             k = np.arange(nbr.shape[1])[None, :]
             keep = (k < cnt[:, None]) & (nbr > np.arange(n)[:, None])
             off = np.zeros(n + 1, np.int64)
@@ -201,7 +204,7 @@ class GpuSimulation(Simulation):
             nb = nbr[keep].astype(np.int64)
             hh = np.ascontiguousarray(hist[keep])
             if len(nb) == 0:
-                nb, hh = np.zeros(1, np.int64), np.zeros((1, 3))
+                nb, hh = np.zeros(1, np.int64), np.zeros((1, hw))
             out = (off, nb, hh)
         for a in out:
             a.flags.writeable = False
@@ -234,7 +237,7 @@ class GpuSimulation(Simulation):
     def _alloc(self, n: int) -> None:
         nw = self.walls.shape[0]
         for fd in PARTICLE_FIELDS:
-            self._put(fd.name, np.zeros((n,) + _tail(fd, nw), fd.dtype))
+            self._put(fd.name, np.zeros((n,) + _tail(fd, nw, self.hist_width), fd.dtype))
         for name, dt in DEVICE_SCRATCH.items():
             self._put(name, np.zeros(n, dt))
         self.lists = None
@@ -250,17 +253,22 @@ class GpuSimulation(Simulation):
             return
         n0 = self._n
         nw = self.walls.shape[0]
-        new = {fd.name: np.asarray(fd.new(p, self), fd.dtype).reshape((k,) + _tail(fd, nw)) for fd in PARTICLE_FIELDS}
+        hw = self.hist_width
+        new = {
+            fd.name: np.asarray(fd.new(p, self), fd.dtype).reshape((k,) + _tail(fd, nw, hw)) for fd in PARTICLE_FIELDS
+        }
         new.update({name: np.zeros(k, dt) for name, dt in DEVICE_SCRATCH.items()})
         if "pair_i" in p.extra and n0 == 0:
             for fd in PARTICLE_FIELDS:  # engine state the bed kept (forces, torques, wall histories)
                 if fd.bed and fd.bed.startswith("extra:"):
                     a = p.extra.get(fd.bed[len("extra:") :])
+                    if a is not None and fd.name == "whist" and a.ndim == 3:
+                        a = history_rows(a, hw)  # a bed of another law's history width (as native)
                     if a is not None and a.shape == new[fd.name].shape:
                         new[fd.name] = np.asarray(a, fd.dtype)
                         if fd.name == "whist":
                             new["wmask"] = np.full(k, (1 << nw) - 1, np.int64)
-            self._pending_half = self._half_from_pairs(p.extra, k)
+            self._pending_half = self._half_from_pairs(p.extra, k, hw)
         for name, dt in PARTICLE_ARRAYS.items():
             self._put(name, np.concatenate([self._host(name), np.asarray(new[name], dtype=dt)]))
         self._set_n(n0 + k)
@@ -270,16 +278,17 @@ class GpuSimulation(Simulation):
         self.full_rebuild()
 
     @staticmethod
-    def _half_from_pairs(extra: dict, n: int):
-        """A bed's saved pairs (i, j, s) as a native half list on the device."""
+    def _half_from_pairs(extra: dict, n: int, width: int = 3):
+        """A bed's saved pairs (i, j, s) as a native half list on the device, rows of ``width``
+        floats (a bed of another history width converted as the native engine does)."""
         i = extra["pair_i"].astype(np.int64)
         j = extra["pair_j"].astype(np.int64)
-        s = extra["pair_hist"].reshape(-1, 3)
+        s = history_rows(np.asarray(extra["pair_hist"], float).reshape(len(i), -1), width)
         order = np.lexsort((j, i))
         i, j, s = i[order], j[order], s[order]
         off = np.concatenate([[0], np.cumsum(np.bincount(i, minlength=n))]).astype(np.int64)
         nbr = j.copy() if len(j) else np.zeros(1, np.int64)
-        hist = np.ascontiguousarray(s) if len(s) else np.zeros((1, 3))
+        hist = np.ascontiguousarray(s) if len(s) else np.zeros((1, width))
         return cuda.to_device(off), cuda.to_device(nbr), cuda.to_device(hist), n
 
     def full_rebuild(self) -> None:
@@ -375,11 +384,17 @@ class GpuSimulation(Simulation):
             half = (
                 cuda.to_device(np.ascontiguousarray(d["off"], np.int64)),
                 cuda.to_device(np.ascontiguousarray(d["nbr"], np.int64)),
-                cuda.to_device(np.ascontiguousarray(d["hist"], np.float64).reshape(-1, 3)),
+                cuda.to_device(np.ascontiguousarray(self._state_rows(d), np.float64)),
             )
             GK.k_transfer_half[GK.blocks(n), GK.TPB](L.nbr, L.cnt, half[0], half[1], half[2], self.d_ident, n, L.hist)
             self.lists = L
         self._touch()
+
+    def _state_rows(self, d: dict) -> np.ndarray:
+        """A checkpoint state's pair histories as rows of this simulation's width."""
+        h = np.asarray(d["hist"], np.float64)
+        h = h.reshape(h.shape[0], -1) if h.ndim == 2 else h.reshape(-1, 3)
+        return history_rows(h, self.hist_width)
 
 
 for _fd in PARTICLE_FIELDS:  # every field of the state table reads from / writes to the device
