@@ -71,6 +71,16 @@ SIGS = {
 }
 
 
+def _composed():
+    from hopperflow.model.contact.model import ModelChoice
+
+    return (
+        ModelChoice("jkr", "viscoelastic", "mindlin", "epsd", "marshall"),
+        ModelChoice("dmt", "coeff_restitution", "mindlin_rescale", "sds", "sds"),
+        ModelChoice("hertz/material", "velocity", "linear_history", "none", "none", "sjkr"),
+    )
+
+
 def main() -> int:
     bad = 0
     kernels = sorted(n for n in dir(GK) if n.startswith("k_"))
@@ -87,6 +97,22 @@ def main() -> int:
     for name in sorted(missing):
         bad += 1
         print(f"FAIL  {name}: no signature in SIGS")
+    # a composed contact model's kernels (engines/gpu/kernels_model.py), for two choices that
+    # between them use every rolling and twisting sub-model and both adhesive normal models
+    from hopperflow.engines.gpu import kernels_model as GKM
+
+    for choice in _composed():
+        ns = GKM.specialise(choice)
+        tag = "/".join(choice.key())
+        for name in ("k_pair_forces", "k_pair_forces_half", "k_finish"):
+            for sig in SIGS[name]:
+                try:
+                    _compiler.compile_cuda(getattr(ns, name).py_func, T.void, sig, cc=(9, 0))
+                    print(f"ok    {name}[{tag}]{tuple(str(a) for a in sig)}")
+                except Exception:  # noqa: BLE001
+                    bad += 1
+                    print(f"FAIL  {name}[{tag}]")
+                    traceback.print_exc()
     return 1 if bad else 0
 
 

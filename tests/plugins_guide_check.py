@@ -2,7 +2,7 @@
 (run by tests/test_plugins_guide.py: the plugin package is found through its entry point, and
 numba's CUDA simulator must be switched on before numba.cuda is first imported).
 
-Usage: python tests/plugins_guide_check.py MODE with MODE native, gpu or lammps; prints one JSON
+Usage: python tests/plugins_guide_check.py MODE with MODE native, gpu, gpu_submodel or lammps; prints one JSON
 line of results. The plugin package (``guideplug``, written by the test) registers a vessel
 ``plug_silo``, a measurement ``plug_top_z_m``, a cohesion sub-model ``plug_bridge`` and an
 engine ``plug_engine``.
@@ -81,19 +81,46 @@ def native() -> dict:
 
 
 def gpu() -> dict:
-    out = _vessel_and_measurement("gpu")
-    from hopperflow.engines.base import SimulationError
+    return _vessel_and_measurement("gpu")
+
+
+def gpu_submodel() -> dict:
+    """The plugin's cohesion sub-model on the GPU engine (a composed model: its scalar compiled
+    for CUDA in the engine's kernels): two spheres at rest pressed into each other by δ in a
+    GpuSimulation of the scenario; one pair-force evaluation against the sub-models' NumPy
+    twins (the normal force less the bridge's), then a few steps of the step loop."""
+    from hopperflow.engines.gpu import kernels as GK
+    from hopperflow.engines.gpu.simulation import GpuSimulation
+    from hopperflow.io.particles import ParticleSet
+    from hopperflow.model.contact.model import choice_of
 
     s = hf.load_scenario(
         "quick",
         [*TINY, "engine.name='gpu'", "contact.cohesion='plug_bridge'", "contact.parameters={plug_tension = 0.07}"],
     )
-    try:
-        hf.run(s)
-        out["submodel"] = "ran"
-    except SimulationError as err:
-        out["submodel"] = str(err)
-    return out
+    choice = choice_of(s.contact, s.material)
+    assert choice is not None
+    g = GpuSimulation(s)
+    r, delta = 0.03, 1e-4
+    x = np.array([[0.0, 0.0, 0.3], [0.0, 0.0, 0.3 + 2 * r - delta]])
+    g.add_particles(ParticleSet(x, np.full(2, 2 * r), s.particles.density, np.zeros((2, 3)), np.zeros((2, 3))))
+    GK.pair_forces(g)
+    g._touch()
+    sms = choice.submodels()
+    pp = np.asarray(g.pp)
+    r_eff = np.array([r / 2])
+    fne = float(np.ravel(sms["normal"].reference(pp[0], pp[1], np.array([delta]), r_eff)[0])[0])
+    fcoh = float(np.ravel(sms["cohesion"].reference(pp[12], np.array([delta]), r_eff))[0])
+    fz = sorted(float(a) for a in np.asarray(g.f)[:, 2])
+    g.advance(5)
+    return dict(
+        choice=list(choice.key()),
+        fz=fz,
+        expected=[-(fne - fcoh), fne - fcoh],
+        bridge_N=fcoh,
+        finite_after_steps=bool(np.all(np.isfinite(np.asarray(g.x)))),
+        engine_hist_width=int(g.lists.hist.shape[0]) if g.lists is not None else 0,
+    )
 
 
 def lammps() -> dict:
@@ -112,4 +139,4 @@ def lammps() -> dict:
 
 if __name__ == "__main__":
     mode = sys.argv[1]
-    print(json.dumps({"native": native, "gpu": gpu, "lammps": lammps}[mode]()))
+    print(json.dumps({"native": native, "gpu": gpu, "gpu_submodel": gpu_submodel, "lammps": lammps}[mode]()))

@@ -68,6 +68,36 @@ def test_static_forces_torques_histories_equal_native(law, lists):
 
 
 @needs_numba_cuda
+@pytest.mark.parametrize(
+    "model,lists",
+    [("jkr-epsd-marshall", "full"), ("jkr-sds-sds", "half")],
+)
+def test_composed_model_static_forces_torques_histories_equal_native(model, lists):
+    """A contact model composed of sub-models (gpu_checks.MODELS: jkr + mindlin + epsd rolling
+    + marshall twisting on the full list; jkr + mindlin_rescale + sds rolling + sds twisting on
+    the half list with atomics) on the 300 pressed spheres with random velocities, spins and
+    history rows (slip, a_prev, rolling, twist, touch flag), some pairs and wall contacts placed
+    just apart inside and beyond jkr's beyond-contact range: one force evaluation gives the
+    native kernels_model's forces, torques and every history column within 1e-12, and contacts
+    apart but kept (flag set, δ_sep < δ < 0) exist. About 25-55 s each in the simulator (most of
+    it the native composed kernels' compile, which is not disk-cached)."""
+    r = check("static", model, "300", lists)
+    for k in ("f", "tq", "v", "w", "whist", "hist"):
+        assert r[k] <= 1e-12, (k, r)
+    assert r["touching"] > 100 and r["wall_contacts"] > 20
+    assert r["kept_apart"] >= 5 and r["wall_kept_apart"] >= 2, r
+
+
+@needs_numba_cuda
+def test_composed_model_step_loop_follows_native():
+    """The composed model (jkr + mindlin + epsd + marshall) through the batched step loop: 40
+    falling spheres, 40 steps with skin rebuilds (history rows carried by k_transfer_full): the
+    same rebuilds and trajectory as the native kernels_model (positions to 1e-12 m)."""
+    r = check("steploop", "jkr-epsd-marshall", "40", "40")
+    assert r["rebuilds"] >= 2 and r["dx"] < 1e-12 and r["dv"] < 1e-12 and r["touching"] > 0, r
+
+
+@needs_numba_cuda
 def test_step_loop_with_the_half_list_follows_native():
     """The half list with atomics through the batched step loop (its force zeroing gated too):
     the same rebuilds and trajectory as the native engine over 40 steps."""

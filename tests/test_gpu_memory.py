@@ -37,6 +37,27 @@ def test_estimate_is_the_closed_form_by_part():
     assert d1 == d2 == 1000 * (2 * GM.particle_row_bytes(nw) + 3 * (cap * 28 + 4) + 24)
 
 
+def test_a_composed_models_history_rows_are_counted():
+    """A composed contact model keeps N_HIST floats per list entry and per wall element (the
+    native engine allocates its wall histories that wide): the estimate counts them."""
+    from hopperflow.model.contact.model import N_HIST
+
+    s = load_scenario("quick", ["contact.normal='jkr'", "contact.surface_energy=0.1"])
+    sim = Simulation(s, threads=1)
+    assert sim.hist_width == N_HIST
+    n = 40
+    sim._alloc(n)
+    nw = sim.walls.shape[0]
+    held = sum(getattr(sim, fd.name).nbytes for fd in PARTICLE_FIELDS)
+    assert held == n * (GM.particle_row_bytes(nw, N_HIST) - 8)
+    assert GM.particle_row_bytes(nw, N_HIST) - GM.particle_row_bytes(nw) == nw * (N_HIST - 3) * 8
+    e = GM.estimate_device_bytes(1000, nw, 300, 16, hist_floats=N_HIST)
+    assert e["neighbour_lists"] == 3 * 1000 * (16 * (4 + 8 * N_HIST) + 4)
+    assert e["particle_arrays"] == 2 * 1000 * GM.particle_row_bytes(nw, N_HIST)
+    f = GM.estimate_device_bytes(1000, nw, 300, 16, hist_bytes=4, hist_floats=N_HIST)
+    assert f["neighbour_lists"] == 3 * 1000 * (16 * (4 + 4 * N_HIST) + 4)
+
+
 def test_refusal_names_the_field_the_estimate_and_the_free_memory():
     est = GM.estimate_device_bytes(2_000_000, 10, 8_000_000)["total"]
     line = GM.refusal(2_000_000, 10, 8_000_000, free=est - 1)

@@ -82,3 +82,25 @@ def test_the_gpu_kernels_call_the_shared_helpers():
     }
     for kernel, helper in expect.items():
         assert helper in calls.get(kernel, set()), (kernel, helper)
+
+
+GPU_MODEL = SRC / "gpu" / "kernels_model.py"
+
+
+def test_the_gpu_composed_model_kernels_compile_the_native_source():
+    """A composed contact model on the GPU (engines/gpu/kernels_model.py) takes its wall forces
+    from the native composed model's source (native kernels_model._wall_forces) and the end of a
+    step and its kernel from the shared ones (native kernels._finish_particle, GPU k_finish),
+    retargeted with the device contact model; it writes none of them out again."""
+    tree = _tree(GPU_MODEL)
+    defs = _defs(tree)
+    for name in ("_wall_forces", "_finish_particle", "k_finish", "_wall_r_eff", "_half_kick", "_drift"):
+        assert name not in defs, f"engines/gpu/kernels_model.py writes its own {name}: retarget the native one"
+    sources = set()
+    for c in ast.walk(tree):
+        if isinstance(c, ast.Call) and isinstance(c.func, ast.Name) and c.func.id in ("_device", "_kernel", "retarget"):
+            arg = c.args[0] if c.args else None
+            if isinstance(arg, ast.Attribute) and isinstance(arg.value, ast.Name):
+                sources.add((arg.value.id, arg.attr))
+    for src in (("NKM", "_wall_forces"), ("NK", "_finish_particle"), ("GK", "k_finish")):
+        assert src in sources, f"engines/gpu/kernels_model.py does not compile {src[0]}.{src[1]}"

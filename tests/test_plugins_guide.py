@@ -130,10 +130,21 @@ def test_plugin_vessel_and_measurement_on_the_gpu_engine_in_the_simulator(tmp_pa
     """About 4 min in the simulator on the shared 2-core machine (60 spheres, fill and discharge)."""
     out = _run(tmp_path, "gpu", simulator=True)
     _check_vessel_and_measurement(out, "gpu")
-    # the plugin's sub-model: the GPU engine's kernels are compiled for the built-in laws; it
-    # refuses the composed model in one line that says where it runs
-    assert "contact.law = 'composed'" in out["submodel"] and "--engine native" in out["submodel"]
-    assert "\n" not in out["submodel"]
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(importlib.util.find_spec("numba_cuda") is None, reason="needs the gpu extra (numba-cuda)")
+def test_plugin_submodel_on_the_gpu_engine_in_the_simulator(tmp_path):
+    """The plugin's cohesion sub-model runs on the GPU engine (its scalar compiled for CUDA in the
+    composed model's kernels, engines/gpu/kernels_model.py): two spheres pressed by δ at rest get
+    the twins' force, the Hertz force less the bridge's 2πσR* (within 1e-9), and the step loop
+    runs on."""
+    out = _run(tmp_path, "gpu_submodel", simulator=True)
+    assert out["choice"][-1] == "plug_bridge" and out["engine_hist_width"] == 9
+    assert out["bridge_N"] > 0
+    for a, b in zip(out["fz"], out["expected"]):
+        assert a == pytest.approx(b, rel=1e-9)
+    assert out["finite_after_steps"]
 
 
 needs_lammps = pytest.mark.skipif(
