@@ -318,7 +318,7 @@ def candidates(law: str = "hertz_history", n: str = "300") -> dict:
     from hopperflow.engines.native.simulation import LawSetup
     from hopperflow.model.walls import hopper_walls, wall_gap
 
-    s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
+    s = load_scenario("quick", SMALL + _law(law))
     bed = _static_bed(s, int(n), 11)
     model = hopper_walls(s.hopper)
     law_setup = LawSetup.from_scenario(s)
@@ -372,8 +372,8 @@ def _tiny(law, extra=()):
     return load_scenario(
         "quick",
         SMALL
+        + _law(law)
         + [
-            f"contact.law='{law}'",
             "particles.count=100",
             "protocol.fill_time=0.2",
             "protocol.run_time=0.2",
@@ -428,7 +428,7 @@ def resume(law: str, n: str = "80") -> dict:
     def copy(st):
         return {k: np.array(v) if isinstance(v, np.ndarray) else v for k, v in st.items()}
 
-    s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
+    s = load_scenario("quick", SMALL + _law(law))
     bed = _static_bed(s, int(n), 8)
     a = GpuSimulation(s)
     a.add_particles(bed)
@@ -464,7 +464,7 @@ def bed(law: str, n: str = "80") -> dict:
     holds) starts the native engine and the GPU engine alike (histories restored, not zero)."""
     from hopperflow.engines.gpu.simulation import GpuSimulation
 
-    s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
+    s = load_scenario("quick", SMALL + _law(law))
     a = GpuSimulation(s)
     a.add_particles(_static_bed(s, int(n), 9))
     a.advance(8)
@@ -492,7 +492,7 @@ def chunks(law: str, n: str = "80") -> dict:
     steps a sample interval in wall-time sized chunks, docs/analysis.md), skin rebuilds included."""
     from hopperflow.engines.gpu.simulation import GpuSimulation
 
-    s = load_scenario("quick", SMALL + [f"contact.law='{law}'"])
+    s = load_scenario("quick", SMALL + _law(law))
     bed = _static_bed(s, int(n), 8)
     sims = []
     for parts in ((12,), (5, 7), (1, 1, 10)):
