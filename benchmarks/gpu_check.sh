@@ -67,7 +67,10 @@ if [ "${GPU_CHECK_SMOKE:-0}" = 1 ]; then
 else
   unset NUMBA_ENABLE_CUDASIM
   DEVICE_TESTS=1
-  TEST_ARGS=(-s)  # -s: the MIXED_DISCHARGE line of the mixed-precision device test
+  # -s: the MIXED_DISCHARGE line of the mixed-precision device test; the composed-model tests
+  # are left out of this stage (each compiles the native composed kernels, not disk-cached,
+  # which the stage's limit was not sized for): tests/test_gpu.py -k composed on a device
+  TEST_ARGS=(-s -k "not composed")
   BENCH_ARGS=(--seconds 6 --kernel-steps 20 --native-seconds 10 --budget 190)
   PAPER_ARGS=(--paper-seconds 60 --budget 95)
   SPEED_FILE=benchmarks/gpu_speed.json
