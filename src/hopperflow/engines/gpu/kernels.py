@@ -652,9 +652,33 @@ def k_finish(
         return
     # the pair part is already in f, tq (k_pair_forces); the native finish sums the chunks'
     # spilled reactions into it first: the one part of the finish that must differ
-    fpair = (f[i, 0], f[i, 1], f[i, 2], tq[i, 0], tq[i, 1], tq[i, 2])
-    state = (x, v, w, f, tq, rad, mass, inv_inertia, x0, wmask, whist, wovl)
-    moved = _finish_particle(i, fpair, state, walls, pw, gvec, dt, then_drift, half_skin * half_skin)
+    moved = _finish_particle(
+        i,
+        f[i, 0],
+        f[i, 1],
+        f[i, 2],
+        tq[i, 0],
+        tq[i, 1],
+        tq[i, 2],
+        x,
+        v,
+        w,
+        f,
+        tq,
+        rad,
+        mass,
+        inv_inertia,
+        walls,
+        wmask,
+        whist,
+        pw,
+        gvec,
+        dt,
+        wovl,
+        then_drift,
+        x0,
+        half_skin * half_skin,
+    )
     if moved:
         gate[GATE_MOVED] = 1
 

@@ -555,16 +555,39 @@ def _drift(i, x, v, x0, dt, lim2):
 
 
 @njit(cache=True, inline="always", error_model="numpy", fastmath=True)
-def _finish_particle(i, fpair, state, walls, pw, gvec, dt, then_drift, lim2):
-    """The end of a step for particle i (alive), given its pair force and torque ``fpair`` =
-    (fx, fy, fz, tx, ty, tz) (N, N·m) and ``state`` = (x, v, w, f, tq, rad, mass, inv_inertia,
-    x0, wmask, whist, wovl) (the arrays of the module docstring): f_i ← pair + wall contacts +
-    m_i·gvec, τ_i ← pair + wall torques, wovl[i] ← the largest wall overlap / d_i so far; the
-    second half kick of velocity Verlet; with ``then_drift`` the next step's first half kick and
-    drift. Returns 1 if particle i then lies more than sqrt(lim2) (m) from its position at the
-    last build, else 0. Both engines' force finish (native finish_forces, GPU k_finish)."""
-    fx, fy, fz, tx, ty, tz = fpair
-    x, v, w, f, tq, rad, mass, inv_inertia, x0, wmask, whist, wovl = state
+def _finish_particle(
+    i,
+    fx,
+    fy,
+    fz,
+    tx,
+    ty,
+    tz,
+    x,
+    v,
+    w,
+    f,
+    tq,
+    rad,
+    mass,
+    inv_inertia,
+    walls,
+    wmask,
+    whist,
+    pw,
+    gvec,
+    dt,
+    wovl,
+    then_drift,
+    x0,
+    lim2,
+):
+    """The end of a step for particle i (alive), given its pair force (fx, fy, fz) (N) and torque
+    (tx, ty, tz) (N·m): f_i ← pair + wall contacts + m_i·gvec, τ_i ← pair + wall torques,
+    wovl[i] ← the largest wall overlap / d_i so far; the second half kick of velocity Verlet;
+    with ``then_drift`` the next step's first half kick and drift. Returns 1 if particle i then
+    lies more than sqrt(lim2) (m) from its position at the last build, else 0. Both engines'
+    force finish (native finish_forces, GPU k_finish)."""
     wfx, wfy, wfz, wtx, wty, wtz, o = _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt)
     f[i, 0] = fx + (wfx + mass[i] * gvec[0])
     f[i, 1] = fy + (wfy + mass[i] * gvec[1])
@@ -615,7 +638,6 @@ def finish_forces(
     n = x.shape[0]
     nchunk = fbuf.shape[0]
     lim2 = half_skin * half_skin
-    state = (x, v, w, f, tq, rad, mass, inv_inertia, x0, wmask, whist, wovl)
     moved = 0
     for i0 in prange(n):
         i = np.uint64(i0)  # unsigned: see the module docstring
@@ -640,8 +662,33 @@ def finish_forces(
                 tbuf[c, i, 1] = 0.0
                 tbuf[c, i, 2] = 0.0
         if alive[i]:
-            fpair = (fx, fy, fz, tx, ty, tz)
-            moved += _finish_particle(i, fpair, state, walls, pw, gvec, dt, then_drift, lim2)
+            moved += _finish_particle(
+                i,
+                fx,
+                fy,
+                fz,
+                tx,
+                ty,
+                tz,
+                x,
+                v,
+                w,
+                f,
+                tq,
+                rad,
+                mass,
+                inv_inertia,
+                walls,
+                wmask,
+                whist,
+                pw,
+                gvec,
+                dt,
+                wovl,
+                then_drift,
+                x0,
+                lim2,
+            )
         else:
             f[i, 0] = fx
             f[i, 1] = fy
