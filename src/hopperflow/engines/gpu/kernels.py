@@ -516,7 +516,9 @@ def k_pair_forces_half(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl, 
     thread i, the reaction on j added with atomics (f, tq zeroed before by k_zero_forces).
     Half the arithmetic and history memory, but the order of the atomic sums varies from run to
     run: not bit-reproducible on a device (the simulator tests compare it to 1e-12). ``gate``
-    as in k_pair_forces."""
+    as in k_pair_forces. Its loop reads like the native compute_pair_forces' (the distance
+    test, the shared pair_contact, the accumulation in registers) and must differ from it where
+    the reaction goes: atomics here, the chunk's own range or its spill buffer there."""
     i = cuda.grid(1)
     if i >= x.shape[0]:
         return
@@ -651,7 +653,9 @@ def k_finish(
     if not alive[i]:
         return
     # the pair part is already in f, tq (k_pair_forces); the native finish sums the chunks'
-    # spilled reactions into it first: the one part of the finish that must differ
+    # spilled reactions into it first: the one part of the finish that must differ. The 25
+    # arguments repeat the native call's: grouping them in tuples cost the native finish 13-18 %
+    # (paired A/B, docs/benchmarks.md), so the compiled hot loop keeps them flat
     moved = _finish_particle(
         i,
         f[i, 0],
