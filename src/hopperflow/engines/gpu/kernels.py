@@ -91,9 +91,9 @@ _wall_forces = _device(NK._wall_forces, wall_gap=wall_gap, contact_force=contact
 _half_kick = _device(NK._half_kick)
 _drift = _device(NK._drift)
 _finish_particle = _device(NK._finish_particle, _wall_forces=_wall_forces, _half_kick=_half_kick, _drift=_drift)
-# the first N_SLIP floats of a history row are the tangential slip, which changes sign with the
-# pair's order; a composed model's rolling, twist and touch flag do not (native kernels.N_SLIP)
-N_SLIP = NK.N_SLIP
+# bit c set: float c of a history row changes sign with the pair's order (native
+# kernels.FLIP_MASK: the presets' slip; a composed model's kernels get ModelChoice.flip_mask)
+FLIP_MASK = NK.FLIP_MASK
 
 try:  # CuPy is optional: the prefix sum of the binning uses it when present
     if SIMULATOR:
@@ -308,9 +308,9 @@ def _old_partner(hist, nbr, perm, n_old, k, i, oi):
 def k_transfer_full(nbr, cnt, onbr, ocnt, ohist, perm, n_old, hist, half):
     """hist of the new list from the old one: entry (i, j) takes old entry (perm[i], perm[j])
     (perm: new → old index; ≥ n_old or < 0 = new particle, no history). With ``half`` (both
-    lists half lists) a pair whose order flipped is found in the other row, its slip (the first
-    N_SLIP floats of the row) negated; the rest of a composed model's row (rolling, twist, touch
-    flag) does not change sign (as native transfer_history)."""
+    lists half lists) a pair whose order flipped is found in the other row, the floats of
+    FLIP_MASK (the slip; a composed model's own mask) negated, the rest as it is (as native
+    transfer_history)."""
     i = cuda.grid(1)
     if i >= cnt.shape[0]:
         return
@@ -329,15 +329,15 @@ def k_transfer_full(nbr, cnt, onbr, ocnt, ohist, perm, n_old, hist, half):
         q = _find_row(onbr, ocnt, a, b)
         if q >= 0:
             for c in range(hist.shape[0]):
-                hist[c, k, i] = (sg if c < N_SLIP else 1.0) * ohist[c, q, a]
+                hist[c, k, i] = (sg if (FLIP_MASK >> c) & 1 else 1.0) * ohist[c, q, a]
 
 
 @cuda.jit(cache=True)
 def k_transfer_half(nbr, cnt, hoff, hnbr, hhist, perm, n_old, hist):
     """hist of the new full list from a native half list (CSR off/nbr/hist, pairs stored under
     their lower index, see the native kernels): entry (i, j) takes the pair (perm[i], perm[j]),
-    its slip (the first N_SLIP floats) negated when it was stored from the other side, the rest
-    of the row as it is (hhist and hist of the same width)."""
+    the floats of FLIP_MASK negated when it was stored from the other side, the rest of the row
+    as it is (hhist and hist of the same width)."""
     i = cuda.grid(1)
     if i >= cnt.shape[0]:
         return
@@ -349,7 +349,7 @@ def k_transfer_half(nbr, cnt, hoff, hnbr, hhist, perm, n_old, hist):
         q, sg = _half_slot(hoff, hnbr, oi, oj)
         if q >= 0:
             for c in range(hist.shape[0]):
-                hist[c, k, i] = (sg if c < N_SLIP else 1.0) * hhist[q, c]
+                hist[c, k, i] = (sg if (FLIP_MASK >> c) & 1 else 1.0) * hhist[q, c]
 
 
 @cuda.jit(cache=True)
@@ -778,6 +778,15 @@ def kill_escaped(g) -> tuple[int, int]:
     return int(h[0]), int(h[1])
 
 
+def transfer_kernels(g):
+    """(k_transfer_half, k_transfer_full) for g: a composed model's own (its flip mask,
+    engines/gpu/kernels_model.py), else this module's."""
+    km = getattr(g, "model_kernels", None)
+    if km is not None:
+        return km.k_transfer_half, km.k_transfer_full
+    return k_transfer_half, k_transfer_full
+
+
 def rebuild_lists(g, perm=None, n_old: int | None = None, half=None) -> None:
     """New full list at the current positions; histories carried over from g.lists (or from the
     native half list ``half`` = (off, nbr, hist) device arrays), keyed by the particle pair
@@ -789,12 +798,13 @@ def rebuild_lists(g, perm=None, n_old: int | None = None, half=None) -> None:
         perm = g.d_ident
     if n_old is None:
         n_old = old.n if old is not None else 0
+    kt_half, kt_full = transfer_kernels(g)
     if half is not None:
-        k_transfer_half[blocks(n), TPB](L.nbr, L.cnt, half[0], half[1], half[2], perm, n_old, L.hist)
+        kt_half[blocks(n), TPB](L.nbr, L.cnt, half[0], half[1], half[2], perm, n_old, L.hist)
     elif old is not None and old.n > 0:
-        k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, old.nbr, old.cnt, old.hist, perm, n_old, L.hist, g.half_list)
+        kt_full[blocks(n), TPB](L.nbr, L.cnt, old.nbr, old.cnt, old.hist, perm, n_old, L.hist, g.half_list)
     else:  # no history anywhere: the transfer with n_old = 0 only zeroes the entries
-        k_transfer_full[blocks(n), TPB](L.nbr, L.cnt, L.nbr, L.cnt, L.hist, perm, 0, L.hist, g.half_list)
+        kt_full[blocks(n), TPB](L.nbr, L.cnt, L.nbr, L.cnt, L.hist, perm, 0, L.hist, g.half_list)
     g.lists = L
     g.list_builds = getattr(g, "list_builds", 0) + 1  # (run_steps: the list's age is its own)
     if old is not None and old.n == n:

@@ -46,13 +46,14 @@ from ...model.jitspec import retarget
 from ..native import kernels as NK
 from ..native import kernels_model as NKM
 from . import kernels as GK
-from .kernels import GATE_HALT, GATE_MOVED, N_SLIP
+from .kernels import GATE_HALT, GATE_MOVED
 
 # bound per choice by specialise(): the composed contact function and the normal model's
 # separation overlap δ_sep(c0, c1, R*) (≤ 0: jkr's beyond-contact range; 0 otherwise), device
 # versions of what the native kernels_model binds
 contact_model: Any = None
 separation: Any = None
+FLIP_MASK = 0  # the history floats that change sign with the pair's order (ModelChoice.flip_mask)
 pair_kinematics = cuda.jit(device=True)(_pair_kinematics)  # the shared pair kinematics (model/contact/pair.py)
 
 LAST = N_HIST - 1  # the touch flag
@@ -111,7 +112,7 @@ def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl, gate)
             dx, dy, dz, d2, ra, rb, mass[a], mass[b], v, w, a, b
         )
         for q in range(N_HIST):
-            h[q] = (sg if q < N_SLIP else 1.0) * hist[q, k, i]
+            h[q] = (sg if (FLIP_MASK >> q) & 1 else 1.0) * hist[q, k, i]
         h[LAST] = 1.0
         fx, fy, fz, ftx, fty, ftz, rx, ry, rz, fn = contact_model(
             pp,
@@ -131,7 +132,7 @@ def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl, gate)
             dt,
         )
         for q in range(N_HIST):
-            hist[q, k, i] = (sg if q < N_SLIP else 1.0) * h[q]
+            hist[q, k, i] = (sg if (FLIP_MASK >> q) & 1 else 1.0) * h[q]
         cx = ny * ftz - nz * fty
         cy = nz * ftx - nx * ftz
         cz = nx * fty - ny * ftx
@@ -284,7 +285,8 @@ def specialise(choice) -> SimpleNamespace:
         finish_particle = _device(
             NK._finish_particle, _wall_forces=wall_forces, _half_kick=GK._half_kick, _drift=GK._drift
         )
-        g = dict(contact_model=cm, separation=sep_d)
+        mask = choice.flip_mask()
+        g = dict(contact_model=cm, separation=sep_d, FLIP_MASK=mask)
         _SPECIALISED[key] = SimpleNamespace(
             contact_model=cm,
             separation=sep_d,
@@ -293,5 +295,8 @@ def specialise(choice) -> SimpleNamespace:
             k_pair_forces=_kernel(k_pair_forces, **g),
             k_pair_forces_half=_kernel(k_pair_forces_half, **g),
             k_finish=_kernel(GK.k_finish, _finish_particle=finish_particle),
+            # the preset transfers with this model's flip mask
+            k_transfer_full=_kernel(GK.k_transfer_full, FLIP_MASK=mask),
+            k_transfer_half=_kernel(GK.k_transfer_half, FLIP_MASK=mask),
         )
     return _SPECIALISED[key]

@@ -386,7 +386,8 @@ class GpuSimulation(Simulation):
                 cuda.to_device(np.ascontiguousarray(d["nbr"], np.int64)),
                 cuda.to_device(np.ascontiguousarray(self._state_rows(d), np.float64)),
             )
-            GK.k_transfer_half[GK.blocks(n), GK.TPB](L.nbr, L.cnt, half[0], half[1], half[2], self.d_ident, n, L.hist)
+            kt_half, _ = GK.transfer_kernels(self)
+            kt_half[GK.blocks(n), GK.TPB](L.nbr, L.cnt, half[0], half[1], half[2], self.d_ident, n, L.hist)
             self.lists = L
         self._touch()
 

@@ -202,10 +202,12 @@ def _half_slot(off, nbr, a, b):
     return _find(nbr, off[b], off[b + 1], a), -1.0
 
 
-# the first N_SLIP floats of a contact's history are its tangential slip (m), seen from one
-# body: it changes sign with the order of the pair; the rest of a composed model's row
-# (rolling displacement, twist, touch flag: kernels_model) does not
-N_SLIP = 3
+# bit c set: float c of a contact's history row changes sign with the order of the pair (it is
+# seen from one body). The presets' row is the tangential slip (m): all three. A composed model's
+# kernels are compiled with its own mask (ModelChoice.flip_mask: the slip and epsd's spring
+# torque flip; sds's rolling displacement, the twist, a_prev and the touch flag do not). A
+# global, so numba compiles it in as a constant
+FLIP_MASK = 0b111
 
 
 @njit(parallel=True, cache=True, error_model="numpy", fastmath=True)
@@ -213,8 +215,7 @@ def transfer_history(new_off, new_nbr, old_off, old_nbr, old_hist, perm):
     """Carry each pair's history row (old_hist (n_pairs, width)) from the old list to the new one.
 
     perm[i_new] = i_old (−1 for a particle that did not exist). A pair is stored under its lower
-    index; if the order of the two particles flipped, the slip (the first N_SLIP floats)
-    changes sign."""
+    index; if the order of the two particles flipped, the floats of FLIP_MASK change sign."""
     n = new_off.shape[0] - 1
     width = old_hist.shape[1]
     hist = np.zeros((max(new_off[n], 1), width))
@@ -230,7 +231,7 @@ def transfer_history(new_off, new_nbr, old_off, old_nbr, old_hist, perm):
             q, sign = _half_slot(old_off, old_nbr, oi, oj)
             if q >= 0:
                 for c in range(width):
-                    hist[k, c] = (sign if c < N_SLIP else 1.0) * old_hist[q, c]
+                    hist[k, c] = (sign if (FLIP_MASK >> c) & 1 else 1.0) * old_hist[q, c]
     return hist
 
 

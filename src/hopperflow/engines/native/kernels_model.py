@@ -12,8 +12,9 @@ of :mod:`.kernels`. Shapes and units as there, except
   whist  (N, n_walls, N_HIST)       the wall contacts' rows
   pp, pw (N_COEF,)                  the coefficient vectors (model/contact/model.py)
 
-Seen from the other body of a pair, the tangential slip changes sign; the rolling
-displacement R*(ω_i − ω_j) × n, the twist (ω_i − ω_j)·n and the touch flag do not.
+Seen from the other body of a pair, the tangential slip and epsd's spring torque change sign;
+sds's rolling displacement R*(ω_i − ω_j) × n, the twist (ω_i − ω_j)·n and the touch flag do not
+(ModelChoice.flip_mask: the transfer and rebuild are compiled per model with it).
 """
 
 from __future__ import annotations
@@ -33,13 +34,11 @@ from . import kernels as K
 contact_model: Any = None
 separation: Any = None
 
-# the neighbour lists, the history transfer (any row width: the slip flips sign with the pair's
-# order, the rest does not), the wall candidates, the rebuild and the integration helpers are
-# the preset kernels'
+# the neighbour lists, the wall candidates and the integration helpers are the preset kernels';
+# the history transfer and the rebuild are theirs too, compiled per model with its flip mask
+# (specialise below)
 build_neighbors = K.build_neighbors
-transfer_history = K.transfer_history
 wall_candidates = K.wall_candidates
-rebuild = K.rebuild
 balance_chunks = K.balance_chunks
 kill_escaped = K.kill_escaped
 initial_integrate = K.initial_integrate
@@ -256,18 +255,21 @@ def specialise(choice):
         }
         ns = _spec(globals(), SPECIALISED, **rep)
         # the preset step loop, around these force kernels
+        # (and the preset history transfer with this model's flip mask: which floats of the
+        # row change sign when a re-sort swaps a pair's order)
         g = {
             "_wall_forces": ns._wall_forces,
             "compute_pair_forces": ns.compute_pair_forces,
+            "FLIP_MASK": choice.flip_mask(),
         }
-        loop = _spec(vars(K), ("_finish_particle", "finish_forces", "run_steps"), **g)
+        loop = _spec(vars(K), ("_finish_particle", "finish_forces", "transfer_history", "rebuild", "run_steps"), **g)
         ns.finish_forces = loop.finish_forces
         ns.run_steps = loop.run_steps
+        ns.transfer_history = loop.transfer_history
+        ns.rebuild = loop.rebuild
         for name in (
             "build_neighbors",
-            "transfer_history",
             "wall_candidates",
-            "rebuild",
             "balance_chunks",
             "kill_escaped",
             "initial_integrate",

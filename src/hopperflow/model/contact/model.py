@@ -74,6 +74,18 @@ class ModelChoice:
         rolling 3, twisting 1)."""
         return sum(sm.history for sm in self.submodels().values())
 
+    def flip_mask(self) -> int:
+        """Bit c set: float c of the history row (the layout of the module docstring) changes
+        sign when the contact is seen from the other body (each sub-model's
+        ``history_flips``): what the engines' history transfers negate when the order of a
+        pair flips (engines/native/kernels.FLIP_MASK)."""
+        mask = 0
+        sm = self.submodels()
+        for kind, start in (("tangential", H_TANGENTIAL), ("rolling", H_ROLLING), ("twisting", H_TWISTING)):
+            for c in range(sm[kind].history_flips):
+                mask |= 1 << (start + c)
+        return mask
+
     def validate(self, where: str = "contact") -> ModelChoice:
         """Unknown names (listing the allowed), incompatible combinations, parameters without
         their sub-model, missing or out-of-range values: ValueError naming the field

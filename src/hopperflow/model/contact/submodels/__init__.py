@@ -86,6 +86,12 @@ class SubModel:
     scalar: Callable
     reference: Callable
     history: int = 0
+    # how many of its history floats (the first ones) change sign when the contact is seen from
+    # the other body: the tangential slip and epsd's spring torque (3); sds's rolling
+    # displacement R*(ω_i − ω_j) × n, the twist angle and mindlin_rescale's a_prev do not (the
+    # swap i ↔ j also turns n), so 0 there. The engines' history transfers negate these floats
+    # when a re-sort swaps the order of the pair (ModelChoice.flip_mask)
+    history_flips: int = 0
     lammps: str | None = None
     separation: Callable | None = None  # normal models only (None: 0)
     adhesive: bool = False  # normal models with their own adhesion (dmt, jkr)

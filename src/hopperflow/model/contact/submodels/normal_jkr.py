@@ -7,8 +7,9 @@
 The contact radius of an overlap δ is the root a of δ(a) = δ on the stable branch (Newton from
 the right, where δ(a) is convex; 40 iterations at most). A contact forms at δ = 0 and, once
 formed, lasts down to δ_sep = δ(a_c) < 0 with a_c³ = 9πγR*²/(4E*): the pull-off point, where
-F_ne is most tensile, −3πγR* (LAMMPS breaks the contact at the same point). Needs the
-contact's touch flag (beyond-contact), so only ``collide`` runs it today."""
+F_ne is most tensile, −3πγR* (LAMMPS breaks the contact at the same point). It needs the
+contact's touch flag (beyond-contact): ``collide``, the native and the GPU engines keep it in the
+history row (engines/native/kernels_model.py, engines/gpu/kernels_model.py)."""
 
 from __future__ import annotations
 

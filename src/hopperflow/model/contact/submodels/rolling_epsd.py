@@ -75,6 +75,7 @@ SUBMODEL = register_submodel(
         rolling_epsd,
         reference,
         history=3,
+        history_flips=3,  # M is the torque on the lower-index body: seen from the other, −M
         lammps=None,
     )
 )

@@ -99,6 +99,7 @@ SUBMODEL = register_submodel(
         tangential_linear_history,
         reference,
         history=3,
+        history_flips=3,
         lammps="tangential linear_history {tangential_stiffness} {tangential_damping_ratio} {friction}",
     )
 )

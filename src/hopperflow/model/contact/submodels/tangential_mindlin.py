@@ -72,6 +72,7 @@ SUBMODEL = register_submodel(
         tangential_mindlin,
         reference,
         history=3,
+        history_flips=3,
         lammps="tangential mindlin {tangential_stiffness_lammps} {tangential_damping_ratio} {friction}",
     )
 )

@@ -74,6 +74,7 @@ SUBMODEL = register_submodel(
         tangential_mindlin_rescale,
         reference,
         history=4,
+        history_flips=3,
         lammps="tangential mindlin_rescale {tangential_stiffness_lammps} {tangential_damping_ratio} {friction}",
     )
 )
