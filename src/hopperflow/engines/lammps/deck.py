@@ -34,6 +34,7 @@ counter restarts there, hence two names); the engine renumbers them into the nat
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,6 +55,7 @@ DECK = "in.hopper"
 DATA = "bed.data"
 SETUP = "setup.in"  # driven fill: everything before the fill
 DISCHARGE = "discharge.in"  # driven fill: release and discharge
+RESUME_DECK = "in.resume"  # the deck that goes on from a checkpoint (write_deck(resume=…))
 WAVE_DATA = "wave_{}.data"
 WAVE_IN = "wave_{}.in"
 SNAPSHOT_DIR = "snapshots"  # the snapshot dumps, beside the deck
@@ -61,12 +63,77 @@ FILL_SNAPSHOTS = "fill.*.dump"  # during the fill: * = steps since the fill bega
 DISCHARGE_SNAPSHOTS = "particles.*.dump"  # from the opening: * = steps since the opening
 # the columns of hopperflow.io.particles.write_lammps_dump (the native snapshots), same names
 SNAPSHOT_COLUMNS = "id type x y z vx vy vz omegax omegay omegaz radius diameter mass"
+# stop and checkpoint (issue 21 item 4): the engine creates STOP_FILE on SIGINT/SIGTERM; ``fix hfstop``
+# (``fix halt`` on ``is_file(STOP_FILE)``, every stop_check_steps) ends the current ``run`` within a
+# fraction of a second of wall time, the line after every ``run`` writes CHECKPOINT_RESTART and
+# CHECKPOINT_STATE (the deck's own variables) and quits with status CHECKPOINT_STATUS
+STOP_FILE = "hf_stop"
+CHECKPOINT_RESTART = "checkpoint.restart"
+CHECKPOINT_STATE = "checkpoint_state.txt"
+CHECKPOINT_STATUS = 3
+PROGRESS_FILE = "hf_progress.txt"  # "step time atoms in_hopper" every stop_check_steps × PROGRESS_EVERY
+PROGRESS_DISCHARGE = "hf_progress_discharge.txt"  # … from the opening
+CHECK_PARTICLE_STEPS = 20_000  # particle-steps between two stop checks (~20 ms at 1e6 particle-steps/s)
+PROGRESS_EVERY = 20  # stop checks per progress row
 SNAPSHOT_MODIFY = "pad 9 sort id time yes format float %.9g colname omegax wx colname omegay wy colname omegaz wz"
 from ..base import SKIN_FRACTION  # noqa: E402,F401  (neighbour skin / largest diameter, as the native engine)
 
 
 def _g(x: float) -> str:
     return f"{x:.12g}"
+
+
+def stop_check_steps(s: Setup, sample: int) -> int:
+    """Steps between two checks of the stop file: :data:`CHECK_PARTICLE_STEPS` / particles (at
+    least 1, at most one sample), i.e. ~0.02 s of wall time at 1e6 particle-steps/s, 0.2 s at
+    1e5: SIGINT/SIGTERM stop a run within 2 s when the next sample is minutes away."""
+    n = max(int(s.particles.count), 1)
+    return max(1, min(int(sample), math.ceil(CHECK_PARTICLE_STEPS / n)))
+
+
+def _stop_check(phase: str) -> str:
+    """The line after a deck's ``run``: stopped (the stop file exists), write the checkpoint
+    (``checkpoint_<phase>.in``) and quit."""
+    return f'if "${{hfstop}} > 0.5" then "include checkpoint_{phase}.in"'
+
+
+def _checkpoint_file(out: Path, phase: str, variables: list[str]) -> None:
+    """``checkpoint_<phase>.in``: the restart file, the deck's own state (``variables`` printed
+    at full precision, with the step and the phase) and ``quit`` with :data:`CHECKPOINT_STATUS`."""
+    vals = " ".join(f"{v} $(v_{v}:%.17g)" for v in variables)
+    (out / f"checkpoint_{phase}.in").write_text(
+        "\n".join(
+            [
+                f"# stopped (SIGINT/SIGTERM: {STOP_FILE} exists): checkpoint of the {phase} and quit",
+                f"write_restart {CHECKPOINT_RESTART}",
+                f'print "phase {phase} step $(step) {vals}" file {CHECKPOINT_STATE} screen no',
+                f"quit {CHECKPOINT_STATUS}",
+            ]
+        )
+        + "\n"
+    )
+
+
+def read_checkpoint_state(path: Path) -> dict:
+    """``checkpoint_state.txt`` → {"phase": str, "step": int, variable: float …}."""
+    f = path.read_text().split()
+    out: dict = {f[i]: f[i + 1] for i in range(0, len(f) - 1, 2)}
+    for k, v in out.items():
+        if k != "phase":
+            out[k] = int(v) if k == "step" else float(v)
+    return out
+
+
+def _resumed(lines: list[str]) -> list[str]:
+    """A resumed deck's lines: ``fix … print … file X`` appends to X, every ``dump`` appends."""
+    R: list[str] = []
+    for line in lines:
+        if line.startswith("fix ") and " print " in line:
+            line = re.sub(r'" file (\S+)', r'" append \1', line, count=1)
+        R.append(line)
+        if line.startswith("dump ") and "*" not in line.split()[4]:  # a per-step file is written anew
+            R.append(f"dump_modify {line.split()[1]} append yes")
+    return R
 
 
 @dataclass
@@ -176,7 +243,7 @@ def write_wave(out: Path, k: int, wave: ParticleSet, s: Setup) -> str:
 
 
 def _scheduled_fill(
-    s: Setup, out: Path, dt: float, fill_steps: int, sample: int, cap_steps: int, fill: Fill
+    s: Setup, out: Path, dt: float, fill_steps: int, sample: int, cap_steps: int, fill: Fill, resume: dict | None = None
 ) -> tuple[list[str], int]:
     """Deck lines of a scheduled fill (fill.plan_waves) and the wave files beside the deck:
     ``wave_k.data`` (the spheres) and ``wave_k.in`` (when wave k goes in). The end rule is the
@@ -214,15 +281,30 @@ def _scheduled_fill(
     nxt = f"(step+{sample})"
     # segment end: the nominal end fill_steps first, then the cap (as native: end = 0, then t_cap)
     tgt = f"((step<{fill_steps})*{fill_steps}+(step>={fill_steps})*{cap_steps})"
-    L = [
-        f"# {nw} insertion wave(s) planned, {sum(len(w.particles) for w in waves)} spheres (see fill.py)",
-        "variable noroom equal 0",
-        "variable tlast equal 0.0",  # LAMMPS time of the last wave (wave 0 at 0)
-        f"variable wk equal {1}",
+    L = [f"# {nw} insertion wave(s) planned, {sum(len(w.particles) for w in waves)} spheres (see fill.py)"]
+    if resume is None:
+        L += [
+            "variable noroom equal 0",
+            "variable tlast equal 0.0",  # LAMMPS time of the last wave (wave 0 at 0)
+            f"variable wk equal {1}",
+        ]
+        if nw:
+            L.append(f"read_data {wave_file(0)} add append")
+    else:  # resumed from a checkpoint inside the fill: the deck's state at that step
+        L += [
+            f"variable noroom equal {int(resume['noroom'])}",
+            f"variable tlast equal {resume['tlast']:.17g}",
+            f"variable wk equal {int(resume['wk'])}",
+            f"variable hftgt equal {int(resume['hftgt'])}",  # inside the segment that was stopped
+            "jump SELF fill_run",
+        ]
+    L += [
+        "label fill",
+        f"variable hftgt equal $({nxt}*({nxt}<{tgt})+{tgt}*({nxt}>={tgt}):%.0f)",
+        "label fill_run",
+        "run ${hftgt} upto post no",
+        _stop_check("fill"),
     ]
-    if nw:
-        L.append(f"read_data {wave_file(0)} add append")
-    L += ["label fill", f"run $({nxt}*({nxt}<{tgt})+{tgt}*({nxt}>={tgt}):%.0f) upto post no"]
     if nw > 1:
         L.append(f'if "${{wk}} < {nw}" then "include wave_${{wk}}.in"')
     if thr is not None:  # explicit: ends the fill at once
@@ -335,10 +417,13 @@ def stop_rule_commands(rule: StopRule, dt: float, sample: int) -> StopCommands:
     return f(rule, dt, sample)
 
 
-def _discharge_loop(discharge: Discharge, dt: float, sample: int) -> list[str]:
+def _discharge_loop(discharge: Discharge, dt: float, sample: int, resume: dict | None = None) -> list[str]:
     """The discharge: ``run_time`` in segments, each stop rule's setup before the loop and its
     check after every segment (:func:`stop_rule_commands`); the segment runs are ``run N upto``
-    with absolute targets."""
+    with absolute targets ``hftgt`` (a run stopped inside a segment and resumed ends that segment
+    where the uninterrupted one does). After every run the stop check (:func:`_stop_check`)
+    comes first. ``resume``: the checkpoint's state (the segment counter ``seg``, ``mlast``,
+    the segment's target ``hftgt``)."""
     run_steps = max(1, int(round(discharge.run_time / dt)))
     rules = [stop_rule_commands(r, dt, sample) for r in discharge.stop_rules]
     segs = {c.segment_steps for c in rules if c.segment_steps is not None}
@@ -349,14 +434,24 @@ def _discharge_loop(discharge: Discharge, dt: float, sample: int) -> list[str]:
     D: list[str] = []
     for c in rules:
         D += c.setup
-    D.append("variable mlast equal 0.0")  # the discharged mass at the last check
-    D.append(f"variable seg loop {nseg}")
+    if resume is None:
+        D.append("variable mlast equal 0.0")  # the discharged mass at the last check
+        D.append(f"variable seg loop {nseg}")
+    else:
+        D.append(f"variable mlast equal {resume['mlast']:.17g}")
+        D.append(f"variable seg loop {int(resume['seg'])} {nseg}")
+    if resume is not None:  # inside the segment that was stopped: on to its target
+        D.append(f"variable hftgt equal {int(resume['hftgt'])}")
+        D.append("jump SELF segment_run")
     D.append("label segment")
     if nseg > 1:
         nxt = f"(step+{seg})"
-        D.append(f"run $({nxt}*({nxt}<{run_steps})+{run_steps}*({nxt}>={run_steps}):%.0f) upto")
+        D.append(f"variable hftgt equal $({nxt}*({nxt}<{run_steps})+{run_steps}*({nxt}>={run_steps}):%.0f)")
     else:
-        D.append(f"run {run_steps}")
+        D.append(f"variable hftgt equal {run_steps}")
+    D.append("label segment_run")
+    D.append("run ${hftgt} upto")
+    D.append(_stop_check("discharge"))
     for c in rules:
         D += c.check
     if nseg > 1:
@@ -375,6 +470,7 @@ def write_deck(
     ranks: int | None = None,
     fill: str = "scheduled",
     protocol: tuple[Fill, Release, Discharge] | None = None,
+    resume: dict | None = None,
 ) -> DeckInfo:
     """Write the LAMMPS input into ``out_dir``: ``bed.data`` when ``bed`` is given; without one,
     the fill per ``fill``:
@@ -395,9 +491,19 @@ def write_deck(
     ``fill.<step>.dump`` during the fill (steps since its start) and ``particles.<step>.dump``
     from the opening (steps since the opening, on the fill's grid); the engine turns them into
     the native run directory's series (snapshots.py). Without it the deck has no dump.
+
+    Every ``run`` can be stopped (SIGINT/SIGTERM, issue 21): ``fix hfstop`` (``fix halt`` on the
+    stop file, every :func:`stop_check_steps`) ends it, the line after it writes the checkpoint
+    (restart file and the deck's state) and quits. ``resume`` (:func:`read_checkpoint_state` of
+    that checkpoint) writes the deck that goes on from it instead, ``in.resume`` (or, for the
+    driven fill's phase "fill", ``setup.in`` with the rest as for a fresh run): ``read_restart``
+    in place of the box and the bed, the fill or the discharge entered at the segment that was
+    stopped with the deck's variables restored, the time series and dumps appended to.
     """
     if fill not in ("scheduled", "driven"):
         raise ValueError(f"fill = {fill!r}: expected 'scheduled' or 'driven'")
+    phase = None if resume is None else str(resume["phase"])
+    in_fill = phase in (None, "fill")  # the deck holds the fill (a fresh run, or resumed inside it)
     s = deck_setup(s)  # ``s``: a resolved Setup or a scenario; time step, constants and Fill from particles.*
     if protocol is None:  # the resolved protocol (a run from a bed: a Fill of zero duration)
         p_ = s.protocol
@@ -427,15 +533,19 @@ def write_deck(
     add("units si")
     add("atom_style sphere")
     add("atom_modify map array")
-    add("boundary f f f")
+    if resume is None:
+        add("boundary f f f")  # in the restart file otherwise
     add("newton off")
     add("comm_modify vel yes")
     L += _processors(ranks)
     if bed is not None:
         b = bed_for_lammps(bed, s)
         write_lammps_data(out / DATA, b, box, title=f"hopperflow bed for {s.name}")
-        add(f"read_data {DATA}")
+        add(f"read_data {DATA}" if resume is None else f"read_restart {CHECKPOINT_RESTART}")
         requested = len(b)
+    elif resume is not None:
+        add(f"read_restart {CHECKPOINT_RESTART}")
+        requested = s.particles.count
     else:
         add(
             f"region box block {_g(box[0, 0])} {_g(box[0, 1])} {_g(box[1, 0])} {_g(box[1, 1])} "
@@ -455,7 +565,8 @@ def write_deck(
     # of the bed at the opening (engines/lammps/fields.py)
     wall_contacts = " contacts" if s.output.fields else ""
     add(f"fix walls all wall/gran/region {law.wall_args} region hopper{wall_contacts}")
-    add(f"fix cap all wall/gran {law.wall_args} zplane {_g(h.z_exit)} NULL{wall_contacts}")
+    if in_fill:  # removed at the opening
+        add(f"fix cap all wall/gran {law.wall_args} zplane {_g(h.z_exit)} NULL{wall_contacts}")
     # measurements
     add(f"region above block INF INF INF INF {_g(h.z_exit)} INF units box")
     add("compute ket all ke")
@@ -477,48 +588,67 @@ def write_deck(
     add(f"thermo {sample}")
     add("thermo_style custom step time atoms v_nin c_ket c_ker c_ztop c_dmean")
     add("thermo_modify lost ignore norm no flush yes")
+    # SIGINT/SIGTERM: the engine creates the stop file; this ends the current run (a checkpoint
+    # follows it) within stop_check steps; the progress rows between two samples (status)
+    check = stop_check_steps(s, sample)
+    add(f"variable hfstop equal is_file({STOP_FILE})")
+    add(f"fix hfstop all halt {check} v_hfstop > 0.5 error continue message no")
+    add("variable hfs equal step")
+    add("variable hft equal time")
+    prog = f'fix hfprog all print {check * PROGRESS_EVERY} "${{hfs}} ${{hft}} ${{nall}} ${{nin}}" file FILE screen no'
+    add(prog.replace("FILE", PROGRESS_FILE if in_fill else PROGRESS_DISCHARGE))
     every_bal = max(100, 10 * sample)
     L += _balance(ranks, every_bal) if bed is not None else []
     planned = 0
-    if bed is None:
+    if bed is None and in_fill:
         add("# ---- fill: hopperflow's insertion waves (read_data wave_k.data add append), settle with the cap closed")
         L += _fill_prelude(s, dt, fill_steps, sample, ranks, every_bal, extra)
         if snap_steps is not None:
             L += _fill_snapshots(snap_steps)
         if fill == "scheduled":
-            lines, planned = _scheduled_fill(s, out, dt, fill_steps, sample, cap_steps, fill_ph)
+            lines, planned = _scheduled_fill(s, out, dt, fill_steps, sample, cap_steps, fill_ph, resume)
             L += lines
+            _checkpoint_file(out, "fill", ["wk", "tlast", "noroom", "hftgt"])
     D: list[str] = []
     dadd = D.append
-    if bed is None:
-        dadd("unfix fts")
-        if s.output.fields:
-            from .fields import fill_undump_commands
+    if phase == "discharge":  # resumed inside the discharge: the opening is behind it
+        if snap_steps is not None and bed is None:
+            dadd(f"variable snapoff equal {int(resume['snapoff'])}")  # type: ignore[index]
+        _opening = False
+    else:
+        _opening = True
+    if _opening:
+        if bed is None:
+            dadd("unfix fts")
+            if s.output.fields:
+                from .fields import fill_undump_commands
 
-            D += fill_undump_commands()
-    dadd("# ---- the settled bed at the opening")
-    dadd(
-        "write_dump all custom bed.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
-        "modify sort id format float %.12g"
-    )
-    dadd('print "particles_inserted $(atoms) fill_end_time $(time:%.12g)" file inserted.txt screen no')
-    if s.output.fields:  # the bed's contacts for the fields (engines/lammps/fields.py)
-        from .fields import contact_dump_commands
+                D += fill_undump_commands()
+        dadd("# ---- the settled bed at the opening")
+        dadd(
+            "write_dump all custom bed.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
+            "modify sort id format float %.12g"
+        )
+        dadd('print "particles_inserted $(atoms) fill_end_time $(time:%.12g)" file inserted.txt screen no')
+        if s.output.fields:  # the bed's contacts for the fields (engines/lammps/fields.py)
+            from .fields import contact_dump_commands
 
-        D += contact_dump_commands()
-    dadd("# ---- release: remove the cap, restart the clock")
-    dadd("unfix cap")
-    if snap_steps is not None and bed is None:  # the fill's dump ends; the discharge's keeps its grid
-        dadd("undump snapf")
-        dadd("variable snapoff equal $(step)")
-    dadd("reset_timestep 0 time 0.0")
+            D += contact_dump_commands()
+        dadd("# ---- release: remove the cap, restart the clock")
+        dadd("unfix cap")
+        if snap_steps is not None and bed is None:  # the fill's dump ends; the discharge's keeps its grid
+            dadd("undump snapf")
+            dadd("variable snapoff equal $(step)")
+        dadd("reset_timestep 0 time 0.0")
+        dadd("unfix hfprog")
+        dadd(prog.replace("FILE", PROGRESS_DISCHARGE))
     if snap_steps is not None:
         D += _discharge_snapshots(snap_steps, after_fill=bed is None)
     if s.output.fields:  # the discharge's state at every row for the fields (engines/lammps/fields.py)
         from .fields import discharge_dump_commands
 
         D += discharge_dump_commands(sample)
-    dadd("variable m0 equal $(mass(all):%.17g)")
+    dadd(f"variable m0 equal {resume['m0']:.17g}" if phase == "discharge" else "variable m0 equal $(mass(all):%.17g)")  # type: ignore[index]
     dadd("variable md equal v_m0-mass(all,above)")
     row, title = _print_row("t", _BUILTIN_VARS, extra)
     dadd(f'fix ts all print {sample} "{row}" file timeseries.txt screen no title "{title}"')
@@ -527,14 +657,21 @@ def write_deck(
     dadd(f"fix overlap all halt {sample} v_ovl > {_g(p.max_overlap_ratio)} error hard message yes")
     dadd('print "run_time" file stop_reason.txt screen no')
     # the discharge: run_time in segments, with the Discharge phase's stop rules
-    D += _discharge_loop(discharge, dt, sample)
+    D += _discharge_loop(discharge, dt, sample, resume if phase == "discharge" else None)
     dadd(
         "write_dump all custom final.dump id type x y z vx vy vz omegax omegay omegaz diameter mass "
         "modify sort id format float %.12g"
     )
     dadd('print "simulated_time $(time:%.12g) steps $(step)" file final.txt screen no')
+    dvars = ["seg", "mlast", "m0", "hftgt"] + (["snapoff"] if snap_steps is not None and bed is None else [])
+    _checkpoint_file(out, "discharge", dvars)
+    if resume is not None:
+        L, D = _resumed(L), _resumed(D)
     dtext = "\n".join(D) + "\n"
-    if bed is None and fill == "driven":
+    if resume is not None and (phase == "discharge" or fill == "scheduled" or bed is not None):
+        path = out / RESUME_DECK
+        path.write_text("\n".join(L) + "\n" + dtext)
+    elif bed is None and fill == "driven":
         (out / SETUP).write_text("\n".join(L) + "\n")
         (out / DISCHARGE).write_text(dtext)
         path = out / SETUP

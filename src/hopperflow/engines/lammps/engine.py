@@ -12,7 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from ..._version import __version__
+from ...io.files import atomic_write
 from ...io.particles import ParticleFileError, ParticleSet, read_lammps_dump
+from ...io.rundir import CorruptFileError, Interrupted, interrupted, polling
 from ...measure.bed import TimeSeries
 from ...model.protocol import phases
 from ...model.setup import Setup, SetupOrScenario
@@ -21,10 +24,59 @@ from . import deck as D
 from . import fill as F
 from .fields import DUMPS as FIELD_DUMPS
 from .resolved import deck_setup
-from .runner import LammpsError, LammpsSession, check_granular, find_lammps, run_lammps
+from .runner import LammpsError, LammpsSession, LammpsStopped, check_granular, find_lammps, run_lammps
 from .snapshots import collect_snapshots, raw_snapshots
 
 SUBDIR = "lammps"
+CHECKPOINT = "checkpoint.npz"  # in the run directory, as the native engine's (the runner and status look for it)
+
+
+def load_checkpoint(out: Path) -> dict | None:
+    """``out/checkpoint.npz`` of a stopped LAMMPS run: {"state": the deck's state at the stop
+    (deck.read_checkpoint_state), "driven": the driven fill's loop state or None, "extra",
+    "wall": wall s so far, "restart": LAMMPS's restart file (bytes)}; None when there is none.
+    A damaged one, or another engine's, is a CorruptFileError."""
+    import json
+    import zipfile
+
+    path = out / CHECKPOINT
+    if not path.exists():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            restart = z["restart"].tobytes()
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as err:
+        raise CorruptFileError(
+            f"{path} is damaged ({type(err).__name__}: {err}); rerun with --fresh to start the run over"
+        ) from None
+    if meta.get("engine") != "lammps":
+        raise CorruptFileError(f"{path} is not a LAMMPS checkpoint; rerun with --fresh to start the run over")
+    meta["restart"] = restart
+    return meta
+
+
+def _save_checkpoint(out: Path, wd: Path, driven: dict | None, extra: dict, before: dict | None, wall: float) -> str:
+    """``out/checkpoint.npz`` from the files LAMMPS wrote when it stopped (the restart file, the
+    deck's state) and this process's state; returns where the run stopped, in words."""
+    import json
+
+    try:
+        state = D.read_checkpoint_state(wd / D.CHECKPOINT_STATE)
+        restart = (wd / D.CHECKPOINT_RESTART).read_bytes()
+    except (OSError, ValueError, IndexError) as err:
+        raise LammpsError(f"LAMMPS stopped but wrote no checkpoint ({err}); log: {wd / 'log.lammps'}") from None
+    meta = dict(
+        engine="lammps",
+        version=__version__,
+        state=state,
+        driven=driven,
+        extra=extra,
+        wall=float(before.get("wall", 0.0) if before else 0.0) + wall,
+    )
+    arrays: dict[str, Any] = dict(meta=np.asarray(json.dumps(meta)), restart=np.frombuffer(restart, dtype=np.uint8))
+    atomic_write(out / CHECKPOINT, lambda tmp: np.savez(tmp, **arrays), suffix=".tmp.npz")
+    return f"the {state['phase']}, step {state['step']}"
 
 
 def read_dump(path: str | Path) -> ParticleSet:
@@ -125,12 +177,40 @@ def _loop_time(log: Path) -> float:
     return t
 
 
+def _last_row(path: Path) -> list[float] | None:
+    """The last whole numeric row of a text file that LAMMPS appends to (None: none yet)."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, 2)
+            start = max(0, f.tell() - 4096)
+            f.seek(start)
+            lines = f.read().decode(errors="replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines[1:] if start > 0 else lines):  # a first line cut by the seek: not a row
+        try:
+            row = [float(v) for v in line.split()]
+        except ValueError:
+            continue
+        if row:
+            return row
+    return None
+
+
 class _Progress:
+    """The engine's progress reports (``progress.update``, as the native engine's: phase, stage,
+    simulated time of the phase and of the whole run, spheres in the hopper, rate), from the
+    rows LAMMPS appends: the time series (every sample) and the progress rows
+    (:data:`deck.PROGRESS_FILE`, every few stop checks), so that a sample minutes away does not
+    freeze ``hopperflow status``."""
+
     def __init__(self, progress, wd: Path, info: D.DeckInfo, s: Setup):
         import time
 
         self.progress, self.wd, self.info, self.s = progress, wd, info, s
         self.t0 = time.perf_counter()
+        self.fill_nominal = info.fill_steps * info.dt
+        self.run_time = phases(s)[2].run_time
 
     def _rate(self) -> float:
         import time
@@ -141,29 +221,48 @@ class _Progress:
         )
         return ps / el if el > 0 else 0.0
 
-    def __call__(self) -> None:
+    def _fill_end(self) -> float:
+        try:
+            f = (self.wd / "inserted.txt").read_text().split()
+            return float(f[f.index("fill_end_time") + 1])
+        except (OSError, ValueError, IndexError):
+            return self.fill_nominal
+
+    def __call__(self, stage: str | None = None) -> None:
         if self.progress is None:
             return
-        for name, phase, end, off in (
-            ("timeseries.txt", "discharge", phases(self.s)[2].run_time, 0.0),
-            ("fill_timeseries.txt", "fill", self.info.fill_steps * self.info.dt, self.info.fill_steps * self.info.dt),
-        ):
-            p = self.wd / name
-            if p.exists():
-                try:
-                    last = p.read_text().strip().splitlines()[-1].split()
-                    t = float(last[0])
-                except (IndexError, ValueError, OSError):
-                    continue
-                self.progress.update(
-                    phase=phase,
-                    time=t + off,
-                    end=end,
-                    particles=int(float(last[2])),
-                    rate=self._rate(),
-                    discharged=float(last[1]),
-                )
-                return
+        wd = self.wd
+        ts = _last_row(wd / "timeseries.txt")
+        prog = _last_row(wd / D.PROGRESS_DISCHARGE)
+        discharge = ts is not None or prog is not None
+        if not discharge:
+            prog = _last_row(wd / D.PROGRESS_FILE)
+            ts = _last_row(wd / "fill_timeseries.txt")
+            if ts is not None:
+                ts = [ts[0] + self.fill_nominal] + ts[1:]  # the fill's series counts from -fill_time
+        t, n, m = 0.0, self.info.requested if self.info.has_bed else 0, 0.0
+        if ts is not None and len(ts) >= 3:
+            t, n, m = ts[0], int(ts[2]), ts[1]
+        if prog is not None and len(prog) >= 4 and prog[1] >= t:
+            t, n = prog[1], int(prog[3])
+        if discharge:
+            fill_done = self._fill_end() if not self.info.has_bed else 0.0
+            phase, end, done, total_end = "discharge", self.run_time, fill_done + t, fill_done + self.run_time
+            stage = stage or "discharging"
+        else:
+            phase, end, done, total_end = "fill", self.fill_nominal, t, self.fill_nominal + self.run_time
+            stage = stage or ("filling" if t < self.fill_nominal - 0.5 * self.info.dt else "settling")
+        self.progress.update(
+            phase=phase,
+            time=t,
+            end=end,
+            particles=n,
+            rate=self._rate(),
+            discharged=m if discharge else 0.0,
+            stage=stage,
+            total_time=done,
+            total_end=total_end,
+        )
 
 
 def write_deck(scenario: SetupOrScenario, out_dir: str | Path, *, bed: ParticleSet | None = None) -> Path:
@@ -246,17 +345,25 @@ def read_run_dir(
     return EngineOutput(ts, bed, final, info_d, fill)
 
 
-def _driven_fill(sess: LammpsSession, s: Setup, wd: Path, info: D.DeckInfo, poll) -> dict:
+def _driven_fill(sess: LammpsSession, s: Setup, wd: Path, info: D.DeckInfo, poll, resume: dict | None = None) -> dict:
     """The fill, driven segment by segment with the native engine's rules (fill.next_wave,
     fill.fill_ends; engines/native/driver.py ``_Run.run``): a wave at the start, then after each
     ``sample_interval`` the state (time, top of the bed, KE, atoms, mass, mean diameter) decides
     the next wave and whether the fill ends; segments run to the nominal ``fill_time`` and then
-    on to ``protocol.fill_cap``. Returns the fill's bookkeeping for the summary."""
+    on to ``protocol.fill_cap``. Returns the fill's bookkeeping for the summary.
+
+    SIGINT/SIGTERM (the session creates the stop file, LAMMPS ends the segment's ``run`` early):
+    a checkpoint at that step (LAMMPS's restart file, and this loop's state: the segment's
+    target, the waves so far, the random stream) and :class:`LammpsStopped`. ``resume``: that
+    state; the loop goes on with the stopped segment's ``run … upto`` its target."""
     rng = np.random.default_rng(s.protocol.fill.seed)
     requested = s.particles.count
     interval = F.insertion_interval(s)
     fill_time = info.fill_steps * info.dt
     st: dict[str, Any] = dict(inserted=0, waves=0, last=-np.inf, no_room=False)
+    if resume is not None:
+        st.update(resume["st"])
+        rng.bit_generator.state = resume["rng"]
 
     def maybe_insert(t: float, top: float, ke: float, n: int, mass: float) -> None:
         remaining = requested - st["inserted"]
@@ -270,17 +377,40 @@ def _driven_fill(sess: LammpsSession, s: Setup, wd: Path, info: D.DeckInfo, poll
             st["waves"] += 1
             st["last"] = t
 
+    def stop(step: int) -> None:
+        """The checkpoint of the fill, inside the segment to ``step``."""
+        sess.send(
+            f"write_restart {D.CHECKPOINT_RESTART}",
+            f'print "phase fill step $(step)" file {D.CHECKPOINT_STATE} screen no',
+            record=False,
+        )
+        sess.query("step")  # both written
+        st_ = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in st.items()}
+        raise LammpsStopped(dict(target=step, st=st_, rng=rng.bit_generator.state))
+
     settled = False
-    if info.fill_steps > 0:
-        maybe_insert(-fill_time, -np.inf, 0.0, 0, 0.0)
     step = 0
+    if resume is None:
+        if info.fill_steps > 0:
+            maybe_insert(-fill_time, -np.inf, 0.0, 0, 0.0)
+    else:
+        step = int(resume["target"])
+        if st["last"] is None:
+            st["last"] = -np.inf
+    first = resume is not None
     while True:
-        end = info.fill_steps if step < info.fill_steps else info.cap_steps
-        if step >= end:
-            break
-        step = min(step + info.sample_steps, end)
+        if not first:
+            end = info.fill_steps if step < info.fill_steps else info.cap_steps
+            if step >= end:
+                break
+            step = min(step + info.sample_steps, end)
+        first = False
         sess.send(f"run {step} upto post no")
+        if interrupted():  # the run may have ended early (fix hfstop): no wave, no end test
+            stop(step)
         t, top, ke, n, mass, dmean = sess.query("time", "c_ztop", "v_ke", "atoms", "mass(all)", "c_dmean")
+        if interrupted():
+            stop(step)
         n = int(round(n))
         maybe_insert(t - fill_time, top if n else -np.inf, ke, n, mass)
         if poll is not None:
@@ -320,39 +450,73 @@ def run(
     out = Path(out_dir).resolve()
     wd = out / SUBDIR
     wd.mkdir(parents=True, exist_ok=True)
-    for stale in (
-        "timeseries.txt",
-        "fill_timeseries.txt",
-        "bed.dump",
-        "final.dump",
-        "final.txt",
-        "stop_reason.txt",
-        "inserted.txt",
-        "fill_noroom.txt",
-        *FIELD_DUMPS,
-        LammpsSession.QUERY,
-    ):
+    ckpt = load_checkpoint(out)
+    if ckpt is not None and scenario.output.fields:
+        raise LammpsError(
+            f"{out / CHECKPOINT}: resuming a LAMMPS run with output.fields is not supported (its field "
+            "dumps would repeat the stopped step); rerun with --fresh"
+        )
+    for stale in (D.STOP_FILE, D.CHECKPOINT_STATE, LammpsSession.QUERY):
         (wd / stale).unlink(missing_ok=True)
-    for stale_snap in raw_snapshots(wd):  # an earlier attempt's snapshot dumps
-        stale_snap[2].unlink()
+    if ckpt is None:
+        for stale in (
+            "timeseries.txt",
+            "fill_timeseries.txt",
+            "bed.dump",
+            "final.dump",
+            "final.txt",
+            "stop_reason.txt",
+            "inserted.txt",
+            "fill_noroom.txt",
+            D.PROGRESS_FILE,
+            D.PROGRESS_DISCHARGE,
+            D.CHECKPOINT_RESTART,
+            *FIELD_DUMPS,
+        ):
+            (wd / stale).unlink(missing_ok=True)
+        for old_log in wd.glob("log.part*.lammps"):
+            old_log.unlink()
+        for stale_snap in raw_snapshots(wd):  # an earlier attempt's snapshot dumps
+            stale_snap[2].unlink()
+    else:  # the restart file back beside the deck; the stopped part's log kept as log.partN.lammps
+        (wd / D.CHECKPOINT_RESTART).write_bytes(ckpt["restart"])
+        if (wd / "log.lammps").exists():
+            (wd / "log.lammps").replace(wd / f"log.part{len(list(wd.glob('log.part*.lammps')))}.lammps")
     inst = find_lammps(scenario.engine.ranks, scenario.engine.lammps_command)
     check_granular(inst, wd)
     mode = "scheduled" if bed is not None else fill
-    info = D.write_deck(scenario, wd, bed=bed, ranks=inst.ranks, fill=mode)
+    state = ckpt["state"] if ckpt is not None else None
+    info = D.write_deck(scenario, wd, bed=bed, ranks=inst.ranks, fill=mode, resume=state)
     poll = _Progress(progress, wd, info, scenario)
+    poll(stage="starting")  # LAMMPS starts (no compile: a built executable)
     extra: dict = {}
-    if mode == "driven":
-        sess = LammpsSession(inst, wd, transcript=wd / D.DECK, timeout=timeout, poll=poll)
-        try:
-            sess.send(f"include {D.SETUP}")
-            extra = _driven_fill(sess, scenario, wd, info, poll)
-            sess.send(f"include {D.DISCHARGE}")
-            wall = sess.close()
-        except BaseException:
-            sess.kill()
-            raise
-    else:
-        wall = run_lammps(inst, info.path, wd, poll=poll, timeout=timeout)
+    try:
+        with polling():  # SIGINT/SIGTERM set a flag: the session stops LAMMPS with a checkpoint
+            if mode == "driven" and (state is None or state["phase"] == "fill"):
+                transcript = wd / (D.DECK if state is None else "in.resumed_session")
+                sess = LammpsSession(inst, wd, transcript=transcript, timeout=timeout, poll=poll)
+                try:
+                    sess.send(f"include {D.SETUP}")
+                    extra = _driven_fill(sess, scenario, wd, info, poll, ckpt["driven"] if ckpt else None)
+                    sess.send(f"include {D.DISCHARGE}")
+                    wall = sess.close()
+                except BaseException:
+                    sess.kill()
+                    raise
+            else:
+                if ckpt is not None and ckpt.get("extra"):
+                    extra = dict(ckpt["extra"])
+                wall = run_lammps(inst, info.path, wd, poll=poll, timeout=timeout)
+    except LammpsStopped as stop:
+        driven = stop.args[0] if stop.args else None
+        import time
+
+        where = _save_checkpoint(out, wd, driven, extra, ckpt, time.perf_counter() - poll.t0)
+        raise Interrupted(
+            f"interrupted: LAMMPS stopped at {where}; checkpoint {out / CHECKPOINT} (rerun the same command to resume)"
+        ) from None
+    if ckpt is not None:
+        wall += float(ckpt.get("wall", 0.0))
     result = read_run_dir(scenario, wd, info, wall_time=wall)
     result.info.update(ranks=inst.ranks, lammps_command=inst.describe(), **extra)
     if info.snapshot_steps is not None:  # the dumps → the native snapshots/ series (snapshots.py)

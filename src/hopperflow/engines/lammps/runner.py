@@ -28,6 +28,39 @@ from pathlib import Path
 
 from ..base import SimulationError
 
+STOP_FILE = "hf_stop"  # created on SIGINT/SIGTERM; the deck's fix hfstop ends the run (deck.py)
+STOPPED_STATUS = 3  # LAMMPS's exit status after it wrote its checkpoint (deck.CHECKPOINT_STATUS)
+WAIT_S = 0.05  # wall seconds between two looks at LAMMPS (its exit, a signal)
+
+
+class LammpsStopped(Exception):
+    """LAMMPS stopped on SIGINT/SIGTERM after writing its checkpoint (exit :data:`STOPPED_STATUS`)."""
+
+
+def _request_stop(workdir: Path) -> None:
+    """A signal arrived (:func:`hopperflow.io.rundir.interrupted`): create the stop file that the
+    deck's ``fix hfstop`` looks for (once)."""
+    from ...io.rundir import interrupted
+
+    if interrupted():
+        stop = workdir / STOP_FILE
+        if not stop.exists():
+            stop.touch()
+
+
+def _child_setup() -> None:  # pragma: no cover - runs in the child before exec
+    """LAMMPS in its own session (a Ctrl-C in the terminal reaches Python, which stops LAMMPS
+    cleanly with a checkpoint; LAMMPS itself would die at once) that dies with its parent."""
+    os.setsid()
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
 
 class LammpsError(SimulationError):
     """LAMMPS is missing, lacks a package, or a LAMMPS run failed (message says which, and where
@@ -228,16 +261,21 @@ def run_lammps(
     t0 = time.perf_counter()
     with open(screen, "w") as out:
         try:
-            proc = subprocess.Popen(argv, cwd=workdir, env=env, stdout=out, stderr=subprocess.STDOUT)
+            proc = subprocess.Popen(
+                argv, cwd=workdir, env=env, stdout=out, stderr=subprocess.STDOUT, preexec_fn=_child_setup
+            )
         except OSError as err:
             raise LammpsError(f"cannot start LAMMPS ({' '.join(argv)}): {err}") from None
+        last_poll = t0
         try:
             while True:
                 try:
-                    rc = proc.wait(timeout=poll_interval)
+                    rc = proc.wait(timeout=WAIT_S)
                     break
                 except subprocess.TimeoutExpired:
-                    if poll is not None:
+                    _request_stop(Path(workdir))
+                    if poll is not None and time.perf_counter() - last_poll >= poll_interval:
+                        last_poll = time.perf_counter()
                         poll()
                     if timeout is not None and time.perf_counter() - t0 > timeout:
                         proc.kill()
@@ -253,6 +291,8 @@ def run_lammps(
     wall = time.perf_counter() - t0
     if poll is not None:
         poll()
+    if rc == STOPPED_STATUS:
+        raise LammpsStopped()
     if rc != 0:
         raise _failure(rc, log, screen)
     return wall
@@ -315,6 +355,7 @@ class LammpsSession:
                 stdout=self._out,
                 stderr=subprocess.STDOUT,
                 text=True,
+                preexec_fn=_child_setup,
             )
         except OSError as err:
             self._out.close()
@@ -324,7 +365,10 @@ class LammpsSession:
         rc = self.proc.poll()
         if rc is not None:
             self._out.flush()
+            if rc == STOPPED_STATUS:
+                raise LammpsStopped()
             raise _failure(rc, self.log, self.screen)
+        _request_stop(self.workdir)
         now = time.perf_counter()
         if self.timeout is not None and now - self.t0 > self.timeout:
             self.kill()
@@ -375,12 +419,15 @@ class LammpsSession:
             self.proc.stdin.close()
         except (BrokenPipeError, OSError):
             pass
+        last_poll = time.perf_counter()
         while True:
             try:
-                rc = self.proc.wait(timeout=self.poll_interval)
+                rc = self.proc.wait(timeout=WAIT_S)
                 break
             except subprocess.TimeoutExpired:
-                if self.poll is not None:
+                _request_stop(self.workdir)
+                if self.poll is not None and time.perf_counter() - last_poll >= self.poll_interval:
+                    last_poll = time.perf_counter()
                     self.poll()
                 if self.timeout is not None and time.perf_counter() - self.t0 > self.timeout:
                     self.kill()
@@ -392,6 +439,8 @@ class LammpsSession:
             self._transcript.close()
         if self.poll is not None:
             self.poll()
+        if rc == STOPPED_STATUS:
+            raise LammpsStopped()
         if rc != 0:
             raise _failure(rc, self.log, self.screen)
         return time.perf_counter() - self.t0
