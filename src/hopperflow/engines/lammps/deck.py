@@ -63,18 +63,20 @@ FILL_SNAPSHOTS = "fill.*.dump"  # during the fill: * = steps since the fill bega
 DISCHARGE_SNAPSHOTS = "particles.*.dump"  # from the opening: * = steps since the opening
 # the columns of hopperflow.io.particles.write_lammps_dump (the native snapshots), same names
 SNAPSHOT_COLUMNS = "id type x y z vx vy vz omegax omegay omegaz radius diameter mass"
-# stop and checkpoint (issue 21 item 4): the engine creates STOP_FILE on SIGINT/SIGTERM; ``fix hfstop``
-# (``fix halt`` on ``is_file(STOP_FILE)``, every stop_check_steps) ends the current ``run`` within a
-# fraction of a second of wall time, the line after every ``run`` writes CHECKPOINT_RESTART and
-# CHECKPOINT_STATE (the deck's own variables) and quits with status CHECKPOINT_STATUS
+# stop and checkpoint (issue 21 item 4): every ``run`` goes in chunks of chunk_steps on a fixed grid
+# (chunk_<phase>.in); the engine creates STOP_FILE on SIGINT/SIGTERM, and after the chunk that is
+# running LAMMPS writes CHECKPOINT_RESTART and CHECKPOINT_STATE (the deck's own variables) and quits
+# with status CHECKPOINT_STATUS. Why chunks and not ``fix halt`` at any step: LAMMPS evaluates the
+# velocity-dependent granular forces again at the start of every ``run`` (with the full-step
+# velocities), so a run split at a step of its own is not bit-identical to the unsplit one (the
+# restart file itself is exact); on the grid, the uninterrupted run is split at the same steps.
 STOP_FILE = "hf_stop"
 CHECKPOINT_RESTART = "checkpoint.restart"
 CHECKPOINT_STATE = "checkpoint_state.txt"
 CHECKPOINT_STATUS = 3
-PROGRESS_FILE = "hf_progress.txt"  # "step time atoms in_hopper" every stop_check_steps × PROGRESS_EVERY
+PROGRESS_FILE = "hf_progress.txt"  # "step time atoms in_hopper" after every chunk
 PROGRESS_DISCHARGE = "hf_progress_discharge.txt"  # … from the opening
-CHECK_PARTICLE_STEPS = 20_000  # particle-steps between two stop checks (~20 ms at 1e6 particle-steps/s)
-PROGRESS_EVERY = 20  # stop checks per progress row
+CHUNK_PARTICLE_STEPS = 500_000  # particle-steps per chunk (~0.5 s of wall time at 1e6 particle-steps/s)
 SNAPSHOT_MODIFY = "pad 9 sort id time yes format float %.9g colname omegax wx colname omegay wy colname omegaz wz"
 from ..base import SKIN_FRACTION  # noqa: E402,F401  (neighbour skin / largest diameter, as the native engine)
 
@@ -83,25 +85,45 @@ def _g(x: float) -> str:
     return f"{x:.12g}"
 
 
-def stop_check_steps(s: Setup, sample: int) -> int:
-    """Steps between two checks of the stop file: :data:`CHECK_PARTICLE_STEPS` / particles (at
-    least 1, at most one sample), i.e. ~0.02 s of wall time at 1e6 particle-steps/s, 0.2 s at
-    1e5: SIGINT/SIGTERM stop a run within 2 s when the next sample is minutes away."""
-    n = max(int(s.particles.count), 1)
-    return max(1, min(int(sample), math.ceil(CHECK_PARTICLE_STEPS / n)))
+def chunk_steps(s: Setup) -> int:
+    """Steps per chunk, between two looks at the stop file: :data:`CHUNK_PARTICLE_STEPS` / the
+    particles requested (at least 1), ~0.5 s of wall time at 1e6 particle-steps/s: SIGINT/SIGTERM
+    stop a run within 2 s down to 2.5e5 particle-steps/s, whenever the next sample is. Fixed by
+    the scenario, so that an uninterrupted run and a resumed one split their runs at the same steps."""
+    return max(1, math.ceil(CHUNK_PARTICLE_STEPS / max(int(s.particles.count), 1)))
 
 
-def _stop_check(phase: str) -> str:
-    """The line after a deck's ``run``: stopped (the stop file exists), write the checkpoint
-    (``checkpoint_<phase>.in``) and quit."""
-    return f'if "${{hfstop}} > 0.5" then "include checkpoint_{phase}.in"'
+def _chunk_file(out: Path, phase: str, chunk: int, post: str, go_on: str = "") -> None:
+    """``chunk_<phase>.in``: ``run … upto`` the target ``hftgt`` in chunks ending on the grid of
+    ``chunk`` steps; before each, a set stop file writes the checkpoint (``checkpoint_<phase>.in``)
+    and quits. Never at the segment's end before what follows it (the wave, the stop rules): that
+    needs a run's setup after a restart (a run of 0 steps: one setup more than the uninterrupted
+    run had, and no longer bit-identical); at the next segment's start instead. ``go_on``: a
+    further condition for the next chunk (the ``empty`` stop rule's ``fix halt`` ends the segment)."""
+    cond = "$(step) < ${hftgt}" + (f" && {go_on}" if go_on else "")
+    g = f"((floor(step/{chunk})+1)*{chunk})"  # the next step on the grid
+    (out / f"chunk_{phase}.in").write_text(
+        "\n".join(
+            [
+                f"# the {phase}'s run to step hftgt in chunks of {chunk} steps (a stop file is looked for before each)",
+                "label hfchunk",
+                'if "$(step) >= ${hftgt}" then "jump SELF hfchunk_end"',
+                f'if "${{hfstop}} > 0.5" then "include checkpoint_{phase}.in"',
+                f"variable hfnext equal $(v_hftgt*(v_hftgt<{g})+{g}*(v_hftgt>={g}):%.0f)",
+                f"run ${{hfnext}} upto{post}",
+                f'if "{cond}" then "jump SELF hfchunk"',
+                "label hfchunk_end",
+            ]
+        )
+        + "\n"
+    )
 
 
-def _checkpoint_file(out: Path, phase: str, variables: list[str]) -> None:
+def _checkpoint_file(out: Path, phase: str, variables: list[str], name: str | None = None) -> None:
     """``checkpoint_<phase>.in``: the restart file, the deck's own state (``variables`` printed
     at full precision, with the step and the phase) and ``quit`` with :data:`CHECKPOINT_STATUS`."""
     vals = " ".join(f"{v} $(v_{v}:%.17g)" for v in variables)
-    (out / f"checkpoint_{phase}.in").write_text(
+    (out / f"checkpoint_{name or phase}.in").write_text(
         "\n".join(
             [
                 f"# stopped (SIGINT/SIGTERM: {STOP_FILE} exists): checkpoint of the {phase} and quit",
@@ -302,8 +324,7 @@ def _scheduled_fill(
         "label fill",
         f"variable hftgt equal $({nxt}*({nxt}<{tgt})+{tgt}*({nxt}>={tgt}):%.0f)",
         "label fill_run",
-        "run ${hftgt} upto post no",
-        _stop_check("fill"),
+        "include chunk_fill.in",
     ]
     if nw > 1:
         L.append(f'if "${{wk}} < {nw}" then "include wave_${{wk}}.in"')
@@ -421,8 +442,8 @@ def _discharge_loop(discharge: Discharge, dt: float, sample: int, resume: dict |
     """The discharge: ``run_time`` in segments, each stop rule's setup before the loop and its
     check after every segment (:func:`stop_rule_commands`); the segment runs are ``run N upto``
     with absolute targets ``hftgt`` (a run stopped inside a segment and resumed ends that segment
-    where the uninterrupted one does). After every run the stop check (:func:`_stop_check`)
-    comes first. ``resume``: the checkpoint's state (the segment counter ``seg``, ``mlast``,
+    where the uninterrupted one does), run in chunks (:func:`_chunk_file`: after each, a stop
+    file writes the checkpoint), before the rules' checks. ``resume``: the checkpoint's state (the segment counter ``seg``, ``mlast``,
     the segment's target ``hftgt``)."""
     run_steps = max(1, int(round(discharge.run_time / dt)))
     rules = [stop_rule_commands(r, dt, sample) for r in discharge.stop_rules]
@@ -450,8 +471,7 @@ def _discharge_loop(discharge: Discharge, dt: float, sample: int, resume: dict |
     else:
         D.append(f"variable hftgt equal {run_steps}")
     D.append("label segment_run")
-    D.append("run ${hftgt} upto")
-    D.append(_stop_check("discharge"))
+    D.append("include chunk_discharge.in")
     for c in rules:
         D += c.check
     if nseg > 1:
@@ -492,9 +512,9 @@ def write_deck(
     from the opening (steps since the opening, on the fill's grid); the engine turns them into
     the native run directory's series (snapshots.py). Without it the deck has no dump.
 
-    Every ``run`` can be stopped (SIGINT/SIGTERM, issue 21): ``fix hfstop`` (``fix halt`` on the
-    stop file, every :func:`stop_check_steps`) ends it, the line after it writes the checkpoint
-    (restart file and the deck's state) and quits. ``resume`` (:func:`read_checkpoint_state` of
+    Every ``run`` goes in chunks of :func:`chunk_steps` on a fixed grid (``chunk_<phase>.in``):
+    after the chunk in which the engine created the stop file (SIGINT/SIGTERM, issue 21),
+    LAMMPS writes the checkpoint (restart file and the deck's state) and quits. ``resume`` (:func:`read_checkpoint_state` of
     that checkpoint) writes the deck that goes on from it instead, ``in.resume`` (or, for the
     driven fill's phase "fill", ``setup.in`` with the rest as for a fresh run): ``read_restart``
     in place of the box and the bed, the fill or the discharge entered at the segment that was
@@ -588,14 +608,13 @@ def write_deck(
     add(f"thermo {sample}")
     add("thermo_style custom step time atoms v_nin c_ket c_ker c_ztop c_dmean")
     add("thermo_modify lost ignore norm no flush yes")
-    # SIGINT/SIGTERM: the engine creates the stop file; this ends the current run (a checkpoint
-    # follows it) within stop_check steps; the progress rows between two samples (status)
-    check = stop_check_steps(s, sample)
+    # SIGINT/SIGTERM: the engine creates the stop file, looked for after every chunk (chunk_*.in);
+    # a progress row after every chunk, between two samples (hopperflow status)
+    chunk = chunk_steps(s)
     add(f"variable hfstop equal is_file({STOP_FILE})")
-    add(f"fix hfstop all halt {check} v_hfstop > 0.5 error continue message no")
     add("variable hfs equal step")
     add("variable hft equal time")
-    prog = f'fix hfprog all print {check * PROGRESS_EVERY} "${{hfs}} ${{hft}} ${{nall}} ${{nin}}" file FILE screen no'
+    prog = f'fix hfprog all print {chunk} "${{hfs}} ${{hft}} ${{nall}} ${{nin}}" file FILE screen no'
     add(prog.replace("FILE", PROGRESS_FILE if in_fill else PROGRESS_DISCHARGE))
     every_bal = max(100, 10 * sample)
     L += _balance(ranks, every_bal) if bed is not None else []
@@ -609,6 +628,10 @@ def write_deck(
             lines, planned = _scheduled_fill(s, out, dt, fill_steps, sample, cap_steps, fill_ph, resume)
             L += lines
             _checkpoint_file(out, "fill", ["wk", "tlast", "noroom", "hftgt"])
+            _chunk_file(out, "fill", chunk, " post no")
+        else:  # the driven fill (engine.py): its state is Python's
+            _checkpoint_file(out, "fill", ["hftgt"], name="drivenfill")
+            _chunk_file(out, "drivenfill", chunk, " post no")
     D: list[str] = []
     dadd = D.append
     if phase == "discharge":  # resumed inside the discharge: the opening is behind it
@@ -665,6 +688,8 @@ def write_deck(
     dadd('print "simulated_time $(time:%.12g) steps $(step)" file final.txt screen no')
     dvars = ["seg", "mlast", "m0", "hftgt"] + (["snapoff"] if snap_steps is not None and bed is None else [])
     _checkpoint_file(out, "discharge", dvars)
+    empty = any(r.reason == "empty" for r in discharge.stop_rules)  # its fix halt ends the segment
+    _chunk_file(out, "discharge", chunk, "", "${nin} >= 0.5" if empty else "")
     if resume is not None:
         L, D = _resumed(L), _resumed(D)
     dtext = "\n".join(D) + "\n"

@@ -15,7 +15,7 @@ import numpy as np
 from ..._version import __version__
 from ...io.files import atomic_write
 from ...io.particles import ParticleFileError, ParticleSet, read_lammps_dump
-from ...io.rundir import CorruptFileError, Interrupted, interrupted, polling
+from ...io.rundir import CorruptFileError, Interrupted, polling
 from ...measure.bed import TimeSeries
 from ...model.protocol import phases
 from ...model.setup import Setup, SetupOrScenario
@@ -28,6 +28,7 @@ from .runner import LammpsError, LammpsSession, LammpsStopped, check_granular, f
 from .snapshots import collect_snapshots, raw_snapshots
 
 SUBDIR = "lammps"
+POLL_S = 1.0  # wall seconds between two progress reports (a signal is looked for every runner.WAIT_S)
 CHECKPOINT = "checkpoint.npz"  # in the run directory, as the native engine's (the runner and status look for it)
 
 
@@ -136,18 +137,18 @@ def _particle_steps(path: Path, sample_steps: int) -> float:
     """Σ over samples of atoms × steps in the sample (from the atoms column); the first row is
     the run's step 0 and covers no steps."""
     total = 0.0
-    first = True
+    last = None
     if path.exists():
         for line in path.read_text().splitlines():
             s = line.split()
             if s and not s[0].startswith("#"):
-                if first:
-                    first = False
-                    continue
                 try:
-                    total += float(s[5]) * sample_steps
+                    t, n = float(s[0]), float(s[5])
                 except (IndexError, ValueError):
-                    pass
+                    continue
+                if last is not None and t > last:  # a repeated row (a resumed run's first): no steps
+                    total += n * sample_steps
+                last = t if last is None else max(last, t)
     return total
 
 
@@ -352,10 +353,10 @@ def _driven_fill(sess: LammpsSession, s: Setup, wd: Path, info: D.DeckInfo, poll
     the next wave and whether the fill ends; segments run to the nominal ``fill_time`` and then
     on to ``protocol.fill_cap``. Returns the fill's bookkeeping for the summary.
 
-    SIGINT/SIGTERM (the session creates the stop file, LAMMPS ends the segment's ``run`` early):
-    a checkpoint at that step (LAMMPS's restart file, and this loop's state: the segment's
-    target, the waves so far, the random stream) and :class:`LammpsStopped`. ``resume``: that
-    state; the loop goes on with the stopped segment's ``run … upto`` its target."""
+    Each segment runs in chunks (``chunk_drivenfill.in``, deck.chunk_steps). SIGINT/SIGTERM (the
+    session creates the stop file): after the chunk, LAMMPS writes its checkpoint and quits, and
+    :class:`LammpsStopped` carries this loop's state (the segment's target, the waves so far,
+    the random stream). ``resume``: that state; the loop goes on with the stopped segment."""
     rng = np.random.default_rng(s.protocol.fill.seed)
     requested = s.particles.count
     interval = F.insertion_interval(s)
@@ -377,16 +378,11 @@ def _driven_fill(sess: LammpsSession, s: Setup, wd: Path, info: D.DeckInfo, poll
             st["waves"] += 1
             st["last"] = t
 
-    def stop(step: int) -> None:
-        """The checkpoint of the fill, inside the segment to ``step``."""
-        sess.send(
-            f"write_restart {D.CHECKPOINT_RESTART}",
-            f'print "phase fill step $(step)" file {D.CHECKPOINT_STATE} screen no',
-            record=False,
-        )
-        sess.query("step")  # both written
+    def stopped(step: int) -> LammpsStopped:
+        """The loop's state for the checkpoint (LAMMPS wrote its own, inside the segment to
+        ``step``): as it was when the segment was sent."""
         st_ = {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in st.items()}
-        raise LammpsStopped(dict(target=step, st=st_, rng=rng.bit_generator.state))
+        return LammpsStopped(dict(target=step, st=st_, rng=rng.bit_generator.state))
 
     settled = False
     step = 0
@@ -405,12 +401,13 @@ def _driven_fill(sess: LammpsSession, s: Setup, wd: Path, info: D.DeckInfo, poll
                 break
             step = min(step + info.sample_steps, end)
         first = False
-        sess.send(f"run {step} upto post no")
-        if interrupted():  # the run may have ended early (fix hfstop): no wave, no end test
-            stop(step)
-        t, top, ke, n, mass, dmean = sess.query("time", "c_ztop", "v_ke", "atoms", "mass(all)", "c_dmean")
-        if interrupted():
-            stop(step)
+        # the segment in chunks (deck.chunk_steps): a signal stops it before the next chunk (after
+        # its last: before the next segment's first), LAMMPS writes its checkpoint and quits
+        sess.send(f"variable hftgt equal {step}", "include chunk_drivenfill.in")
+        try:
+            t, top, ke, n, mass, dmean = sess.query("time", "c_ztop", "v_ke", "atoms", "mass(all)", "c_dmean")
+        except LammpsStopped:
+            raise stopped(step) from None
         n = int(round(n))
         maybe_insert(t - fill_time, top if n else -np.inf, ke, n, mass)
         if poll is not None:
@@ -494,7 +491,7 @@ def run(
         with polling():  # SIGINT/SIGTERM set a flag: the session stops LAMMPS with a checkpoint
             if mode == "driven" and (state is None or state["phase"] == "fill"):
                 transcript = wd / (D.DECK if state is None else "in.resumed_session")
-                sess = LammpsSession(inst, wd, transcript=transcript, timeout=timeout, poll=poll)
+                sess = LammpsSession(inst, wd, transcript=transcript, timeout=timeout, poll=poll, poll_interval=POLL_S)
                 try:
                     sess.send(f"include {D.SETUP}")
                     extra = _driven_fill(sess, scenario, wd, info, poll, ckpt["driven"] if ckpt else None)
@@ -506,7 +503,7 @@ def run(
             else:
                 if ckpt is not None and ckpt.get("extra"):
                     extra = dict(ckpt["extra"])
-                wall = run_lammps(inst, info.path, wd, poll=poll, timeout=timeout)
+                wall = run_lammps(inst, info.path, wd, poll=poll, timeout=timeout, poll_interval=POLL_S)
     except LammpsStopped as stop:
         driven = stop.args[0] if stop.args else None
         import time

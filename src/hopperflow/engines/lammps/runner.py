@@ -28,7 +28,7 @@ from pathlib import Path
 
 from ..base import SimulationError
 
-STOP_FILE = "hf_stop"  # created on SIGINT/SIGTERM; the deck's fix hfstop ends the run (deck.py)
+STOP_FILE = "hf_stop"  # created on SIGINT/SIGTERM; looked for after every chunk of the deck's runs (deck.py)
 STOPPED_STATUS = 3  # LAMMPS's exit status after it wrote its checkpoint (deck.CHECKPOINT_STATUS)
 WAIT_S = 0.05  # wall seconds between two looks at LAMMPS (its exit, a signal)
 
@@ -39,7 +39,7 @@ class LammpsStopped(Exception):
 
 def _request_stop(workdir: Path) -> None:
     """A signal arrived (:func:`hopperflow.io.rundir.interrupted`): create the stop file that the
-    deck's ``fix hfstop`` looks for (once)."""
+    deck looks for after every chunk of its runs (once)."""
     from ...io.rundir import interrupted
 
     if interrupted():
