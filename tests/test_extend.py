@@ -486,7 +486,8 @@ def test_lammps_deck_stop_rules_come_from_the_discharge_phase(tmp_path):
     # a Discharge with no rules: one run of run_time, no stop-rule halt, check or jump
     none = _discharge_lines(write_deck(s, tmp_path / "a", protocol=(fill, rel, Discharge(0.3, ()))).path.read_text())
     steps = max(1, round(0.3 / dt))
-    assert f"run {steps}" in none
+    # (every run goes in chunks, deck.chunk_steps: ``include chunk_discharge.in`` runs to hftgt)
+    assert f"variable hftgt equal {steps}" in none and "include chunk_discharge.in" in none
     assert not [x for x in none if "jump" in x or "fix empty" in x or "print empty" in x or "print no_flow" in x]
     assert [x for x in none if " halt " in x] == [x for x in none if x.startswith("fix overlap all halt")]  # health
     # the scenario's own phases: the no_flow segment loop of clog_time, and the empty halt
@@ -494,7 +495,7 @@ def test_lammps_deck_stop_rules_come_from_the_discharge_phase(tmp_path):
     seg = round(0.2 / dt)
     assert any(x.startswith("fix empty all halt") for x in text)
     assert (
-        f"run $((step+{seg})*((step+{seg})<{round(0.6 / dt)})+{round(0.6 / dt)}*((step+{seg})>={round(0.6 / dt)}):%.0f) upto"
+        f"variable hftgt equal $((step+{seg})*((step+{seg})<{round(0.6 / dt)})+{round(0.6 / dt)}*((step+{seg})>={round(0.6 / dt)}):%.0f)"
         in text
     )
     assert any("print no_flow file stop_reason.txt" in x for x in text) and "jump SELF segment" in text

@@ -167,8 +167,10 @@ def _run_with_progress(s, out_dir: Path, bed, cost, *, quiet: bool, fresh: bool)
         if err.filename is None:  # a failed write() names no file: at least the directory
             err.filename = str(out_dir)
         _fail(os_error_line(err), code=1)
-    except KeyboardInterrupt:
-        _fail(f"interrupted; rerun the same command to resume (from {out_dir / 'checkpoint.npz'})", code=130)
+    except KeyboardInterrupt as err:  # an engine's Interrupted may say where it stopped (the LAMMPS engine's)
+        _fail(
+            str(err) or f"interrupted; rerun the same command to resume (from {out_dir / 'checkpoint.npz'})", code=130
+        )
     raise AssertionError("unreachable: _fail exits")
 
 

@@ -212,6 +212,9 @@ class _Progress:
         self.t0 = time.perf_counter()
         self.fill_nominal = info.fill_steps * info.dt
         self.run_time = phases(s)[2].run_time
+        self._first: tuple[float, float, bool] | None = (
+            None  # (wall s, step, in the discharge) of the first progress row
+        )
 
     def _rate(self) -> float:
         import time
@@ -230,6 +233,8 @@ class _Progress:
             return self.fill_nominal
 
     def __call__(self, stage: str | None = None) -> None:
+        import time
+
         if self.progress is None:
             return
         wd = self.wd
@@ -244,8 +249,16 @@ class _Progress:
         t, n, m = 0.0, self.info.requested if self.info.has_bed else 0, 0.0
         if ts is not None and len(ts) >= 3:
             t, n, m = ts[0], int(ts[2]), ts[1]
+        rate = None
         if prog is not None and len(prog) >= 4 and prog[1] >= t:
             t, n = prog[1], int(prog[3])
+            # the pace since the first progress row this process saw (a resumed run's too), at
+            # the spheres there now: a sample may be minutes away
+            now = time.perf_counter()
+            if self._first is None or self._first[2] != discharge:
+                self._first = (now, prog[0], discharge)
+            elif now > self._first[0]:
+                rate = (prog[0] - self._first[1]) * prog[2] / (now - self._first[0])
         if discharge:
             fill_done = self._fill_end() if not self.info.has_bed else 0.0
             phase, end, done, total_end = "discharge", self.run_time, fill_done + t, fill_done + self.run_time
@@ -258,7 +271,7 @@ class _Progress:
             time=t,
             end=end,
             particles=n,
-            rate=self._rate(),
+            rate=self._rate() if rate is None else rate,
             discharged=m if discharge else 0.0,
             stage=stage,
             total_time=done,
@@ -509,8 +522,10 @@ def run(
         import time
 
         where = _save_checkpoint(out, wd, driven, extra, ckpt, time.perf_counter() - poll.t0)
+        step = int(where.rsplit(" ", 1)[-1])
         raise Interrupted(
-            f"interrupted: LAMMPS stopped at {where}; checkpoint {out / CHECKPOINT} (rerun the same command to resume)"
+            f"interrupted: LAMMPS stopped in {where} (t = {step * info.dt:.6g} s into the phase); "
+            f"checkpoint {out / CHECKPOINT} (rerun the same command to resume)"
         ) from None
     if ckpt is not None:
         wall += float(ckpt.get("wall", 0.0))
