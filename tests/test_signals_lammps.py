@@ -156,7 +156,7 @@ def test_scheduled_deck_stops_and_resumes_bit_for_bit(tmp_path, monkeypatch):
     variables (next wave, last wave time, no room, the segment's target) to the same end."""
     monkeypatch.setattr(E, "POLL_S", 0.1)
     s = as_setup(
-        scen("protocol.timestep=5e-5", "protocol.fill_time=0.3", "protocol.max_fill_time=0.3", "protocol.run_time=0.2")
+        scen("protocol.timestep=5e-6", "protocol.fill_time=0.3", "protocol.max_fill_time=0.3", "protocol.run_time=0.1")
     )
     ref = lammps.run(s, tmp_path / "ref", fill="scheduled")
     sink = SignalAt("filling", signal.SIGINT, skip=2)
