@@ -529,6 +529,8 @@ def run(
         ) from None
     if ckpt is not None:
         wall += float(ckpt.get("wall", 0.0))
+    for done in (D.CHECKPOINT_RESTART, D.CHECKPOINT_STATE, D.STOP_FILE):  # the run ended: no more use
+        (wd / done).unlink(missing_ok=True)
     result = read_run_dir(scenario, wd, info, wall_time=wall)
     result.info.update(ranks=inst.ranks, lammps_command=inst.describe(), **extra)
     if info.snapshot_steps is not None:  # the dumps → the native snapshots/ series (snapshots.py)
