@@ -57,6 +57,38 @@ def load_checkpoint(out: Path) -> dict | None:
     return meta
 
 
+def _keep_rows(path: Path, t_max: float) -> None:
+    """Drop the rows of a LAMMPS text file (time first) after ``t_max`` (s)."""
+    if not path.exists():
+        return
+    keep = []
+    for line in path.read_text().splitlines():
+        f = line.split()
+        try:
+            if f and not f[0].startswith("#") and float(f[0]) > t_max:
+                continue
+        except ValueError:
+            pass
+        keep.append(line)
+    path.write_text("".join(x + "\n" for x in keep))
+
+
+def _rows_to_checkpoint(wd: Path, info: D.DeckInfo, state: dict) -> None:
+    """A resumed run's series end at the checkpoint: what an attempt after it wrote before it
+    was killed (``kill -9``, a second signal) goes, so that the resumed rows are not taken for
+    repeats of it."""
+    eps = 0.5 * info.dt
+    t = int(state["step"]) * info.dt  # LAMMPS time: from the fill's start, or from the opening
+    if state["phase"] == "fill":
+        _keep_rows(wd / "fill_timeseries.txt", t - info.fill_steps * info.dt + eps)
+        for later in ("timeseries.txt", D.PROGRESS_DISCHARGE, "bed.dump", "inserted.txt", "fill_noroom.txt"):
+            (wd / later).unlink(missing_ok=True)
+    else:
+        _keep_rows(wd / "timeseries.txt", t + eps)
+    for done in ("final.dump", "final.txt"):
+        (wd / done).unlink(missing_ok=True)
+
+
 def _save_checkpoint(out: Path, wd: Path, driven: dict | None, extra: dict, before: dict | None, wall: float) -> str:
     """``out/checkpoint.npz`` from the files LAMMPS wrote when it stopped (the restart file, the
     deck's state) and this process's state; returns where the run stopped, in words."""
@@ -497,6 +529,8 @@ def run(
     mode = "scheduled" if bed is not None else fill
     state = ckpt["state"] if ckpt is not None else None
     info = D.write_deck(scenario, wd, bed=bed, ranks=inst.ranks, fill=mode, resume=state)
+    if state is not None:
+        _rows_to_checkpoint(wd, info, state)
     poll = _Progress(progress, wd, info, scenario)
     poll(stage="starting")  # LAMMPS starts (no compile: a built executable)
     extra: dict = {}
