@@ -170,3 +170,26 @@ def test_scheduled_deck_stops_and_resumes_bit_for_bit(tmp_path, monkeypatch):
         np.testing.assert_array_equal(ref.timeseries[col], out.timeseries[col])
     np.testing.assert_array_equal(ref.final.positions, out.final.positions)
     np.testing.assert_array_equal(ref.bed.positions, out.bed.positions)
+
+
+def test_resume_after_a_killed_resume_stays_bit_for_bit(tmp_path, monkeypatch):
+    """A resumed run killed (``kill -9``: no new checkpoint) after it wrote rows past the
+    checkpoint, the last one cut short: the next resume drops those rows and ends as the
+    uninterrupted run. Mimicked by writing such rows after a stop inside the fill (rows the
+    resumed run would otherwise take for repeats of its own and skip)."""
+    monkeypatch.setattr(E, "POLL_S", 0.1)
+    args = ("protocol.timestep=5e-6", "protocol.fill_time=0.3", "protocol.max_fill_time=0.3", "protocol.run_time=0.3")
+    s = scen(*args)
+    s.output.sample_interval = 0.1
+    ref = run_scenario(s, tmp_path / "ref")
+    run = tmp_path / "run"
+    sink = SignalAt("filling", skip=2)
+    _stop(lambda: run_scenario(s, run, progress=sink), sink)
+    st = _state(run)
+    assert st["phase"] == "fill" and st["step"] * 5e-6 < 0.1  # before the fill's second row (t = -0.2 s)
+    with open(run / "lammps" / "fill_timeseries.txt", "a") as f:  # the killed attempt's rows
+        f.write("-0.2 0 200 1.0 0.5 200\n-0.1 0 2")
+    out = run_scenario(s, run)
+    assert (run / "timeseries.csv").read_text() == (tmp_path / "ref" / "timeseries.csv").read_text()
+    assert (run / "fill_timeseries.csv").read_text() == (tmp_path / "ref" / "fill_timeseries.csv").read_text()
+    assert out.summary["discharged_mass_kg"] == ref.summary["discharged_mass_kg"]
