@@ -48,12 +48,13 @@ from ..native import kernels_model as NKM
 from . import kernels as GK
 from .kernels import GATE_HALT, GATE_MOVED
 
-# bound per choice by specialise(): the composed contact function and the normal model's
-# separation overlap δ_sep(c0, c1, R*) (≤ 0: jkr's beyond-contact range; 0 otherwise), device
-# versions of what the native kernels_model binds
-contact_model: Any = None
+# bound per choice by specialise(), device versions of what the native kernels_model binds: the
+# pair under the composed model (native _composed_contact around the composed contact function),
+# the normal model's separation overlap δ_sep(c0, c1, R*) (≤ 0: jkr's beyond-contact range; 0
+# otherwise) and the flip mask (the history floats that change sign with the pair's order)
+_composed_contact: Any = None
 separation: Any = None
-FLIP_MASK = 0  # the history floats that change sign with the pair's order (ModelChoice.flip_mask)
+FLIP_MASK = 0
 pair_kinematics = cuda.jit(device=True)(_pair_kinematics)  # the shared pair kinematics (model/contact/pair.py)
 
 LAST = N_HIST - 1  # the touch flag
@@ -108,34 +109,14 @@ def k_pair_forces(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl, gate)
                 for q in range(N_HIST):
                     hist[q, k, i] = 0.0
                 continue
-        nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz = pair_kinematics(
-            dx, dy, dz, d2, ra, rb, mass[a], mass[b], v, w, a, b
-        )
         for q in range(N_HIST):
             h[q] = (sg if (FLIP_MASK >> q) & 1 else 1.0) * hist[q, k, i]
         h[LAST] = 1.0
-        fx, fy, fz, ftx, fty, ftz, rx, ry, rz, fn = contact_model(
-            pp,
-            nx,
-            ny,
-            nz,
-            delta,
-            r_eff,
-            m_eff,
-            vx,
-            vy,
-            vz,
-            w[a, 0] - w[b, 0],
-            w[a, 1] - w[b, 1],
-            w[a, 2] - w[b, 2],
-            h,
-            dt,
+        fx, fy, fz, cx, cy, cz, rx, ry, rz, delta = _composed_contact(
+            pp, dx, dy, dz, d2, ra, rb, mass[a], mass[b], v, w, a, b, h, dt
         )
         for q in range(N_HIST):
             hist[q, k, i] = (sg if (FLIP_MASK >> q) & 1 else 1.0) * h[q]
-        cx = ny * ftz - nz * fty
-        cy = nz * ftx - nx * ftz
-        cz = nx * fty - ny * ftx
         fix += sg * fx
         fiy += sg * fy
         fiz += sg * fz
@@ -197,32 +178,14 @@ def k_pair_forces_half(x, v, w, rad, mass, nbr, cnt, hist, pp, dt, f, tq, povl, 
                 for q in range(N_HIST):
                     hist[q, k, i] = 0.0
                 continue
-        nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz = pair_kinematics(dx, dy, dz, d2, ri, rj, mi, mass[j], v, w, i, j)
         for q in range(N_HIST):
             h[q] = hist[q, k, i]
         h[LAST] = 1.0
-        fx, fy, fz, ftx, fty, ftz, rx, ry, rz, fn = contact_model(
-            pp,
-            nx,
-            ny,
-            nz,
-            delta,
-            r_eff,
-            m_eff,
-            vx,
-            vy,
-            vz,
-            w[i, 0] - w[j, 0],
-            w[i, 1] - w[j, 1],
-            w[i, 2] - w[j, 2],
-            h,
-            dt,
+        fx, fy, fz, cx, cy, cz, rx, ry, rz, delta = _composed_contact(
+            pp, dx, dy, dz, d2, ri, rj, mi, mass[j], v, w, i, j, h, dt
         )
         for q in range(N_HIST):
             hist[q, k, i] = h[q]
-        cx = ny * ftz - nz * fty
-        cy = nz * ftx - nx * ftz
-        cz = nx * fty - ny * ftx
         fix += fx
         fiy += fy
         fiz += fz
@@ -286,7 +249,9 @@ def specialise(choice) -> SimpleNamespace:
             NK._finish_particle, _wall_forces=wall_forces, _half_kick=GK._half_kick, _drift=GK._drift
         )
         mask = choice.flip_mask()
-        g = dict(contact_model=cm, separation=sep_d, FLIP_MASK=mask)
+        # the pair under the composed model: the native source, on the device
+        pair = _device(NKM._composed_contact, contact_model=cm, pair_kinematics=pair_kinematics)
+        g = dict(_composed_contact=pair, separation=sep_d, FLIP_MASK=mask)
         _SPECIALISED[key] = SimpleNamespace(
             contact_model=cm,
             separation=sep_d,

@@ -47,6 +47,24 @@ _drift = K._drift
 _wall_r_eff = K._wall_r_eff
 
 
+@njit(cache=False, inline="always", error_model="numpy", fastmath=True)
+def _composed_contact(pp, dx, dy, dz, d2, ra, rb, ma, mb, v, w, a, b, h, dt):
+    """One touching pair (a, b) under the composed model, seen from a: the shared pair
+    kinematics (model/contact/pair.py) and the composed contact function on the history row
+    ``h`` (updated in place, as seen from a). Returns (fx, fy, fz, cx, cy, cz, rx, ry, rz, δ): the
+    force on a (N), the lever c = n × F_t (N; the torque on a is τ − r_a c, on b −τ − r_b c), the
+    rolling + twisting torque τ on a (N·m) and the overlap δ (m). The pair loops of both
+    engines (this module's compute_pair_forces, engines/gpu/kernels_model.py)."""
+    nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz = pair_kinematics(dx, dy, dz, d2, ra, rb, ma, mb, v, w, a, b)
+    fx, fy, fz, ftx, fty, ftz, rx, ry, rz, fn = contact_model(
+        pp, nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz, w[a, 0] - w[b, 0], w[a, 1] - w[b, 1], w[a, 2] - w[b, 2], h, dt
+    )
+    cx = ny * ftz - nz * fty
+    cy = nz * ftx - nx * ftz
+    cz = nx * fty - ny * ftx
+    return fx, fy, fz, cx, cy, cz, rx, ry, rz, delta
+
+
 @njit(parallel=True, cache=False, error_model="numpy", fastmath=True)
 def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf, tbuf, spill_hi, pp, dt, ovl):
     """As :func:`.kernels.compute_pair_forces` with the composed model: τ_i = −r_i n × F_t + τ,
@@ -94,31 +112,10 @@ def compute_pair_forces(x, v, w, f, tq, rad, mass, off, nbr, hist, chunks, fbuf,
                         for q in range(N_HIST):
                             hist[k, q] = 0.0
                         continue
-                # the shared pair kinematics (model/contact/pair.py), a = i, b = j
-                nx, ny, nz, delta, r_eff, m_eff, vx, vy, vz = pair_kinematics(
-                    dx, dy, dz, d2, ri, rj, mi, mass[j], v, w, i, j
-                )
                 hist[k, last] = 1.0
-                fx, fy, fz, ftx, fty, ftz, rx, ry, rz, fn = contact_model(
-                    pp,
-                    nx,
-                    ny,
-                    nz,
-                    delta,
-                    r_eff,
-                    m_eff,
-                    vx,
-                    vy,
-                    vz,
-                    w[i, 0] - w[j, 0],
-                    w[i, 1] - w[j, 1],
-                    w[i, 2] - w[j, 2],
-                    hist[k],
-                    dt,
+                fx, fy, fz, cx, cy, cz, rx, ry, rz, delta = _composed_contact(
+                    pp, dx, dy, dz, d2, ri, rj, mi, mass[j], v, w, i, j, hist[k], dt
                 )
-                cx = ny * ftz - nz * fty
-                cy = nz * ftx - nx * ftz
-                cz = nx * fty - ny * ftx
                 fix += fx
                 fiy += fy
                 fiz += fz
@@ -206,6 +203,7 @@ def _wall_forces(i, x, v, w, rad, mass, walls, wmask, whist, pw, dt):
 # finish_forces and run_steps are the preset kernels' own source, recompiled below with this
 # module's _wall_forces and compute_pair_forces (jitspec.specialise)
 SPECIALISED = (
+    "_composed_contact",
     "compute_pair_forces",
     "_wall_forces",
 )
