@@ -7,7 +7,11 @@ the machine's drift affects both alike. Compile time is paid by a warm-up run fi
 Prints one line per run and the overhead ON/OFF − 1 of the medians, and — less sensitive to
 the shared machine's drift — the time spent inside the field recorder's methods
 (``hopperflow.measure.fields_run``: the time-series columns, the fill-end bed, the discharge samples,
-the files, the orifice report) as a share of the rest of the same run's wall time.
+the files, the orifice report) as a share of the rest of the same run's wall time. Per run also:
+the engine's own wall time and particle-steps, and with fields the time spent drawing the field
+figures (``present.plot_fields.plot_run_fields``, the same for every engine) and, on LAMMPS,
+reading its field dumps back (``engines.lammps.fields.run_fields``, the recorder's calls
+included); last, the overhead without the figures' median.
 Figures: docs/benchmarks.md.
 """
 
@@ -19,20 +23,22 @@ import tempfile
 import time
 from pathlib import Path
 
+from hopperflow.engines.lammps import fields as _lammps_fields
 from hopperflow.measure import fields_run
 from hopperflow.model.scenario import load_scenario
+from hopperflow.present import plot_fields as _plot_fields
 from hopperflow.workflows.api import run_scenario
 
-SPENT = {"s": 0.0}
+SPENT = {"s": 0.0, "figures": 0.0, "lammps_read": 0.0}
 
 
-def _timed(fn):
+def _timed(fn, key="s"):
     def wrapper(*a, **k):
         t = time.perf_counter()
         try:
             return fn(*a, **k)
         finally:
-            SPENT["s"] += time.perf_counter() - t
+            SPENT[key] += time.perf_counter() - t
 
     return wrapper
 
@@ -40,13 +46,25 @@ def _timed(fn):
 for _name in ("row_values", "fill_end", "sample", "finish"):
     setattr(fields_run.FieldRecorder, _name, _timed(getattr(fields_run.FieldRecorder, _name)))
 fields_run.orifice_report = _timed(fields_run.orifice_report)
+# the field figures (drawn by the workflow for any engine) and the LAMMPS engine's read-back of its
+# field dumps (which includes the recorder's calls above)
+_plot_fields.plot_run_fields = _timed(_plot_fields.plot_run_fields, "figures")
+_lammps_fields.run_fields = _timed(_lammps_fields.run_fields, "lammps_read")
 
 
-def one(over: list[str], out: Path) -> float:
+def one(over: list[str], out: Path) -> tuple[float, float, float]:
+    """Wall time of one run (s), the engine's own wall time (the LAMMPS process: its
+    ``wall_time_s``) and its particle-steps (a driven LAMMPS fill ends when the bed has settled,
+    so two runs of the same scenario may step differently long)."""
     s = load_scenario("quick", over)
     t = time.perf_counter()
-    run_scenario(s, out, resume=False)
-    return time.perf_counter() - t
+    r = run_scenario(s, out, resume=False)
+    info = r.summary.get("engine_info", {})
+    return (
+        time.perf_counter() - t,
+        float(info.get("wall_time_s", float("nan"))),
+        float(info.get("particle_steps", float("nan"))),
+    )
 
 
 def main() -> None:
@@ -62,21 +80,34 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         one(base + ["output.fields=true"], Path(tmp) / "warm")  # compile everything once
         times: dict[str, list[float]] = {"off": [], "on": []}
-        shares = []
+        shares: list[float] = []
+        figures: list[float] = []
         for k in range(a.repeats):
             for mode in ("off", "on"):
                 over = base + (["output.fields=true"] if mode == "on" else [])
-                SPENT["s"] = 0.0
-                t = one(over, Path(tmp) / f"{mode}{k}")
+                for key in SPENT:
+                    SPENT[key] = 0.0
+                t, engine, steps = one(over, Path(tmp) / f"{mode}{k}")
                 times[mode].append(t)
-                extra = ""
+                extra = f" (engine {engine:.2f} s, {steps:.4g} particle-steps"
                 if mode == "on":
                     shares.append(SPENT["s"] / (t - SPENT["s"]))
-                    extra = f", {SPENT['s']:.2f} s in the field recorder = {100 * shares[-1]:.1f} % of the rest"
+                    figures.append(SPENT["figures"])
+                    extra += f", field figures {SPENT['figures']:.2f} s"
+                    if SPENT["lammps_read"]:
+                        extra += f", LAMMPS dumps read back {SPENT['lammps_read']:.2f} s"
+                    extra += f"), {SPENT['s']:.2f} s in the field recorder = {100 * shares[-1]:.1f} % of the rest"
+                else:
+                    extra += ")"
                 print(f"{mode:3s} run {k}: {t:.2f} s wall{extra}")
     off, on = statistics.median(times["off"]), statistics.median(times["on"])
     print(f"median off {off:.2f} s, on {on:.2f} s: fields add {100 * (on / off - 1):.1f} % (wall, noisy)")
     print(f"field recorder: {100 * statistics.median(shares):.1f} % of the run's other wall time (median)")
+    fig = statistics.median(figures)
+    print(
+        f"field figures (present.plot_fields, any engine): median {fig:.2f} s; without them the fields add "
+        f"{100 * ((on - fig) / off - 1):.1f} % (wall, medians)"
+    )
 
 
 if __name__ == "__main__":

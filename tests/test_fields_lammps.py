@@ -129,6 +129,34 @@ def test_native_and_lammps_discharge_fields_agree(tmp_path, native_bed):
     # edges of both regions), native once (its Rim): 0.11 % of the total here
     assert tl["wall_force_z_N"][0] == pytest.approx(tn["wall_force_z_N"][0], rel=0.01)
     assert tl["wall_force_z_N"][0] < 0 and tl["p_outlet_Pa"][0] > 0
+    # LAMMPS's columns come from the outlet slab and the force sums (fields._replay); at every row
+    # (each a full frame here: a field sample at every row) p_outlet is the recorder's own
+    # row_values of the frame's ContactSample to the CSV's 10 digits; the wall force is the walls'
+    # share of the frame's total forces, −(Σ fz + g Σ m), to the dump's 12 digits, and differs
+    # from the sum of the frame's wall contacts (the restored second ones included) within 1 %
+    # (0.39 % measured): a restored contact carries its pairs' damping term at the end-of-step
+    # velocities of pair/local, the total force the step's own
+    from hopperflow.engines.lammps.fields import DISCHARGE_CONTACTS, _paired, _sample_from, _State
+    from hopperflow.engines.lammps.resolved import deck_setup
+    from hopperflow.measure.fields_run import FieldRecorder
+
+    setup = deck_setup(scen["lammps"])
+    rec = FieldRecorder(setup, None)
+    dt_l = runs["lammps"]["engine_info"]["timestep_s"]
+    checked = 0
+    for step, cols, a, pc in _paired(lam / "lammps", DISCHARGE_ATOMS, DISCHARGE_CONTACTS):
+        k = {n: q for q, n in enumerate(cols)}
+        x, v = a[:, [k["x"], k["y"], k["z"]]], a[:, [k["vx"], k["vy"], k["vz"]]]
+        st = _State(step * dt_l, x, v, a[:, k["radius"]].copy(), a[:, k["mass"]].copy(), setup.walls)
+        c = _sample_from(a[:, k["id"]], x, setup.walls, pc, a, [(k["f_walls[1]"], False)], radii=st.rad, masses=st.mass)
+        want = rec.row_values(st, c)
+        row = int(np.argmin(np.abs(tl["time_s"] - step * dt_l)))
+        assert tl["p_outlet_Pa"][row] == pytest.approx(want["p_outlet_Pa"], rel=1e-9, abs=1e-6), step
+        total = -(float(a[:, k["fz"]].sum()) + 9.81 * float(st.mass.sum()))
+        assert tl["wall_force_z_N"][row] == pytest.approx(total, rel=1e-9, abs=1e-6), step
+        assert tl["wall_force_z_N"][row] == pytest.approx(want["wall_force_z_N"], rel=0.01), step
+        checked += 1
+    assert checked == len(tl["time_s"])
     # the summaries: the same keys; the same flow pattern
     sn, sl = runs["native"], runs["lammps"]
     assert set(sl["orifice"]) == set(sn["orifice"]) and "error" not in sl["orifice"]

@@ -4,6 +4,8 @@ does not hold, restored from the atom's total force (F = Σ pairs + Σ walls −
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -86,3 +88,75 @@ def test_a_sphere_on_one_surface_gets_no_second_contact():
         np.array([1.0]), x, model, np.zeros((0, 8)), wa, ((1, False),), radii=np.array([rad]), masses=np.array([m])
     )
     assert len(c.wall_i) == 1 and model.names[c.wall_e[0]] == "cylinder"
+
+
+@pytest.mark.parametrize(("interval", "period"), [(None, 10), (0.05, 1), (0.12, 2), (0.5, 10), (2.0, 40)])
+def test_the_full_frames_fall_on_the_recorders_sample_rows(interval, period):
+    """The deck's full frames (every atom and contact) come at rows 1, 1 + m, 1 + 2m, … of the
+    discharge (:func:`sample_period`); the rows at which the native engine's recorder takes its
+    field samples (``FieldRecorder.sample``, its own rule, driven row by row) are exactly those.
+    m = 10 at the default interval (10 × sample_interval); 0.12 s at 0.05 s rows: every other row
+    (t + 0.025 ≥ 0.05 + 0.12 first at t = 0.15)."""
+    from hopperflow.engines.lammps.fields import sample_period
+    from hopperflow.engines.lammps.resolved import deck_setup
+    from hopperflow.measure.fields_run import FieldRecorder
+
+    more = ["output.fields=true", "protocol.run_time=3.0"]
+    if interval is not None:
+        more.append(f"output.fields_interval={interval}")
+    s = deck_setup(load_scenario("quick", BASE + more))
+    dt, every = s.dt, s.protocol.reporter("timeseries").every_steps(s.dt)
+    run_steps = int(round(3.0 / dt))
+    m = sample_period(s, every, dt, run_steps)
+    rec = FieldRecorder(s, None)
+    rec._windows = lambda t_end: []  # the sampling rule only (no window: nothing accumulated)
+    taken = []
+    for k in range(1, run_steps // every + 1):
+        before = rec.next_t
+        rec.sample(SimpleNamespace(time=0.0 + (k * every) * dt))
+        if rec.next_t != before:
+            taken.append(k)
+    assert taken[0] == 1
+    if period is not None:
+        assert m == period
+    assert taken == list(range(1, run_steps // every + 1, m))
+
+
+def test_the_outlet_slab_gives_the_outlet_pressure_of_the_whole_frame():
+    """p_outlet (:func:`hopperflow.measure.fields_run.outlet_pressure`) from only the atoms within
+    SLAB largest diameters of the outlet plane and the pairs among them (what the LAMMPS deck
+    dumps at a row without a field sample), with the mean diameter of all atoms, equals the value
+    from the whole frame: every pair across the plane and every sphere within d/2 of it is in the
+    slab (a touching pair is at most d_max apart)."""
+    from hopperflow.engines.lammps.fields import SLAB, _pairs
+    from hopperflow.engines.lammps.resolved import deck_setup
+    from hopperflow.measure.fields_run import outlet_pressure
+
+    s = deck_setup(load_scenario("quick", BASE))
+    h = s.hopper
+    z_o, R = -h.cone_height, h.outlet_radius
+    rng = np.random.default_rng(3)
+    n = 600
+    d = rng.uniform(0.08, 0.1, n)
+    x = np.column_stack([rng.uniform(-R, R, n), rng.uniform(-R, R, n), z_o + rng.uniform(-0.5, 0.5, n)])
+    v = rng.normal(0.0, 1.0, (n, 3))
+    mass = 3000.0 * np.pi / 6 * d**3
+    ids = rng.permutation(np.arange(1, n + 1)).astype(float)  # ids in no order
+    # the touching pairs (centres closer than the sum of the radii), forces at random
+    dist = np.linalg.norm(x[:, None] - x[None], axis=2)
+    a, b = np.nonzero(np.triu(dist < 0.5 * (d[:, None] + d[None]), 1))
+    assert len(a) > 50
+    pc = np.column_stack([ids[a], ids[b], rng.normal(0.0, 50.0, (len(a), 6))])
+    st = SimpleNamespace(x=x, v=v, rad=0.5 * d, mass=mass, alive=np.ones(n, np.uint8))
+    i, j, f = _pairs(ids, pc)
+    whole = outlet_pressure(st, SimpleNamespace(pair_i=i, pair_j=j, pair_f=f), z_o, R)
+    slab = np.abs(x[:, 2] - z_o) <= SLAB * d.max()
+    assert 0 < slab.sum() < n
+    keep = np.isin(pc[:, 0], ids[slab]) & np.isin(pc[:, 1], ids[slab])
+    ss = SimpleNamespace(
+        x=x[slab], v=v[slab], rad=0.5 * d[slab], mass=mass[slab], alive=np.ones(int(slab.sum()), np.uint8)
+    )
+    i, j, f = _pairs(ids[slab], pc[keep])
+    part = outlet_pressure(ss, SimpleNamespace(pair_i=i, pair_j=j, pair_f=f), z_o, R, mean_diameter=float(np.mean(d)))
+    assert abs(whole) > 0
+    assert part == pytest.approx(whole, rel=1e-12)

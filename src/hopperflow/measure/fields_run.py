@@ -62,10 +62,12 @@ def wall_force_z(contacts) -> float:
     return float(-contacts.wall_force_total()[2])
 
 
-def outlet_pressure(sim, contacts, z_plane: float, radius: float) -> float:
+def outlet_pressure(sim, contacts, z_plane: float, radius: float, mean_diameter: float | None = None) -> float:
     """Mean vertical compressive stress across the plane z = ``z_plane`` inside r < ``radius``
     (Pa): the contacts whose branch crosses the plane (force on the upper sphere from the lower,
-    method of planes) plus Σ m v_z² / (A · d̄) of the spheres within d̄/2 of it."""
+    method of planes) plus Σ m v_z² / (A · d̄) of the spheres within d̄/2 of it. d̄: the mean
+    diameter of ``sim``'s alive spheres, or ``mean_diameter`` (m) when given (``sim`` then
+    may hold only the spheres near the plane: the LAMMPS engine's outlet slab)."""
     area = math.pi * radius * radius
     x = sim.x
     pi, pj = contacts.pair_i, contacts.pair_j
@@ -80,7 +82,7 @@ def outlet_pressure(sim, contacts, z_plane: float, radius: float) -> float:
     a = sim.alive == 1
     d = 2.0 * sim.rad[a]
     near = (np.abs(x[a, 2] - z_plane) < 0.5 * d) & (np.hypot(x[a, 0], x[a, 1]) < radius)
-    dbar = float(np.mean(d)) if len(d) else 1.0
+    dbar = float(mean_diameter) if mean_diameter is not None else (float(np.mean(d)) if len(d) else 1.0)
     kinetic = float(np.sum(sim.mass[a][near] * sim.v[a][near, 2] ** 2)) / dbar
     return (contact + kinetic) / area
 

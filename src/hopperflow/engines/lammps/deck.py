@@ -246,10 +246,10 @@ def _fill_prelude(
     ]
     if ranks > 1:
         L += _balance(ranks, every_bal)
-    if s.output.fields:  # the fill's state at every row for the time-series columns (fields.py)
+    if s.output.fields:  # the outlet slab and the force sums at every row for the time-series columns (fields.py)
         from .fields import fill_dump_commands
 
-        L += fill_dump_commands(sample)
+        L += fill_dump_commands(s, sample)
     return L
 
 
@@ -667,10 +667,10 @@ def write_deck(
         dadd(prog.replace("FILE", PROGRESS_DISCHARGE))
     if snap_steps is not None:
         D += _discharge_snapshots(snap_steps, after_fill=bed is None)
-    if s.output.fields:  # the discharge's state at every row for the fields (engines/lammps/fields.py)
-        from .fields import discharge_dump_commands
+    if s.output.fields:  # the discharge's rows and field samples (engines/lammps/fields.py)
+        from .fields import discharge_dump_commands, sample_period
 
-        D += discharge_dump_commands(sample)
+        D += discharge_dump_commands(s, sample, sample_period(s, sample, dt, run_steps))
     dadd(f"variable m0 equal {resume['m0']:.17g}" if phase == "discharge" else "variable m0 equal $(mass(all):%.17g)")  # type: ignore[index]
     dadd("variable md equal v_m0-mass(all,above)")
     row, title = _print_row("t", _BUILTIN_VARS, extra)

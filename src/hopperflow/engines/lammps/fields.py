@@ -17,20 +17,28 @@ tangential histories during a setup):
 
 What the deck writes in the fill and the discharge (every time-series row, i.e. every
 ``sample_steps`` steps; one multi-frame file each; the fill's from its first step until just
-before the opening, the discharge's from the opening, step 0 included):
+before the opening, the discharge's from the opening, step 0 included), :func:`_row_commands`:
 
-- ``fill_contacts.dump``, ``discharge_contacts.dump`` (``dump local``): the per-pair columns of
-  ``bed_contacts.dump``;
-- ``fill_atoms.dump``, ``discharge_atoms.dump`` (``dump custom``): ``id x y z vx vy vz radius
-  mass``, the ``contacts`` arrays (the region's; during the fill the cap's too) and ``fx fy fz``.
+- ``fill_rows.txt``, ``discharge_rows.txt`` (``fix print``, :data:`ROW_COLUMNS`): the step,
+  Σ fz over all atoms (``compute reduce sum fz``, N), ``mass(all)`` (kg), the mean diameter
+  (m) and the atom count;
+- ``fill_atoms.dump``, ``discharge_atoms.dump`` (``dump custom``: ``id x y z vx vy vz radius
+  mass``; the discharge's with the region's ``contacts`` array and ``fx fy fz``) and
+  ``fill_contacts.dump``, ``discharge_contacts.dump`` (``dump local``: the per-pair columns of
+  ``bed_contacts.dump``) of the atoms of one dynamic group: those within :data:`SLAB` largest
+  diameters of the outlet plane z = −cone_height, and — in the discharge, at the rows where
+  the recorder takes a field sample (rows 1, 1 + m, …; :func:`sample_period`) — every atom.
 
 :func:`run_fields` replays these frames through the native engine's recorder
-(:class:`hopperflow.measure.fields_run.FieldRecorder`): every frame gives its time-series row's
-``wall_force_z_N`` and ``p_outlet_Pa`` (``row_values``), every discharge frame after the opening
-is offered to ``sample`` (which takes a field sample every ``fields_interval`` inside a window,
-as for the native engine), and ``finish`` writes the windows, ``orifice_samples.npz`` and the
-flow pattern; the runner then writes ``orifice.csv`` and the summary's ``orifice`` from them as
-for any engine.
+(:class:`hopperflow.measure.fields_run.FieldRecorder`): every row's ``wall_force_z_N`` is
+−(Σ fz + g Σ m), the walls' share of LAMMPS's total forces (the pairs cancel), and its
+``p_outlet_Pa`` is :func:`hopperflow.measure.fields_run.outlet_pressure` of the slab's atoms
+and pairs (every pair across the plane and every sphere within d/2 of it is in the slab) with
+the mean diameter of the rows file; every full discharge frame after the opening is offered to
+``sample`` (which takes a field sample every ``fields_interval`` inside a window, as for the
+native engine), and ``finish`` writes the windows, ``orifice_samples.npz`` and the flow
+pattern; the runner then writes ``orifice.csv`` and the summary's ``orifice`` from them as for
+any engine.
 
 The region's ``contacts`` array holds one contact per atom (the surface LAMMPS computed last):
 a sphere touching two of the region's surfaces (the cone and the pipe at their junction) loses
@@ -41,8 +49,10 @@ the nearest point of the other overlapped Segment.
 Limits: the forces of a frame are those of the step's force computation (pair/local
 re-evaluates the pairs with the end-of-step velocities, the walls' ``contacts`` array keeps the
 mid-step one); as the native engine's samples they differ from the last step's by the damping
-term's change over half a step, and so does a restored second contact. The dumps cost about
-(16 × atoms + 8 × contacts) numbers per row on disk, read back after the run.
+term's change over half a step, and so does a restored second contact (the per-row wall force,
+from the total forces, has no such term). The dumps cost about (20 × atoms + 8 × contacts)
+numbers per field sample and the same for the slab's atoms and contacts per row, on disk, read
+back after the run.
 """
 
 from __future__ import annotations
@@ -55,16 +65,26 @@ CONTACTS = "bed_contacts.dump"
 WALLS = "bed_walls.dump"
 DISCHARGE_CONTACTS = "discharge_contacts.dump"
 DISCHARGE_ATOMS = "discharge_atoms.dump"
+DISCHARGE_ROWS = "discharge_rows.txt"
 FILL_CONTACTS = "fill_contacts.dump"
 FILL_ATOMS = "fill_atoms.dump"
+FILL_ROWS = "fill_rows.txt"
 DUMPS = (
     CONTACTS,
     WALLS,
     DISCHARGE_CONTACTS,
     DISCHARGE_ATOMS,
+    DISCHARGE_ROWS,
     FILL_CONTACTS,
     FILL_ATOMS,
+    FILL_ROWS,
 )  # removed before a run (engine.py)
+SLAB = 1.5  # half-height of the outlet plane's slab, in largest diameters (a touching pair spans ≤ 1)
+ROW_COLUMNS = "step fz_sum_N mass_kg mean_diameter_m atoms"  # the rows files (fix print), in order
+
+
+def _pair_columns(pl: str, pp: str) -> str:
+    return f"c_{pp}[1] c_{pp}[2] c_{pl}[1] c_{pl}[2] c_{pl}[3] c_{pl}[4] c_{pl}[5] c_{pl}[6]"
 
 
 def contact_dump_commands() -> list[str]:
@@ -74,7 +94,7 @@ def contact_dump_commands() -> list[str]:
         "# ---- the bed's contacts for the fields (hopperflow.engines.lammps.fields)",
         "compute hf_pl all pair/local fx fy fz p1 p2 p3",
         "compute hf_pp all property/local patom1 patom2",
-        f"dump hf_c all local 1 {CONTACTS} c_hf_pp[1] c_hf_pp[2] c_hf_pl[1] c_hf_pl[2] c_hf_pl[3] c_hf_pl[4] c_hf_pl[5] c_hf_pl[6]",
+        f"dump hf_c all local 1 {CONTACTS} {_pair_columns('hf_pl', 'hf_pp')}",
         f"dump hf_w all custom 1 {WALLS} id {walls} {cap} fx fy fz",
         "dump_modify hf_w sort id format float %.12g",
         "dump_modify hf_c format float %.12g",
@@ -86,40 +106,99 @@ def contact_dump_commands() -> list[str]:
     ]
 
 
-def discharge_dump_commands(every: int) -> list[str]:
-    """The discharge's dumps (module docstring), every ``every`` steps from the opening; after
-    ``reset_timestep 0`` and ``unfix cap``."""
-    walls = " ".join(f"f_walls[{k}]" for k in range(1, 9))
+def sample_period(s, every: int, dt: float, run_steps: int) -> int:
+    """Rows (of ``every`` steps) between two discharge field samples: the discharge rows at which
+    :meth:`hopperflow.measure.fields_run.FieldRecorder.sample` takes one (a sample when
+    t + sample_interval/2 ≥ the last sample's t + ``fields_interval``; the first at the first row
+    after the opening's, t = k·every·dt as :func:`_replay` computes it), found by running that
+    rule over the rows of ``run_steps`` steps. They are rows 1, 1 + m, 1 + 2m, …; returns m (1
+    when they are not evenly spaced, or the run has one row: every row is a full frame)."""
+    from ...measure.fields_run import field_settings
+
+    interval = field_settings(s, getattr(s.particles, "number_mean_diameter", None))["interval"]
+    si = s.output.sample_interval
+    nxt, due = 0.0, []
+    for k in range(1, run_steps // every + 1):
+        t = 0.0 + (k * every) * dt
+        if t + 0.5 * si < nxt:
+            continue
+        nxt = t + interval
+        due.append(k)
+    if len(due) < 2:
+        return max(1, run_steps // every + 1)
+    m = due[1] - due[0]
+    return m if due == list(range(1, due[-1] + 1, m)) else 1
+
+
+def _row_commands(s, tag: str, every: int, atoms: str, contacts: str, rows: str, columns: str, full=None) -> list[str]:
+    """Every ``every`` steps: the outlet plane's slab (|z − z_o| ≤ :data:`SLAB` d_max, z_o =
+    −cone_height) — its atoms (``atoms``: ``columns``) and their pair contacts (``contacts``) —
+    and one row of ``rows`` (:data:`ROW_COLUMNS`: Σ fz over all atoms, N; mass(all), kg; the
+    mean diameter, m). ``full`` = (P, R): at the steps with step % P = R every atom and every
+    contact instead (the discharge's field samples). The atoms are a dynamic group, set at the
+    step's post-integrate, when the positions are already those the dumps write."""
+    z_o = -s.hopper.cone_height
+    h = SLAB * s.particles.max_diameter
+    sel = f"abs(z-({z_o:.12g}))<={h:.12g}"
+    if full is not None:
+        sel = f"((step%{full[0]})=={full[1]})||({sel})"
+    g, pl, pp = f"hf_{tag}g", f"hf_{tag}l", f"hf_{tag}p"
     return [
-        f"# ---- the discharge's state for the fields every {every} steps (hopperflow.engines.lammps.fields)",
-        "compute hf_dl all pair/local fx fy fz p1 p2 p3",
-        "compute hf_dp all property/local patom1 patom2",
-        f"dump hf_dc all local {every} {DISCHARGE_CONTACTS} c_hf_dp[1] c_hf_dp[2] c_hf_dl[1] c_hf_dl[2] c_hf_dl[3] c_hf_dl[4] c_hf_dl[5] c_hf_dl[6]",
-        "dump_modify hf_dc format float %.12g",
-        f"dump hf_da all custom {every} {DISCHARGE_ATOMS} id x y z vx vy vz radius mass {walls} fx fy fz",
-        "dump_modify hf_da sort id format float %.12g",
+        f'variable hf_{tag}sel atom "{sel}"',
+        f"group {g} dynamic all var hf_{tag}sel every {every}",
+        f"compute {pl} {g} pair/local fx fy fz p1 p2 p3",
+        f"compute {pp} {g} property/local patom1 patom2",
+        f"dump hf_{tag}c all local {every} {contacts} {_pair_columns(pl, pp)}",
+        f"dump_modify hf_{tag}c format float %.12g",
+        f"dump hf_{tag}a all custom {every} {atoms} {columns}",
+        f"dump_modify hf_{tag}a sort id format float %.12g thresh v_hf_{tag}sel == 1",
+        f"compute hf_{tag}fz all reduce sum fz",
+        f"variable hf_{tag}fzs equal c_hf_{tag}fz",
+        f'fix hf_{tag}r all print {every} "$(step) $(v_hf_{tag}fzs:%.17g) $(mass(all):%.17g) $(c_dmean:%.17g) $(atoms)" '
+        f'file {rows} screen no title "# {ROW_COLUMNS}"',
     ]
 
 
-def fill_dump_commands(every: int) -> list[str]:
-    """The fill's dumps (as the discharge's, with the cap's ``contacts`` array too), every
-    ``every`` steps from the fill's start; :func:`fill_undump_commands` ends them before the
-    cap is removed."""
+def discharge_dump_commands(s, every: int, period: int) -> list[str]:
+    """The discharge's dumps (module docstring), every ``every`` steps from the opening; after
+    ``reset_timestep 0`` and ``unfix cap``. ``period``: :func:`sample_period` (full frames at
+    rows 1, 1 + period, …)."""
     walls = " ".join(f"f_walls[{k}]" for k in range(1, 9))
-    cap = " ".join(f"f_cap[{k}]" for k in range(1, 9))
+    cols = f"id x y z vx vy vz radius mass {walls} fx fy fz"
+    return [
+        f"# ---- the discharge's state for the fields every {every} steps, all of it every {period} rows (hopperflow.engines.lammps.fields)",
+        *_row_commands(
+            s,
+            "d",
+            every,
+            DISCHARGE_ATOMS,
+            DISCHARGE_CONTACTS,
+            DISCHARGE_ROWS,
+            cols,
+            (period * every, every % (period * every)),
+        ),
+    ]
+
+
+def fill_dump_commands(s, every: int) -> list[str]:
+    """The fill's rows and outlet slab (:func:`_row_commands`), every ``every`` steps from the
+    fill's start; :func:`fill_undump_commands` ends them before the cap is removed."""
     return [
         f"# ---- the fill's state for the time-series columns every {every} steps (hopperflow.engines.lammps.fields)",
-        "compute hf_fl all pair/local fx fy fz p1 p2 p3",
-        "compute hf_fp all property/local patom1 patom2",
-        f"dump hf_fc all local {every} {FILL_CONTACTS} c_hf_fp[1] c_hf_fp[2] c_hf_fl[1] c_hf_fl[2] c_hf_fl[3] c_hf_fl[4] c_hf_fl[5] c_hf_fl[6]",
-        "dump_modify hf_fc format float %.12g",
-        f"dump hf_fa all custom {every} {FILL_ATOMS} id x y z vx vy vz radius mass {walls} {cap} fx fy fz",
-        "dump_modify hf_fa sort id format float %.12g",
+        *_row_commands(s, "f", every, FILL_ATOMS, FILL_CONTACTS, FILL_ROWS, "id x y z vx vy vz radius mass"),
     ]
 
 
 def fill_undump_commands() -> list[str]:
-    return ["undump hf_fc", "undump hf_fa", "uncompute hf_fl", "uncompute hf_fp"]
+    return [
+        "undump hf_fc",
+        "undump hf_fa",
+        "unfix hf_fr",
+        "uncompute hf_fl",
+        "uncompute hf_fp",
+        "uncompute hf_ffz",
+        "group hf_fg delete",
+    ]
 
 
 def _table(path: Path) -> tuple[list[str], np.ndarray]:
@@ -213,6 +292,40 @@ def _second_contacts(model, x, radii, masses, total, i, j, f, wi, we, wf, region
     )
 
 
+def _rows_of(ids, query):
+    """The rows of ``ids`` (atom ids, as floats from a dump; unique) that hold each id of
+    ``query``, and whether it is there at all (a row of 0 where not)."""
+    key = np.asarray(ids).astype(np.int64)
+    q = np.asarray(query).astype(np.int64)
+    order = np.argsort(key, kind="stable")
+    srt = key[order]
+    pos = np.minimum(np.searchsorted(srt, q), max(len(srt) - 1, 0))
+    found = (srt[pos] == q) if len(srt) else np.zeros(len(q), bool)
+    return (order[pos] if len(srt) else np.zeros(len(q), np.int64)), found
+
+
+def _pairs(ids, pc: np.ndarray):
+    """A frame's pair rows ``pc`` (id1, id2, fx fy fz, p1 p2 p3) → the rows of ``ids`` of the
+    two atoms and the force on the first from the second (N), each pair once; pairs with an atom
+    not in ``ids`` are left out."""
+    if len(pc):
+        a, ok_a = _rows_of(ids, pc[:, 0])
+        b, ok_b = _rows_of(ids, pc[:, 1])
+        ok = ok_a & ok_b
+    else:
+        a = b = np.zeros(0, np.int64)
+        ok = np.zeros(0, bool)
+    pc = pc[ok]
+    i, j = a[ok].astype(np.int64), b[ok].astype(np.int64)
+    # the granular pair styles' single(): fx fy fz is the normal force, p1 p2 p3 the tangential
+    # one (both on the first atom from the second)
+    f = pc[:, 2:5].reshape(-1, 3) + (pc[:, 5:8].reshape(-1, 3) if pc.shape[1] >= 8 else 0.0)
+    # each pair once (several ranks with newton off can dump a pair twice)
+    key = np.minimum(i, j) * (len(ids) + 1) + np.maximum(i, j)
+    _, first = np.unique(key, return_index=True)
+    return i[first], j[first], f[first]
+
+
 def _sample_from(ids, positions, model, pc: np.ndarray, wa: np.ndarray, fixes, *, radii=None, masses=None):
     """A ContactSample from a frame's pair rows ``pc`` (id1, id2, fx, fy, fz) and per-atom rows
     ``wa`` (id first); ``fixes``: (column of the fix's contact flag in ``wa``, is the cap). Pairs
@@ -222,20 +335,9 @@ def _sample_from(ids, positions, model, pc: np.ndarray, wa: np.ndarray, fixes, *
     added (:func:`_second_contacts`)."""
     from ...measure.contacts import ContactSample
 
-    row = {int(a): k for k, a in enumerate(ids)}
-    ok = np.array([int(a) in row and int(b) in row for a, b in pc[:, :2]], bool) if len(pc) else np.zeros(0, bool)
-    pc = pc[ok]
-    i = np.array([row[int(a)] for a in pc[:, 0]], np.int64)
-    j = np.array([row[int(b)] for b in pc[:, 1]], np.int64)
-    # the granular pair styles' single(): fx fy fz is the normal force, p1 p2 p3 the tangential
-    # one (both on the first atom from the second)
-    f = pc[:, 2:5].reshape(-1, 3) + (pc[:, 5:8].reshape(-1, 3) if pc.shape[1] >= 8 else 0.0)
-    # each pair once (several ranks with newton off can dump a pair twice)
-    key = np.minimum(i, j) * (len(ids) + 1) + np.maximum(i, j)
-    _, first = np.unique(key, return_index=True)
-    i, j, f = i[first], j[first], f[first]
-    wa = wa[np.array([int(a) in row for a in wa[:, 0]], bool)] if len(wa) else wa
-    wrow = np.array([row[int(a)] for a in wa[:, 0]], np.int64)
+    i, j, f = _pairs(ids, pc)
+    wrow, found = _rows_of(ids, wa[:, 0]) if len(wa) else (np.zeros(0, np.int64), np.zeros(0, bool))
+    wa, wrow = (wa[found], wrow[found]) if len(wa) else (wa, wrow)
     cap = model.pack().cap_index
     wi, we, wf, wc, reg = [], [], [], [], []
     for off, is_cap in fixes:
@@ -323,31 +425,70 @@ def _paired(wd: Path, atoms_file: str, contacts_file: str):
             yield step, cols, a, pa[2]
 
 
-def _replay(rec, wd: Path, files: tuple[str, str], model, dt: float, rows, t0: float, sample: bool):
-    """Every frame of the dumps ``files`` (atoms, contacts) through the recorder: the
+def _row_sums(path: Path) -> dict[int, np.ndarray]:
+    """A rows file (:data:`ROW_COLUMNS`) → {step: (Σ fz N, mass kg, mean diameter m, atoms)}. A step
+    printed twice (``fix print`` prints again at the next run's setup, after its force
+    evaluation) keeps its first row: the dumps wrote that step once, at its end."""
+    out: dict[int, np.ndarray] = {}
+    if path.exists():
+        a = np.loadtxt(path, comments="#", ndmin=2)
+        for r in a.reshape(-1, 5):
+            out.setdefault(int(round(r[0])), r[1:5])
+    return out
+
+
+def _replay(rec, wd: Path, files: tuple[str, str, str], model, dt: float, rows, t0: float, sample: bool):
+    """Every frame of the dumps ``files`` (atoms, contacts, rows) through the recorder: the
     time-series columns of the rows ``rows`` (their times s; the frame of step k is at
-    t0 + k dt) → {column: array, NaN for a row without a frame}; with ``sample`` each frame after
-    step 0 is offered to ``rec.sample`` (the discharge). Returns (columns, the last frame's state)."""
-    from ...measure.fields_run import FIELD_COLUMNS
+    t0 + k dt) → {column: array, NaN for a row without a frame}; with ``sample`` the full frames
+    after step 0 (all the atoms LAMMPS has, the rows file's count) are offered to ``rec.sample``,
+    which takes a sample when one is due (the discharge; one due at a row with only the outlet
+    slab is an error: :func:`sample_period` and the recorder disagree). Returns (columns, the
+    last frame's state).
+
+    The columns: ``wall_force_z_N`` = −(Σ_atoms F_z + g Σ m), the walls' share of LAMMPS's
+    total forces (pairs cancel: F = Σ pairs + Σ walls − m g ẑ per atom), every wall contact
+    included (the region's lost second ones too); ``p_outlet_Pa`` from the frame's atoms and
+    pairs near the outlet plane
+    (:func:`hopperflow.measure.fields_run.outlet_pressure`, the mean diameter of all atoms from
+    the rows file)."""
+    from types import SimpleNamespace
+
+    from ...measure.fields_run import FIELD_COLUMNS, outlet_pressure
+    from ...model.materials import GRAVITY
 
     t_rows = np.asarray(rows, dtype=np.float64) if rows is not None else np.zeros(0)
     row_step = np.rint((t_rows - t0) / dt).astype(np.int64)
     out = {k: np.full(len(t_rows), np.nan) for k in FIELD_COLUMNS}
+    sums = _row_sums(wd / files[2])
+    h = rec.s.hopper
+    si = rec.s.output.sample_interval
     last = _State(t0, np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0), model)
-    for step, cols, a, pc in _paired(wd, *files):
+    for step, cols, a, pc in _paired(wd, files[0], files[1]):
         k = {name: i for i, name in enumerate(cols)}
         x = a[:, [k["x"], k["y"], k["z"]]]
         v = a[:, [k["vx"], k["vy"], k["vz"]]]
         st = _State(t0 + step * dt, x, v, a[:, k["radius"]].copy(), a[:, k["mass"]].copy(), model)
-        fixes = [(k[f"f_{fix}[1]"], fix == "cap") for fix in ("walls", "cap") if f"f_{fix}[1]" in k]
-        c = _sample_from(a[:, k["id"]], x, model, pc, a, fixes, radii=st.rad, masses=st.mass)
         hit = row_step == step
-        if hit.any():
-            vals = rec.row_values(st, c)
-            for name in FIELD_COLUMNS:
-                out[name][hit] = vals[name]
+        if hit.any() and step in sums:
+            fz, m_all, dbar, _ = sums[step]
+            i, j, f = _pairs(a[:, k["id"]], pc)
+            c = SimpleNamespace(pair_i=i, pair_j=j, pair_f=f)
+            out["wall_force_z_N"][hit] = -(fz + GRAVITY * m_all)
+            out["p_outlet_Pa"][hit] = outlet_pressure(st, c, -h.cone_height, h.outlet_radius, mean_diameter=dbar)
         if sample and step > 0:  # as the native driver: field samples after the opening's row
-            rec.sample(st, c)
+            if step in sums and len(a) == int(round(sums[step][3])):  # a full frame
+                fixes = [(k[f"f_{fix}[1]"], fix == "cap") for fix in ("walls", "cap") if f"f_{fix}[1]" in k]
+
+                def contacts(a=a, pc=pc, x=x, st=st, fixes=fixes, k=k):
+                    return _sample_from(a[:, k["id"]], x, model, pc, a, fixes, radii=st.rad, masses=st.mass)
+
+                rec.sample(st, contacts)
+            elif st.time + 0.5 * si >= rec.next_t:
+                raise RuntimeError(
+                    f"{wd / files[0]}: the recorder takes a field sample at step {step}, where the dump "
+                    "holds only the outlet slab (fields.sample_period and FieldRecorder.sample disagree)"
+                )
         last = st
     return out, last
 
@@ -398,14 +539,16 @@ def run_fields(
         )
         done = True
     dt = float(scenario.dt if dt is None else dt)
-    if fill_timeseries is not None and (wd / FILL_ATOMS).exists() and (wd / FILL_CONTACTS).exists():
+    fill_files = (FILL_ATOMS, FILL_CONTACTS, FILL_ROWS)
+    if fill_timeseries is not None and all((wd / f).exists() for f in fill_files):
         t_fill = fill_timeseries.get("time_s")
-        cols, _ = _replay(rec, wd, (FILL_ATOMS, FILL_CONTACTS), model, dt, t_fill, -fill_time, False)
+        cols, _ = _replay(rec, wd, fill_files, model, dt, t_fill, -fill_time, False)
         if t_fill is not None and len(t_fill):
             fill_timeseries.update(cols)
-    if (wd / DISCHARGE_ATOMS).exists() and (wd / DISCHARGE_CONTACTS).exists():
+    files = (DISCHARGE_ATOMS, DISCHARGE_CONTACTS, DISCHARGE_ROWS)
+    if all((wd / f).exists() for f in files):
         rows = timeseries.get("time_s") if timeseries is not None else None
-        cols, last = _replay(rec, wd, (DISCHARGE_ATOMS, DISCHARGE_CONTACTS), model, dt, rows, 0.0, True)
+        cols, last = _replay(rec, wd, files, model, dt, rows, 0.0, True)
         rec.finish(last)
         if timeseries is not None:
             timeseries.update(cols)
