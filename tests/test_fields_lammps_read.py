@@ -160,3 +160,19 @@ def test_the_outlet_slab_gives_the_outlet_pressure_of_the_whole_frame():
     part = outlet_pressure(ss, SimpleNamespace(pair_i=i, pair_j=j, pair_f=f), z_o, R, mean_diameter=float(np.mean(d)))
     assert abs(whole) > 0
     assert part == pytest.approx(whole, rel=1e-12)
+
+
+def test_a_step_printed_twice_keeps_its_first_row(tmp_path):
+    """``fix print`` prints a step again at the next run's setup (a chunk boundary), after that
+    run's force evaluation; the dumps wrote the step once, at its end: the first row is kept. A
+    file with its title only has no rows."""
+    from hopperflow.engines.lammps.fields import ROW_COLUMNS, _row_sums
+
+    p = tmp_path / "rows.txt"
+    p.write_text(f"# {ROW_COLUMNS}\n0 -1.5 10 0.1 400\n298 -2.5 10 0.1 400\n298 -2.25 10 0.1 400\n596 -3 9 0.1 399\n")
+    got = _row_sums(p)
+    assert sorted(got) == [0, 298, 596]
+    assert got[298].tolist() == [-2.5, 10.0, 0.1, 400.0]
+    assert got[596][3] == 399
+    p.write_text(f"# {ROW_COLUMNS}\n")
+    assert _row_sums(p) == {}

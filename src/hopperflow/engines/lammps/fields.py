@@ -431,7 +431,11 @@ def _row_sums(path: Path) -> dict[int, np.ndarray]:
     evaluation) keeps its first row: the dumps wrote that step once, at its end."""
     out: dict[int, np.ndarray] = {}
     if path.exists():
-        a = np.loadtxt(path, comments="#", ndmin=2)
+        import warnings
+
+        with warnings.catch_warnings():  # a file with its title only (no row yet): no rows
+            warnings.simplefilter("ignore", UserWarning)
+            a = np.loadtxt(path, comments="#", ndmin=2)
         for r in a.reshape(-1, 5):
             out.setdefault(int(round(r[0])), r[1:5])
     return out
