@@ -176,7 +176,8 @@ def test_narrowed_hopper_steady_discharge_is_steady_with_the_slope_of_M(narrowed
     # the bin too small for the particle mass is said, with the number of spheres in it
     assert "spheres on average (fewer than 10)" in sm["reason"] and "merged 2 at a time" in sm["reason"]
     assert sm["counting"]["spheres_per_sample"] == pytest.approx(per_bin, rel=0.05)
-    assert "regime steady" in out
+    # and the terminal says it, not only summary.json
+    assert "regime steady" in out and "note: the 0.01 s bins held" in out and "fewer than 10" in out, out
     # analyze makes the same call
     code, text = hopperflow("analyze", run)
     assert code == 0, text
@@ -202,6 +203,28 @@ def test_partial_last_bin_is_not_drawn_nor_a_sample(narrowed):
     sm = json.loads((run / "summary.json").read_text())
     assert "is partial: not a sample" in sm["reason"]
     assert sm["counting"]["samples"] * sm["counting"]["bins_merged"] <= len(t) - 1
+
+
+def test_outlet_pressure_figure_leaves_out_the_partial_bin_too(narrowed, tmp_path):
+    """The fields' Q(t)–p_outlet(t) figure (a run with ``output.fields``) draws the same record: the
+    run's timeseries.csv with a p_outlet_Pa column. Not a journey of the issue (the figure came
+    later); it drew the partial last bin on main until this file."""
+    from matplotlib.figure import Figure
+
+    from hopperflow.present.plot_fields import plot_outlet_pressure
+
+    run, _, _ = narrowed
+    lines = (run / "timeseries.csv").read_text().splitlines()
+    (tmp_path / "timeseries.csv").write_text(
+        "\n".join([lines[0] + ",p_outlet_Pa"] + [ln + ",0.0" for ln in lines[1:]]) + "\n"
+    )
+    t = read_csv(tmp_path / "timeseries.csv")["time_s"]
+    spy = FigureSpy()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Figure, "savefig", spy(Figure.savefig))
+        plot_outlet_pressure(tmp_path, tmp_path / "outlet_pressure.png")
+    (q_curve,) = spy.curves["outlet_pressure.png"]
+    assert len(q_curve) == len(t) - 1 and q_curve[:, 0].max() == pytest.approx(t[-2])
 
 
 # ---------------------------------------------------------------- a small study: two D/d cases and a powder

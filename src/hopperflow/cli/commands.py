@@ -195,6 +195,9 @@ def _print_run_summary(s, out_dir: Path, sm: dict) -> None:
         + (f"{q:.4g} kg/s" if q else "none")
         + f"; {sm['particle_steps_per_s']:.3g} particle-steps/s"
     )
+    # how the regime's samples were taken: bins merged for too few spheres, a partial last bin
+    for note in (sm.get("counting") or {}).get("notes") or []:
+        typer.echo(f"note: {note}")
     typer.echo(f"figure: {out_dir / 'flow_rate.png'}")
 
 

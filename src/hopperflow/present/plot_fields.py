@@ -96,13 +96,18 @@ def plot_wall_stress(run_dir: Path, names: list[str], path: Path) -> Path | None
 
 
 def plot_outlet_pressure(run_dir: Path, path: Path) -> Path | None:
+    """Q(t) (kg/s) and the outlet pressure p_outlet(t) (Pa) of a run with fields. A partial last
+    bin (the run ended between two samples) is not drawn in Q(t) (analysis/counting.py)."""
+    from ..analysis.counting import complete_bins
     from ..io.files import read_timeseries
 
     ts = read_timeseries(run_dir / "timeseries.csv")
     if "p_outlet_Pa" not in ts:
         return None
+    t, q = np.asarray(ts["time_s"]), np.asarray(ts["flow_rate_kg_s"])
+    full = np.concatenate([[True], complete_bins(t)]) if len(t) > 1 else np.ones(len(t), bool)
     fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
-    ax.plot(ts["time_s"], ts["flow_rate_kg_s"], color="k", lw=1, label="Q(t)")
+    ax.plot(t[full], q[full], color="k", lw=1, label="Q(t)")
     ax.set_xlabel("time since opening t (s)")
     ax.set_ylabel("mass flow rate Q (kg/s)")
     ax2 = ax.twinx()
