@@ -13,7 +13,7 @@ the user reads (the terminal, summary.json, timeseries.csv, analysis.json, the Q
 - ``analyze --measured`` with one PSD label for a Hall and a Carney funnel: a duplicate refused
   naming both lines, a ``device`` column keeping both (the second row replaced the first);
 - a funnel (a 60° cone, its bed below the cone–cylinder junction): Π_h "not applicable", never
-  negative (it was −1.2).
+  negative (it was −1.2); the shipped ``hall`` funnel the same.
 
 The measured flow times below are test inputs written by this file, not measurements. Every
 check goes through interfaces that existed before the fixes (the command, the files' keys), so
@@ -382,3 +382,20 @@ def test_funnel_pi_h_not_applicable_never_negative(tmp_path):
 
     row = bed_height_criterion([case]).rows[0]
     assert row.pi_h is None and row.predicted is None and row.note.startswith("not applicable")
+    # the shipped Hall funnel (hopper.shape = "hall", a vessel that came after the fixes) the same
+    code, out = hopperflow(
+        "run",
+        "hall",
+        "--out",
+        tmp_path / "hall",
+        "--set",
+        "particles.count=300",
+        "--set",
+        "protocol.run_time=0.02",
+        "--set",
+        "protocol.max_fill_time=0.1",
+    )
+    assert code == 0, out
+    sm = json.loads((tmp_path / "hall" / "summary.json").read_text())
+    assert sm["bed_height_m"] < 0 < sm["bed_height_above_outlet_m"]
+    assert sm["pi_h"] is None and sm["n_layers"] is None and "Pi_h not applicable" in out
