@@ -86,7 +86,7 @@ checkpoint_interval = 30.0
 
 
 class FigureSpy:
-    """Records the Q(t) curve (the line labelled "Q(t)…") of every figure the run saves."""
+    """Records the Q(t) curves (lines labelled "Q(t)…" or "…binned Q(t)") of every figure saved."""
 
     def __init__(self):
         self.curves: dict[str, list[np.ndarray]] = {}
@@ -99,7 +99,7 @@ class FigureSpy:
                 line.get_xydata().copy()
                 for ax in fig.axes
                 for line in ax.get_lines()
-                if str(line.get_label()).startswith("Q(t)")
+                if str(line.get_label()).startswith("Q(t)") or str(line.get_label()).endswith("binned Q(t)")
             ]
             return original(fig, fname, *a, **kw)
 
@@ -185,9 +185,10 @@ def test_narrowed_hopper_steady_discharge_is_steady_with_the_slope_of_M(narrowed
     assert case["regime"] == "steady" and case["steady_flow_rate_kg_s"] == pytest.approx(q)
 
 
-def test_partial_last_bin_is_not_drawn_nor_a_sample(narrowed):
+def test_partial_last_bin_is_not_drawn_nor_a_sample(narrowed, tmp_path):
     """The run ends 1 ms after its last full sample: that bin held no sphere or one, and Q(t)
-    ended with a false drop (or spike). Before: drawn in flow_rate.png."""
+    ended with a false drop (or spike). Before: drawn in flow_rate.png and in the report.
+    timeseries.csv keeps the row (M and the spheres left at the end of the run, a record)."""
     run, _, curves = narrowed
     ts = read_csv(run / "timeseries.csv")
     t = ts["time_s"]
@@ -200,6 +201,19 @@ def test_partial_last_bin_is_not_drawn_nor_a_sample(narrowed):
         f"Q = {ts['flow_rate_kg_s'][-1]:.3g} kg/s)"
     )
     assert len(drawn_t) == len(t) - 1  # every complete row, nothing else
+    # the report's Q(t) of the run (bin mid-times): nothing past the last full sample either
+    from matplotlib.figure import Figure
+
+    spy = FigureSpy()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Figure, "savefig", spy(Figure.savefig))
+        code, out = hopperflow("report", run, "--out", tmp_path / "report")
+    assert code == 0, out
+    (q_report,) = spy.curves["flow_rate_cases.png"]
+    assert q_report[:, 0].max() < t[-2], (
+        f"the report's Q(t) draws the partial last bin ({w[-1] * 1e3:.2f} ms ending at t = {t[-1]:.5f} s, "
+        f"Q = {q_report[-1, 1]:.3g} kg/s)"
+    )
     sm = json.loads((run / "summary.json").read_text())
     assert "is partial: not a sample" in sm["reason"]
     assert sm["counting"]["samples"] * sm["counting"]["bins_merged"] <= len(t) - 1
