@@ -1,5 +1,6 @@
 """Figures of a run recorded with ``[output] fields = true`` (docs/fields.md, part 6). Every axis
-carries its unit; drawn without pyplot (see :mod:`hopperflow.present.plots`).
+carries its unit; drawn without pyplot (see :mod:`hopperflow.present.plots`) and with fixed
+margins (matplotlib's constrained layout took ~40 % of the figures' time, docs/benchmarks.md).
 
 :func:`plot_run_fields` reads the run directory (``fields/*.npz``, ``wall_stress_*.csv``,
 ``timeseries.csv``, ``orifice.csv``, the summary) and writes into ``fields/``:
@@ -54,7 +55,8 @@ def plot_field_map(npz: Path, path: Path, outline=None, title: str = "") -> Path
     speed = np.sqrt(z["vr"] ** 2 + z["vz"] ** 2 + (z["vt"] ** 2 if "vt" in z.files else 0.0))
     speed = np.where(z["phi"] > 0.05, speed, np.nan)  # V = p/ρ is noise where there are no grains
     pres = -(z["sigma_rr"] + z["sigma_tt"] + z["sigma_zz"]) / 3.0
-    fig, axes = plt.subplots(1, 3, figsize=(11, 5.5), constrained_layout=True, sharey=True)
+    fig, axes = plt.subplots(1, 3, figsize=(11, 5.5), sharey=True)
+    fig.subplots_adjust(left=0.06, right=0.93, bottom=0.09, top=0.9, wspace=0.4)
     for ax, data, label, cmap in (
         (axes[0], z["phi"], "solid fraction φ (1)", "viridis"),
         (axes[1], speed, "speed |v| (m/s)", "magma"),
@@ -73,7 +75,8 @@ def plot_field_map(npz: Path, path: Path, outline=None, title: str = "") -> Path
 
 
 def plot_wall_stress(run_dir: Path, names: list[str], path: Path) -> Path | None:
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), constrained_layout=True, sharex=True)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.09, top=0.97, hspace=0.08)
     drawn = False
     for name in names:
         f = run_dir / f"wall_stress_{name}.csv"
@@ -106,7 +109,8 @@ def plot_outlet_pressure(run_dir: Path, path: Path) -> Path | None:
         return None
     t, q = np.asarray(ts["time_s"]), np.asarray(ts["flow_rate_kg_s"])
     full = np.concatenate([[True], complete_bins(t)]) if len(t) > 1 else np.ones(len(t), bool)
-    fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig.subplots_adjust(left=0.12, right=0.86, bottom=0.12, top=0.96)
     ax.plot(t[full], q[full], color="k", lw=1, label="Q(t)")
     ax.set_xlabel("time since opening t (s)")
     ax.set_ylabel("mass flow rate Q (kg/s)")
@@ -128,7 +132,8 @@ def plot_janssen(run_dir: Path, summary: dict, radius: float, path: Path) -> Pat
     ring[0] = math.pi * (dr / 2) ** 2
     area = math.pi * radius**2
     p = -(ring @ z["sigma_zz"]) / area
-    fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.12, top=0.96)
     ax.plot(p, z["z"], color="k", label="−⟨σ_zz⟩ (CG, static bed)")
     j = summary.get("janssen") or {}
     if "lambda_m" in j:
@@ -150,7 +155,8 @@ def plot_orifice(run_dir: Path, summary: dict, radius: float, path: Path) -> Pat
     d = _read_csv(f)
     if not d:
         return None
-    fig, ax = plt.subplots(figsize=(6, 4.2), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    fig.subplots_adjust(left=0.14, right=0.86, bottom=0.12, top=0.96)
     ax.plot(d["r_m"], d["vz_m_s"], "ko-", ms=3, label="v_z(r) (CG)")
     o = summary.get("orifice") or {}
     if "v0_m_s" in o:
