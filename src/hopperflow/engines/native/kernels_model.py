@@ -210,10 +210,14 @@ SPECIALISED = (
 _SPECIALISED: dict = {}
 
 
-def _spec(module_globals: dict, names: tuple[str, ...], **replace):
-    """:func:`hopperflow.model.jitspec.specialise` without numba's disk cache: the copies share their
-    source and qualified name with the cached preset kernels, so caching them could load one for
-    the other."""
+def _spec(module_globals: dict, names: tuple[str, ...], tag: str | None = None, **replace):
+    """:func:`hopperflow.model.jitspec.specialise` for one composed model. The copies share their
+    source and qualified name with the cached preset kernels, so numba's disk cache, which keys
+    a kernel on its file, line and qualified name, could load one for the other: with ``tag``
+    (:func:`cache_tag`, one per choice of sub-models and their sources) each copy's qualified
+    name becomes ``<name>__m<tag>`` and it is cached on disk under that name (the package's
+    dependency stamp, :mod:`hopperflow.model.jitcache`, still notices an edit of any inlined
+    source); without it the copies are compiled in memory only."""
     import types
     from types import SimpleNamespace
 
@@ -226,15 +230,41 @@ def _spec(module_globals: dict, names: tuple[str, ...], **replace):
         py = disp.py_func
         f = types.FunctionType(py.__code__, g, py.__name__, py.__defaults__, py.__closure__)
         opts = {k: v for k, v in disp.targetoptions.items() if k not in ("nopython", "boundscheck", "cache")}
+        if tag is not None:
+            f.__qualname__ = f"{py.__qualname__}__m{tag}"
+            opts["cache"] = True
         g[name] = numba.njit(**opts)(f)
     return SimpleNamespace(**{name: g[name] for name in names})
+
+
+def cache_tag(choice) -> str | None:
+    """A name for the composed model ``choice`` in numba's disk cache: the SHA-256 (16 hex digits)
+    of the chosen sub-models' names and of the source files of their functions. The files of the
+    package are in the cache's dependency stamp already; a plugin's sub-model is not, so its file
+    is hashed here and an edit of it compiles afresh. None (no disk cache: compiled in memory)
+    when a sub-model's function has no source file (defined in an interactive session)."""
+    import hashlib
+    import inspect
+
+    h = hashlib.sha256(repr(choice.key()).encode())
+    for sm in choice.submodels().values():
+        for fn in (sm.scalar, sm.separation):
+            if fn is None:
+                continue
+            try:
+                path = inspect.getsourcefile(fn)
+                with open(path or "", "rb") as fh:
+                    h.update(fh.read())
+            except (OSError, TypeError):
+                return None
+    return h.hexdigest()[:16]
 
 
 def specialise(choice):
     """The kernels for the composed model ``choice`` (a :class:`~hopperflow.model.contact.model.ModelChoice`):
     a namespace with the names the :class:`~.simulation.Simulation` calls (run_steps,
     build_neighbors, transfer_history, wall_candidates, balance_chunks, kill_escaped, …).
-    Compiled in memory on first use; memoised per choice."""
+    Compiled on first use and cached on disk per choice (:func:`cache_tag`); memoised."""
     from ...model.contact.model import compile_model
 
     key = choice.key()
@@ -251,7 +281,8 @@ def specialise(choice):
             "contact_model": compile_model(choice),
             "separation": numba.njit(inline="always", error_model="numpy", fastmath=True)(sep),
         }
-        ns = _spec(globals(), SPECIALISED, **rep)
+        tag = cache_tag(choice)
+        ns = _spec(globals(), SPECIALISED, tag, **rep)
         # the preset step loop, around these force kernels
         # (and the preset history transfer with this model's flip mask: which floats of the
         # row change sign when a re-sort swaps a pair's order)
@@ -260,7 +291,9 @@ def specialise(choice):
             "compute_pair_forces": ns.compute_pair_forces,
             "FLIP_MASK": choice.flip_mask(),
         }
-        loop = _spec(vars(K), ("_finish_particle", "finish_forces", "transfer_history", "rebuild", "run_steps"), **g)
+        loop = _spec(
+            vars(K), ("_finish_particle", "finish_forces", "transfer_history", "rebuild", "run_steps"), tag, **g
+        )
         ns.finish_forces = loop.finish_forces
         ns.run_steps = loop.run_steps
         ns.transfer_history = loop.transfer_history
