@@ -1,7 +1,10 @@
 """The run-cost estimate (hopperflow/cost.py) against the measured wall time (docs/analysis.md).
 
-With a fresh speed cache: (1) two calibration runs (300 and 1000 spheres of the quick preset,
-1.5 s simulated) record this machine's speed (cost.py fits wall per step = t0 + N c to them); (2) the estimate of the target run is taken from that cache, as
+With a fresh speed cache: (1) the calibration records this machine's speed: ``--calibration
+calibrate`` (the default) is `hopperflow calibrate` (cost.calibrate: a dense bed of 1000, 8000
+and 32 000 spheres stepped for 3 s each); ``--calibration runs`` is the first procedure, two
+short runs of the quick preset (300 and 1000 spheres, 1.5 s simulated; cost.py fits wall per
+step = t0 + N c to them); (2) the estimate of the target run is taken from that cache, as
 `hopperflow run --dry-run` prints it; (3) the target run is run and its wall time measured.
 Prints one JSON line: estimate, upper bound (longest fill), measured, ratio measured/estimate.
 
@@ -23,7 +26,7 @@ from pathlib import Path
 
 from hopperflow.model.scenario import load_scenario
 from hopperflow.workflows.api import run_scenario
-from hopperflow.workflows.cost import record_speed, run_cost
+from hopperflow.workflows.cost import calibrate, record_speed, run_cost
 
 CALIBRATION = ["protocol.fill_time=0.5", "protocol.run_time=1.0"]
 CALIBRATION_COUNTS = (300, 1000)
@@ -34,15 +37,19 @@ def main() -> None:
     ap.add_argument("--preset", default="quick")
     ap.add_argument("--set", action="append", default=[], help="overrides of the target run")
     ap.add_argument("--threads", type=int, default=0)
+    ap.add_argument("--calibration", choices=("calibrate", "runs"), default="calibrate")
     a = ap.parse_args()
     common = [f"engine.threads={a.threads}", "output.vtk=false", "output.lammps_dump=false"]
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["HOPPERFLOW_CACHE_DIR"] = str(Path(tmp) / "cache")
         t0 = time.perf_counter()
-        for n in CALIBRATION_COUNTS:
-            cal = load_scenario("quick", CALIBRATION + common + [f"particles.count={n}"])
-            sm = run_scenario(cal, Path(tmp) / f"cal{n}").summary
-            record_speed("native", a.threads, sm["particles_inserted"], sm["particle_steps_per_s"])
+        if a.calibration == "calibrate":
+            calibrate(threads=a.threads or None)
+        else:
+            for n in CALIBRATION_COUNTS:
+                cal = load_scenario("quick", CALIBRATION + common + [f"particles.count={n}"])
+                sm = run_scenario(cal, Path(tmp) / f"cal{n}").summary
+                record_speed("native", a.threads, sm["particles_inserted"], sm["particle_steps_per_s"])
         cal_wall = time.perf_counter() - t0
         s = load_scenario(a.preset, a.set + common)
         c = run_cost(s)
@@ -57,6 +64,7 @@ def main() -> None:
                 "threads": a.threads,
                 "preset": a.preset,
                 "set": a.set,
+                "calibration": a.calibration,
                 "calibration_wall_s": round(cal_wall, 2),
                 "estimate_speed": c.speed_particle_steps_per_s,
                 "speed_source": c.speed_source,

@@ -147,3 +147,39 @@ def test_speed_between_cached_counts_from_the_per_step_fit():
     v, src = cost.measured_speed("native", 1, 10_000)
     assert v == pytest.approx(10_000 / (t0 + 10_000 * c), rel=1e-6)
     assert "t0 + N c fitted to 2 finished native run(s) of 300–1000 spheres" in src
+    assert "EXTRAPOLATED to 10000 spheres" in src and "hopperflow calibrate --counts 10000" in src
+
+
+def test_within_three_times_the_largest_run_is_no_extrapolation():
+    for n in (300, 1000):
+        cost.record_speed("native", 1, n, 1e6)
+    assert "EXTRAPOLATED" not in cost.measured_speed("native", 1, 2900)[1]
+
+
+def test_calibrate_records_a_measured_speed_that_the_estimate_then_uses(cache):
+    """`hopperflow calibrate` steps a dense bed of each count and records its speed; a run of a
+    nearby count is then estimated from it ("median of 1 ... run(s) of 400 spheres")."""
+    r = CliRunner().invoke(app, ["calibrate", "--counts", "400", "--seconds", "0.5", "--threads", "1"])
+    assert r.exit_code == 0, r.output
+    assert "400 spheres" in r.output and "particle-steps/s" in r.output
+    rec = json.loads(cache.read_text())
+    (key,) = rec
+    assert key.endswith("/native/threads=1")
+    (row,) = rec[key]
+    assert row["source"] == "calibrate" and row["particles"] == 400 and row["speed"] > 0
+    v, src = cost.measured_speed("native", 1, 500)
+    assert v == row["speed"] and "0 finished run(s), 1 calibration(s) of 400 spheres" in src
+
+
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (["--counts", "5"], "counts = [5]: each must be an integer from 10 to 1e7"),
+        (["--counts", "1000,x"], "--counts = '1000,x': give integers"),
+        (["--seconds", "0.1"], "seconds = 0.1: allowed 0.5 to 600 s"),
+    ],
+)
+def test_calibrate_refuses_bad_input(args, says, cache):
+    r = CliRunner().invoke(app, ["calibrate", *args])
+    assert r.exit_code == 2 and says in r.output
+    assert not cache.exists()

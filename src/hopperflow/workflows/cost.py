@@ -59,14 +59,19 @@ def _read_cache() -> dict:
         return {}
 
 
-def record_speed(engine: str, threads: int | None, particles: int, particle_steps_per_s: float) -> None:
-    """Add a finished run's measured speed to the cache (never fails a run: errors are ignored)."""
+def record_speed(
+    engine: str, threads: int | None, particles: int, particle_steps_per_s: float, source: str = "run"
+) -> None:
+    """Add a finished run's measured speed to the cache (never fails a run: errors are ignored);
+    ``source`` "run" (a finished run, compile included) or "calibrate" (:func:`calibrate`)."""
     if not (particles and particle_steps_per_s and math.isfinite(particle_steps_per_s) and particle_steps_per_s > 0):
         return
     data = _read_cache()
     key = speed_key(engine, threads)
     recs = [r for r in data.get(key, []) if isinstance(r, dict)]
-    recs.append({"particles": int(particles), "speed": float(particle_steps_per_s), "when": time.time()})
+    recs.append(
+        {"particles": int(particles), "speed": float(particle_steps_per_s), "when": time.time(), "source": source}
+    )
     data[key] = recs[-MAX_RECORDS:]
     path = cache_path()
     try:
@@ -90,19 +95,103 @@ def measured_speed(engine: str, threads: int | None, particles: int) -> tuple[fl
         if fit is not None:  # wall per step = t0 + N c over the cached counts (fixed cost per step)
             t0, c = fit
             counts = sorted({int(r["particles"]) for r in recs})
+            beyond = (
+                f"; EXTRAPOLATED to {particles} spheres, {particles / counts[-1]:.0f}× the largest measured run "
+                f"(the cost per sphere-step grows with the count: up to 3× optimistic here, docs/benchmarks.md); "
+                f"`hopperflow calibrate --counts {particles}` measures it"
+                if particles > 3 * counts[-1]
+                else ""
+            )
             return particles / (t0 + particles * c), (
                 f"measured on this machine ({platform.node() or 'host'}): wall per step = t0 + N c fitted to "
                 f"{len(recs)} finished {engine} run(s) of {counts[0]}–{counts[-1]} spheres (t0 = {t0:.3g} s, "
-                f"c = {c:.3g} s per sphere-step), {where}"
+                f"c = {c:.3g} s per sphere-step), {where}{beyond}"
             )
         near = [min(recs, key=lambda r: abs(math.log(r["particles"] / max(particles, 1))))]
     speed = float(statistics.median(r["speed"] for r in near))
     counts = sorted({int(r["particles"]) for r in near})
     shown = ", ".join(str(c) for c in counts[:4]) + (" …" if len(counts) > 4 else "")
-    return speed, (
-        f"measured on this machine ({platform.node() or 'host'}): median of {len(near)} finished "
-        f"{engine} run(s) of {shown} spheres, {where}"
+    ncal = sum(1 for r in near if r.get("source") == "calibrate")
+    kinds = (
+        f"{len(near) - ncal} finished run(s), {ncal} calibration(s)"
+        if ncal
+        else f"{len(near)} finished {engine} run(s)"
     )
+    return speed, (
+        f"measured on this machine ({platform.node() or 'host'}): median of {kinds} of {shown} spheres, {where}"
+    )
+
+
+CALIBRATION_COUNTS = (1000, 8000, 32000)
+CALIBRATION_SECONDS = 3.0
+
+
+def calibrate(
+    threads: int | None = None,
+    counts: tuple[int, ...] = CALIBRATION_COUNTS,
+    seconds: float = CALIBRATION_SECONDS,
+    law: str | None = None,
+    progress=None,
+) -> list[dict]:
+    """Measure this machine's native-engine speed (particle-steps per wall second) at the sphere
+    ``counts`` and record it in the speed cache (:func:`record_speed`, source "calibrate"), so
+    that run estimates at those counts are measured, not extrapolated from small runs. Each count:
+    the quick preset's hopper (R = 1 m, a 2 m cylinder) holding N equal spheres on a touching
+    square lattice (spacing = d, d = (0.7 π R² H / N)^(1/3): 70 % of the cylinder) with the
+    bottom cap closed, the contact law ``law`` (default the preset's), Δt auto; after 10 warm-up
+    steps (the compile, or loading it from numba's disk cache) it steps for ``seconds`` of wall
+    time. The lattice is a dense, touching bed falling into the cone: per sphere-step it costs
+    what a discharging bed costs (docs/benchmarks.md: the 50 000-sphere check). Returns one dict
+    per count: particles, diameter_m, steps, wall_s, particle_steps_per_s."""
+    import numpy as np
+
+    from ..engines.native.simulation import Simulation
+    from ..io.particles import ParticleSet
+    from ..model.scenario import load_scenario
+
+    bad = [n for n in counts if not (isinstance(n, int) and 10 <= n <= 10_000_000)]
+    if bad or not counts:
+        raise ValueError(f"calibrate: counts = {list(counts)}: each must be an integer from 10 to 1e7")
+    if not (0.5 <= seconds <= 600.0 and math.isfinite(seconds)):
+        raise ValueError(f"calibrate: seconds = {seconds}: allowed 0.5 to 600 s per count")
+    out = []
+    for n in counts:
+        base = load_scenario("quick", [])
+        h = base.hopper
+        d = (0.7 * math.pi * h.cylinder_radius**2 * h.cylinder_height / n) ** (1.0 / 3.0)
+        sets = [f"particles.count={n}", f"particles.diameter={d!r}"]
+        if law is not None:
+            sets.append(f"contact.law={law}")
+        if threads:
+            sets.append(f"engine.threads={threads}")
+        s = load_scenario("quick", sets)
+        rmax = h.cylinder_radius - 0.6 * d
+        k = int(rmax / d)
+        g = np.arange(-k, k + 1) * d
+        gx, gy = np.meshgrid(g, g, indexing="ij")
+        keep = gx**2 + gy**2 <= rmax * rmax
+        xy = np.column_stack([gx[keep], gy[keep]])
+        layers = int(math.ceil(n / len(xy)))
+        z = 0.6 * d + d * np.arange(layers)
+        pts = np.concatenate([np.column_stack([xy, np.full(len(xy), zj)]) for zj in z])[:n]
+        pts[:, :2] += np.random.default_rng(n).uniform(-0.005, 0.005, (n, 2)) * d  # break the symmetry
+        sim = Simulation(s, threads=threads)
+        sim.wallset.set_cap(True)
+        sim.add_particles(ParticleSet(pts, np.full(n, d), np.full(n, s.particles.density)))
+        sim.step(10)
+        t0 = time.perf_counter()
+        steps, chunk = 0, 10
+        while (wall := time.perf_counter() - t0) < seconds:
+            sim.step(chunk)
+            steps += chunk
+            chunk = min(chunk * 2, 200)
+        speed = n * steps / wall
+        record_speed("native", threads, n, speed, source="calibrate")
+        row = dict(particles=n, diameter_m=d, steps=steps, wall_s=wall, particle_steps_per_s=speed)
+        out.append(row)
+        if progress is not None:
+            progress(row)
+    return out
 
 
 def _per_step_fit(recs: list[dict]) -> tuple[float, float] | None:
