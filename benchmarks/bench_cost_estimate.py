@@ -1,8 +1,8 @@
 """The run-cost estimate (hopperflow/cost.py) against the measured wall time (docs/analysis.md).
 
 With a fresh speed cache: (1) the calibration records this machine's speed: ``--calibration
-calibrate`` (the default) is `hopperflow calibrate` (cost.calibrate: a dense bed of 1000, 8000
-and 32 000 spheres stepped for 3 s each); ``--calibration runs`` is the first procedure, two
+calibrate`` (the default) is `hopperflow calibrate` (cost.calibrate: short runs of the quick
+preset at 2000 and 10 000 spheres, fill 1.5 s and discharge 1 s simulated); ``--calibration runs`` is the first procedure, two
 short runs of the quick preset (300 and 1000 spheres, 1.5 s simulated; cost.py fits wall per
 step = t0 + N c to them); (2) the estimate of the target run is taken from that cache, as
 `hopperflow run --dry-run` prints it; (3) the target run is run and its wall time measured.

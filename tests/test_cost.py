@@ -157,26 +157,25 @@ def test_within_three_times_the_largest_run_is_no_extrapolation():
 
 
 def test_calibrate_records_a_measured_speed_that_the_estimate_then_uses(cache):
-    """`hopperflow calibrate` steps a dense bed of each count and records its speed; a run of a
-    nearby count is then estimated from it ("median of 1 ... run(s) of 400 spheres")."""
-    r = CliRunner().invoke(app, ["calibrate", "--counts", "400", "--seconds", "0.5", "--threads", "1"])
+    """`hopperflow calibrate` runs the quick preset at each count and records its speed; a run of a
+    nearby count is then estimated from it ("... 1 calibration(s) of 200 spheres")."""
+    r = CliRunner().invoke(app, ["calibrate", "--counts", "200", "--threads", "1"])
     assert r.exit_code == 0, r.output
-    assert "400 spheres" in r.output and "particle-steps/s" in r.output
+    assert "200 spheres" in r.output and "particle-steps/s" in r.output
     rec = json.loads(cache.read_text())
     (key,) = rec
     assert key.endswith("/native/threads=1")
     (row,) = rec[key]
-    assert row["source"] == "calibrate" and row["particles"] == 400 and row["speed"] > 0
-    v, src = cost.measured_speed("native", 1, 500)
-    assert v == row["speed"] and "0 finished run(s), 1 calibration(s) of 400 spheres" in src
+    assert row["source"] == "calibrate" and row["particles"] == 200 and row["speed"] > 0
+    v, src = cost.measured_speed("native", 1, 300)
+    assert v == row["speed"] and "0 finished run(s), 1 calibration(s) of 200 spheres" in src
 
 
 @pytest.mark.parametrize(
     ("args", "says"),
     [
-        (["--counts", "5"], "counts = [5]: each must be an integer from 10 to 1e7"),
+        (["--counts", "5"], "counts = [5]: each must be an integer from 100 to 200000"),
         (["--counts", "1000,x"], "--counts = '1000,x': give integers"),
-        (["--seconds", "0.1"], "seconds = 0.1: allowed 0.5 to 600 s"),
     ],
 )
 def test_calibrate_refuses_bad_input(args, says, cache):

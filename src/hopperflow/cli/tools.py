@@ -103,34 +103,32 @@ def init_cmd(
 
 
 def calibrate_cmd(
-    counts: str = typer.Option(
-        "1000,8000,32000", "--counts", help="sphere counts to measure, comma-separated (10 to 1e7)"
-    ),
-    seconds: float = typer.Option(3.0, "--seconds", help="wall seconds of stepping per count (0.5 to 600)"),
+    counts: str = typer.Option("2000,10000", "--counts", help="sphere counts to run, comma-separated (100 to 200000)"),
     threads: int | None = typer.Option(None, "--threads", help="CPU threads (default: all cores)"),
     law: str | None = typer.Option(None, "--law", help="contact law (default: the quick preset's)"),
 ) -> None:
-    """Measure this machine's speed (native engine) at a few sphere counts, for run estimates.
+    """Measure this machine's speed (native engine) with short runs at a few sphere counts.
 
     `run --dry-run` and `study --dry-run` estimate the wall time from the speeds of finished runs
     on this machine; past 3× the largest of them the estimate is an extrapolation, and the cost per
-    sphere-step grows with the count. This steps a dense bed of each count for a few seconds and
-    records the speed (particle-steps per second) in the speed cache."""
+    sphere-step grows with the count. This runs the quick preset at each count (fill 1.5 s,
+    discharge 1 s simulated, about a minute for the default counts) and records its speed
+    (particle-steps per second) in the speed cache."""
     from ..workflows.cost import cache_path, calibrate
 
     try:
         ns = tuple(int(c) for c in counts.split(",") if c.strip())
     except ValueError:
-        _fail(f"--counts = {counts!r}: give integers separated by commas, e.g. 1000,8000,32000")
+        _fail(f"--counts = {counts!r}: give integers separated by commas, e.g. 2000,10000")
 
     def show(row: dict) -> None:
         typer.echo(
-            f"{row['particles']:>9d} spheres (d = {row['diameter_m']:.3g} m): {row['steps']} steps in "
-            f"{row['wall_s']:.1f} s, {row['particle_steps_per_s']:.3g} particle-steps/s"
+            f"{row['particles']:>9d} spheres (d = {row['diameter_m']:.3g} m): {row['particle_steps']:.3g} "
+            f"particle-steps in {row['wall_s']:.1f} s, {row['particle_steps_per_s']:.3g} particle-steps/s"
         )
 
     try:
-        calibrate(threads=threads, counts=ns, seconds=seconds, law=law, progress=show)
+        calibrate(threads=threads, counts=ns, law=law, progress=show)
     except ValueError as err:
         _fail(str(err))
     typer.echo(f"recorded in {cache_path()}")

@@ -122,72 +122,56 @@ def measured_speed(engine: str, threads: int | None, particles: int) -> tuple[fl
     )
 
 
-CALIBRATION_COUNTS = (1000, 8000, 32000)
-CALIBRATION_SECONDS = 3.0
+CALIBRATION_COUNTS = (2000, 10000)
+CALIBRATION_TIMES = ("protocol.fill_time=1.5", "protocol.run_time=1.0")
 
 
 def calibrate(
     threads: int | None = None,
     counts: tuple[int, ...] = CALIBRATION_COUNTS,
-    seconds: float = CALIBRATION_SECONDS,
     law: str | None = None,
     progress=None,
 ) -> list[dict]:
-    """Measure this machine's native-engine speed (particle-steps per wall second) at the sphere
-    ``counts`` and record it in the speed cache (:func:`record_speed`, source "calibrate"), so
-    that run estimates at those counts are measured, not extrapolated from small runs. Each count:
-    the quick preset's hopper (R = 1 m, a 2 m cylinder) holding N equal spheres on a touching
-    square lattice (spacing = d, d = (0.7 π R² H / N)^(1/3): 70 % of the cylinder) with the
-    bottom cap closed, the contact law ``law`` (default the preset's), Δt auto; after 10 warm-up
-    steps (the compile, or loading it from numba's disk cache) it steps for ``seconds`` of wall
-    time. The lattice is a dense, touching bed falling into the cone: per sphere-step it costs
-    what a discharging bed costs (docs/benchmarks.md: the 50 000-sphere check). Returns one dict
-    per count: particles, diameter_m, steps, wall_s, particle_steps_per_s."""
-    import numpy as np
+    """Measure this machine's native-engine speed (particle-steps per wall second, compile
+    included) at the sphere ``counts`` and record it in the speed cache (:func:`record_speed`,
+    source "calibrate"), so that estimates of larger runs come from runs of a size where the cost
+    per sphere-step has grown as it does (memory traffic), not from small ones. Each count is a
+    short run of the quick preset (fill 1.5 s, discharge 1.0 s simulated, no output files) with
+    N spheres of d = 0.1 m × (3000/N)^(1/3) (the preset's fill fraction), the contact law ``law``
+    (default the preset's): fill, settle and discharge, as the runs it stands for. About a minute
+    for the default counts on one core (docs/benchmarks.md). Returns one dict per count:
+    particles, diameter_m, particle_steps, wall_s, particle_steps_per_s."""
+    import tempfile
 
-    from ..engines.native.simulation import Simulation
-    from ..io.particles import ParticleSet
     from ..model.scenario import load_scenario
+    from .api import run_scenario
 
-    bad = [n for n in counts if not (isinstance(n, int) and 10 <= n <= 10_000_000)]
+    bad = [n for n in counts if not (isinstance(n, int) and 100 <= n <= 200_000)]
     if bad or not counts:
-        raise ValueError(f"calibrate: counts = {list(counts)}: each must be an integer from 10 to 1e7")
-    if not (0.5 <= seconds <= 600.0 and math.isfinite(seconds)):
-        raise ValueError(f"calibrate: seconds = {seconds}: allowed 0.5 to 600 s per count")
+        raise ValueError(f"calibrate: counts = {list(counts)}: each must be an integer from 100 to 200000")
     out = []
     for n in counts:
-        base = load_scenario("quick", [])
-        h = base.hopper
-        d = (0.7 * math.pi * h.cylinder_radius**2 * h.cylinder_height / n) ** (1.0 / 3.0)
-        sets = [f"particles.count={n}", f"particles.diameter={d!r}"]
+        d = 0.1 * (3000.0 / n) ** (1.0 / 3.0)
+        sets = [f"particles.count={n}", f"particles.diameter={d!r}", *CALIBRATION_TIMES]
+        sets += ["output.vtk=false", "output.lammps_dump=false"]
         if law is not None:
             sets.append(f"contact.law={law}")
         if threads:
             sets.append(f"engine.threads={threads}")
         s = load_scenario("quick", sets)
-        rmax = h.cylinder_radius - 0.6 * d
-        k = int(rmax / d)
-        g = np.arange(-k, k + 1) * d
-        gx, gy = np.meshgrid(g, g, indexing="ij")
-        keep = gx**2 + gy**2 <= rmax * rmax
-        xy = np.column_stack([gx[keep], gy[keep]])
-        layers = int(math.ceil(n / len(xy)))
-        z = 0.6 * d + d * np.arange(layers)
-        pts = np.concatenate([np.column_stack([xy, np.full(len(xy), zj)]) for zj in z])[:n]
-        pts[:, :2] += np.random.default_rng(n).uniform(-0.005, 0.005, (n, 2)) * d  # break the symmetry
-        sim = Simulation(s, threads=threads)
-        sim.wallset.set_cap(True)
-        sim.add_particles(ParticleSet(pts, np.full(n, d), np.full(n, s.particles.density)))
-        sim.step(10)
-        t0 = time.perf_counter()
-        steps, chunk = 0, 10
-        while (wall := time.perf_counter() - t0) < seconds:
-            sim.step(chunk)
-            steps += chunk
-            chunk = min(chunk * 2, 200)
-        speed = n * steps / wall
-        record_speed("native", threads, n, speed, source="calibrate")
-        row = dict(particles=n, diameter_m=d, steps=steps, wall_s=wall, particle_steps_per_s=speed)
+        with tempfile.TemporaryDirectory(prefix="hopperflow-calibrate-") as tmp:
+            t0 = time.perf_counter()
+            sm = run_scenario(s, tmp).summary
+            wall = time.perf_counter() - t0
+        speed = float(sm["particle_steps"]) / wall
+        record_speed("native", threads, int(sm["particles_inserted"]), speed, source="calibrate")
+        row = dict(
+            particles=int(sm["particles_inserted"]),
+            diameter_m=d,
+            particle_steps=float(sm["particle_steps"]),
+            wall_s=wall,
+            particle_steps_per_s=speed,
+        )
         out.append(row)
         if progress is not None:
             progress(row)
