@@ -18,6 +18,13 @@ any run on this machine it uses the table :data:`hopperflow.workflows.study.THRO
 and says that this is not a measurement of this machine. Small runs are slower per particle-step
 (fixed costs per step), which is why the cache is keyed by the count too.
 
+Per sphere-step, large runs cost more than small ones (memory traffic, the neighbour rebuilds of
+the fill and the discharge: 2–3× from 1000 to 50 000 spheres on the 2-core VM,
+docs/benchmarks.md), so an estimate far past the largest measured count is optimistic: past 3×
+it says EXTRAPOLATED. ``hopperflow calibrate`` (:func:`calibrate`) records this machine's speed
+with short real runs at 2000 and 10 000 spheres (about 40 s); with it the quick preset's estimate
+was 0.77× and a 50 000-sphere run's 1.25× of the measured wall time (docs/benchmarks.md).
+
 Above :data:`WARN_WALL_S` (1 h) the estimate carries a warning naming the biggest cost driver:
 the number of steps T/Δt (a small sphere and a stiff material: Δt ∝ d √(ρ/E)) or the sphere count.
 """
@@ -97,7 +104,7 @@ def measured_speed(engine: str, threads: int | None, particles: int) -> tuple[fl
             counts = sorted({int(r["particles"]) for r in recs})
             beyond = (
                 f"; EXTRAPOLATED to {particles} spheres, {particles / counts[-1]:.0f}× the largest measured run "
-                f"(the cost per sphere-step grows with the count: up to 3× optimistic here, docs/benchmarks.md); "
+                f"(the cost per sphere-step grows with the count, so this may be optimistic: docs/benchmarks.md); "
                 f"`hopperflow calibrate --counts {particles}` measures it"
                 if particles > 3 * counts[-1]
                 else ""
