@@ -18,6 +18,13 @@ any run on this machine it uses the table :data:`hopperflow.workflows.study.THRO
 and says that this is not a measurement of this machine. Small runs are slower per particle-step
 (fixed costs per step), which is why the cache is keyed by the count too.
 
+Per sphere-step, large runs cost more than small ones (memory traffic, the neighbour rebuilds of
+the fill and the discharge: 2–3× from 1000 to 50 000 spheres on the 2-core VM,
+docs/benchmarks.md), so an estimate far past the largest measured count is optimistic: past 3×
+it says EXTRAPOLATED. ``hopperflow calibrate`` (:func:`calibrate`) records this machine's speed
+with short real runs at 2000 and 10 000 spheres (about 40 s); with it the quick preset's estimate
+was 0.77× and a 50 000-sphere run's 1.25× of the measured wall time (docs/benchmarks.md).
+
 Above :data:`WARN_WALL_S` (1 h) the estimate carries a warning naming the biggest cost driver:
 the number of steps T/Δt (a small sphere and a stiff material: Δt ∝ d √(ρ/E)) or the sphere count.
 """
@@ -59,14 +66,19 @@ def _read_cache() -> dict:
         return {}
 
 
-def record_speed(engine: str, threads: int | None, particles: int, particle_steps_per_s: float) -> None:
-    """Add a finished run's measured speed to the cache (never fails a run: errors are ignored)."""
+def record_speed(
+    engine: str, threads: int | None, particles: int, particle_steps_per_s: float, source: str = "run"
+) -> None:
+    """Add a finished run's measured speed to the cache (never fails a run: errors are ignored);
+    ``source`` "run" (a finished run, compile included) or "calibrate" (:func:`calibrate`)."""
     if not (particles and particle_steps_per_s and math.isfinite(particle_steps_per_s) and particle_steps_per_s > 0):
         return
     data = _read_cache()
     key = speed_key(engine, threads)
     recs = [r for r in data.get(key, []) if isinstance(r, dict)]
-    recs.append({"particles": int(particles), "speed": float(particle_steps_per_s), "when": time.time()})
+    recs.append(
+        {"particles": int(particles), "speed": float(particle_steps_per_s), "when": time.time(), "source": source}
+    )
     data[key] = recs[-MAX_RECORDS:]
     path = cache_path()
     try:
@@ -90,19 +102,87 @@ def measured_speed(engine: str, threads: int | None, particles: int) -> tuple[fl
         if fit is not None:  # wall per step = t0 + N c over the cached counts (fixed cost per step)
             t0, c = fit
             counts = sorted({int(r["particles"]) for r in recs})
+            beyond = (
+                f"; EXTRAPOLATED to {particles} spheres, {particles / counts[-1]:.0f}× the largest measured run "
+                f"(the cost per sphere-step grows with the count, so this may be optimistic: docs/benchmarks.md); "
+                f"`hopperflow calibrate --counts {particles}` measures it"
+                if particles > 3 * counts[-1]
+                else ""
+            )
             return particles / (t0 + particles * c), (
                 f"measured on this machine ({platform.node() or 'host'}): wall per step = t0 + N c fitted to "
                 f"{len(recs)} finished {engine} run(s) of {counts[0]}–{counts[-1]} spheres (t0 = {t0:.3g} s, "
-                f"c = {c:.3g} s per sphere-step), {where}"
+                f"c = {c:.3g} s per sphere-step), {where}{beyond}"
             )
         near = [min(recs, key=lambda r: abs(math.log(r["particles"] / max(particles, 1))))]
     speed = float(statistics.median(r["speed"] for r in near))
     counts = sorted({int(r["particles"]) for r in near})
     shown = ", ".join(str(c) for c in counts[:4]) + (" …" if len(counts) > 4 else "")
-    return speed, (
-        f"measured on this machine ({platform.node() or 'host'}): median of {len(near)} finished "
-        f"{engine} run(s) of {shown} spheres, {where}"
+    ncal = sum(1 for r in near if r.get("source") == "calibrate")
+    kinds = (
+        f"{len(near) - ncal} finished run(s), {ncal} calibration(s)"
+        if ncal
+        else f"{len(near)} finished {engine} run(s)"
     )
+    return speed, (
+        f"measured on this machine ({platform.node() or 'host'}): median of {kinds} of {shown} spheres, {where}"
+    )
+
+
+CALIBRATION_COUNTS = (2000, 10000)
+CALIBRATION_TIMES = ("protocol.fill_time=1.5", "protocol.run_time=1.0")
+
+
+def calibrate(
+    threads: int | None = None,
+    counts: tuple[int, ...] = CALIBRATION_COUNTS,
+    law: str | None = None,
+    progress=None,
+) -> list[dict]:
+    """Measure this machine's native-engine speed (particle-steps per wall second, compile
+    included) at the sphere ``counts`` and record it in the speed cache (:func:`record_speed`,
+    source "calibrate"), so that estimates of larger runs come from runs of a size where the cost
+    per sphere-step has grown as it does (memory traffic), not from small ones. Each count is a
+    short run of the quick preset (fill 1.5 s, discharge 1.0 s simulated, no output files) with
+    N spheres of d = 0.1 m × (3000/N)^(1/3) (the preset's fill fraction), the contact law ``law``
+    (default the preset's): fill, settle and discharge, as the runs it stands for. About a minute
+    for the default counts on one core (docs/benchmarks.md). Returns one dict per count:
+    particles, diameter_m, particle_steps, wall_s, particle_steps_per_s."""
+    import tempfile
+
+    from ..model.scenario import load_scenario
+    from .api import run_scenario
+
+    bad = [n for n in counts if not (isinstance(n, int) and 100 <= n <= 200_000)]
+    if bad or not counts:
+        raise ValueError(f"calibrate: counts = {list(counts)}: each must be an integer from 100 to 200000")
+    out = []
+    for n in counts:
+        d = 0.1 * (3000.0 / n) ** (1.0 / 3.0)
+        sets = [f"particles.count={n}", f"particles.diameter={d!r}", *CALIBRATION_TIMES]
+        sets += ["output.vtk=false", "output.lammps_dump=false"]
+        if law is not None:
+            sets.append(f"contact.law={law}")
+        if threads:
+            sets.append(f"engine.threads={threads}")
+        s = load_scenario("quick", sets)
+        with tempfile.TemporaryDirectory(prefix="hopperflow-calibrate-") as tmp:
+            t0 = time.perf_counter()
+            sm = run_scenario(s, tmp).summary
+            wall = time.perf_counter() - t0
+        speed = float(sm["particle_steps"]) / wall
+        record_speed("native", threads, int(sm["particles_inserted"]), speed, source="calibrate")
+        row = dict(
+            particles=int(sm["particles_inserted"]),
+            diameter_m=d,
+            particle_steps=float(sm["particle_steps"]),
+            wall_s=wall,
+            particle_steps_per_s=speed,
+        )
+        out.append(row)
+        if progress is not None:
+            progress(row)
+    return out
 
 
 def _per_step_fit(recs: list[dict]) -> tuple[float, float] | None:
@@ -135,6 +215,7 @@ def speed_for(engine: str, threads: int | None, particles: int) -> tuple[float, 
         (
             f"NOT measured on this machine: the table value ({THROUGHPUT_SOURCE.get(engine, '')}); a finished "
             "run records this machine's speed for the next estimate"
+            + ("; so does `hopperflow calibrate` (a few seconds)" if engine == "native" else "")
         ),
         False,
     )
