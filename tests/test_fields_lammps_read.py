@@ -162,6 +162,18 @@ def test_the_outlet_slab_gives_the_outlet_pressure_of_the_whole_frame():
     assert part == pytest.approx(whole, rel=1e-12)
 
 
+def test_an_empty_hopper_has_no_outlet_pressure():
+    """A row after the hopper emptied: no atom, and LAMMPS prints a mean diameter of 0 (a run with
+    ``stop_when_empty`` ends there). p_outlet is 0, not a division by zero."""
+    from hopperflow.measure.fields_run import outlet_pressure
+
+    st = SimpleNamespace(
+        x=np.zeros((0, 3)), v=np.zeros((0, 3)), rad=np.zeros(0), mass=np.zeros(0), alive=np.zeros(0, np.uint8)
+    )
+    c = SimpleNamespace(pair_i=np.zeros(0, np.int64), pair_j=np.zeros(0, np.int64), pair_f=np.zeros((0, 3)))
+    assert outlet_pressure(st, c, -0.8, 0.35, mean_diameter=0.0) == 0.0
+
+
 def test_a_step_printed_twice_keeps_its_first_row(tmp_path):
     """``fix print`` prints a step again at the next run's setup (a chunk boundary), after that
     run's force evaluation; the dumps wrote the step once, at its end: the first row is kept. A

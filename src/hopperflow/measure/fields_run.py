@@ -82,7 +82,10 @@ def outlet_pressure(sim, contacts, z_plane: float, radius: float, mean_diameter:
     a = sim.alive == 1
     d = 2.0 * sim.rad[a]
     near = (np.abs(x[a, 2] - z_plane) < 0.5 * d) & (np.hypot(x[a, 0], x[a, 1]) < radius)
-    dbar = float(mean_diameter) if mean_diameter is not None else (float(np.mean(d)) if len(d) else 1.0)
+    if mean_diameter is not None and mean_diameter > 0:
+        dbar = float(mean_diameter)
+    else:  # an empty hopper (LAMMPS prints a mean diameter of 0 with no atoms): no kinetic part
+        dbar = float(np.mean(d)) if len(d) else 1.0
     kinetic = float(np.sum(sim.mass[a][near] * sim.v[a][near, 2] ** 2)) / dbar
     return (contact + kinetic) / area
 
