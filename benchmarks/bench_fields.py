@@ -9,9 +9,10 @@ the shared machine's drift — the time spent inside the field recorder's method
 (``hopperflow.measure.fields_run``: the time-series columns, the fill-end bed, the discharge samples,
 the files, the orifice report) as a share of the rest of the same run's wall time. Per run also:
 the engine's own wall time and particle-steps, and with fields the time spent drawing the field
-figures (``present.plot_fields.plot_run_fields``, the same for every engine) and, on LAMMPS,
-reading its field dumps back (``engines.lammps.fields.run_fields``, the recorder's calls
-included); last, the overhead without the figures' median.
+figures (``present.plot_fields.plot_run_fields``, the same for every engine: since 2026-12-18
+drawn by ``hopperflow analyze RUN``, not by the run, so timed here after the run and apart from
+its wall time) and, on LAMMPS, reading its field dumps back (``engines.lammps.fields.run_fields``,
+the recorder's calls included).
 Figures: docs/benchmarks.md.
 """
 
@@ -92,6 +93,8 @@ def main() -> None:
                 extra = f" (engine {engine:.2f} s, {steps:.4g} particle-steps"
                 if mode == "on":
                     shares.append(SPENT["s"] / (t - SPENT["s"]))
+                    if not SPENT["figures"]:  # drawn by `hopperflow analyze RUN`, after the run: timed apart
+                        _plot_fields.plot_run_fields(Path(tmp) / f"{mode}{k}")
                     figures.append(SPENT["figures"])
                     extra += f", field figures {SPENT['figures']:.2f} s"
                     if SPENT["lammps_read"]:
@@ -105,8 +108,8 @@ def main() -> None:
     print(f"field recorder: {100 * statistics.median(shares):.1f} % of the run's other wall time (median)")
     fig = statistics.median(figures)
     print(
-        f"field figures (present.plot_fields, any engine): median {fig:.2f} s; without them the fields add "
-        f"{100 * ((on - fig) / off - 1):.1f} % (wall, medians)"
+        f"field figures (present.plot_fields, any engine; drawn by `hopperflow analyze RUN`, not in the run's wall "
+        f"time above): median {fig:.2f} s = {100 * fig / off:.1f} % of the off run"
     )
 
 

@@ -189,7 +189,13 @@ def test_native_and_lammps_discharge_fields_agree(tmp_path, native_bed):
     a, c = sn["orifice"]["v0_over_sqrt_gD"], o["v0_over_sqrt_gD"]
     assert 0.3 < a < 3.0 and 0.3 < c < 3.0
     assert abs(a - c) <= 3.0 * sigma, (a, c, sigma)
-    # the figures and analyze's outlet pressure, as for a native run
+    # the figures (drawn by `hopperflow analyze RUN`) and analyze's outlet pressure, as for a native run
+    from typer.testing import CliRunner
+
+    from hopperflow.cli import app
+
+    res = CliRunner().invoke(app, ["analyze", str(lam)])
+    assert res.exit_code == 0, res.output
     for png in ("map_discharge_0_0.5", "orifice", "outlet_pressure", "wall_stress"):
         assert (lam / "fields" / f"{png}.png").stat().st_size > 1000, png
     from hopperflow.analysis import analyze

@@ -99,7 +99,15 @@ def test_a_run_writes_fields_wall_stress_and_the_static_bed(fields_run):
     data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
     assert np.all(data["wall_force_z_N"] <= 0.0) and np.all(np.isfinite(data["p_outlet_Pa"]))
     assert data["p_outlet_Pa"][0] > 0
-    # the figures (drawn by the API's figure hook), every one with its file
+    # the figures: drawn by `hopperflow analyze RUN` (not by the run), every one with its file
+    assert not list((out / "fields").glob("*.png"))
+    from typer.testing import CliRunner
+
+    from hopperflow.cli import app
+
+    res = CliRunner().invoke(app, ["analyze", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "field figures:" in res.output
     for png in ("map_fill_end", "map_discharge_0_0.5", "wall_stress", "outlet_pressure", "janssen"):
         assert (out / "fields" / f"{png}.png").stat().st_size > 1000, png
     # analyze: the case gets p_out/p_sat, and so does the criterion row

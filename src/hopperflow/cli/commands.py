@@ -199,6 +199,8 @@ def _print_run_summary(s, out_dir: Path, sm: dict) -> None:
     for note in (sm.get("counting") or {}).get("notes") or []:
         typer.echo(f"note: {note}")
     typer.echo(f"figure: {out_dir / 'flow_rate.png'}")
+    if (out_dir / "fields").is_dir():
+        typer.echo(f"fields: {out_dir / 'fields'} (npz, vtu); their figures: hopperflow analyze {out_dir}")
 
 
 class Target(str, Enum):

@@ -143,6 +143,12 @@ def analyze_cmd(
 
     typer.echo(analysis_text(res, page_width(), wide))
     typer.echo(f"wrote {path / 'analysis.json'}")
+    if not is_study_dir(path) and (path / "fields").is_dir():  # a run with [output] fields: its figures
+        from ..present.plot_fields import plot_run_fields
+
+        figs = plot_run_fields(path)
+        if figs:
+            typer.echo(f"field figures: {len(figs)} in {path / 'fields'} ({', '.join(p.name for p in figs)})")
 
 
 def report_cmd(

@@ -46,13 +46,10 @@ def _hooks():
     from ..present.plots import plot_flow_rate
 
     def figure(timeseries, path, *, summary=None, title=""):
-        """The flow-rate figure, and with ``[output] fields`` the field figures in fields/."""
-        out = plot_flow_rate(timeseries, path, summary=summary, title=title)
-        if summary and "static_force_balance" in summary:
-            from ..present.plot_fields import plot_run_fields
-
-            plot_run_fields(Path(path).parent, summary)
-        return out
+        """The flow-rate figure. The field figures of a run with ``[output] fields`` are drawn by
+        ``hopperflow analyze RUN`` and the report (:func:`hopperflow.present.plot_fields.plot_run_fields`,
+        ~1.5 s: a fixed cost that outweighed the fields' own on short runs, docs/benchmarks.md)."""
+        return plot_flow_rate(timeseries, path, summary=summary, title=title)
 
     return classify_discharge, figure
 
