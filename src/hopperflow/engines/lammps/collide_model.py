@@ -41,7 +41,16 @@ def scenario_for_collision(spec) -> Setup:
 def lammps_model_collision(spec, native: dict | None = None) -> dict:
     """``collide`` through LAMMPS (``pair_style granular`` / ``fix wall/gran granular``) with
     the native run's time step and step count (``native``: its result; run here when None):
-    restitution, most compressive and most tensile normal force (N)."""
+    restitution, most compressive and most tensile normal force (N), and the rebound tangential
+    velocity (m/s) and spin (rad/s) of the body the native run reports, in the native frame.
+
+    Frames: the native wall is z = 0 with the tangent along x and the spin about y; LAMMPS's
+    (:func:`.collide.lammps_collision`) is x = 0 with the tangent along z. The rotation taking
+    native (x, y, z) to LAMMPS (z, −y, x) is proper, so the native spin ω_y is LAMMPS's −ω_y:
+    the wall sphere is given spin −``spec.spin`` there (with +``spec.spin`` its contact point
+    slid at v_t + Rω instead of v_t − Rω) and its rebound spin is read back negated. Head-on
+    sphere–sphere (the only sphere–sphere case run, see the spin check below): native body 0 is
+    LAMMPS's sphere 1, both tangential quantities 0."""
     from .collide import lammps_collision
 
     if spec.roll or spec.twist or spec.incline_deg > 0:
@@ -67,12 +76,20 @@ def lammps_model_collision(spec, native: dict | None = None) -> dict:
         # LAMMPS's sphere 2 is at rest: the same relative velocity is twice ours per sphere
         speed=2.0 * spec.speed if two else spec.speed,
         angle_deg=spec.angle_deg,
-        spin=spec.spin,
+        spin=-spec.spin if not two else spec.spin,
         wall=spec.target == "wall",
         dt=dt,
         steps=steps,
     )
     fn = np.asarray(res["normal_force"])
+    v_out, w_out = np.asarray(res["v_out"]), np.asarray(res["w_out"])
+    if two:
+        # LAMMPS's sphere 2 was at rest: sphere 1's velocity in the centre-of-mass frame (equal
+        # masses) is v1 − (v1,0 + v2,0)/2 = v1 − (initial v1)/2
+        th = np.radians(spec.angle_deg)
+        vt_out = float(v_out[2] - spec.speed * np.sin(th))
+    else:
+        vt_out = float(v_out[2])
     return {
         "engine": "lammps",
         "timestep_s": dt,
@@ -80,4 +97,56 @@ def lammps_model_collision(spec, native: dict | None = None) -> dict:
         "restitution_normal": float(res["restitution"]),
         "max_normal_force_N": float(fn.max()),
         "min_normal_force_N": float(min(fn.min(), 0.0)),
+        "rebound_tangential_velocity_m_s": vt_out,
+        "rebound_angular_velocity_rad_s": float(-w_out[1]),
     }
+
+
+# the comparison of docs/lammps.md, "Composed models: every combination" (tests/test_submodels_lammps.py and
+# benchmarks/lammps_submodel_sweep.py): relative tolerance of each quantity
+RTOL = 0.01
+
+
+def compare_model_collision(spec, native: dict, lmp: dict) -> list[dict]:
+    """The native ``collide`` (:func:`hopperflow.engines.collide_model.simulate_model_collision`)
+    against :func:`lammps_model_collision` of the same ``spec``: one row per quantity,
+    {quantity, native, lammps, diff (|Δ|), scale, rel (|Δ|/scale), ok (rel ≤ :data:`RTOL`), rule}.
+
+    - ``restitution_normal``, ``max_normal_force_N``: |Δ| / |native| ≤ 1 %;
+    - ``min_normal_force_N``: adhesive normal models (jkr, dmt; the pull-off force): |Δ| / |native|
+      ≤ 1 %; the others: both clipped at 0 (LAMMPS's is reported so) and |Δ| ≤ 1 % of the native
+      max force — their most tensile force is the damping force of the last sampled step, a tail
+      near 0 set by where the steps fall;
+    - ``rebound_tangential_velocity_m_s`` and ``rebound_angular_velocity_rad_s``: |Δ| ≤ 1 % of
+      max(|native|, |LAMMPS|, floor), the floor 1e-3 of the incident scale (v_t,in, or the speed
+      when head-on; v_t,in / R for the spin), so that two values at 0 (head-on) agree.
+    """
+    adhesive = spec.normal in ("jkr", "dmt")
+    vt_in = spec.speed * float(np.sin(np.radians(spec.angle_deg)))
+    v_scale = vt_in if vt_in > 0 else spec.speed
+    w_scale = max(abs(spec.spin), v_scale / spec.radius)
+    fmax = abs(native["max_normal_force_N"])
+    rows = []
+
+    def add(q: str, a: float, b: float, scale: float, rule: str) -> None:
+        d = abs(a - b)
+        rel = d / scale if scale > 0 else (0.0 if d == 0 else float("inf"))
+        rows.append(dict(quantity=q, native=a, lammps=b, diff=d, scale=scale, rel=rel, ok=bool(rel <= RTOL), rule=rule))
+
+    for q in ("restitution_normal", "max_normal_force_N"):
+        add(q, native[q], lmp[q], abs(native[q]), "relative")
+    if adhesive:
+        q = "min_normal_force_N"
+        add(q, native[q], lmp[q], abs(native[q]), "relative")
+    else:
+        add(
+            "min_normal_force_N",
+            min(native["min_normal_force_N"], 0.0),
+            min(lmp["min_normal_force_N"], 0.0),
+            fmax,
+            "of max force",
+        )
+    for q, floor in (("rebound_tangential_velocity_m_s", v_scale), ("rebound_angular_velocity_rad_s", w_scale)):
+        a, b = native[q], lmp[q]
+        add(q, a, b, max(abs(a), abs(b), 1e-3 * floor), "relative (floor 1e-3 of the incident scale)")
+    return rows
