@@ -19,6 +19,13 @@ is an argument of the same signature).
         --csv docs/lammps_submodel_sweep.csv
     ... --limit 10            # the first 10 combinations only
     ... --only normal=jkr,damping=velocity
+    ... --targets twist --only 'twisting=sds|marshall' --csv docs/lammps_submodel_sweep_twist.csv
+
+The third target, ``twist`` (not run by default), is ``collide --twist``: the sphere at rest on
+the wall under gravity spinning about the normal at 20 rad/s for 0.5 s, native against
+:func:`~hopperflow.engines.lammps.collide_model.lammps_model_twist` (spin-stop time and final
+spin, :func:`~hopperflow.engines.lammps.collide_model.compare_model_twist`): the impacts have no
+spin about the normal, so twisting acts only there.
 """
 
 from __future__ import annotations
@@ -31,12 +38,22 @@ import time
 from pathlib import Path
 
 from hopperflow.engines.collide import CollisionSpec, simulate_collision
-from hopperflow.engines.lammps.collide_model import compare_model_collision, lammps_model_collision
+from hopperflow.engines.lammps.collide_model import (
+    compare_model_collision,
+    compare_model_twist,
+    lammps_model_collision,
+    lammps_model_twist,
+)
 from hopperflow.engines.lammps.submodels import unsupported
 from hopperflow.model.contact.submodels import KINDS, submodel_names
 
 BASE = dict(radius=0.005, youngs_modulus=1e7, poisson_ratio=0.33, speed=0.5, restitution=0.7, friction=0.3)
-TARGETS = {"wall": dict(angle_deg=30.0, spin=20.0), "sphere": dict(angle_deg=0.0, spin=0.0)}
+TARGETS = {
+    "wall": dict(angle_deg=30.0, spin=20.0),
+    "sphere": dict(angle_deg=0.0, spin=0.0),
+    # collide --twist: at rest on the wall under gravity, spinning about the normal (twisting acts)
+    "twist": dict(twist=True, spin=20.0),
+}
 
 # parameters that make each sub-model act (sphere of R = 5 mm, m = 1.57 g, E = 10 MPa, 0.5 m/s);
 # a sub-model absent here takes its defaults
@@ -61,6 +78,8 @@ QUANTITIES = (
     "min_normal_force_N",
     "rebound_tangential_velocity_m_s",
     "rebound_angular_velocity_rad_s",
+    "spin_stop_time_s",
+    "final_spin_rad_s",
 )
 
 
@@ -74,7 +93,12 @@ def spec_of(combo: dict, target: str) -> CollisionSpec:
     kw: dict = dict(combo)
     for kind, name in combo.items():
         kw.update(PARAMETERS.get((kind, name), {}))
-    return CollisionSpec(target=target, **BASE, **kw, **TARGETS[target])
+    if target == "twist" and combo["normal"] == "jkr":
+        # jkr's default step resolves its tensile range for a separation in 100 steps: 2.8e7
+        # steps in this 0.5 s run (refused above 2e7); a resting contact does not separate, so
+        # it takes the hertz/material default, t_c/400
+        kw["timestep"] = 3.5e-6
+    return CollisionSpec(target="sphere" if target == "sphere" else "wall", **BASE, **kw, **TARGETS[target])
 
 
 def run_one(combo: dict, target: str) -> dict:
@@ -93,10 +117,17 @@ def run_one(combo: dict, target: str) -> dict:
         row["status"] = f"refused by LAMMPS translation: {msg}"
         row["refusal_names_submodel"] = named
         return row
-    native = simulate_collision(spec)
-    lmp = lammps_model_collision(spec, native)
+    try:
+        native = simulate_collision(spec)
+    except ValueError as err:
+        row["status"] = f"invalid: {err}"
+        return row
+    if spec.twist:
+        rows = compare_model_twist(spec, native, lammps_model_twist(spec, native))
+    else:
+        rows = compare_model_collision(spec, native, lammps_model_collision(spec, native))
     ok = True
-    for r in compare_model_collision(spec, native, lmp):
+    for r in rows:
         q = r["quantity"]
         row[f"{q}_native"] = r["native"]
         row[f"{q}_lammps"] = r["lammps"]
@@ -115,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--targets", default="wall,sphere")
     a = ap.parse_args(argv)
     only = dict(kv.split("=", 1) for kv in a.only.split(",") if kv)
-    combos = [c for c in combinations() if all(c[k] == v for k, v in only.items())]
+    combos = [c for c in combinations() if all(c[k] in v.split("|") for k, v in only.items())]
     if a.limit is not None:
         combos = combos[: a.limit]
     targets = a.targets.split(",")
@@ -129,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
             rows.append(row)
             st = row["status"]
             if st in ("pass", "fail"):
-                worst = max(QUANTITIES, key=lambda q: row[f"{q}_rel"])
+                worst = max((q for q in QUANTITIES if f"{q}_rel" in row), key=lambda q: row[f"{q}_rel"])
                 st += f" (worst {worst} {row[f'{worst}_rel']:.2e})"
             print(f"[{i + 1}/{len(combos)}] {'+'.join(combo.values())} {target}: {st[:160]}", flush=True)
     wall = time.time() - t0
@@ -156,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"compared: {len(compared)}, passed: {count(lambda s: s == 'pass')}, failed: {count(lambda s: s == 'fail')}")
     for q in QUANTITIES:
         for target in targets:
-            sel = [r for r in compared if r["target"] == target]
+            sel = [r for r in compared if r["target"] == target and f"{q}_rel" in r]
             if sel:
                 worst = max(sel, key=lambda r: r[f"{q}_rel"])
                 print(

@@ -10,14 +10,21 @@ tangential velocity and spin relative (a floor of 1e-3 of the incident scale for
 Cases: the representative ones of CASES, and every normal × damping pair of the registry
 (PAIRS), each with a rotating choice of tangential / rolling / twisting so that each of those
 is in some case; a pair the LAMMPS translation refuses must be refused naming its sub-model.
-Targets: the wall, oblique 30° with spin 20 rad/s; two spheres head-on without spin."""
+Targets: the wall, oblique 30° with spin 20 rad/s; two spheres head-on without spin. Neither
+spins about the normal, so twisting is checked on ``collide --twist`` (TWIST_CASES: at rest on
+the wall under gravity, spinning about the normal; the spin-stop time and the final spin)."""
 
 import itertools
 
 import pytest
 
 from hopperflow.engines.collide import CollisionSpec, simulate_collision
-from hopperflow.engines.lammps.collide_model import compare_model_collision, lammps_model_collision
+from hopperflow.engines.lammps.collide_model import (
+    compare_model_collision,
+    compare_model_twist,
+    lammps_model_collision,
+    lammps_model_twist,
+)
 from hopperflow.engines.lammps.runner import find_lammps
 from hopperflow.engines.lammps.submodels import unsupported
 from hopperflow.model.contact.submodels import submodel_names
@@ -165,3 +172,18 @@ def test_every_normal_damping_pair(pair, target):
             lammps_model_collision(spec, {"timestep_s": 1e-6, "steps": 10})
         return
     _check(spec)
+
+
+TWIST_CASES = {
+    "sds": dict(twisting="sds", **ACTING[("twisting", "sds")]),
+    "marshall+linear_history": dict(tangential="linear_history", tangential_stiffness=1e3, twisting="marshall"),
+}
+
+
+@pytest.mark.parametrize("case", list(TWIST_CASES))
+def test_twisting_stops_the_spin_as_in_lammps(case):
+    spec = CollisionSpec(target="wall", **BASE, **TWIST_CASES[case], twist=True, spin=20.0)
+    native = simulate_collision(spec)
+    assert native["spin_stop_time_s"] is not None  # the twisting model acts within the run
+    rows = compare_model_twist(spec, native, lammps_model_twist(spec, native))
+    assert all(r["ok"] for r in rows), rows

@@ -4,6 +4,7 @@ Sphere–sphere: two atoms with ``pair_style granular`` / ``gran/hertz/history``
 atom against a ``fix wall/gran`` plane (x = 0). Sphere 1 starts just out of contact and moves
 along +x (the normal) at ``speed·cos(angle)`` with a tangential component ``speed·sin(angle)``
 along z and spin ``spin`` (rad/s) about y; sphere 2 (when present) starts at rest. No gravity.
+:func:`lammps_twist`: one sphere resting on the wall under gravity, spinning about the normal.
 Everything SI; the same scenario constants as a hopper run (a resolved
 :class:`~hopperflow.model.setup.Setup`, or a scenario).
 """
@@ -164,3 +165,62 @@ def _read_frames(path: Path) -> list[tuple[int, np.ndarray]]:
         else:
             k += 1
     return frames[1:]  # frame 0 is the state before the first step
+
+
+def lammps_twist(
+    scenario: SetupOrScenario,
+    *,
+    diameter: float,
+    overlap: float,
+    spin: float,
+    gravity: float,
+    dt: float,
+    steps: int,
+    every: int = 1,
+    workdir: str | Path | None = None,
+) -> dict[str, np.ndarray]:
+    """A sphere resting on the wall plane x = 0 (``fix wall/gran``) under gravity ``gravity``
+    (m/s², along −x, the wall normal) from the overlap ``overlap`` (m), at rest but spinning
+    about the normal at ``spin`` (rad/s): the twisting-resistance counterpart of
+    ``collide --twist`` (:mod:`hopperflow.engines.collide_model`). Returns ``time`` (s) and
+    ``spin`` (ω_x, rad/s) every ``every`` steps, and ``x`` (m) of the centre."""
+    d = diameter
+    r = 0.5 * d
+    rho = scenario.particles.density
+    law = law_commands(scenario)
+    L = 4.0 * d
+    lines = [
+        "units si",
+        "atom_style sphere",
+        "atom_modify map array",
+        "boundary f f f",
+        "newton off",
+        "comm_modify vel yes",
+        f"region box block {-L:.12g} {L:.12g} {-L:.12g} {L:.12g} {-L:.12g} {L:.12g}",
+        "create_box 1 box",
+        f"create_atoms 1 single {r - overlap:.15g} 0 0",
+        f"set group all diameter {d:.15g}",
+        f"set group all density {rho:.15g}",
+        law.pair_style,
+        law.pair_coeff,
+        f"neighbor {0.5 * d:.12g} bin",
+        "neigh_modify delay 0 every 1 check yes",
+        f"timestep {dt:.15g}",
+        "velocity all set 0 0 0",
+        f"set atom 1 omega {spin:.15g} 0 0",
+        f"fix w all wall/gran {law.wall_args} xplane 0 NULL",
+        f"fix g all gravity {gravity:.15g} vector -1 0 0",
+        "fix nve all nve/sphere",
+        f"dump rec all custom {every} twist.dump id x y z vx vy vz omegax omegay omegaz fx fy fz",
+        "dump_modify rec sort id format float %.17g",
+        "thermo 0",
+        f"run {steps}",
+    ]
+    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
+        wd = Path(tmp)
+        (wd / "in.twist").write_text("\n".join(lines) + "\n")
+        run_lammps(find_lammps(1), wd / "in.twist", wd)
+        frames = _read_frames(wd / "twist.dump")
+    step = np.array([fr[0] for fr in frames], dtype=float)
+    a = np.array([fr[1][0] for fr in frames])
+    return {"time": step * dt, "spin": a[:, 7], "x": a[:, 1]}

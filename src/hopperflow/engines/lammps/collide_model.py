@@ -1,6 +1,9 @@
 """``collide`` through LAMMPS for a composed contact model (docs/physics.md, contact sub-models): the cross-check of
 :mod:`hopperflow.engines.collide_model` against ``pair_style granular`` / ``fix wall/gran granular``
-(the model's words from :mod:`.submodels`)."""
+(the model's words from :mod:`.submodels`): impacts (:func:`lammps_model_collision`) and the
+``--twist`` run (:func:`lammps_model_twist`), and the comparison both the sweep
+(benchmarks/lammps_submodel_sweep.py) and tests/test_submodels_lammps.py use
+(:func:`compare_model_collision`, :func:`compare_model_twist`)."""
 
 from __future__ import annotations
 
@@ -102,6 +105,46 @@ def lammps_model_collision(spec, native: dict | None = None) -> dict:
     }
 
 
+def lammps_model_twist(spec, native: dict) -> dict:
+    """``collide --twist`` through LAMMPS (:func:`.collide.lammps_twist`) with the native run's
+    (``native``: :func:`hopperflow.engines.collide_model.simulate_model_collision` of the same
+    ``spec``) time step, step count, start overlap and gravity: the spin about the normal at the
+    end (rad/s) and when it first reached 0 (s; None: it did not), as the native run reports them
+    (the native normal z is LAMMPS's x: ω_z native = ω_x LAMMPS)."""
+    from ...model import materials as mat
+    from .collide import lammps_twist
+
+    if not spec.twist or spec.target != "wall" or spec.roll or spec.incline_deg > 0:
+        raise ValueError("lammps_model_twist: a --twist run on the wall")
+    choice = spec.model_choice()
+    R = spec.radius
+    m = mat.sphere_mass(2 * R, spec.density)
+    g = spec.gravity if spec.gravity > 0 else mat.GRAVITY
+    s = scenario_for_collision(spec)
+    from ...model.contact.model import scenario_coefficients
+
+    cm = scenario_coefficients(s)[1]
+    # the native start (collide_model.simulate_model_collision): the static Hertz overlap
+    if choice.normal == "jkr":
+        d0 = 0.0
+    elif choice.normal == "hooke":
+        d0 = m * g / cm[0]
+    else:
+        d0 = (m * g / (cm[0] * np.sqrt(R))) ** (2.0 / 3.0)
+    steps = int(native["steps"])
+    every = max(1, steps // 20000)
+    res = lammps_twist(
+        s, diameter=2 * R, overlap=d0, spin=spec.spin, gravity=g, dt=native["timestep_s"], steps=steps, every=every
+    )
+    t, w = np.asarray(res["time"]), np.asarray(res["spin"])
+    down = np.nonzero(w <= 0.0)[0] if spec.spin > 0 else np.nonzero(w >= 0.0)[0]
+    return {
+        "engine": "lammps",
+        "final_spin_rad_s": float(w[-1]),
+        "spin_stop_time_s": float(t[down[0]]) if len(down) else None,
+    }
+
+
 # the comparison of docs/lammps.md, "Composed models: every combination" (tests/test_submodels_lammps.py and
 # benchmarks/lammps_submodel_sweep.py): relative tolerance of each quantity
 RTOL = 0.01
@@ -149,4 +192,56 @@ def compare_model_collision(spec, native: dict, lmp: dict) -> list[dict]:
     for q, floor in (("rebound_tangential_velocity_m_s", v_scale), ("rebound_angular_velocity_rad_s", w_scale)):
         a, b = native[q], lmp[q]
         add(q, a, b, max(abs(a), abs(b), 1e-3 * floor), "relative (floor 1e-3 of the incident scale)")
+    return rows
+
+
+def compare_model_twist(spec, native: dict, lmp: dict) -> list[dict]:
+    """A ``collide --twist`` run, native against :func:`lammps_model_twist`, in the rows of
+    :func:`compare_model_collision`: ``spin_stop_time_s`` |Δ| ≤ 1 % of the native time (both
+    None, never stopped: equal), ``final_spin_rad_s`` |Δ| ≤ 1 % of the initial spin (it ends near
+    0, oscillating on the twisting spring, so its own size is no scale)."""
+    rows = []
+    a, b = native["spin_stop_time_s"], lmp["spin_stop_time_s"]
+    if a is None or b is None:
+        same = a is None and b is None
+        rows.append(
+            dict(
+                quantity="spin_stop_time_s",
+                native=a,
+                lammps=b,
+                diff=0.0 if same else float("inf"),
+                scale=1.0,
+                rel=0.0 if same else float("inf"),
+                ok=same,
+                rule="relative; both None (never stopped) agree",
+            )
+        )
+    else:
+        d = abs(a - b)
+        rows.append(
+            dict(
+                quantity="spin_stop_time_s",
+                native=a,
+                lammps=b,
+                diff=d,
+                scale=a,
+                rel=d / a,
+                ok=d / a <= RTOL,
+                rule="relative",
+            )
+        )
+    a, b = native["final_spin_rad_s"], lmp["final_spin_rad_s"]
+    d, scale = abs(a - b), abs(spec.spin)
+    rows.append(
+        dict(
+            quantity="final_spin_rad_s",
+            native=a,
+            lammps=b,
+            diff=d,
+            scale=scale,
+            rel=d / scale,
+            ok=d / scale <= RTOL,
+            rule="of the initial spin",
+        )
+    )
     return rows
