@@ -93,18 +93,7 @@ def lammps_collision(
             f"set atom 1 omega 0 {spin:.15g} 0",
         ]
         sx = "1"
-    lines += [
-        "fix nve all nve/sphere",
-        "dump rec all custom 1 collision.dump id x y z vx vy vz omegax omegay omegaz fx fy fz",
-        "dump_modify rec sort id format float %.17g",
-        "thermo 0",
-        f"run {steps}",
-    ]
-    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
-        wd = Path(tmp)
-        (wd / "in.collide").write_text("\n".join(lines) + "\n")
-        run_lammps(find_lammps(1), wd / "in.collide", wd)
-        frames = _read_frames(wd / "collision.dump")
+    frames = _integrate_and_read(lines, "collision", 1, steps, workdir)
     step = np.array([fr[0] for fr in frames], dtype=float)
     a1 = np.array([fr[1][0] for fr in frames])
     x1, v1, w1, f1 = a1[:, 1:4], a1[:, 4:7], a1[:, 7:10], a1[:, 10:13]
@@ -144,6 +133,24 @@ def lammps_collision(
         "steps": steps,
         "sign": float(sx),
     }
+
+
+def _integrate_and_read(lines: list[str], name: str, every: int, steps: int, workdir) -> list[tuple[int, np.ndarray]]:
+    """``lines`` (the set-up) + nve/sphere and a dump of every atom's id, x, v, ω, f every ``every``
+    steps for ``steps`` steps, run by LAMMPS on one rank in a temporary folder under ``workdir``;
+    returns the dump's frames (:func:`_read_frames`)."""
+    lines = lines + [
+        "fix nve all nve/sphere",
+        f"dump rec all custom {every} {name}.dump id x y z vx vy vz omegax omegay omegaz fx fy fz",
+        "dump_modify rec sort id format float %.17g",
+        "thermo 0",
+        f"run {steps}",
+    ]
+    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
+        wd = Path(tmp)
+        (wd / f"in.{name}").write_text("\n".join(lines) + "\n")
+        run_lammps(find_lammps(1), wd / f"in.{name}", wd)
+        return _read_frames(wd / f"{name}.dump")
 
 
 def _read_frames(path: Path) -> list[tuple[int, np.ndarray]]:
@@ -210,17 +217,8 @@ def lammps_twist(
         f"set atom 1 omega {spin:.15g} 0 0",
         f"fix w all wall/gran {law.wall_args} xplane 0 NULL",
         f"fix g all gravity {gravity:.15g} vector -1 0 0",
-        "fix nve all nve/sphere",
-        f"dump rec all custom {every} twist.dump id x y z vx vy vz omegax omegay omegaz fx fy fz",
-        "dump_modify rec sort id format float %.17g",
-        "thermo 0",
-        f"run {steps}",
     ]
-    with tempfile.TemporaryDirectory(dir=workdir) as tmp:
-        wd = Path(tmp)
-        (wd / "in.twist").write_text("\n".join(lines) + "\n")
-        run_lammps(find_lammps(1), wd / "in.twist", wd)
-        frames = _read_frames(wd / "twist.dump")
+    frames = _integrate_and_read(lines, "twist", every, steps, workdir)
     step = np.array([fr[0] for fr in frames], dtype=float)
     a = np.array([fr[1][0] for fr in frames])
     return {"time": step * dt, "spin": a[:, 7], "x": a[:, 1]}
