@@ -215,7 +215,7 @@ def speed_for(engine: str, threads: int | None, particles: int) -> tuple[float, 
         (
             f"NOT measured on this machine: the table value ({THROUGHPUT_SOURCE.get(engine, '')}); a finished "
             "run records this machine's speed for the next estimate"
-            + ("; so does `hopperflow calibrate` (a few seconds)" if engine == "native" else "")
+            + ("; so does `hopperflow calibrate` (about a minute)" if engine == "native" else "")
         ),
         False,
     )
