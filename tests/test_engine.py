@@ -219,3 +219,23 @@ def test_versions_json_carries_what_the_engine_says_of_itself(tmp_path):
     v = runner._versions("x", Broken)
     assert v["engine_versions_error"] == "RuntimeError: no driver"
     assert json.loads(json.dumps(v)) == v
+
+
+def test_threads_are_set_per_simulation_not_inherited():
+    """numba's thread count is process-wide: a Simulation with threads=None (every core) made
+    after one with threads=1 runs on every core, not on the 1 the first one left behind (before,
+    it did: a run's speed and its parallel summation order depended on what ran before it in the
+    same process)."""
+    import numba
+
+    from hopperflow.engines.native.simulation import Simulation
+    from hopperflow.model.scenario import load_scenario
+
+    s = load_scenario("quick", ["particles.count=10"])
+    every = numba.config.NUMBA_NUM_THREADS
+    Simulation(s, threads=1)
+    assert numba.get_num_threads() == 1
+    sim = Simulation(s, threads=None)
+    assert numba.get_num_threads() == every and sim.nchunk == every
+    Simulation(s, threads=0)
+    assert numba.get_num_threads() == every

@@ -45,7 +45,11 @@ def native_bed(tmp_path_factory):
     """A native fill of 400 spheres: its summary and its bed with the velocities and contact
     histories dropped, so that both engines start from the same state."""
     d = tmp_path_factory.mktemp("fill")
-    native = run_scenario(load_scenario("quick", BASE + ["protocol.run_time=0.1"]), d / "fill", resume=False)
+    # one thread: the bed (and its 1 % force balance at the end of this short fill) the same
+    # whatever the machine's core count
+    native = run_scenario(
+        load_scenario("quick", BASE + ["protocol.run_time=0.1", "engine.threads=1"]), d / "fill", resume=False
+    )
     b = load_bed(d / "fill" / "bed.npz")
     return native.summary, ParticleSet(b.positions, b.diameters, b.densities)
 

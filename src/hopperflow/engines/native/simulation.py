@@ -286,8 +286,10 @@ class Simulation:
         gravity,
         threads,
     ) -> None:
-        if threads:
-            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]  # set at import
+        # numba's thread count is process-wide: set it every time (threads falsy = every core,
+        # NUMBA_NUM_THREADS), or a run after one with threads=1 in the same process would inherit 1
+        every = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # set at import
+        numba.set_num_threads(min(threads, every) if threads else every)
         self.nchunk = numba.get_num_threads()
         self.dt = float(dt)
         self.g = mat.GRAVITY
